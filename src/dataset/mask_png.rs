@@ -1,0 +1,83 @@
+//! Mask PNGs: decode any 8/16-bit grey, grey-alpha, RGB(A) or palette PNG to a one-byte-per-pixel mask
+//! (non-zero = set); encode 8-bit grey PNGs without time chunks.
+
+use std::path::Path;
+
+/// A decoded mask.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Mask {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+impl Mask {
+    pub fn view(&self) -> crate::labels::MaskView<'_> {
+        crate::labels::MaskView {
+            width: self.width,
+            height: self.height,
+            data: &self.data,
+        }
+    }
+}
+
+/// Decodes a PNG mask file; errors are human-readable (the caller adds the path).
+pub fn read_mask_png(path: &Path) -> Result<Mask, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    decode_mask_png(&bytes)
+}
+
+pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
+    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = dec.read_info().map_err(|e| format!("not a valid PNG: {e}"))?;
+    let mut buf = vec![0u8; reader.output_buffer_size()];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| format!("corrupt PNG data: {e}"))?;
+    let (w, h) = (info.width, info.height);
+    let channels = match info.color_type {
+        png::ColorType::Grayscale => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        png::ColorType::Indexed => return Err("palette PNG was not expanded".into()),
+    };
+    let colour = if channels >= 3 { 3 } else { 1 };
+    let mut data = Vec::with_capacity(w as usize * h as usize);
+    for row in buf.chunks_exact(info.line_size).take(h as usize) {
+        for px in row.chunks_exact(channels).take(w as usize) {
+            data.push(if px[..colour].iter().any(|&v| v != 0) { 255 } else { 0 });
+        }
+    }
+    Ok(Mask { width: w, height: h, data })
+}
+
+/// Encodes an 8-bit grey PNG (no time or text chunks: the same pixels give the same bytes).
+pub fn encode_gray_png(width: u32, height: u32, data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Fast);
+        let mut w = enc.write_header().expect("writing to a Vec cannot fail");
+        w.write_image_data(data).expect("buffer size matches the header");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn png_round_trip() {
+        let data: Vec<u8> = (0..12u32 * 7).map(|i| if i % 5 == 0 { 255 } else { 0 }).collect();
+        let png = encode_gray_png(12, 7, &data);
+        let m = decode_mask_png(&png).unwrap();
+        assert_eq!((m.width, m.height), (12, 7));
+        assert_eq!(m.data, data);
+        assert!(decode_mask_png(&png[..png.len() / 2]).is_err());
+    }
+}

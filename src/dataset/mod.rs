@@ -1,0 +1,5 @@
+//! BOP datasets: scene files, mask PNGs, and the per-image keypoint label files.
+
+pub mod bop;
+pub mod kp_files;
+pub mod mask_png;

@@ -1,0 +1,94 @@
+//! Pinhole cameras and projection in bop_toolkit's pixel convention (DESIGN section 3).
+//!
+//! A camera-frame point projects to `(u, v) = (fx X/Z + cx, fy Y/Z + cy)`; pixel (i, j) covers
+//! `[i, i+1) x [j, j+1)`, its centre is `(i + 0.5, j + 0.5)`, and a point's pixel is `(floor u, floor v)`.
+
+use glam::{DMat3, DVec2, DVec3};
+
+/// Intrinsics and image size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Camera {
+    /// The BOP Linemod camera (640x480).
+    pub const LINEMOD: Camera = Camera {
+        fx: 572.4114,
+        fy: 573.57043,
+        cx: 325.2611,
+        cy: 242.04899,
+        width: 640,
+        height: 480,
+    };
+
+    /// From BOP's row-major `cam_K` (skew must be 0) and an image size.
+    pub fn from_k(k: &[f64; 9], width: u32, height: u32) -> Camera {
+        Camera {
+            fx: k[0],
+            fy: k[4],
+            cx: k[2],
+            cy: k[5],
+            width,
+            height,
+        }
+    }
+
+    /// BOP's row-major `cam_K`.
+    pub fn k_row_major(&self) -> [f64; 9] {
+        [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]
+    }
+
+    pub fn k_matrix(&self) -> DMat3 {
+        crate::geometry::pose::mat3_from_row_major(&self.k_row_major())
+    }
+
+    /// Perspective projection of a camera-frame point (undefined for `Z <= 0`; callers check).
+    #[inline]
+    pub fn project(&self, x: DVec3) -> DVec2 {
+        DVec2::new(self.fx * x.x / x.z + self.cx, self.fy * x.y / x.z + self.cy)
+    }
+
+    /// The pixel containing image point `uv`, `(floor u, floor v)`, if it lies inside the image.
+    #[inline]
+    pub fn pixel_of(&self, uv: DVec2) -> Option<(u32, u32)> {
+        let (fu, fv) = (uv.x.floor(), uv.y.floor());
+        if fu >= 0.0 && fv >= 0.0 && fu < self.width as f64 && fv < self.height as f64 {
+            Some((fu as u32, fv as u32))
+        } else {
+            None
+        }
+    }
+
+    /// The viewing ray direction (camera frame, not normalised, z = 1) through the centre of pixel (i, j).
+    pub fn pixel_centre_ray(&self, i: u32, j: u32) -> DVec3 {
+        DVec3::new(
+            (i as f64 + 0.5 - self.cx) / self.fx,
+            (j as f64 + 0.5 - self.cy) / self.fy,
+            1.0,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixel_centres_follow_bop() {
+        let cam = Camera::LINEMOD;
+        // A point on the ray through the centre of pixel (10, 20) projects to (10.5, 20.5).
+        let ray = cam.pixel_centre_ray(10, 20) * 700.0;
+        let uv = cam.project(ray);
+        assert!((uv.x - 10.5).abs() < 1e-9 && (uv.y - 20.5).abs() < 1e-9);
+        assert_eq!(cam.pixel_of(uv), Some((10, 20)));
+        assert_eq!(cam.pixel_of(DVec2::new(-0.01, 3.0)), None);
+        assert_eq!(cam.pixel_of(DVec2::new(639.999, 479.999)), Some((639, 479)));
+        assert_eq!(cam.pixel_of(DVec2::new(640.0, 3.0)), None);
+    }
+}

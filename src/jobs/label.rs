@@ -1,0 +1,288 @@
+//! `label`: adds keypoint labels to an existing BOP dataset without touching its files.
+//!
+//! Reads `ROOT/models` (+ `models_info.json`), each scene's `scene_gt.json`, `scene_camera.json` and
+//! `mask_visib/`, prepares missing cards into `ROOT/models_kp/`, and writes `kp/{im_id:06}.npz` and
+//! `scene_kp_info.json` into every scene folder. A scene is written into a temporary folder and renamed
+//! when complete, so a failing scene leaves nothing behind.
+
+use crate::dataset::bop::{
+    list_scenes, mask_path, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json,
+};
+use crate::dataset::kp_files::{image_kp_npz, KpInfo};
+use crate::dataset::mask_png::read_mask_png;
+use crate::geometry::Camera;
+use crate::labels::instance::KeypointSet;
+use crate::labels::{label_instance, LabelParams};
+use crate::objects::card::{CardParams, ObjectCard};
+use crate::objects::model_info::read_models_info;
+use crate::objects::prepare::{list_models, prepare_one};
+use crate::objects::source::sha256_hex;
+use crate::objects::ObjectSource;
+use crate::util::atomic::write_atomic;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// Options of `label`.
+#[derive(Debug, Clone)]
+pub struct LabelOptions {
+    pub root: PathBuf,
+    pub split: String,
+    pub card: CardParams,
+    pub labels: LabelParams,
+    pub keep_going: bool,
+    pub progress: bool,
+}
+
+/// What `label` did.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct LabelSummary {
+    pub scenes: usize,
+    pub images: usize,
+    pub instances: usize,
+    pub fallbacks: usize,
+    pub cards_prepared: usize,
+    pub errors: Vec<String>,
+    pub seconds: f64,
+}
+
+/// A failure of `label` with the path it concerns.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct LabelError(pub String);
+
+fn err(path: &Path, msg: impl std::fmt::Display) -> LabelError {
+    LabelError(format!("{}: {msg}", path.display()))
+}
+
+/// Loads the card of `obj_id` from `ROOT/models_kp`, or prepares it when missing or stale (other N/k/c,
+/// or a mesh whose sha256 changed).
+fn card_for(
+    root: &Path,
+    obj_id: u32,
+    params: CardParams,
+    models: &BTreeMap<u32, PathBuf>,
+    infos: &BTreeMap<u32, crate::objects::ModelInfo>,
+) -> Result<(ObjectCard, bool), LabelError> {
+    let cards = root.join("models_kp");
+    let models_dir = root.join("models");
+    let mesh = models.get(&obj_id).ok_or_else(|| {
+        err(&models_dir, format!("has no obj_{obj_id:06}.ply, used in scene_gt"))
+    })?;
+    let bytes = std::fs::read(mesh).map_err(|e| err(mesh, e))?;
+    let sha = sha256_hex(&bytes);
+    if let Ok(card) = ObjectCard::load(&cards, obj_id) {
+        if card.params == params && card.source.sha256 == sha {
+            return Ok((card, false));
+        }
+    }
+    let source = ObjectSource::Cad {
+        path: mesh.clone(),
+        scale: 1.0,
+    };
+    let (card, _) = prepare_one(obj_id, &source, infos.get(&obj_id), params, &cards)
+        .map_err(|e| LabelError(e.to_string()))?;
+    Ok((card, true))
+}
+
+/// The labelled output of one scene, in memory until it is complete.
+struct SceneOutput {
+    files: Vec<(String, Vec<u8>)>,
+    info: BTreeMap<u32, Vec<KpInfo>>,
+    instances: usize,
+    fallbacks: usize,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn label_scene(
+    scene_dir: &Path,
+    cards: &BTreeMap<u32, ObjectCard>,
+    dataset_camera: Option<(u32, u32)>,
+    params: &LabelParams,
+    bar: &ProgressBar,
+) -> Result<SceneOutput, LabelError> {
+    let gt_path = scene_dir.join("scene_gt.json");
+    let cam_path = scene_dir.join("scene_camera.json");
+    let gt = read_scene_gt(&gt_path).map_err(|e| LabelError(e.to_string()))?;
+    let cams = read_scene_camera(&cam_path).map_err(|e| LabelError(e.to_string()))?;
+    let images: Vec<(&u32, &Vec<crate::dataset::bop::GtInstance>)> = gt.iter().collect();
+    let results: Vec<Result<(u32, Vec<u8>, Vec<KpInfo>, usize), LabelError>> = images
+        .par_iter()
+        .map(|(im_id, insts)| {
+            let im_id = **im_id;
+            let cam = cams.get(&im_id).ok_or_else(|| {
+                err(&cam_path, format!("has no entry for image {im_id} (present in scene_gt.json)"))
+            })?;
+            let mut labels = Vec::with_capacity(insts.len());
+            let mut infos = Vec::with_capacity(insts.len());
+            let mut n_card = None;
+            for (gt_id, inst) in insts.iter().enumerate() {
+                let card = &cards[&inst.obj_id];
+                if *n_card.get_or_insert(card.n()) != card.n() {
+                    return Err(err(scene_dir, "objects in one image have cards of different N"));
+                }
+                let mp = mask_path(scene_dir, "mask_visib", im_id, gt_id);
+                let mask = read_mask_png(&mp).map_err(|e| err(&mp, e))?;
+                let (w, h) = dataset_camera.unwrap_or((mask.width, mask.height));
+                if (mask.width, mask.height) != (w, h) {
+                    return Err(err(
+                        &mp,
+                        format!("is {}x{}, the camera is {w}x{h}", mask.width, mask.height),
+                    ));
+                }
+                let camera = Camera::from_k(&cam.cam_K, w, h);
+                let set = KeypointSet {
+                    keypoints: &card.keypoints,
+                    normals: &card.normals,
+                    t_ppr: &card.t_ppr,
+                    symmetries: &card.info.symmetries,
+                    p_sym: card.p_sym.as_deref().unwrap_or(&[]),
+                };
+                let l = label_instance(&set, &inst.pose(), &camera, &mask.view(), params);
+                infos.push(KpInfo::new(gt_id, inst.obj_id, &l));
+                labels.push(l);
+            }
+            let n = n_card.unwrap_or_else(|| cards.values().next().map_or(0, |c| c.n()));
+            let refs: Vec<_> = labels.iter().collect();
+            let gt_ids: Vec<i32> = (0..labels.len() as i32).collect();
+            let npz = image_kp_npz(&refs, &gt_ids, n);
+            let fallbacks = labels.iter().filter(|l| l.fallback).count();
+            bar.inc(1);
+            Ok((im_id, npz, infos, fallbacks))
+        })
+        .collect();
+    let mut out = SceneOutput {
+        files: Vec::new(),
+        info: BTreeMap::new(),
+        instances: 0,
+        fallbacks: 0,
+    };
+    for r in results {
+        let (im_id, npz, infos, fb) = r?;
+        out.instances += infos.len();
+        out.fallbacks += fb;
+        out.files.push((format!("{im_id:06}.npz"), npz));
+        out.info.insert(im_id, infos);
+    }
+    Ok(out)
+}
+
+/// Writes a scene's outputs: `kp/` via a temporary folder and a rename, then `scene_kp_info.json`.
+fn commit_scene(scene_dir: &Path, out: &SceneOutput) -> Result<(), LabelError> {
+    let pid = std::process::id();
+    let tmp = scene_dir.join(format!(".kp.tmp-{pid}"));
+    let old = scene_dir.join(format!(".kp.old-{pid}"));
+    let kp = scene_dir.join("kp");
+    let _ = std::fs::remove_dir_all(&tmp);
+    let write = || -> std::io::Result<()> {
+        std::fs::create_dir_all(&tmp)?;
+        for (name, bytes) in &out.files {
+            std::fs::write(tmp.join(name), bytes)?;
+        }
+        if kp.exists() {
+            std::fs::rename(&kp, &old)?;
+        }
+        std::fs::rename(&tmp, &kp)?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old)?;
+        }
+        write_atomic(&scene_dir.join("scene_kp_info.json"), scene_json(&out.info).as_bytes())
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_dir_all(&tmp);
+        err(scene_dir, format!("cannot write labels: {e}"))
+    })
+}
+
+/// Runs `label` over a split.
+pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
+    let start = std::time::Instant::now();
+    opts.card.validate().map_err(|e| LabelError(e.to_string()))?;
+    let root = &opts.root;
+    let split_dir = root.join(&opts.split);
+    if !split_dir.is_dir() {
+        return Err(err(&split_dir, format!("is not a folder: no split `{}` in this dataset", opts.split)));
+    }
+    let models_dir = root.join("models");
+    let models = list_models(&models_dir).map_err(|e| LabelError(e.to_string()))?;
+    let info_path = models_dir.join("models_info.json");
+    let infos = if info_path.exists() {
+        read_models_info(&info_path).map_err(|e| LabelError(e.to_string()))?
+    } else {
+        BTreeMap::new()
+    };
+    let dataset_camera = {
+        let p = root.join("camera.json");
+        if p.exists() {
+            let c = read_dataset_camera(&p).map_err(|e| LabelError(e.to_string()))?;
+            Some((c.width, c.height))
+        } else {
+            None
+        }
+    };
+    let scenes = list_scenes(&split_dir).map_err(|e| LabelError(e.to_string()))?;
+    if scenes.is_empty() {
+        return Err(err(&split_dir, "has no scene folders (000000-style names)"));
+    }
+    let mut summary = LabelSummary::default();
+
+    // Objects used anywhere, and the number of images (for the progress bar).
+    let mut used = BTreeSet::new();
+    let mut total_images = 0u64;
+    let mut scene_ok = Vec::new();
+    for (id, dir) in &scenes {
+        match read_scene_gt(&dir.join("scene_gt.json")) {
+            Ok(gt) => {
+                total_images += gt.len() as u64;
+                for insts in gt.values() {
+                    used.extend(insts.iter().map(|g| g.obj_id));
+                }
+                scene_ok.push((*id, dir.clone()));
+            }
+            Err(e) if opts.keep_going => summary.errors.push(e.to_string()),
+            Err(e) => return Err(LabelError(e.to_string())),
+        }
+    }
+    let used: Vec<u32> = used.into_iter().collect();
+    let prepared: Vec<Result<(u32, ObjectCard, bool), LabelError>> = used
+        .par_iter()
+        .map(|&id| card_for(root, id, opts.card, &models, &infos).map(|(c, p)| (id, c, p)))
+        .collect();
+    let mut cards = BTreeMap::new();
+    for r in prepared {
+        let (id, card, fresh) = r?;
+        summary.cards_prepared += fresh as usize;
+        cards.insert(id, card);
+    }
+
+    let bar = if opts.progress {
+        ProgressBar::new(total_images)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} images  {per_sec}  eta {eta}")
+            .expect("valid template"),
+    );
+    for (_, dir) in &scene_ok {
+        let result = label_scene(dir, &cards, dataset_camera, &opts.labels, &bar)
+            .and_then(|out| commit_scene(dir, &out).map(|_| out));
+        match result {
+            Ok(out) => {
+                summary.scenes += 1;
+                summary.images += out.files.len();
+                summary.instances += out.instances;
+                summary.fallbacks += out.fallbacks;
+            }
+            Err(e) if opts.keep_going => summary.errors.push(e.0),
+            Err(e) => {
+                bar.abandon();
+                return Err(e);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}

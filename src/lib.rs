@@ -1,0 +1,35 @@
+//! # vapo-synth
+//!
+//! Training data and labels for visibility-aware keypoint-based 6DoF object pose estimation (VAPO:
+//! "Visibility-Aware Keypoint Localization for Efficient 6DoF Object Pose Estimation", Lian et al.).
+//!
+//! ## Architecture
+//!
+//! One crate, layered; a layer uses only the layers below it:
+//!
+//! ```text
+//! cli (main.rs) ──> jobs (label, fixture: orchestration, files, progress)
+//!                     ├──> dataset (BOP reader/writer, per-image label files, mask PNGs)
+//!                     ├──> render  (cpu silhouette rasteriser for fixtures)
+//!                     ├──> labels  (visibility, symmetry, ppr, selection: pure functions)
+//!                     └──> objects (mesh I/O, normals, model info, built-ins, FPS, k-NN, PPR matrix, cards)
+//!                            └──> geometry (pose, camera, projection, sphere sampling, symmetry transforms)
+//! util (npz containers, atomic writes) is used by every layer.
+//! ```
+//!
+//! - [`geometry`] and [`labels`] are pure functions on plain data: no I/O, no globals. Each label equation
+//!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it implements.
+//! - Importers in [`objects`] produce a CPU [`objects::Mesh`] before anything else looks at it. An object's
+//!   origin is an [`objects::ObjectSource`]; layers above take an [`objects::ObjectCard`] plus the mesh.
+//! - Errors are `thiserror` enums that name the file and element (line, vertex, face, JSON path).
+//!
+//! Conventions (DESIGN section 3): millimetres; OpenCV camera axes; `x_c = R x_m + t`; pixel (i, j) covers
+//! `[i, i+1) x [j, j+1)` and a point's pixel is `(floor u, floor v)` — bop_toolkit's convention.
+
+pub mod dataset;
+pub mod geometry;
+pub mod jobs;
+pub mod labels;
+pub mod objects;
+pub mod render;
+pub mod util;

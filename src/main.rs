@@ -1,0 +1,214 @@
+//! The `vapo-synth` command line. All work is done by the library; this file parses arguments, prints
+//! summaries and maps errors to exit codes.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use vapo_synth::geometry::Camera;
+use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
+use vapo_synth::jobs::label::{label_dataset, LabelOptions};
+use vapo_synth::labels::LabelParams;
+use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
+use vapo_synth::objects::{Builtin, CardParams};
+
+#[derive(Parser)]
+#[command(name = "vapo-synth", version, about = "Training data and labels for VAPO 6DoF pose estimation")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Clone, Copy)]
+struct KeypointArgs {
+    /// Number of keypoints N (FPS over mesh vertices).
+    #[arg(long, default_value_t = 512)]
+    n: usize,
+    /// k of the k-NN graph.
+    #[arg(long, default_value_t = 20)]
+    k: usize,
+    /// PPR damping factor c.
+    #[arg(long, default_value_t = 0.85)]
+    c: f64,
+}
+
+impl KeypointArgs {
+    fn params(&self) -> CardParams {
+        CardParams {
+            n: self.n,
+            k: self.k,
+            c: self.c,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write object cards (keypoints, normals, k-NN, t_ppr, p_sym) for a BOP models folder or built-ins.
+    Prepare {
+        /// BOP models folder with obj_XXXXXX.ply (and models_info.json).
+        #[arg(long, conflicts_with = "builtin")]
+        models: Option<PathBuf>,
+        /// Built-in objects by name (mug, can, brick, sphere, rock, spool) or `all`.
+        #[arg(long, value_delimiter = ',')]
+        builtin: Option<Vec<String>>,
+        /// Object ids to prepare (default: all in the folder).
+        #[arg(long, value_delimiter = ',')]
+        ids: Option<Vec<u32>>,
+        /// Scale from the mesh units to millimetres.
+        #[arg(long, default_value_t = 1.0)]
+        scale: f64,
+        #[command(flatten)]
+        kp: KeypointArgs,
+        /// Output folder for obj_XXXXXX.npz / .json.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Add keypoint labels (kp/*.npz, scene_kp_info.json, models_kp/) to an existing BOP dataset.
+    Label {
+        /// Dataset root (with models/ and the split folder).
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Split folder, e.g. train_pbr, test.
+        #[arg(long)]
+        split: String,
+        #[command(flatten)]
+        kp: KeypointArgs,
+        /// Visible fraction below which the first N/2 FPS keypoints are selected.
+        #[arg(long, default_value_t = 0.1)]
+        min_visible_fraction: f64,
+        /// Label all other scenes when one fails (the exit status still reports the failure).
+        #[arg(long)]
+        keep_going: bool,
+    },
+    /// Write a small BOP dataset (poses from a seed, masks from a CPU rasteriser) for tests and benchmarks.
+    Fixture {
+        /// BOP models folder to draw objects from (default: the built-in objects).
+        #[arg(long)]
+        models: Option<PathBuf>,
+        #[arg(long, value_delimiter = ',')]
+        ids: Option<Vec<u32>>,
+        #[arg(long, default_value = "train")]
+        split: String,
+        #[arg(long, default_value_t = 1)]
+        scenes: u32,
+        /// Images per scene.
+        #[arg(long, default_value_t = 10)]
+        images: u32,
+        /// Objects per image.
+        #[arg(long, default_value_t = 3)]
+        objects: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn parse_builtins(names: &[String]) -> Result<Vec<Builtin>> {
+    if names.iter().any(|n| n == "all") {
+        return Ok(Builtin::ALL.to_vec());
+    }
+    names
+        .iter()
+        .map(|n| {
+            Builtin::from_name(n).with_context(|| {
+                let all: Vec<&str> = Builtin::ALL.iter().map(|b| b.name()).collect();
+                format!("--builtin: unknown object `{n}` (expected one of {} or all)", all.join(", "))
+            })
+        })
+        .collect()
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Prepare {
+            models,
+            builtin,
+            ids,
+            scale,
+            kp,
+            out,
+        } => {
+            let done = match (models, builtin) {
+                (Some(m), None) => prepare_models(&m, ids.as_deref(), kp.params(), scale, &out)?,
+                (None, Some(b)) => prepare_builtins(&parse_builtins(&b)?, kp.params(), &out)?,
+                _ => bail!("prepare needs --models DIR or --builtin NAMES"),
+            };
+            for p in &done {
+                println!(
+                    "obj {:>3}: {} vertices, diameter {:.3} mm (mesh: {:.3}), {} -> {}",
+                    p.obj_id,
+                    p.vertices,
+                    p.diameter,
+                    p.computed_diameter,
+                    p.source,
+                    p.npz.display()
+                );
+            }
+        }
+        Command::Label {
+            dataset,
+            split,
+            kp,
+            min_visible_fraction,
+            keep_going,
+        } => {
+            if !(0.0..=1.0).contains(&min_visible_fraction) {
+                bail!("--min-visible-fraction must be in [0, 1], got {min_visible_fraction}");
+            }
+            let opts = LabelOptions {
+                root: dataset,
+                split,
+                card: kp.params(),
+                labels: LabelParams {
+                    min_visible_fraction,
+                },
+                keep_going,
+                progress: true,
+            };
+            let s = label_dataset(&opts)?;
+            eprintln!(
+                "labelled {} images, {} instances in {} scenes ({} fallbacks, {} cards prepared) in {:.2} s",
+                s.images, s.instances, s.scenes, s.fallbacks, s.cards_prepared, s.seconds
+            );
+            if !s.errors.is_empty() {
+                for e in &s.errors {
+                    eprintln!("error: {e}");
+                }
+                bail!("{} scene(s) failed", s.errors.len());
+            }
+        }
+        Command::Fixture {
+            models,
+            ids,
+            split,
+            scenes,
+            images,
+            objects,
+            seed,
+            out,
+        } => {
+            let spec = FixtureSpec {
+                models,
+                ids,
+                split,
+                scenes,
+                images,
+                objects,
+                seed,
+                camera: Camera::LINEMOD,
+            };
+            let n = write_fixture(&spec, &out)?;
+            eprintln!("wrote {n} images to {}", out.display());
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,332 @@
+//! Object cards: keypoints, normals, k-NN graph, `t_ppr` and `p_sym` of one object
+//! (`models_kp/obj_{id:06}.npz` + `.json`, DESIGN section 4).
+
+use super::error::{ObjectError, Result};
+use super::keypoints::farthest_point_sampling;
+use super::knn::knn_graph;
+use super::mesh::Mesh;
+use super::model_info::{ModelInfo, RawModelInfo};
+use super::ppr_matrix::ppr_matrix;
+use crate::geometry::sphere::fibonacci_sphere;
+use crate::util::npz::{read_npz, write_npz, Array};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Version of the card files; bumped when their meaning changes.
+pub const CARD_FORMAT_VERSION: u32 = 1;
+/// Camera centres searched for `p_sym`.
+pub const P_SYM_VIEWS: usize = 2562;
+
+/// Keypoint parameters (N, k, c).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CardParams {
+    pub n: usize,
+    pub k: usize,
+    pub c: f64,
+}
+
+impl Default for CardParams {
+    fn default() -> Self {
+        CardParams {
+            n: 512,
+            k: 20,
+            c: 0.85,
+        }
+    }
+}
+
+impl CardParams {
+    /// Checks the ranges: `N >= 2`, `1 <= k < N`, `0 < c < 1`, `N <= 16384`.
+    pub fn validate(&self) -> Result<()> {
+        if self.n < 2 || self.n > 16384 {
+            return Err(ObjectError::parameter("n", format!("must be in 2..=16384, got {}", self.n)));
+        }
+        if self.k == 0 || self.k >= self.n {
+            return Err(ObjectError::parameter(
+                "k",
+                format!("must be in 1..{} (below n), got {}", self.n, self.k),
+            ));
+        }
+        if !(self.c > 0.0 && self.c < 1.0) {
+            return Err(ObjectError::parameter("c", format!("must be in (0, 1), got {}", self.c)));
+        }
+        Ok(())
+    }
+}
+
+/// Where the mesh of a card came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CardSource {
+    /// The mesh file, or `builtin:<name>`.
+    pub file: String,
+    /// sha256 of the mesh bytes (of the generated PLY for built-ins).
+    pub sha256: String,
+}
+
+/// An object card. Keypoints and normals hold the f32 values stored in the npz (widened to f64).
+#[derive(Debug, Clone)]
+pub struct ObjectCard {
+    pub obj_id: u32,
+    pub params: CardParams,
+    pub info: ModelInfo,
+    pub source: CardSource,
+    pub keypoints: Vec<DVec3>,
+    pub normals: Vec<DVec3>,
+    pub vertex_ids: Vec<i64>,
+    /// Row-major (N, k).
+    pub knn: Vec<u32>,
+    /// Row-major (N, N), f32 as stored.
+    pub t_ppr: Vec<f32>,
+    /// For objects with discrete symmetries: keypoints internally visible from the best camera centre.
+    pub p_sym: Option<Vec<u32>>,
+}
+
+/// The JSON side of a card.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CardJson {
+    pub card_format_version: u32,
+    pub obj_id: u32,
+    pub source: CardSource,
+    pub n: usize,
+    pub k: usize,
+    pub c: f64,
+    pub diameter: f64,
+    /// The exact maximum vertex distance of the mesh as loaded (compare with `diameter` from models_info).
+    pub computed_diameter: f64,
+    pub model_info: RawModelInfo,
+    pub normals_computed: bool,
+    pub p_sym_view: Option<usize>,
+    pub p_sym_count: Option<usize>,
+}
+
+fn f32_round(v: DVec3) -> DVec3 {
+    DVec3::new(v.x as f32 as f64, v.y as f32 as f64, v.z as f32 as f64)
+}
+
+/// `p_sym` (DESIGN section 4): over `P_SYM_VIEWS` camera centres `C_i = 2 diameter f_i` (Fibonacci sphere,
+/// model coordinates), the keypoints internally visible from the centre that sees the most of them,
+/// `(C - p) . n_p > 0` (the back-face rule of Eq. visib_inner from a camera centre); lowest `i` on ties.
+pub fn p_sym_keypoints(keypoints: &[DVec3], normals: &[DVec3], diameter: f64) -> (usize, Vec<u32>) {
+    let centres = fibonacci_sphere(P_SYM_VIEWS);
+    let count = |c: DVec3| {
+        keypoints
+            .iter()
+            .zip(normals)
+            .filter(|(p, n)| (c - **p).dot(**n) > 0.0)
+            .count()
+    };
+    let mut best = (0usize, 0usize);
+    for (i, f) in centres.iter().enumerate() {
+        let k = count(2.0 * diameter * *f);
+        if k > best.1 {
+            best = (i, k);
+        }
+    }
+    let c = 2.0 * diameter * centres[best.0];
+    let ids = keypoints
+        .iter()
+        .zip(normals)
+        .enumerate()
+        .filter(|(_, (p, n))| (c - **p).dot(**n) > 0.0)
+        .map(|(i, _)| i as u32)
+        .collect();
+    (best.0, ids)
+}
+
+impl ObjectCard {
+    /// Builds a card: FPS keypoints, their vertex normals, k-NN graph, `t_ppr`, and `p_sym` when the object
+    /// has discrete symmetries.
+    pub fn build(
+        obj_id: u32,
+        mesh: &Mesh,
+        info: &ModelInfo,
+        params: CardParams,
+        source: CardSource,
+        mesh_path: &Path,
+    ) -> Result<ObjectCard> {
+        params.validate()?;
+        if mesh.positions.len() < params.n {
+            return Err(ObjectError::unusable(
+                mesh_path,
+                format!(
+                    "has {} vertices, fewer than the {} keypoints requested (lower --n)",
+                    mesh.positions.len(),
+                    params.n
+                ),
+            ));
+        }
+        let fps = farthest_point_sampling(&mesh.positions, params.n);
+        let keypoints: Vec<DVec3> = fps.ids.iter().map(|&i| f32_round(mesh.positions[i])).collect();
+        let normals: Vec<DVec3> = fps.ids.iter().map(|&i| f32_round(mesh.normals[i])).collect();
+        if let Some(pos) = normals.iter().position(|n| n.length_squared() == 0.0) {
+            return Err(ObjectError::unusable(
+                mesh_path,
+                format!("vertex {} (keypoint {pos}) has no normal: it lies on no face", fps.ids[pos]),
+            ));
+        }
+        let knn = knn_graph(&keypoints, params.k);
+        let t = ppr_matrix(&knn, params.n, params.k, params.c);
+        let t_ppr = t.iter().map(|&v| v as f32).collect();
+        let p_sym = (!info.symmetries.discrete.is_empty())
+            .then(|| p_sym_keypoints(&keypoints, &normals, info.diameter).1);
+        Ok(ObjectCard {
+            obj_id,
+            params,
+            info: info.clone(),
+            source,
+            keypoints,
+            normals,
+            vertex_ids: fps.ids.iter().map(|&i| i as i64).collect(),
+            knn,
+            t_ppr,
+            p_sym,
+        })
+    }
+
+    pub fn n(&self) -> usize {
+        self.params.n
+    }
+
+    /// The card's npz bytes (canonical).
+    pub fn to_npz(&self) -> Vec<u8> {
+        let n = self.n();
+        let k = self.params.k;
+        let flat = |v: &[DVec3]| -> Vec<f32> {
+            v.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect()
+        };
+        let kp = Array::from_f32(&[n, 3], &flat(&self.keypoints));
+        let nr = Array::from_f32(&[n, 3], &flat(&self.normals));
+        let vid = Array::from_i64(&[n], &self.vertex_ids);
+        let knn: Vec<i32> = self.knn.iter().map(|&v| v as i32).collect();
+        let knn = Array::from_i32(&[n, k], &knn);
+        let tp = Array::from_f32(&[n, n], &self.t_ppr);
+        let mut entries = vec![
+            ("keypoints", &kp),
+            ("normals", &nr),
+            ("vertex_ids", &vid),
+            ("knn", &knn),
+            ("t_ppr", &tp),
+        ];
+        let ps;
+        if let Some(p) = &self.p_sym {
+            let v: Vec<i32> = p.iter().map(|&x| x as i32).collect();
+            ps = Array::from_i32(&[v.len()], &v);
+            entries.push(("p_sym", &ps));
+        }
+        write_npz(&entries)
+    }
+
+    pub fn to_json(&self, normals_computed: bool, computed_diameter: f64) -> CardJson {
+        let (view, count) = match &self.p_sym {
+            Some(p) => {
+                let (v, _) = p_sym_keypoints(&self.keypoints, &self.normals, self.info.diameter);
+                (Some(v), Some(p.len()))
+            }
+            None => (None, None),
+        };
+        CardJson {
+            card_format_version: CARD_FORMAT_VERSION,
+            obj_id: self.obj_id,
+            source: self.source.clone(),
+            n: self.params.n,
+            k: self.params.k,
+            c: self.params.c,
+            diameter: self.info.diameter,
+            computed_diameter,
+            model_info: RawModelInfo::from_info(&self.info),
+            normals_computed,
+            p_sym_view: view,
+            p_sym_count: count,
+        }
+    }
+
+    /// Paths of a card's two files in `dir`.
+    pub fn paths(dir: &Path, obj_id: u32) -> (PathBuf, PathBuf) {
+        (
+            dir.join(format!("obj_{obj_id:06}.npz")),
+            dir.join(format!("obj_{obj_id:06}.json")),
+        )
+    }
+
+    /// Loads a card written by [`ObjectCard::to_npz`] / [`ObjectCard::to_json`].
+    pub fn load(dir: &Path, obj_id: u32) -> Result<ObjectCard> {
+        let (npz_path, json_path) = Self::paths(dir, obj_id);
+        let text = std::fs::read_to_string(&json_path).map_err(|e| ObjectError::io(&json_path, e))?;
+        let js: CardJson = serde_json::from_str(&text).map_err(|e| {
+            ObjectError::malformed(&json_path, format!("line {} column {}", e.line(), e.column()), e.to_string())
+        })?;
+        if js.card_format_version != CARD_FORMAT_VERSION {
+            return Err(ObjectError::unusable(
+                &json_path,
+                format!(
+                    "card format version {} (this binary reads {CARD_FORMAT_VERSION}): run `prepare` again",
+                    js.card_format_version
+                ),
+            ));
+        }
+        let bytes = std::fs::read(&npz_path).map_err(|e| ObjectError::io(&npz_path, e))?;
+        let arrays = read_npz(&bytes).map_err(|e| ObjectError::malformed(&npz_path, "archive", e))?;
+        let n = js.n;
+        let k = js.k;
+        let get = |name: &str, shape: &[usize]| -> Result<&Array> {
+            let a = arrays
+                .get(name)
+                .ok_or_else(|| ObjectError::malformed(&npz_path, name, "array is missing"))?;
+            if a.shape != shape {
+                return Err(ObjectError::malformed(
+                    &npz_path,
+                    name,
+                    format!("shape {:?}, expected {:?}", a.shape, shape),
+                ));
+            }
+            Ok(a)
+        };
+        let conv = |name: &str, r: std::result::Result<Vec<f32>, String>| {
+            r.map_err(|e| ObjectError::malformed(&npz_path, name, e))
+        };
+        let vec3 = |v: Vec<f32>| -> Vec<DVec3> {
+            v.chunks_exact(3)
+                .map(|c| DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64))
+                .collect()
+        };
+        let keypoints = vec3(conv("keypoints", get("keypoints", &[n, 3])?.to_f32())?);
+        let normals = vec3(conv("normals", get("normals", &[n, 3])?.to_f32())?);
+        let t_ppr = conv("t_ppr", get("t_ppr", &[n, n])?.to_f32())?;
+        let vertex_ids = get("vertex_ids", &[n])?
+            .to_i64()
+            .map_err(|e| ObjectError::malformed(&npz_path, "vertex_ids", e))?;
+        let knn_i = get("knn", &[n, k])?
+            .to_i32()
+            .map_err(|e| ObjectError::malformed(&npz_path, "knn", e))?;
+        if knn_i.iter().any(|&v| v < 0 || v as usize >= n) {
+            return Err(ObjectError::malformed(&npz_path, "knn", "index out of range"));
+        }
+        let p_sym = match arrays.get("p_sym") {
+            Some(a) => {
+                let v = a
+                    .to_i32()
+                    .map_err(|e| ObjectError::malformed(&npz_path, "p_sym", e))?;
+                if v.iter().any(|&x| x < 0 || x as usize >= n) {
+                    return Err(ObjectError::malformed(&npz_path, "p_sym", "index out of range"));
+                }
+                Some(v.into_iter().map(|x| x as u32).collect())
+            }
+            None => None,
+        };
+        let info = js.model_info.to_info(&json_path, "model_info")?;
+        Ok(ObjectCard {
+            obj_id,
+            params: CardParams { n, k, c: js.c },
+            info,
+            source: js.source,
+            keypoints,
+            normals,
+            vertex_ids,
+            knn: knn_i.into_iter().map(|v| v as u32).collect(),
+            t_ppr,
+            p_sym,
+        })
+    }
+}

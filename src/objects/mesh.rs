@@ -1,0 +1,140 @@
+//! The CPU triangle mesh every importer produces before anything else touches it.
+
+use super::error::{ObjectError, Result};
+use super::normals::area_weighted_vertex_normals;
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+
+/// A triangle mesh in millimetres. Positions are read in their declared type and widened to f64.
+#[derive(Debug, Clone, Default)]
+pub struct Mesh {
+    pub positions: Vec<DVec3>,
+    /// Unit vertex normals (computed, area-weighted, where the file has none).
+    pub normals: Vec<DVec3>,
+    /// True when `normals` were computed rather than read.
+    pub normals_computed: bool,
+    /// Linear RGBA in [0, 1] per vertex, when the file has colours.
+    pub colors: Option<Vec<[f32; 4]>>,
+    /// Texture coordinates per vertex, when the file has them.
+    pub uvs: Option<Vec<[f32; 2]>>,
+    /// The base-colour texture, resolved relative to the mesh file.
+    pub texture: Option<PathBuf>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Triangles that were dropped as degenerate while finishing a mesh.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FinishStats {
+    pub degenerate_dropped: usize,
+}
+
+impl Mesh {
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Validates indices, drops degenerate triangles (repeated index or zero area), rejects empty meshes
+    /// and computes normals if absent; `path` names the file in errors.
+    pub fn finish(&mut self, path: &Path) -> Result<FinishStats> {
+        if self.positions.is_empty() {
+            return Err(ObjectError::unusable(path, "the mesh has no vertices"));
+        }
+        let n = self.positions.len() as u64;
+        for (i, p) in self.positions.iter().enumerate() {
+            if !p.is_finite() {
+                return Err(ObjectError::malformed(
+                    path,
+                    format!("vertex {i}"),
+                    format!("coordinate is not finite ({}, {}, {})", p.x, p.y, p.z),
+                ));
+            }
+        }
+        for (f, tri) in self.triangles.iter().enumerate() {
+            for &v in tri {
+                if v as u64 >= n {
+                    return Err(ObjectError::malformed(
+                        path,
+                        format!("face {f}"),
+                        format!("vertex index {v} is out of range (the mesh has {n} vertices)"),
+                    ));
+                }
+            }
+        }
+        let before = self.triangles.len();
+        let pos = &self.positions;
+        self.triangles.retain(|&[a, b, c]| {
+            if a == b || b == c || a == c {
+                return false;
+            }
+            let (pa, pb, pc) = (pos[a as usize], pos[b as usize], pos[c as usize]);
+            (pb - pa).cross(pc - pa).length_squared() > 0.0
+        });
+        let dropped = before - self.triangles.len();
+        if self.triangles.is_empty() {
+            return Err(ObjectError::unusable(
+                path,
+                if before == 0 {
+                    "the mesh has no faces".to_string()
+                } else {
+                    format!("all {before} faces are degenerate")
+                },
+            ));
+        }
+        if self.normals.len() != self.positions.len() {
+            self.normals = area_weighted_vertex_normals(&self.positions, &self.triangles);
+            self.normals_computed = true;
+        } else {
+            for (i, nrm) in self.normals.iter_mut().enumerate() {
+                if !nrm.is_finite() {
+                    return Err(ObjectError::malformed(
+                        path,
+                        format!("vertex {i}"),
+                        "normal is not finite",
+                    ));
+                }
+                let l = nrm.length();
+                if l > 0.0 {
+                    *nrm /= l;
+                }
+            }
+        }
+        Ok(FinishStats {
+            degenerate_dropped: dropped,
+        })
+    }
+
+    /// Multiplies all positions by `scale` (to millimetres).
+    pub fn scale(&mut self, scale: f64) {
+        for p in &mut self.positions {
+            *p *= scale;
+        }
+    }
+
+    /// The axis-aligned bounding box of the vertices.
+    pub fn bbox(&self) -> (DVec3, DVec3) {
+        bbox_of(&self.positions)
+    }
+
+    /// Total surface area.
+    pub fn area(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|&[a, b, c]| {
+                let (pa, pb, pc) = (
+                    self.positions[a as usize],
+                    self.positions[b as usize],
+                    self.positions[c as usize],
+                );
+                0.5 * (pb - pa).cross(pc - pa).length()
+            })
+            .sum()
+    }
+}
+
+/// The axis-aligned bounding box of a point set (min, max).
+pub fn bbox_of(points: &[DVec3]) -> (DVec3, DVec3) {
+    points.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    )
+}

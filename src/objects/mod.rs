@@ -1,0 +1,23 @@
+//! Objects: mesh I/O, normals, model info, built-in shapes, keypoints (FPS), k-NN, PPR matrix and cards.
+
+pub mod builtin;
+pub mod card;
+pub mod error;
+pub mod gltf_mesh;
+pub mod keypoints;
+pub mod knn;
+pub mod mesh;
+pub mod model_info;
+pub mod normals;
+pub mod obj;
+pub mod ply;
+pub mod ppr_matrix;
+pub mod prepare;
+pub mod source;
+
+pub use builtin::Builtin;
+pub use card::{CardParams, ObjectCard};
+pub use error::ObjectError;
+pub use mesh::Mesh;
+pub use model_info::ModelInfo;
+pub use source::ObjectSource;
