@@ -202,7 +202,6 @@ def test_fixture_layout(labelled):
     ds, before, _ = labelled
     used = ds.obj_ids()
     assert used, "scene_gt.json lists no instances"
-    assert len(used) <= N_OBJECTS, f"scene_gt uses objects {used}, expected at most {N_OBJECTS}"
     if ds.variant == "lm":
         assert set(used) <= set(LM_IDS), f"scene_gt uses objects {used}, expected a subset of {LM_IDS}"
     for obj_id in used:
@@ -217,6 +216,8 @@ def test_fixture_layout(labelled):
         assert set(scene_camera) == set(scene_gt)
         for key, gts in scene_gt.items():
             assert key == str(int(key)), f"{scene_dir.name}/scene_gt.json: key {key!r} is padded"
+            # --objects counts instances per image.
+            assert len(gts) == N_OBJECTS, f"{scene_dir.name}/{key}: {len(gts)} instances, expected {N_OBJECTS}"
             for gt_id in range(len(gts)):
                 for kind in ("mask_visib", "mask"):
                     rel = f"{SPLIT}/{scene_dir.name}/{kind}/{int(key):06d}_{gt_id:06d}.png"
