@@ -135,6 +135,17 @@ pub fn p_sym_keypoints(keypoints: &[DVec3], normals: &[DVec3], diameter: f64) ->
     (best.0, ids)
 }
 
+/// Indices of the vertices that lie on at least one triangle, ascending.
+pub fn surface_vertices(mesh: &Mesh) -> Vec<usize> {
+    let mut on_face = vec![false; mesh.positions.len()];
+    for t in &mesh.triangles {
+        for &v in t {
+            on_face[v as usize] = true;
+        }
+    }
+    (0..on_face.len()).filter(|&i| on_face[i]).collect()
+}
+
 impl ObjectCard {
     /// Builds a card: FPS keypoints, their vertex normals, k-NN graph, `t_ppr`, and `p_sym` when the object
     /// has discrete symmetries.
@@ -157,15 +168,24 @@ impl ObjectCard {
                 ),
             ));
         }
-        let fps = farthest_point_sampling(&mesh.positions, params.n);
-        let keypoints: Vec<DVec3> = fps.ids.iter().map(|&i| f32_round(mesh.positions[i])).collect();
-        let normals: Vec<DVec3> = fps.ids.iter().map(|&i| f32_round(mesh.normals[i])).collect();
-        if let Some(pos) = normals.iter().position(|n| n.length_squared() == 0.0) {
+        // FPS runs over the surface vertices (those on a face), as CheckerPose does over all vertices of
+        // a clean mesh; stray vertices (BOP's phone has 2842, all with zero normals) are not on the surface.
+        let surface = surface_vertices(mesh);
+        if surface.len() < params.n {
             return Err(ObjectError::unusable(
                 mesh_path,
-                format!("vertex {} (keypoint {pos}) has no normal: it lies on no face", fps.ids[pos]),
+                format!(
+                    "has {} vertices on faces, fewer than the {} keypoints requested (lower --n)",
+                    surface.len(),
+                    params.n
+                ),
             ));
         }
+        let candidates: Vec<DVec3> = surface.iter().map(|&i| mesh.positions[i]).collect();
+        let fps = farthest_point_sampling(&candidates, params.n);
+        let ids: Vec<usize> = fps.ids.iter().map(|&k| surface[k]).collect();
+        let keypoints: Vec<DVec3> = ids.iter().map(|&i| f32_round(mesh.positions[i])).collect();
+        let normals: Vec<DVec3> = ids.iter().map(|&i| f32_round(mesh.normals[i])).collect();
         let knn = knn_graph(&keypoints, params.k);
         let t = ppr_matrix(&knn, params.n, params.k, params.c);
         let t_ppr = t.iter().map(|&v| v as f32).collect();
@@ -178,7 +198,7 @@ impl ObjectCard {
             source,
             keypoints,
             normals,
-            vertex_ids: fps.ids.iter().map(|&i| i as i64).collect(),
+            vertex_ids: ids.iter().map(|&i| i as i64).collect(),
             knn,
             t_ppr,
             p_sym,

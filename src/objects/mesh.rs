@@ -1,4 +1,7 @@
 //! The CPU triangle mesh every importer produces before anything else touches it.
+//!
+//! Read normals of zero length are replaced by computed area-weighted ones; a vertex on no face keeps a
+//! zero normal and cannot become a keypoint.
 
 use super::error::{ObjectError, Result};
 use super::normals::area_weighted_vertex_normals;
@@ -26,6 +29,8 @@ pub struct Mesh {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FinishStats {
     pub degenerate_dropped: usize,
+    /// Vertices whose normal in the file was the zero vector, given a computed normal instead.
+    pub zero_normals_replaced: usize,
 }
 
 impl Mesh {
@@ -80,6 +85,7 @@ impl Mesh {
                 },
             ));
         }
+        let mut zero_normals_replaced = 0;
         if self.normals.len() != self.positions.len() {
             self.normals = area_weighted_vertex_normals(&self.positions, &self.triangles);
             self.normals_computed = true;
@@ -97,9 +103,20 @@ impl Mesh {
                     *nrm /= l;
                 }
             }
+            // Zero normals in the file (real BOP models have a few) are replaced by computed ones.
+            if self.normals.iter().any(|n| n.length_squared() == 0.0) {
+                let computed = area_weighted_vertex_normals(&self.positions, &self.triangles);
+                for (n, c) in self.normals.iter_mut().zip(computed) {
+                    if n.length_squared() == 0.0 {
+                        *n = c;
+                        zero_normals_replaced += 1;
+                    }
+                }
+            }
         }
         Ok(FinishStats {
             degenerate_dropped: dropped,
+            zero_normals_replaced,
         })
     }
 

@@ -1,0 +1,89 @@
+//! Shared helpers of the integration tests.
+#![allow(dead_code)]
+
+use glam::{DMat3, DVec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::path::PathBuf;
+use vapo_synth::geometry::so3::rotation_from_uniforms;
+use vapo_synth::geometry::{Camera, Pose};
+use vapo_synth::labels::instance::KeypointSet;
+use vapo_synth::labels::{label_instance, InstanceLabels, LabelParams, MaskView};
+use vapo_synth::objects::card::{CardParams, CardSource, ObjectCard};
+use vapo_synth::objects::{Builtin, Mesh};
+use vapo_synth::render::cpu_raster::{rasterise, RasterInstance};
+
+/// `../shared/data` or `$VAPO_TEST_DATA`, if present; prints why a test is skipped otherwise.
+pub fn test_data(test: &str) -> Option<PathBuf> {
+    let p = std::env::var_os("VAPO_TEST_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    if p.join("lm/models").is_dir() {
+        Some(p)
+    } else {
+        eprintln!("SKIP {test}: no test data at {} (set VAPO_TEST_DATA)", p.display());
+        None
+    }
+}
+
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+pub fn random_rotation(rng: &mut ChaCha8Rng) -> DMat3 {
+    rotation_from_uniforms(rng.random(), rng.random(), rng.random())
+}
+
+/// A random pose with the object centre in the middle part of the Linemod frustum, ~`dist` mm away.
+pub fn random_pose(rng: &mut ChaCha8Rng, centre: DVec3, dist: f64) -> Pose {
+    let r = random_rotation(rng);
+    let z = dist * rng.random_range(0.8..1.2);
+    let x = rng.random_range(-0.2..0.2) * z;
+    let y = rng.random_range(-0.15..0.15) * z;
+    Pose::new(r, DVec3::new(x, y, z) - r * centre)
+}
+
+/// A card built from a mesh with default N (unless given) and the object's info.
+pub fn card_of(b: Builtin, n: usize) -> (Mesh, ObjectCard) {
+    let mesh = b.mesh();
+    let info = b.model_info(&mesh);
+    let params = CardParams { n, ..CardParams::default() };
+    let source = CardSource {
+        file: format!("builtin:{}", b.name()),
+        sha256: String::new(),
+    };
+    let card = ObjectCard::build(b.id(), &mesh, &info, params, source, std::path::Path::new(b.name()))
+        .expect("built-in card builds");
+    (mesh, card)
+}
+
+/// The visible mask of a lone object at `pose` (CPU rasteriser).
+pub fn silhouette(mesh: &Mesh, pose: &Pose, camera: &Camera) -> Vec<u8> {
+    let f = rasterise(
+        camera,
+        &[RasterInstance {
+            positions: &mesh.positions,
+            triangles: &mesh.triangles,
+            pose: *pose,
+        }],
+    );
+    f.visible_mask(0)
+}
+
+/// Labels of `card` at `pose` against `mask`.
+pub fn labels(card: &ObjectCard, pose: &Pose, camera: &Camera, mask: &[u8]) -> InstanceLabels {
+    let set = KeypointSet {
+        keypoints: &card.keypoints,
+        normals: &card.normals,
+        t_ppr: &card.t_ppr,
+        symmetries: &card.info.symmetries,
+        p_sym: card.p_sym.as_deref().unwrap_or(&[]),
+    };
+    let view = MaskView::new(camera.width, camera.height, mask).expect("mask size");
+    label_instance(&set, pose, camera, &view, &LabelParams::default())
+}
+
+/// Path of the built binary.
+pub fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_vapo-synth"))
+}
