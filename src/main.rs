@@ -5,6 +5,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use vapo_synth::geometry::Camera;
+use vapo_synth::jobs::bench;
 use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
 use vapo_synth::jobs::label::{label_dataset, LabelOptions};
 use vapo_synth::labels::LabelParams;
@@ -12,7 +13,11 @@ use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
 use vapo_synth::objects::{Builtin, CardParams};
 
 #[derive(Parser)]
-#[command(name = "vapo-synth", version, about = "Training data and labels for VAPO 6DoF pose estimation")]
+#[command(
+    name = "vapo-synth",
+    version,
+    about = "Training data and labels for VAPO 6DoF pose estimation"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -102,6 +107,38 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Benchmarks (see bench/run.sh, which runs the peers on the same input).
+    #[command(subcommand, hide = true)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Per-instance labels on one core; writes the numpy peer's input.
+    Labels {
+        /// PLY of the object (default: the built-in mug).
+        #[arg(long)]
+        mesh: Option<PathBuf>,
+        #[arg(long, default_value_t = 2000)]
+        instances: usize,
+        #[arg(long, default_value_t = 64)]
+        distinct: usize,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// FPS, k-NN and t_ppr times for several N.
+    Prepare {
+        #[arg(long)]
+        mesh: Option<PathBuf>,
+        #[arg(long, value_delimiter = ',', default_value = "512,1024,2048,4096")]
+        n: Vec<usize>,
+        #[arg(long, default_value_t = 20)]
+        k: usize,
+        #[arg(long, default_value_t = 0.85)]
+        c: f64,
+    },
 }
 
 fn main() {
@@ -120,7 +157,10 @@ fn parse_builtins(names: &[String]) -> Result<Vec<Builtin>> {
         .map(|n| {
             Builtin::from_name(n).with_context(|| {
                 let all: Vec<&str> = Builtin::ALL.iter().map(|b| b.name()).collect();
-                format!("--builtin: unknown object `{n}` (expected one of {} or all)", all.join(", "))
+                format!(
+                    "--builtin: unknown object `{n}` (expected one of {} or all)",
+                    all.join(", ")
+                )
             })
         })
         .collect()
@@ -208,6 +248,16 @@ fn run() -> Result<()> {
             };
             let n = write_fixture(&spec, &out)?;
             eprintln!("wrote {n} images to {}", out.display());
+        }
+        Command::Bench(BenchCommand::Labels {
+            mesh,
+            instances,
+            distinct,
+            repeat,
+            out,
+        }) => bench::bench_labels(mesh.as_deref(), instances, distinct, repeat, &out)?,
+        Command::Bench(BenchCommand::Prepare { mesh, n, k, c }) => {
+            bench::bench_prepare(mesh.as_deref(), &n, k, c)?
         }
     }
     Ok(())

@@ -22,8 +22,14 @@ fn sphere_back_face_rule_matches_the_analytic_visible_cap() {
         4,
         &mesh,
         &info,
-        CardParams { n: 512, ..CardParams::default() },
-        CardSource { file: "sphere".into(), sha256: String::new() },
+        CardParams {
+            n: 512,
+            ..CardParams::default()
+        },
+        CardSource {
+            file: "sphere".into(),
+            sha256: String::new(),
+        },
         std::path::Path::new("sphere"),
     )
     .unwrap();
@@ -41,7 +47,11 @@ fn sphere_back_face_rule_matches_the_analytic_visible_cap() {
                 continue;
             }
             let analytic = p.dot(c) > rad * rad;
-            assert_eq!(internal_visibility(&pose, *p, *n), analytic, "keypoint {p}, camera {c}");
+            assert_eq!(
+                internal_visibility(&pose, *p, *n),
+                analytic,
+                "keypoint {p}, camera {c}"
+            );
             checked += 1;
             visible += analytic as usize;
         }

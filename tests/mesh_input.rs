@@ -17,6 +17,7 @@ enum Fmt {
 }
 
 /// Writes a PLY with BOP's property names, colours (uchar), texture_u/v and a TextureFile comment.
+#[allow(clippy::needless_range_loop)] // i indexes positions, normals, colours and the uv pattern
 fn write_ply(mesh: &Mesh, fmt: Fmt) -> Vec<u8> {
     let name = match fmt {
         Fmt::Ascii => "ascii",
@@ -33,16 +34,32 @@ fn write_ply(mesh: &Mesh, fmt: Fmt) -> Vec<u8> {
     for i in 0..mesh.positions.len() {
         let p = mesh.positions[i];
         let n = mesh.normals[i];
-        let c: Vec<u8> = colors[i].iter().map(|v| (v * 255.0).round() as u8).collect();
+        let c: Vec<u8> = colors[i]
+            .iter()
+            .map(|v| (v * 255.0).round() as u8)
+            .collect();
         let uv = [(i % 7) as f32 / 7.0, (i % 5) as f32 / 5.0];
-        let floats = [p.x as f32, p.y as f32, p.z as f32, n.x as f32, n.y as f32, n.z as f32];
+        let floats = [
+            p.x as f32, p.y as f32, p.z as f32, n.x as f32, n.y as f32, n.z as f32,
+        ];
         match fmt {
             Fmt::Ascii => {
                 let f: Vec<String> = floats.iter().map(|v| format!("{v:?}")).collect();
                 out.extend(
-                    format!("{} {} {} {} {} {} {} {:?} {:?}\n", f.join(" "), c[0], c[1], c[2], c[3], 0, 0, uv[0], uv[1])
-                        .replace(" 0 0 ", " ")
-                        .into_bytes(),
+                    format!(
+                        "{} {} {} {} {} {} {} {:?} {:?}\n",
+                        f.join(" "),
+                        c[0],
+                        c[1],
+                        c[2],
+                        c[3],
+                        0,
+                        0,
+                        uv[0],
+                        uv[1]
+                    )
+                    .replace(" 0 0 ", " ")
+                    .into_bytes(),
                 );
             }
             Fmt::Little | Fmt::Big => {
@@ -84,7 +101,11 @@ fn f32v(p: DVec3) -> [f32; 3] {
 fn ply_ascii_and_both_binary_endiannesses_read_back_the_written_mesh() {
     let mesh = Builtin::Mug.mesh();
     let dir = tempfile::tempdir().unwrap();
-    for (fmt, name) in [(Fmt::Ascii, "a.ply"), (Fmt::Little, "le.ply"), (Fmt::Big, "be.ply")] {
+    for (fmt, name) in [
+        (Fmt::Ascii, "a.ply"),
+        (Fmt::Little, "le.ply"),
+        (Fmt::Big, "be.ply"),
+    ] {
         let path = dir.path().join(name);
         std::fs::write(&path, write_ply(&mesh, fmt)).unwrap();
         let m = load_mesh_file(&path).unwrap();
@@ -92,7 +113,11 @@ fn ply_ascii_and_both_binary_endiannesses_read_back_the_written_mesh() {
         assert_eq!(m.triangles, mesh.triangles, "{name}");
         assert!(!m.normals_computed);
         for i in 0..m.positions.len() {
-            assert_eq!(f32v(m.positions[i]), f32v(mesh.positions[i]), "{name} vertex {i}");
+            assert_eq!(
+                f32v(m.positions[i]),
+                f32v(mesh.positions[i]),
+                "{name} vertex {i}"
+            );
             assert!((m.normals[i] - mesh.normals[i]).length() < 1e-6);
             let uv = m.uvs.as_ref().unwrap()[i];
             assert_eq!(uv, [(i % 7) as f32 / 7.0, (i % 5) as f32 / 5.0]);
@@ -102,7 +127,10 @@ fn ply_ascii_and_both_binary_endiannesses_read_back_the_written_mesh() {
                 assert!((c[k] - (want[k] * 255.0).round() / 255.0).abs() < 1e-6);
             }
         }
-        assert_eq!(m.texture.as_deref(), Some(dir.path().join("tex.png").as_path()));
+        assert_eq!(
+            m.texture.as_deref(),
+            Some(dir.path().join("tex.png").as_path())
+        );
     }
 }
 
@@ -124,7 +152,11 @@ fn ply_polygons_are_fan_triangulated_and_missing_normals_computed() {
 #[test]
 fn obj_with_mtl_reads_texture_and_colours() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("m.mtl"), "newmtl red\nKd 0.8 0.1 0.1\nmap_Kd img/tex.png\n").unwrap();
+    std::fs::write(
+        dir.path().join("m.mtl"),
+        "newmtl red\nKd 0.8 0.1 0.1\nmap_Kd img/tex.png\n",
+    )
+    .unwrap();
     std::fs::write(
         dir.path().join("m.obj"),
         "mtllib m.mtl\nv 0 0 0\nv 10 0 0\nv 10 10 0\nv 0 10 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nusemtl red\nf 1/1 2/2 3/3 4/4\n",
@@ -132,7 +164,10 @@ fn obj_with_mtl_reads_texture_and_colours() {
     .unwrap();
     let m = load_mesh_file(&dir.path().join("m.obj")).unwrap();
     assert_eq!(m.triangles.len(), 2);
-    assert_eq!(m.texture.as_deref(), Some(dir.path().join("img/tex.png").as_path()));
+    assert_eq!(
+        m.texture.as_deref(),
+        Some(dir.path().join("img/tex.png").as_path())
+    );
     assert!((m.colors.as_ref().unwrap()[0][0] - 0.8).abs() < 1e-6);
     assert_eq!(m.uvs.as_ref().unwrap()[2], [1.0, 1.0]);
     assert!((m.area() - 100.0).abs() < 1e-9);
@@ -140,11 +175,16 @@ fn obj_with_mtl_reads_texture_and_colours() {
 
 #[test]
 fn textured_fuze_obj_from_the_test_data_loads() {
-    let Some(data) = common::test_data("fuze obj") else { return };
+    let Some(data) = common::test_data("fuze obj") else {
+        return;
+    };
     let m = load_mesh_file(&data.join("meshes/fuze/fuze.obj")).unwrap();
     assert_eq!(m.triangles.len(), 1000);
     assert!(m.uvs.is_some());
-    assert_eq!(m.texture.as_deref(), Some(data.join("meshes/fuze/fuze_uv.jpg").as_path()));
+    assert_eq!(
+        m.texture.as_deref(),
+        Some(data.join("meshes/fuze/fuze_uv.jpg").as_path())
+    );
     let teapot = load_mesh_file(&data.join("meshes/teapot.obj")).unwrap();
     assert!(teapot.triangles.len() > 1000);
 }
@@ -153,7 +193,9 @@ fn b64(bytes: &[u8]) -> String {
     const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut s = String::new();
     for c in bytes.chunks(3) {
-        let v = (c[0] as u32) << 16 | (*c.get(1).unwrap_or(&0) as u32) << 8 | *c.get(2).unwrap_or(&0) as u32;
+        let v = (c[0] as u32) << 16
+            | (*c.get(1).unwrap_or(&0) as u32) << 8
+            | *c.get(2).unwrap_or(&0) as u32;
         for k in 0..4 {
             if k <= c.len() {
                 s.push(A[(v >> (18 - 6 * k) & 63) as usize] as char);
@@ -168,7 +210,12 @@ fn b64(bytes: &[u8]) -> String {
 /// A glTF document with one triangle pair (a 10 mm square) translated by a node, and its buffer.
 fn square_gltf(uri: Option<String>) -> (String, Vec<u8>) {
     let mut buf = Vec::new();
-    for p in [[0.0f32, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 10.0, 0.0], [0.0, 10.0, 0.0]] {
+    for p in [
+        [0.0f32, 0.0, 0.0],
+        [10.0, 0.0, 0.0],
+        [10.0, 10.0, 0.0],
+        [0.0, 10.0, 0.0],
+    ] {
         for v in p {
             buf.extend(v.to_le_bytes());
         }
@@ -176,7 +223,9 @@ fn square_gltf(uri: Option<String>) -> (String, Vec<u8>) {
     for i in [0u16, 1, 2, 0, 2, 3] {
         buf.extend(i.to_le_bytes());
     }
-    let uri = uri.map(|u| format!(r#", "uri": "{u}""#)).unwrap_or_default();
+    let uri = uri
+        .map(|u| format!(r#", "uri": "{u}""#))
+        .unwrap_or_default();
     let json = format!(
         r#"{{"asset": {{"version": "2.0"}}, "scene": 0, "scenes": [{{"nodes": [0]}}],
         "nodes": [{{"mesh": 0, "translation": [0, 0, 5]}}],
@@ -194,7 +243,10 @@ fn square_gltf(uri: Option<String>) -> (String, Vec<u8>) {
 fn gltf_with_a_data_uri_and_glb_read_the_same_square() {
     let dir = tempfile::tempdir().unwrap();
     let (_, buf) = square_gltf(None);
-    let (json, _) = square_gltf(Some(format!("data:application/octet-stream;base64,{}", b64(&buf))));
+    let (json, _) = square_gltf(Some(format!(
+        "data:application/octet-stream;base64,{}",
+        b64(&buf)
+    )));
     std::fs::write(dir.path().join("s.gltf"), &json).unwrap();
     let (glb_json, _) = square_gltf(None);
     let mut j = glb_json.into_bytes();
@@ -219,7 +271,11 @@ fn gltf_with_a_data_uri_and_glb_read_the_same_square() {
     for name in ["s.gltf", "s.glb"] {
         let m = load_mesh_file(&dir.path().join(name)).unwrap();
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]], "{name}");
-        assert_eq!(m.positions[2], DVec3::new(10.0, 10.0, 5.0), "{name}: node translation applied");
+        assert_eq!(
+            m.positions[2],
+            DVec3::new(10.0, 10.0, 5.0),
+            "{name}: node translation applied"
+        );
         assert!(m.normals_computed);
     }
 }
@@ -262,13 +318,21 @@ fn malformed_meshes_give_errors_that_name_the_file_and_the_element() {
             Ok(_) => panic!("{name}: loaded, expected an error"),
             Err(e) => e.to_string(),
         };
-        assert!(err.contains(name), "{name}: error does not name the file: {err}");
+        assert!(
+            err.contains(name),
+            "{name}: error does not name the file: {err}"
+        );
         for e in *expect {
             assert!(err.contains(e), "{name}: expected `{e}` in: {err}");
         }
     }
-    let missing = load_mesh_file(&dir.path().join("missing.ply")).unwrap_err().to_string();
-    assert!(missing.contains("missing.ply") && missing.contains("cannot read"), "{missing}");
+    let missing = load_mesh_file(&dir.path().join("missing.ply"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        missing.contains("missing.ply") && missing.contains("cannot read"),
+        "{missing}"
+    );
 }
 
 #[test]

@@ -14,44 +14,91 @@ use vapo_synth::objects::source::load_mesh_file;
 
 #[test]
 fn fps_reproduces_the_golden_vertex_ids_of_the_linemod_ape() {
-    let Some(data) = test_data("fps golden ids") else { return };
+    let Some(data) = test_data("fps golden ids") else {
+        return;
+    };
     let mesh = load_mesh_file(&data.join("lm/models/obj_000001.ply")).unwrap();
     assert_eq!(mesh.positions.len(), 5841);
     let fps = farthest_point_sampling(&mesh.positions, 512);
-    assert_eq!(&fps.ids[..8], &[3432, 47, 5092, 5530, 2693, 2510, 2973, 5718]);
+    assert_eq!(
+        &fps.ids[..8],
+        &[3432, 47, 5092, 5530, 2693, 2510, 2973, 5718]
+    );
     assert_eq!(fps.ids[511], 378);
     // The card (FPS over surface vertices) keeps them: every ape vertex is on a face.
     let info = vapo_synth::objects::ModelInfo::compute(&mesh.positions);
-    let src = CardSource { file: String::new(), sha256: String::new() };
-    let card = ObjectCard::build(1, &mesh, &info, CardParams::default(), src, std::path::Path::new("ape")).unwrap();
-    assert_eq!(card.vertex_ids.iter().map(|&v| v as usize).collect::<Vec<_>>(), fps.ids);
+    let src = CardSource {
+        file: String::new(),
+        sha256: String::new(),
+    };
+    let card = ObjectCard::build(
+        1,
+        &mesh,
+        &info,
+        CardParams::default(),
+        src,
+        std::path::Path::new("ape"),
+    )
+    .unwrap();
+    assert_eq!(
+        card.vertex_ids
+            .iter()
+            .map(|&v| v as usize)
+            .collect::<Vec<_>>(),
+        fps.ids
+    );
 }
 
 #[test]
 fn prepare_reproduces_models_info_diameters_for_every_linemod_model() {
-    let Some(data) = test_data("prepare diameters") else { return };
+    let Some(data) = test_data("prepare diameters") else {
+        return;
+    };
     let models = data.join("lm/models");
     let infos = read_models_info(&models.join("models_info.json")).unwrap();
     let out = tempfile::tempdir().unwrap();
-    let done = prepare_models(&models, None, CardParams { n: 128, ..CardParams::default() }, 1.0, out.path()).unwrap();
+    let done = prepare_models(
+        &models,
+        None,
+        CardParams {
+            n: 128,
+            ..CardParams::default()
+        },
+        1.0,
+        out.path(),
+    )
+    .unwrap();
     assert_eq!(done.len(), 8);
     for p in &done {
         let want = infos[&p.obj_id].diameter;
-        assert!((p.computed_diameter - want).abs() < 0.01, "obj {}: {} vs {want}", p.obj_id, p.computed_diameter);
+        assert!(
+            (p.computed_diameter - want).abs() < 0.01,
+            "obj {}: {} vs {want}",
+            p.obj_id,
+            p.computed_diameter
+        );
         let card = ObjectCard::load(out.path(), p.obj_id).unwrap();
         assert_eq!(card.n(), 128);
         // Discrete symmetric objects (eggbox 10, glue 11) get p_sym.
-        assert_eq!(card.p_sym.is_some(), !infos[&p.obj_id].symmetries.discrete.is_empty());
+        assert_eq!(
+            card.p_sym.is_some(),
+            !infos[&p.obj_id].symmetries.discrete.is_empty()
+        );
     }
 }
 
 #[test]
 fn binary_models_eval_without_normals_load_and_prepare() {
-    let Some(data) = test_data("models_eval") else { return };
+    let Some(data) = test_data("models_eval") else {
+        return;
+    };
     let models = data.join("lm/models_eval");
     let out = tempfile::tempdir().unwrap();
     let done = prepare_models(&models, None, CardParams::default(), 1.0, out.path()).unwrap();
-    assert_eq!(done.iter().map(|p| p.obj_id).collect::<Vec<_>>(), vec![1, 3]);
+    assert_eq!(
+        done.iter().map(|p| p.obj_id).collect::<Vec<_>>(),
+        vec![1, 3]
+    );
     for p in &done {
         let mesh = load_mesh_file(&models.join(format!("obj_{:06}.ply", p.obj_id))).unwrap();
         assert!(mesh.normals_computed);
@@ -65,7 +112,9 @@ fn binary_models_eval_without_normals_load_and_prepare() {
 /// Eggbox and glue: labels from R and from R S (S from models_info) agree up to BOP's symmetry residue.
 #[test]
 fn linemod_discrete_symmetries_give_the_same_labels_up_to_the_residue() {
-    let Some(data) = test_data("linemod symmetry") else { return };
+    let Some(data) = test_data("linemod symmetry") else {
+        return;
+    };
     let models = data.join("lm/models");
     let infos = read_models_info(&models.join("models_info.json")).unwrap();
     let cam = Camera::LINEMOD;
@@ -78,7 +127,10 @@ fn linemod_discrete_symmetries_give_the_same_labels_up_to_the_residue() {
             &mesh,
             info,
             CardParams::default(),
-            CardSource { file: path.display().to_string(), sha256: String::new() },
+            CardSource {
+                file: path.display().to_string(),
+                sha256: String::new(),
+            },
             &path,
         )
         .unwrap();
@@ -95,7 +147,10 @@ fn linemod_discrete_symmetries_give_the_same_labels_up_to_the_residue() {
             let e = Pose::new(s.r * s.r, s.r * s.t + s.t);
             let e_inv = Pose::new(e.r.transpose(), -(e.r.transpose() * e.t));
             let close = |p: &Pose, q: &Pose| {
-                let dr = (p.r - q.r).to_cols_array().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let dr = (p.r - q.r)
+                    .to_cols_array()
+                    .iter()
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
                 dr < 1e-9 && (p.t - q.t).length() < 1e-6
             };
             let (ca, cb) = (a.canonical.pose, b.canonical.pose);
@@ -106,7 +161,9 @@ fn linemod_discrete_symmetries_give_the_same_labels_up_to_the_residue() {
             total += a.v.len();
             // Every label that differs is explained by the residue: V_ex only where the keypoint moved to
             // another pixel, V_in only where the view is within the residue's angle of grazing.
-            let angle = ((e.r.x_axis.x + e.r.y_axis.y + e.r.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+            let angle = ((e.r.x_axis.x + e.r.y_axis.y + e.r.z_axis.z - 1.0) / 2.0)
+                .clamp(-1.0, 1.0)
+                .acos();
             for i in 0..a.v.len() {
                 if a.v_ex[i] != b.v_ex[i] {
                     let (pa, pb) = (a.uv[i], b.uv[i]);
@@ -121,12 +178,18 @@ fn linemod_discrete_symmetries_give_the_same_labels_up_to_the_residue() {
                     let cos = (-p).normalize().dot(n.normalize()).abs();
                     // A rotation by `angle` turns the normal by `angle` and moves the point by at most
                     // angle x radius (≤ diameter/2 at 4 diameters away): a bound of 1.5 angle.
-                    assert!(cos <= 1.5 * angle + 1e-3, "obj {id} trial {trial} keypoint {i}: V_in differs at cos {cos}");
+                    assert!(
+                        cos <= 1.5 * angle + 1e-3,
+                        "obj {id} trial {trial} keypoint {i}: V_in differs at cos {cos}"
+                    );
                 }
                 differ += (a.v[i] != b.v[i]) as usize;
             }
         }
         // Few labels may move at all.
-        assert!((differ as f64) < 0.03 * total as f64, "obj {id}: {differ} of {total} labels differ");
+        assert!(
+            (differ as f64) < 0.03 * total as f64,
+            "obj {id}: {differ} of {total} labels differ"
+        );
     }
 }

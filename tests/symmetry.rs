@@ -28,11 +28,19 @@ fn second_term(pose: &Pose, sym: &ContinuousSymmetry, theta: f64) -> f64 {
 fn analytic_continuous_angle_equals_brute_force_minimisation_with_an_offset_axis() {
     let mut r = rng(5);
     for trial in 0..200 {
-        let axis = DVec3::new(r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0))
-            .normalize();
+        let axis = DVec3::new(
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+        )
+        .normalize();
         let sym = ContinuousSymmetry {
             axis,
-            offset: DVec3::new(r.random_range(-30.0..30.0), r.random_range(-30.0..30.0), r.random_range(-30.0..30.0)),
+            offset: DVec3::new(
+                r.random_range(-30.0..30.0),
+                r.random_range(-30.0..30.0),
+                r.random_range(-30.0..30.0),
+            ),
         };
         let pose = random_pose(&mut r, DVec3::ZERO, 500.0);
         let theta = continuous_angle(&pose, &sym);
@@ -46,7 +54,10 @@ fn analytic_continuous_angle_equals_brute_force_minimisation_with_an_offset_axis
                 best = (f, th);
             }
         }
-        let (mut a, mut b) = (best.1 - 2.0 * PI / steps as f64, best.1 + 2.0 * PI / steps as f64);
+        let (mut a, mut b) = (
+            best.1 - 2.0 * PI / steps as f64,
+            best.1 + 2.0 * PI / steps as f64,
+        );
         let g = (5f64.sqrt() - 1.0) / 2.0;
         for _ in 0..80 {
             let (c, d) = (b - g * (b - a), a + g * (b - a));
@@ -58,7 +69,10 @@ fn analytic_continuous_angle_equals_brute_force_minimisation_with_an_offset_axis
         }
         let brute = 0.5 * (a + b);
         let diff = (theta - brute + PI).rem_euclid(2.0 * PI) - PI;
-        assert!(diff.abs() < 1e-6, "trial {trial}: analytic {theta}, brute force {brute}");
+        assert!(
+            diff.abs() < 1e-6,
+            "trial {trial}: analytic {theta}, brute force {brute}"
+        );
         // The minimum really is the minimum.
         assert!(second_term(&pose, &sym, theta) <= best.0 + 1e-9);
     }
@@ -67,10 +81,19 @@ fn analytic_continuous_angle_equals_brute_force_minimisation_with_an_offset_axis
 /// A random element of the object's symmetry group (continuous angles drawn uniformly).
 fn random_symmetry(b: Builtin, r: &mut rand_chacha::ChaCha8Rng) -> DiscreteSymmetry {
     let syms = b.symmetries();
-    let mut s = DiscreteSymmetry { r: glam::DMat3::IDENTITY, t: DVec3::ZERO };
-    let compose = |a: DiscreteSymmetry, b: DiscreteSymmetry| DiscreteSymmetry { r: a.r * b.r, t: a.r * b.t + a.t };
+    let mut s = DiscreteSymmetry {
+        r: glam::DMat3::IDENTITY,
+        t: DVec3::ZERO,
+    };
+    let compose = |a: DiscreteSymmetry, b: DiscreteSymmetry| DiscreteSymmetry {
+        r: a.r * b.r,
+        t: a.r * b.t + a.t,
+    };
     if syms.continuous.len() >= 2 {
-        return DiscreteSymmetry { r: random_rotation(r), t: DVec3::ZERO };
+        return DiscreteSymmetry {
+            r: random_rotation(r),
+            t: DVec3::ZERO,
+        };
     }
     if let Some(c) = syms.continuous.first() {
         s = compose(s, c.at_angle(r.random_range(-PI..PI)));
@@ -90,7 +113,12 @@ fn random_symmetry(b: Builtin, r: &mut rand_chacha::ChaCha8Rng) -> DiscreteSymme
 #[test]
 fn labels_are_identical_for_symmetric_poses_of_builtin_objects() {
     let cam = Camera::LINEMOD;
-    for b in [Builtin::Can, Builtin::Brick, Builtin::Sphere, Builtin::Spool] {
+    for b in [
+        Builtin::Can,
+        Builtin::Brick,
+        Builtin::Sphere,
+        Builtin::Spool,
+    ] {
         let (mesh, card) = card_of(b, 512);
         let mut r = rng(b.id() as u64);
         for trial in 0..40 {
@@ -101,14 +129,25 @@ fn labels_are_identical_for_symmetric_poses_of_builtin_objects() {
             let s = random_symmetry(b, &mut r);
             let pose_s = apply_symmetry(&pose, &s);
             let bl = labels(&card, &pose_s, &cam, &mask);
-            let dr = (a.canonical.pose.r - bl.canonical.pose.r).to_cols_array().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let dr = (a.canonical.pose.r - bl.canonical.pose.r)
+                .to_cols_array()
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
             let dt = (a.canonical.pose.t - bl.canonical.pose.t).length();
-            assert!(dr < 1e-9 && dt < 1e-6, "{} trial {trial}: canonical poses differ ({dr}, {dt})", b.name());
+            assert!(
+                dr < 1e-9 && dt < 1e-6,
+                "{} trial {trial}: canonical poses differ ({dr}, {dt})",
+                b.name()
+            );
             assert_eq!(a.v_ex, bl.v_ex, "{} trial {trial}", b.name());
             assert_eq!(a.v_in, bl.v_in, "{} trial {trial}", b.name());
             assert_eq!(a.selected, bl.selected, "{} trial {trial}", b.name());
             for (x, y) in a.importance.iter().zip(&bl.importance) {
-                assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-6), "{} trial {trial}", b.name());
+                assert!(
+                    (x - y).abs() <= 1e-6 * x.abs().max(1e-6),
+                    "{} trial {trial}",
+                    b.name()
+                );
             }
             // Canonicalisation is not a no-op: it found visible keypoints.
             assert!(a.n_vis > 0, "{} trial {trial}: nothing visible", b.name());

@@ -96,7 +96,11 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, BopError> {
         source: e,
     })?;
     serde_json::from_str(&text).map_err(|e| {
-        BopError::malformed(path, format!("line {} column {}", e.line(), e.column()), e.to_string())
+        BopError::malformed(
+            path,
+            format!("line {} column {}", e.line(), e.column()),
+            e.to_string(),
+        )
     })
 }
 
@@ -104,9 +108,9 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, BopError> {
 fn by_image_id<T>(path: &Path, raw: BTreeMap<String, T>) -> Result<BTreeMap<u32, T>, BopError> {
     raw.into_iter()
         .map(|(k, v)| {
-            k.parse::<u32>()
-                .map(|id| (id, v))
-                .map_err(|_| BopError::malformed(path, format!("key \"{k}\""), "image ids must be integers"))
+            k.parse::<u32>().map(|id| (id, v)).map_err(|_| {
+                BopError::malformed(path, format!("key \"{k}\""), "image ids must be integers")
+            })
         })
         .collect()
 }
@@ -138,7 +142,9 @@ pub fn scene_json<T: Serialize>(map: &BTreeMap<u32, T>) -> String {
 
 /// `mask_visib/{im:06}_{gt:06}.png` (or `mask/`) in a scene folder.
 pub fn mask_path(scene_dir: &Path, kind: &str, im_id: u32, gt_id: usize) -> PathBuf {
-    scene_dir.join(kind).join(format!("{im_id:06}_{gt_id:06}.png"))
+    scene_dir
+        .join(kind)
+        .join(format!("{im_id:06}_{gt_id:06}.png"))
 }
 
 /// The scene folders (`{scene:06}`) of a split, sorted.

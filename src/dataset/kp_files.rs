@@ -32,11 +32,20 @@ pub fn image_kp_npz(labels: &[&InstanceLabels], gt_ids: &[i32], n: usize) -> Vec
     let v_ex = Array::from_u8(&[m, n], &cat_u8(&|l| &l.v_ex));
     let v_in = Array::from_u8(&[m, n], &cat_u8(&|l| &l.v_in));
     let v = Array::from_u8(&[m, n], &cat_u8(&|l| &l.v));
-    let imp: Vec<f32> = labels.iter().flat_map(|l| l.importance.iter().copied()).collect();
+    let imp: Vec<f32> = labels
+        .iter()
+        .flat_map(|l| l.importance.iter().copied())
+        .collect();
     let importance = Array::from_f32(&[m, n], &imp);
-    let uv: Vec<f32> = labels.iter().flat_map(|l| l.uv.iter().flat_map(|p| *p)).collect();
+    let uv: Vec<f32> = labels
+        .iter()
+        .flat_map(|l| l.uv.iter().flat_map(|p| *p))
+        .collect();
     let uv = Array::from_f32(&[m, n, 2], &uv);
-    let sel: Vec<i32> = labels.iter().flat_map(|l| l.selected.iter().copied()).collect();
+    let sel: Vec<i32> = labels
+        .iter()
+        .flat_map(|l| l.selected.iter().copied())
+        .collect();
     let selected = Array::from_i32(&[m, n_sel], &sel);
     let fb: Vec<u8> = labels.iter().map(|l| l.fallback as u8).collect();
     let fallback = Array::from_u8(&[m], &fb);

@@ -1,5 +1,5 @@
 //! Mask PNGs: decode any 8/16-bit grey, grey-alpha, RGB(A) or palette PNG to a one-byte-per-pixel mask
-//! (non-zero = set); encode 8-bit grey PNGs without time chunks.
+//! (non-zero = set; grey masks keep their values, other layouts become 0/255); encode 8-bit grey PNGs without time chunks.
 
 use std::path::Path;
 
@@ -30,7 +30,9 @@ pub fn read_mask_png(path: &Path) -> Result<Mask, String> {
 pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
     let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = dec.read_info().map_err(|e| format!("not a valid PNG: {e}"))?;
+    let mut reader = dec
+        .read_info()
+        .map_err(|e| format!("not a valid PNG: {e}"))?;
     let mut buf = vec![0u8; reader.output_buffer_size()];
     let info = reader
         .next_frame(&mut buf)
@@ -43,14 +45,31 @@ pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
         png::ColorType::Rgba => 4,
         png::ColorType::Indexed => return Err("palette PNG was not expanded".into()),
     };
+    if channels == 1 && info.line_size == w as usize {
+        // 8-bit grey (BOP's masks): the decoded rows are the mask (non-zero = set).
+        buf.truncate(w as usize * h as usize);
+        return Ok(Mask {
+            width: w,
+            height: h,
+            data: buf,
+        });
+    }
     let colour = if channels >= 3 { 3 } else { 1 };
     let mut data = Vec::with_capacity(w as usize * h as usize);
     for row in buf.chunks_exact(info.line_size).take(h as usize) {
-        for px in row.chunks_exact(channels).take(w as usize) {
-            data.push(if px[..colour].iter().any(|&v| v != 0) { 255 } else { 0 });
-        }
+        data.extend(row.chunks_exact(channels).take(w as usize).map(|px| {
+            if px[..colour].iter().any(|&v| v != 0) {
+                255
+            } else {
+                0
+            }
+        }));
     }
-    Ok(Mask { width: w, height: h, data })
+    Ok(Mask {
+        width: w,
+        height: h,
+        data,
+    })
 }
 
 /// Encodes an 8-bit grey PNG (no time or text chunks: the same pixels give the same bytes).
@@ -62,7 +81,8 @@ pub fn encode_gray_png(width: u32, height: u32, data: &[u8]) -> Vec<u8> {
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Fast);
         let mut w = enc.write_header().expect("writing to a Vec cannot fail");
-        w.write_image_data(data).expect("buffer size matches the header");
+        w.write_image_data(data)
+            .expect("buffer size matches the header");
     }
     out
 }
@@ -73,7 +93,9 @@ mod tests {
 
     #[test]
     fn png_round_trip() {
-        let data: Vec<u8> = (0..12u32 * 7).map(|i| if i % 5 == 0 { 255 } else { 0 }).collect();
+        let data: Vec<u8> = (0..12u32 * 7)
+            .map(|i| if i % 5 == 0 { 255 } else { 0 })
+            .collect();
         let png = encode_gray_png(12, 7, &data);
         let m = decode_mask_png(&png).unwrap();
         assert_eq!((m.width, m.height), (12, 7));

@@ -57,9 +57,9 @@ impl Camera {
     /// The pixel containing image point `uv`, `(floor u, floor v)`, if it lies inside the image.
     #[inline]
     pub fn pixel_of(&self, uv: DVec2) -> Option<(u32, u32)> {
-        let (fu, fv) = (uv.x.floor(), uv.y.floor());
-        if fu >= 0.0 && fv >= 0.0 && fu < self.width as f64 && fv < self.height as f64 {
-            Some((fu as u32, fv as u32))
+        // For values in [0, size), truncation is floor (and needs no libm call on baseline x86-64).
+        if uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.width as f64 && uv.y < self.height as f64 {
+            Some((uv.x as u32, uv.y as u32))
         } else {
             None
         }

@@ -55,7 +55,8 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         bail!("--scenes, --images and --objects must be at least 1");
     }
     let models_out = root.join("models");
-    std::fs::create_dir_all(&models_out).with_context(|| format!("creating {}", models_out.display()))?;
+    std::fs::create_dir_all(&models_out)
+        .with_context(|| format!("creating {}", models_out.display()))?;
     // Meshes and model info of the objects used.
     let mut objects: BTreeMap<u32, (Mesh, ModelInfo)> = BTreeMap::new();
     match &spec.models {
@@ -99,7 +100,10 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         bail!("no objects selected for the fixture (check --ids)");
     }
     let infos: BTreeMap<u32, ModelInfo> = objects.iter().map(|(k, v)| (*k, v.1.clone())).collect();
-    write_atomic(&models_out.join("models_info.json"), models_info_json(&infos).as_bytes())?;
+    write_atomic(
+        &models_out.join("models_info.json"),
+        models_info_json(&infos).as_bytes(),
+    )?;
     let cam = spec.camera;
     let dcam = DatasetCamera {
         cx: cam.cx,
@@ -110,7 +114,10 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         height: cam.height,
         depth_scale: 1.0,
     };
-    write_atomic(&root.join("camera.json"), serde_json::to_string_pretty(&dcam)?.as_bytes())?;
+    write_atomic(
+        &root.join("camera.json"),
+        serde_json::to_string_pretty(&dcam)?.as_bytes(),
+    )?;
 
     let ids: Vec<u32> = objects.keys().copied().collect();
     for scene in 1..=spec.scenes {
@@ -126,7 +133,11 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
                 for o in 0..spec.objects as usize {
                     let id = ids[(start + o) % ids.len()];
                     let diameter = objects[&id].1.diameter;
-                    let r = rotation_from_uniforms(uniform(&mut rng), uniform(&mut rng), uniform(&mut rng));
+                    let r = rotation_from_uniforms(
+                        uniform(&mut rng),
+                        uniform(&mut rng),
+                        uniform(&mut rng),
+                    );
                     let z = 5.0 * diameter.max(60.0) * (0.9 + 0.5 * uniform(&mut rng));
                     // Keep the centre within the inner 70% of the frustum.
                     let x = (uniform(&mut rng) - 0.5) * 0.7 * z * cam.width as f64 / cam.fx;
@@ -175,7 +186,10 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
             );
         }
         write_atomic(&dir.join("scene_gt.json"), scene_json(&gt_map).as_bytes())?;
-        write_atomic(&dir.join("scene_camera.json"), scene_json(&cam_map).as_bytes())?;
+        write_atomic(
+            &dir.join("scene_camera.json"),
+            scene_json(&cam_map).as_bytes(),
+        )?;
     }
     Ok((spec.scenes * spec.images) as usize)
 }

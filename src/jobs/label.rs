@@ -12,6 +12,7 @@ use crate::dataset::kp_files::{image_kp_npz, KpInfo};
 use crate::dataset::mask_png::read_mask_png;
 use crate::geometry::Camera;
 use crate::labels::instance::KeypointSet;
+use crate::labels::instance::LabelTables;
 use crate::labels::{label_instance, LabelParams};
 use crate::objects::card::{CardParams, ObjectCard};
 use crate::objects::model_info::read_models_info;
@@ -68,7 +69,10 @@ fn card_for(
     let cards = root.join("models_kp");
     let models_dir = root.join("models");
     let mesh = models.get(&obj_id).ok_or_else(|| {
-        err(&models_dir, format!("has no obj_{obj_id:06}.ply, used in scene_gt"))
+        err(
+            &models_dir,
+            format!("has no obj_{obj_id:06}.ply, used in scene_gt"),
+        )
     })?;
     let bytes = std::fs::read(mesh).map_err(|e| err(mesh, e))?;
     let sha = sha256_hex(&bytes);
@@ -86,6 +90,9 @@ fn card_for(
     Ok((card, true))
 }
 
+/// One labelled image: id, its kp npz, its scene_kp_info entries, fallbacks.
+type ImageOutput = (u32, Vec<u8>, Vec<KpInfo>, usize);
+
 /// The labelled output of one scene, in memory until it is complete.
 struct SceneOutput {
     files: Vec<(String, Vec<u8>)>,
@@ -97,7 +104,7 @@ struct SceneOutput {
 #[allow(clippy::too_many_arguments)]
 fn label_scene(
     scene_dir: &Path,
-    cards: &BTreeMap<u32, ObjectCard>,
+    cards: &BTreeMap<u32, (ObjectCard, LabelTables)>,
     dataset_camera: Option<(u32, u32)>,
     params: &LabelParams,
     bar: &ProgressBar,
@@ -107,20 +114,26 @@ fn label_scene(
     let gt = read_scene_gt(&gt_path).map_err(|e| LabelError(e.to_string()))?;
     let cams = read_scene_camera(&cam_path).map_err(|e| LabelError(e.to_string()))?;
     let images: Vec<(&u32, &Vec<crate::dataset::bop::GtInstance>)> = gt.iter().collect();
-    let results: Vec<Result<(u32, Vec<u8>, Vec<KpInfo>, usize), LabelError>> = images
+    let results: Vec<Result<ImageOutput, LabelError>> = images
         .par_iter()
         .map(|(im_id, insts)| {
             let im_id = **im_id;
             let cam = cams.get(&im_id).ok_or_else(|| {
-                err(&cam_path, format!("has no entry for image {im_id} (present in scene_gt.json)"))
+                err(
+                    &cam_path,
+                    format!("has no entry for image {im_id} (present in scene_gt.json)"),
+                )
             })?;
             let mut labels = Vec::with_capacity(insts.len());
             let mut infos = Vec::with_capacity(insts.len());
             let mut n_card = None;
             for (gt_id, inst) in insts.iter().enumerate() {
-                let card = &cards[&inst.obj_id];
+                let (card, tables) = &cards[&inst.obj_id];
                 if *n_card.get_or_insert(card.n()) != card.n() {
-                    return Err(err(scene_dir, "objects in one image have cards of different N"));
+                    return Err(err(
+                        scene_dir,
+                        "objects in one image have cards of different N",
+                    ));
                 }
                 let mp = mask_path(scene_dir, "mask_visib", im_id, gt_id);
                 let mask = read_mask_png(&mp).map_err(|e| err(&mp, e))?;
@@ -132,18 +145,12 @@ fn label_scene(
                     ));
                 }
                 let camera = Camera::from_k(&cam.cam_K, w, h);
-                let set = KeypointSet {
-                    keypoints: &card.keypoints,
-                    normals: &card.normals,
-                    t_ppr: &card.t_ppr,
-                    symmetries: &card.info.symmetries,
-                    p_sym: card.p_sym.as_deref().unwrap_or(&[]),
-                };
+                let set = KeypointSet::new(card, tables);
                 let l = label_instance(&set, &inst.pose(), &camera, &mask.view(), params);
                 infos.push(KpInfo::new(gt_id, inst.obj_id, &l));
                 labels.push(l);
             }
-            let n = n_card.unwrap_or_else(|| cards.values().next().map_or(0, |c| c.n()));
+            let n = n_card.unwrap_or_else(|| cards.values().next().map_or(0, |c| c.0.n()));
             let refs: Vec<_> = labels.iter().collect();
             let gt_ids: Vec<i32> = (0..labels.len() as i32).collect();
             let npz = image_kp_npz(&refs, &gt_ids, n);
@@ -187,7 +194,10 @@ fn commit_scene(scene_dir: &Path, out: &SceneOutput) -> Result<(), LabelError> {
         if old.exists() {
             std::fs::remove_dir_all(&old)?;
         }
-        write_atomic(&scene_dir.join("scene_kp_info.json"), scene_json(&out.info).as_bytes())
+        write_atomic(
+            &scene_dir.join("scene_kp_info.json"),
+            scene_json(&out.info).as_bytes(),
+        )
     };
     write().map_err(|e| {
         let _ = std::fs::remove_dir_all(&tmp);
@@ -198,11 +208,16 @@ fn commit_scene(scene_dir: &Path, out: &SceneOutput) -> Result<(), LabelError> {
 /// Runs `label` over a split.
 pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
     let start = std::time::Instant::now();
-    opts.card.validate().map_err(|e| LabelError(e.to_string()))?;
+    opts.card
+        .validate()
+        .map_err(|e| LabelError(e.to_string()))?;
     let root = &opts.root;
     let split_dir = root.join(&opts.split);
     if !split_dir.is_dir() {
-        return Err(err(&split_dir, format!("is not a folder: no split `{}` in this dataset", opts.split)));
+        return Err(err(
+            &split_dir,
+            format!("is not a folder: no split `{}` in this dataset", opts.split),
+        ));
     }
     let models_dir = root.join("models");
     let models = list_models(&models_dir).map_err(|e| LabelError(e.to_string()))?;
@@ -253,7 +268,8 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
     for r in prepared {
         let (id, card, fresh) = r?;
         summary.cards_prepared += fresh as usize;
-        cards.insert(id, card);
+        let tables = LabelTables::new(&card);
+        cards.insert(id, (card, tables));
     }
 
     let bar = if opts.progress {

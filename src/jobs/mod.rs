@@ -1,4 +1,5 @@
 //! Jobs: the commands' orchestration (files, parallelism, progress, summaries).
 
+pub mod bench;
 pub mod fixture;
 pub mod label;

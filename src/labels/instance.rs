@@ -1,11 +1,12 @@
 //! All labels of one object instance (DESIGN section 5).
 
+use super::batch_visibility::{visibility_all, KeypointColumns, Visibility};
 use super::mask::MaskView;
-use super::ppr::importance;
+use super::ppr::PprColumns;
 use super::selection::select_keypoints;
 use super::symmetry::{canonical_pose, Canonical};
-use super::visibility::{external_visibility, internal_visibility, overall_visibility};
 use crate::geometry::{Camera, Pose, Symmetries};
+use crate::objects::ObjectCard;
 use glam::DVec3;
 
 /// Label options.
@@ -28,10 +29,39 @@ impl Default for LabelParams {
 pub struct KeypointSet<'a> {
     pub keypoints: &'a [DVec3],
     pub normals: &'a [DVec3],
-    /// Row-major (N, N).
-    pub t_ppr: &'a [f32],
+    /// Column layouts of the card for fast evaluation (built once per object).
+    pub tables: &'a LabelTables,
     pub symmetries: &'a Symmetries,
     pub p_sym: &'a [u32],
+}
+
+/// An object card rearranged for labelling: keypoints and normals as columns, `T_ppr` by columns.
+#[derive(Debug, Clone)]
+pub struct LabelTables {
+    pub columns: KeypointColumns,
+    pub ppr: PprColumns,
+}
+
+impl LabelTables {
+    pub fn new(card: &ObjectCard) -> Self {
+        LabelTables {
+            columns: KeypointColumns::new(&card.keypoints, &card.normals),
+            ppr: PprColumns::from_row_major(&card.t_ppr, card.n()),
+        }
+    }
+}
+
+impl<'a> KeypointSet<'a> {
+    /// The set of an object card, with its column-major PPR matrix.
+    pub fn new(card: &'a ObjectCard, tables: &'a LabelTables) -> Self {
+        KeypointSet {
+            keypoints: &card.keypoints,
+            normals: &card.normals,
+            tables,
+            symmetries: &card.info.symmetries,
+            p_sym: card.p_sym.as_deref().unwrap_or(&[]),
+        }
+    }
 }
 
 /// The labels of one instance.
@@ -64,24 +94,19 @@ pub fn label_instance(
     let canonical = canonical_pose(pose, set.symmetries, set.keypoints, set.normals, set.p_sym);
     let cp = canonical.pose;
     let n = set.keypoints.len();
-    let mut v_ex = vec![0u8; n];
-    let mut v_in = vec![0u8; n];
-    let mut v = vec![0u8; n];
-    let mut uv = vec![[f32::NAN; 2]; n];
-    for i in 0..n {
-        let p = set.keypoints[i];
-        let x_c = cp.apply(p);
-        let (ex, proj) = external_visibility(x_c, camera, visible_mask);
-        let inn = internal_visibility(&cp, p, set.normals[i]);
-        v_ex[i] = ex as u8;
-        v_in[i] = inn as u8;
-        v[i] = overall_visibility(ex, inn) as u8;
-        uv[i] = [proj.x as f32, proj.y as f32];
-    }
+    let Visibility { v_ex, v_in, v, uv } =
+        visibility_all(&set.tables.columns, &cp, camera, visible_mask);
     let count = |a: &[u8]| a.iter().filter(|&&x| x != 0).count();
     let (n_ex, n_in, n_vis) = (count(&v_ex), count(&v_in), count(&v));
-    let importance: Vec<f32> = importance(set.t_ppr, &v).into_iter().map(|x| x as f32).collect();
-    let (selected, fallback) = select_keypoints(&importance, n_vis, n / 2, params.min_visible_fraction);
+    let importance: Vec<f32> = set
+        .tables
+        .ppr
+        .importance(&v)
+        .into_iter()
+        .map(|x| x as f32)
+        .collect();
+    let (selected, fallback) =
+        select_keypoints(&importance, n_vis, n / 2, params.min_visible_fraction);
     InstanceLabels {
         canonical,
         v_ex,

@@ -11,12 +11,18 @@ pub struct MaskView<'a> {
 impl<'a> MaskView<'a> {
     /// A view; `data.len()` must be `width * height`.
     pub fn new(width: u32, height: u32, data: &'a [u8]) -> Option<Self> {
-        (data.len() == width as usize * height as usize).then_some(MaskView { width, height, data })
+        (data.len() == width as usize * height as usize).then_some(MaskView {
+            width,
+            height,
+            data,
+        })
     }
 
     /// Whether pixel (column `i`, row `j`) is set; pixels outside are unset.
     #[inline]
     pub fn get(&self, i: u32, j: u32) -> bool {
-        i < self.width && j < self.height && self.data[j as usize * self.width as usize + i as usize] != 0
+        i < self.width
+            && j < self.height
+            && self.data[j as usize * self.width as usize + i as usize] != 0
     }
 }

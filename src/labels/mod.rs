@@ -2,6 +2,7 @@
 //!
 //! Each function implements one equation of the paper and names it in its doc comment.
 
+pub mod batch_visibility;
 pub mod instance;
 pub mod mask;
 pub mod ppr;

@@ -28,6 +28,83 @@ pub fn importance(t_ppr: &[f32], v: &[u8]) -> Vec<f64> {
         .collect()
 }
 
+/// `T_ppr` by columns, for the fast evaluation of Eq. ppr_solve: `r = T_ppr s = (1/N_vis) sum of the
+/// columns j with V(j) = 1`, each column contiguous so the sum vectorises. Built once per object.
+#[derive(Debug, Clone)]
+pub struct PprColumns {
+    n: usize,
+    cols: Vec<f32>,
+}
+
+impl PprColumns {
+    /// From the card's row-major `(n, n)` `t_ppr`.
+    pub fn from_row_major(t_ppr: &[f32], n: usize) -> PprColumns {
+        assert_eq!(t_ppr.len(), n * n, "t_ppr must be n x n");
+        let mut cols = vec![0f32; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                cols[j * n + i] = t_ppr[i * n + j];
+            }
+        }
+        PprColumns { n, cols }
+    }
+
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Importance, Eq. ppr_solve with the restart vector of Eq. def_restart_vector; `r = 0` when nothing is
+    /// visible. Equal to [`importance`] up to the order of the f64 additions.
+    pub fn importance(&self, v: &[u8]) -> Vec<f64> {
+        let n = self.n;
+        let visible: Vec<usize> = (0..n).filter(|&j| v[j] != 0).collect();
+        let mut acc = vec![0f64; n];
+        if visible.is_empty() {
+            return acc;
+        }
+        let cols: Vec<&[f32]> = visible
+            .iter()
+            .map(|&j| &self.cols[j * n..(j + 1) * n])
+            .collect();
+        sum_columns(&mut acc, &cols);
+        let w = 1.0 / visible.len() as f64;
+        for a in &mut acc {
+            *a *= w;
+        }
+        acc
+    }
+}
+
+/// `acc += sum of cols` in f64, column after column for each entry, by blocks of rows.
+fn sum_columns(acc: &mut [f64], cols: &[&[f32]]) {
+    crate::util::simd::with_avx2(|| sum_columns_portable(acc, cols));
+}
+
+/// Rows per block: the block's accumulators stay in registers while every column streams past.
+const ROW_BLOCK: usize = 32;
+
+#[inline(always)]
+fn sum_columns_portable(acc: &mut [f64], cols: &[&[f32]]) {
+    let n = acc.len();
+    let full = n - n % ROW_BLOCK;
+    for r0 in (0..full).step_by(ROW_BLOCK) {
+        let mut a = [0f64; ROW_BLOCK];
+        a.copy_from_slice(&acc[r0..r0 + ROW_BLOCK]);
+        for c in cols {
+            let x = &c[r0..r0 + ROW_BLOCK];
+            for k in 0..ROW_BLOCK {
+                a[k] += x[k] as f64;
+            }
+        }
+        acc[r0..r0 + ROW_BLOCK].copy_from_slice(&a);
+    }
+    for (i, a) in acc.iter_mut().enumerate().skip(full) {
+        for c in cols {
+            *a += c[i] as f64;
+        }
+    }
+}
+
 /// Power iteration of the random walk with restart, Eq. ppr_random_walk: `r ← c T r + (1-c) s` with
 /// `T = A^T / k` from the k-NN graph, until the l1 change is below `tol`. The independent check of `t_ppr`.
 pub fn random_walk_with_restart(knn: &[u32], k: usize, c: f64, s: &[f64], tol: f64) -> Vec<f64> {

@@ -73,7 +73,10 @@ pub fn apply_symmetry(pose: &Pose, s: &DiscreteSymmetry) -> Pose {
 /// Resolves one continuous axis (base case): the pose with `theta` of [`continuous_angle`] applied.
 pub fn resolve_continuous(pose: &Pose, sym: &ContinuousSymmetry) -> (Pose, f64) {
     let theta = continuous_angle(pose, sym);
-    (apply_symmetry(pose, &continuous_symmetry_at(sym, theta)), theta)
+    (
+        apply_symmetry(pose, &continuous_symmetry_at(sym, theta)),
+        theta,
+    )
 }
 
 /// The score of a candidate pose on `p_sym`: (number of internally visible keypoints, sum of `d.n / |d|`).
@@ -95,7 +98,12 @@ fn p_sym_score(pose: &Pose, keypoints: &[DVec3], normals: &[DVec3], p_sym: &[u32
 
 /// Picks the candidate with the most internally visible `p_sym` keypoints; ties by the larger sum of
 /// `d.n/|d|`, then the lower index.
-fn best_candidate(candidates: &[Pose], keypoints: &[DVec3], normals: &[DVec3], p_sym: &[u32]) -> usize {
+fn best_candidate(
+    candidates: &[Pose],
+    keypoints: &[DVec3],
+    normals: &[DVec3],
+    p_sym: &[u32],
+) -> usize {
     let mut best = 0usize;
     let mut best_score = p_sym_score(&candidates[0], keypoints, normals, p_sym);
     for (i, c) in candidates.iter().enumerate().skip(1) {
@@ -155,7 +163,10 @@ pub fn canonical_pose(
             }
         }
         Some(axis) => {
-            let resolved: Vec<(Pose, f64)> = candidates.iter().map(|c| resolve_continuous(c, axis)).collect();
+            let resolved: Vec<(Pose, f64)> = candidates
+                .iter()
+                .map(|c| resolve_continuous(c, axis))
+                .collect();
             let poses: Vec<Pose> = resolved.iter().map(|r| r.0).collect();
             let index = best_candidate(&poses, keypoints, normals, p_sym);
             Canonical {

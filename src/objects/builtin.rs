@@ -86,7 +86,10 @@ impl Builtin {
                 ),
                 [0.75, 0.1, 0.12, 1.0],
             ),
-            Builtin::Brick => (brick(DVec3::new(40.0, 25.0, 15.0), 10), [0.7, 0.45, 0.3, 1.0]),
+            Builtin::Brick => (
+                brick(DVec3::new(40.0, 25.0, 15.0), 10),
+                [0.7, 0.45, 0.3, 1.0],
+            ),
             Builtin::Sphere => {
                 let mut m = icosphere(3);
                 for p in &mut m.positions {
@@ -137,7 +140,11 @@ impl Builtin {
                 continuous: vec![z_axis],
             },
             Builtin::Brick => Symmetries {
-                discrete: vec![half_turn(DVec3::X), half_turn(DVec3::Y), half_turn(DVec3::Z)],
+                discrete: vec![
+                    half_turn(DVec3::X),
+                    half_turn(DVec3::Y),
+                    half_turn(DVec3::Z),
+                ],
                 continuous: vec![],
             },
             Builtin::Sphere => Symmetries {
@@ -172,7 +179,8 @@ fn orient_triangles_to_normals(mesh: &mut Mesh) {
     }
     for t in &mut mesh.triangles {
         let [a, b, c] = t.map(|i| i as usize);
-        let g = (mesh.positions[b] - mesh.positions[a]).cross(mesh.positions[c] - mesh.positions[a]);
+        let g =
+            (mesh.positions[b] - mesh.positions[a]).cross(mesh.positions[c] - mesh.positions[a]);
         let n = mesh.normals[a] + mesh.normals[b] + mesh.normals[c];
         if g.dot(n) < 0.0 {
             t.swap(1, 2);
@@ -384,14 +392,20 @@ mod tests {
     fn meshes_are_valid_and_outward() {
         for b in Builtin::ALL {
             let m = b.mesh();
-            assert!(m.positions.len() >= 600, "{} has {} vertices", b.name(), m.positions.len());
+            assert!(
+                m.positions.len() >= 600,
+                "{} has {} vertices",
+                b.name(),
+                m.positions.len()
+            );
             // Triangle winding agrees with the normals (checked after orientation).
             let bad = m
                 .triangles
                 .iter()
                 .filter(|t| {
                     let [a, bb, c] = t.map(|i| i as usize);
-                    let g = (m.positions[bb] - m.positions[a]).cross(m.positions[c] - m.positions[a]);
+                    let g =
+                        (m.positions[bb] - m.positions[a]).cross(m.positions[c] - m.positions[a]);
                     g.dot(m.normals[a] + m.normals[bb] + m.normals[c]) < 0.0
                 })
                 .count();
@@ -404,7 +418,12 @@ mod tests {
 
     #[test]
     fn symmetries_map_the_vertex_set_onto_itself() {
-        for b in [Builtin::Brick, Builtin::Spool, Builtin::Can, Builtin::Sphere] {
+        for b in [
+            Builtin::Brick,
+            Builtin::Spool,
+            Builtin::Can,
+            Builtin::Sphere,
+        ] {
             let m = b.mesh();
             let syms = b.symmetries();
             let mut checks: Vec<DiscreteSymmetry> = syms.discrete.clone();
@@ -422,7 +441,11 @@ mod tests {
                         .iter()
                         .map(|x| (*x - q).length())
                         .fold(f64::INFINITY, f64::min);
-                    assert!(nearest < 1e-9, "{}: {p} maps to {q}, nearest {nearest}", b.name());
+                    assert!(
+                        nearest < 1e-9,
+                        "{}: {p} maps to {q}, nearest {nearest}",
+                        b.name()
+                    );
                 }
             }
         }

@@ -40,7 +40,10 @@ impl CardParams {
     /// Checks the ranges: `N >= 2`, `1 <= k < N`, `0 < c < 1`, `N <= 16384`.
     pub fn validate(&self) -> Result<()> {
         if self.n < 2 || self.n > 16384 {
-            return Err(ObjectError::parameter("n", format!("must be in 2..=16384, got {}", self.n)));
+            return Err(ObjectError::parameter(
+                "n",
+                format!("must be in 2..=16384, got {}", self.n),
+            ));
         }
         if self.k == 0 || self.k >= self.n {
             return Err(ObjectError::parameter(
@@ -49,7 +52,10 @@ impl CardParams {
             ));
         }
         if !(self.c > 0.0 && self.c < 1.0) {
-            return Err(ObjectError::parameter("c", format!("must be in (0, 1), got {}", self.c)));
+            return Err(ObjectError::parameter(
+                "c",
+                format!("must be in (0, 1), got {}", self.c),
+            ));
         }
         Ok(())
     }
@@ -214,7 +220,9 @@ impl ObjectCard {
         let n = self.n();
         let k = self.params.k;
         let flat = |v: &[DVec3]| -> Vec<f32> {
-            v.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect()
+            v.iter()
+                .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
+                .collect()
         };
         let kp = Array::from_f32(&[n, 3], &flat(&self.keypoints));
         let nr = Array::from_f32(&[n, 3], &flat(&self.normals));
@@ -273,9 +281,14 @@ impl ObjectCard {
     /// Loads a card written by [`ObjectCard::to_npz`] / [`ObjectCard::to_json`].
     pub fn load(dir: &Path, obj_id: u32) -> Result<ObjectCard> {
         let (npz_path, json_path) = Self::paths(dir, obj_id);
-        let text = std::fs::read_to_string(&json_path).map_err(|e| ObjectError::io(&json_path, e))?;
+        let text =
+            std::fs::read_to_string(&json_path).map_err(|e| ObjectError::io(&json_path, e))?;
         let js: CardJson = serde_json::from_str(&text).map_err(|e| {
-            ObjectError::malformed(&json_path, format!("line {} column {}", e.line(), e.column()), e.to_string())
+            ObjectError::malformed(
+                &json_path,
+                format!("line {} column {}", e.line(), e.column()),
+                e.to_string(),
+            )
         })?;
         if js.card_format_version != CARD_FORMAT_VERSION {
             return Err(ObjectError::unusable(
@@ -287,7 +300,8 @@ impl ObjectCard {
             ));
         }
         let bytes = std::fs::read(&npz_path).map_err(|e| ObjectError::io(&npz_path, e))?;
-        let arrays = read_npz(&bytes).map_err(|e| ObjectError::malformed(&npz_path, "archive", e))?;
+        let arrays =
+            read_npz(&bytes).map_err(|e| ObjectError::malformed(&npz_path, "archive", e))?;
         let n = js.n;
         let k = js.k;
         let get = |name: &str, shape: &[usize]| -> Result<&Array> {
@@ -321,7 +335,11 @@ impl ObjectCard {
             .to_i32()
             .map_err(|e| ObjectError::malformed(&npz_path, "knn", e))?;
         if knn_i.iter().any(|&v| v < 0 || v as usize >= n) {
-            return Err(ObjectError::malformed(&npz_path, "knn", "index out of range"));
+            return Err(ObjectError::malformed(
+                &npz_path,
+                "knn",
+                "index out of range",
+            ));
         }
         let p_sym = match arrays.get("p_sym") {
             Some(a) => {
@@ -329,7 +347,11 @@ impl ObjectCard {
                     .to_i32()
                     .map_err(|e| ObjectError::malformed(&npz_path, "p_sym", e))?;
                 if v.iter().any(|&x| x < 0 || x as usize >= n) {
-                    return Err(ObjectError::malformed(&npz_path, "p_sym", "index out of range"));
+                    return Err(ObjectError::malformed(
+                        &npz_path,
+                        "p_sym",
+                        "index out of range",
+                    ));
                 }
                 Some(v.into_iter().map(|x| x as u32).collect())
             }

@@ -70,7 +70,11 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
         .or_else(|| gltf.document.scenes().next())
     {
         Some(scene) => scene.nodes().map(|n| (n, DMat4::IDENTITY)).collect(),
-        None => gltf.document.nodes().map(|n| (n, DMat4::IDENTITY)).collect(),
+        None => gltf
+            .document
+            .nodes()
+            .map(|n| (n, DMat4::IDENTITY))
+            .collect(),
     };
     while let Some((node, parent)) = stack.pop() {
         let local = Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
@@ -90,14 +94,20 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
             let base = mesh.positions.len() as u32;
             let n = positions.len() as u32;
             for p in &positions {
-                mesh.positions
-                    .push(world.transform_point3(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)));
+                mesh.positions.push(world.transform_point3(DVec3::new(
+                    p[0] as f64,
+                    p[1] as f64,
+                    p[2] as f64,
+                )));
             }
             match reader.read_normals() {
                 Some(ns) => {
                     for nn in ns {
-                        let v = normal_m
-                            .transform_vector3(DVec3::new(nn[0] as f64, nn[1] as f64, nn[2] as f64));
+                        let v = normal_m.transform_vector3(DVec3::new(
+                            nn[0] as f64,
+                            nn[1] as f64,
+                            nn[2] as f64,
+                        ));
                         mesh.normals.push(v.normalize_or_zero());
                     }
                 }
@@ -131,7 +141,11 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
                 }
             }
             if mesh.texture.is_none() {
-                if let Some(info) = prim.material().pbr_metallic_roughness().base_color_texture() {
+                if let Some(info) = prim
+                    .material()
+                    .pbr_metallic_roughness()
+                    .base_color_texture()
+                {
                     if let gltf::image::Source::Uri { uri, .. } = info.texture().source().source() {
                         if !uri.starts_with("data:") {
                             mesh.texture = Some(dir.join(uri));

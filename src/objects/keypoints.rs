@@ -57,7 +57,11 @@ mod tests {
         let (lo, hi) = crate::objects::mesh::bbox_of(&pts);
         let mut set = vec![0.5 * (lo + hi)];
         for (k, &id) in r.ids.iter().enumerate() {
-            let d = |p: &DVec3| set.iter().map(|s| (*p - *s).length()).fold(f64::INFINITY, f64::min);
+            let d = |p: &DVec3| {
+                set.iter()
+                    .map(|s| (*p - *s).length())
+                    .fold(f64::INFINITY, f64::min)
+            };
             let best = (0..pts.len())
                 .max_by(|&a, &b| d(&pts[a]).total_cmp(&d(&pts[b])).then(b.cmp(&a)))
                 .unwrap();

@@ -77,7 +77,10 @@ impl RawModelInfo {
             if m.len() != 16 || m.iter().any(|v| !v.is_finite()) {
                 return Err(bad(
                     field,
-                    format!("expected 16 finite numbers (row-major 4x4), got {}", m.len()),
+                    format!(
+                        "expected 16 finite numbers (row-major 4x4), got {}",
+                        m.len()
+                    ),
                 ));
             }
             let r = mat3_from_row_major(&[m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]]);
@@ -95,11 +98,17 @@ impl RawModelInfo {
         for (i, c) in self.symmetries_continuous.iter().flatten().enumerate() {
             let field = format!("{where_}.symmetries_continuous[{i}]");
             if c.axis.len() != 3 || c.offset.len() != 3 {
-                return Err(bad(field, "axis and offset need 3 numbers each".to_string()));
+                return Err(bad(
+                    field,
+                    "axis and offset need 3 numbers each".to_string(),
+                ));
             }
             let axis = DVec3::new(c.axis[0], c.axis[1], c.axis[2]);
             if !axis.is_finite() || axis.length() < 1e-9 {
-                return Err(bad(format!("{field}.axis"), "must be a non-zero vector".to_string()));
+                return Err(bad(
+                    format!("{field}.axis"),
+                    "must be a non-zero vector".to_string(),
+                ));
             }
             sym.continuous.push(ContinuousSymmetry {
                 axis: axis.normalize(),
@@ -232,7 +241,9 @@ mod tests {
         let mut s = 12345u64;
         for _ in 0..600 {
             let mut r = || {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
             };
             pts.push(DVec3::new(r() * 30.0, r() * 20.0, r() * 50.0));
@@ -250,7 +261,9 @@ mod tests {
     fn bad_symmetry_is_named() {
         let text = r#"{"10": {"diameter": 1.0, "min_x": 0, "min_y": 0, "min_z": 0, "size_x": 1, "size_y": 1, "size_z": 1,
             "symmetries_discrete": [[2,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]]}}"#;
-        let e = parse_models_info(Path::new("m.json"), text).unwrap_err().to_string();
+        let e = parse_models_info(Path::new("m.json"), text)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("\"10\".symmetries_discrete[0]"), "{e}");
     }
 }

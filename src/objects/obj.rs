@@ -103,7 +103,10 @@ fn locate_obj_problem(text: &str) -> Option<(usize, String)> {
         let rest: Vec<&str> = w.collect();
         let floats = |lo: usize, hi: usize| -> Option<String> {
             if rest.len() < lo || rest.len() > hi {
-                return Some(format!("`{key}` needs {lo} to {hi} numbers, found {}", rest.len()));
+                return Some(format!(
+                    "`{key}` needs {lo} to {hi} numbers, found {}",
+                    rest.len()
+                ));
             }
             rest.iter()
                 .find(|t| t.parse::<f32>().is_err())
@@ -124,22 +127,28 @@ fn locate_obj_problem(text: &str) -> Option<(usize, String)> {
             }
             "f" => {
                 if rest.len() < 3 {
-                    Some(format!("a face needs at least 3 vertices, found {}", rest.len()))
+                    Some(format!(
+                        "a face needs at least 3 vertices, found {}",
+                        rest.len()
+                    ))
                 } else {
                     rest.iter().find_map(|corner| {
-                        corner.split('/').zip([nv, nvt, nvn]).find_map(|(idx, count)| {
-                            if idx.is_empty() {
-                                return None;
-                            }
-                            match idx.parse::<i64>() {
-                                Err(_) => Some(format!("`{corner}` is not a face index")),
-                                Ok(0) => Some("face indices start at 1".to_string()),
-                                Ok(k) if k > count || -k > count => Some(format!(
-                                    "index {k} refers past the {count} elements defined so far"
-                                )),
-                                Ok(_) => None,
-                            }
-                        })
+                        corner
+                            .split('/')
+                            .zip([nv, nvt, nvn])
+                            .find_map(|(idx, count)| {
+                                if idx.is_empty() {
+                                    return None;
+                                }
+                                match idx.parse::<i64>() {
+                                    Err(_) => Some(format!("`{corner}` is not a face index")),
+                                    Ok(0) => Some("face indices start at 1".to_string()),
+                                    Ok(k) if k > count || -k > count => Some(format!(
+                                        "index {k} refers past the {count} elements defined so far"
+                                    )),
+                                    Ok(_) => None,
+                                }
+                            })
                     })
                 }
             }

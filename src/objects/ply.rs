@@ -57,8 +57,15 @@ impl Scalar {
 
 #[derive(Debug, Clone)]
 enum Property {
-    Scalar { name: String, ty: Scalar },
-    List { name: String, count: Scalar, item: Scalar },
+    Scalar {
+        name: String,
+        ty: Scalar,
+    },
+    List {
+        name: String,
+        count: Scalar,
+        item: Scalar,
+    },
 }
 
 impl Property {
@@ -179,11 +186,13 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                     let i = words.next().and_then(Scalar::parse);
                     let name = words.next();
                     match (c, i, name) {
-                        (Some(count), Some(item), Some(name)) if count.is_integer() => Property::List {
-                            name: name.to_string(),
-                            count,
-                            item,
-                        },
+                        (Some(count), Some(item), Some(name)) if count.is_integer() => {
+                            Property::List {
+                                name: name.to_string(),
+                                count,
+                                item,
+                            }
+                        }
                         _ => {
                             return Err(ObjectError::malformed(
                                 path,
@@ -219,7 +228,8 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
             }
         }
     }
-    let format = format.ok_or_else(|| ObjectError::malformed(path, "header", "no `format` line"))?;
+    let format =
+        format.ok_or_else(|| ObjectError::malformed(path, "header", "no `format` line"))?;
     Ok(Header {
         format,
         elements,
@@ -404,7 +414,10 @@ pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                 ObjectError::malformed(
                     path,
                     "body",
-                    format!("ASCII body is not text (byte {} after the header)", e.valid_up_to()),
+                    format!(
+                        "ASCII body is not text (byte {} after the header)",
+                        e.valid_up_to()
+                    ),
                 )
             })?;
             Box::new(AsciiBody {
@@ -428,7 +441,11 @@ pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 
     let vertex_el = header.elements.iter().find(|e| e.name == "vertex");
     let Some(vertex_el) = vertex_el else {
-        return Err(ObjectError::malformed(path, "header", "no `element vertex`"));
+        return Err(ObjectError::malformed(
+            path,
+            "header",
+            "no `element vertex`",
+        ));
     };
     let has = |n: &str| vertex_el.props.iter().any(|p| p.name() == n);
     for axis in ["x", "y", "z"] {
@@ -655,12 +672,15 @@ pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 /// Writes a mesh as binary little-endian PLY with BOP's property names (x y z nx ny nz red green blue alpha).
 pub fn write_ply_binary(mesh: &Mesh, out: &mut Vec<u8>) {
     let has_colors = mesh.colors.is_some();
-    let mut h = String::from("ply\nformat binary_little_endian 1.0\ncomment written by vapo-synth\n");
+    let mut h =
+        String::from("ply\nformat binary_little_endian 1.0\ncomment written by vapo-synth\n");
     h.push_str(&format!("element vertex {}\n", mesh.positions.len()));
     h.push_str("property float x\nproperty float y\nproperty float z\n");
     h.push_str("property float nx\nproperty float ny\nproperty float nz\n");
     if has_colors {
-        h.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n");
+        h.push_str(
+            "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n",
+        );
     }
     h.push_str(&format!("element face {}\n", mesh.triangles.len()));
     h.push_str("property list uchar int vertex_indices\nend_header\n");

@@ -2,11 +2,38 @@
 
 use rayon::prelude::*;
 
+/// Pivots eliminated together: their rows are applied to every other row in one pass.
+const PANEL: usize = 32;
+
+/// Columns per tile of the panel update (the tile of the row stays in L1 while the panel rows pass).
+const TILE: usize = 256;
+
+/// `row -= sum_kk g[kk] * panel_row_kk`, tile by tile (for each entry the subtractions run over kk in
+/// order); `row` is the slice of columns starting at `start`.
+#[inline(always)]
+fn apply_panel(row: &mut [f64], g: &[f64], panel: &[f64], w: usize, start: usize) {
+    for (t, tile) in row.chunks_mut(TILE).enumerate() {
+        let c0 = start + t * TILE;
+        for (kk, &gk) in g.iter().enumerate() {
+            if gk == 0.0 {
+                continue;
+            }
+            let p = &panel[kk * w + c0..kk * w + c0 + tile.len()];
+            for (x, &y) in tile.iter_mut().zip(p) {
+                *x -= gk * y;
+            }
+        }
+    }
+}
+
 /// `T_ppr = (1-c)(I - cT)^{-1}` with `T = A^T / k` (Eqs. def_transition_matrix, ppr_precompute_coef),
 /// `A` the adjacency of the directed k-NN graph (`knn` row-major `(n, k)`: edge p → each neighbour).
 ///
-/// Solved by Gauss-Jordan elimination in f64 with partial pivoting (the matrix is strictly diagonally
-/// dominant by columns, so pivots stay on the diagonal and the solve is stable). Returns row-major `(n, n)`.
+/// Solved in f64 by blocked Gauss-Jordan elimination on `[I - cT | (1-c) I]`. `I - cT` is strictly
+/// diagonally dominant by columns (diagonal 1, off-diagonal column sum c < 1), a property elimination
+/// preserves, so the diagonal pivots are stable without row exchanges. Pivots are taken `PANEL` at a
+/// time: the panel's rows are reduced among themselves, then applied to every other row in one pass
+/// (a memory pass per panel instead of per pivot). Returns row-major `(n, n)`.
 pub fn ppr_matrix(knn: &[u32], n: usize, k: usize, c: f64) -> Vec<f64> {
     let w = 2 * n;
     // Augmented [I - cT | (1-c) I], row-major with width 2n.
@@ -21,31 +48,47 @@ pub fn ppr_matrix(knn: &[u32], n: usize, k: usize, c: f64) -> Vec<f64> {
             a[q as usize * w + p] -= c / k as f64;
         }
     }
-    for j in 0..n {
-        let piv = (j..n)
-            .max_by(|&x, &y| a[x * w + j].abs().total_cmp(&a[y * w + j].abs()).then(y.cmp(&x)))
-            .expect("non-empty range");
-        if piv != j {
-            for col in 0..w {
-                a.swap(j * w + col, piv * w + col);
+    for j0 in (0..n).step_by(PANEL) {
+        let j1 = (j0 + PANEL).min(n);
+        // Columns that can be non-zero from here on: the left part from j0, the right part up to the
+        // panel's identity columns (rows below the panel keep their own identity entry, which no pivot
+        // row touches).
+        // 1. Gauss-Jordan within the panel rows.
+        for p in j0..j1 {
+            let inv = 1.0 / a[p * w + p];
+            debug_assert!(inv.is_finite(), "zero pivot: I - cT is diagonally dominant");
+            for col in (j0..n).chain(n..n + j1) {
+                a[p * w + col] *= inv;
             }
-        }
-        let inv = 1.0 / a[j * w + j];
-        for col in j..w {
-            a[j * w + col] *= inv;
-        }
-        let pivot_row: Vec<f64> = a[j * w..(j + 1) * w].to_vec();
-        a.par_chunks_mut(w).enumerate().for_each(|(i, row)| {
-            if i == j {
-                return;
-            }
-            let f = row[j];
-            if f != 0.0 {
-                for col in j..w {
-                    row[col] -= f * pivot_row[col];
+            for q in j0..j1 {
+                if q == p {
+                    continue;
+                }
+                let f = a[q * w + p];
+                if f != 0.0 {
+                    for col in (j0..n).chain(n..n + j1) {
+                        a[q * w + col] -= f * a[p * w + col];
+                    }
                 }
             }
-        });
+        }
+        // 2. Apply the panel to every other row: row -= sum over pivots of row[pivot] * panel row.
+        let panel: Vec<f64> = a[j0 * w..j1 * w].to_vec();
+        let (head, rest) = a.split_at_mut(j0 * w);
+        let tail = &mut rest[(j1 - j0) * w..];
+        let apply = |row: &mut [f64]| {
+            let g: Vec<f64> = (j0..j1).map(|p| row[p]).collect();
+            if g.iter().all(|&x| x == 0.0) {
+                return;
+            }
+            crate::util::simd::with_avx2(|| {
+                for range in [j0..n, n..n + j1] {
+                    apply_panel(&mut row[range.clone()], &g, &panel, w, range.start);
+                }
+            });
+        };
+        head.par_chunks_mut(w).for_each(apply);
+        tail.par_chunks_mut(w).for_each(apply);
     }
     let mut out = vec![0.0f64; n * n];
     for i in 0..n {

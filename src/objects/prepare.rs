@@ -72,8 +72,10 @@ pub fn prepare_one(
         &mesh_path,
     )?;
     let (npz, json) = ObjectCard::paths(out, obj_id);
-    let js = serde_json::to_string_pretty(&card.to_json(loaded.mesh.normals_computed, computed_diameter))
-        .expect("plain data serialises");
+    let js = serde_json::to_string_pretty(
+        &card.to_json(loaded.mesh.normals_computed, computed_diameter),
+    )
+    .expect("plain data serialises");
     write_atomic(&npz, &card.to_npz()).map_err(|e| ObjectError::io(&npz, e))?;
     write_atomic(&json, format!("{js}\n").as_bytes()).map_err(|e| ObjectError::io(&json, e))?;
     let prepared = Prepared {
@@ -109,7 +111,10 @@ pub fn prepare_models(
         None => files.keys().copied().collect(),
     };
     if wanted.is_empty() {
-        return Err(ObjectError::unusable(models, "no obj_XXXXXX.ply files in this folder"));
+        return Err(ObjectError::unusable(
+            models,
+            "no obj_XXXXXX.ply files in this folder",
+        ));
     }
     let jobs: Vec<(u32, PathBuf)> = wanted
         .iter()
@@ -117,7 +122,10 @@ pub fn prepare_models(
             files.get(id).cloned().map(|p| (*id, p)).ok_or_else(|| {
                 ObjectError::unusable(
                     models,
-                    format!("has no obj_{id:06}.ply (ids present: {:?})", files.keys().collect::<Vec<_>>()),
+                    format!(
+                        "has no obj_{id:06}.ply (ids present: {:?})",
+                        files.keys().collect::<Vec<_>>()
+                    ),
                 )
             })
         })
@@ -135,7 +143,11 @@ pub fn prepare_models(
 }
 
 /// Prepares cards of built-in objects (ids as in [`Builtin::id`]).
-pub fn prepare_builtins(which: &[Builtin], params: CardParams, out: &Path) -> Result<Vec<Prepared>> {
+pub fn prepare_builtins(
+    which: &[Builtin],
+    params: CardParams,
+    out: &Path,
+) -> Result<Vec<Prepared>> {
     params.validate()?;
     std::fs::create_dir_all(out).map_err(|e| ObjectError::io(out, e))?;
     which

@@ -35,7 +35,10 @@ impl ObjectSource {
                 let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
                 let mut mesh = load_mesh_file(path)?;
                 if !(scale.is_finite() && *scale > 0.0) {
-                    return Err(ObjectError::parameter("scale", format!("must be > 0, got {scale}")));
+                    return Err(ObjectError::parameter(
+                        "scale",
+                        format!("must be > 0, got {scale}"),
+                    ));
                 }
                 if *scale != 1.0 {
                     mesh.scale(*scale);

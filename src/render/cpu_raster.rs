@@ -96,7 +96,10 @@ impl RasterFrame {
     /// The visible (exclusive) mask of instance `k` (0/255).
     pub fn visible_mask(&self, k: usize) -> Vec<u8> {
         let id = k as u32 + 1;
-        self.ids.iter().map(|&v| if v == id { 255 } else { 0 }).collect()
+        self.ids
+            .iter()
+            .map(|&v| if v == id { 255 } else { 0 })
+            .collect()
     }
 }
 
@@ -131,7 +134,8 @@ mod tests {
         let f = rasterise(&cam, &[inst]);
         for j in 0..48u32 {
             for i in 0..64u32 {
-                let inside = (22.0..=42.0).contains(&(i as f64 + 0.5)) && (14.0..=34.0).contains(&(j as f64 + 0.5));
+                let inside = (22.0..=42.0).contains(&(i as f64 + 0.5))
+                    && (14.0..=34.0).contains(&(j as f64 + 0.5));
                 let idx = (j * 64 + i) as usize;
                 assert_eq!(f.ids[idx] == 1, inside, "pixel ({i}, {j})");
                 if inside {

@@ -56,12 +56,20 @@ pub struct Array {
 macro_rules! constructors {
     ($from:ident, $to:ident, $t:ty, $d:expr) => {
         pub fn $from(shape: &[usize], values: &[$t]) -> Array {
-            assert_eq!(shape.iter().product::<usize>(), values.len(), "shape and length disagree");
+            assert_eq!(
+                shape.iter().product::<usize>(),
+                values.len(),
+                "shape and length disagree"
+            );
             let mut data = Vec::with_capacity(values.len() * std::mem::size_of::<$t>());
             for v in values {
                 data.extend_from_slice(&v.to_le_bytes());
             }
-            Array { dtype: $d, shape: shape.to_vec(), data }
+            Array {
+                dtype: $d,
+                shape: shape.to_vec(),
+                data,
+            }
         }
 
         pub fn $to(&self) -> Result<Vec<$t>, String> {
@@ -92,7 +100,11 @@ impl Array {
             1 => format!("({},)", self.shape[0]),
             _ => format!(
                 "({})",
-                self.shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+                self.shape
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         };
         let mut header = format!(
@@ -123,7 +135,10 @@ impl Array {
                 if bytes.len() < 12 {
                     return Err("truncated .npy header".into());
                 }
-                (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+                (
+                    u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                    12,
+                )
             }
             v => return Err(format!("unsupported .npy version {v}")),
         };
@@ -155,7 +170,10 @@ impl Array {
             .split(',')
             .map(str::trim)
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape entry {s}")))
+            .map(|s| {
+                s.parse::<usize>()
+                    .map_err(|_| format!("bad shape entry {s}"))
+            })
             .collect::<Result<_, _>>()?;
         let n: usize = shape.iter().product::<usize>() * dtype.size();
         let data = bytes

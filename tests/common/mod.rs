@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use vapo_synth::geometry::so3::rotation_from_uniforms;
 use vapo_synth::geometry::{Camera, Pose};
 use vapo_synth::labels::instance::KeypointSet;
+use vapo_synth::labels::instance::LabelTables;
 use vapo_synth::labels::{label_instance, InstanceLabels, LabelParams, MaskView};
 use vapo_synth::objects::card::{CardParams, CardSource, ObjectCard};
 use vapo_synth::objects::{Builtin, Mesh};
@@ -21,7 +22,10 @@ pub fn test_data(test: &str) -> Option<PathBuf> {
     if p.join("lm/models").is_dir() {
         Some(p)
     } else {
-        eprintln!("SKIP {test}: no test data at {} (set VAPO_TEST_DATA)", p.display());
+        eprintln!(
+            "SKIP {test}: no test data at {} (set VAPO_TEST_DATA)",
+            p.display()
+        );
         None
     }
 }
@@ -47,13 +51,23 @@ pub fn random_pose(rng: &mut ChaCha8Rng, centre: DVec3, dist: f64) -> Pose {
 pub fn card_of(b: Builtin, n: usize) -> (Mesh, ObjectCard) {
     let mesh = b.mesh();
     let info = b.model_info(&mesh);
-    let params = CardParams { n, ..CardParams::default() };
+    let params = CardParams {
+        n,
+        ..CardParams::default()
+    };
     let source = CardSource {
         file: format!("builtin:{}", b.name()),
         sha256: String::new(),
     };
-    let card = ObjectCard::build(b.id(), &mesh, &info, params, source, std::path::Path::new(b.name()))
-        .expect("built-in card builds");
+    let card = ObjectCard::build(
+        b.id(),
+        &mesh,
+        &info,
+        params,
+        source,
+        std::path::Path::new(b.name()),
+    )
+    .expect("built-in card builds");
     (mesh, card)
 }
 
@@ -72,13 +86,8 @@ pub fn silhouette(mesh: &Mesh, pose: &Pose, camera: &Camera) -> Vec<u8> {
 
 /// Labels of `card` at `pose` against `mask`.
 pub fn labels(card: &ObjectCard, pose: &Pose, camera: &Camera, mask: &[u8]) -> InstanceLabels {
-    let set = KeypointSet {
-        keypoints: &card.keypoints,
-        normals: &card.normals,
-        t_ppr: &card.t_ppr,
-        symmetries: &card.info.symmetries,
-        p_sym: card.p_sym.as_deref().unwrap_or(&[]),
-    };
+    let tables = LabelTables::new(card);
+    let set = KeypointSet::new(card, &tables);
     let view = MaskView::new(camera.width, camera.height, mask).expect("mask size");
     label_instance(&set, pose, camera, &view, &LabelParams::default())
 }

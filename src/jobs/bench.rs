@@ -1,0 +1,204 @@
+//! Benchmark drivers behind `vapo-synth bench ...`: they time this crate's implementation and write the
+//! exact input the committed peer scripts (bench/peers/) time in the same run.
+
+use crate::geometry::so3::rotation_from_uniforms;
+use crate::geometry::{Camera, Pose};
+use crate::labels::instance::KeypointSet;
+use crate::labels::instance::LabelTables;
+use crate::labels::{label_instance, InstanceLabels, LabelParams, MaskView};
+use crate::objects::card::{CardParams, CardSource, ObjectCard};
+use crate::objects::keypoints::farthest_point_sampling;
+use crate::objects::knn::knn_graph;
+use crate::objects::ppr_matrix::{ppr_matrix, ppr_residual};
+use crate::objects::source::ObjectSource;
+use crate::objects::{Builtin, ModelInfo};
+use crate::render::cpu_raster::{rasterise, RasterInstance};
+use crate::util::atomic::write_atomic;
+use crate::util::npz::{write_npz, Array};
+use anyhow::Result;
+use glam::DVec3;
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use std::path::Path;
+use std::time::Instant;
+
+fn uniform(rng: &mut ChaCha8Rng) -> f64 {
+    (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Per-instance labels on one core: `instances` instances cycling over `distinct` poses and masks of the
+/// object in `mesh` (a Linemod PLY, or the built-in mug when `None`). Writes `input.npz` for the numpy
+/// peer and `rust_output.npz`, prints one JSON line.
+pub fn bench_labels(
+    mesh: Option<&Path>,
+    instances: usize,
+    distinct: usize,
+    repeat: usize,
+    out: &Path,
+) -> Result<()> {
+    let source = match mesh {
+        Some(p) => ObjectSource::Cad {
+            path: p.to_path_buf(),
+            scale: 1.0,
+        },
+        None => ObjectSource::Builtin(Builtin::Mug),
+    };
+    let loaded = source.load()?;
+    let info = ModelInfo::compute(&loaded.mesh.positions);
+    let src = CardSource {
+        file: loaded.label.clone(),
+        sha256: loaded.sha256.clone(),
+    };
+    let card = ObjectCard::build(
+        0,
+        &loaded.mesh,
+        &info,
+        CardParams::default(),
+        src,
+        Path::new(&loaded.label),
+    )?;
+    let cam = Camera::LINEMOD;
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut poses = Vec::new();
+    let mut masks = Vec::new();
+    for i in 0..distinct {
+        let r = rotation_from_uniforms(uniform(&mut rng), uniform(&mut rng), uniform(&mut rng));
+        let z = 4.0 * info.diameter * (0.8 + 0.4 * uniform(&mut rng));
+        let c = DVec3::new(
+            (uniform(&mut rng) - 0.5) * 0.3 * z,
+            (uniform(&mut rng) - 0.5) * 0.2 * z,
+            z,
+        );
+        let pose = Pose::new(r, c - r * info.centre());
+        let frame = rasterise(
+            &cam,
+            &[RasterInstance {
+                positions: &loaded.mesh.positions,
+                triangles: &loaded.mesh.triangles,
+                pose,
+            }],
+        );
+        let mut m = frame.visible_mask(0);
+        // Every fourth mask is half occluded (a box over its left half), one in 16 empty (fallback).
+        if i % 4 == 1 {
+            let cols = (cam.width / 2) as usize;
+            for row in m.chunks_mut(cam.width as usize) {
+                row[..cols].fill(0);
+            }
+        }
+        if i % 16 == 3 {
+            m.fill(0);
+        }
+        poses.push(pose);
+        masks.push(m);
+    }
+    let tables = LabelTables::new(&card);
+    let set = KeypointSet::new(&card, &tables);
+    let params = LabelParams::default();
+    // Timed repeats drop each result once made (a pipeline writes and frees it); a checksum keeps the
+    // work observable. The outputs written for comparison come from one more, untimed pass.
+    let label_one = |i: usize| {
+        let k = i % distinct;
+        let view = MaskView::new(cam.width, cam.height, &masks[k]).expect("mask size");
+        label_instance(&set, &poses[k], &cam, &view, &params)
+    };
+    let mut best = f64::INFINITY;
+    let mut checksum = 0usize;
+    for _ in 0..repeat.max(1) {
+        let t0 = Instant::now();
+        for i in 0..instances {
+            let l = label_one(i);
+            checksum = checksum.wrapping_add(l.n_vis + l.selected[0] as usize);
+        }
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    let results: Vec<InstanceLabels> = (0..instances).map(label_one).collect();
+    std::fs::create_dir_all(out)?;
+    // The peer's input: the same card arrays (f32 values widened), poses, camera and masks.
+    let n = card.n();
+    let kp: Vec<f64> = card.keypoints.iter().flat_map(|p| p.to_array()).collect();
+    let nr: Vec<f64> = card.normals.iter().flat_map(|p| p.to_array()).collect();
+    let mut rs = Vec::new();
+    let mut ts = Vec::new();
+    for i in 0..instances {
+        let p = poses[i % distinct];
+        rs.extend(p.r_row_major());
+        ts.extend(p.t.to_array());
+    }
+    let mask_flat: Vec<u8> = masks.concat();
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let input = write_npz(&[
+        ("keypoints", &Array::from_f64(&[n, 3], &kp)),
+        ("normals", &Array::from_f64(&[n, 3], &nr)),
+        ("t_ppr", &Array::from_f32(&[n, n], &card.t_ppr)),
+        ("K", &Array::from_f64(&[3, 3], &cam.k_row_major())),
+        ("R", &Array::from_f64(&[instances, 3, 3], &rs)),
+        ("t", &Array::from_f64(&[instances, 3], &ts)),
+        ("masks", &Array::from_u8(&[distinct, h, w], &mask_flat)),
+        (
+            "min_visible_fraction",
+            &Array::from_f64(&[], &[params.min_visible_fraction]),
+        ),
+    ]);
+    write_atomic(&out.join("input.npz"), &input)?;
+    let refs: Vec<&InstanceLabels> = results.iter().collect();
+    let gt: Vec<i32> = (0..instances as i32).collect();
+    write_atomic(
+        &out.join("rust_output.npz"),
+        &crate::dataset::kp_files::image_kp_npz(&refs, &gt, n),
+    )?;
+    println!(
+        "{}",
+        json!({
+            "impl": "vapo-synth", "bench": "labels", "object": loaded.label, "instances": instances, "n": n,
+            "seconds": best, "instances_per_s": instances as f64 / best, "threads": 1, "checksum": checksum,
+        })
+    );
+    Ok(())
+}
+
+/// Times FPS, k-NN and `t_ppr` for each N over the vertices of `mesh`, with the inverse's accuracy.
+pub fn bench_prepare(mesh: Option<&Path>, ns: &[usize], k: usize, c: f64) -> Result<()> {
+    let source = match mesh {
+        Some(p) => ObjectSource::Cad {
+            path: p.to_path_buf(),
+            scale: 1.0,
+        },
+        None => ObjectSource::Builtin(Builtin::Rock),
+    };
+    let loaded = source.load()?;
+    for &n in ns {
+        if n > loaded.mesh.positions.len() {
+            anyhow::bail!(
+                "{} has {} vertices, fewer than N = {n}",
+                loaded.label,
+                loaded.mesh.positions.len()
+            );
+        }
+        let t0 = Instant::now();
+        let fps = farthest_point_sampling(&loaded.mesh.positions, n);
+        let t_fps = t0.elapsed().as_secs_f64();
+        let pts: Vec<DVec3> = fps.ids.iter().map(|&i| loaded.mesh.positions[i]).collect();
+        let t1 = Instant::now();
+        let knn = knn_graph(&pts, k);
+        let t_knn = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let t = ppr_matrix(&knn, n, k, c);
+        let t_ppr = t2.elapsed().as_secs_f64();
+        let residual = ppr_residual(&t, &knn, n, k, c);
+        // The f32 matrix as stored: its worst column-sum error.
+        let col_err = (0..n)
+            .map(|j| ((0..n).map(|i| t[i * n + j] as f32 as f64).sum::<f64>() - 1.0).abs())
+            .fold(0.0f64, f64::max);
+        println!(
+            "{}",
+            json!({
+                "impl": "vapo-synth", "bench": "prepare", "object": loaded.label, "n": n, "k": k,
+                "fps_s": t_fps, "knn_s": t_knn, "t_ppr_s": t_ppr, "threads": rayon::current_num_threads(),
+                "residual_max_abs": residual, "f32_column_sum_err": col_err,
+            })
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,120 @@
+//! Visibility of all keypoints of an instance at once: Eqs. visib_external, visib_inner,
+//! direction_vector, normal_camera_space and visib_overall, evaluated with exactly the arithmetic of the
+//! per-keypoint functions in [`super::visibility`] (same operations in the same order, so bit-identical
+//! results), laid out as columns so the compiler vectorises the arithmetic.
+
+use super::mask::MaskView;
+use crate::geometry::{Camera, Pose};
+use glam::DVec3;
+
+/// Keypoints and normals as six f64 columns (built once per object).
+#[derive(Debug, Clone)]
+pub struct KeypointColumns {
+    px: Vec<f64>,
+    py: Vec<f64>,
+    pz: Vec<f64>,
+    nx: Vec<f64>,
+    ny: Vec<f64>,
+    nz: Vec<f64>,
+}
+
+impl KeypointColumns {
+    pub fn new(keypoints: &[DVec3], normals: &[DVec3]) -> Self {
+        let col = |v: &[DVec3], k: usize| v.iter().map(|p| p[k]).collect::<Vec<f64>>();
+        KeypointColumns {
+            px: col(keypoints, 0),
+            py: col(keypoints, 1),
+            pz: col(keypoints, 2),
+            nx: col(normals, 0),
+            ny: col(normals, 1),
+            nz: col(normals, 2),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.px.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.px.is_empty()
+    }
+}
+
+/// Per-keypoint visibility of one instance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Visibility {
+    pub v_ex: Vec<u8>,
+    pub v_in: Vec<u8>,
+    pub v: Vec<u8>,
+    /// `(u, v)`; NaN where `Z <= 0`.
+    pub uv: Vec<[f32; 2]>,
+}
+
+/// Camera-frame Z, projection and `d . n` of every keypoint.
+struct Projected {
+    z: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    dn: Vec<f64>,
+}
+
+/// `x_c = R p + t` (glam's `DMat3 * DVec3` order), `n_c = R n`, `d = -x_c`, `d . n_c`, and
+/// `u = fx X / Z + cx`, `v = fy Y / Z + cy`.
+#[inline(always)]
+fn project_portable(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Projected) {
+    let (c0, c1, c2, t) = (pose.r.x_axis, pose.r.y_axis, pose.r.z_axis, pose.t);
+    for i in 0..k.len() {
+        let (px, py, pz) = (k.px[i], k.py[i], k.pz[i]);
+        let x = ((c0.x * px + c1.x * py) + c2.x * pz) + t.x;
+        let y = ((c0.y * px + c1.y * py) + c2.y * pz) + t.y;
+        let z = ((c0.z * px + c1.z * py) + c2.z * pz) + t.z;
+        let (nx, ny, nz) = (k.nx[i], k.ny[i], k.nz[i]);
+        let ncx = (c0.x * nx + c1.x * ny) + c2.x * nz;
+        let ncy = (c0.y * nx + c1.y * ny) + c2.y * nz;
+        let ncz = (c0.z * nx + c1.z * ny) + c2.z * nz;
+        out.dn[i] = ((-x) * ncx + (-y) * ncy) + (-z) * ncz;
+        out.z[i] = z;
+        out.u[i] = cam.fx * x / z + cam.cx;
+        out.v[i] = cam.fy * y / z + cam.cy;
+    }
+}
+
+/// Evaluates every keypoint's `V_ex`, `V_in`, `V` and `(u, v)` under `pose`.
+pub fn visibility_all(
+    k: &KeypointColumns,
+    pose: &Pose,
+    cam: &Camera,
+    mask: &MaskView,
+) -> Visibility {
+    let n = k.len();
+    let mut p = Projected {
+        z: vec![0.0; n],
+        u: vec![0.0; n],
+        v: vec![0.0; n],
+        dn: vec![0.0; n],
+    };
+    crate::util::simd::with_avx2(|| project_portable(k, pose, cam, &mut p));
+    let mut out = Visibility {
+        v_ex: vec![0; n],
+        v_in: vec![0; n],
+        v: vec![0; n],
+        uv: vec![[f32::NAN; 2]; n],
+    };
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    for i in 0..n {
+        let inn = p.dn[i] > 0.0;
+        let mut ex = false;
+        if p.z[i] > 0.0 {
+            let (u, v) = (p.u[i], p.v[i]);
+            out.uv[i] = [u as f32, v as f32];
+            // floor(u) in [0, w) iff 0 <= u < w; truncation is floor there.
+            if u >= 0.0 && v >= 0.0 && u < w && v < h {
+                ex = mask.get(u as u32, v as u32);
+            }
+        }
+        out.v_ex[i] = ex as u8;
+        out.v_in[i] = inn as u8;
+        out.v[i] = (ex && inn) as u8;
+    }
+    out
+}
