@@ -63,19 +63,24 @@ struct Projected {
 #[inline(always)]
 fn project_portable(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Projected) {
     let (c0, c1, c2, t) = (pose.r.x_axis, pose.r.y_axis, pose.r.z_axis, pose.t);
-    for i in 0..k.len() {
-        let (px, py, pz) = (k.px[i], k.py[i], k.pz[i]);
+    let n = k.len();
+    // Equal-length slices, borrowed apart: no bounds checks or aliasing in the loop, so it vectorises.
+    let (kpx, kpy, kpz) = (&k.px[..n], &k.py[..n], &k.pz[..n]);
+    let (knx, kny, knz) = (&k.nx[..n], &k.ny[..n], &k.nz[..n]);
+    let (oz, ou, ov, odn) = (&mut out.z[..n], &mut out.u[..n], &mut out.v[..n], &mut out.dn[..n]);
+    for i in 0..n {
+        let (px, py, pz) = (kpx[i], kpy[i], kpz[i]);
         let x = ((c0.x * px + c1.x * py) + c2.x * pz) + t.x;
         let y = ((c0.y * px + c1.y * py) + c2.y * pz) + t.y;
         let z = ((c0.z * px + c1.z * py) + c2.z * pz) + t.z;
-        let (nx, ny, nz) = (k.nx[i], k.ny[i], k.nz[i]);
+        let (nx, ny, nz) = (knx[i], kny[i], knz[i]);
         let ncx = (c0.x * nx + c1.x * ny) + c2.x * nz;
         let ncy = (c0.y * nx + c1.y * ny) + c2.y * nz;
         let ncz = (c0.z * nx + c1.z * ny) + c2.z * nz;
-        out.dn[i] = ((-x) * ncx + (-y) * ncy) + (-z) * ncz;
-        out.z[i] = z;
-        out.u[i] = cam.fx * x / z + cam.cx;
-        out.v[i] = cam.fy * y / z + cam.cy;
+        odn[i] = ((-x) * ncx + (-y) * ncy) + (-z) * ncz;
+        oz[i] = z;
+        ou[i] = cam.fx * x / z + cam.cx;
+        ov[i] = cam.fy * y / z + cam.cy;
     }
 }
 

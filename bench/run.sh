@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Benchmarks vapo-synth against the peers a user would otherwise pick, on the same input in the same run.
+# Results: one JSON object per line in bench/out/results.jsonl (and on stdout). See BENCHMARKS.md.
+#
+#   bash bench/run.sh            # all
+#   bash bench/run.sh labels     # per-instance labels vs numpy (one core)
+#   bash bench/run.sh label      # `label` on a 1000-image BOP dataset vs PIL + numpy
+#   bash bench/run.sh prepare    # FPS, k-NN, t_ppr for N = 512 .. 4096
+#
+# Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+what=${1:-all}
+DATA=${VAPO_TEST_DATA:-../shared/data}
+PY=${PYTHON:-.venv/bin/python}
+OUT=bench/out
+mkdir -p "$OUT"
+cargo build --release --quiet
+B=target/release/vapo-synth
+MESH_ARGS=()
+MODELS_ARGS=()
+if [[ -f $DATA/lm/models/obj_000001.ply ]]; then
+  MESH_ARGS=(--mesh "$DATA/lm/models/obj_000001.ply")
+  MODELS_ARGS=(--models "$DATA/lm/models" --ids 1,5,6,8,9)
+else
+  echo "note: no Linemod data at $DATA; using built-in objects" >&2
+  MODELS_ARGS=(--ids 1,2,3,4,5)
+fi
+results=$OUT/results.jsonl
+: >"$results"
+emit() { echo "$1" | tee -a "$results"; }
+machine=$(printf '{"machine": "%s", "cores": %s, "date": "%s"}' "$(lscpu | sed -n 's/^Model name: *//p' | head -1)" "$(nproc)" "$(date -u +%F)")
+emit "$machine"
+
+if [[ $what == all || $what == labels ]]; then
+  # Warm (4 distinct masks, ~1.2 MB) and cold (64 distinct masks, ~20 MB: every mask look-up misses L2).
+  for distinct in 4 64; do
+    d=$OUT/labels_$distinct
+    emit "$(taskset -c 0 $B bench labels "${MESH_ARGS[@]}" --instances 2000 --distinct $distinct --repeat 5 --out "$d" | sed "s/^{/{\"distinct\": $distinct, /")"
+    emit "$(OPENBLAS_NUM_THREADS=1 taskset -c 0 "$PY" bench/peers/labels_numpy.py "$d/input.npz" "$d/numpy_output.npz" --repeat 5 | sed "s/^{/{\"distinct\": $distinct, /")"
+    emit "$("$PY" bench/compare_labels.py "$d/rust_output.npz" "$d/numpy_output.npz")"
+  done
+fi
+
+if [[ $what == all || $what == label ]]; then
+  ds=$OUT/label_ds
+  rm -rf "$ds" "$OUT/label_peer"
+  $B fixture "${MODELS_ARGS[@]}" --scenes 1 --images 1000 --objects 5 --seed 3 --out "$ds" 2>/dev/null
+  $B label --dataset "$ds" --split train 2>/dev/null # prepares the cards (not timed)
+  for threads in 2 1; do
+    t0=$(date +%s.%N)
+    RAYON_NUM_THREADS=$threads $B label --dataset "$ds" --split train 2>/dev/null
+    t1=$(date +%s.%N)
+    emit "$(python3 -c "print('{\"impl\": \"vapo-synth label\", \"threads\": $threads, \"images\": 1000, \"seconds\": %.3f, \"images_per_s\": %.1f}' % ($t1 - $t0, 1000 / ($t1 - $t0)))")"
+  done
+  emit "$(OPENBLAS_NUM_THREADS=1 "$PY" bench/peers/label_dataset_pil.py "$ds" train "$OUT/label_peer")"
+fi
+
+if [[ $what == all || $what == prepare ]]; then
+  $B bench prepare "${MESH_ARGS[@]}" --n 512,1024,2048,4096 | while read -r line; do emit "$line"; done
+fi
