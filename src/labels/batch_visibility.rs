@@ -67,7 +67,12 @@ fn project_portable(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Pr
     // Equal-length slices, borrowed apart: no bounds checks or aliasing in the loop, so it vectorises.
     let (kpx, kpy, kpz) = (&k.px[..n], &k.py[..n], &k.pz[..n]);
     let (knx, kny, knz) = (&k.nx[..n], &k.ny[..n], &k.nz[..n]);
-    let (oz, ou, ov, odn) = (&mut out.z[..n], &mut out.u[..n], &mut out.v[..n], &mut out.dn[..n]);
+    let (oz, ou, ov, odn) = (
+        &mut out.z[..n],
+        &mut out.u[..n],
+        &mut out.v[..n],
+        &mut out.dn[..n],
+    );
     for i in 0..n {
         let (px, py, pz) = (kpx[i], kpy[i], kpz[i]);
         let x = ((c0.x * px + c1.x * py) + c2.x * pz) + t.x;
@@ -84,6 +89,8 @@ fn project_portable(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Pr
     }
 }
 
+crate::avx2_kernel!(fn project(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Projected) => project_portable);
+
 /// Evaluates every keypoint's `V_ex`, `V_in`, `V` and `(u, v)` under `pose`.
 pub fn visibility_all(
     k: &KeypointColumns,
@@ -98,7 +105,7 @@ pub fn visibility_all(
         v: vec![0.0; n],
         dn: vec![0.0; n],
     };
-    crate::util::simd::with_avx2(|| project_portable(k, pose, cam, &mut p));
+    project(k, pose, cam, &mut p);
     let mut out = Visibility {
         v_ex: vec![0; n],
         v_in: vec![0; n],
@@ -106,16 +113,21 @@ pub fn visibility_all(
         uv: vec![[f32::NAN; 2]; n],
     };
     let (w, h) = (cam.width as f64, cam.height as f64);
+    let stride = mask.width as usize;
+    let last = mask.data.len().saturating_sub(1);
     for i in 0..n {
+        let (z, u, v) = (p.z[i], p.u[i], p.v[i]);
+        let front = z > 0.0;
+        // floor(u) in [0, w) iff 0 <= u < w; truncation is floor there. Branch-free, so the mask loads of
+        // successive keypoints overlap: the index is clamped into the mask and the flag masks the result.
+        let inside = front && u >= 0.0 && v >= 0.0 && u < w && v < h;
+        let col = u.clamp(0.0, (w - 1.0).max(0.0)) as usize; // NaN casts to 0
+        let row = v.clamp(0.0, (h - 1.0).max(0.0)) as usize;
+        let idx = (row * stride + col).min(last);
+        let ex = inside && mask.data.get(idx).is_some_and(|&m| m != 0);
         let inn = p.dn[i] > 0.0;
-        let mut ex = false;
-        if p.z[i] > 0.0 {
-            let (u, v) = (p.u[i], p.v[i]);
+        if front {
             out.uv[i] = [u as f32, v as f32];
-            // floor(u) in [0, w) iff 0 <= u < w; truncation is floor there.
-            if u >= 0.0 && v >= 0.0 && u < w && v < h {
-                ex = mask.get(u as u32, v as u32);
-            }
         }
         out.v_ex[i] = ex as u8;
         out.v_in[i] = inn as u8;

@@ -75,32 +75,25 @@ impl PprColumns {
     }
 }
 
-/// `acc += sum of cols` in f64, column after column for each entry, by blocks of rows.
-fn sum_columns(acc: &mut [f64], cols: &[&[f32]]) {
-    crate::util::simd::with_avx2(|| sum_columns_portable(acc, cols));
-}
-
-/// Rows per block: the block's accumulators stay in registers while every column streams past.
-const ROW_BLOCK: usize = 32;
+crate::avx2_kernel!(
+    /// `acc += sum of cols` in f64, eight columns per pass over `acc`.
+    fn sum_columns(acc: &mut [f64], cols: &[&[f32]]) => sum_columns_portable
+);
 
 #[inline(always)]
 fn sum_columns_portable(acc: &mut [f64], cols: &[&[f32]]) {
-    let n = acc.len();
-    let full = n - n % ROW_BLOCK;
-    for r0 in (0..full).step_by(ROW_BLOCK) {
-        let mut a = [0f64; ROW_BLOCK];
-        a.copy_from_slice(&acc[r0..r0 + ROW_BLOCK]);
-        for c in cols {
-            let x = &c[r0..r0 + ROW_BLOCK];
-            for k in 0..ROW_BLOCK {
-                a[k] += x[k] as f64;
-            }
+    let mut octs = cols.chunks_exact(8);
+    for q in &mut octs {
+        let c: [&[f32]; 8] = std::array::from_fn(|k| &q[k][..acc.len()]);
+        for i in 0..acc.len() {
+            let a = (c[0][i] as f64 + c[1][i] as f64) + (c[2][i] as f64 + c[3][i] as f64);
+            let b = (c[4][i] as f64 + c[5][i] as f64) + (c[6][i] as f64 + c[7][i] as f64);
+            acc[i] += a + b;
         }
-        acc[r0..r0 + ROW_BLOCK].copy_from_slice(&a);
     }
-    for (i, a) in acc.iter_mut().enumerate().skip(full) {
-        for c in cols {
-            *a += c[i] as f64;
+    for c in octs.remainder() {
+        for (a, &x) in acc.iter_mut().zip(c.iter()) {
+            *a += x as f64;
         }
     }
 }

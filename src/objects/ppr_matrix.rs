@@ -8,10 +8,13 @@ const PANEL: usize = 32;
 /// Columns per tile of the panel update (the tile of the row stays in L1 while the panel rows pass).
 const TILE: usize = 256;
 
-/// `row -= sum_kk g[kk] * panel_row_kk`, tile by tile (for each entry the subtractions run over kk in
-/// order); `row` is the slice of columns starting at `start`.
+crate::avx2_kernel!(
+    /// `row -= sum_kk g[kk] * panel_row_kk`, tile by tile (for each entry the subtractions run over kk in
+    /// order); `row` is the slice of columns starting at `start`.
+    fn apply_panel(row: &mut [f64], g: &[f64], panel: &[f64], w: usize, start: usize) => apply_panel_portable);
+
 #[inline(always)]
-fn apply_panel(row: &mut [f64], g: &[f64], panel: &[f64], w: usize, start: usize) {
+fn apply_panel_portable(row: &mut [f64], g: &[f64], panel: &[f64], w: usize, start: usize) {
     for (t, tile) in row.chunks_mut(TILE).enumerate() {
         let c0 = start + t * TILE;
         for (kk, &gk) in g.iter().enumerate() {
@@ -81,11 +84,9 @@ pub fn ppr_matrix(knn: &[u32], n: usize, k: usize, c: f64) -> Vec<f64> {
             if g.iter().all(|&x| x == 0.0) {
                 return;
             }
-            crate::util::simd::with_avx2(|| {
-                for range in [j0..n, n..n + j1] {
-                    apply_panel(&mut row[range.clone()], &g, &panel, w, range.start);
-                }
-            });
+            for range in [j0..n, n..n + j1] {
+                apply_panel(&mut row[range.clone()], &g, &panel, w, range.start);
+            }
         };
         head.par_chunks_mut(w).for_each(apply);
         tail.par_chunks_mut(w).for_each(apply);

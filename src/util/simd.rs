@@ -1,20 +1,26 @@
 //! Runtime dispatch to AVX2 for plain loops: the same Rust code, the same operations in the same order
 //! (hence the same results), compiled with wider vectors when the CPU has them.
 
-/// Runs `f` inside a function compiled with AVX2 when the CPU supports it, so the loops `f` inlines
-/// vectorise 4-wide for f64; otherwise runs it as compiled for the baseline target.
-#[inline(always)]
-pub fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        unsafe fn run<R>(f: impl FnOnce() -> R) -> R {
-            f()
+/// `avx2_kernel!(fn name(a: A, b: B) => body)` defines `fn name` that calls the `#[inline(always)]`
+/// function `body` from a copy compiled with AVX2 when the CPU supports it, and directly otherwise.
+/// (A closure is not reliably inlined into a `#[target_feature]` function; a named body is.)
+#[macro_export]
+macro_rules! avx2_kernel {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:path) => {
+        $(#[$m])*
+        $vis fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                unsafe fn wide($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                if std::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2, checked just above.
+                    return unsafe { wide($($arg),*) };
+                }
+            }
+            $body($($arg),*)
         }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { run(f) };
-        }
-    }
-    f()
+    };
 }
