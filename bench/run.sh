@@ -33,11 +33,14 @@ machine=$(printf '{"machine": "%s", "cores": %s, "date": "%s"}' "$(lscpu | sed -
 emit "$machine"
 
 if [[ $what == all || $what == labels ]]; then
-  # Warm (4 distinct masks, ~1.2 MB) and cold (64 distinct masks, ~20 MB: every mask look-up misses L2).
+  # Warm (4 distinct masks, ~1.2 MB) and cold (64 distinct masks, ~20 MB: mask look-ups miss L2).
+  # This VM is noisy (steal time): three interleaved rounds, each best of 10 repeats, both on core 1.
   for distinct in 4 64; do
     d=$OUT/labels_$distinct
-    emit "$(taskset -c 0 $B bench labels "${MESH_ARGS[@]}" --instances 2000 --distinct $distinct --repeat 5 --out "$d" | sed "s/^{/{\"distinct\": $distinct, /")"
-    emit "$(OPENBLAS_NUM_THREADS=1 taskset -c 0 "$PY" bench/peers/labels_numpy.py "$d/input.npz" "$d/numpy_output.npz" --repeat 5 | sed "s/^{/{\"distinct\": $distinct, /")"
+    for round in 1 2 3; do
+      emit "$(taskset -c 1 $B bench labels "${MESH_ARGS[@]}" --instances 2000 --distinct $distinct --repeat 10 --out "$d" | sed "s/^{/{\"distinct\": $distinct, \"round\": $round, /")"
+      emit "$(OPENBLAS_NUM_THREADS=1 taskset -c 1 "$PY" bench/peers/labels_numpy.py "$d/input.npz" "$d/numpy_output.npz" --repeat 10 | sed "s/^{/{\"distinct\": $distinct, \"round\": $round, /")"
+    done
     emit "$("$PY" bench/compare_labels.py "$d/rust_output.npz" "$d/numpy_output.npz")"
   done
 fi

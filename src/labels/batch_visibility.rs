@@ -120,18 +120,19 @@ pub fn visibility_all(
         let front = z > 0.0;
         // floor(u) in [0, w) iff 0 <= u < w; truncation is floor there. Branch-free, so the mask loads of
         // successive keypoints overlap: the index is clamped into the mask and the flag masks the result.
-        let inside = front && u >= 0.0 && v >= 0.0 && u < w && v < h;
+        let inside = front & (u >= 0.0) & (v >= 0.0) & (u < w) & (v < h);
         let col = u.clamp(0.0, (w - 1.0).max(0.0)) as usize; // NaN casts to 0
         let row = v.clamp(0.0, (h - 1.0).max(0.0)) as usize;
         let idx = (row * stride + col).min(last);
-        let ex = inside && mask.data.get(idx).is_some_and(|&m| m != 0);
+        let set = mask.data.get(idx).is_some_and(|&m| m != 0);
+        let ex = inside & set;
         let inn = p.dn[i] > 0.0;
         if front {
             out.uv[i] = [u as f32, v as f32];
         }
         out.v_ex[i] = ex as u8;
         out.v_in[i] = inn as u8;
-        out.v[i] = (ex && inn) as u8;
+        out.v[i] = (ex & inn) as u8;
     }
     out
 }
