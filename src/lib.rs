@@ -31,5 +31,7 @@ pub mod geometry;
 pub mod jobs;
 pub mod labels;
 pub mod objects;
+pub mod raytrace;
 pub mod render;
+pub mod report;
 pub mod util;

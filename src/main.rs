@@ -8,9 +8,11 @@ use vapo_synth::geometry::Camera;
 use vapo_synth::jobs::bench;
 use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
 use vapo_synth::jobs::label::{label_dataset, LabelOptions};
+use vapo_synth::jobs::report::visibility_report;
 use vapo_synth::labels::LabelParams;
 use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
 use vapo_synth::objects::{Builtin, CardParams};
+use vapo_synth::report::visibility::VisibilityReportOptions;
 
 #[derive(Parser)]
 #[command(
@@ -107,9 +109,35 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Reports (visibility: back-face rule vs ray tracing).
+    #[command(subcommand)]
+    Report(ReportCommand),
     /// Benchmarks (see bench/run.sh, which runs the peers on the same input).
     #[command(subcommand, hide = true)]
     Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum ReportCommand {
+    /// Accuracy of the back-face internal visibility against BVH ray tracing, per object and overall.
+    Visibility {
+        /// BOP models folder with obj_XXXXXX.ply (and models_info.json).
+        #[arg(long)]
+        models: PathBuf,
+        #[arg(long, value_delimiter = ',')]
+        ids: Option<Vec<u32>>,
+        /// Views per object (camera centres 2 x diameter x Fibonacci directions).
+        #[arg(long, default_value_t = 8)]
+        views: usize,
+        /// Segment end tolerance as a fraction of the diameter.
+        #[arg(long, default_value_t = 1e-3)]
+        eps: f64,
+        #[command(flatten)]
+        kp: KeypointArgs,
+        /// Output folder for report.json, report.md, report.svg, report.png.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -248,6 +276,31 @@ fn run() -> Result<()> {
             };
             let n = write_fixture(&spec, &out)?;
             eprintln!("wrote {n} images to {}", out.display());
+        }
+        Command::Report(ReportCommand::Visibility {
+            models,
+            ids,
+            views,
+            eps,
+            kp,
+            out,
+        }) => {
+            let t0 = std::time::Instant::now();
+            let opts = VisibilityReportOptions {
+                views,
+                eps_fraction: eps,
+            };
+            let r = visibility_report(&models, ids.as_deref(), kp.params(), opts, &out)?;
+            eprintln!(
+                "{} objects, {} views: binary precision {:.1}%, accuracy {:.1}%, PPR@N' {:.1}% ({:.2} s) -> {}",
+                r.objects.len(),
+                r.overall.views,
+                100.0 * r.overall.binary_precision,
+                100.0 * r.overall.binary_accuracy,
+                100.0 * r.overall.ppr_top_k[1].precision,
+                t0.elapsed().as_secs_f64(),
+                out.display()
+            );
         }
         Command::Bench(BenchCommand::Labels {
             mesh,

@@ -1,0 +1,81 @@
+//! `report visibility`: loads the models, builds cards and BVHs in memory, evaluates the back-face rule
+//! against ray tracing and writes `report.json`, `report.md`, `report.svg` and `report.png`.
+
+use crate::objects::card::{CardParams, CardSource, ObjectCard};
+use crate::objects::model_info::{read_models_info, ModelInfo};
+use crate::objects::prepare::list_models;
+use crate::objects::source::{load_mesh_file, sha256_hex};
+use crate::raytrace::MeshBvh;
+use crate::report::visibility::{
+    assemble, object_stats, VisibilityReport, VisibilityReportOptions,
+};
+use crate::util::atomic::write_atomic;
+use anyhow::{bail, Context, Result};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Runs the report for the models of a BOP folder (all, or `ids`) and writes it into `out`.
+pub fn visibility_report(
+    models: &Path,
+    ids: Option<&[u32]>,
+    params: CardParams,
+    opts: VisibilityReportOptions,
+    out: &Path,
+) -> Result<VisibilityReport> {
+    if opts.views == 0 || opts.views > 100_000 {
+        bail!("--views must be in 1..=100000, got {}", opts.views);
+    }
+    if !(opts.eps_fraction > 0.0 && opts.eps_fraction < 0.1) {
+        bail!(
+            "--eps must be in (0, 0.1) (a fraction of the diameter), got {}",
+            opts.eps_fraction
+        );
+    }
+    let files = list_models(models)?;
+    let info_path = models.join("models_info.json");
+    let infos: BTreeMap<u32, ModelInfo> = if info_path.exists() {
+        read_models_info(&info_path)?
+    } else {
+        BTreeMap::new()
+    };
+    let wanted: Vec<u32> = ids
+        .map(|i| i.to_vec())
+        .unwrap_or_else(|| files.keys().copied().collect());
+    if wanted.is_empty() {
+        bail!("{}: no obj_XXXXXX.ply files", models.display());
+    }
+    let stats = wanted
+        .par_iter()
+        .map(|id| {
+            let path = files
+                .get(id)
+                .with_context(|| format!("{}: has no obj_{id:06}.ply", models.display()))?;
+            let mesh = load_mesh_file(path)?;
+            let info = infos
+                .get(id)
+                .cloned()
+                .unwrap_or_else(|| ModelInfo::compute(&mesh.positions));
+            let bytes =
+                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            let source = CardSource {
+                file: path.display().to_string(),
+                sha256: sha256_hex(&bytes),
+            };
+            let card = ObjectCard::build(*id, &mesh, &info, params, source, path)?;
+            let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+            Ok(object_stats(&card, &bvh, &opts))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let report = assemble(stats, opts);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let chart = report.chart();
+    write_atomic(
+        &out.join("report.json"),
+        (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
+    )?;
+    write_atomic(&out.join("report.md"), report.to_markdown().as_bytes())?;
+    write_atomic(&out.join("report.svg"), chart.to_svg().as_bytes())?;
+    write_atomic(&out.join("report.png"), &chart.to_png())?;
+    Ok(report)
+}

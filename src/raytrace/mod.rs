@@ -1,0 +1,9 @@
+//! Ray tracing on the CPU (obvhs BVH, f64 triangle tests): exact self-occlusion of keypoints, and
+//! reference instance-id / depth buffers that the renderer is checked against.
+
+pub mod mesh_bvh;
+pub mod reference_buffers;
+pub mod triangle;
+pub mod visibility;
+
+pub use mesh_bvh::MeshBvh;
