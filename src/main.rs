@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use vapo_synth::geometry::Camera;
 use vapo_synth::jobs::bench;
 use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
-use vapo_synth::jobs::label::{label_dataset, LabelOptions};
+use vapo_synth::jobs::label::{label_dataset, ExternalSource, InternalSource, LabelOptions};
 use vapo_synth::jobs::report::visibility_report;
 use vapo_synth::labels::LabelParams;
 use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
@@ -48,6 +48,18 @@ impl KeypointArgs {
     }
 }
 
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum VisibilityArg {
+    BackFace,
+    Raytraced,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum ExternalArg {
+    Mask,
+    Depth,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Write object cards (keypoints, normals, k-NN, t_ppr, p_sym) for a BOP models folder or built-ins.
@@ -83,6 +95,15 @@ enum Command {
         /// Visible fraction below which the first N/2 FPS keypoints are selected.
         #[arg(long, default_value_t = 0.1)]
         min_visible_fraction: f64,
+        /// Internal visibility: the paper's back-face rule, or exact ray-traced self-occlusion.
+        #[arg(long, value_enum, default_value = "back-face")]
+        visibility: VisibilityArg,
+        /// External visibility: from mask_visib, or from the scene's depth images (depth/).
+        #[arg(long, value_enum, default_value = "mask")]
+        external: ExternalArg,
+        /// With --external depth: the largest |Z - depth| (mm) of a visible keypoint.
+        #[arg(long, default_value_t = 15.0)]
+        depth_tolerance: f64,
         /// Label all other scenes when one fails (the exit status still reports the failure).
         #[arg(long)]
         keep_going: bool,
@@ -227,8 +248,14 @@ fn run() -> Result<()> {
             split,
             kp,
             min_visible_fraction,
+            visibility,
+            external,
+            depth_tolerance,
             keep_going,
         } => {
+            if !(depth_tolerance.is_finite() && depth_tolerance > 0.0) {
+                bail!("--depth-tolerance must be a positive number of mm, got {depth_tolerance}");
+            }
             if !(0.0..=1.0).contains(&min_visible_fraction) {
                 bail!("--min-visible-fraction must be in [0, 1], got {min_visible_fraction}");
             }
@@ -238,6 +265,16 @@ fn run() -> Result<()> {
                 card: kp.params(),
                 labels: LabelParams {
                     min_visible_fraction,
+                },
+                internal: match visibility {
+                    VisibilityArg::BackFace => InternalSource::BackFace,
+                    VisibilityArg::Raytraced => InternalSource::Raytraced,
+                },
+                external: match external {
+                    ExternalArg::Mask => ExternalSource::Mask,
+                    ExternalArg::Depth => ExternalSource::Depth {
+                        tolerance_mm: depth_tolerance,
+                    },
                 },
                 keep_going,
                 progress: true,

@@ -270,3 +270,120 @@ fn keep_going_labels_the_good_scenes_and_still_fails() {
     assert!(root.join("train/000003/scene_kp_info.json").exists());
     assert!(!root.join("train/000002/kp").exists());
 }
+
+/// `--visibility raytraced` replaces V_in by exact self-occlusion; `--external depth` takes V_ex from the
+/// depth images. Both checked against an independent computation from the files.
+#[test]
+fn raytraced_and_depth_visibility_options() {
+    use vapo_synth::dataset::bop::read_scene_gt;
+    use vapo_synth::dataset::depth_png::read_depth_png;
+    use vapo_synth::geometry::Camera;
+    use vapo_synth::objects::source::load_mesh_file;
+    use vapo_synth::raytrace::visibility::raytraced_visibility;
+    use vapo_synth::raytrace::MeshBvh;
+    use vapo_synth::util::npz::read_npz;
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    // Mug (1) and rock (5): asymmetric, so the canonical pose is the annotated one.
+    ok(&[
+        "fixture",
+        "--out",
+        root.to_str().unwrap(),
+        "--ids",
+        "1,5",
+        "--images",
+        "3",
+        "--objects",
+        "2",
+        "--seed",
+        "4",
+    ]);
+    let r = root.to_str().unwrap();
+    ok(&["label", "--dataset", r, "--split", "train"]);
+    let scene = root.join("train/000001");
+    let default_kp: Vec<_> = (0..3)
+        .map(|im| read_npz(&std::fs::read(scene.join(format!("kp/{im:06}.npz"))).unwrap()).unwrap())
+        .collect();
+    ok(&[
+        "label",
+        "--dataset",
+        r,
+        "--split",
+        "train",
+        "--visibility",
+        "raytraced",
+        "--external",
+        "depth",
+        "--depth-tolerance",
+        "2",
+    ]);
+    let gt = read_scene_gt(&scene.join("scene_gt.json")).unwrap();
+    let cam = Camera::LINEMOD;
+    let mut hidden = 0;
+    let mut ex_agree = (0usize, 0usize);
+    for (im, insts) in &gt {
+        let kp = read_npz(&std::fs::read(scene.join(format!("kp/{im:06}.npz"))).unwrap()).unwrap();
+        let v_in = kp["v_in"].to_u8().unwrap();
+        let v_ex = kp["v_ex"].to_u8().unwrap();
+        let base_ex = default_kp[*im as usize]["v_ex"].to_u8().unwrap();
+        let base_in = default_kp[*im as usize]["v_in"].to_u8().unwrap();
+        let depth = read_depth_png(&scene.join(format!("depth/{im:06}.png")), 0.1).unwrap();
+        for (k, inst) in insts.iter().enumerate() {
+            let card = vapo_synth::objects::ObjectCard::load(&root.join("models_kp"), inst.obj_id)
+                .unwrap();
+            let mesh =
+                load_mesh_file(&root.join(format!("models/obj_{:06}.ply", inst.obj_id))).unwrap();
+            let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+            let pose = inst.pose();
+            let truth = raytraced_visibility(
+                &bvh,
+                &card.keypoints,
+                pose.camera_centre_in_model(),
+                1e-3 * card.info.diameter,
+            );
+            let n = card.n();
+            assert_eq!(
+                &v_in[k * n..(k + 1) * n],
+                &truth[..],
+                "image {im} instance {k}: V_in is not the ray-traced one"
+            );
+            hidden += (0..n)
+                .filter(|&i| base_in[k * n + i] == 1 && truth[i] == 0)
+                .count();
+            for (i, p) in card.keypoints.iter().enumerate() {
+                let x = pose.apply(*p);
+                let want = match cam.pixel_of(cam.project(x)) {
+                    Some((u, v)) if x.z > 0.0 => {
+                        let d = depth.mm[(v * cam.width + u) as usize] as f64;
+                        if d > 0.0 {
+                            (x.z - d).abs() <= 2.0
+                        } else {
+                            false
+                        }
+                    }
+                    _ => false,
+                };
+                // Missing depth falls back to the mask, which is empty where depth is missing here.
+                assert_eq!(
+                    v_ex[k * n + i] == 1,
+                    want,
+                    "image {im} instance {k} keypoint {i}"
+                );
+                if v_ex[k * n + i] == 1 {
+                    ex_agree.1 += 1;
+                    ex_agree.0 += (base_ex[k * n + i] == 1) as usize;
+                }
+            }
+        }
+    }
+    assert!(
+        hidden > 0,
+        "the mug's handle should hide some back-face-visible keypoints"
+    );
+    // Depth-visible keypoints are (but for silhouette edges) inside the visible mask; the converse does not
+    // hold, since depth also sees self-occlusion.
+    assert!(
+        ex_agree.1 > 100 && ex_agree.0 as f64 > 0.95 * ex_agree.1 as f64,
+        "{ex_agree:?}"
+    );
+}

@@ -1,8 +1,9 @@
 //! `fixture`: a small BOP dataset with official names (`models/`, `camera.json`,
-//! `{split}/{scene:06}/scene_gt.json`, `scene_camera.json`, `mask/`, `mask_visib/`), poses drawn from a
+//! `{split}/{scene:06}/scene_gt.json`, `scene_camera.json`, `mask/`, `mask_visib/`, `depth/`), poses drawn from a
 //! seeded ChaCha stream and masks from the CPU rasteriser. For tests and benchmarks of `label`.
 
 use crate::dataset::bop::{scene_json, DatasetCamera, GtInstance, ImageCamera};
+use crate::dataset::depth_png::encode_depth_png;
 use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::so3::rotation_from_uniforms;
 use crate::geometry::{Camera, Pose};
@@ -19,6 +20,9 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+/// Depth PNGs store `round(Z / 0.1 mm)`, as BOP's PBR images do.
+pub const DEPTH_SCALE: f64 = 0.1;
 
 /// What to generate.
 #[derive(Debug, Clone)]
@@ -124,6 +128,7 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         let dir = root.join(&spec.split).join(format!("{scene:06}"));
         std::fs::create_dir_all(dir.join("mask"))?;
         std::fs::create_dir_all(dir.join("mask_visib"))?;
+        std::fs::create_dir_all(dir.join("depth"))?;
         let per_image: Vec<Result<(u32, Vec<GtInstance>)>> = (0..spec.images)
             .into_par_iter()
             .map(|im| {
@@ -160,6 +165,8 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
                     })
                     .collect();
                 let frame = rasterise(&cam, &inst);
+                let (depth, _) = encode_depth_png(cam.width, cam.height, &frame.depth, DEPTH_SCALE);
+                write_atomic(&dir.join("depth").join(format!("{im:06}.png")), &depth)?;
                 for k in 0..gts.len() {
                     let full = encode_gray_png(cam.width, cam.height, &frame.silhouettes[k]);
                     let vis = encode_gray_png(cam.width, cam.height, &frame.visible_mask(k));
@@ -179,7 +186,7 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
                 im,
                 ImageCamera {
                     cam_K: cam.k_row_major(),
-                    depth_scale: 1.0,
+                    depth_scale: DEPTH_SCALE,
                     cam_R_w2c: None,
                     cam_t_w2c: None,
                 },

@@ -8,22 +8,48 @@
 use crate::dataset::bop::{
     list_scenes, mask_path, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json,
 };
+use crate::dataset::depth_png::read_depth_png;
 use crate::dataset::kp_files::{image_kp_npz, KpInfo};
 use crate::dataset::mask_png::read_mask_png;
 use crate::geometry::Camera;
+use crate::geometry::Pose;
 use crate::labels::instance::KeypointSet;
 use crate::labels::instance::LabelTables;
-use crate::labels::{label_instance, LabelParams};
+use crate::labels::instance::{label_instance_with, VisibilitySources};
+use crate::labels::LabelParams;
 use crate::objects::card::{CardParams, ObjectCard};
 use crate::objects::model_info::read_models_info;
 use crate::objects::prepare::{list_models, prepare_one};
+use crate::objects::source::load_mesh_file;
 use crate::objects::source::sha256_hex;
 use crate::objects::ObjectSource;
+use crate::raytrace::visibility::{raytraced_visibility, DEFAULT_EPS_FRACTION};
+use crate::raytrace::MeshBvh;
 use crate::util::atomic::write_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+
+/// Where internal visibility comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InternalSource {
+    /// The paper's back-face rule (Eq. visib_inner).
+    #[default]
+    BackFace,
+    /// Exact self-occlusion by ray tracing the object's mesh (segment tolerance 1e-3 x diameter).
+    Raytraced,
+}
+
+/// Where external visibility comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum ExternalSource {
+    /// The visible mask (Eq. visib_external).
+    #[default]
+    Mask,
+    /// The scene's depth images `depth/{im:06d}.png`: keypoint Z within `tolerance_mm` of the depth.
+    Depth { tolerance_mm: f64 },
+}
 
 /// Options of `label`.
 #[derive(Debug, Clone)]
@@ -32,8 +58,18 @@ pub struct LabelOptions {
     pub split: String,
     pub card: CardParams,
     pub labels: LabelParams,
+    pub internal: InternalSource,
+    pub external: ExternalSource,
     pub keep_going: bool,
     pub progress: bool,
+}
+
+/// What labelling needs of one object: its card, the card's label tables, and its BVH when
+/// visibility is ray-traced.
+pub struct LabelObject {
+    pub card: ObjectCard,
+    pub tables: LabelTables,
+    pub bvh: Option<MeshBvh>,
 }
 
 /// What `label` did.
@@ -101,14 +137,14 @@ struct SceneOutput {
     fallbacks: usize,
 }
 
-#[allow(clippy::too_many_arguments)]
 fn label_scene(
     scene_dir: &Path,
-    cards: &BTreeMap<u32, (ObjectCard, LabelTables)>,
+    cards: &BTreeMap<u32, LabelObject>,
     dataset_camera: Option<(u32, u32)>,
-    params: &LabelParams,
+    opts: &LabelOptions,
     bar: &ProgressBar,
 ) -> Result<SceneOutput, LabelError> {
+    let params = &opts.labels;
     let gt_path = scene_dir.join("scene_gt.json");
     let cam_path = scene_dir.join("scene_camera.json");
     let gt = read_scene_gt(&gt_path).map_err(|e| LabelError(e.to_string()))?;
@@ -127,8 +163,10 @@ fn label_scene(
             let mut labels = Vec::with_capacity(insts.len());
             let mut infos = Vec::with_capacity(insts.len());
             let mut n_card = None;
+            let mut depth = None;
             for (gt_id, inst) in insts.iter().enumerate() {
-                let (card, tables) = &cards[&inst.obj_id];
+                let obj = &cards[&inst.obj_id];
+                let (card, tables) = (&obj.card, &obj.tables);
                 if *n_card.get_or_insert(card.n()) != card.n() {
                     return Err(err(
                         scene_dir,
@@ -146,11 +184,44 @@ fn label_scene(
                 }
                 let camera = Camera::from_k(&cam.cam_K, w, h);
                 let set = KeypointSet::new(card, tables);
-                let l = label_instance(&set, &inst.pose(), &camera, &mask.view(), params);
+                if depth.is_none() {
+                    if let ExternalSource::Depth { tolerance_mm } = opts.external {
+                        let dp = scene_dir.join("depth").join(format!("{im_id:06}.png"));
+                        let d = read_depth_png(&dp, cam.depth_scale).map_err(|e| err(&dp, e))?;
+                        if (d.width, d.height) != (w, h) {
+                            return Err(err(
+                                &dp,
+                                format!("is {}x{}, the camera is {w}x{h}", d.width, d.height),
+                            ));
+                        }
+                        depth = Some((d, tolerance_mm));
+                    }
+                }
+                let eps = DEFAULT_EPS_FRACTION * card.info.diameter;
+                let raytraced = |cp: &Pose| {
+                    let bvh = obj
+                        .bvh
+                        .as_ref()
+                        .expect("BVHs are built for ray-traced visibility");
+                    raytraced_visibility(bvh, &card.keypoints, cp.camera_centre_in_model(), eps)
+                };
+                let sources = VisibilitySources {
+                    internal: (opts.internal == InternalSource::Raytraced)
+                        .then_some(&raytraced as &(dyn Fn(&Pose) -> Vec<u8> + Sync)),
+                    depth: depth.as_ref().map(|(d, t)| (d.mm.as_slice(), *t)),
+                };
+                let l = label_instance_with(
+                    &set,
+                    &inst.pose(),
+                    &camera,
+                    &mask.view(),
+                    params,
+                    &sources,
+                );
                 infos.push(KpInfo::new(gt_id, inst.obj_id, &l));
                 labels.push(l);
             }
-            let n = n_card.unwrap_or_else(|| cards.values().next().map_or(0, |c| c.0.n()));
+            let n = n_card.unwrap_or_else(|| cards.values().next().map_or(0, |c| c.card.n()));
             let refs: Vec<_> = labels.iter().collect();
             let gt_ids: Vec<i32> = (0..labels.len() as i32).collect();
             let npz = image_kp_npz(&refs, &gt_ids, n);
@@ -269,7 +340,14 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
         let (id, card, fresh) = r?;
         summary.cards_prepared += fresh as usize;
         let tables = LabelTables::new(&card);
-        cards.insert(id, (card, tables));
+        let bvh = if opts.internal == InternalSource::Raytraced {
+            let path = &models[&id];
+            let mesh = load_mesh_file(path).map_err(|e| LabelError(e.to_string()))?;
+            Some(MeshBvh::new(&mesh.positions, &mesh.triangles))
+        } else {
+            None
+        };
+        cards.insert(id, LabelObject { card, tables, bvh });
     }
 
     let bar = if opts.progress {
@@ -282,7 +360,7 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
             .expect("valid template"),
     );
     for (_, dir) in &scene_ok {
-        let result = label_scene(dir, &cards, dataset_camera, &opts.labels, &bar)
+        let result = label_scene(dir, &cards, dataset_camera, opts, &bar)
             .and_then(|out| commit_scene(dir, &out).map(|_| out));
         match result {
             Ok(out) => {

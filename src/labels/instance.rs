@@ -5,6 +5,7 @@ use super::mask::MaskView;
 use super::ppr::PprColumns;
 use super::selection::select_keypoints;
 use super::symmetry::{canonical_pose, Canonical};
+use super::visibility::{external_visibility_depth, overall_visibility};
 use crate::geometry::{Camera, Pose, Symmetries};
 use crate::objects::ObjectCard;
 use glam::DVec3;
@@ -81,6 +82,15 @@ pub struct InstanceLabels {
     pub n_vis: usize,
 }
 
+/// Alternative sources of visibility (DESIGN section 5: `visibility: "raytraced"`, `external: "depth"`).
+#[derive(Default, Clone, Copy)]
+pub struct VisibilitySources<'a> {
+    /// Replaces the back-face rule: the internal visibility of every keypoint under the canonical pose.
+    pub internal: Option<&'a (dyn Fn(&Pose) -> Vec<u8> + Sync)>,
+    /// Takes `V_ex` from a depth image (mm, row-major, camera size) with a tolerance in mm.
+    pub depth: Option<(&'a [f32], f64)>,
+}
+
 /// Labels an instance: canonical pose (section 6), then per keypoint `V_ex` (Eq. visib_external), `V_in`
 /// (Eq. visib_inner), `V` (Eq. visib_overall), importance `r = T_ppr s` (Eqs. def_restart_vector,
 /// ppr_solve) and the selection of N' = N/2 keypoints with its fallback.
@@ -91,11 +101,49 @@ pub fn label_instance(
     visible_mask: &MaskView,
     params: &LabelParams,
 ) -> InstanceLabels {
+    label_instance_with(
+        set,
+        pose,
+        camera,
+        visible_mask,
+        params,
+        &VisibilitySources::default(),
+    )
+}
+
+/// [`label_instance`] with visibility taken from other sources where `sources` says so.
+pub fn label_instance_with(
+    set: &KeypointSet,
+    pose: &Pose,
+    camera: &Camera,
+    visible_mask: &MaskView,
+    params: &LabelParams,
+    sources: &VisibilitySources,
+) -> InstanceLabels {
     let canonical = canonical_pose(pose, set.symmetries, set.keypoints, set.normals, set.p_sym);
     let cp = canonical.pose;
     let n = set.keypoints.len();
-    let Visibility { v_ex, v_in, v, uv } =
-        visibility_all(&set.tables.columns, &cp, camera, visible_mask);
+    let Visibility {
+        mut v_ex,
+        mut v_in,
+        mut v,
+        uv,
+    } = visibility_all(&set.tables.columns, &cp, camera, visible_mask);
+    if let Some(internal) = sources.internal {
+        v_in = internal(&cp);
+    }
+    if let Some((depth, tolerance)) = sources.depth {
+        for (i, p) in set.keypoints.iter().enumerate() {
+            v_ex[i] =
+                external_visibility_depth(cp.apply(*p), camera, depth, tolerance, visible_mask)
+                    as u8;
+        }
+    }
+    if sources.internal.is_some() || sources.depth.is_some() {
+        for i in 0..n {
+            v[i] = overall_visibility(v_ex[i] != 0, v_in[i] != 0) as u8;
+        }
+    }
     let count = |a: &[u8]| a.iter().filter(|&&x| x != 0).count();
     let (n_ex, n_in, n_vis) = (count(&v_ex), count(&v_in), count(&v));
     let importance: Vec<f32> = set

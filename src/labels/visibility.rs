@@ -32,3 +32,30 @@ pub fn internal_visibility(pose: &Pose, p: DVec3, n_p: DVec3) -> bool {
 pub fn overall_visibility(v_ex: bool, v_in: bool) -> bool {
     v_ex && v_in
 }
+
+/// External visibility from a depth image, the `external: "depth"` variant of Eq. visib_external:
+/// `V_ex(p) = 1` iff `Z > 0`, the pixel `(floor u, floor v)` is inside the image, and the depth `D` there
+/// (mm, row-major `width x height`) satisfies `|Z - D| <= tolerance`. Missing depth (`D = 0`) falls back to
+/// the visible mask at that pixel.
+pub fn external_visibility_depth(
+    x_c: DVec3,
+    camera: &Camera,
+    depth_mm: &[f32],
+    tolerance: f64,
+    visible_mask: &MaskView,
+) -> bool {
+    if x_c.z <= 0.0 {
+        return false;
+    }
+    match camera.pixel_of(camera.project(x_c)) {
+        None => false,
+        Some((i, j)) => {
+            let d = depth_mm[j as usize * camera.width as usize + i as usize] as f64;
+            if d > 0.0 {
+                (x_c.z - d).abs() <= tolerance
+            } else {
+                visible_mask.get(i, j)
+            }
+        }
+    }
+}

@@ -1,0 +1,100 @@
+//! BOP depth images: 16-bit grey PNGs holding `round(Z / depth_scale)` (0 = no depth).
+
+use std::path::Path;
+
+/// A depth image in millimetres (0 = missing).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthImage {
+    pub width: u32,
+    pub height: u32,
+    pub mm: Vec<f32>,
+}
+
+/// Decodes a 16-bit (or 8-bit) grey depth PNG and scales it by `depth_scale` to millimetres.
+pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    let dec = png::Decoder::new(std::io::Cursor::new(&bytes));
+    let mut reader = dec
+        .read_info()
+        .map_err(|e| format!("not a valid PNG: {e}"))?;
+    let mut buf = vec![0u8; reader.output_buffer_size()];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| format!("corrupt PNG data: {e}"))?;
+    if info.color_type != png::ColorType::Grayscale {
+        return Err(format!(
+            "depth must be a grey PNG, this one is {:?}",
+            info.color_type
+        ));
+    }
+    let (w, h) = (info.width as usize, info.height as usize);
+    let mut mm = Vec::with_capacity(w * h);
+    for row in buf.chunks_exact(info.line_size).take(h) {
+        match info.bit_depth {
+            png::BitDepth::Sixteen => mm.extend(
+                row.chunks_exact(2)
+                    .take(w)
+                    .map(|b| (u16::from_be_bytes([b[0], b[1]]) as f64 * depth_scale) as f32),
+            ),
+            png::BitDepth::Eight => {
+                mm.extend(row.iter().take(w).map(|&b| (b as f64 * depth_scale) as f32))
+            }
+            d => return Err(format!("unsupported depth bit depth {d:?}")),
+        }
+    }
+    Ok(DepthImage {
+        width: info.width,
+        height: info.height,
+        mm,
+    })
+}
+
+/// Encodes `round(Z / depth_scale)` as a 16-bit grey PNG; values that do not fit are written 0 and
+/// counted (the second value).
+pub fn encode_depth_png(
+    width: u32,
+    height: u32,
+    z_mm: &[f32],
+    depth_scale: f64,
+) -> (Vec<u8>, usize) {
+    let mut data = Vec::with_capacity(z_mm.len() * 2);
+    let mut overflow = 0;
+    for &z in z_mm {
+        let q = (z as f64 / depth_scale).round();
+        let v = if (0.0..=65535.0).contains(&q) {
+            q as u16
+        } else {
+            overflow += 1;
+            0
+        };
+        data.extend_from_slice(&v.to_be_bytes());
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Sixteen);
+        enc.set_compression(png::Compression::Fast);
+        let mut w = enc.write_header().expect("writing to a Vec cannot fail");
+        w.write_image_data(&data)
+            .expect("buffer size matches the header");
+    }
+    (out, overflow)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depth_round_trip_and_overflow() {
+        let z = [0.0f32, 100.04, 6553.5, 7000.0];
+        let (png, overflow) = encode_depth_png(2, 2, &z, 0.1);
+        assert_eq!(overflow, 1);
+        let dir = std::env::temp_dir().join(format!("vapo-depth-{}.png", std::process::id()));
+        std::fs::write(&dir, &png).unwrap();
+        let d = read_depth_png(&dir, 0.1).unwrap();
+        std::fs::remove_file(&dir).unwrap();
+        assert_eq!(d.mm, vec![0.0, 100.0, 6553.5, 0.0]);
+    }
+}
