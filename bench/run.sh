@@ -5,9 +5,11 @@
 #   bash bench/run.sh            # all
 #   bash bench/run.sh labels     # per-instance labels vs numpy (one core)
 #   bash bench/run.sh label      # `label` on a 1000-image BOP dataset vs PIL + numpy
+#   bash bench/run.sh raycast    # occlusion / closest-hit rays/s vs Open3D, and the visibility report time
 #   bash bench/run.sh prepare    # FPS, k-NN, t_ppr for N = 512 .. 4096
 #
-# Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it).
+# Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
+# for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what=${1:-all}
@@ -57,6 +59,18 @@ if [[ $what == all || $what == label ]]; then
     emit "$(python3 -c "print('{\"impl\": \"vapo-synth label\", \"threads\": $threads, \"images\": 1000, \"seconds\": %.3f, \"images_per_s\": %.1f}' % ($t1 - $t0, 1000 / ($t1 - $t0)))")"
   done
   emit "$(OPENBLAS_NUM_THREADS=1 "$PY" bench/peers/label_dataset_pil.py "$ds" train "$OUT/label_peer")"
+fi
+
+if [[ $what == all || $what == raycast ]]; then
+  # 1M segments from 2 x diameter to mesh vertices (the keypoint-visibility query); both on all cores.
+  d=$OUT/raycast
+  emit "$($B bench raycast "${MESH_ARGS[@]}" --rays 1000000 --repeat 3 --out "$d")"
+  emit "$("$PY" bench/peers/raycast_open3d.py "$d/input.npz" --repeat 3 --out "$d/open3d_output.npz")"
+  emit "$("$PY" bench/compare_raycast.py "$d/rust_output.npz" "$d/open3d_output.npz")"
+  t0=$(date +%s.%N)
+  $B report visibility --models "$DATA/lm/models" --out "$OUT/report" 2>/dev/null || true
+  t1=$(date +%s.%N)
+  emit "$(python3 -c "print('{\"impl\": \"vapo-synth report visibility\", \"seconds\": %.3f}' % ($t1 - $t0))")"
 fi
 
 if [[ $what == all || $what == prepare ]]; then

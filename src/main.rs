@@ -177,6 +177,17 @@ enum BenchCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Occlusion and closest-hit rays/s; writes the Open3D peer's input.
+    Raycast {
+        #[arg(long)]
+        mesh: Option<PathBuf>,
+        #[arg(long, default_value_t = 1_000_000)]
+        rays: usize,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// FPS, k-NN and t_ppr times for several N.
     Prepare {
         #[arg(long)]
@@ -346,6 +357,12 @@ fn run() -> Result<()> {
             repeat,
             out,
         }) => bench::bench_labels(mesh.as_deref(), instances, distinct, repeat, &out)?,
+        Command::Bench(BenchCommand::Raycast {
+            mesh,
+            rays,
+            repeat,
+            out,
+        }) => bench::bench_raycast(mesh.as_deref(), rays, repeat, &out)?,
         Command::Bench(BenchCommand::Prepare { mesh, n, k, c }) => {
             bench::bench_prepare(mesh.as_deref(), &n, k, c)?
         }

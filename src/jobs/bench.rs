@@ -202,3 +202,102 @@ pub fn bench_prepare(mesh: Option<&Path>, ns: &[usize], k: usize, c: f64) -> Res
     }
     Ok(())
 }
+
+/// Occlusion and closest-hit rays/s on one mesh: `rays` segments from points on a sphere of radius
+/// 2 x diameter to mesh vertices (the keypoint-visibility query), ending 1e-3 x diameter short. Writes
+/// `input.npz` for the Open3D peer and `rust_output.npz` (`occluded` u8, `t_hit` f32) for comparison.
+pub fn bench_raycast(mesh: Option<&Path>, rays: usize, repeat: usize, out: &Path) -> Result<()> {
+    use crate::raytrace::MeshBvh;
+    use rayon::prelude::*;
+    let source = match mesh {
+        Some(p) => ObjectSource::Cad {
+            path: p.to_path_buf(),
+            scale: 1.0,
+        },
+        None => ObjectSource::Builtin(Builtin::Mug),
+    };
+    let loaded = source.load()?;
+    let m = &loaded.mesh;
+    let info = ModelInfo::compute(&m.positions);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let f32v = |v: DVec3| DVec3::new(v.x as f32 as f64, v.y as f32 as f64, v.z as f32 as f64);
+    let mut origins = Vec::with_capacity(rays);
+    let mut dirs = Vec::with_capacity(rays);
+    let mut tfar = Vec::with_capacity(rays);
+    let eps = 1e-3 * info.diameter;
+    for _ in 0..rays {
+        let d = rotation_from_uniforms(uniform(&mut rng), uniform(&mut rng), uniform(&mut rng))
+            * DVec3::Z;
+        let o = f32v(info.centre() + 2.0 * info.diameter * d);
+        let p = m.positions[(rng.next_u64() % m.positions.len() as u64) as usize];
+        let dir = f32v(p - o);
+        origins.push(o);
+        dirs.push(dir);
+        tfar.push((1.0 - eps / dir.length()) as f32 as f64);
+    }
+    let t0 = Instant::now();
+    let bvh = MeshBvh::new(&m.positions, &m.triangles);
+    let build = t0.elapsed().as_secs_f64();
+    let mut best_occ = f64::INFINITY;
+    let mut best_closest = f64::INFINITY;
+    let mut occluded = Vec::new();
+    let mut t_hit = Vec::new();
+    for _ in 0..repeat.max(1) {
+        let t0 = Instant::now();
+        occluded = (0..rays)
+            .into_par_iter()
+            .map(|i| bvh.occluded(origins[i], dirs[i], 0.0, tfar[i]) as u8)
+            .collect::<Vec<u8>>();
+        best_occ = best_occ.min(t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        t_hit = (0..rays)
+            .into_par_iter()
+            .map(|i| {
+                bvh.closest(origins[i], dirs[i], 0.0)
+                    .map_or(f32::INFINITY, |h| h.0 as f32)
+            })
+            .collect::<Vec<f32>>();
+        best_closest = best_closest.min(t0.elapsed().as_secs_f64());
+    }
+    std::fs::create_dir_all(out)?;
+    let flat = |v: &[DVec3]| -> Vec<f32> {
+        v.iter()
+            .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect()
+    };
+    let tris: Vec<i32> = m
+        .triangles
+        .iter()
+        .flat_map(|t| t.map(|x| x as i32))
+        .collect();
+    let tf: Vec<f32> = tfar.iter().map(|&x| x as f32).collect();
+    let input = write_npz(&[
+        (
+            "vertices",
+            &Array::from_f32(&[m.positions.len(), 3], &flat(&m.positions)),
+        ),
+        (
+            "triangles",
+            &Array::from_i32(&[m.triangles.len(), 3], &tris),
+        ),
+        ("origins", &Array::from_f32(&[rays, 3], &flat(&origins))),
+        ("directions", &Array::from_f32(&[rays, 3], &flat(&dirs))),
+        ("tfar", &Array::from_f32(&[rays], &tf)),
+    ]);
+    write_atomic(&out.join("input.npz"), &input)?;
+    let output = write_npz(&[
+        ("occluded", &Array::from_u8(&[rays], &occluded)),
+        ("t_hit", &Array::from_f32(&[rays], &t_hit)),
+    ]);
+    write_atomic(&out.join("rust_output.npz"), &output)?;
+    println!(
+        "{}",
+        json!({
+            "impl": "vapo-synth", "bench": "raycast", "object": loaded.label, "rays": rays,
+            "triangles": m.triangles.len(), "build_s": build, "occlusion_s": best_occ,
+            "occlusion_rays_per_s": rays as f64 / best_occ, "closest_s": best_closest,
+            "closest_rays_per_s": rays as f64 / best_closest, "threads": rayon::current_num_threads(),
+        })
+    );
+    Ok(())
+}

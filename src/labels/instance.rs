@@ -82,11 +82,14 @@ pub struct InstanceLabels {
     pub n_vis: usize,
 }
 
+/// Internal visibility of every keypoint under a pose (e.g. by ray tracing).
+pub type InternalVisibilityFn<'a> = &'a (dyn Fn(&Pose) -> Vec<u8> + Sync);
+
 /// Alternative sources of visibility (DESIGN section 5: `visibility: "raytraced"`, `external: "depth"`).
 #[derive(Default, Clone, Copy)]
 pub struct VisibilitySources<'a> {
     /// Replaces the back-face rule: the internal visibility of every keypoint under the canonical pose.
-    pub internal: Option<&'a (dyn Fn(&Pose) -> Vec<u8> + Sync)>,
+    pub internal: Option<InternalVisibilityFn<'a>>,
     /// Takes `V_ex` from a depth image (mm, row-major, camera size) with a tolerance in mm.
     pub depth: Option<(&'a [f32], f64)>,
 }

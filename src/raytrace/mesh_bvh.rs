@@ -65,7 +65,7 @@ fn to_f32(v: DVec3) -> Vec3A {
 }
 
 impl MeshBvh {
-    /// Builds the BVH (obvhs `medium_build`, no spatial splits).
+    /// Builds the BVH (obvhs `very_slow_build`: SAH with pre-splits; the fastest traversal of its presets here).
     pub fn new(positions: &[DVec3], triangles: &[[u32; 3]]) -> MeshBvh {
         // A few f32 steps of the largest coordinate (5e-5 mm for a 100 mm object).
         let scale = positions
@@ -81,7 +81,7 @@ impl MeshBvh {
             .collect();
         let bvh = build_cwbvh(
             &prims,
-            BvhBuildParams::medium_build(),
+            BvhBuildParams::very_slow_build(),
             &mut Duration::default(),
         );
         let slot_face: Vec<u32> = bvh.primitive_indices.clone();
