@@ -13,14 +13,7 @@ pub struct DepthImage {
 /// Decodes a 16-bit (or 8-bit) grey depth PNG and scales it by `depth_scale` to millimetres.
 pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-    let dec = png::Decoder::new(std::io::Cursor::new(&bytes));
-    let mut reader = dec
-        .read_info()
-        .map_err(|e| format!("not a valid PNG: {e}"))?;
-    let mut buf = vec![0u8; reader.output_buffer_size()];
-    let info = reader
-        .next_frame(&mut buf)
-        .map_err(|e| format!("corrupt PNG data: {e}"))?;
+    let (info, buf) = super::png_frame::decode_png_frame(&bytes, png::Transformations::IDENTITY)?;
     if info.color_type != png::ColorType::Grayscale {
         return Err(format!(
             "depth must be a grey PNG, this one is {:?}",

@@ -28,15 +28,10 @@ pub fn read_mask_png(path: &Path) -> Result<Mask, String> {
 }
 
 pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
-    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
-    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = dec
-        .read_info()
-        .map_err(|e| format!("not a valid PNG: {e}"))?;
-    let mut buf = vec![0u8; reader.output_buffer_size()];
-    let info = reader
-        .next_frame(&mut buf)
-        .map_err(|e| format!("corrupt PNG data: {e}"))?;
+    let (info, mut buf) = super::png_frame::decode_png_frame(
+        bytes,
+        png::Transformations::EXPAND | png::Transformations::STRIP_16,
+    )?;
     let (w, h) = (info.width, info.height);
     let channels = match info.color_type {
         png::ColorType::Grayscale => 1,

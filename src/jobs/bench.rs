@@ -23,6 +23,18 @@ use serde_json::json;
 use std::path::Path;
 use std::time::Instant;
 
+/// The benchmark's mesh: the given file, or a built-in object.
+fn bench_mesh(mesh: Option<&Path>, default: Builtin) -> Result<crate::objects::source::LoadedMesh> {
+    let source = match mesh {
+        Some(p) => ObjectSource::Cad {
+            path: p.to_path_buf(),
+            scale: 1.0,
+        },
+        None => ObjectSource::Builtin(default),
+    };
+    Ok(source.load()?)
+}
+
 fn uniform(rng: &mut ChaCha8Rng) -> f64 {
     (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
 }
@@ -37,14 +49,7 @@ pub fn bench_labels(
     repeat: usize,
     out: &Path,
 ) -> Result<()> {
-    let source = match mesh {
-        Some(p) => ObjectSource::Cad {
-            path: p.to_path_buf(),
-            scale: 1.0,
-        },
-        None => ObjectSource::Builtin(Builtin::Mug),
-    };
-    let loaded = source.load()?;
+    let loaded = bench_mesh(mesh, Builtin::Mug)?;
     let info = ModelInfo::compute(&loaded.mesh.positions);
     let src = CardSource {
         file: loaded.label.clone(),
@@ -160,14 +165,7 @@ pub fn bench_labels(
 
 /// Times FPS, k-NN and `t_ppr` for each N over the vertices of `mesh`, with the inverse's accuracy.
 pub fn bench_prepare(mesh: Option<&Path>, ns: &[usize], k: usize, c: f64) -> Result<()> {
-    let source = match mesh {
-        Some(p) => ObjectSource::Cad {
-            path: p.to_path_buf(),
-            scale: 1.0,
-        },
-        None => ObjectSource::Builtin(Builtin::Rock),
-    };
-    let loaded = source.load()?;
+    let loaded = bench_mesh(mesh, Builtin::Rock)?;
     for &n in ns {
         if n > loaded.mesh.positions.len() {
             anyhow::bail!(
@@ -209,14 +207,7 @@ pub fn bench_prepare(mesh: Option<&Path>, ns: &[usize], k: usize, c: f64) -> Res
 pub fn bench_raycast(mesh: Option<&Path>, rays: usize, repeat: usize, out: &Path) -> Result<()> {
     use crate::raytrace::MeshBvh;
     use rayon::prelude::*;
-    let source = match mesh {
-        Some(p) => ObjectSource::Cad {
-            path: p.to_path_buf(),
-            scale: 1.0,
-        },
-        None => ObjectSource::Builtin(Builtin::Mug),
-    };
-    let loaded = source.load()?;
+    let loaded = bench_mesh(mesh, Builtin::Mug)?;
     let m = &loaded.mesh;
     let info = ModelInfo::compute(&m.positions);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
