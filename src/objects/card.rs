@@ -86,6 +86,8 @@ pub struct ObjectCard {
     pub t_ppr: Vec<f32>,
     /// For objects with discrete symmetries: keypoints internally visible from the best camera centre.
     pub p_sym: Option<Vec<u32>>,
+    /// The camera centre (index into the 2562 Fibonacci directions) that `p_sym` was taken from.
+    pub p_sym_view: Option<usize>,
 }
 
 /// The JSON side of a card.
@@ -195,8 +197,13 @@ impl ObjectCard {
         let knn = knn_graph(&keypoints, params.k);
         let t = ppr_matrix(&knn, params.n, params.k, params.c);
         let t_ppr = t.iter().map(|&v| v as f32).collect();
-        let p_sym = (!info.symmetries.discrete.is_empty())
-            .then(|| p_sym_keypoints(&keypoints, &normals, info.diameter).1);
+        let (p_sym_view, p_sym) = match info.symmetries.discrete.is_empty() {
+            true => (None, None),
+            false => {
+                let (view, ids) = p_sym_keypoints(&keypoints, &normals, info.diameter);
+                (Some(view), Some(ids))
+            }
+        };
         Ok(ObjectCard {
             obj_id,
             params,
@@ -208,6 +215,7 @@ impl ObjectCard {
             knn,
             t_ppr,
             p_sym,
+            p_sym_view,
         })
     }
 
@@ -247,13 +255,6 @@ impl ObjectCard {
     }
 
     pub fn to_json(&self, normals_computed: bool, computed_diameter: f64) -> CardJson {
-        let (view, count) = match &self.p_sym {
-            Some(p) => {
-                let (v, _) = p_sym_keypoints(&self.keypoints, &self.normals, self.info.diameter);
-                (Some(v), Some(p.len()))
-            }
-            None => (None, None),
-        };
         CardJson {
             card_format_version: CARD_FORMAT_VERSION,
             obj_id: self.obj_id,
@@ -265,8 +266,8 @@ impl ObjectCard {
             computed_diameter,
             model_info: RawModelInfo::from_info(&self.info),
             normals_computed,
-            p_sym_view: view,
-            p_sym_count: count,
+            p_sym_view: self.p_sym_view,
+            p_sym_count: self.p_sym.as_ref().map(|p| p.len()),
         }
     }
 
@@ -369,6 +370,7 @@ impl ObjectCard {
             knn: knn_i.into_iter().map(|v| v as u32).collect(),
             t_ppr,
             p_sym,
+            p_sym_view: js.p_sym_view,
         })
     }
 }
