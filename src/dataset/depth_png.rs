@@ -62,16 +62,7 @@ pub fn encode_depth_png(
         };
         data.extend_from_slice(&v.to_be_bytes());
     }
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, width, height);
-        enc.set_color(png::ColorType::Grayscale);
-        enc.set_depth(png::BitDepth::Sixteen);
-        enc.set_compression(png::Compression::Fast);
-        let mut w = enc.write_header().expect("writing to a Vec cannot fail");
-        w.write_image_data(&data)
-            .expect("buffer size matches the header");
-    }
+    let out = super::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data);
     (out, overflow)
 }
 

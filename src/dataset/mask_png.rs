@@ -69,17 +69,7 @@ pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
 
 /// Encodes an 8-bit grey PNG (no time or text chunks: the same pixels give the same bytes).
 pub fn encode_gray_png(width: u32, height: u32, data: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, width, height);
-        enc.set_color(png::ColorType::Grayscale);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.set_compression(png::Compression::Fast);
-        let mut w = enc.write_header().expect("writing to a Vec cannot fail");
-        w.write_image_data(data)
-            .expect("buffer size matches the header");
-    }
-    out
+    super::png_frame::encode_gray_png(width, height, png::BitDepth::Eight, data)
 }
 
 #[cfg(test)]

@@ -1,4 +1,5 @@
-//! Decoding the first frame of a PNG with human-readable errors (the caller adds the path).
+//! PNG frames: decoding the first frame with human-readable errors (the caller adds the path), and
+//! encoding grey images canonically (no time or text chunks: the same pixels give the same bytes).
 
 /// Decodes the first frame of `bytes` with `transformations`; returns the frame info and its rows.
 pub fn decode_png_frame(
@@ -15,4 +16,19 @@ pub fn decode_png_frame(
         .next_frame(&mut buf)
         .map_err(|e| format!("corrupt PNG data: {e}"))?;
     Ok((info, buf))
+}
+
+/// Encodes a grey image of `depth` bits (rows of big-endian samples for 16 bits).
+pub fn encode_gray_png(width: u32, height: u32, depth: png::BitDepth, data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(depth);
+        enc.set_compression(png::Compression::Fast);
+        let mut w = enc.write_header().expect("writing to a Vec cannot fail");
+        w.write_image_data(data)
+            .expect("buffer size matches the header");
+    }
+    out
 }

@@ -37,6 +37,12 @@ pub fn intersect_triangle(
     (t > t_min && t < t_max).then_some(t)
 }
 
+/// The corners of triangle `t`.
+#[inline]
+fn corners(positions: &[DVec3], t: [u32; 3]) -> [DVec3; 3] {
+    t.map(|i| positions[i as usize])
+}
+
 /// Whether any triangle meets the open segment `t_min < t < t_max` (brute force over all triangles).
 pub fn occluded_brute_force(
     positions: &[DVec3],
@@ -46,17 +52,9 @@ pub fn occluded_brute_force(
     t_min: f64,
     t_max: f64,
 ) -> bool {
-    triangles.iter().any(|&[a, b, c]| {
-        intersect_triangle(
-            origin,
-            dir,
-            positions[a as usize],
-            positions[b as usize],
-            positions[c as usize],
-            t_min,
-            t_max,
-        )
-        .is_some()
+    triangles.iter().any(|&t| {
+        let [a, b, c] = corners(positions, t);
+        intersect_triangle(origin, dir, a, b, c, t_min, t_max).is_some()
     })
 }
 
@@ -69,17 +67,10 @@ pub fn closest_brute_force(
     t_min: f64,
 ) -> Option<(f64, u32)> {
     let mut best: Option<(f64, u32)> = None;
-    for (i, &[a, b, c]) in triangles.iter().enumerate() {
+    for (i, &tri) in triangles.iter().enumerate() {
         let t_max = best.map_or(f64::INFINITY, |b| b.0);
-        if let Some(t) = intersect_triangle(
-            origin,
-            dir,
-            positions[a as usize],
-            positions[b as usize],
-            positions[c as usize],
-            t_min,
-            t_max,
-        ) {
+        let [a, b, c] = corners(positions, tri);
+        if let Some(t) = intersect_triangle(origin, dir, a, b, c, t_min, t_max) {
             best = Some((t, i as u32));
         }
     }
