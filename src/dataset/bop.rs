@@ -8,11 +8,11 @@ use std::path::{Path, PathBuf};
 /// An error reading a BOP file: the file and where in it.
 #[derive(Debug, thiserror::Error)]
 pub enum BopError {
-    #[error("{path}: cannot read: {source}")]
+    /// The OS error is part of the message (not a `source`), so it is printed once.
+    #[error("{path}: cannot read: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: {location}: {message}")]
     Malformed {
@@ -93,7 +93,7 @@ impl DatasetCamera {
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, BopError> {
     let text = std::fs::read_to_string(path).map_err(|e| BopError::Io {
         path: path.to_path_buf(),
-        source: e,
+        error: e,
     })?;
     serde_json::from_str(&text).map_err(|e| {
         BopError::malformed(
@@ -151,7 +151,7 @@ pub fn mask_path(scene_dir: &Path, kind: &str, im_id: u32, gt_id: usize) -> Path
 pub fn list_scenes(split_dir: &Path) -> Result<Vec<(u32, PathBuf)>, BopError> {
     let rd = std::fs::read_dir(split_dir).map_err(|e| BopError::Io {
         path: split_dir.to_path_buf(),
-        source: e,
+        error: e,
     })?;
     let mut out = Vec::new();
     for e in rd.flatten() {

@@ -4,11 +4,11 @@ use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ObjectError {
-    #[error("{path}: cannot read: {source}")]
+    /// The OS error is part of the message (not a `source`), so it is printed once.
+    #[error("{path}: cannot read: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// Malformed content at a location inside the file (`line 12`, `vertex 40`, `face 7`, `header`, ...).
     #[error("{path}: {location}: {message}")]
@@ -45,10 +45,10 @@ impl ObjectError {
         }
     }
 
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         ObjectError::Io {
             path: path.into(),
-            source,
+            error,
         }
     }
 
