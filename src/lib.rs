@@ -11,10 +11,11 @@
 //! cli (main.rs) ──> jobs (label, fixture: orchestration, files, progress)
 //!                     ├──> dataset (BOP reader/writer, per-image label files, mask PNGs)
 //!                     ├──> render  (cpu silhouette rasteriser for fixtures)
+//!                     ├──> raytrace, report (BVH visibility, reference buffers; the accuracy report)
 //!                     ├──> labels  (visibility, symmetry, ppr, selection: pure functions)
 //!                     └──> objects (mesh I/O, normals, model info, built-ins, FPS, k-NN, PPR matrix, cards)
 //!                            └──> geometry (pose, camera, projection, sphere sampling, symmetry transforms)
-//! util (npz containers, atomic writes) is used by every layer.
+//! util (npz containers, PNG frames, atomic writes, SIMD dispatch) is used by every layer.
 //! ```
 //!
 //! - [`geometry`] and [`labels`] are pure functions on plain data: no I/O, no globals. Each label equation

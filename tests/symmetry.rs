@@ -7,17 +7,18 @@ use common::*;
 use glam::DVec3;
 use rand::Rng;
 use std::f64::consts::PI;
+use vapo_synth::geometry::symmetry::axis_frame;
 use vapo_synth::geometry::{Camera, ContinuousSymmetry, DiscreteSymmetry, Pose};
-use vapo_synth::labels::symmetry::{apply_symmetry, continuous_angle, continuous_symmetry_at};
+use vapo_synth::labels::symmetry::{apply_symmetry, continuous_angle};
 use vapo_synth::objects::Builtin;
 
 /// `(R~^T t~) . n0` of Eq. visib_internal_detail's second term for the canonical pose at angle theta,
 /// computed by composing the poses numerically (not through the closed form).
 fn second_term(pose: &Pose, sym: &ContinuousSymmetry, theta: f64) -> f64 {
-    let s = continuous_symmetry_at(sym, theta);
+    let s = sym.at_angle(theta);
     let p = apply_symmetry(pose, &s);
     // n0 = u of the axis frame: the first row of Q.
-    let q = vapo_synth::labels::symmetry::axis_frame(sym.axis);
+    let q = axis_frame(sym.axis);
     let u = q.row(0);
     // -d.n = p.n + (R~^T t~).n for a model point p with normal n = n0; the first term does not depend
     // on theta, so the second is what the canonical angle must minimise.

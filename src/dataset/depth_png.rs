@@ -13,7 +13,8 @@ pub struct DepthImage {
 /// Decodes a 16-bit (or 8-bit) grey depth PNG and scales it by `depth_scale` to millimetres.
 pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-    let (info, buf) = super::png_frame::decode_png_frame(&bytes, png::Transformations::IDENTITY)?;
+    let (info, buf) =
+        crate::util::png_frame::decode_png_frame(&bytes, png::Transformations::IDENTITY)?;
     if info.color_type != png::ColorType::Grayscale {
         return Err(format!(
             "depth must be a grey PNG, this one is {:?}",
@@ -62,7 +63,7 @@ pub fn encode_depth_png(
         };
         data.extend_from_slice(&v.to_be_bytes());
     }
-    let out = super::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data);
+    let out = crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data);
     (out, overflow)
 }
 

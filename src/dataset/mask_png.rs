@@ -28,7 +28,7 @@ pub fn read_mask_png(path: &Path) -> Result<Mask, String> {
 }
 
 pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
-    let (info, mut buf) = super::png_frame::decode_png_frame(
+    let (info, mut buf) = crate::util::png_frame::decode_png_frame(
         bytes,
         png::Transformations::EXPAND | png::Transformations::STRIP_16,
     )?;
@@ -69,7 +69,7 @@ pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
 
 /// Encodes an 8-bit grey PNG (no time or text chunks: the same pixels give the same bytes).
 pub fn encode_gray_png(width: u32, height: u32, data: &[u8]) -> Vec<u8> {
-    super::png_frame::encode_gray_png(width, height, png::BitDepth::Eight, data)
+    crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Eight, data)
 }
 
 #[cfg(test)]

@@ -4,4 +4,3 @@ pub mod bop;
 pub mod depth_png;
 pub mod kp_files;
 pub mod mask_png;
-pub mod png_frame;

@@ -88,11 +88,6 @@ pub fn mat3_to_row_major(m: &DMat3) -> [f64; 9] {
     [r0.x, r0.y, r0.z, r1.x, r1.y, r1.z, r2.x, r2.y, r2.z]
 }
 
-/// Rotation by `angle` radians about the unit vector `axis` (right-handed).
-pub fn rotation_about(axis: DVec3, angle: f64) -> DMat3 {
-    DMat3::from_axis_angle(axis, angle)
-}
-
 /// Largest absolute entry of `R^T R - I`: how far a matrix is from orthonormal.
 pub fn orthonormality_error(r: &DMat3) -> f64 {
     let e = r.transpose() * *r - DMat3::IDENTITY;

@@ -1,6 +1,7 @@
 //! Canonical poses of symmetric objects (paper section "Handling Visibility of Symmetric Objects";
 //! DESIGN section 6). All labels of an instance use the canonical pose.
 
+use crate::geometry::symmetry::axis_frame;
 use crate::geometry::{ContinuousSymmetry, DiscreteSymmetry, Pose, Symmetries};
 use glam::{DMat3, DVec3};
 use serde::Serialize;
@@ -28,19 +29,6 @@ pub struct Canonical {
     pub choice: SymmetryChoice,
 }
 
-/// The orthonormal frame `Q` with rows `(u, w, a)` of DESIGN section 6: `u = normalize(e_x - (e_x.a) a)`
-/// (`e_y` instead when `|a.e_x| > 0.9`), `w = a x u`.
-pub fn axis_frame(a: DVec3) -> DMat3 {
-    let e = if a.dot(DVec3::X).abs() > 0.9 {
-        DVec3::Y
-    } else {
-        DVec3::X
-    };
-    let u = (e - e.dot(a) * a).normalize();
-    let w = a.cross(u);
-    DMat3::from_cols(u, w, a).transpose()
-}
-
 /// The analytic angle of Eq. cont_sym_analytic, written without the division: with `(a', b')` the first
 /// two entries of `Q (R^T t + o)`, `theta = atan2(-b', -a')` minimises `a' cos(theta) + b' sin(theta)`,
 /// i.e. the second term of Eq. visib_internal_detail for `n0 = u`, so `n0` faces the camera.
@@ -55,28 +43,15 @@ pub fn continuous_angle(pose: &Pose, sym: &ContinuousSymmetry) -> f64 {
     }
 }
 
-/// The symmetry `S_R = Q^T R_z(theta) Q`, `S_t = o - S_R o` about a continuous axis.
-pub fn continuous_symmetry_at(sym: &ContinuousSymmetry, theta: f64) -> DiscreteSymmetry {
-    let q = axis_frame(sym.axis);
-    let r = q.transpose() * DMat3::from_rotation_z(theta) * q;
-    DiscreteSymmetry {
-        r,
-        t: sym.offset - r * sym.offset,
-    }
-}
-
 /// Applies a symmetry to a pose: `(R S_R, R S_t + t)`.
 pub fn apply_symmetry(pose: &Pose, s: &DiscreteSymmetry) -> Pose {
-    Pose::new(pose.r * s.r, pose.r * s.t + pose.t)
+    pose.compose(&s.as_pose())
 }
 
 /// Resolves one continuous axis (base case): the pose with `theta` of [`continuous_angle`] applied.
 pub fn resolve_continuous(pose: &Pose, sym: &ContinuousSymmetry) -> (Pose, f64) {
     let theta = continuous_angle(pose, sym);
-    (
-        apply_symmetry(pose, &continuous_symmetry_at(sym, theta)),
-        theta,
-    )
+    (apply_symmetry(pose, &sym.at_angle(theta)), theta)
 }
 
 /// The score of a candidate pose on `p_sym`: (number of internally visible keypoints, sum of `d.n / |d|`).

@@ -154,16 +154,7 @@ impl BarChart {
     /// The chart as a PNG (no time chunks).
     pub fn to_png(&self) -> Vec<u8> {
         let (w, h, data) = self.to_rgb();
-        let mut out = Vec::new();
-        {
-            let mut enc = png::Encoder::new(&mut out, w, h);
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Eight);
-            let mut wr = enc.write_header().expect("writing to a Vec cannot fail");
-            wr.write_image_data(&data)
-                .expect("buffer size matches the header");
-        }
-        out
+        crate::util::png_frame::encode_png(w, h, png::ColorType::Rgb, png::BitDepth::Eight, &data)
     }
 }
 

@@ -1,5 +1,5 @@
 //! PNG frames: decoding the first frame with human-readable errors (the caller adds the path), and
-//! encoding grey images canonically (no time or text chunks: the same pixels give the same bytes).
+//! encoding images canonically (no time or text chunks: the same pixels give the same bytes).
 
 /// Decodes the first frame of `bytes` with `transformations`; returns the frame info and its rows.
 pub fn decode_png_frame(
@@ -20,10 +20,21 @@ pub fn decode_png_frame(
 
 /// Encodes a grey image of `depth` bits (rows of big-endian samples for 16 bits).
 pub fn encode_gray_png(width: u32, height: u32, depth: png::BitDepth, data: &[u8]) -> Vec<u8> {
+    encode_png(width, height, png::ColorType::Grayscale, depth, data)
+}
+
+/// Encodes an image of the given colour type and bit depth.
+pub fn encode_png(
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    data: &[u8],
+) -> Vec<u8> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, width, height);
-        enc.set_color(png::ColorType::Grayscale);
+        enc.set_color(color);
         enc.set_depth(depth);
         enc.set_compression(png::Compression::Fast);
         let mut w = enc.write_header().expect("writing to a Vec cannot fail");
