@@ -3,7 +3,7 @@
 //! A camera-frame point projects to `(u, v) = (fx X/Z + cx, fy Y/Z + cy)`; pixel (i, j) covers
 //! `[i, i+1) x [j, j+1)`, its centre is `(i + 0.5, j + 0.5)`, and a point's pixel is `(floor u, floor v)`.
 
-use glam::{DMat3, DVec2, DVec3};
+use glam::{DMat3, DMat4, DVec2, DVec3, DVec4};
 
 /// Intrinsics and image size.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,6 +65,28 @@ impl Camera {
         }
     }
 
+    /// The clip-space transform of a rasteriser drawing the image window `[ox, ox + cw) x [oy, oy + ch)`
+    /// (image pixels; `ox, oy` may be negative) onto a `cw x ch` canvas: column-vector matrix, rows
+    /// `[2fx/cw, 0, 2(cx-ox)/cw - 1, 0]`, `[0, -2fy/ch, 1 - 2(cy-oy)/ch, 0]`, `[0, 0, 0, near]`, `[0, 0, 1, 0]`.
+    ///
+    /// Framebuffer x then equals `u - ox` and y equals `v - oy`, so a rasteriser sampling pixel centres
+    /// follows bop_toolkit's convention (DESIGN section 3). Depth is reversed and infinite:
+    /// `z_ndc = near / Z`, 1 at the near plane, towards 0 far away (compare with "greater").
+    pub fn clip_from_camera(&self, ox: i64, oy: i64, cw: u32, ch: u32, near: f64) -> DMat4 {
+        let (cw, ch) = (cw as f64, ch as f64);
+        DMat4::from_cols(
+            DVec4::new(2.0 * self.fx / cw, 0.0, 0.0, 0.0),
+            DVec4::new(0.0, -2.0 * self.fy / ch, 0.0, 0.0),
+            DVec4::new(
+                2.0 * (self.cx - ox as f64) / cw - 1.0,
+                1.0 - 2.0 * (self.cy - oy as f64) / ch,
+                0.0,
+                1.0,
+            ),
+            DVec4::new(0.0, 0.0, near, 0.0),
+        )
+    }
+
     /// The viewing ray direction (camera frame, not normalised, z = 1) through the centre of pixel (i, j).
     pub fn pixel_centre_ray(&self, i: u32, j: u32) -> DVec3 {
         DVec3::new(
@@ -90,5 +112,29 @@ mod tests {
         assert_eq!(cam.pixel_of(DVec2::new(-0.01, 3.0)), None);
         assert_eq!(cam.pixel_of(DVec2::new(639.999, 479.999)), Some((639, 479)));
         assert_eq!(cam.pixel_of(DVec2::new(640.0, 3.0)), None);
+    }
+
+    #[test]
+    fn clip_transform_maps_points_to_framebuffer_pixels() {
+        let cam = Camera::LINEMOD;
+        let (ox, oy, cw, ch) = (-640i64, -480i64, 1920u32, 1440u32);
+        let m = cam.clip_from_camera(ox, oy, cw, ch, 1.0);
+        for x in [
+            DVec3::new(12.0, -30.0, 700.0),
+            DVec3::new(-400.0, 250.0, 350.0),
+        ] {
+            let c = m * x.extend(1.0);
+            let ndc = c.truncate() / c.w;
+            // Framebuffer coordinates (y down) equal (u - ox, v - oy); depth is near / Z.
+            let fb = DVec2::new(
+                (ndc.x + 1.0) * 0.5 * cw as f64,
+                (1.0 - ndc.y) * 0.5 * ch as f64,
+            );
+            let uv = cam.project(x);
+            assert!((fb.x - (uv.x - ox as f64)).abs() < 1e-9, "{fb} {uv}");
+            assert!((fb.y - (uv.y - oy as f64)).abs() < 1e-9, "{fb} {uv}");
+            assert!((ndc.z - 1.0 / x.z).abs() < 1e-15);
+            assert_eq!(c.w, x.z);
+        }
     }
 }

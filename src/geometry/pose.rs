@@ -19,6 +19,16 @@ impl Pose {
         Pose { r, t }
     }
 
+    /// The 4x4 model-to-camera transform `[R t; 0 1]`.
+    pub fn to_mat4(&self) -> glam::DMat4 {
+        glam::DMat4::from_cols(
+            self.r.x_axis.extend(0.0),
+            self.r.y_axis.extend(0.0),
+            self.r.z_axis.extend(0.0),
+            self.t.extend(1.0),
+        )
+    }
+
     /// Builds a pose from BOP's row-major `cam_R_m2c` (9 numbers) and `cam_t_m2c` (3 numbers).
     pub fn from_bop(r_row_major: &[f64; 9], t: &[f64; 3]) -> Self {
         Pose {

@@ -1,3 +1,7 @@
-//! Rendering. For now: a CPU silhouette / id-buffer rasteriser used to make test fixtures.
+//! Rendering. [`gpu`] is the wgpu renderer (the only module that touches wgpu); [`frame`] holds what it
+//! returns as CPU images and the CPU planning of its silhouette canvases; [`cpu_raster`] is a small CPU
+//! rasteriser used to make test fixtures without a GPU adapter.
 
 pub mod cpu_raster;
+pub mod frame;
+pub mod gpu;

@@ -1,0 +1,183 @@
+//! The wgpu renderer (the only module that touches wgpu). Headless: no window, no surface.
+//!
+//! [`GpuRenderer::new`] picks an adapter ([`adapter`]), opens a device whose errors are captured instead of
+//! panicking, and compiles the pipelines once; meshes are uploaded once per object ([`mesh_cache`]) and
+//! every frame reuses the same targets and buffers ([`geometry_pass`]). Frames come back as CPU images
+//! ([`crate::render::frame::GeometryFrame`]) through [`readback`]; every wait on the GPU is bounded.
+
+pub mod adapter;
+pub mod error;
+pub mod geometry_pass;
+pub mod mesh_cache;
+pub mod readback;
+
+pub use adapter::AdapterReport;
+pub use error::GpuError;
+pub use geometry_pass::{GeometryOptions, NEAR_MM};
+
+use crate::geometry::Camera;
+use crate::render::frame::{DrawInstance, GeometryFrame};
+use glam::DVec3;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// How long a frame may take before the renderer reports the device as hung.
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
+
+/// A headless renderer on one adapter.
+pub struct GpuRenderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    report: AdapterReport,
+    meshes: mesh_cache::MeshCache,
+    geometry: geometry_pass::GeometryPass,
+    lost: Arc<Mutex<Option<String>>>,
+    uncaptured: Arc<Mutex<Option<String>>>,
+    timeout: Duration,
+}
+
+impl GpuRenderer {
+    /// Opens the adapter chosen by [`adapter::choose_adapter`] (honouring `WGPU_BACKEND` and
+    /// `WGPU_ADAPTER_NAME`).
+    pub fn new() -> Result<GpuRenderer, GpuError> {
+        let backends = adapter::backends_from_env();
+        let (_instance, adapter) = adapter::choose_adapter(backends)?;
+        let report = AdapterReport::from_info(&adapter.get_info());
+        let name = report.to_string();
+        let downlevel = adapter.get_downlevel_capabilities();
+        if !downlevel
+            .flags
+            .contains(wgpu::DownlevelFlags::FRAGMENT_WRITABLE_STORAGE)
+        {
+            return Err(GpuError::Unsupported {
+                adapter: name,
+                reason: "fragment shaders cannot write storage buffers".into(),
+            });
+        }
+        let limits = adapter.limits();
+        if limits.max_storage_buffers_per_shader_stage < 2 {
+            return Err(GpuError::Unsupported {
+                adapter: name,
+                reason: "fewer than 2 storage buffers per shader stage".into(),
+            });
+        }
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("vapo-synth"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::RequestDevice {
+            adapter: name.clone(),
+            message: e.to_string(),
+        })?;
+        let lost = Arc::new(Mutex::new(None));
+        let lost_in = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            if let Ok(mut l) = lost_in.lock() {
+                *l = Some(format!("{reason:?}: {message}"));
+            }
+        });
+        // wgpu's default handler panics; keep the first error instead and report it from the next call.
+        let uncaptured = Arc::new(Mutex::new(None));
+        let uncaptured_in = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut u) = uncaptured_in.lock() {
+                u.get_or_insert_with(|| e.to_string());
+            }
+        }));
+        let geometry = geometry_pass::GeometryPass::new(&device);
+        let renderer = GpuRenderer {
+            device,
+            queue,
+            report,
+            meshes: Default::default(),
+            geometry,
+            lost,
+            uncaptured,
+            timeout: DEFAULT_TIMEOUT,
+        };
+        renderer.check("creating the pipelines")?;
+        Ok(renderer)
+    }
+
+    /// The adapter in use.
+    pub fn adapter(&self) -> &AdapterReport {
+        &self.report
+    }
+
+    /// Sets the bound on every wait for the GPU.
+    pub fn set_timeout(&mut self, timeout: Duration) {
+        self.timeout = timeout;
+    }
+
+    fn check(&self, during: &str) -> Result<(), GpuError> {
+        let adapter = self.report.to_string();
+        if let Some(message) = self.lost.lock().ok().and_then(|l| l.clone()) {
+            return Err(GpuError::DeviceLost { adapter, message });
+        }
+        if let Some(message) = self.uncaptured.lock().ok().and_then(|mut u| u.take()) {
+            return Err(GpuError::Device {
+                adapter,
+                during: during.into(),
+                message,
+            });
+        }
+        Ok(())
+    }
+
+    /// Whether a mesh was uploaded under `key`.
+    pub fn has_mesh(&self, key: u64) -> bool {
+        self.meshes.contains(key)
+    }
+
+    /// Uploads a mesh (model frame, mm) under `key`; frames refer to it by that key.
+    pub fn upload_mesh(
+        &mut self,
+        key: u64,
+        positions: &[DVec3],
+        triangles: &[[u32; 3]],
+    ) -> Result<(), GpuError> {
+        if let Some(bad) = triangles
+            .iter()
+            .flatten()
+            .find(|&&i| i as usize >= positions.len())
+        {
+            return Err(GpuError::InvalidRequest(format!(
+                "mesh {key}: vertex index {bad} out of range ({} vertices)",
+                positions.len()
+            )));
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        self.meshes.upload(&self.device, key, positions, triangles);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::OutOfMemory {
+                adapter: self.report.to_string(),
+                during: format!("uploading mesh {key} ({} triangles): {e}", triangles.len()),
+            });
+        }
+        self.check("uploading a mesh")
+    }
+
+    /// Renders the geometry buffers of one frame: id + depth, in-image and whole silhouettes.
+    pub fn render_geometry(
+        &mut self,
+        camera: &Camera,
+        instances: &[DrawInstance],
+        options: GeometryOptions,
+    ) -> Result<GeometryFrame, GpuError> {
+        self.check("before a frame")?;
+        let adapter = self.report.to_string();
+        let gpu = geometry_pass::FrameContext {
+            device: &self.device,
+            queue: &self.queue,
+            timeout: self.timeout,
+            adapter: &adapter,
+        };
+        let frame = self
+            .geometry
+            .render(&gpu, &self.meshes, camera, instances, options);
+        self.check("rendering a frame")?;
+        frame
+    }
+}

@@ -1,0 +1,374 @@
+//! The wgpu geometry renderer against the independent CPU references (ray-cast buffers, analytic pixel
+//! sets). Needs an adapter: a GPU, or lavapipe (`apt-get install -y mesa-vulkan-drivers libvulkan1`).
+
+mod common;
+
+use common::{random_pose, rng, test_data};
+use glam::{DMat3, DVec3};
+use vapo_synth::geometry::{Camera, Pose};
+use vapo_synth::objects::source::load_mesh_file;
+use vapo_synth::objects::{Builtin, Mesh};
+use vapo_synth::raytrace::reference_buffers::{reference_frame, PosedBvh};
+use vapo_synth::raytrace::MeshBvh;
+use vapo_synth::render::frame::DrawInstance;
+use vapo_synth::render::gpu::{GeometryOptions, GpuRenderer};
+
+fn renderer() -> GpuRenderer {
+    match GpuRenderer::new() {
+        Ok(r) => {
+            eprintln!("adapter: {}", r.adapter());
+            r
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn small_camera() -> Camera {
+    Camera {
+        fx: 100.0,
+        fy: 100.0,
+        cx: 32.0,
+        cy: 24.0,
+        width: 64,
+        height: 48,
+    }
+}
+
+/// A square `[x0, x1] x [y0, y1]` in the plane z = 0 of its model frame.
+fn square(x0: f64, x1: f64, y0: f64, y1: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    (
+        vec![
+            DVec3::new(x0, y0, 0.0),
+            DVec3::new(x1, y0, 0.0),
+            DVec3::new(x1, y1, 0.0),
+            DVec3::new(x0, y1, 0.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+}
+
+fn at_z(z: f64) -> Pose {
+    Pose::new(DMat3::IDENTITY, DVec3::new(0.0, 0.0, z))
+}
+
+#[test]
+fn fronto_parallel_square_id_buffer_is_the_analytic_pixel_set() {
+    let mut gpu = renderer();
+    let cam = small_camera();
+    // [-10.2, 9.7] x [-7.3, 10.1] at Z = 100 projects to [21.8, 41.7] x [16.7, 34.1].
+    let (pos, tris) = square(-10.2, 9.7, -7.3, 10.1);
+    gpu.upload_mesh(7, &pos, &tris).unwrap();
+    let f = gpu
+        .render_geometry(
+            &cam,
+            &[DrawInstance {
+                mesh: 7,
+                pose: at_z(100.0),
+            }],
+            GeometryOptions::default(),
+        )
+        .unwrap();
+    let mut count = 0;
+    for j in 0..48u32 {
+        for i in 0..64u32 {
+            let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
+            let inside = (21.8..=41.7).contains(&u) && (16.7..=34.1).contains(&v);
+            let k = (j * 64 + i) as usize;
+            assert_eq!(f.ids[k] == 1, inside, "pixel ({i}, {j})");
+            assert_eq!(f.masks[0].get(i, j), inside, "mask pixel ({i}, {j})");
+            if inside {
+                assert!((f.depth[k] - 100.0).abs() < 1e-4, "{}", f.depth[k]);
+                count += 1;
+            } else {
+                assert_eq!(f.depth[k], 0.0);
+            }
+        }
+    }
+    assert_eq!(count, 20 * 17);
+    assert_eq!(f.full[0].px_count, 20 * 17);
+    let b = f.full[0].bbox.unwrap();
+    assert_eq!([b.x_min, b.y_min, b.x_max, b.y_max], [22, 17, 41, 33]);
+}
+
+#[test]
+fn whole_silhouettes_leaving_the_image_are_counted_on_the_3x_canvas() {
+    let mut gpu = renderer();
+    let cam = small_camera();
+    // u in [32 + 10 (x0), 32 + 10 (x1)] for x at Z = 100 (fx = 100 => u = 32 + x).
+    // Square A: x in [-50.2, -20.0] (u in [-18.2, 12.0]), y in [-5.0, 5.0] (v in [19, 29]): leaves left.
+    let (pa, ta) = square(-50.2, -20.0, -5.0, 5.0);
+    // Square B: entirely right of the image, u in [70.3, 90.0] (inside the 3x canvas [-64, 128)).
+    let (pb, tb) = square(38.3, 58.0, -5.0, 5.0);
+    // Square C: larger than the whole 3x canvas horizontally: u in [-100, 200] -> clipped to [-64, 128).
+    let (pc, tc) = square(-132.0, 168.0, 10.0, 12.0);
+    gpu.upload_mesh(1, &pa, &ta).unwrap();
+    gpu.upload_mesh(2, &pb, &tb).unwrap();
+    gpu.upload_mesh(3, &pc, &tc).unwrap();
+    let inst = |mesh| DrawInstance {
+        mesh,
+        pose: at_z(100.0),
+    };
+    let f = gpu
+        .render_geometry(
+            &cam,
+            &[inst(1), inst(2), inst(3)],
+            GeometryOptions::default(),
+        )
+        .unwrap();
+    // Pixel centres i + 0.5 in [-18.2, 12.0] -> i in -18..=11 (30 columns); v in [19, 29] -> j in 19..=28.
+    assert_eq!(f.full[0].px_count, 30 * 10);
+    let b = f.full[0].bbox.unwrap();
+    assert_eq!([b.x_min, b.y_min, b.x_max, b.y_max], [-18, 19, 11, 28]);
+    assert_eq!(f.masks[0].count(), 12 * 10);
+    // B: i + 0.5 in [70.3, 90.0] -> i in 70..=89.
+    assert_eq!(f.full[1].px_count, 20 * 10);
+    assert_eq!(f.full[1].bbox.unwrap().x_min, 70);
+    assert_eq!(f.masks[1].count(), 0);
+    // C: v in [34, 36] -> j in 34..=35; columns -64..=127 of the 3x canvas (192).
+    assert_eq!(f.full[2].px_count, 192 * 2);
+    let c = f.full[2].bbox.unwrap();
+    assert_eq!([c.x_min, c.x_max], [-64, 127]);
+}
+
+/// Distance (pixels) from image point `q` to the projection of a camera-frame triangle (0 inside), and
+/// the Z where the ray through `q` meets the triangle's plane.
+fn projected_distance_and_plane_z(cam: &Camera, tri: [DVec3; 3], q: glam::DVec2) -> (f64, f64) {
+    let p: Vec<glam::DVec2> = tri.iter().map(|x| cam.project(*x)).collect();
+    let seg = |a: glam::DVec2, b: glam::DVec2| {
+        let ab = b - a;
+        let t = ((q - a).dot(ab) / ab.length_squared().max(1e-30)).clamp(0.0, 1.0);
+        (a + t * ab - q).length()
+    };
+    let s = |a: glam::DVec2, b: glam::DVec2| (b - a).perp_dot(q - a);
+    let (s0, s1, s2) = (s(p[0], p[1]), s(p[1], p[2]), s(p[2], p[0]));
+    let inside = (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0);
+    let dist = if inside {
+        0.0
+    } else {
+        seg(p[0], p[1]).min(seg(p[1], p[2])).min(seg(p[2], p[0]))
+    };
+    let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+    let d = DVec3::new((q.x - cam.cx) / cam.fx, (q.y - cam.cy) / cam.fy, 1.0);
+    (dist, n.dot(tri[0]) / n.dot(d))
+}
+
+/// Whether the renderer's depth at pixel (i, j) is that of a triangle of `mesh` whose projection passes
+/// within `tol` pixels of the pixel centre: a coverage difference below the rasteriser's sub-pixel
+/// precision (vertices snap to a fixed-point grid, 1/256 pixel on lavapipe), not a wrong surface.
+fn explained_by_subpixel_snapping(
+    cam: &Camera,
+    mesh: &Mesh,
+    pose: &Pose,
+    i: u32,
+    j: u32,
+    z: f64,
+    tol: f64,
+) -> bool {
+    let q = glam::DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
+    mesh.triangles.iter().any(|t| {
+        let tri = t.map(|v| pose.apply(mesh.positions[v as usize]));
+        if tri.iter().any(|x| x.z <= 1.0) {
+            return false;
+        }
+        let (dist, plane_z) = projected_distance_and_plane_z(cam, tri, q);
+        dist <= tol && (plane_z - z).abs() <= 0.5
+    })
+}
+
+/// The ray-cast reference and the renderer on one posed scene: (agreeing pixels, union of foregrounds,
+/// worst depth difference where both see the same instance, pixels whose depth differs by more than
+/// 0.5 mm only because of sub-pixel snapping).
+fn compare_with_reference(
+    gpu: &mut GpuRenderer,
+    cam: &Camera,
+    meshes: &[Mesh],
+    bvhs: &[MeshBvh],
+    poses: &[Pose],
+) -> (usize, usize, f64, usize) {
+    let scene: Vec<PosedBvh> = bvhs
+        .iter()
+        .zip(poses)
+        .map(|(b, p)| PosedBvh { bvh: b, pose: *p })
+        .collect();
+    let reference = reference_frame(cam, &scene);
+    let instances: Vec<DrawInstance> = (0..meshes.len())
+        .map(|k| DrawInstance {
+            mesh: k as u64,
+            pose: poses[k],
+        })
+        .collect();
+    let f = gpu
+        .render_geometry(cam, &instances, GeometryOptions::default())
+        .unwrap();
+    let (mut agree, mut union, mut worst, mut snapped) = (0, 0, 0f64, 0);
+    for (p, (&a, &b)) in f.ids.iter().zip(&reference.ids).enumerate() {
+        if a == 0 && b == 0 {
+            continue;
+        }
+        union += 1;
+        if a != b {
+            continue;
+        }
+        agree += 1;
+        let d = (f.depth[p] - reference.depth[p]).abs() as f64;
+        if d <= 0.5 {
+            worst = worst.max(d);
+            continue;
+        }
+        let (i, j) = ((p as u32) % cam.width, (p as u32) / cam.width);
+        let k = a as usize - 1;
+        assert!(
+            explained_by_subpixel_snapping(cam, &meshes[k], &poses[k], i, j, f.depth[p] as f64, 0.01),
+            "pixel ({i}, {j}): renderer depth {} vs ray cast {} is no surface of instance {k} near the pixel centre",
+            f.depth[p],
+            reference.depth[p]
+        );
+        snapped += 1;
+    }
+    (agree, union, worst, snapped)
+}
+
+#[test]
+fn posed_meshes_agree_with_the_ray_cast_reference() {
+    // Five real Linemod models at 640x480 when the data is there; the built-in objects otherwise.
+    let meshes: Vec<Mesh> = match test_data("GPU vs reference on Linemod") {
+        Some(d) => [1u32, 5, 6, 8, 9]
+            .iter()
+            .map(|id| load_mesh_file(&d.join(format!("lm/models/obj_{id:06}.ply"))).unwrap())
+            .collect(),
+        None => vec![
+            Builtin::Mug.mesh(),
+            Builtin::Can.mesh(),
+            Builtin::Brick.mesh(),
+            Builtin::Rock.mesh(),
+            Builtin::Spool.mesh(),
+        ],
+    };
+    let cam = Camera::LINEMOD;
+    let mut gpu = renderer();
+    for (k, m) in meshes.iter().enumerate() {
+        gpu.upload_mesh(k as u64, &m.positions, &m.triangles)
+            .unwrap();
+    }
+    let bvhs: Vec<MeshBvh> = meshes
+        .iter()
+        .map(|m| MeshBvh::new(&m.positions, &m.triangles))
+        .collect();
+    let mut r = rng(41);
+    let (mut agree, mut union, mut worst, mut snapped) = (0, 0, 0f64, 0);
+    for frame in 0..4 {
+        let poses: Vec<Pose> = meshes
+            .iter()
+            .enumerate()
+            .map(|(k, m)| {
+                let (lo, hi) = m.bbox();
+                let mut p = random_pose(&mut r, 0.5 * (lo + hi), 600.0);
+                p.t.x += (k as f64 - 2.0) * 70.0; // overlapping neighbours
+                p
+            })
+            .collect();
+        let (a, u, w, s) = compare_with_reference(&mut gpu, &cam, &meshes, &bvhs, &poses);
+        eprintln!(
+            "frame {frame}: {a}/{u} = {:.4}% agree, worst depth {w:.5} mm, {s} pixels on a sub-pixel crack",
+            100.0 * a as f64 / u as f64
+        );
+        agree += a;
+        union += u;
+        worst = worst.max(w);
+        snapped += s;
+    }
+    assert!(union > 40_000, "scene too small: {union} pixels");
+    let share = agree as f64 / union as f64;
+    assert!(share >= 0.995, "id buffers agree on {:.4}%", 100.0 * share);
+    assert!(worst <= 0.5, "depth differs by {worst} mm");
+    // Where depth differs by more, the renderer drew a surface whose edge passes within 0.01 px of the
+    // pixel centre (checked above for each such pixel); those must stay rare.
+    assert!(
+        snapped * 10_000 <= union,
+        "{snapped} snapped pixels of {union}"
+    );
+}
+
+#[test]
+fn instance_depth_equals_each_instance_drawn_alone_and_masks_its_silhouette() {
+    let mut gpu = renderer();
+    let meshes = [Builtin::Mug.mesh(), Builtin::Can.mesh()];
+    for (k, m) in meshes.iter().enumerate() {
+        gpu.upload_mesh(k as u64, &m.positions, &m.triangles)
+            .unwrap();
+    }
+    let cam = Camera {
+        width: 160,
+        height: 120,
+        fx: 200.0,
+        fy: 200.0,
+        cx: 80.0,
+        cy: 60.0,
+    };
+    let mut r = rng(5);
+    let instances: Vec<DrawInstance> = meshes
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let (lo, hi) = m.bbox();
+            let mut pose = random_pose(&mut r, 0.5 * (lo + hi), 500.0);
+            pose.t.x = pose.t.x * 0.2 + k as f64 * 30.0;
+            pose.t.y *= 0.2;
+            DrawInstance {
+                mesh: k as u64,
+                pose,
+            }
+        })
+        .collect();
+    let together = gpu
+        .render_geometry(
+            &cam,
+            &instances,
+            GeometryOptions {
+                instance_depth: true,
+            },
+        )
+        .unwrap();
+    let depths = together.instance_depth.as_ref().unwrap();
+    let mut occluded = 0;
+    for (k, inst) in instances.iter().enumerate() {
+        let alone = gpu
+            .render_geometry(&cam, &[*inst], GeometryOptions::default())
+            .unwrap();
+        assert_eq!(alone.masks[0], together.masks[k], "silhouette {k}");
+        for (p, (&d_alone, &d_together)) in alone.depth.iter().zip(&depths[k]).enumerate() {
+            assert_eq!(d_alone, d_together, "instance {k} pixel {p}");
+            if alone.ids[p] != 0 && together.ids[p] != k as u32 + 1 {
+                occluded += 1;
+            }
+            let (i, j) = ((p % 160) as u32, (p / 160) as u32);
+            assert_eq!(together.masks[k].get(i, j), alone.ids[p] != 0);
+        }
+    }
+    assert!(occluded > 50, "the scene should have overlaps ({occluded})");
+}
+
+#[test]
+fn bad_requests_are_errors_not_panics() {
+    let mut gpu = renderer();
+    let cam = small_camera();
+    let missing = gpu.render_geometry(
+        &cam,
+        &[DrawInstance {
+            mesh: 99,
+            pose: at_z(100.0),
+        }],
+        GeometryOptions::default(),
+    );
+    assert!(missing.unwrap_err().to_string().contains("not uploaded"));
+    let (pos, _) = square(0.0, 1.0, 0.0, 1.0);
+    let bad = gpu.upload_mesh(1, &pos, &[[0, 1, 9]]);
+    assert!(bad.unwrap_err().to_string().contains("out of range"));
+    let huge = Camera {
+        width: 1_000_000,
+        ..cam
+    };
+    assert!(gpu
+        .render_geometry(&huge, &[], GeometryOptions::default())
+        .is_err());
+}
