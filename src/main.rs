@@ -8,10 +8,13 @@ use vapo_synth::geometry::Camera;
 use vapo_synth::jobs::bench;
 use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
 use vapo_synth::jobs::label::{label_dataset, ExternalSource, InternalSource, LabelOptions};
+use vapo_synth::jobs::preview::{write_preview, PreviewOptions};
+use vapo_synth::jobs::render_gt::{render_gt, DepthRule, RenderGtOptions};
 use vapo_synth::jobs::report::visibility_report;
 use vapo_synth::labels::LabelParams;
 use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
 use vapo_synth::objects::{Builtin, CardParams};
+use vapo_synth::report::preview::PreviewColour;
 use vapo_synth::report::visibility::VisibilityReportOptions;
 
 #[derive(Parser)]
@@ -58,6 +61,12 @@ enum VisibilityArg {
 enum ExternalArg {
     Mask,
     Depth,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum ColourArg {
+    Visibility,
+    Importance,
 }
 
 #[derive(Subcommand)]
@@ -127,6 +136,50 @@ enum Command {
         objects: u32,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Render mask/, mask_visib/ and scene_gt_info.json (wgpu) for a BOP dataset from its scene_gt and
+    /// scene_camera, then its keypoint labels.
+    RenderGt {
+        /// Dataset root (with models/, camera.json and the split folder).
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Split folder, e.g. test.
+        #[arg(long)]
+        split: String,
+        /// Replace existing mask/, mask_visib/ and scene_gt_info.json.
+        #[arg(long)]
+        overwrite: bool,
+        /// With depth images: bop_toolkit's bop19 tolerance (mm).
+        #[arg(long, default_value_t = 15.0)]
+        delta: f64,
+        /// Ignore depth images (exclusive masks from the id buffer).
+        #[arg(long)]
+        ignore_depth: bool,
+        /// Masks and scene_gt_info only, no keypoint labels.
+        #[arg(long)]
+        no_labels: bool,
+        #[command(flatten)]
+        kp: KeypointArgs,
+    },
+    /// Draw one labelled image: mask outlines and keypoints coloured by visibility or importance.
+    Preview {
+        #[arg(long)]
+        dataset: PathBuf,
+        #[arg(long)]
+        split: String,
+        #[arg(long)]
+        scene: u32,
+        #[arg(long)]
+        image: u32,
+        /// Keypoint colours.
+        #[arg(long, value_enum, default_value = "visibility")]
+        colour: ColourArg,
+        /// Enlargement of the drawing (1 to 8), so that dense keypoints stay legible.
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=8))]
+        zoom: u32,
+        /// Output PNG.
         #[arg(long)]
         out: PathBuf,
     },
@@ -324,6 +377,81 @@ fn run() -> Result<()> {
             };
             let n = write_fixture(&spec, &out)?;
             eprintln!("wrote {n} images to {}", out.display());
+        }
+        Command::RenderGt {
+            dataset,
+            split,
+            overwrite,
+            delta,
+            ignore_depth,
+            no_labels,
+            kp,
+        } => {
+            if !(delta.is_finite() && delta >= 0.0) {
+                bail!("--delta must be a non-negative number of mm, got {delta}");
+            }
+            let labels = (!no_labels).then(|| LabelOptions {
+                root: dataset.clone(),
+                split: split.clone(),
+                card: kp.params(),
+                labels: LabelParams::default(),
+                internal: InternalSource::BackFace,
+                external: ExternalSource::Mask,
+                keep_going: false,
+                progress: true,
+            });
+            let opts = RenderGtOptions {
+                root: dataset,
+                split,
+                overwrite,
+                depth_rule: if ignore_depth {
+                    DepthRule::Ignore
+                } else {
+                    DepthRule::Bop19 { delta_mm: delta }
+                },
+                labels,
+                progress: true,
+            };
+            let s = render_gt(&opts)?;
+            eprintln!(
+                "rendered {} images, {} instances in {} scenes ({} with depth, bop19 rule) in {:.2} s ({:.1} frames/s) on {}",
+                s.images,
+                s.instances,
+                s.scenes,
+                s.images_with_depth,
+                s.render_seconds,
+                s.images as f64 / s.render_seconds.max(1e-9),
+                s.adapter
+            );
+            if let Some(l) = s.labels {
+                eprintln!(
+                    "labelled {} images, {} instances ({} fallbacks, {} cards prepared) in {:.2} s",
+                    l.images, l.instances, l.fallbacks, l.cards_prepared, l.seconds
+                );
+            }
+        }
+        Command::Preview {
+            dataset,
+            split,
+            scene,
+            image,
+            colour,
+            zoom,
+            out,
+        } => {
+            let n = write_preview(&PreviewOptions {
+                root: dataset,
+                split,
+                scene,
+                image,
+                colour: match colour {
+                    ColourArg::Visibility => PreviewColour::Visibility,
+                    ColourArg::Importance => PreviewColour::Importance,
+                },
+                zoom,
+                out: out.clone(),
+            })?;
+            eprintln!("drew {n} instances -> {}", out.display());
         }
         Command::Report(ReportCommand::Visibility {
             models,

@@ -2,5 +2,8 @@
 
 pub mod bench;
 pub mod fixture;
+pub mod frame_gt;
 pub mod label;
+pub mod preview;
+pub mod render_gt;
 pub mod report;

@@ -1,4 +1,4 @@
-//! A 3x5 pixel font for chart labels in PNG output (digits, lowercase letters, a few signs).
+//! A 3x5 pixel font for chart labels in PNG output (digits, letters (drawn lowercase), a few signs).
 
 /// The glyph of `c` as 5 rows of 3 columns (`#` = ink); unknown characters are blank.
 pub fn glyph(c: char) -> [&'static str; 5] {
@@ -48,6 +48,12 @@ pub fn glyph(c: char) -> [&'static str; 5] {
         ')' => [".#.", "..#", "..#", "..#", ".#."],
         '/' => ["..#", "..#", ".#.", "#..", "#.."],
         '\'' => [".#.", ".#.", "...", "...", "..."],
+        '_' => ["...", "...", "...", "...", "###"],
+        '=' => ["...", "###", "...", "###", "..."],
+        ',' => ["...", "...", "...", ".#.", "#.."],
+        '+' => ["...", ".#.", "###", ".#.", "..."],
+        '<' => ["..#", ".#.", "#..", ".#.", "..#"],
+        '>' => ["#..", ".#.", "..#", ".#.", "#.."],
         _ => ["...", "...", "...", "...", "..."],
     }
 }

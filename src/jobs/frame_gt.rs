@@ -1,0 +1,89 @@
+//! The BOP ground truth of one rendered frame: `mask` (full silhouettes in the image), `mask_visib`, and
+//! the `scene_gt_info` entries (DESIGN section 7).
+//!
+//! `mask_visib` is exclusive, from the id buffer, for rendered scenes; with a real depth image it follows
+//! bop_toolkit's `bop19` rule on distance images instead (and may then overlap, as BOP's masks do).
+
+use crate::dataset::gt_info::{gt_info, GtInfo, WholeSilhouette};
+use crate::dataset::visib_bop19::{distance_image, visible_bop19};
+use crate::geometry::Camera;
+use crate::render::frame::GeometryFrame;
+
+/// How `mask_visib` is decided.
+#[derive(Debug, Clone, Copy)]
+pub enum VisibilityRule<'a> {
+    /// Pixels where the instance is the nearest rendered surface.
+    IdBuffer,
+    /// bop_toolkit's `bop19` rule against a measured depth image (mm, 0 = missing).
+    Bop19 { depth_mm: &'a [f32], delta_mm: f64 },
+}
+
+/// Masks (0/255 per pixel) and `scene_gt_info` entries of every instance of a frame.
+#[derive(Debug, Clone)]
+pub struct FrameGt {
+    pub masks: Vec<Vec<u8>>,
+    pub masks_visib: Vec<Vec<u8>>,
+    pub gt_info: Vec<GtInfo>,
+}
+
+/// Computes the frame's ground truth. `valid(p)` says whether pixel p has a valid depth (`px_count_valid`):
+/// a measured depth > 0 for real data; the written depth > 0 for rendered data.
+pub fn frame_gt(
+    frame: &GeometryFrame,
+    camera: &Camera,
+    rule: VisibilityRule,
+    valid: &(dyn Fn(usize) -> bool + Sync),
+) -> Result<FrameGt, String> {
+    let (w, h) = (frame.width, frame.height);
+    let n_px = w as usize * h as usize;
+    let dist_test = match rule {
+        VisibilityRule::IdBuffer => None,
+        VisibilityRule::Bop19 { depth_mm, .. } => {
+            if depth_mm.len() != n_px {
+                return Err(format!(
+                    "depth image has {} pixels, the camera {w}x{h}",
+                    depth_mm.len()
+                ));
+            }
+            Some(distance_image(camera, depth_mm))
+        }
+    };
+    let mut out = FrameGt {
+        masks: Vec::with_capacity(frame.masks.len()),
+        masks_visib: Vec::with_capacity(frame.masks.len()),
+        gt_info: Vec::with_capacity(frame.masks.len()),
+    };
+    for (k, mask) in frame.masks.iter().enumerate() {
+        let mask_bytes = mask.to_bytes();
+        let visib: Vec<u8> = match (rule, &dist_test) {
+            (VisibilityRule::Bop19 { delta_mm, .. }, Some(dt)) => {
+                let own = frame
+                    .instance_depth
+                    .as_ref()
+                    .ok_or("the bop19 rule needs each instance's own depth (GeometryOptions::instance_depth)")?;
+                let dist_model = distance_image(camera, &own[k]);
+                visible_bop19(dt, &dist_model, delta_mm)
+                    .into_iter()
+                    .map(|v| if v { 255 } else { 0 })
+                    .collect()
+            }
+            _ => frame.visible_mask(k),
+        };
+        let full = frame.full[k];
+        let info = gt_info(
+            WholeSilhouette {
+                px_count: full.px_count,
+                bbox: full.bbox.map(|b| b.bop()),
+            },
+            w,
+            h,
+            |p| mask_bytes[p] != 0,
+            |p| visib[p] != 0,
+            valid,
+        );
+        out.masks.push(mask_bytes);
+        out.masks_visib.push(visib);
+        out.gt_info.push(info);
+    }
+    Ok(out)
+}

@@ -1,0 +1,237 @@
+//! `preview`: draws one labelled image of a BOP dataset (see [`crate::report::preview`]) from its files:
+//! `rgb/` (PNG or JPEG) or, without it, the depth image shaded; `mask/`, `mask_visib/` and `kp/`.
+
+use crate::dataset::bop::{read_scene_gt, DatasetCamera};
+use crate::dataset::depth_png::read_depth_png;
+use crate::dataset::mask_png::read_mask_png;
+use crate::report::canvas::RgbCanvas;
+use crate::report::preview::{draw_preview, PreviewColour, PreviewInstance};
+use crate::util::atomic::write_atomic;
+use crate::util::npz::read_npz;
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+
+/// Options of `preview`.
+#[derive(Debug, Clone)]
+pub struct PreviewOptions {
+    pub root: PathBuf,
+    pub split: String,
+    pub scene: u32,
+    pub image: u32,
+    pub colour: PreviewColour,
+    /// Enlargement factor of the drawing (1 to 8).
+    pub zoom: u32,
+    pub out: PathBuf,
+}
+
+/// The image's RGB, from `rgb/{im}.png` or `.jpg`, if present.
+fn read_rgb(scene_dir: &Path, im: u32) -> Result<Option<RgbCanvas>> {
+    let png_path = scene_dir.join("rgb").join(format!("{im:06}.png"));
+    if png_path.exists() {
+        let bytes =
+            std::fs::read(&png_path).with_context(|| format!("reading {}", png_path.display()))?;
+        let (info, data) = crate::util::png_frame::decode_png_frame(
+            &bytes,
+            png::Transformations::EXPAND | png::Transformations::STRIP_16,
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", png_path.display()))?;
+        let n = info.width as usize * info.height as usize;
+        let channels = data.len() / n.max(1);
+        let rgb: Vec<u8> = match channels {
+            1 => data[..n].iter().flat_map(|&g| [g, g, g]).collect(),
+            2 => data
+                .chunks_exact(2)
+                .take(n)
+                .flat_map(|p| [p[0], p[0], p[0]])
+                .collect(),
+            3 => data[..3 * n].to_vec(),
+            4 => data
+                .chunks_exact(4)
+                .take(n)
+                .flat_map(|p| [p[0], p[1], p[2]])
+                .collect(),
+            _ => bail!("{}: unsupported PNG layout", png_path.display()),
+        };
+        return Ok(Some(RgbCanvas {
+            width: info.width,
+            height: info.height,
+            data: rgb,
+        }));
+    }
+    let jpg_path = scene_dir.join("rgb").join(format!("{im:06}.jpg"));
+    if jpg_path.exists() {
+        let bytes =
+            std::fs::read(&jpg_path).with_context(|| format!("reading {}", jpg_path.display()))?;
+        let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
+        let pixels = dec
+            .decode()
+            .map_err(|e| anyhow::anyhow!("{}: not a valid JPEG: {e}", jpg_path.display()))?;
+        let info = dec.info().context("JPEG without a header")?;
+        let n = info.width as usize * info.height as usize;
+        let rgb: Vec<u8> = match info.pixel_format {
+            jpeg_decoder::PixelFormat::RGB24 => pixels,
+            jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&g| [g, g, g]).collect(),
+            other => bail!(
+                "{}: unsupported JPEG pixel format {other:?}",
+                jpg_path.display()
+            ),
+        };
+        if rgb.len() != 3 * n {
+            bail!(
+                "{}: decoded size does not match its header",
+                jpg_path.display()
+            );
+        }
+        return Ok(Some(RgbCanvas {
+            width: info.width as u32,
+            height: info.height as u32,
+            data: rgb,
+        }));
+    }
+    Ok(None)
+}
+
+/// The depth image shaded (near bright, far dark, missing black).
+fn shade_depth(z: &[f32], width: u32, height: u32) -> RgbCanvas {
+    let valid = z.iter().copied().filter(|&v| v > 0.0);
+    let (lo, hi) = valid.fold((f32::MAX, 0f32), |(a, b), v| (a.min(v), b.max(v)));
+    let span = (hi - lo).max(1.0);
+    let data = z
+        .iter()
+        .flat_map(|&v| {
+            let g = if v > 0.0 {
+                (235.0 - 175.0 * (v - lo) / span) as u8
+            } else {
+                0
+            };
+            [g, g, g]
+        })
+        .collect();
+    RgbCanvas {
+        width,
+        height,
+        data,
+    }
+}
+
+/// Writes the preview PNG; returns the number of instances drawn.
+pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
+    let scene_dir = opts
+        .root
+        .join(&opts.split)
+        .join(format!("{:06}", opts.scene));
+    let gt_path = scene_dir.join("scene_gt.json");
+    let gt = read_scene_gt(&gt_path)?;
+    let insts = gt
+        .get(&opts.image)
+        .with_context(|| format!("{}: no image {}", gt_path.display(), opts.image))?;
+    let kp_path = scene_dir.join("kp").join(format!("{:06}.npz", opts.image));
+    let kp_bytes = std::fs::read(&kp_path).with_context(|| {
+        format!(
+            "{}: no keypoint labels; run `vapo-synth label` (or `render-gt`) on this dataset first",
+            kp_path.display()
+        )
+    })?;
+    let kp = read_npz(&kp_bytes).map_err(|e| anyhow::anyhow!("{}: {e}", kp_path.display()))?;
+    let get = |name: &str| {
+        kp.get(name)
+            .with_context(|| format!("{}: no array `{name}`", kp_path.display()))
+    };
+    let conv = |r: Result<Vec<u8>, String>, name: &str| {
+        r.map_err(|e| anyhow::anyhow!("{}: `{name}`: {e}", kp_path.display()))
+    };
+    let v_ex = conv(get("v_ex")?.to_u8(), "v_ex")?;
+    let v_in = conv(get("v_in")?.to_u8(), "v_in")?;
+    let uv_arr = get("uv")?;
+    let uv: Vec<f32> = uv_arr
+        .to_f32()
+        .map_err(|e| anyhow::anyhow!("{}: `uv`: {e}", kp_path.display()))?;
+    let importance = get("importance")?
+        .to_f32()
+        .map_err(|e| anyhow::anyhow!("{}: `importance`: {e}", kp_path.display()))?;
+    let sel_arr = get("selected")?;
+    let selected = sel_arr
+        .to_i32()
+        .map_err(|e| anyhow::anyhow!("{}: `selected`: {e}", kp_path.display()))?;
+    let gt_ids = get("gt_ids")?
+        .to_i32()
+        .map_err(|e| anyhow::anyhow!("{}: `gt_ids`: {e}", kp_path.display()))?;
+    let (m, n) = (uv_arr.shape[0], *uv_arr.shape.get(1).unwrap_or(&0));
+    let n_sel = *sel_arr.shape.get(1).unwrap_or(&0);
+    if gt_ids.len() != m || v_ex.len() != m * n || v_in.len() != m * n || importance.len() != m * n
+    {
+        bail!("{}: array shapes disagree", kp_path.display());
+    }
+    let uv: Vec<[f32; 2]> = uv.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+
+    // Background and size.
+    let background = match read_rgb(&scene_dir, opts.image)? {
+        Some(c) => c,
+        None => {
+            let depth_path = scene_dir
+                .join("depth")
+                .join(format!("{:06}.png", opts.image));
+            let cam_path = opts.root.join("camera.json");
+            if depth_path.exists() {
+                let cams =
+                    crate::dataset::bop::read_scene_camera(&scene_dir.join("scene_camera.json"))?;
+                let scale = cams.get(&opts.image).map_or(1.0, |c| c.depth_scale);
+                let d = read_depth_png(&depth_path, scale)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", depth_path.display()))?;
+                shade_depth(&d.mm, d.width, d.height)
+            } else if cam_path.exists() {
+                let c: DatasetCamera = crate::dataset::bop::read_dataset_camera(&cam_path)?;
+                RgbCanvas::filled(c.width, c.height, [70, 70, 70])
+            } else {
+                bail!(
+                    "{}: no rgb/ or depth/ image and no camera.json to size the preview",
+                    scene_dir.display()
+                );
+            }
+        }
+    };
+    let (w, h) = (background.width, background.height);
+    let mut masks = Vec::with_capacity(m);
+    for &gt_id in &gt_ids {
+        let mut pair = Vec::with_capacity(2);
+        for kind in ["mask", "mask_visib"] {
+            let p = crate::dataset::bop::mask_path(&scene_dir, kind, opts.image, gt_id as usize);
+            pair.push(if p.exists() {
+                let mask =
+                    read_mask_png(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+                if (mask.width, mask.height) != (w, h) {
+                    bail!(
+                        "{}: is {}x{}, the image {w}x{h}",
+                        p.display(),
+                        mask.width,
+                        mask.height
+                    );
+                }
+                Some(mask.data)
+            } else {
+                None
+            });
+        }
+        masks.push(pair);
+    }
+    let instances: Vec<PreviewInstance> = (0..m)
+        .map(|k| {
+            let gt_id = gt_ids[k];
+            let obj = insts.get(gt_id as usize).map_or(0, |g| g.obj_id);
+            PreviewInstance {
+                label: format!("{gt_id} (obj {obj})"),
+                mask: masks[k][0].as_deref(),
+                mask_visib: masks[k][1].as_deref(),
+                uv: &uv[k * n..(k + 1) * n],
+                v_ex: &v_ex[k * n..(k + 1) * n],
+                v_in: &v_in[k * n..(k + 1) * n],
+                importance: &importance[k * n..(k + 1) * n],
+                selected: &selected[k * n_sel..(k + 1) * n_sel],
+            }
+        })
+        .collect();
+    let canvas = draw_preview(background, &instances, opts.colour, opts.zoom);
+    write_atomic(&opts.out, &canvas.to_png())
+        .with_context(|| format!("writing {}", opts.out.display()))?;
+    Ok(m)
+}
