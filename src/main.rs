@@ -9,7 +9,7 @@ use vapo_synth::jobs::bench;
 use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
 use vapo_synth::jobs::label::{label_dataset, ExternalSource, InternalSource, LabelOptions};
 use vapo_synth::jobs::preview::{write_preview, PreviewOptions};
-use vapo_synth::jobs::render_gt::{render_gt, DepthRule, RenderGtOptions};
+use vapo_synth::jobs::render_gt::{render_gt, DepthOutput, DepthRule, RenderGtOptions};
 use vapo_synth::jobs::report::visibility_report;
 use vapo_synth::labels::LabelParams;
 use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
@@ -61,6 +61,12 @@ enum VisibilityArg {
 enum ExternalArg {
     Mask,
     Depth,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum DepthArg {
+    Png,
+    Exr,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy)]
@@ -157,6 +163,10 @@ enum Command {
         /// Ignore depth images (exclusive masks from the id buffer).
         #[arg(long)]
         ignore_depth: bool,
+        /// Also write the rendered scene depth into depth_rendered/ (png: 16-bit, the image's depth_scale;
+        /// exr: float32 mm).
+        #[arg(long, value_enum)]
+        write_depth: Option<DepthArg>,
         /// Masks and scene_gt_info only, no keypoint labels.
         #[arg(long)]
         no_labels: bool,
@@ -384,6 +394,7 @@ fn run() -> Result<()> {
             overwrite,
             delta,
             ignore_depth,
+            write_depth,
             no_labels,
             kp,
         } => {
@@ -409,10 +420,20 @@ fn run() -> Result<()> {
                 } else {
                     DepthRule::Bop19 { delta_mm: delta }
                 },
+                write_depth: write_depth.map(|d| match d {
+                    DepthArg::Png => DepthOutput::Png,
+                    DepthArg::Exr => DepthOutput::Exr,
+                }),
                 labels,
                 progress: true,
             };
             let s = render_gt(&opts)?;
+            if s.depth_overflow > 0 {
+                eprintln!(
+                    "warning: {} rendered depth values did not fit the 16-bit PNG and were written 0",
+                    s.depth_overflow
+                );
+            }
             eprintln!(
                 "rendered {} images, {} instances in {} scenes ({} with depth, bop19 rule) in {:.2} s ({:.1} frames/s) on {}",
                 s.images,

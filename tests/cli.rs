@@ -387,3 +387,172 @@ fn raytraced_and_depth_visibility_options() {
         "{ex_agree:?}"
     );
 }
+
+/// Reads a grey 8-bit mask PNG as booleans.
+fn mask_pixels(path: &Path) -> Vec<bool> {
+    let m = vapo_synth::dataset::mask_png::read_mask_png(path).unwrap();
+    m.data.iter().map(|&v| v != 0).collect()
+}
+
+#[test]
+fn render_gt_never_overwrites_and_reproduces_the_fixture_masks_of_a_dataset_without_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    fixture(&root, 1, 6);
+    let ds = root.to_str().unwrap();
+    let before = snapshot(&root);
+    let msg = fail(&["render-gt", "--dataset", ds, "--split", "train"]);
+    assert!(msg.contains("--overwrite"), "{msg}");
+    assert_eq!(
+        snapshot(&root),
+        before,
+        "a refused render-gt wrote something"
+    );
+
+    // A dataset without masks: render-gt makes them (exclusive, from the id buffer) and labels them.
+    let scene = root.join("train/000001");
+    let cpu: Vec<(PathBuf, Vec<bool>)> = ["mask", "mask_visib"]
+        .iter()
+        .flat_map(|k| std::fs::read_dir(scene.join(k)).unwrap().flatten())
+        .map(|e| (e.path(), mask_pixels(&e.path())))
+        .collect();
+    std::fs::remove_dir_all(scene.join("mask")).unwrap();
+    std::fs::remove_dir_all(scene.join("mask_visib")).unwrap();
+    ok(&[
+        "render-gt",
+        "--dataset",
+        ds,
+        "--split",
+        "train",
+        "--ignore-depth",
+        "--n",
+        "64",
+    ]);
+    let (mut union, mut differ) = (0usize, 0usize);
+    for (path, cpu_mask) in &cpu {
+        let gpu_mask = mask_pixels(path);
+        union += cpu_mask
+            .iter()
+            .zip(&gpu_mask)
+            .filter(|(a, b)| **a || **b)
+            .count();
+        differ += cpu_mask
+            .iter()
+            .zip(&gpu_mask)
+            .filter(|(a, b)| a != b)
+            .count();
+    }
+    assert!(union > 10_000, "{union}");
+    assert!(
+        differ * 1000 <= union,
+        "GPU and CPU masks differ on {differ} of {union} pixels"
+    );
+    assert_eq!(std::fs::read_dir(scene.join("kp")).unwrap().count(), 6);
+    assert!(scene.join("scene_kp_info.json").is_file());
+    // scene_gt_info agrees with the masks it was computed with.
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(scene.join("scene_gt_info.json")).unwrap()).unwrap();
+    for (im, insts) in info.as_object().unwrap() {
+        for (gt_id, e) in insts.as_array().unwrap().iter().enumerate() {
+            let im: u32 = im.parse().unwrap();
+            let visib = mask_pixels(&vapo_synth::dataset::bop::mask_path(
+                &scene,
+                "mask_visib",
+                im,
+                gt_id,
+            ));
+            let n = visib.iter().filter(|v| **v).count() as u64;
+            assert_eq!(e["px_count_visib"].as_u64().unwrap(), n);
+            assert!(e["px_count_all"].as_u64().unwrap() >= n);
+        }
+    }
+    // The preview of a labelled image: a PNG twice the image size.
+    let png = tmp.path().join("preview.png");
+    ok(&[
+        "preview",
+        "--dataset",
+        ds,
+        "--split",
+        "train",
+        "--scene",
+        "1",
+        "--image",
+        "0",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    let p = vapo_synth::util::png_frame::decode_png_frame(
+        &std::fs::read(&png).unwrap(),
+        png::Transformations::IDENTITY,
+    )
+    .unwrap()
+    .0;
+    assert_eq!((p.width, p.height), (1280, 960));
+}
+
+#[test]
+fn render_gt_with_depth_images_follows_the_bop19_rule() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    fixture(&root, 1, 3);
+    let ds = root.to_str().unwrap();
+    let scene = root.join("train/000001");
+    let gt_info = |scene: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(scene.join("scene_gt_info.json")).unwrap()).unwrap()
+    };
+    let set_depth = |z_mm: f32| {
+        for im in 0..3 {
+            let (png, _) = vapo_synth::dataset::depth_png::encode_depth_png(
+                640,
+                480,
+                &vec![z_mm; 640 * 480],
+                0.1,
+            );
+            std::fs::write(scene.join(format!("depth/{im:06}.png")), png).unwrap();
+        }
+    };
+    let render = || {
+        ok(&[
+            "render-gt",
+            "--dataset",
+            ds,
+            "--split",
+            "train",
+            "--overwrite",
+            "--no-labels",
+        ])
+    };
+    // Missing depth everywhere counts as visible: mask_visib = mask, px_count_valid = 0.
+    set_depth(0.0);
+    let msg = render();
+    assert!(msg.contains("3 with depth"), "{msg}");
+    let info = gt_info(&scene);
+    for (im, insts) in info.as_object().unwrap() {
+        for (gt_id, e) in insts.as_array().unwrap().iter().enumerate() {
+            let im: u32 = im.parse().unwrap();
+            let m = mask_pixels(&vapo_synth::dataset::bop::mask_path(
+                &scene, "mask", im, gt_id,
+            ));
+            let v = mask_pixels(&vapo_synth::dataset::bop::mask_path(
+                &scene,
+                "mask_visib",
+                im,
+                gt_id,
+            ));
+            assert_eq!(m, v, "image {im} instance {gt_id}");
+            assert_eq!(e["px_count_valid"], 0);
+        }
+    }
+    // A measured surface 1 mm from the camera hides everything more than 15 mm behind it.
+    set_depth(1.0);
+    render();
+    let info = gt_info(&scene);
+    for insts in info.as_object().unwrap().values() {
+        for e in insts.as_array().unwrap() {
+            assert_eq!(e["px_count_visib"], 0);
+            assert_eq!(e["bbox_visib"], serde_json::json!([-1, -1, -1, -1]));
+            assert_eq!(e["bbox_obj"], serde_json::json!([-1, -1, -1, -1]));
+            assert!(e["px_count_valid"].as_u64().unwrap() > 0);
+        }
+    }
+}

@@ -4,12 +4,14 @@
 //!
 //! With real depth images (`depth/{im:06}.png`) `mask_visib` follows bop_toolkit's `bop19` rule; without,
 //! it is exclusive, from the id buffer. Existing outputs are never overwritten unless `overwrite` is set.
-//! A scene is written into a hidden temporary folder and moved into place when complete.
+//! A scene is written into a hidden temporary folder and moved into place when complete. The rendered
+//! scene depth can be written too, into `depth_rendered/` (16-bit PNG or float EXR).
 
 use crate::dataset::bop::{
     list_scenes, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json, DatasetCamera,
 };
-use crate::dataset::depth_png::read_depth_png;
+use crate::dataset::depth_exr::encode_depth_exr;
+use crate::dataset::depth_png::{encode_depth_png, read_depth_png};
 use crate::dataset::gt_info::GtInfo;
 use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::Camera;
@@ -35,6 +37,15 @@ pub enum DepthRule {
     Ignore,
 }
 
+/// How rendered depth is written (into `depth_rendered/`, never over a dataset's own `depth/`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DepthOutput {
+    /// 16-bit PNG of `round(Z / depth_scale)` with the image's `depth_scale`; overflow written 0, counted.
+    Png,
+    /// float32 EXR, Z in mm (channel `Z`).
+    Exr,
+}
+
 /// Options of `render-gt`.
 #[derive(Debug, Clone)]
 pub struct RenderGtOptions {
@@ -42,6 +53,8 @@ pub struct RenderGtOptions {
     pub split: String,
     pub overwrite: bool,
     pub depth_rule: DepthRule,
+    /// Also write the rendered scene depth.
+    pub write_depth: Option<DepthOutput>,
     /// Keypoint labelling after the masks (`None`: masks and gt_info only).
     pub labels: Option<LabelOptions>,
     pub progress: bool,
@@ -55,6 +68,8 @@ pub struct RenderGtSummary {
     pub instances: usize,
     /// Images whose `mask_visib` came from the bop19 rule on real depth.
     pub images_with_depth: usize,
+    /// Rendered depth values that did not fit the 16-bit PNG (written 0).
+    pub depth_overflow: usize,
     pub adapter: AdapterReport,
     pub render_seconds: f64,
     pub labels: Option<LabelSummary>,
@@ -70,7 +85,7 @@ fn err(path: &Path, msg: impl std::fmt::Display) -> RenderGtError {
 }
 
 /// The files of a scene that `render-gt` writes.
-const OUTPUTS: [&str; 3] = ["mask", "mask_visib", "scene_gt_info.json"];
+const OUTPUTS: [&str; 4] = ["mask", "mask_visib", "scene_gt_info.json", "depth_rendered"];
 
 /// Runs `render-gt` over a split.
 pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtError> {
@@ -168,6 +183,7 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
         images: 0,
         instances: 0,
         images_with_depth: 0,
+        depth_overflow: 0,
         adapter: gpu.adapter().clone(),
         render_seconds: 0.0,
         labels: None,
@@ -178,6 +194,7 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
         summary.images += s.0;
         summary.instances += s.1;
         summary.images_with_depth += s.2;
+        summary.depth_overflow += s.3;
     }
     bar.finish_and_clear();
     summary.render_seconds = t0.elapsed().as_secs_f64();
@@ -187,6 +204,15 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
     Ok(summary)
 }
 
+/// One rendered image on its way to the encoders, with its measured depth (mm) if any.
+struct RenderedImage {
+    im_id: u32,
+    frame: crate::render::frame::GeometryFrame,
+    camera: Camera,
+    real: Option<Vec<f32>>,
+    depth_scale: f64,
+}
+
 /// One image's outputs, encoded.
 struct EncodedImage {
     im_id: u32,
@@ -194,10 +220,12 @@ struct EncodedImage {
     masks_visib: Vec<Vec<u8>>,
     info: Vec<GtInfo>,
     with_depth: bool,
+    /// Rendered depth file (name, bytes) and its overflow count.
+    depth: Option<(String, Vec<u8>, usize)>,
 }
 
 /// Renders one scene into `dir/.render-gt-tmp-<pid>/` and moves the results into place. Returns
-/// (images, instances, images with depth).
+/// (images, instances, images with depth, depth overflow).
 fn render_scene(
     gpu: &mut GpuRenderer,
     dir: &Path,
@@ -206,10 +234,14 @@ fn render_scene(
     dataset_camera: &DatasetCamera,
     opts: &RenderGtOptions,
     bar: &ProgressBar,
-) -> Result<(usize, usize, usize), RenderGtError> {
+) -> Result<(usize, usize, usize, usize), RenderGtError> {
     let tmp = dir.join(format!(".render-gt-tmp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
-    for sub in ["mask", "mask_visib"] {
+    let mut subs = vec!["mask", "mask_visib"];
+    if opts.write_depth.is_some() {
+        subs.push("depth_rendered");
+    }
+    for sub in subs {
         std::fs::create_dir_all(tmp.join(sub)).map_err(|e| err(&tmp, e))?;
     }
     let cleanup = |e: RenderGtError| {
@@ -219,23 +251,19 @@ fn render_scene(
     let infos: Mutex<BTreeMap<u32, Vec<GtInfo>>> = Mutex::new(BTreeMap::new());
     let failure: Mutex<Option<RenderGtError>> = Mutex::new(None);
     let with_depth = std::sync::atomic::AtomicUsize::new(0);
+    let overflow = std::sync::atomic::AtomicUsize::new(0);
     let workers = rayon::current_num_threads().max(1);
     // The GPU renders on this thread; encoding and writing run on the workers, at most 2 frames ahead.
-    let (tx, rx) = mpsc::sync_channel::<(
-        u32,
-        crate::render::frame::GeometryFrame,
-        Camera,
-        Option<Vec<f32>>,
-    )>(2);
+    let (tx, rx) = mpsc::sync_channel::<RenderedImage>(2);
     let rx = Mutex::new(rx);
-    let encode = |job: (
-        u32,
-        crate::render::frame::GeometryFrame,
-        Camera,
-        Option<Vec<f32>>,
-    )|
-     -> Result<EncodedImage, RenderGtError> {
-        let (im_id, frame, camera, real) = job;
+    let encode = |job: RenderedImage| -> Result<EncodedImage, RenderGtError> {
+        let RenderedImage {
+            im_id,
+            frame,
+            camera,
+            real,
+            depth_scale,
+        } = job;
         let rule = match (&real, opts.depth_rule) {
             (Some(d), DepthRule::Bop19 { delta_mm }) => VisibilityRule::Bop19 {
                 depth_mm: d,
@@ -263,6 +291,18 @@ fn render_scene(
                 .collect(),
             info: g.gt_info,
             with_depth: matches!(rule, VisibilityRule::Bop19 { .. }),
+            depth: opts.write_depth.map(|kind| match kind {
+                DepthOutput::Png => {
+                    let (bytes, over) =
+                        encode_depth_png(camera.width, camera.height, &frame.depth, depth_scale);
+                    (format!("{im_id:06}.png"), bytes, over)
+                }
+                DepthOutput::Exr => (
+                    format!("{im_id:06}.exr"),
+                    encode_depth_exr(camera.width, camera.height, &frame.depth),
+                    0,
+                ),
+            }),
         })
     };
     let write = |e: EncodedImage| -> Result<(), RenderGtError> {
@@ -273,6 +313,11 @@ fn render_scene(
                     .join(format!("{:06}_{gt_id:06}.png", e.im_id));
                 std::fs::write(&p, bytes).map_err(|x| err(&p, x))?;
             }
+        }
+        if let Some((name, bytes, over)) = &e.depth {
+            let p = tmp.join("depth_rendered").join(name);
+            std::fs::write(&p, bytes).map_err(|x| err(&p, x))?;
+            overflow.fetch_add(*over, std::sync::atomic::Ordering::Relaxed);
         }
         if e.with_depth {
             with_depth.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -334,7 +379,14 @@ fn render_scene(
                         },
                     )
                     .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;
-                if tx.send((im_id, frame, camera, real)).is_err() {
+                let job = RenderedImage {
+                    im_id,
+                    frame,
+                    camera,
+                    real,
+                    depth_scale: cam.depth_scale,
+                };
+                if tx.send(job).is_err() {
                     break;
                 }
             }
@@ -355,6 +407,9 @@ fn render_scene(
     // Move into place (replacing old outputs only with --overwrite, checked before anything was written).
     for name in OUTPUTS {
         let target = dir.join(name);
+        if !tmp.join(name).exists() {
+            continue;
+        }
         if opts.overwrite && target.exists() {
             let removed = if target.is_dir() {
                 std::fs::remove_dir_all(&target)
@@ -370,5 +425,6 @@ fn render_scene(
         gt.len(),
         instances,
         with_depth.load(std::sync::atomic::Ordering::Relaxed),
+        overflow.load(std::sync::atomic::Ordering::Relaxed),
     ))
 }
