@@ -556,3 +556,44 @@ fn render_gt_with_depth_images_follows_the_bop19_rule() {
         }
     }
 }
+
+#[test]
+fn render_gt_without_an_adapter_is_a_clear_error_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("ds");
+    fixture(&root, 1, 2);
+    std::fs::remove_dir_all(root.join("train/000001/mask")).unwrap();
+    std::fs::remove_dir_all(root.join("train/000001/mask_visib")).unwrap();
+    let before = snapshot(&root);
+    let ds = root.to_str().unwrap();
+    let args = ["render-gt", "--dataset", ds, "--split", "train"];
+    // No Vulkan driver to load, and only Vulkan allowed.
+    let o = Command::new(bin())
+        .args(args)
+        .env("WGPU_BACKEND", "vulkan")
+        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(msg.contains("no graphics adapter found"), "{msg}");
+    assert!(
+        msg.contains("apt-get install -y mesa-vulkan-drivers"),
+        "{msg}"
+    );
+    // An adapter name that matches nothing lists the ones there are.
+    let o = Command::new(bin())
+        .args(args)
+        .env("WGPU_ADAPTER_NAME", "no-such-gpu-anywhere")
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        msg.contains("no adapter matches WGPU_ADAPTER_NAME"),
+        "{msg}"
+    );
+    assert!(msg.contains("available: "), "{msg}");
+    assert_eq!(snapshot(&root), before);
+}

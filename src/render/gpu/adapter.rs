@@ -64,48 +64,70 @@ pub fn backends_from_env() -> wgpu::Backends {
 }
 
 /// Picks an adapter (see the module doc). Vulkan is tried on its own first and GL only when Vulkan has
-/// no adapter: initialising GL (EGL) probes display servers and logs about them on headless machines.
-/// The instance is returned with the adapter, which must not outlive it.
+/// no (matching) adapter: initialising GL (EGL) probes display servers and logs about them on headless
+/// machines. The instance is returned with the adapter, which must not outlive it.
 pub fn choose_adapter(
     backends: wgpu::Backends,
 ) -> Result<(wgpu::Instance, wgpu::Adapter), GpuError> {
-    let vulkan = backends & wgpu::Backends::VULKAN;
-    let rest = backends - wgpu::Backends::VULKAN;
-    let mut last = None;
-    for group in [vulkan, rest] {
+    let wanted = std::env::var("WGPU_ADAPTER_NAME").ok();
+    let mut available = Vec::new();
+    for group in [
+        backends & wgpu::Backends::VULKAN,
+        backends - wgpu::Backends::VULKAN,
+    ] {
         if group.is_empty() {
             continue;
         }
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = group;
         let instance = wgpu::Instance::new(desc);
-        let adapters = pollster::block_on(instance.enumerate_adapters(group));
-        if adapters.is_empty() {
-            continue;
-        }
-        match pick(adapters) {
-            Ok(a) => return Ok((instance, a)),
-            Err(e) => last = Some(e),
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(group));
+        adapters.sort_by_key(|a| rank(&a.get_info()));
+        available.extend(
+            adapters
+                .iter()
+                .map(|a| AdapterReport::from_info(&a.get_info()).to_string()),
+        );
+        let chosen = match &wanted {
+            Some(w) => {
+                let w = w.to_lowercase();
+                adapters
+                    .into_iter()
+                    .find(|a| a.get_info().name.to_lowercase().contains(&w))
+            }
+            None => adapters.into_iter().next(),
+        };
+        if let Some(a) = chosen {
+            return Ok((instance, a));
         }
     }
-    Err(last.unwrap_or(GpuError::NoAdapter {
-        backends: format!("{backends:?}"),
-    }))
+    match wanted {
+        Some(wanted) if !available.is_empty() => Err(GpuError::NoMatchingAdapter {
+            wanted,
+            available: available.join("; "),
+        }),
+        _ => Err(GpuError::NoAdapter {
+            backends: backend_names(backends),
+        }),
+    }
 }
 
-fn pick(mut adapters: Vec<wgpu::Adapter>) -> Result<wgpu::Adapter, GpuError> {
-    adapters.sort_by_key(|a| rank(&a.get_info()));
-    if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
-        let w = wanted.to_lowercase();
-        let available = adapters
-            .iter()
-            .map(|a| AdapterReport::from_info(&a.get_info()).to_string())
-            .collect::<Vec<_>>()
-            .join("; ");
-        return adapters
-            .into_iter()
-            .find(|a| a.get_info().name.to_lowercase().contains(&w))
-            .ok_or(GpuError::NoMatchingAdapter { wanted, available });
+/// `vulkan, gl` for a set of backends.
+fn backend_names(backends: wgpu::Backends) -> String {
+    let names = [
+        (wgpu::Backends::VULKAN, "vulkan"),
+        (wgpu::Backends::GL, "gl"),
+        (wgpu::Backends::METAL, "metal"),
+        (wgpu::Backends::DX12, "dx12"),
+    ];
+    let v: Vec<&str> = names
+        .iter()
+        .filter(|(b, _)| backends.contains(*b))
+        .map(|(_, n)| *n)
+        .collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join(", ")
     }
-    Ok(adapters.swap_remove(0))
 }
