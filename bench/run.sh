@@ -7,9 +7,11 @@
 #   bash bench/run.sh label      # `label` on a 1000-image BOP dataset vs PIL + numpy
 #   bash bench/run.sh raycast    # occlusion / closest-hit rays/s vs Open3D, and the visibility report time
 #   bash bench/run.sh prepare    # FPS, k-NN, t_ppr for N = 512 .. 4096
+#   bash bench/run.sh render-gt  # geometry frames/s (masks, gt_info, labels) vs pyrender
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
-# for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`).
+# for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
+# for render-gt also pyrender (`.venv/bin/pip install pyrender`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what=${1:-all}
@@ -75,4 +77,28 @@ fi
 
 if [[ $what == all || $what == prepare ]]; then
   $B bench prepare "${MESH_ARGS[@]}" --n 512,1024,2048,4096 | while read -r line; do emit "$line"; done
+fi
+
+if [[ $what == all || $what == render-gt ]]; then
+  # Geometry frames/s: 5 Linemod objects per 640x480 image, id + depth, silhouettes (3x canvas where they
+  # leave the image), gt_info, mask PNG writes; with and without the keypoint labels. The pyrender peer
+  # (bop_toolkit's calc_gt_masks + calc_gt_info algorithm, llvmpipe over EGL) on the same dataset.
+  ds=$OUT/render_gt_ds
+  images=${RENDER_GT_IMAGES:-60}
+  rm -rf "$ds" "$OUT/render_gt_peer"
+  $B fixture "${MODELS_ARGS[@]}" --scenes 1 --images "$images" --objects 5 --seed 5 --out "$ds" 2>/dev/null
+  $B render-gt --dataset "$ds" --split train --overwrite --ignore-depth 2>/dev/null # prepares the cards
+  for backend in vulkan gl; do
+    for labels in no yes; do
+      extra=()
+      [[ $labels == no ]] && extra=(--no-labels)
+      t0=$(date +%s.%N)
+      log=$(WGPU_BACKEND=$backend $B render-gt --dataset "$ds" --split train --overwrite --ignore-depth "${extra[@]}" 2>&1 | grep '^rendered')
+      t1=$(date +%s.%N)
+      adapter=$(echo "$log" | sed 's/.* on //')
+      emit "$(python3 -c "import json,sys; print(json.dumps({'impl': 'vapo-synth render-gt', 'labels': '$labels' == 'yes', 'adapter': sys.argv[1], 'images': $images, 'seconds': round($t1 - $t0, 3), 'frames_per_s': round($images / ($t1 - $t0), 2)}))" "$adapter")"
+    done
+  done
+  emit "$(PYOPENGL_PLATFORM=egl "$PY" bench/peers/render_gt_pyrender.py "$ds" train "$OUT/render_gt_peer")"
+  emit "$("$PY" bench/compare_render_gt.py "$ds/train" "$OUT/render_gt_peer")"
 fi
