@@ -371,4 +371,38 @@ fn bad_requests_are_errors_not_panics() {
     assert!(gpu
         .render_geometry(&huge, &[], GeometryOptions::default())
         .is_err());
+    // More silhouette planes / per-instance depth than a buffer may hold: refused before allocating.
+    let (pos, tris) = square(-1.0, 1.0, -1.0, 1.0);
+    gpu.upload_mesh(2, &pos, &tris).unwrap();
+    let big = Camera {
+        width: 4096,
+        height: 4096,
+        ..cam
+    };
+    let many = vec![
+        DrawInstance {
+            mesh: 2,
+            pose: at_z(100.0),
+        };
+        1000
+    ];
+    let e = gpu
+        .render_geometry(
+            &big,
+            &many,
+            GeometryOptions {
+                instance_depth: true,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("per-instance depth") && e.contains("fewer instances"),
+        "{e}"
+    );
+    // The renderer is still usable afterwards.
+    let f = gpu
+        .render_geometry(&cam, &many[..1], GeometryOptions::default())
+        .unwrap();
+    assert!(f.masks[0].count() > 0);
 }

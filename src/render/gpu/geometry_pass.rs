@@ -95,6 +95,7 @@ pub struct GeometryPass {
     staging_bits: StagingBuffer,
     staging_depth: StagingBuffer,
     max_texture: u32,
+    max_storage: u64,
 }
 
 impl GeometryPass {
@@ -230,6 +231,10 @@ impl GeometryPass {
             staging_bits: StagingBuffer::new("silhouette readback"),
             staging_depth: StagingBuffer::new("instance depth readback"),
             max_texture: device.limits().max_texture_dimension_2d,
+            max_storage: device
+                .limits()
+                .max_storage_buffer_binding_size
+                .min(device.limits().max_buffer_size),
         }
     }
 
@@ -405,6 +410,19 @@ impl GeometryPass {
         } else {
             4
         };
+        for (what, bytes) in [
+            ("silhouette planes", bits_bytes),
+            ("per-instance depth", depth_bytes),
+        ] {
+            if bytes > self.max_storage {
+                return Err(GpuError::InvalidRequest(format!(
+                    "{} instances at {w}x{h} need {bytes} bytes of {what}; {adapter} allows {} per buffer \
+                     (render fewer instances per frame or smaller images)",
+                    instances.len(),
+                    self.max_storage
+                )));
+            }
+        }
 
         // Uniforms, one 256-byte slot per draw.
         let n_draws = draws.len() + windows.len();
