@@ -397,7 +397,7 @@ fn bad_requests_are_errors_not_panics() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("per-instance depth") && e.contains("fewer instances"),
+        e.contains("bytes of") && e.contains("fewer instances"),
         "{e}"
     );
     // The renderer is still usable afterwards.
