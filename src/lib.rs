@@ -8,9 +8,10 @@
 //! One crate, layered; a layer uses only the layers below it:
 //!
 //! ```text
-//! cli (main.rs) ──> jobs (label, fixture: orchestration, files, progress)
-//!                     ├──> dataset (BOP reader/writer, per-image label files, mask PNGs)
-//!                     ├──> render  (cpu silhouette rasteriser for fixtures)
+//! cli (main.rs) ──> jobs (label, render-gt, preview, fixture, report: orchestration, files, progress)
+//!                     ├──> dataset (BOP reader/writer, scene_gt_info, bop19 rule, label files, mask/depth files)
+//!                     ├──> render  (gpu/ = wgpu only: id + depth + silhouettes; frames come back as CPU
+//!                     │             images; a CPU rasteriser for fixtures)
 //!                     ├──> raytrace, report (BVH visibility, reference buffers; the accuracy report)
 //!                     ├──> labels  (visibility, symmetry, ppr, selection: pure functions)
 //!                     └──> objects (mesh I/O, normals, model info, built-ins, FPS, k-NN, PPR matrix, cards)
@@ -22,6 +23,8 @@
 //!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it implements.
 //! - Importers in [`objects`] produce a CPU [`objects::Mesh`] before anything else looks at it. An object's
 //!   origin is an [`objects::ObjectSource`]; layers above take an [`objects::ObjectCard`] plus the mesh.
+//! - Only [`render::gpu`] touches wgpu (shaders in `shaders/*.wgsl`); its device, pipelines and buffers are
+//!   created once, meshes are uploaded once per object, and every wait on the GPU is bounded.
 //! - Errors are `thiserror` enums that name the file and element (line, vertex, face, JSON path).
 //!
 //! Conventions (DESIGN section 3): millimetres; OpenCV camera axes; `x_c = R x_m + t`; pixel (i, j) covers
