@@ -38,4 +38,5 @@ pub mod objects;
 pub mod raytrace;
 pub mod render;
 pub mod report;
+pub mod scene;
 pub mod util;

@@ -7,3 +7,4 @@ pub mod label;
 pub mod preview;
 pub mod render_gt;
 pub mod report;
+pub mod spec;

@@ -1,0 +1,664 @@
+//! The job spec: everything that changes the bytes of a synthetic dataset (DESIGN section 10). JSON, read
+//! with serde; unknown fields are rejected and every error names its JSON path
+//! (`counts.objects_per_scene[1]: must be >= objects_per_scene[0] (2), got 1`).
+//!
+//! Bounds (documented in the README): at most [`MAX_IMAGES`] images, [`MAX_VIEWS`] views per scene,
+//! [`MAX_OBJECTS_PER_SCENE`] objects and distractors per scene, image sides of at most [`MAX_IMAGE_SIDE`]
+//! pixels, `n` keypoints in [8, 4096].
+
+use crate::geometry::Camera;
+use crate::labels::LabelParams;
+use crate::objects::card::CardParams;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const MAX_IMAGES: u64 = 10_000_000;
+pub const MAX_VIEWS: u32 = 1000;
+pub const MAX_OBJECTS_PER_SCENE: u32 = 32;
+pub const MAX_IMAGE_SIDE: u32 = 4096;
+pub const MAX_SPEC_BYTES: usize = 1 << 20;
+
+/// A spec error: the JSON path and what was expected.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct SpecError {
+    pub path: String,
+    pub message: String,
+}
+
+fn fail<T>(path: &str, message: impl Into<String>) -> Result<T, SpecError> {
+    Err(SpecError {
+        path: path.to_string(),
+        message: message.into(),
+    })
+}
+
+/// Where the objects of a job come from (each entry one of the three forms).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum ObjectEntry {
+    /// A built-in object by name (`mug`, `can`, `brick`, `sphere`, `rock`, `spool`).
+    Builtin { builtin: String },
+    /// A BOP models folder (`obj_XXXXXX.ply` + `models_info.json`), all objects or the given ids.
+    Models {
+        models: PathBuf,
+        #[serde(default)]
+        ids: Option<Vec<u32>>,
+    },
+    /// One mesh file (PLY, OBJ, glTF/GLB) with the id it gets and a scale to mm.
+    Mesh {
+        mesh: PathBuf,
+        obj_id: u32,
+        #[serde(default = "one")]
+        scale: f64,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Image counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Counts {
+    pub images: u64,
+    /// Camera views per sampled scene (they share poses, lights and shadow maps).
+    #[serde(default = "default_views")]
+    pub views_per_scene: u32,
+    /// Target objects per scene, `[min, max]` inclusive.
+    #[serde(default = "default_objects")]
+    pub objects_per_scene: [u32; 2],
+    #[serde(default)]
+    pub distractors_per_scene: [u32; 2],
+}
+
+fn default_views() -> u32 {
+    4
+}
+fn default_objects() -> [u32; 2] {
+    [2, 4]
+}
+
+/// The camera: a preset, a BOP `camera.json`, or intrinsics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum CameraSpec {
+    Preset {
+        preset: String,
+    },
+    File {
+        file: PathBuf,
+    },
+    Intrinsics {
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        width: u32,
+        height: u32,
+    },
+}
+
+/// How objects are placed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Placement {
+    /// Resting on a textured plane in stable poses (from the convex hull), no interpenetration.
+    #[default]
+    Plane,
+    /// Random rotations floating in the camera frustum.
+    Floating,
+}
+
+/// Sampling ranges of scenes and views.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    #[serde(default)]
+    pub placement: Placement,
+    /// Camera distance to the scene centre (mm).
+    #[serde(default = "default_distance")]
+    pub camera_distance: [f64; 2],
+    /// Camera elevation above the plane (degrees).
+    #[serde(default = "default_elevation")]
+    pub elevation_deg: [f64; 2],
+    /// In-plane roll of the camera (degrees).
+    #[serde(default = "default_roll")]
+    pub roll_deg: [f64; 2],
+    /// Radius (mm) of the disc objects are dropped in, as a multiple of the largest diameter.
+    #[serde(default = "default_spread")]
+    pub spread: f64,
+}
+
+fn default_distance() -> [f64; 2] {
+    [500.0, 900.0]
+}
+fn default_elevation() -> [f64; 2] {
+    [20.0, 70.0]
+}
+fn default_roll() -> [f64; 2] {
+    [-15.0, 15.0]
+}
+fn default_spread() -> f64 {
+    1.2
+}
+
+impl Default for SceneSpec {
+    fn default() -> Self {
+        SceneSpec {
+            placement: Placement::Plane,
+            camera_distance: default_distance(),
+            elevation_deg: default_elevation(),
+            roll_deg: default_roll(),
+            spread: default_spread(),
+        }
+    }
+}
+
+/// Key lights and the environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightSpec {
+    /// Shadow-casting key lights, `[min, max]`, each 1 or 2.
+    #[serde(default = "default_lights")]
+    pub key_lights: [u32; 2],
+    /// Key light intensity range.
+    #[serde(default = "default_intensity")]
+    pub intensity: [f64; 2],
+    /// Key light elevation (degrees above the plane).
+    #[serde(default = "default_light_elevation")]
+    pub elevation_deg: [f64; 2],
+    /// Scale of the procedural sky's image-based lighting.
+    #[serde(default = "default_env")]
+    pub environment: [f64; 2],
+}
+
+fn default_lights() -> [u32; 2] {
+    [1, 2]
+}
+fn default_intensity() -> [f64; 2] {
+    [2.0, 4.0]
+}
+fn default_light_elevation() -> [f64; 2] {
+    [35.0, 75.0]
+}
+fn default_env() -> [f64; 2] {
+    [0.4, 1.0]
+}
+
+impl Default for LightSpec {
+    fn default() -> Self {
+        LightSpec {
+            key_lights: default_lights(),
+            intensity: default_intensity(),
+            elevation_deg: default_light_elevation(),
+            environment: default_env(),
+        }
+    }
+}
+
+/// Material jitter around each mesh's own colours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    #[serde(default = "default_roughness")]
+    pub roughness: [f64; 2],
+    #[serde(default = "default_metallic")]
+    pub metallic: [f64; 2],
+    /// Multiplicative jitter of the base colour, each channel in `1 ± jitter`.
+    #[serde(default = "default_jitter")]
+    pub base_color_jitter: f64,
+}
+
+fn default_roughness() -> [f64; 2] {
+    [0.3, 0.8]
+}
+fn default_metallic() -> [f64; 2] {
+    [0.0, 0.3]
+}
+fn default_jitter() -> f64 {
+    0.1
+}
+
+impl Default for MaterialSpec {
+    fn default() -> Self {
+        MaterialSpec {
+            roughness: default_roughness(),
+            metallic: default_metallic(),
+            base_color_jitter: default_jitter(),
+        }
+    }
+}
+
+/// The background behind and under the objects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundSpec {
+    /// A folder of PNG/JPEG images used as plane textures; procedural textures when absent.
+    #[serde(default)]
+    pub images: Option<PathBuf>,
+}
+
+/// Keypoint and label parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeypointSpec {
+    #[serde(default = "default_n")]
+    pub n: usize,
+    #[serde(default = "default_k")]
+    pub k: usize,
+    #[serde(default = "default_c")]
+    pub c: f64,
+    #[serde(default = "default_min_visible")]
+    pub min_visible_fraction: f64,
+}
+
+fn default_n() -> usize {
+    512
+}
+fn default_k() -> usize {
+    20
+}
+fn default_c() -> f64 {
+    0.85
+}
+fn default_min_visible() -> f64 {
+    0.1
+}
+
+impl Default for KeypointSpec {
+    fn default() -> Self {
+        KeypointSpec {
+            n: default_n(),
+            k: default_k(),
+            c: default_c(),
+            min_visible_fraction: default_min_visible(),
+        }
+    }
+}
+
+/// RGB encoding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum RgbFormat {
+    #[default]
+    Jpg,
+    Png,
+}
+
+/// Depth encoding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthFormat {
+    #[default]
+    Png,
+    Exr,
+}
+
+/// Output encodings and layout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    #[serde(default)]
+    pub rgb: RgbFormat,
+    #[serde(default = "default_quality")]
+    pub jpeg_quality: u8,
+    #[serde(default)]
+    pub depth: DepthFormat,
+    /// PNG depth stores `round(Z / depth_scale)`.
+    #[serde(default = "default_depth_scale")]
+    pub depth_scale: f64,
+    /// Images per chunk folder `train_pbr/{chunk:06d}`.
+    #[serde(default = "default_chunk")]
+    pub chunk_size: u32,
+}
+
+fn default_quality() -> u8 {
+    95
+}
+fn default_depth_scale() -> f64 {
+    0.1
+}
+fn default_chunk() -> u32 {
+    1000
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            rgb: RgbFormat::Jpg,
+            jpeg_quality: default_quality(),
+            depth: DepthFormat::Png,
+            depth_scale: default_depth_scale(),
+            chunk_size: default_chunk(),
+        }
+    }
+}
+
+/// A render job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    pub objects: Vec<ObjectEntry>,
+    #[serde(default)]
+    pub distractors: Vec<ObjectEntry>,
+    pub counts: Counts,
+    pub camera: CameraSpec,
+    #[serde(default)]
+    pub scene: SceneSpec,
+    #[serde(default)]
+    pub lights: LightSpec,
+    #[serde(default)]
+    pub materials: MaterialSpec,
+    #[serde(default)]
+    pub background: BackgroundSpec,
+    #[serde(default)]
+    pub keypoints: KeypointSpec,
+    #[serde(default)]
+    pub output: OutputSpec,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn range_f(path: &str, r: [f64; 2], lo: f64, hi: f64) -> Result<(), SpecError> {
+    for (i, v) in r.iter().enumerate() {
+        if !(v.is_finite() && *v >= lo && *v <= hi) {
+            return fail(
+                &format!("{path}[{i}]"),
+                format!("must be in [{lo}, {hi}], got {v}"),
+            );
+        }
+    }
+    if r[1] < r[0] {
+        let name = path.rsplit('.').next().unwrap_or(path);
+        return fail(
+            &format!("{path}[1]"),
+            format!("must be >= {name}[0] ({}), got {}", r[0], r[1]),
+        );
+    }
+    Ok(())
+}
+
+fn range_u(path: &str, r: [u32; 2], lo: u32, hi: u32) -> Result<(), SpecError> {
+    range_f(path, [r[0] as f64, r[1] as f64], lo as f64, hi as f64)
+}
+
+impl JobSpec {
+    /// Parses and validates a spec; `origin` names it in errors (a file path, say).
+    pub fn from_json(bytes: &[u8]) -> Result<JobSpec, SpecError> {
+        if bytes.len() > MAX_SPEC_BYTES {
+            return fail(
+                "(spec)",
+                format!("is {} bytes; at most {MAX_SPEC_BYTES}", bytes.len()),
+            );
+        }
+        let de = &mut serde_json::Deserializer::from_slice(bytes);
+        let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            SpecError {
+                path: if path == "." { "(spec)".into() } else { path },
+                message: e.into_inner().to_string(),
+            }
+        })?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Reads a spec file.
+    pub fn read(path: &Path) -> Result<JobSpec, SpecError> {
+        let bytes = std::fs::read(path).map_err(|e| SpecError {
+            path: path.display().to_string(),
+            message: format!("cannot read: {e}"),
+        })?;
+        JobSpec::from_json(&bytes).map_err(|e| SpecError {
+            path: format!("{}: {}", path.display(), e.path),
+            message: e.message,
+        })
+    }
+
+    /// Checks every range and bound.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        if self.objects.is_empty() {
+            return fail("objects", "must list at least one object");
+        }
+        for (list, entries) in [
+            ("objects", &self.objects),
+            ("distractors", &self.distractors),
+        ] {
+            for (i, e) in entries.iter().enumerate() {
+                let p = format!("{list}[{i}]");
+                match e {
+                    ObjectEntry::Builtin { builtin } => {
+                        if crate::objects::Builtin::from_name(builtin).is_none() {
+                            return fail(
+                                &format!("{p}.builtin"),
+                                format!(
+                                    "unknown built-in `{builtin}` (expected mug, can, brick, sphere, rock or spool)"
+                                ),
+                            );
+                        }
+                    }
+                    ObjectEntry::Models { ids: Some(ids), .. } if ids.is_empty() => {
+                        return fail(&format!("{p}.ids"), "must not be empty (omit it for all)");
+                    }
+                    ObjectEntry::Mesh { scale, obj_id, .. } => {
+                        if !(scale.is_finite() && *scale > 0.0) {
+                            return fail(
+                                &format!("{p}.scale"),
+                                format!("must be > 0, got {scale}"),
+                            );
+                        }
+                        if *obj_id == 0 {
+                            return fail(&format!("{p}.obj_id"), "must be >= 1");
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let c = &self.counts;
+        if c.images == 0 || c.images > MAX_IMAGES {
+            return fail(
+                "counts.images",
+                format!("must be in [1, {MAX_IMAGES}], got {}", c.images),
+            );
+        }
+        if c.views_per_scene == 0 || c.views_per_scene > MAX_VIEWS {
+            return fail(
+                "counts.views_per_scene",
+                format!("must be in [1, {MAX_VIEWS}], got {}", c.views_per_scene),
+            );
+        }
+        range_u(
+            "counts.objects_per_scene",
+            c.objects_per_scene,
+            1,
+            MAX_OBJECTS_PER_SCENE,
+        )?;
+        range_u(
+            "counts.distractors_per_scene",
+            c.distractors_per_scene,
+            0,
+            MAX_OBJECTS_PER_SCENE,
+        )?;
+        if c.distractors_per_scene[1] > 0 && self.distractors.is_empty() {
+            return fail(
+                "counts.distractors_per_scene",
+                "asks for distractors but `distractors` lists no objects",
+            );
+        }
+        match &self.camera {
+            CameraSpec::Preset { preset } => {
+                if camera_preset(preset).is_none() {
+                    return fail(
+                        "camera.preset",
+                        format!("unknown preset `{preset}` (expected lm or ycbv)"),
+                    );
+                }
+            }
+            CameraSpec::File { .. } => {}
+            CameraSpec::Intrinsics {
+                fx,
+                fy,
+                cx,
+                cy,
+                width,
+                height,
+            } => {
+                for (name, v) in [("fx", fx), ("fy", fy)] {
+                    if !(v.is_finite() && *v > 0.0) {
+                        return fail(&format!("camera.{name}"), format!("must be > 0, got {v}"));
+                    }
+                }
+                for (name, v) in [("width", width), ("height", height)] {
+                    if *v == 0 || *v > MAX_IMAGE_SIDE {
+                        return fail(
+                            &format!("camera.{name}"),
+                            format!("must be in [1, {MAX_IMAGE_SIDE}], got {v}"),
+                        );
+                    }
+                }
+                for (name, v) in [("cx", cx), ("cy", cy)] {
+                    if !v.is_finite() {
+                        return fail(&format!("camera.{name}"), "must be a finite number");
+                    }
+                }
+            }
+        }
+        let s = &self.scene;
+        range_f("scene.camera_distance", s.camera_distance, 10.0, 100_000.0)?;
+        range_f("scene.elevation_deg", s.elevation_deg, 1.0, 90.0)?;
+        range_f("scene.roll_deg", s.roll_deg, -180.0, 180.0)?;
+        if !(s.spread.is_finite() && (0.1..=100.0).contains(&s.spread)) {
+            return fail(
+                "scene.spread",
+                format!("must be in [0.1, 100], got {}", s.spread),
+            );
+        }
+        let l = &self.lights;
+        range_u("lights.key_lights", l.key_lights, 1, 2)?;
+        range_f("lights.intensity", l.intensity, 0.0, 100.0)?;
+        range_f("lights.elevation_deg", l.elevation_deg, 5.0, 90.0)?;
+        range_f("lights.environment", l.environment, 0.0, 10.0)?;
+        let m = &self.materials;
+        range_f("materials.roughness", m.roughness, 0.02, 1.0)?;
+        range_f("materials.metallic", m.metallic, 0.0, 1.0)?;
+        if !(m.base_color_jitter.is_finite() && (0.0..=0.5).contains(&m.base_color_jitter)) {
+            return fail(
+                "materials.base_color_jitter",
+                format!("must be in [0, 0.5], got {}", m.base_color_jitter),
+            );
+        }
+        let k = &self.keypoints;
+        if !(8..=4096).contains(&k.n) {
+            return fail("keypoints.n", format!("must be in [8, 4096], got {}", k.n));
+        }
+        if k.k == 0 || k.k >= k.n {
+            return fail("keypoints.k", format!("must be in [1, n - 1], got {}", k.k));
+        }
+        if !(k.c.is_finite() && k.c > 0.0 && k.c < 1.0) {
+            return fail("keypoints.c", format!("must be in (0, 1), got {}", k.c));
+        }
+        if !(0.0..=1.0).contains(&k.min_visible_fraction) {
+            return fail(
+                "keypoints.min_visible_fraction",
+                format!("must be in [0, 1], got {}", k.min_visible_fraction),
+            );
+        }
+        let o = &self.output;
+        if !(1..=100).contains(&o.jpeg_quality) {
+            return fail(
+                "output.jpeg_quality",
+                format!("must be in [1, 100], got {}", o.jpeg_quality),
+            );
+        }
+        if !(o.depth_scale.is_finite() && o.depth_scale > 0.0 && o.depth_scale <= 100.0) {
+            return fail(
+                "output.depth_scale",
+                format!("must be in (0, 100], got {}", o.depth_scale),
+            );
+        }
+        if o.chunk_size == 0 || o.chunk_size > 1_000_000 {
+            return fail(
+                "output.chunk_size",
+                format!("must be in [1, 1000000], got {}", o.chunk_size),
+            );
+        }
+        Ok(())
+    }
+
+    /// The card parameters of the keypoint spec.
+    pub fn card_params(&self) -> CardParams {
+        CardParams {
+            n: self.keypoints.n,
+            k: self.keypoints.k,
+            c: self.keypoints.c,
+        }
+    }
+
+    pub fn label_params(&self) -> LabelParams {
+        LabelParams {
+            min_visible_fraction: self.keypoints.min_visible_fraction,
+        }
+    }
+
+    /// The camera of every image (a `camera.json` is read relative to `base`).
+    pub fn resolve_camera(&self, base: &Path) -> Result<Camera, SpecError> {
+        match &self.camera {
+            CameraSpec::Preset { preset } => Ok(camera_preset(preset).expect("validated")),
+            CameraSpec::Intrinsics {
+                fx,
+                fy,
+                cx,
+                cy,
+                width,
+                height,
+            } => Ok(Camera {
+                fx: *fx,
+                fy: *fy,
+                cx: *cx,
+                cy: *cy,
+                width: *width,
+                height: *height,
+            }),
+            CameraSpec::File { file } => {
+                let p = base.join(file);
+                let c = crate::dataset::bop::read_dataset_camera(&p).map_err(|e| SpecError {
+                    path: "camera.file".into(),
+                    message: e.to_string(),
+                })?;
+                if c.width == 0
+                    || c.height == 0
+                    || c.width > MAX_IMAGE_SIDE
+                    || c.height > MAX_IMAGE_SIDE
+                {
+                    return fail(
+                        "camera.file",
+                        format!(
+                            "{}: image size must be in [1, {MAX_IMAGE_SIDE}]",
+                            p.display()
+                        ),
+                    );
+                }
+                Ok(c.camera())
+            }
+        }
+    }
+}
+
+/// The camera presets: BOP's Linemod (`lm`) and YCB-Video (`ycbv`) cameras.
+pub fn camera_preset(name: &str) -> Option<Camera> {
+    match name {
+        "lm" => Some(Camera::LINEMOD),
+        "ycbv" => Some(Camera {
+            fx: 1066.778,
+            fy: 1067.487,
+            cx: 312.9869,
+            cy: 241.3109,
+            width: 640,
+            height: 480,
+        }),
+        _ => None,
+    }
+}

@@ -1,0 +1,12 @@
+//! Scene sampling (DESIGN section 7): objects resting on a plane in stable poses without
+//! interpenetration, or floating; camera views on a shell with in-plane roll; lights, material jitter and
+//! plane textures. Every draw comes from the ChaCha stream of `(job seed, scene index)`.
+//!
+//! World frame: z up, the plane is z = 0.
+
+pub mod hull;
+pub mod placement;
+pub mod rng;
+pub mod sample;
+pub mod stable_poses;
+pub mod views;

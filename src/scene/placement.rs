@@ -1,0 +1,176 @@
+//! Placing objects: dropped on the plane z = 0 in stable poses at random positions, or floating with
+//! random rotations, never interpenetrating. Interpenetration is checked exactly: no edge of either mesh
+//! crosses the other's surface (segment queries against each object's BVH), after a bounding-sphere test.
+
+use super::hull::convex_hull;
+use super::rng::SceneRng;
+use super::stable_poses::{stable_poses, StablePose};
+use crate::geometry::so3::rotation_from_uniforms;
+use crate::geometry::Pose;
+use crate::objects::Mesh;
+use crate::raytrace::MeshBvh;
+use glam::{DMat3, DVec3};
+use std::sync::Arc;
+
+/// What placement needs of an object, computed once per job.
+pub struct PlacementGeometry {
+    pub mesh: Arc<Mesh>,
+    pub bvh: MeshBvh,
+    /// Unique undirected edges of the mesh.
+    pub edges: Vec<[u32; 2]>,
+    pub stable: Vec<StablePose>,
+    /// Centre of mass (hull volume centroid) and the radius of the bounding sphere around it.
+    pub centre: DVec3,
+    pub radius: f64,
+}
+
+impl PlacementGeometry {
+    pub fn new(mesh: Arc<Mesh>) -> PlacementGeometry {
+        let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+        let mut edges: Vec<[u32; 2]> = mesh
+            .triangles
+            .iter()
+            .flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]])
+            .map(|[a, b]| [a.min(b), a.max(b)])
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        let (centre, stable) = match convex_hull(&mesh.positions) {
+            Some(h) => {
+                let (_, com) = h.volume_centroid();
+                (com, stable_poses(&h, com))
+            }
+            None => {
+                let (lo, hi) = mesh.bbox();
+                (0.5 * (lo + hi), Vec::new())
+            }
+        };
+        let radius = mesh
+            .positions
+            .iter()
+            .map(|p| (*p - centre).length())
+            .fold(0.0, f64::max);
+        PlacementGeometry {
+            mesh,
+            bvh,
+            edges,
+            stable,
+            centre,
+            radius,
+        }
+    }
+}
+
+/// Whether any edge of `a` (posed by `pa`) crosses the surface of `b` (posed by `pb`), or vice versa.
+pub fn meshes_intersect(
+    a: &PlacementGeometry,
+    pa: &Pose,
+    b: &PlacementGeometry,
+    pb: &Pose,
+) -> bool {
+    let (ca, cb) = (pa.apply(a.centre), pb.apply(b.centre));
+    if (ca - cb).length() > a.radius + b.radius {
+        return false;
+    }
+    let crosses = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
+        // x's vertices in y's frame.
+        let rel = Pose::new(py.r.transpose(), -(py.r.transpose() * py.t)).compose(px);
+        let pts: Vec<DVec3> = x.mesh.positions.iter().map(|p| rel.apply(*p)).collect();
+        let (lo, hi) = (
+            y.centre - DVec3::splat(y.radius),
+            y.centre + DVec3::splat(y.radius),
+        );
+        x.edges.iter().any(|&[i, j]| {
+            let (p, q) = (pts[i as usize], pts[j as usize]);
+            // Skip edges entirely outside y's bounding box.
+            if (p.cmplt(lo) & q.cmplt(lo)).any() || (p.cmpgt(hi) & q.cmpgt(hi)).any() {
+                return false;
+            }
+            y.bvh.occluded(p, q - p, 0.0, 1.0)
+        })
+    };
+    crosses(a, pa, b, pb) || crosses(b, pb, a, pa)
+}
+
+/// Draws a resting pose of `g` on the plane at horizontal position `xy` with a random yaw.
+pub fn resting_pose(rng: &mut SceneRng, g: &PlacementGeometry, xy: [f64; 2]) -> Pose {
+    let yaw = DMat3::from_rotation_z(rng.range([0.0, std::f64::consts::TAU]));
+    let rotation = if g.stable.is_empty() {
+        DMat3::IDENTITY
+    } else {
+        let weights: Vec<f64> = g.stable.iter().map(|s| s.probability).collect();
+        g.stable[rng.weighted(&weights)].rotation
+    };
+    let r = yaw * rotation;
+    // Centre of mass above (xy); the lowest vertex exactly on z = 0 (the hull was built from support
+    // points, so a vertex may lie a hair below its facet).
+    let c = r * g.centre;
+    let lowest = g
+        .mesh
+        .positions
+        .iter()
+        .map(|p| (r * *p).z)
+        .fold(f64::INFINITY, f64::min);
+    Pose::new(r, DVec3::new(xy[0] - c.x, xy[1] - c.y, -lowest))
+}
+
+/// Places objects `order` (indices into `geoms`) on the plane inside a disc of `radius` mm around the
+/// origin, each with up to `attempts` tries; an object that finds no free spot is left out. Returns
+/// (index into `geoms`, model-to-world pose) of those placed.
+pub fn place_on_plane(
+    rng: &mut SceneRng,
+    geoms: &[&PlacementGeometry],
+    radius: f64,
+    attempts: u32,
+) -> Vec<(usize, Pose)> {
+    let mut placed: Vec<(usize, Pose)> = Vec::new();
+    for (k, g) in geoms.iter().enumerate() {
+        for _ in 0..attempts {
+            let (rr, th) = (
+                radius * rng.uniform().sqrt(),
+                rng.range([0.0, std::f64::consts::TAU]),
+            );
+            let pose = resting_pose(rng, g, [rr * th.cos(), rr * th.sin()]);
+            if placed
+                .iter()
+                .all(|(j, pj)| !meshes_intersect(g, &pose, geoms[*j], pj))
+            {
+                placed.push((k, pose));
+                break;
+            }
+        }
+    }
+    placed
+}
+
+/// Places objects floating with uniform random rotations, centres uniform in a ball of `radius` mm
+/// around `(0, 0, height)`, without interpenetration.
+pub fn place_floating(
+    rng: &mut SceneRng,
+    geoms: &[&PlacementGeometry],
+    radius: f64,
+    height: f64,
+    attempts: u32,
+) -> Vec<(usize, Pose)> {
+    let mut placed: Vec<(usize, Pose)> = Vec::new();
+    for (k, g) in geoms.iter().enumerate() {
+        for _ in 0..attempts {
+            let r = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform());
+            let dir = crate::geometry::so3::rotation_from_uniforms(
+                rng.uniform(),
+                rng.uniform(),
+                rng.uniform(),
+            ) * DVec3::Z;
+            let at = DVec3::new(0.0, 0.0, height) + dir * radius * rng.uniform().cbrt();
+            let pose = Pose::new(r, at - r * g.centre);
+            if placed
+                .iter()
+                .all(|(j, pj)| !meshes_intersect(g, &pose, geoms[*j], pj))
+            {
+                placed.push((k, pose));
+                break;
+            }
+        }
+    }
+    placed
+}

@@ -1,0 +1,184 @@
+//! One sampled scene: which objects, where they rest, the camera views, key lights, environment,
+//! materials and the plane's texture — all drawn, in a fixed order, from the scene's own stream.
+
+use super::placement::{place_floating, place_on_plane, PlacementGeometry};
+use super::rng::SceneRng;
+use super::views::sample_view;
+use crate::geometry::Pose;
+use glam::DVec3;
+
+/// The sampling ranges of a scene (the job spec's, in plain numbers).
+#[derive(Debug, Clone)]
+pub struct SceneParams {
+    pub objects_per_scene: [u32; 2],
+    pub distractors_per_scene: [u32; 2],
+    pub views: u32,
+    pub on_plane: bool,
+    pub camera_distance: [f64; 2],
+    pub elevation_deg: [f64; 2],
+    pub roll_deg: [f64; 2],
+    pub spread: f64,
+    pub key_lights: [u32; 2],
+    pub light_intensity: [f64; 2],
+    pub light_elevation_deg: [f64; 2],
+    pub environment: [f64; 2],
+    pub roughness: [f64; 2],
+    pub metallic: [f64; 2],
+    pub base_color_jitter: f64,
+    /// Number of user background images (0: procedural plane textures).
+    pub background_images: usize,
+}
+
+/// Per-instance material: multipliers of the mesh's own colours, roughness and metallic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Material {
+    pub base_color: [f32; 3],
+    pub roughness: f32,
+    pub metallic: f32,
+}
+
+/// A shadow-casting directional key light: unit direction towards the light (world), radiance scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeyLight {
+    pub direction: DVec3,
+    pub colour: [f32; 3],
+    pub intensity: f32,
+}
+
+/// The procedural sky used for image-based lighting and as what reflections see.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sky {
+    pub zenith: [f32; 3],
+    pub horizon: [f32; 3],
+    pub ground: [f32; 3],
+    pub intensity: f32,
+}
+
+/// The plane's look: a procedural texture (kind and colours from `seed`) or a user image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlaneTexture {
+    Procedural { seed: u64 },
+    Image { index: usize },
+}
+
+/// One placed object: index into the job's target (or distractor) list, and its pose in the world.
+#[derive(Debug, Clone, Copy)]
+pub struct PlacedObject {
+    pub object: usize,
+    pub distractor: bool,
+    pub model_to_world: Pose,
+    pub material: Material,
+}
+
+/// A sampled scene.
+#[derive(Debug, Clone)]
+pub struct SampledScene {
+    pub objects: Vec<PlacedObject>,
+    /// World-to-camera poses (OpenCV axes), one per view.
+    pub views: Vec<Pose>,
+    pub lights: Vec<KeyLight>,
+    pub sky: Sky,
+    /// `None` when objects float (no plane).
+    pub plane: Option<PlaneTexture>,
+    /// The radius (mm) around the origin that contains every object (for shadow maps).
+    pub extent: f64,
+}
+
+fn jitter(rng: &mut SceneRng, base: [f32; 3], amount: f64) -> [f32; 3] {
+    base.map(|c| (c as f64 * rng.range([1.0 - amount, 1.0 + amount])).clamp(0.0, 1.0) as f32)
+}
+
+/// Samples a scene from `targets` and `distractors` (placement geometry of each listed object).
+pub fn sample_scene(
+    rng: &mut SceneRng,
+    p: &SceneParams,
+    targets: &[&PlacementGeometry],
+    distractors: &[&PlacementGeometry],
+) -> SampledScene {
+    let n_targets = rng.int(p.objects_per_scene) as usize;
+    let n_distractors = if distractors.is_empty() {
+        0
+    } else {
+        rng.int(p.distractors_per_scene) as usize
+    };
+    let mut chosen: Vec<(usize, bool)> = (0..n_targets)
+        .map(|_| ((rng.next_u64() % targets.len() as u64) as usize, false))
+        .collect();
+    for _ in 0..n_distractors {
+        chosen.push(((rng.next_u64() % distractors.len() as u64) as usize, true));
+    }
+    let geoms: Vec<&PlacementGeometry> = chosen
+        .iter()
+        .map(|&(i, d)| if d { distractors[i] } else { targets[i] })
+        .collect();
+    let largest = geoms.iter().map(|g| 2.0 * g.radius).fold(1.0, f64::max);
+    let radius = p.spread * largest * (geoms.len() as f64).sqrt() * 0.5;
+    let placed = if p.on_plane {
+        place_on_plane(rng, &geoms, radius, 50)
+    } else {
+        place_floating(rng, &geoms, radius, 0.0, 50)
+    };
+    let mut objects = Vec::with_capacity(placed.len());
+    let mut extent = 0f64;
+    let mut centre = DVec3::ZERO;
+    for (k, pose) in &placed {
+        let (object, distractor) = chosen[*k];
+        let material = Material {
+            base_color: jitter(rng, [1.0; 3], p.base_color_jitter),
+            roughness: rng.range(p.roughness) as f32,
+            metallic: rng.range(p.metallic) as f32,
+        };
+        let c = pose.apply(geoms[*k].centre);
+        centre += c;
+        extent = extent.max(c.length() + geoms[*k].radius);
+        objects.push(PlacedObject {
+            object,
+            distractor,
+            model_to_world: *pose,
+            material,
+        });
+    }
+    if !objects.is_empty() {
+        centre /= objects.len() as f64;
+    }
+    let views = (0..p.views)
+        .map(|_| sample_view(rng, centre, p.camera_distance, p.elevation_deg, p.roll_deg))
+        .collect();
+    let n_lights = rng.int(p.key_lights);
+    let lights = (0..n_lights)
+        .map(|_| {
+            let el = rng.range(p.light_elevation_deg).to_radians();
+            let az = rng.range([0.0, std::f64::consts::TAU]);
+            KeyLight {
+                direction: DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()),
+                colour: jitter(rng, [1.0, 0.97, 0.92], 0.05),
+                intensity: rng.range(p.light_intensity) as f32 / n_lights as f32,
+            }
+        })
+        .collect();
+    let sky = Sky {
+        zenith: jitter(rng, [0.35, 0.5, 0.8], 0.2),
+        horizon: jitter(rng, [0.85, 0.85, 0.82], 0.1),
+        ground: jitter(rng, [0.3, 0.27, 0.24], 0.2),
+        intensity: rng.range(p.environment) as f32,
+    };
+    let plane = p.on_plane.then(|| {
+        if p.background_images > 0 {
+            PlaneTexture::Image {
+                index: (rng.next_u64() % p.background_images as u64) as usize,
+            }
+        } else {
+            PlaneTexture::Procedural {
+                seed: rng.next_u64(),
+            }
+        }
+    });
+    SampledScene {
+        objects,
+        views,
+        lights,
+        sky,
+        plane,
+        extent: extent.max(1.0),
+    }
+}
