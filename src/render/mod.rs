@@ -3,5 +3,8 @@
 //! rasteriser used to make test fixtures without a GPU adapter.
 
 pub mod cpu_raster;
+pub mod environment;
 pub mod frame;
 pub mod gpu;
+pub mod lighting;
+pub mod procedural_texture;

@@ -5,6 +5,7 @@ use super::placement::{place_floating, place_on_plane, PlacementGeometry};
 use super::rng::SceneRng;
 use super::views::sample_view;
 use crate::geometry::Pose;
+pub use crate::render::lighting::{KeyLight, Material, Sky};
 use glam::DVec3;
 
 /// The sampling ranges of a scene (the job spec's, in plain numbers).
@@ -27,31 +28,6 @@ pub struct SceneParams {
     pub base_color_jitter: f64,
     /// Number of user background images (0: procedural plane textures).
     pub background_images: usize,
-}
-
-/// Per-instance material: multipliers of the mesh's own colours, roughness and metallic.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Material {
-    pub base_color: [f32; 3],
-    pub roughness: f32,
-    pub metallic: f32,
-}
-
-/// A shadow-casting directional key light: unit direction towards the light (world), radiance scale.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct KeyLight {
-    pub direction: DVec3,
-    pub colour: [f32; 3],
-    pub intensity: f32,
-}
-
-/// The procedural sky used for image-based lighting and as what reflections see.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sky {
-    pub zenith: [f32; 3],
-    pub horizon: [f32; 3],
-    pub ground: [f32; 3],
-    pub intensity: f32,
 }
 
 /// The plane's look: a procedural texture (kind and colours from `seed`) or a user image.

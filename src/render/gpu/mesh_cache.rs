@@ -11,7 +11,14 @@ pub struct GpuMesh {
     pub indices: wgpu::Buffer,
     pub index_count: u32,
     pub bbox: (DVec3, DVec3),
+    /// Normal (f32 x 3), colour (f32 x 4) and uv (f32 x 2) per vertex, for the appearance pass.
+    pub attributes: Option<wgpu::Buffer>,
+    /// Whether the mesh has its own texture (and uvs) uploaded under the same key.
+    pub textured: bool,
 }
+
+/// Bytes per vertex of the attribute buffer.
+pub const ATTRIBUTE_STRIDE: u64 = 36;
 
 /// The uploaded meshes by caller-chosen key (an object id, say).
 #[derive(Default)]
@@ -61,7 +68,46 @@ impl MeshCache {
                 indices,
                 index_count: idx.len() as u32,
                 bbox,
+                attributes: None,
+                textured: false,
             },
         );
+    }
+
+    /// Adds shading attributes to the mesh under `key` (uploaded before): normals, colours (white when
+    /// absent) and uvs (zero when absent). Returns false when there is no such mesh.
+    pub fn upload_attributes(
+        &mut self,
+        device: &wgpu::Device,
+        key: u64,
+        normals: &[DVec3],
+        colors: Option<&[[f32; 4]]>,
+        uvs: Option<&[[f32; 2]]>,
+        textured: bool,
+    ) -> bool {
+        let Some(m) = self.meshes.get_mut(&key) else {
+            return false;
+        };
+        let mut bytes = Vec::with_capacity(normals.len() * ATTRIBUTE_STRIDE as usize);
+        for (i, n) in normals.iter().enumerate() {
+            let c = colors.and_then(|c| c.get(i)).copied().unwrap_or([1.0; 4]);
+            let uv = uvs.and_then(|u| u.get(i)).copied().unwrap_or([0.0; 2]);
+            for v in [n.x as f32, n.y as f32, n.z as f32]
+                .into_iter()
+                .chain(c)
+                .chain(uv)
+            {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        m.attributes = Some(
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("mesh attributes"),
+                contents: &bytes,
+                usage: wgpu::BufferUsages::VERTEX,
+            }),
+        );
+        m.textured = textured;
+        true
     }
 }

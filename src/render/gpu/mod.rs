@@ -6,12 +6,14 @@
 //! ([`crate::render::frame::GeometryFrame`]) through [`readback`]; every wait on the GPU is bounded.
 
 pub mod adapter;
+pub mod appearance_pass;
 pub mod error;
 pub mod geometry_pass;
 pub mod mesh_cache;
 pub mod readback;
 
 pub use adapter::AdapterReport;
+pub use appearance_pass::{AppearanceDraw, SceneLighting};
 pub use error::GpuError;
 pub use geometry_pass::{GeometryOptions, NEAR_MM};
 
@@ -31,6 +33,7 @@ pub struct GpuRenderer {
     report: AdapterReport,
     meshes: mesh_cache::MeshCache,
     geometry: geometry_pass::GeometryPass,
+    appearance: Option<appearance_pass::AppearancePass>,
     lost: Arc<Mutex<Option<String>>>,
     uncaptured: Arc<Mutex<Option<String>>>,
     timeout: Duration,
@@ -93,6 +96,7 @@ impl GpuRenderer {
             report,
             meshes: Default::default(),
             geometry,
+            appearance: None,
             lost,
             uncaptured,
             timeout: DEFAULT_TIMEOUT,
@@ -157,6 +161,111 @@ impl GpuRenderer {
             });
         }
         self.check("uploading a mesh")
+    }
+
+    fn appearance_pass(&mut self) -> &mut appearance_pass::AppearancePass {
+        let (device, queue) = (&self.device, &self.queue);
+        self.appearance
+            .get_or_insert_with(|| appearance_pass::AppearancePass::new(device, queue))
+    }
+
+    /// Adds the shading attributes of the mesh under `key` (uploaded with [`Self::upload_mesh`]), and its
+    /// texture when it has one.
+    pub fn upload_mesh_attributes(
+        &mut self,
+        key: u64,
+        normals: &[DVec3],
+        colors: Option<&[[f32; 4]]>,
+        uvs: Option<&[[f32; 2]]>,
+        texture: Option<&crate::render::procedural_texture::Rgba8>,
+    ) -> Result<(), GpuError> {
+        if let Some(t) = texture {
+            self.upload_texture(key, t)?;
+        }
+        let textured = texture.is_some() && uvs.is_some();
+        if !self
+            .meshes
+            .upload_attributes(&self.device, key, normals, colors, uvs, textured)
+        {
+            return Err(GpuError::InvalidRequest(format!(
+                "mesh {key} must be uploaded before its attributes"
+            )));
+        }
+        self.check("uploading mesh attributes")
+    }
+
+    /// Uploads an sRGB RGBA8 texture under `key` (mipmapped on upload).
+    pub fn upload_texture(
+        &mut self,
+        key: u64,
+        image: &crate::render::procedural_texture::Rgba8,
+    ) -> Result<(), GpuError> {
+        if image.width == 0
+            || image.height == 0
+            || image.data.len() != (image.width * image.height * 4) as usize
+        {
+            return Err(GpuError::InvalidRequest(format!(
+                "texture {key}: size and data disagree"
+            )));
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let (device, queue) = (self.device.clone(), self.queue.clone());
+        self.appearance_pass()
+            .upload_texture(&device, &queue, key, image);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device {
+                adapter: self.report.to_string(),
+                during: format!("uploading texture {key} ({}x{})", image.width, image.height),
+                message: e.to_string(),
+            });
+        }
+        self.check("uploading a texture")
+    }
+
+    /// Uploads a scene's lighting and renders its shadow maps, once per scene.
+    pub fn begin_scene(
+        &mut self,
+        lighting: &SceneLighting,
+        draws: &[AppearanceDraw],
+    ) -> Result<(), GpuError> {
+        self.check("before a scene")?;
+        let (device, queue) = (self.device.clone(), self.queue.clone());
+        let meshes = std::mem::take(&mut self.meshes);
+        let r = self
+            .appearance_pass()
+            .begin_scene(&device, &queue, &meshes, lighting, draws);
+        self.meshes = meshes;
+        r?;
+        self.check("rendering shadow maps")
+    }
+
+    /// Renders one view of the current scene (RGB8, tone-mapped sRGB, 4x MSAA).
+    pub fn render_appearance(
+        &mut self,
+        camera: &Camera,
+        world_to_camera: &crate::geometry::Pose,
+        draws: &[AppearanceDraw],
+        background: Option<u64>,
+    ) -> Result<Vec<u8>, GpuError> {
+        self.check("before a frame")?;
+        let (device, queue) = (self.device.clone(), self.queue.clone());
+        let adapter = self.report.to_string();
+        let timeout = self.timeout;
+        let meshes = std::mem::take(&mut self.meshes);
+        let r = self.appearance_pass().render_view(
+            &device,
+            &queue,
+            &meshes,
+            camera,
+            world_to_camera,
+            draws,
+            background,
+            timeout,
+            &adapter,
+        );
+        self.meshes = meshes;
+        self.check("rendering an appearance frame")?;
+        r
     }
 
     /// Renders the geometry buffers of one frame: id + depth, in-image and whole silhouettes.

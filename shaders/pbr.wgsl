@@ -1,0 +1,227 @@
+// Appearance pass of vapo-synth: metallic-roughness GGX / Smith (height-correlated) / Schlick shading with
+// vertex colours and textures, image-based lighting from the procedural sky (spherical-harmonics diffuse,
+// a GGX-prefiltered equirectangular map for specular with the split-sum approximation of the BRDF
+// integral), one or two shadow-casting key lights (shadow maps, 3x3 PCF), ACES tone mapping; the target
+// is sRGB and multisampled (anti-aliasing). World frame: z up.
+
+const PI: f32 = 3.14159265;
+
+struct Frame {
+    clip_from_world: mat4x4<f32>,
+    world_from_clip: mat4x4<f32>,
+    light_clip_from_world: array<mat4x4<f32>, 2>,
+    camera_pos: vec4<f32>,
+    // xyz: unit direction towards the light; w: 1 when the light is on.
+    light_dir: array<vec4<f32>, 2>,
+    // rgb: colour x intensity.
+    light_colour: array<vec4<f32>, 2>,
+    sh: array<vec4<f32>, 9>,
+    // x: sky intensity, y: exposure, z: 1 = background texture instead of the sky, w: shadow texel size.
+    params: vec4<f32>,
+    sky_zenith: vec4<f32>,
+    sky_horizon: vec4<f32>,
+    sky_ground: vec4<f32>,
+}
+
+struct Draw {
+    world_from_model: mat4x4<f32>,
+    normal_from_model: mat4x4<f32>,
+    base_color: vec4<f32>,
+    // x: roughness, y: metallic, z: 1 = sample the texture, w: 1 = uv from world xy / uv_scale (planes).
+    material: vec4<f32>,
+    // x: uv scale (mm per texture tile) for planes.
+    extra: vec4<f32>,
+}
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(1) var shadow_map: texture_depth_2d_array;
+@group(0) @binding(2) var shadow_sampler: sampler_comparison;
+@group(0) @binding(3) var env_map: texture_2d_array<f32>;
+@group(0) @binding(4) var env_sampler: sampler;
+@group(1) @binding(0) var<uniform> draw: Draw;
+@group(2) @binding(0) var base_texture: texture_2d<f32>;
+@group(2) @binding(1) var base_sampler: sampler;
+
+struct VsIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) colour: vec4<f32>,
+    @location(3) uv: vec2<f32>,
+}
+
+struct VsOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) colour: vec4<f32>,
+    @location(3) uv: vec2<f32>,
+}
+
+@vertex
+fn vs_main(v: VsIn) -> VsOut {
+    let world = draw.world_from_model * vec4<f32>(v.position, 1.0);
+    var out: VsOut;
+    out.clip = frame.clip_from_world * world;
+    out.world = world.xyz;
+    out.normal = (draw.normal_from_model * vec4<f32>(v.normal, 0.0)).xyz;
+    out.colour = v.colour;
+    out.uv = v.uv;
+    return out;
+}
+
+fn sky(d: vec3<f32>) -> vec3<f32> {
+    let z = clamp(d.z, -1.0, 1.0);
+    if z >= 0.0 {
+        return mix(frame.sky_horizon.rgb, frame.sky_zenith.rgb, sqrt(z));
+    }
+    return mix(frame.sky_horizon.rgb, frame.sky_ground.rgb, min(-z * 4.0, 1.0));
+}
+
+fn sh_irradiance(n: vec3<f32>) -> vec3<f32> {
+    let x = n.x;
+    let y = n.y;
+    let z = n.z;
+    var e = frame.sh[0].rgb * 0.282095;
+    e += frame.sh[1].rgb * (0.488603 * y);
+    e += frame.sh[2].rgb * (0.488603 * z);
+    e += frame.sh[3].rgb * (0.488603 * x);
+    e += frame.sh[4].rgb * (1.092548 * x * y);
+    e += frame.sh[5].rgb * (1.092548 * y * z);
+    e += frame.sh[6].rgb * (0.315392 * (3.0 * z * z - 1.0));
+    e += frame.sh[7].rgb * (1.092548 * x * z);
+    e += frame.sh[8].rgb * (0.546274 * (x * x - y * y));
+    return max(e, vec3<f32>(0.0));
+}
+
+fn prefiltered(r: vec3<f32>, roughness: f32) -> vec3<f32> {
+    let u = fract(atan2(r.y, r.x) / (2.0 * PI) + 1.0);
+    let v = acos(clamp(r.z, -1.0, 1.0)) / PI;
+    let level = roughness * 5.0;
+    let l0 = i32(floor(level));
+    let l1 = min(l0 + 1, 5);
+    let a = textureSampleLevel(env_map, env_sampler, vec2<f32>(u, v), l0, 0.0).rgb;
+    let b = textureSampleLevel(env_map, env_sampler, vec2<f32>(u, v), l1, 0.0).rgb;
+    return mix(a, b, level - f32(l0));
+}
+
+// Karis' analytic fit of the split-sum BRDF integral (scale, bias) for F0.
+fn env_brdf(f0: vec3<f32>, roughness: f32, nv: f32) -> vec3<f32> {
+    let c0 = vec4<f32>(-1.0, -0.0275, -0.572, 0.022);
+    let c1 = vec4<f32>(1.0, 0.0425, 1.04, -0.04);
+    let r = roughness * c0 + c1;
+    let a004 = min(r.x * r.x, exp2(-9.28 * nv)) * r.x + r.y;
+    let ab = vec2<f32>(-1.04, 1.04) * a004 + r.zw;
+    return f0 * ab.x + ab.y;
+}
+
+fn shadow(k: i32, world: vec3<f32>, n: vec3<f32>) -> f32 {
+    let l = frame.light_dir[k].xyz;
+    // Normal offset against acne on grazing surfaces.
+    let p = frame.light_clip_from_world[k] * vec4<f32>(world + n * 1.5, 1.0);
+    let ndc = p.xyz / p.w;
+    let uv = vec2<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    if uv.x < 0.0 || uv.x > 1.0 || uv.y < 0.0 || uv.y > 1.0 || ndc.z > 1.0 {
+        return 1.0;
+    }
+    let texel = frame.params.w;
+    var lit = 0.0;
+    for (var dy = -1; dy <= 1; dy++) {
+        for (var dx = -1; dx <= 1; dx++) {
+            let o = vec2<f32>(f32(dx), f32(dy)) * texel;
+            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, k, ndc.z - 0.0015);
+        }
+    }
+    return lit / 9.0;
+}
+
+fn aces(x: vec3<f32>) -> vec3<f32> {
+    let a = 2.51;
+    let b = 0.03;
+    let c = 2.43;
+    let d = 0.59;
+    let e = 0.14;
+    return clamp((x * (a * x + b)) / (x * (c * x + d) + e), vec3<f32>(0.0), vec3<f32>(1.0));
+}
+
+@fragment
+fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    var n = normalize(v.normal);
+    let view = normalize(frame.camera_pos.xyz - v.world);
+    // Two-sided: shade the side the camera sees.
+    if dot(n, view) < 0.0 {
+        n = -n;
+    }
+    var albedo = draw.base_color.rgb * v.colour.rgb;
+    if draw.material.z > 0.5 {
+        var uv = v.uv;
+        if draw.material.w > 0.5 {
+            uv = v.world.xy / draw.extra.x;
+        }
+        albedo *= textureSample(base_texture, base_sampler, uv).rgb;
+    }
+    let roughness = clamp(draw.material.x, 0.02, 1.0);
+    let metallic = draw.material.y;
+    let a = roughness * roughness;
+    let f0 = mix(vec3<f32>(0.04), albedo, metallic);
+    let nv = max(dot(n, view), 1e-4);
+    var colour = vec3<f32>(0.0);
+    for (var k = 0; k < 2; k++) {
+        if frame.light_dir[k].w < 0.5 {
+            continue;
+        }
+        let l = frame.light_dir[k].xyz;
+        let nl = dot(n, l);
+        if nl <= 0.0 {
+            continue;
+        }
+        let h = normalize(l + view);
+        let nh = max(dot(n, h), 0.0);
+        let vh = max(dot(view, h), 0.0);
+        let a2 = a * a;
+        let dd = nh * nh * (a2 - 1.0) + 1.0;
+        let d_ggx = a2 / (PI * dd * dd);
+        // Height-correlated Smith visibility V = G / (4 nl nv).
+        let gv = nl * sqrt(nv * nv * (1.0 - a2) + a2);
+        let gl = nv * sqrt(nl * nl * (1.0 - a2) + a2);
+        let vis = 0.5 / max(gv + gl, 1e-6);
+        let f = f0 + (vec3<f32>(1.0) - f0) * pow(1.0 - vh, 5.0);
+        let specular = d_ggx * vis * f;
+        let diffuse = (vec3<f32>(1.0) - f) * (1.0 - metallic) * albedo / PI;
+        colour += (diffuse + specular) * frame.light_colour[k].rgb * nl * shadow(k, v.world, n);
+    }
+    let sky_scale = frame.params.x;
+    let irradiance = sh_irradiance(n);
+    let r = reflect(-view, n);
+    let ambient_spec = prefiltered(r, roughness) * env_brdf(f0, roughness, nv);
+    let ambient_diff = (1.0 - metallic) * albedo * irradiance / PI;
+    colour += (ambient_diff + ambient_spec) * sky_scale;
+    return vec4<f32>(aces(colour * frame.params.y), 1.0);
+}
+
+// Background: the sky (or a background texture) behind everything.
+struct BgOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) ndc: vec2<f32>,
+}
+
+@vertex
+fn vs_background(@builtin(vertex_index) i: u32) -> BgOut {
+    let xy = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u)) * 2.0 - 1.0;
+    var out: BgOut;
+    // Reversed Z: depth 0 is infinitely far.
+    out.clip = vec4<f32>(xy, 0.0, 1.0);
+    out.ndc = xy;
+    return out;
+}
+
+@fragment
+fn fs_background(b: BgOut) -> @location(0) vec4<f32> {
+    if frame.params.z > 0.5 {
+        let uv = vec2<f32>(b.ndc.x * 0.5 + 0.5, 0.5 - b.ndc.y * 0.5);
+        let c = textureSampleLevel(base_texture, base_sampler, uv, 0.0).rgb;
+        return vec4<f32>(c, 1.0);
+    }
+    let p = frame.world_from_clip * vec4<f32>(b.ndc, 1e-6, 1.0);
+    let d = normalize(p.xyz / p.w - frame.camera_pos.xyz);
+    return vec4<f32>(aces(sky(d) * frame.params.x * 1.6 * frame.params.y), 1.0);
+}

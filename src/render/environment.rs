@@ -1,0 +1,208 @@
+//! The procedural sky as image-based lighting (CPU side): its radiance, the 9 spherical-harmonics
+//! coefficients of the irradiance it gives (diffuse), and an equirectangular map prefiltered with the
+//! GGX lobe at several roughness levels (specular, split-sum). World frame: z up.
+
+use crate::render::lighting::Sky;
+use glam::DVec3;
+
+/// Roughness levels of the prefiltered map (layer i has roughness i / (LEVELS - 1)).
+pub const LEVELS: usize = 6;
+/// Size of each prefiltered layer (equirectangular).
+pub const ENV_WIDTH: u32 = 64;
+pub const ENV_HEIGHT: u32 = 32;
+
+/// Sky radiance (before the sky's intensity scale) in direction `d` (unit, world).
+pub fn sky_radiance(sky: &Sky, d: DVec3) -> [f64; 3] {
+    let z = d.z.clamp(-1.0, 1.0);
+    let mix = |a: [f32; 3], b: [f32; 3], t: f64| {
+        [0, 1, 2].map(|k| a[k] as f64 * (1.0 - t) + b[k] as f64 * t)
+    };
+    if z >= 0.0 {
+        // Horizon to zenith, a little brighter just above the horizon.
+        mix(sky.horizon, sky.zenith, z.sqrt())
+    } else {
+        mix(sky.horizon, sky.ground, (-z * 4.0).min(1.0))
+    }
+}
+
+/// The real SH basis (bands 0-2) at unit direction `d`.
+fn sh_basis(d: DVec3) -> [f64; 9] {
+    let (x, y, z) = (d.x, d.y, d.z);
+    [
+        0.282095,
+        0.488603 * y,
+        0.488603 * z,
+        0.488603 * x,
+        1.092548 * x * y,
+        1.092548 * y * z,
+        0.315392 * (3.0 * z * z - 1.0),
+        1.092548 * x * z,
+        0.546274 * (x * x - y * y),
+    ]
+}
+
+/// Irradiance SH coefficients: `E(n) = sum_i c_i Y_i(n)` (radiance projected on SH and convolved with the
+/// clamped cosine: bands scaled by pi, 2pi/3, pi/4). Lambertian diffuse is `albedo E(n) / pi`.
+pub fn irradiance_sh(sky: &Sky) -> [[f32; 3]; 9] {
+    let dirs = crate::geometry::sphere::fibonacci_sphere(4096);
+    let mut c = [[0f64; 3]; 9];
+    for d in &dirs {
+        let l = sky_radiance(sky, *d);
+        for (ci, y) in c.iter_mut().zip(sh_basis(*d)) {
+            for k in 0..3 {
+                ci[k] += l[k] * y;
+            }
+        }
+    }
+    let w = 4.0 * std::f64::consts::PI / dirs.len() as f64;
+    let band = [
+        std::f64::consts::PI,
+        2.0 * std::f64::consts::PI / 3.0,
+        std::f64::consts::PI / 4.0,
+    ];
+    let mut out = [[0f32; 3]; 9];
+    for (i, ci) in c.iter().enumerate() {
+        let a = band[if i == 0 {
+            0
+        } else if i < 4 {
+            1
+        } else {
+            2
+        }];
+        out[i] = ci.map(|v| (v * w * a) as f32);
+    }
+    out
+}
+
+/// Evaluates irradiance SH at `n` (for tests and CPU checks).
+pub fn eval_sh(c: &[[f32; 3]; 9], n: DVec3) -> [f64; 3] {
+    let y = sh_basis(n);
+    [0, 1, 2].map(|k| (0..9).map(|i| c[i][k] as f64 * y[i]).sum())
+}
+
+fn equirect_dir(u: f64, v: f64) -> DVec3 {
+    // u in [0, 1) azimuth, v in [0, 1] from zenith (v = 0) to nadir (v = 1).
+    let phi = u * std::f64::consts::TAU;
+    let theta = v * std::f64::consts::PI;
+    DVec3::new(
+        theta.sin() * phi.cos(),
+        theta.sin() * phi.sin(),
+        theta.cos(),
+    )
+}
+
+/// The prefiltered specular map: `LEVELS` RGBA8 layers of `ENV_WIDTH x ENV_HEIGHT`, layer i the sky
+/// convolved with the GGX lobe of roughness i / (LEVELS - 1) around the texel direction (N = V = R), by
+/// 256 Hammersley samples.
+pub fn prefiltered_specular(sky: &Sky) -> Vec<u8> {
+    let mut out = Vec::with_capacity(LEVELS * (ENV_WIDTH * ENV_HEIGHT * 4) as usize);
+    const SAMPLES: u32 = 256;
+    for level in 0..LEVELS {
+        let rough = (level as f64 / (LEVELS - 1) as f64).max(0.02);
+        let a = rough * rough;
+        for j in 0..ENV_HEIGHT {
+            for i in 0..ENV_WIDTH {
+                let n = equirect_dir(
+                    (i as f64 + 0.5) / ENV_WIDTH as f64,
+                    (j as f64 + 0.5) / ENV_HEIGHT as f64,
+                );
+                let up = if n.z.abs() < 0.999 {
+                    DVec3::Z
+                } else {
+                    DVec3::X
+                };
+                let tx = up.cross(n).normalize();
+                let ty = n.cross(tx);
+                let (mut acc, mut wsum) = ([0f64; 3], 0f64);
+                for s in 0..SAMPLES {
+                    let e1 = (s as f64 + 0.5) / SAMPLES as f64;
+                    let e2 = (s.reverse_bits() as f64) / 4294967296.0;
+                    let phi = std::f64::consts::TAU * e2;
+                    let cos_t = ((1.0 - e1) / (1.0 + (a * a - 1.0) * e1)).sqrt();
+                    let sin_t = (1.0 - cos_t * cos_t).sqrt();
+                    let h = tx * (sin_t * phi.cos()) + ty * (sin_t * phi.sin()) + n * cos_t;
+                    let l = 2.0 * n.dot(h) * h - n;
+                    let nl = n.dot(l);
+                    if nl > 0.0 {
+                        let r = sky_radiance(sky, l);
+                        for k in 0..3 {
+                            acc[k] += r[k] * nl;
+                        }
+                        wsum += nl;
+                    }
+                }
+                for v in acc {
+                    out.push(((v / wsum.max(1e-12)).clamp(0.0, 1.0) * 255.0).round() as u8);
+                }
+                out.push(255);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sky() -> Sky {
+        Sky {
+            zenith: [0.3, 0.5, 0.9],
+            horizon: [0.9, 0.9, 0.8],
+            ground: [0.2, 0.2, 0.2],
+            intensity: 1.0,
+        }
+    }
+
+    #[test]
+    fn sh_irradiance_matches_brute_force_cosine_integration() {
+        let s = sky();
+        let c = irradiance_sh(&s);
+        let dirs = crate::geometry::sphere::fibonacci_sphere(20000);
+        for n in [
+            DVec3::Z,
+            -DVec3::Z,
+            DVec3::X,
+            DVec3::new(0.3, -0.5, 0.8).normalize(),
+        ] {
+            let mut e = [0f64; 3];
+            for d in &dirs {
+                let cos = d.dot(n);
+                if cos > 0.0 {
+                    let l = sky_radiance(&s, *d);
+                    for k in 0..3 {
+                        e[k] += l[k] * cos;
+                    }
+                }
+            }
+            let w = 4.0 * std::f64::consts::PI / dirs.len() as f64;
+            let got = eval_sh(&c, n);
+            for k in 0..3 {
+                // Order-2 SH of a smooth sky: within a few percent of the exact irradiance.
+                let exact = e[k] * w;
+                assert!(
+                    (got[k] - exact).abs() <= 0.05 * exact + 0.01,
+                    "{n}: {got:?} vs {exact}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn prefiltered_layer_0_is_the_sky_and_rough_layers_are_smoother() {
+        let s = sky();
+        let env = prefiltered_specular(&s);
+        let layer = (ENV_WIDTH * ENV_HEIGHT * 4) as usize;
+        assert_eq!(env.len(), LEVELS * layer);
+        // Top row, layer 0: close to the zenith colour.
+        let z = sky_radiance(&s, DVec3::Z);
+        assert!((env[2] as f64 / 255.0 - z[2]).abs() < 0.06);
+        // Contrast between zenith and nadir rows shrinks with roughness.
+        let contrast = |l: usize| {
+            let top = env[l * layer] as i32;
+            let bottom = env[l * layer + layer - 4 * ENV_WIDTH as usize] as i32;
+            (top - bottom).abs()
+        };
+        assert!(contrast(LEVELS - 1) < contrast(0));
+    }
+}

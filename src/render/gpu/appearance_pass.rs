@@ -1,0 +1,956 @@
+//! The appearance pass of `shaders/pbr.wgsl` and the shadow-map pass of `shaders/shadow.wgsl`.
+//!
+//! Per scene ([`AppearancePass::begin_scene`]): the sky's SH coefficients and prefiltered map are uploaded
+//! and the key lights' shadow maps rendered once (a scene's views share its poses and lights). Per view
+//! ([`AppearancePass::render_view`]): the background, then every instance, 4x MSAA into an sRGB target,
+//! resolved and read back as RGB8. Pipelines, targets and buffers are created once and reused.
+
+use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
+use super::readback::{padded_bytes_per_row, read_buffers, unpad_rows, StagingBuffer};
+use super::GpuError;
+use crate::geometry::{Camera, Pose};
+use crate::render::environment::{
+    irradiance_sh, prefiltered_specular, ENV_HEIGHT, ENV_WIDTH, LEVELS,
+};
+use crate::render::lighting::{KeyLight, Material, Sky};
+use crate::render::procedural_texture::{mip_chain, Rgba8};
+use glam::{DMat4, DVec3, DVec4, Mat4};
+use std::collections::HashMap;
+use std::time::Duration;
+
+const SAMPLES: u32 = 4;
+const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const SHADOW_SIZE: u32 = 2048;
+const FRAME_SIZE: u64 = 544;
+const DRAW_SIZE: u64 = 176;
+const STRIDE: u64 = 256;
+const NEAR_MM: f64 = 1.0;
+
+/// One instance of the appearance pass.
+#[derive(Debug, Clone, Copy)]
+pub struct AppearanceDraw {
+    pub mesh: u64,
+    pub model_to_world: Pose,
+    pub material: Material,
+    /// Texture key to shade with (`None`: the mesh's own, if it has one).
+    pub texture: Option<u64>,
+    /// For planes: texture coordinates are world xy divided by this many mm.
+    pub world_uv_tile: Option<f64>,
+    /// Whether it casts shadows.
+    pub casts_shadow: bool,
+}
+
+/// What a scene is lit with.
+#[derive(Debug, Clone)]
+pub struct SceneLighting {
+    pub lights: Vec<KeyLight>,
+    pub sky: Sky,
+    /// Centre and radius (mm, world) of what the shadow maps must cover.
+    pub centre: DVec3,
+    pub radius: f64,
+}
+
+/// The reusable resources of the appearance and shadow passes.
+pub struct AppearancePass {
+    main: wgpu::RenderPipeline,
+    background: wgpu::RenderPipeline,
+    shadow: wgpu::RenderPipeline,
+    draw_layout: wgpu::BindGroupLayout,
+    texture_layout: wgpu::BindGroupLayout,
+    shadow_layout: wgpu::BindGroupLayout,
+    frame_buffer: wgpu::Buffer,
+    shadow_texture: wgpu::Texture,
+    env_texture: wgpu::Texture,
+    frame_group: wgpu::BindGroup,
+    sampler: wgpu::Sampler,
+    textures: HashMap<u64, wgpu::BindGroup>,
+    white: wgpu::BindGroup,
+    draws: Option<(u64, wgpu::Buffer, wgpu::BindGroup)>,
+    shadow_draws: Option<(u64, wgpu::Buffer, wgpu::BindGroup)>,
+    targets: Option<(
+        u32,
+        u32,
+        wgpu::TextureView,
+        wgpu::Texture,
+        wgpu::TextureView,
+    )>,
+    staging: StagingBuffer,
+    scene: Option<SceneState>,
+}
+
+/// The per-scene values of the frame uniform.
+struct SceneState {
+    light_clip: [Mat4; 2],
+    light_dir: [[f32; 4]; 2],
+    light_colour: [[f32; 4]; 2],
+    sh: [[f32; 3]; 9],
+    sky: Sky,
+}
+
+fn f32s(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+impl AppearancePass {
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> AppearancePass {
+        let pbr = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("pbr.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/pbr.wgsl").into()),
+        });
+        let shadow_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("shadow.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/shadow.wgsl").into()),
+        });
+        let uniform = |binding, dynamic, size, vis| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: vis,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: dynamic,
+                min_binding_size: wgpu::BufferSize::new(size),
+            },
+            count: None,
+        };
+        let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
+        let frag = wgpu::ShaderStages::FRAGMENT;
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("pbr frame"),
+            entries: &[
+                uniform(0, false, FRAME_SIZE, vf),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: frag,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: frag,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: frag,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 4,
+                    visibility: frag,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let draw_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("pbr draw"),
+            entries: &[uniform(0, true, DRAW_SIZE, vf)],
+        });
+        let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("pbr texture"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: frag,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: frag,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow draw"),
+            entries: &[uniform(0, true, 64, wgpu::ShaderStages::VERTEX)],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("pbr"),
+            bind_group_layouts: &[
+                Some(&frame_layout),
+                Some(&draw_layout),
+                Some(&texture_layout),
+            ],
+            immediate_size: 0,
+        });
+        let attrs_pos = [wgpu::VertexAttribute {
+            format: wgpu::VertexFormat::Float32x3,
+            offset: 0,
+            shader_location: 0,
+        }];
+        let attrs_rest = [
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x3,
+                offset: 0,
+                shader_location: 1,
+            },
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x4,
+                offset: 12,
+                shader_location: 2,
+            },
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x2,
+                offset: 28,
+                shader_location: 3,
+            },
+        ];
+        let buffers = [
+            Some(wgpu::VertexBufferLayout {
+                array_stride: 12,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attrs_pos,
+            }),
+            Some(wgpu::VertexBufferLayout {
+                array_stride: ATTRIBUTE_STRIDE,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attrs_rest,
+            }),
+        ];
+        let ms = wgpu::MultisampleState {
+            count: SAMPLES,
+            mask: !0,
+            alpha_to_coverage_enabled: false,
+        };
+        let colour_target = [Some(wgpu::ColorTargetState {
+            format: COLOUR_FORMAT,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
+        let main = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("pbr"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &pbr,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &buffers,
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Greater),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: ms,
+            fragment: Some(wgpu::FragmentState {
+                module: &pbr,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &colour_target,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let background = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("background"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &pbr,
+                entry_point: Some("vs_background"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: Default::default(),
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(false),
+                depth_compare: Some(wgpu::CompareFunction::Always),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: ms,
+            fragment: Some(wgpu::FragmentState {
+                module: &pbr,
+                entry_point: Some("fs_background"),
+                compilation_options: Default::default(),
+                targets: &colour_target,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let shadow_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("shadow"),
+            bind_group_layouts: &[Some(&shadow_layout)],
+            immediate_size: 0,
+        });
+        let shadow = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow map"),
+            layout: Some(&shadow_pl),
+            vertex: wgpu::VertexState {
+                module: &shadow_shader,
+                entry_point: Some("vs_shadow"),
+                compilation_options: Default::default(),
+                buffers: &buffers[..1],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: Default::default(),
+                bias: wgpu::DepthBiasState {
+                    constant: 2,
+                    slope_scale: 2.0,
+                    clamp: 0.0,
+                },
+            }),
+            multisample: Default::default(),
+            fragment: None,
+            multiview_mask: None,
+            cache: None,
+        });
+        let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pbr frame uniforms"),
+            size: FRAME_SIZE,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let shadow_texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow maps"),
+            size: wgpu::Extent3d {
+                width: SHADOW_SIZE,
+                height: SHADOW_SIZE,
+                depth_or_array_layers: 2,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let env_texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("prefiltered environment"),
+            size: wgpu::Extent3d {
+                width: ENV_WIDTH,
+                height: ENV_HEIGHT,
+                depth_or_array_layers: LEVELS as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        let compare = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow compare"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+        let env_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("environment"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("material"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            anisotropy_clamp: 8,
+            ..Default::default()
+        });
+        let shadow_view = shadow_texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let env_view = env_texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("pbr frame"),
+            layout: &frame_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: frame_buffer.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&shadow_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&compare),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: wgpu::BindingResource::TextureView(&env_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: wgpu::BindingResource::Sampler(&env_sampler),
+                },
+            ],
+        });
+        let white = texture_group(
+            device,
+            queue,
+            &texture_layout,
+            &sampler,
+            &Rgba8 {
+                width: 1,
+                height: 1,
+                data: vec![255; 4],
+            },
+        );
+        AppearancePass {
+            main,
+            background,
+            shadow,
+            draw_layout,
+            texture_layout,
+            shadow_layout,
+            frame_buffer,
+            shadow_texture,
+            env_texture,
+            frame_group,
+            sampler,
+            textures: HashMap::new(),
+            white,
+            draws: None,
+            shadow_draws: None,
+            targets: None,
+            staging: StagingBuffer::new("rgb readback"),
+            scene: None,
+        }
+    }
+
+    fn texture_group(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        img: &Rgba8,
+    ) -> wgpu::BindGroup {
+        texture_group(device, queue, &self.texture_layout, &self.sampler, img)
+    }
+
+    /// Uploads (or replaces) the texture under `key` (sRGB RGBA8; mipmapped here).
+    pub fn upload_texture(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        key: u64,
+        img: &Rgba8,
+    ) {
+        let g = self.texture_group(device, queue, img);
+        self.textures.insert(key, g);
+    }
+
+    /// A dynamic-offset uniform buffer with at least `n` slots of `STRIDE` bytes.
+    fn slots(
+        device: &wgpu::Device,
+        slot: &mut Option<(u64, wgpu::Buffer, wgpu::BindGroup)>,
+        layout: &wgpu::BindGroupLayout,
+        n: u64,
+        size: u64,
+    ) -> (wgpu::Buffer, wgpu::BindGroup) {
+        if slot.as_ref().is_none_or(|s| s.0 < n) {
+            let cap = n.next_power_of_two().max(8);
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("per-draw uniforms"),
+                size: cap * STRIDE,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("per-draw uniforms"),
+                layout,
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &buffer,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(size),
+                    }),
+                }],
+            });
+            *slot = Some((cap, buffer, group));
+        }
+        let s = slot.as_ref().expect("just created");
+        (s.1.clone(), s.2.clone())
+    }
+
+    /// Uploads the scene's lighting and renders its shadow maps (once per scene).
+    pub fn begin_scene(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        meshes: &MeshCache,
+        lighting: &SceneLighting,
+        draws: &[AppearanceDraw],
+    ) -> Result<(), GpuError> {
+        if lighting.lights.is_empty() || lighting.lights.len() > 2 {
+            return Err(GpuError::InvalidRequest(format!(
+                "{} key lights: 1 or 2 are supported",
+                lighting.lights.len()
+            )));
+        }
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.env_texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &prefiltered_specular(&lighting.sky),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4 * ENV_WIDTH),
+                rows_per_image: Some(ENV_HEIGHT),
+            },
+            wgpu::Extent3d {
+                width: ENV_WIDTH,
+                height: ENV_HEIGHT,
+                depth_or_array_layers: LEVELS as u32,
+            },
+        );
+        let rho = lighting.radius.max(1.0);
+        let mut light_clip = [Mat4::IDENTITY; 2];
+        let mut light_dir = [[0f32; 4]; 2];
+        let mut light_colour = [[0f32; 4]; 2];
+        for (k, l) in lighting.lights.iter().enumerate() {
+            let d = l.direction.normalize();
+            let eye = lighting.centre + d * (2.0 * rho);
+            let up = if d.z.abs() > 0.99 { DVec3::X } else { DVec3::Z };
+            let view = Pose::look_at(eye, lighting.centre, up).to_mat4();
+            // Orthographic: x, y in [-rho, rho] -> ndc (y up), depth = distance / (4 rho).
+            let ortho = DMat4::from_cols(
+                DVec4::new(1.0 / rho, 0.0, 0.0, 0.0),
+                DVec4::new(0.0, -1.0 / rho, 0.0, 0.0),
+                DVec4::new(0.0, 0.0, 1.0 / (4.0 * rho), 0.0),
+                DVec4::new(0.0, 0.0, 0.0, 1.0),
+            );
+            light_clip[k] = (ortho * view).as_mat4();
+            light_dir[k] = [d.x as f32, d.y as f32, d.z as f32, 1.0];
+            light_colour[k] = [
+                l.colour[0] * l.intensity,
+                l.colour[1] * l.intensity,
+                l.colour[2] * l.intensity,
+                0.0,
+            ];
+        }
+        // Shadow maps.
+        let casters: Vec<(&AppearanceDraw, &GpuMesh)> = draws
+            .iter()
+            .filter(|d| d.casts_shadow)
+            .map(|d| {
+                meshes.get(d.mesh).map(|m| (d, m)).ok_or_else(|| {
+                    GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        let n = (casters.len() * lighting.lights.len()).max(1) as u64;
+        let (buffer, group) =
+            Self::slots(device, &mut self.shadow_draws, &self.shadow_layout, n, 64);
+        let mut bytes = vec![0u8; (n * STRIDE) as usize];
+        for k in 0..lighting.lights.len() {
+            for (i, (d, _)) in casters.iter().enumerate() {
+                let m = light_clip[k] * d.model_to_world.to_mat4().as_mat4();
+                let o = (k * casters.len() + i) * STRIDE as usize;
+                bytes[o..o + 64].copy_from_slice(&f32s(&m.to_cols_array()));
+            }
+        }
+        queue.write_buffer(&buffer, 0, &bytes);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        for k in 0..lighting.lights.len() {
+            let view = self
+                .shadow_texture
+                .create_view(&wgpu::TextureViewDescriptor {
+                    dimension: Some(wgpu::TextureViewDimension::D2),
+                    base_array_layer: k as u32,
+                    array_layer_count: Some(1),
+                    ..Default::default()
+                });
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow map"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow);
+            for (i, (_, m)) in casters.iter().enumerate() {
+                let slot = (k * casters.len() + i) as u64;
+                pass.set_bind_group(0, &group, &[(slot * STRIDE) as u32]);
+                pass.set_vertex_buffer(0, m.vertices.slice(..));
+                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..m.index_count, 0, 0..1);
+            }
+        }
+        queue.submit([encoder.finish()]);
+        self.scene = Some(SceneState {
+            light_clip,
+            light_dir,
+            light_colour,
+            sh: irradiance_sh(&lighting.sky),
+            sky: lighting.sky,
+        });
+        Ok(())
+    }
+
+    fn frame_bytes(
+        &self,
+        clip_from_world: Mat4,
+        camera_pos: DVec3,
+        background_texture: bool,
+    ) -> Vec<u8> {
+        let s = self.scene.as_ref().expect("begin_scene first");
+        let mut v: Vec<f32> = Vec::with_capacity(FRAME_SIZE as usize / 4);
+        v.extend(clip_from_world.to_cols_array());
+        v.extend(clip_from_world.inverse().to_cols_array());
+        for m in &s.light_clip {
+            v.extend(m.to_cols_array());
+        }
+        v.extend([
+            camera_pos.x as f32,
+            camera_pos.y as f32,
+            camera_pos.z as f32,
+            1.0,
+        ]);
+        for d in &s.light_dir {
+            v.extend(d);
+        }
+        for c in &s.light_colour {
+            v.extend(c);
+        }
+        for c in &s.sh {
+            v.extend([c[0], c[1], c[2], 0.0]);
+        }
+        v.extend([
+            s.sky.intensity,
+            1.0,
+            if background_texture { 1.0 } else { 0.0 },
+            1.0 / SHADOW_SIZE as f32,
+        ]);
+        for c in [s.sky.zenith, s.sky.horizon, s.sky.ground] {
+            v.extend([c[0], c[1], c[2], 1.0]);
+        }
+        debug_assert_eq!(v.len() * 4, FRAME_SIZE as usize);
+        f32s(&v)
+    }
+
+    /// Renders one view of the scene begun with [`Self::begin_scene`]: RGB8, row-major.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_view(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        meshes: &MeshCache,
+        camera: &Camera,
+        world_to_camera: &Pose,
+        draws: &[AppearanceDraw],
+        background: Option<u64>,
+        timeout: Duration,
+        adapter: &str,
+    ) -> Result<Vec<u8>, GpuError> {
+        if self.scene.is_none() {
+            return Err(GpuError::InvalidRequest(
+                "render_view before begin_scene".into(),
+            ));
+        }
+        let (w, h) = (camera.width, camera.height);
+        let clip =
+            (camera.clip_from_camera(0, 0, w, h, NEAR_MM) * world_to_camera.to_mat4()).as_mat4();
+        let eye = world_to_camera.camera_centre_in_model();
+        let texture_group = |key: Option<u64>| -> Result<&wgpu::BindGroup, GpuError> {
+            match key {
+                None => Ok(&self.white),
+                Some(k) => self.textures.get(&k).ok_or_else(|| {
+                    GpuError::InvalidRequest(format!("texture {k} was not uploaded"))
+                }),
+            }
+        };
+        let bg_group = texture_group(background)?.clone();
+        let mut planned = Vec::with_capacity(draws.len());
+        let mut bytes = vec![0u8; (draws.len().max(1) as u64 * STRIDE) as usize];
+        for (i, d) in draws.iter().enumerate() {
+            let m = meshes.get(d.mesh).ok_or_else(|| {
+                GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
+            })?;
+            let attrs = m.attributes.as_ref().ok_or_else(|| {
+                GpuError::InvalidRequest(format!("mesh {} has no shading attributes", d.mesh))
+            })?;
+            let tex_key = d.texture.or(if m.textured { Some(d.mesh) } else { None });
+            let group = texture_group(tex_key)?.clone();
+            let world = d.model_to_world.to_mat4().as_mat4();
+            let normal = Mat4::from_mat3(d.model_to_world.r.as_mat3());
+            let mut v: Vec<f32> = Vec::with_capacity(44);
+            v.extend(world.to_cols_array());
+            v.extend(normal.to_cols_array());
+            v.extend([
+                d.material.base_color[0],
+                d.material.base_color[1],
+                d.material.base_color[2],
+                1.0,
+            ]);
+            v.extend([
+                d.material.roughness,
+                d.material.metallic,
+                if tex_key.is_some() { 1.0 } else { 0.0 },
+                if d.world_uv_tile.is_some() { 1.0 } else { 0.0 },
+            ]);
+            v.extend([d.world_uv_tile.unwrap_or(1.0) as f32, 0.0, 0.0, 0.0]);
+            let o = i * STRIDE as usize;
+            bytes[o..o + v.len() * 4].copy_from_slice(&f32s(&v));
+            planned.push((m, attrs.clone(), group));
+        }
+        let (draw_buffer, draw_group) = Self::slots(
+            device,
+            &mut self.draws,
+            &self.draw_layout,
+            draws.len().max(1) as u64,
+            DRAW_SIZE,
+        );
+        queue.write_buffer(&draw_buffer, 0, &bytes);
+        queue.write_buffer(
+            &self.frame_buffer,
+            0,
+            &self.frame_bytes(clip, eye, background.is_some()),
+        );
+        if self.targets.as_ref().is_none_or(|t| t.0 != w || t.1 != h) {
+            let make = |format, samples, usage| {
+                device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("appearance target"),
+                    size: wgpu::Extent3d {
+                        width: w,
+                        height: h,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage,
+                    view_formats: &[],
+                })
+            };
+            let ms = make(
+                COLOUR_FORMAT,
+                SAMPLES,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            );
+            let resolve = make(
+                COLOUR_FORMAT,
+                1,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            );
+            let depth = make(
+                DEPTH_FORMAT,
+                SAMPLES,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            );
+            self.targets = Some((
+                w,
+                h,
+                ms.create_view(&Default::default()),
+                resolve,
+                depth.create_view(&Default::default()),
+            ));
+        }
+        let (_, _, ms_view, resolve, depth_view) = self.targets.as_ref().expect("just created");
+        let resolve_view = resolve.create_view(&Default::default());
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("appearance"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: ms_view,
+                    depth_slice: None,
+                    resolve_target: Some(&resolve_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Discard,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.frame_group, &[]);
+            pass.set_bind_group(1, &draw_group, &[0]);
+            pass.set_bind_group(2, &bg_group, &[]);
+            pass.set_pipeline(&self.background);
+            pass.draw(0..3, 0..1);
+            pass.set_pipeline(&self.main);
+            for (i, (m, attrs, group)) in planned.iter().enumerate() {
+                pass.set_bind_group(1, &draw_group, &[(i as u64 * STRIDE) as u32]);
+                pass.set_bind_group(2, group, &[]);
+                pass.set_vertex_buffer(0, m.vertices.slice(..));
+                pass.set_vertex_buffer(1, attrs.slice(..));
+                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..m.index_count, 0, 0..1);
+            }
+        }
+        let pitch = padded_bytes_per_row(w, 4);
+        let size = pitch as u64 * h as u64;
+        let staging = self.staging.get(device, size).clone();
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &staging,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(pitch),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(GpuError::OutOfMemory {
+                adapter: adapter.into(),
+                during: format!("rendering a {w}x{h} appearance frame: {e}"),
+            });
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device {
+                adapter: adapter.into(),
+                during: "recording an appearance frame".into(),
+                message: e.to_string(),
+            });
+        }
+        let bytes = read_buffers(device, &[(&staging, size)], timeout, adapter)?;
+        let rgba = unpad_rows(&bytes[0], w as usize * 4, pitch as usize, h as usize);
+        Ok(rgba
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect())
+    }
+}
+
+/// A mipmapped sRGB texture and its bind group.
+fn texture_group(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    layout: &wgpu::BindGroupLayout,
+    sampler: &wgpu::Sampler,
+    img: &Rgba8,
+) -> wgpu::BindGroup {
+    let mips = mip_chain(img);
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("material texture"),
+        size: wgpu::Extent3d {
+            width: img.width,
+            height: img.height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: mips.len() as u32,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba8UnormSrgb,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    for (level, m) in mips.iter().enumerate() {
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: level as u32,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &m.data,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4 * m.width),
+                rows_per_image: Some(m.height),
+            },
+            wgpu::Extent3d {
+                width: m.width,
+                height: m.height,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+    let view = texture.create_view(&Default::default());
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("material texture"),
+        layout: layout,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::Sampler(sampler),
+            },
+        ],
+    })
+}
+
+/// The ground plane: a square of half-size `half` mm at z = 0, normal +z.
+pub fn plane_mesh(half: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    (
+        vec![
+            DVec3::new(-half, -half, 0.0),
+            DVec3::new(half, -half, 0.0),
+            DVec3::new(half, half, 0.0),
+            DVec3::new(-half, half, 0.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+}

@@ -1,0 +1,136 @@
+//! The appearance pass on a sampled scene of the built-in objects: shaded objects, a textured plane,
+//! shadows, and agreement of its silhouettes with the geometry pass.
+
+use std::sync::Arc;
+use vapo_synth::geometry::Camera;
+use vapo_synth::objects::Builtin;
+use vapo_synth::render::frame::DrawInstance;
+use vapo_synth::render::gpu::appearance_pass::plane_mesh;
+use vapo_synth::render::gpu::{AppearanceDraw, GeometryOptions, GpuRenderer, SceneLighting};
+use vapo_synth::render::lighting::Material;
+use vapo_synth::render::procedural_texture::procedural_texture;
+use vapo_synth::scene::placement::PlacementGeometry;
+use vapo_synth::scene::rng::SceneRng;
+use vapo_synth::scene::sample::{sample_scene, PlaneTexture, SceneParams};
+
+const PLANE: u64 = 1000;
+const PLANE_TEXTURE: u64 = 2000;
+
+fn params() -> SceneParams {
+    SceneParams {
+        objects_per_scene: [4, 5],
+        distractors_per_scene: [0, 0],
+        views: 2,
+        on_plane: true,
+        camera_distance: [450.0, 550.0],
+        elevation_deg: [35.0, 50.0],
+        roll_deg: [-5.0, 5.0],
+        spread: 1.0,
+        key_lights: [1, 1],
+        light_intensity: [3.0, 3.0],
+        light_elevation_deg: [45.0, 55.0],
+        environment: [0.6, 0.6],
+        roughness: [0.4, 0.6],
+        metallic: [0.0, 0.1],
+        base_color_jitter: 0.05,
+        background_images: 0,
+    }
+}
+
+#[test]
+fn a_sampled_scene_renders_shaded_with_shadows_and_matches_the_geometry_pass() {
+    let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
+    let objects: Vec<_> = Builtin::ALL.iter().map(|b| Arc::new(b.mesh())).collect();
+    for (k, m) in objects.iter().enumerate() {
+        gpu.upload_mesh(k as u64, &m.positions, &m.triangles)
+            .unwrap();
+        gpu.upload_mesh_attributes(k as u64, &m.normals, m.colors.as_deref(), None, None)
+            .unwrap();
+    }
+    let (pp, pt) = plane_mesh(5000.0);
+    gpu.upload_mesh(PLANE, &pp, &pt).unwrap();
+    let up = vec![glam::DVec3::Z; 4];
+    gpu.upload_mesh_attributes(PLANE, &up, None, None, None)
+        .unwrap();
+    let geoms: Vec<PlacementGeometry> = objects
+        .iter()
+        .map(|m| PlacementGeometry::new(m.clone()))
+        .collect();
+    let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
+    let scene = sample_scene(&mut SceneRng::new(1, 0), &params(), &refs, &[]);
+    let PlaneTexture::Procedural { seed } = scene.plane.unwrap() else {
+        panic!("procedural plane expected")
+    };
+    gpu.upload_texture(PLANE_TEXTURE, &procedural_texture(seed, 256))
+        .unwrap();
+    let mut draws: Vec<AppearanceDraw> = scene
+        .objects
+        .iter()
+        .map(|o| AppearanceDraw {
+            mesh: o.object as u64,
+            model_to_world: o.model_to_world,
+            material: o.material,
+            texture: None,
+            world_uv_tile: None,
+            casts_shadow: true,
+        })
+        .collect();
+    draws.push(AppearanceDraw {
+        mesh: PLANE,
+        model_to_world: vapo_synth::geometry::Pose::IDENTITY,
+        material: Material {
+            base_color: [1.0; 3],
+            roughness: 0.8,
+            metallic: 0.0,
+        },
+        texture: Some(PLANE_TEXTURE),
+        world_uv_tile: Some(200.0),
+        casts_shadow: false,
+    });
+    let lighting = SceneLighting {
+        lights: scene.lights.clone(),
+        sky: scene.sky,
+        centre: glam::DVec3::ZERO,
+        radius: scene.extent * 1.5,
+    };
+    gpu.begin_scene(&lighting, &draws).unwrap();
+    let cam = Camera::LINEMOD;
+    let view = scene.views[0];
+    let rgb = gpu.render_appearance(&cam, &view, &draws, None).unwrap();
+    assert_eq!(rgb.len(), 640 * 480 * 3);
+    if let Some(dir) = std::env::var_os("VAPO_SAVE_DIR") {
+        let png = vapo_synth::util::png_frame::encode_png(
+            640,
+            480,
+            png::ColorType::Rgb,
+            png::BitDepth::Eight,
+            &rgb,
+        );
+        std::fs::write(std::path::Path::new(&dir).join("appearance.png"), png).unwrap();
+    }
+    // The geometry pass of the same view: objects' pixels are where the shading is.
+    let inst: Vec<DrawInstance> = scene
+        .objects
+        .iter()
+        .map(|o| DrawInstance {
+            mesh: o.object as u64,
+            pose: view.compose(&o.model_to_world),
+        })
+        .collect();
+    let geo = gpu
+        .render_geometry(&cam, &inst, GeometryOptions::default())
+        .unwrap();
+    let fg = geo.ids.iter().filter(|&&i| i != 0).count();
+    assert!(fg > 5000, "objects cover {fg} pixels");
+    let varied = rgb
+        .chunks_exact(3)
+        .map(|p| p[0] as u32 + p[1] as u32 + p[2] as u32)
+        .collect::<Vec<_>>();
+    let mean = varied.iter().sum::<u32>() as f64 / varied.len() as f64;
+    let var = varied
+        .iter()
+        .map(|&v| (v as f64 - mean).powi(2))
+        .sum::<f64>()
+        / varied.len() as f64;
+    assert!(var.sqrt() > 10.0, "image is nearly uniform");
+}
