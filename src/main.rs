@@ -6,11 +6,14 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use vapo_synth::geometry::Camera;
 use vapo_synth::jobs::bench;
+use vapo_synth::jobs::demo::run_demo;
 use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
 use vapo_synth::jobs::label::{label_dataset, ExternalSource, InternalSource, LabelOptions};
 use vapo_synth::jobs::preview::{write_preview, PreviewOptions};
 use vapo_synth::jobs::render_gt::{render_gt, DepthOutput, DepthRule, RenderGtOptions};
+use vapo_synth::jobs::render_job::render_job;
 use vapo_synth::jobs::report::visibility_report;
+use vapo_synth::jobs::spec::JobSpec;
 use vapo_synth::labels::LabelParams;
 use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
 use vapo_synth::objects::{Builtin, CardParams};
@@ -193,6 +196,19 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Render a synthetic BOP dataset (train_pbr) from a job spec (JSON).
+    Render {
+        /// The job spec.
+        job: PathBuf,
+        /// Output folder (models/, models_kp/, camera.json, train_pbr/, job.json).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Render the built-in demo job (the built-in objects, 12 images) and its contact sheet.
+    Demo {
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Reports (visibility: back-face rule vs ray tracing).
     #[command(subcommand)]
     Report(ReportCommand),
@@ -262,6 +278,26 @@ enum BenchCommand {
         #[arg(long, default_value_t = 0.85)]
         c: f64,
     },
+}
+
+fn print_render_summary(s: &vapo_synth::jobs::render_job::RenderSummary, out: &std::path::Path) {
+    eprintln!(
+        "rendered {} images ({} scenes, {} instances, {} chunks) in {:.1} s ({:.1} images/s rendering) on {} -> {}",
+        s.images,
+        s.scenes,
+        s.instances,
+        s.chunks,
+        s.seconds,
+        s.images as f64 / s.render_seconds.max(1e-9),
+        s.adapter,
+        out.display()
+    );
+    if s.depth_overflow > 0 {
+        eprintln!(
+            "warning: {} depth values did not fit the 16-bit PNG and were written 0",
+            s.depth_overflow
+        );
+    }
 }
 
 fn main() {
@@ -450,6 +486,17 @@ fn run() -> Result<()> {
                     l.images, l.instances, l.fallbacks, l.cards_prepared, l.seconds
                 );
             }
+        }
+        Command::Render { job, out } => {
+            let spec = JobSpec::read(&job)?;
+            let base = job.parent().unwrap_or(std::path::Path::new("."));
+            let s = render_job(&spec, base, &out, true)?;
+            print_render_summary(&s, &out);
+        }
+        Command::Demo { out } => {
+            let s = run_demo(&out, true)?;
+            print_render_summary(&s, &out);
+            eprintln!("contact sheet: {}", out.join("contact_sheet.png").display());
         }
         Command::Preview {
             dataset,

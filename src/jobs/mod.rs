@@ -1,10 +1,12 @@
 //! Jobs: the commands' orchestration (files, parallelism, progress, summaries).
 
 pub mod bench;
+pub mod demo;
 pub mod fixture;
 pub mod frame_gt;
 pub mod label;
 pub mod preview;
 pub mod render_gt;
+pub mod render_job;
 pub mod report;
 pub mod spec;

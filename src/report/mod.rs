@@ -3,6 +3,7 @@
 
 pub mod canvas;
 pub mod chart;
+pub mod contact_sheet;
 pub mod font;
 pub mod preview;
 pub mod visibility;

@@ -1,0 +1,77 @@
+//! `demo --out DIR`: the built-in job (`examples/demo.json`: the six built-in objects on a textured plane,
+//! 12 images) rendered into `DIR`, its spec written next to it as `demo_job.json`, and
+//! `contact_sheet.png`: every image with its keypoints coloured by visibility and importance.
+
+use crate::jobs::render_job::{read_rgba, render_job, RenderSummary, SPLIT};
+use crate::jobs::spec::JobSpec;
+use crate::report::canvas::RgbCanvas;
+use crate::report::contact_sheet::{contact_sheet, Tile};
+use crate::util::atomic::write_atomic;
+use crate::util::npz::read_npz;
+use anyhow::{Context, Result};
+use std::path::Path;
+
+/// The demo's job spec.
+pub const DEMO_SPEC: &str = include_str!("../../examples/demo.json");
+
+/// Runs the demo into `out`.
+pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
+    let spec = JobSpec::from_json(DEMO_SPEC.as_bytes()).context("the built-in demo spec")?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_atomic(&out.join("demo_job.json"), DEMO_SPEC.as_bytes())
+        .with_context(|| format!("writing {}", out.display()))?;
+    let summary = render_job(&spec, out, out, progress)?;
+    let sheet = sheet_of(out, spec.counts.images)?;
+    write_atomic(&out.join("contact_sheet.png"), &sheet.to_png())
+        .with_context(|| format!("writing {}", out.display()))?;
+    Ok(summary)
+}
+
+/// The contact sheet of the first chunk's images (up to 12).
+pub fn sheet_of(out: &Path, images: u64) -> Result<RgbCanvas> {
+    let chunk = out.join(SPLIT).join("000000");
+    let mut tiles = Vec::new();
+    for im in 0..images.min(12) as u32 {
+        let rgb_path = ["jpg", "png"]
+            .iter()
+            .map(|e| chunk.join("rgb").join(format!("{im:06}.{e}")))
+            .find(|p| p.exists())
+            .with_context(|| format!("{}: no rgb image {im}", chunk.display()))?;
+        let img = read_rgba(&rgb_path).map_err(anyhow::Error::msg)?;
+        let kp_path = chunk.join("kp").join(format!("{im:06}.npz"));
+        let kp = read_npz(
+            &std::fs::read(&kp_path).with_context(|| format!("reading {}", kp_path.display()))?,
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", kp_path.display()))?;
+        let arr = |k: &str| {
+            kp.get(k)
+                .with_context(|| format!("{}: no `{k}`", kp_path.display()))
+        };
+        let uv = arr("uv")?.to_f32().map_err(anyhow::Error::msg)?;
+        let v_ex = arr("v_ex")?.to_u8().map_err(anyhow::Error::msg)?;
+        let v_in = arr("v_in")?.to_u8().map_err(anyhow::Error::msg)?;
+        let imp = arr("importance")?.to_f32().map_err(anyhow::Error::msg)?;
+        let n = *arr("v_ex")?.shape.get(1).unwrap_or(&0);
+        let mut keypoints = Vec::with_capacity(v_ex.len());
+        for (inst, chunk_imp) in imp.chunks(n.max(1)).enumerate() {
+            let max_imp = chunk_imp.iter().copied().fold(0f32, f32::max);
+            for i in 0..n {
+                let p = inst * n + i;
+                keypoints.push((uv[2 * p], uv[2 * p + 1], v_ex[p], v_in[p], imp[p], max_imp));
+            }
+        }
+        tiles.push(Tile {
+            image: RgbCanvas {
+                width: img.width,
+                height: img.height,
+                data: img
+                    .data
+                    .chunks_exact(4)
+                    .flat_map(|p| [p[0], p[1], p[2]])
+                    .collect(),
+            },
+            keypoints,
+        });
+    }
+    Ok(contact_sheet(&tiles, 4, 2))
+}

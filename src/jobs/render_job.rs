@@ -1,0 +1,719 @@
+//! `render JOB.json --out DIR`: a synthetic BOP dataset (DESIGN section 8) — `models/`, `models_kp/`,
+//! `camera.json`, and `train_pbr/{chunk:06d}/` with `rgb/`, `depth/`, `mask/`, `mask_visib/`, `kp/`,
+//! `scene_gt.json`, `scene_camera.json`, `scene_gt_info.json`, `scene_kp_info.json` — plus `job.json`
+//! (the spec as run, the binary version and the adapter) and `summary.json` (counts and timings).
+//!
+//! Scenes are sampled from `(seed, scene index)`; each scene's views share its poses, lights and shadow
+//! maps. Image g is view `g % views` of scene `g / views`, written as image `g % chunk_size` of chunk
+//! `g / chunk_size`. The GPU renders on one thread while the encoders (JPEG/PNG/EXR, masks, gt_info)
+//! run on the others. A chunk is written under a temporary name and renamed when complete; labels are
+//! computed at the end from the written masks, as `label` does.
+
+use crate::dataset::bop::{scene_json, GtInstance, ImageCamera};
+use crate::dataset::depth_exr::encode_depth_exr;
+use crate::dataset::depth_png::encode_depth_png;
+use crate::dataset::gt_info::GtInfo;
+use crate::dataset::mask_png::encode_gray_png;
+use crate::geometry::Pose;
+use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
+use crate::jobs::label::{label_dataset, LabelOptions, LabelSummary};
+use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
+use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
+use crate::objects::prepare::list_models;
+use crate::objects::source::load_mesh_file;
+use crate::objects::{Builtin, Mesh};
+use crate::render::frame::{DrawInstance, GeometryFrame};
+use crate::render::gpu::appearance_pass::plane_mesh;
+use crate::render::gpu::{
+    AdapterReport, AppearanceDraw, GeometryOptions, GpuRenderer, SceneLighting,
+};
+use crate::render::lighting::Material;
+use crate::render::procedural_texture::{procedural_texture, Rgba8};
+use crate::scene::placement::PlacementGeometry;
+use crate::scene::rng::SceneRng;
+use crate::scene::sample::{sample_scene, PlaneTexture, SceneParams};
+use crate::util::atomic::write_atomic;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::{mpsc, Arc, Mutex};
+
+/// The split folder of rendered data.
+pub const SPLIT: &str = "train_pbr";
+/// Mesh keys on the GPU: targets by obj_id, distractors after this, the plane last.
+const DISTRACTOR_KEY: u64 = 1 << 32;
+const PLANE_KEY: u64 = u64::MAX;
+const PLANE_TEXTURE_KEY: u64 = u64::MAX - 1;
+const BACKGROUND_KEY_BASE: u64 = 1 << 40;
+/// Plane texture tile (mm) and half-size (mm).
+const PLANE_TILE_MM: f64 = 250.0;
+const PLANE_HALF_MM: f64 = 20_000.0;
+
+/// A failure of `render`, naming the spec field or file it concerns.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct RenderJobError(pub String);
+
+fn err(msg: impl std::fmt::Display) -> RenderJobError {
+    RenderJobError(msg.to_string())
+}
+
+/// One object of a job, loaded.
+pub struct JobObject {
+    pub obj_id: u32,
+    pub mesh: Arc<Mesh>,
+    pub info: ModelInfo,
+    pub texture: Option<Rgba8>,
+    /// Where it came from, for messages and metadata.
+    pub label: String,
+}
+
+/// Reads a PNG or JPEG as RGBA8.
+pub fn read_rgba(path: &Path) -> Result<Rgba8, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let lower = path.to_string_lossy().to_lowercase();
+    if lower.ends_with(".jpg") || lower.ends_with(".jpeg") {
+        let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
+        let px = dec
+            .decode()
+            .map_err(|e| format!("{}: not a valid JPEG: {e}", path.display()))?;
+        let info = dec
+            .info()
+            .ok_or_else(|| format!("{}: no JPEG header", path.display()))?;
+        let data: Vec<u8> = match info.pixel_format {
+            jpeg_decoder::PixelFormat::RGB24 => px
+                .chunks_exact(3)
+                .flat_map(|p| [p[0], p[1], p[2], 255])
+                .collect(),
+            jpeg_decoder::PixelFormat::L8 => px.iter().flat_map(|&g| [g, g, g, 255]).collect(),
+            f => {
+                return Err(format!(
+                    "{}: unsupported JPEG pixel format {f:?}",
+                    path.display()
+                ))
+            }
+        };
+        return Ok(Rgba8 {
+            width: info.width as u32,
+            height: info.height as u32,
+            data,
+        });
+    }
+    let (info, data) = crate::util::png_frame::decode_png_frame(
+        &bytes,
+        png::Transformations::EXPAND | png::Transformations::STRIP_16,
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
+    let n = (info.width * info.height) as usize;
+    let data: Vec<u8> = match data.len() / n.max(1) {
+        1 => data[..n].iter().flat_map(|&g| [g, g, g, 255]).collect(),
+        2 => data
+            .chunks_exact(2)
+            .flat_map(|p| [p[0], p[0], p[0], p[1]])
+            .collect(),
+        3 => data
+            .chunks_exact(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect(),
+        4 => data[..4 * n].to_vec(),
+        _ => return Err(format!("{}: unsupported PNG layout", path.display())),
+    };
+    Ok(Rgba8 {
+        width: info.width,
+        height: info.height,
+        data,
+    })
+}
+
+/// Loads the objects of a spec list (`objects` or `distractors`), paths relative to `base`.
+pub fn resolve_objects(
+    entries: &[ObjectEntry],
+    list: &str,
+    base: &Path,
+) -> Result<Vec<JobObject>, RenderJobError> {
+    let mut out: Vec<JobObject> = Vec::new();
+    for (i, e) in entries.iter().enumerate() {
+        let at = format!("{list}[{i}]");
+        let mut add = |obj_id: u32,
+                       mesh: Mesh,
+                       info: ModelInfo,
+                       label: String|
+         -> Result<(), RenderJobError> {
+            if out.iter().any(|o| o.obj_id == obj_id) {
+                return Err(err(format!("{at}: object id {obj_id} is listed twice")));
+            }
+            let texture = match (&mesh.texture, &mesh.uvs) {
+                (Some(t), Some(_)) => {
+                    Some(read_rgba(t).map_err(|e| err(format!("{at}: texture: {e}")))?)
+                }
+                _ => None,
+            };
+            out.push(JobObject {
+                obj_id,
+                mesh: Arc::new(mesh),
+                info,
+                texture,
+                label,
+            });
+            Ok(())
+        };
+        match e {
+            ObjectEntry::Builtin { builtin } => {
+                let b = Builtin::from_name(builtin)
+                    .ok_or_else(|| err(format!("{at}.builtin: unknown built-in `{builtin}`")))?;
+                let mesh = b.mesh();
+                let info = b.model_info(&mesh);
+                add(b.id(), mesh, info, format!("builtin:{}", b.name()))?;
+            }
+            ObjectEntry::Models { models, ids } => {
+                let dir = base.join(models);
+                let files = list_models(&dir).map_err(|e| err(format!("{at}.models: {e}")))?;
+                let info_path = dir.join("models_info.json");
+                let infos = if info_path.exists() {
+                    read_models_info(&info_path).map_err(|e| err(format!("{at}.models: {e}")))?
+                } else {
+                    BTreeMap::new()
+                };
+                let wanted: Vec<u32> = match ids {
+                    Some(ids) => ids.clone(),
+                    None => files.keys().copied().collect(),
+                };
+                for (k, id) in wanted.iter().enumerate() {
+                    let path = files.get(id).ok_or_else(|| {
+                        err(format!(
+                            "{at}.ids[{k}]: no obj_{id:06}.ply in {}",
+                            dir.display()
+                        ))
+                    })?;
+                    let mesh = load_mesh_file(path).map_err(|e| err(format!("{at}: {e}")))?;
+                    let info = infos
+                        .get(id)
+                        .cloned()
+                        .unwrap_or_else(|| ModelInfo::compute(&mesh.positions));
+                    add(*id, mesh, info, path.display().to_string())?;
+                }
+            }
+            ObjectEntry::Mesh {
+                mesh,
+                obj_id,
+                scale,
+            } => {
+                let path = base.join(mesh);
+                let mut m = load_mesh_file(&path).map_err(|e| err(format!("{at}.mesh: {e}")))?;
+                if *scale != 1.0 {
+                    m.scale(*scale);
+                }
+                let info = ModelInfo::compute(&m.positions);
+                add(*obj_id, m, info, path.display().to_string())?;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// What `render` did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RenderSummary {
+    pub images: u64,
+    pub scenes: u64,
+    pub instances: u64,
+    pub chunks: u64,
+    pub depth_overflow: u64,
+    pub adapter: AdapterReport,
+    pub seconds: f64,
+    pub render_seconds: f64,
+    pub labels: Option<LabelSummary>,
+}
+
+/// One rendered view on its way to the encoders.
+struct RenderedView {
+    chunk: u64,
+    im_id: u32,
+    rgb: Vec<u8>,
+    frame: GeometryFrame,
+    n_targets: usize,
+    gt: Vec<GtInstance>,
+    camera: ImageCamera,
+}
+
+/// The encoded outputs of one image and its JSON entries.
+struct ChunkEntries {
+    gt: BTreeMap<u32, Vec<GtInstance>>,
+    camera: BTreeMap<u32, ImageCamera>,
+    info: BTreeMap<u32, Vec<GtInfo>>,
+}
+
+fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
+    SceneParams {
+        objects_per_scene: spec.counts.objects_per_scene,
+        distractors_per_scene: spec.counts.distractors_per_scene,
+        views: spec.counts.views_per_scene,
+        on_plane: spec.scene.placement == Placement::Plane,
+        camera_distance: spec.scene.camera_distance,
+        elevation_deg: spec.scene.elevation_deg,
+        roll_deg: spec.scene.roll_deg,
+        spread: spec.scene.spread,
+        key_lights: spec.lights.key_lights,
+        light_intensity: spec.lights.intensity,
+        light_elevation_deg: spec.lights.elevation_deg,
+        environment: spec.lights.environment,
+        roughness: spec.materials.roughness,
+        metallic: spec.materials.metallic,
+        base_color_jitter: spec.materials.base_color_jitter,
+        background_images: backgrounds,
+    }
+}
+
+/// The user's background images (sorted by name), if the spec names a folder.
+fn background_files(spec: &JobSpec, base: &Path) -> Result<Vec<PathBuf>, RenderJobError> {
+    let Some(dir) = &spec.background.images else {
+        return Ok(Vec::new());
+    };
+    let dir = base.join(dir);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| err(format!("background.images: {}: {e}", dir.display())))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            let l = p.to_string_lossy().to_lowercase();
+            l.ends_with(".png") || l.ends_with(".jpg") || l.ends_with(".jpeg")
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(err(format!(
+            "background.images: {} has no .png or .jpg images",
+            dir.display()
+        )));
+    }
+    Ok(files)
+}
+
+fn encode_rgb(
+    spec: &JobSpec,
+    w: u32,
+    h: u32,
+    rgb: &[u8],
+) -> Result<(Vec<u8>, &'static str), String> {
+    match spec.output.rgb {
+        RgbFormat::Png => Ok((
+            crate::util::png_frame::encode_png(
+                w,
+                h,
+                png::ColorType::Rgb,
+                png::BitDepth::Eight,
+                rgb,
+            ),
+            "png",
+        )),
+        RgbFormat::Jpg => {
+            let mut out = Vec::new();
+            let enc = jpeg_encoder::Encoder::new(&mut out, spec.output.jpeg_quality);
+            enc.encode(rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
+                .map_err(|e| format!("JPEG encoding failed: {e}"))?;
+            Ok((out, "jpg"))
+        }
+    }
+}
+
+/// Runs a job into `out` (which must not hold a rendered split yet). `base` resolves relative paths.
+pub fn render_job(
+    spec: &JobSpec,
+    base: &Path,
+    out: &Path,
+    progress: bool,
+) -> Result<RenderSummary, RenderJobError> {
+    let t0 = std::time::Instant::now();
+    spec.validate().map_err(err)?;
+    let camera = spec.resolve_camera(base).map_err(err)?;
+    let split_dir = out.join(SPLIT);
+    if split_dir.exists() {
+        return Err(err(format!(
+            "{}: exists; render into a new folder (or remove it)",
+            split_dir.display()
+        )));
+    }
+    let targets = resolve_objects(&spec.objects, "objects", base)?;
+    let distractors = resolve_objects(&spec.distractors, "distractors", base)?;
+    let backgrounds = background_files(spec, base)?;
+
+    // models/, camera.json.
+    let models_dir = out.join("models");
+    let mut infos = BTreeMap::new();
+    for o in &targets {
+        let mut ply = Vec::new();
+        crate::objects::ply::write_ply_binary(&o.mesh, &mut ply);
+        write_atomic(&models_dir.join(format!("obj_{:06}.ply", o.obj_id)), &ply)
+            .map_err(|e| err(format!("{}: {e}", models_dir.display())))?;
+        infos.insert(o.obj_id, o.info.clone());
+    }
+    write_atomic(
+        &models_dir.join("models_info.json"),
+        models_info_json(&infos).as_bytes(),
+    )
+    .map_err(|e| err(format!("{}: {e}", models_dir.display())))?;
+    let cam_json = serde_json::json!({
+        "cx": camera.cx, "cy": camera.cy, "fx": camera.fx, "fy": camera.fy,
+        "width": camera.width, "height": camera.height, "depth_scale": spec.output.depth_scale,
+    });
+    write_atomic(
+        &out.join("camera.json"),
+        serde_json::to_string_pretty(&cam_json)
+            .expect("json")
+            .as_bytes(),
+    )
+    .map_err(|e| err(format!("{}: {e}", out.display())))?;
+
+    // GPU resources, once.
+    let mut gpu = GpuRenderer::new().map_err(err)?;
+    let upload = |gpu: &mut GpuRenderer, key: u64, o: &JobObject| -> Result<(), RenderJobError> {
+        gpu.upload_mesh(key, &o.mesh.positions, &o.mesh.triangles)
+            .map_err(err)?;
+        gpu.upload_mesh_attributes(
+            key,
+            &o.mesh.normals,
+            o.mesh.colors.as_deref(),
+            o.mesh.uvs.as_deref(),
+            o.texture.as_ref(),
+        )
+        .map_err(err)
+    };
+    for o in &targets {
+        upload(&mut gpu, o.obj_id as u64, o)?;
+    }
+    for (i, o) in distractors.iter().enumerate() {
+        upload(&mut gpu, DISTRACTOR_KEY + i as u64, o)?;
+    }
+    let (pp, pt) = plane_mesh(PLANE_HALF_MM);
+    gpu.upload_mesh(PLANE_KEY, &pp, &pt).map_err(err)?;
+    gpu.upload_mesh_attributes(PLANE_KEY, &[glam::DVec3::Z; 4], None, None, None)
+        .map_err(err)?;
+    let mut background_loaded: BTreeMap<usize, ()> = BTreeMap::new();
+    let target_geoms: Vec<PlacementGeometry> = targets
+        .par_iter()
+        .map(|o| PlacementGeometry::new(o.mesh.clone()))
+        .collect();
+    let distractor_geoms: Vec<PlacementGeometry> = distractors
+        .par_iter()
+        .map(|o| PlacementGeometry::new(o.mesh.clone()))
+        .collect();
+    let tg: Vec<&PlacementGeometry> = target_geoms.iter().collect();
+    let dg: Vec<&PlacementGeometry> = distractor_geoms.iter().collect();
+    let params = scene_params(spec, backgrounds.len());
+
+    let images = spec.counts.images;
+    let views = spec.counts.views_per_scene as u64;
+    let chunk_size = spec.output.chunk_size as u64;
+    let n_scenes = images.div_ceil(views);
+    let n_chunks = images.div_ceil(chunk_size);
+    let bar = if progress {
+        ProgressBar::new(images)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} images  {per_sec}  eta {eta}")
+            .expect("valid template"),
+    );
+    let tmp_chunk = |c: u64| split_dir.join(format!(".{c:06}.tmp-{}", std::process::id()));
+    std::fs::create_dir_all(&split_dir)
+        .map_err(|e| err(format!("{}: {e}", split_dir.display())))?;
+    let entries: Mutex<BTreeMap<u64, ChunkEntries>> = Mutex::new(BTreeMap::new());
+    let written: Mutex<BTreeMap<u64, u64>> = Mutex::new(BTreeMap::new());
+    let failure: Mutex<Option<RenderJobError>> = Mutex::new(None);
+    let overflow = std::sync::atomic::AtomicU64::new(0);
+    let (tx, rx) = mpsc::sync_channel::<RenderedView>(2);
+    let rx = Mutex::new(rx);
+    let ext_depth = match spec.output.depth {
+        DepthFormat::Png => "png",
+        DepthFormat::Exr => "exr",
+    };
+    let encode_and_write = |v: RenderedView| -> Result<(), RenderJobError> {
+        let dir = tmp_chunk(v.chunk);
+        let (w, h) = (camera.width, camera.height);
+        let (rgb, ext) = encode_rgb(spec, w, h, &v.rgb).map_err(err)?;
+        let (depth, over) = match spec.output.depth {
+            DepthFormat::Png => encode_depth_png(w, h, &v.frame.depth, spec.output.depth_scale),
+            DepthFormat::Exr => (encode_depth_exr(w, h, &v.frame.depth), 0),
+        };
+        overflow.fetch_add(over as u64, std::sync::atomic::Ordering::Relaxed);
+        // Targets only: the frame's first n_targets instances (distractors and the plane occlude them).
+        let mut frame = v.frame;
+        let scale = spec.output.depth_scale;
+        let written_depth: Vec<bool> = frame
+            .depth
+            .iter()
+            .map(|&z| {
+                let q = (z as f64 / scale).round();
+                match spec.output.depth {
+                    DepthFormat::Png => q > 0.0 && q <= 65535.0,
+                    DepthFormat::Exr => z > 0.0,
+                }
+            })
+            .collect();
+        frame.masks.truncate(v.n_targets);
+        frame.full.truncate(v.n_targets);
+        let g = frame_gt(&frame, &camera, VisibilityRule::IdBuffer, &|p| {
+            written_depth[p]
+        })
+        .map_err(err)?;
+        let write = |sub: &str, name: String, bytes: &[u8]| -> Result<(), RenderJobError> {
+            let p = dir.join(sub).join(name);
+            std::fs::write(&p, bytes).map_err(|e| err(format!("{}: {e}", p.display())))
+        };
+        write("rgb", format!("{:06}.{ext}", v.im_id), &rgb)?;
+        write("depth", format!("{:06}.{ext_depth}", v.im_id), &depth)?;
+        for (k, (m, mv)) in g.masks.iter().zip(&g.masks_visib).enumerate() {
+            write(
+                "mask",
+                format!("{:06}_{k:06}.png", v.im_id),
+                &encode_gray_png(w, h, m),
+            )?;
+            write(
+                "mask_visib",
+                format!("{:06}_{k:06}.png", v.im_id),
+                &encode_gray_png(w, h, mv),
+            )?;
+        }
+        let mut e = entries.lock().expect("not poisoned");
+        let c = e.entry(v.chunk).or_insert_with(|| ChunkEntries {
+            gt: BTreeMap::new(),
+            camera: BTreeMap::new(),
+            info: BTreeMap::new(),
+        });
+        c.gt.insert(v.im_id, v.gt);
+        c.camera.insert(v.im_id, v.camera);
+        c.info.insert(v.im_id, g.gt_info);
+        drop(e);
+        *written
+            .lock()
+            .expect("not poisoned")
+            .entry(v.chunk)
+            .or_default() += 1;
+        bar.inc(1);
+        Ok(())
+    };
+    let workers = rayon::current_num_threads().max(1);
+    let mut instances = 0u64;
+    let render_start = std::time::Instant::now();
+    let result = std::thread::scope(|s| -> Result<(), RenderJobError> {
+        for _ in 0..workers {
+            s.spawn(|| loop {
+                let job = rx.lock().expect("not poisoned").recv();
+                let Ok(job) = job else { break };
+                if let Err(e) = encode_and_write(job) {
+                    failure.lock().expect("not poisoned").get_or_insert(e);
+                }
+            });
+        }
+        let r = (|| -> Result<(), RenderJobError> {
+            for c in 0..n_chunks {
+                let d = tmp_chunk(c);
+                for sub in ["rgb", "depth", "mask", "mask_visib"] {
+                    std::fs::create_dir_all(d.join(sub))
+                        .map_err(|e| err(format!("{}: {e}", d.display())))?;
+                }
+            }
+            for scene_index in 0..n_scenes {
+                if failure.lock().expect("not poisoned").is_some() {
+                    break;
+                }
+                let mut rng = SceneRng::new(spec.seed, scene_index);
+                let scene = sample_scene(&mut rng, &params, &tg, &dg);
+                let mut draws: Vec<AppearanceDraw> = Vec::new();
+                let mut geometry: Vec<(u64, Pose)> = Vec::new();
+                let (mut targets_here, mut distractors_here) = (Vec::new(), Vec::new());
+                for o in &scene.objects {
+                    if o.distractor {
+                        distractors_here.push(o);
+                    } else {
+                        targets_here.push(o);
+                    }
+                }
+                for o in targets_here.iter().chain(&distractors_here) {
+                    let key = if o.distractor {
+                        DISTRACTOR_KEY + o.object as u64
+                    } else {
+                        targets[o.object].obj_id as u64
+                    };
+                    draws.push(AppearanceDraw {
+                        mesh: key,
+                        model_to_world: o.model_to_world,
+                        material: o.material,
+                        texture: None,
+                        world_uv_tile: None,
+                        casts_shadow: true,
+                    });
+                    geometry.push((key, o.model_to_world));
+                }
+                let mut background = None;
+                match scene.plane {
+                    Some(tex) => {
+                        let image = match tex {
+                            PlaneTexture::Procedural { seed } => procedural_texture(seed, 256),
+                            PlaneTexture::Image { index } => {
+                                read_rgba(&backgrounds[index]).map_err(err)?
+                            }
+                        };
+                        gpu.upload_texture(PLANE_TEXTURE_KEY, &image).map_err(err)?;
+                        draws.push(AppearanceDraw {
+                            mesh: PLANE_KEY,
+                            model_to_world: Pose::IDENTITY,
+                            material: Material {
+                                base_color: [1.0; 3],
+                                roughness: 0.85,
+                                metallic: 0.0,
+                            },
+                            texture: Some(PLANE_TEXTURE_KEY),
+                            world_uv_tile: Some(PLANE_TILE_MM),
+                            casts_shadow: false,
+                        });
+                        geometry.push((PLANE_KEY, Pose::IDENTITY));
+                    }
+                    None => {
+                        // Floating: a background image (the user's, or procedural) behind everything.
+                        let which = (rng.next_u64() % backgrounds.len().max(1) as u64) as usize;
+                        let key = BACKGROUND_KEY_BASE + which as u64;
+                        if backgrounds.is_empty() {
+                            gpu.upload_texture(key, &procedural_texture(rng.next_u64(), 256))
+                                .map_err(err)?;
+                        } else if background_loaded.insert(which, ()).is_none() {
+                            gpu.upload_texture(key, &read_rgba(&backgrounds[which]).map_err(err)?)
+                                .map_err(err)?;
+                        }
+                        background = Some(key);
+                    }
+                }
+                let lighting = SceneLighting {
+                    lights: scene.lights.clone(),
+                    sky: scene.sky,
+                    centre: glam::DVec3::ZERO,
+                    radius: scene.extent * 1.3,
+                };
+                gpu.begin_scene(&lighting, &draws).map_err(err)?;
+                for (v, view) in scene.views.iter().enumerate() {
+                    let g = scene_index * views + v as u64;
+                    if g >= images {
+                        break;
+                    }
+                    let rgb = gpu
+                        .render_appearance(&camera, view, &draws, background)
+                        .map_err(err)?;
+                    let inst: Vec<DrawInstance> = geometry
+                        .iter()
+                        .map(|(key, m2w)| DrawInstance {
+                            mesh: *key,
+                            pose: view.compose(m2w),
+                        })
+                        .collect();
+                    let frame = gpu
+                        .render_geometry(&camera, &inst, GeometryOptions::default())
+                        .map_err(err)?;
+                    let gt: Vec<GtInstance> = targets_here
+                        .iter()
+                        .map(|o| {
+                            let p = view.compose(&o.model_to_world);
+                            GtInstance {
+                                cam_R_m2c: p.r_row_major(),
+                                cam_t_m2c: p.t.to_array(),
+                                obj_id: targets[o.object].obj_id,
+                            }
+                        })
+                        .collect();
+                    instances += gt.len() as u64;
+                    let job = RenderedView {
+                        chunk: g / chunk_size,
+                        im_id: (g % chunk_size) as u32,
+                        rgb,
+                        frame,
+                        n_targets: targets_here.len(),
+                        gt,
+                        camera: ImageCamera {
+                            cam_K: camera.k_row_major(),
+                            depth_scale: spec.output.depth_scale,
+                            cam_R_w2c: Some(view.r_row_major()),
+                            cam_t_w2c: Some(view.t.to_array()),
+                        },
+                    };
+                    if tx.send(job).is_err() {
+                        break;
+                    }
+                }
+            }
+            Ok(())
+        })();
+        drop(tx);
+        r
+    });
+    let cleanup = |e: RenderJobError| {
+        for c in 0..n_chunks {
+            let _ = std::fs::remove_dir_all(tmp_chunk(c));
+        }
+        e
+    };
+    result.map_err(cleanup)?;
+    if let Some(e) = failure.into_inner().expect("not poisoned") {
+        return Err(cleanup(e));
+    }
+    let render_seconds = render_start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    // Scene files, then each chunk renamed into place.
+    for (c, e) in entries.into_inner().expect("not poisoned") {
+        let d = tmp_chunk(c);
+        for (name, text) in [
+            ("scene_gt.json", scene_json(&e.gt)),
+            ("scene_camera.json", scene_json(&e.camera)),
+            ("scene_gt_info.json", scene_json(&e.info)),
+        ] {
+            std::fs::write(d.join(name), text)
+                .map_err(|x| cleanup(err(format!("{}: {x}", d.display()))))?;
+        }
+        std::fs::rename(&d, split_dir.join(format!("{c:06}")))
+            .map_err(|x| cleanup(err(format!("{}: {x}", d.display()))))?;
+    }
+    let labels = label_dataset(&LabelOptions {
+        root: out.to_path_buf(),
+        split: SPLIT.into(),
+        card: spec.card_params(),
+        labels: spec.label_params(),
+        internal: Default::default(),
+        external: Default::default(),
+        keep_going: false,
+        progress,
+    })
+    .map_err(|e| err(e.0))?;
+    let summary = RenderSummary {
+        images,
+        scenes: n_scenes,
+        instances,
+        chunks: n_chunks,
+        depth_overflow: overflow.load(std::sync::atomic::Ordering::Relaxed),
+        adapter: gpu.adapter().clone(),
+        seconds: t0.elapsed().as_secs_f64(),
+        render_seconds,
+        labels: Some(labels),
+    };
+    // job.json is reproducible (spec, binary, adapter); summary.json holds the timings.
+    let job_json = serde_json::json!({
+        "spec": spec,
+        "binary_version": env!("CARGO_PKG_VERSION"),
+        "adapter": summary.adapter,
+    });
+    for (name, value) in [
+        ("job.json", job_json),
+        (
+            "summary.json",
+            serde_json::to_value(&summary).expect("plain data"),
+        ),
+    ] {
+        write_atomic(
+            &out.join(name),
+            serde_json::to_string_pretty(&value)
+                .expect("json")
+                .as_bytes(),
+        )
+        .map_err(|e| err(format!("{}: {e}", out.display())))?;
+    }
+    Ok(summary)
+}
