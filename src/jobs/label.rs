@@ -19,7 +19,7 @@ use crate::labels::instance::{label_instance_with, VisibilitySources};
 use crate::labels::LabelParams;
 use crate::objects::card::{CardParams, ObjectCard};
 use crate::objects::model_info::read_models_info;
-use crate::objects::prepare::{list_models, prepare_one};
+use crate::objects::prepare::{list_models, prepare_one_as};
 use crate::objects::source::load_mesh_file;
 use crate::objects::source::sha256_hex;
 use crate::objects::ObjectSource;
@@ -121,8 +121,22 @@ fn card_for(
         path: mesh.clone(),
         scale: 1.0,
     };
-    let (card, _) = prepare_one(obj_id, &source, infos.get(&obj_id), params, &cards)
-        .map_err(|e| LabelError(e.to_string()))?;
+    // The card records the mesh relative to the dataset root, so it does not depend on where the
+    // dataset lies.
+    let rel = mesh
+        .strip_prefix(root)
+        .unwrap_or(mesh)
+        .display()
+        .to_string();
+    let (card, _) = prepare_one_as(
+        obj_id,
+        &source,
+        Some(&rel),
+        infos.get(&obj_id),
+        params,
+        &cards,
+    )
+    .map_err(|e| LabelError(e.to_string()))?;
     Ok((card, true))
 }
 

@@ -397,7 +397,11 @@ impl JobSpec {
         let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
             SpecError {
-                path: if path == "." { "(spec)".into() } else { path },
+                path: if path == "." || path == "?" {
+                    "(spec)".into()
+                } else {
+                    path
+                },
                 message: e.into_inner().to_string(),
             }
         })?;
@@ -429,15 +433,15 @@ impl JobSpec {
             for (i, e) in entries.iter().enumerate() {
                 let p = format!("{list}[{i}]");
                 match e {
-                    ObjectEntry::Builtin { builtin } => {
-                        if crate::objects::Builtin::from_name(builtin).is_none() {
-                            return fail(
-                                &format!("{p}.builtin"),
-                                format!(
-                                    "unknown built-in `{builtin}` (expected mug, can, brick, sphere, rock or spool)"
-                                ),
-                            );
-                        }
+                    ObjectEntry::Builtin { builtin }
+                        if crate::objects::Builtin::from_name(builtin).is_none() =>
+                    {
+                        return fail(
+                            &format!("{p}.builtin"),
+                            format!(
+                                "unknown built-in `{builtin}` (expected mug, can, brick, sphere, rock or spool)"
+                            ),
+                        );
                     }
                     ObjectEntry::Models { ids: Some(ids), .. } if ids.is_empty() => {
                         return fail(&format!("{p}.ids"), "must not be empty (omit it for all)");

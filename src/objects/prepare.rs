@@ -48,7 +48,23 @@ pub fn prepare_one(
     params: CardParams,
     out: &Path,
 ) -> Result<(ObjectCard, Prepared)> {
-    let loaded = source.load()?;
+    prepare_one_as(obj_id, source, None, info, params, out)
+}
+
+/// [`prepare_one`], recording `file_label` (e.g. a path relative to the dataset root, so that cards do
+/// not depend on where the dataset lies) as the card's source file instead of the path it was read from.
+pub fn prepare_one_as(
+    obj_id: u32,
+    source: &ObjectSource,
+    file_label: Option<&str>,
+    info: Option<&ModelInfo>,
+    params: CardParams,
+    out: &Path,
+) -> Result<(ObjectCard, Prepared)> {
+    let mut loaded = source.load()?;
+    if let Some(l) = file_label {
+        loaded.label = l.to_string();
+    }
     let mesh_path = match source {
         ObjectSource::Cad { path, .. } => path.clone(),
         ObjectSource::Builtin(b) => PathBuf::from(format!("builtin:{}", b.name())),

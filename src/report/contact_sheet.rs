@@ -39,8 +39,8 @@ pub fn contact_sheet(tiles: &[Tile], cols: usize, shrink: u32) -> RgbCanvas {
                     for dx in 0..shrink {
                         let (sx, sy) = (x * shrink + dx, y * shrink + dy);
                         let p = ((sy * t.image.width + sx) * 3) as usize;
-                        for k in 0..3 {
-                            acc[k] += t.image.data[p + k] as u32;
+                        for (a, &v) in acc.iter_mut().zip(&t.image.data[p..p + 3]) {
+                            *a += v as u32;
                         }
                     }
                 }

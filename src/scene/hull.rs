@@ -126,8 +126,9 @@ pub fn convex_hull(points: &[DVec3]) -> Option<ConvexHull> {
         if !visible.iter().any(|&v| v) {
             continue;
         }
-        // Horizon: directed edges of visible faces whose reverse belongs to no visible face.
-        let mut edges = std::collections::HashSet::new();
+        // Horizon: directed edges of visible faces whose reverse belongs to no visible face (an ordered
+        // set, so that the hull, and every draw made from it, does not depend on hashing).
+        let mut edges = std::collections::BTreeSet::new();
         for (t, &v) in tris.iter().zip(&visible) {
             if v {
                 for k in 0..3 {

@@ -578,9 +578,9 @@ impl AppearancePass {
         let (buffer, group) =
             Self::slots(device, &mut self.shadow_draws, &self.shadow_layout, n, 64);
         let mut bytes = vec![0u8; (n * STRIDE) as usize];
-        for k in 0..lighting.lights.len() {
+        for (k, clip) in light_clip.iter().take(lighting.lights.len()).enumerate() {
             for (i, (d, _)) in casters.iter().enumerate() {
-                let m = light_clip[k] * d.model_to_world.to_mat4().as_mat4();
+                let m = *clip * d.model_to_world.to_mat4().as_mat4();
                 let o = (k * casters.len() + i) * STRIDE as usize;
                 bytes[o..o + 64].copy_from_slice(&f32s(&m.to_cols_array()));
             }
@@ -928,7 +928,7 @@ fn texture_group(
     let view = texture.create_view(&Default::default());
     device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("material texture"),
-        layout: layout,
+        layout,
         entries: &[
             wgpu::BindGroupEntry {
                 binding: 0,

@@ -1,0 +1,244 @@
+//! `render` and `demo` through the real binary: example specs validate, bad specs give their exact errors
+//! and write nothing, the same spec gives byte-identical datasets (1 vs 2 threads, two runs), and `label`
+//! on the output reproduces its keypoint files.
+
+mod common;
+
+use common::bin;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use vapo_synth::jobs::spec::JobSpec;
+
+fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn every_example_spec_validates() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap().flatten() {
+        if e.path().extension().is_some_and(|x| x == "json") {
+            JobSpec::read(&e.path()).unwrap_or_else(|err| panic!("{err}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "{n} example specs");
+    assert_eq!(
+        JobSpec::from_json(vapo_synth::jobs::demo::DEMO_SPEC.as_bytes()).unwrap(),
+        JobSpec::read(&dir.join("demo.json")).unwrap()
+    );
+}
+
+const BASE: &str =
+    r#""objects": [{"builtin": "mug"}], "counts": {"images": 2}, "camera": {"preset": "lm"}"#;
+
+#[test]
+fn bad_specs_give_their_exact_error_and_write_nothing() {
+    let cases: Vec<(String, &str)> = vec![
+        ("{".into(), "(spec): EOF while parsing an object at line 1 column 1"),
+        (
+            format!("{{{BASE}, \"colour\": 1}}"),
+            "colour: unknown field `colour`, expected one of `objects`, `distractors`, `counts`, `camera`, \
+             `scene`, `lights`, `materials`, `background`, `keypoints`, `output`, `seed` at line 1 column 95",
+        ),
+        (
+            r#"{"objects": [], "counts": {"images": 2}, "camera": {"preset": "lm"}}"#.into(),
+            "objects: must list at least one object",
+        ),
+        (
+            format!("{{{BASE}, \"seed\": -1}}"),
+            "seed: invalid value: integer `-1`, expected u64 at line 1 column 97",
+        ),
+        (
+            r#"{"objects": [{"builtin": "teapot"}], "counts": {"images": 2}, "camera": {"preset": "lm"}}"#
+                .into(),
+            "objects[0].builtin: unknown built-in `teapot` (expected mug, can, brick, sphere, rock or spool)",
+        ),
+        (
+            r#"{"objects": [{"builtin": "mug"}], "counts": {"images": 2, "objects_per_scene": [3, 2]}, "camera": {"preset": "lm"}}"#.into(),
+            "counts.objects_per_scene[1]: must be >= objects_per_scene[0] (3), got 2",
+        ),
+        (
+            r#"{"objects": [{"builtin": "mug"}], "counts": {"images": 0}, "camera": {"preset": "lm"}}"#.into(),
+            "counts.images: must be in [1, 10000000], got 0",
+        ),
+        (
+            r#"{"objects": [{"builtin": "mug"}], "counts": {"images": 2}, "camera": {"preset": "kinect"}}"#.into(),
+            "camera.preset: unknown preset `kinect` (expected lm or ycbv)",
+        ),
+        (
+            r#"{"objects": [{"builtin": "mug"}], "counts": {"images": 2}, "camera": {"fx": 500, "fy": 500, "cx": 320, "cy": 240, "width": 9000, "height": 480}}"#.into(),
+            "camera.width: must be in [1, 4096], got 9000",
+        ),
+        (
+            format!("{{{BASE}, \"scene\": {{\"elevation_deg\": [10, 95]}}}}"),
+            "scene.elevation_deg[1]: must be in [1, 90], got 95",
+        ),
+        (
+            format!("{{{BASE}, \"lights\": {{\"key_lights\": [1, 3]}}}}"),
+            "lights.key_lights[1]: must be in [1, 2], got 3",
+        ),
+        (
+            format!("{{{BASE}, \"keypoints\": {{\"n\": 4}}}}"),
+            "keypoints.n: must be in [8, 4096], got 4",
+        ),
+        (
+            format!("{{{BASE}, \"output\": {{\"rgb\": \"webp\"}}}}"),
+            "output.rgb: unknown variant `webp`, expected `jpg` or `png` at line 1 column 111",
+        ),
+        (
+            format!("{{{BASE}, \"output\": {{\"jpeg_quality\": 0}}}}"),
+            "output.jpeg_quality: must be in [1, 100], got 0",
+        ),
+        (
+            format!("{{{BASE}, \"materials\": {{\"roughness\": [0.5, 0.2]}}}}"),
+            "materials.roughness[1]: must be >= roughness[0] (0.5), got 0.2",
+        ),
+        (
+            r#"{"objects": [{"builtin": "mug"}], "counts": {"images": 2, "distractors_per_scene": [0, 2]}, "camera": {"preset": "lm"}}"#.into(),
+            "counts.distractors_per_scene: asks for distractors but `distractors` lists no objects",
+        ),
+    ];
+    let tmp = tempfile::tempdir().unwrap();
+    let mut wrong = Vec::new();
+    for (i, (json, want)) in cases.iter().enumerate() {
+        let spec = tmp.path().join(format!("bad{i}.json"));
+        std::fs::write(&spec, json).unwrap();
+        let out = tmp.path().join(format!("out{i}"));
+        let o = Command::new(bin())
+            .args([
+                "render",
+                spec.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "case {i} succeeded");
+        let expected = format!("error: {}: {want}", spec.display());
+        if !stderr.lines().any(|l| l == expected) {
+            wrong.push(format!("case {i}: expected\n{expected}\ngot\n{stderr}"));
+        }
+        assert!(!out.exists(), "case {i} wrote {}", out.display());
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
+const SMALL: &str = r#"{
+  "objects": [{"builtin": "mug"}, {"builtin": "brick"}, {"builtin": "rock"}],
+  "distractors": [{"builtin": "sphere"}],
+  "counts": {"images": 5, "views_per_scene": 2, "objects_per_scene": [2, 3], "distractors_per_scene": [0, 1]},
+  "camera": {"fx": 300, "fy": 300, "cx": 160.5, "cy": 120.5, "width": 320, "height": 240},
+  "scene": {"camera_distance": [350, 500]},
+  "keypoints": {"n": 64, "k": 8},
+  "output": {"chunk_size": 3},
+  "seed": 42
+}"#;
+
+fn render(spec: &Path, out: &Path, threads: &str) {
+    let o = Command::new(bin())
+        .args([
+            "render",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("small.json");
+    std::fs::write(&spec, SMALL).unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    render(&spec, &a, "1");
+    render(&spec, &b, "2");
+    let strip = |v: Vec<(PathBuf, Vec<u8>)>| -> Vec<(PathBuf, Vec<u8>)> {
+        v.into_iter()
+            .filter(|(p, _)| p != Path::new("summary.json"))
+            .collect()
+    };
+    let (fa, fb) = (strip(files(&a)), strip(files(&b)));
+    assert_eq!(
+        fa.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        fb.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for ((p, x), (_, y)) in fa.iter().zip(&fb) {
+        assert!(x == y, "{} differs between 1 and 2 threads", p.display());
+    }
+    // Layout: 5 images in chunks of 3 -> 000000 (3 images) and 000001 (2 images).
+    let names: Vec<String> = fa.iter().map(|f| f.0.display().to_string()).collect();
+    for want in [
+        "camera.json",
+        "job.json",
+        "models/models_info.json",
+        "models/obj_000001.ply",
+        "models_kp/obj_000001.npz",
+        "train_pbr/000000/rgb/000002.jpg",
+        "train_pbr/000001/rgb/000001.jpg",
+        "train_pbr/000001/depth/000001.png",
+        "train_pbr/000001/kp/000001.npz",
+        "train_pbr/000001/scene_gt_info.json",
+        "train_pbr/000001/scene_kp_info.json",
+    ] {
+        assert!(names.iter().any(|n| n == want), "{want} missing");
+    }
+    assert!(
+        !names.iter().any(|n| n.contains("obj_000004")),
+        "a distractor was annotated"
+    );
+    assert!(!names.iter().any(|n| n.contains(".tmp")));
+    // `label` on the output gives the same kp files.
+    let kp_before: Vec<_> = fa
+        .iter()
+        .filter(|(p, _)| p.to_string_lossy().contains("/kp/") || p.ends_with("scene_kp_info.json"))
+        .cloned()
+        .collect();
+    for (p, _) in &kp_before {
+        std::fs::remove_file(a.join(p)).unwrap();
+    }
+    let o = Command::new(bin())
+        .args([
+            "label",
+            "--dataset",
+            a.to_str().unwrap(),
+            "--split",
+            "train_pbr",
+            "--n",
+            "64",
+            "--k",
+            "8",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (p, bytes) in &kp_before {
+        assert!(
+            &std::fs::read(a.join(p)).unwrap() == bytes,
+            "{} differs after label",
+            p.display()
+        );
+    }
+}
