@@ -1,7 +1,7 @@
 // Appearance pass of vapo-synth: metallic-roughness GGX / Smith (height-correlated) / Schlick shading with
 // vertex colours and textures, image-based lighting from the procedural sky (spherical-harmonics diffuse,
 // a GGX-prefiltered equirectangular map for specular with the split-sum approximation of the BRDF
-// integral), one or two shadow-casting key lights (shadow maps, 3x3 PCF), ACES tone mapping; the target
+// integral), one or two shadow-casting key lights (shadow maps, PCF over 3x3 texels), ACES tone mapping; the target
 // is sRGB and multisampled (anti-aliasing). World frame: z up.
 
 const PI: f32 = 3.14159265;
@@ -123,15 +123,14 @@ fn shadow(k: i32, world: vec3<f32>, n: vec3<f32>) -> f32 {
     if uv.x < 0.0 || uv.x > 1.0 || uv.y < 0.0 || uv.y > 1.0 || ndc.z > 1.0 {
         return 1.0;
     }
+    // 2x2 taps of the bilinear comparison filter: a 3x3-texel PCF footprint.
     let texel = frame.params.w;
     var lit = 0.0;
-    for (var dy = -1; dy <= 1; dy++) {
-        for (var dx = -1; dx <= 1; dx++) {
-            let o = vec2<f32>(f32(dx), f32(dy)) * texel;
-            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, k, ndc.z - 0.0015);
-        }
+    for (var t = 0; t < 4; t++) {
+        let o = (vec2<f32>(f32(t & 1), f32(t >> 1u)) - 0.5) * texel;
+        lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + o, k, ndc.z - 0.0015);
     }
-    return lit / 9.0;
+    return lit * 0.25;
 }
 
 fn aces(x: vec3<f32>) -> vec3<f32> {

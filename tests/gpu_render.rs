@@ -326,6 +326,7 @@ fn instance_depth_equals_each_instance_drawn_alone_and_masks_its_silhouette() {
             &instances,
             GeometryOptions {
                 instance_depth: true,
+                ..Default::default()
             },
         )
         .unwrap();
@@ -392,6 +393,7 @@ fn bad_requests_are_errors_not_panics() {
             &many,
             GeometryOptions {
                 instance_depth: true,
+                ..Default::default()
             },
         )
         .unwrap_err()

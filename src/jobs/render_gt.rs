@@ -376,6 +376,7 @@ fn render_scene(
                         &draws,
                         GeometryOptions {
                             instance_depth: real.is_some(),
+                            ..Default::default()
                         },
                     )
                     .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;

@@ -6,21 +6,26 @@
 //! Scenes are sampled from `(seed, scene index)`; each scene's views share its poses, lights and shadow
 //! maps. Image g is view `g % views` of scene `g / views`, written as image `g % chunk_size` of chunk
 //! `g / chunk_size`. The GPU renders on one thread while the encoders (JPEG/PNG/EXR, masks, gt_info)
-//! run on the others. A chunk is written under a temporary name and renamed when complete; labels are
-//! computed at the end from the written masks, as `label` does.
+//! and the keypoint labels (from each image's visible masks, with the cards prepared before rendering)
+//! run on the others. A chunk is written under a temporary name and renamed when complete.
 
 use crate::dataset::bop::{scene_json, GtInstance, ImageCamera};
 use crate::dataset::depth_exr::encode_depth_exr;
 use crate::dataset::depth_png::encode_depth_png;
 use crate::dataset::gt_info::GtInfo;
+use crate::dataset::kp_files::{image_kp_npz, KpInfo};
 use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::Pose;
 use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
-use crate::jobs::label::{label_dataset, LabelOptions, LabelSummary};
 use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
+use crate::labels::instance::{label_instance_with, KeypointSet, LabelTables, VisibilitySources};
+use crate::labels::MaskView;
+use crate::objects::card::ObjectCard;
 use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
+use crate::objects::prepare::prepare_one_as;
 use crate::objects::source::load_mesh_file;
+use crate::objects::ObjectSource;
 use crate::objects::{Builtin, Mesh};
 use crate::render::frame::{DrawInstance, GeometryFrame};
 use crate::render::gpu::appearance_pass::plane_mesh;
@@ -223,7 +228,8 @@ pub struct RenderSummary {
     pub adapter: AdapterReport,
     pub seconds: f64,
     pub render_seconds: f64,
-    pub labels: Option<LabelSummary>,
+    /// Instances whose labels fell back to the first N/2 FPS keypoints.
+    pub fallbacks: u64,
 }
 
 /// One rendered view on its way to the encoders.
@@ -242,6 +248,7 @@ struct ChunkEntries {
     gt: BTreeMap<u32, Vec<GtInstance>>,
     camera: BTreeMap<u32, ImageCamera>,
     info: BTreeMap<u32, Vec<GtInfo>>,
+    kp: BTreeMap<u32, Vec<KpInfo>>,
 }
 
 fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
@@ -365,6 +372,35 @@ pub fn render_job(
     )
     .map_err(|e| err(format!("{}: {e}", out.display())))?;
 
+    // Object cards, before rendering: the encoders label each image from its masks in memory. They are
+    // prepared from the written PLY under the name `label` would give them, so `label` on the output
+    // finds them current and reproduces the same kp files.
+    let cards_dir = out.join("models_kp");
+    let cards: BTreeMap<u32, (ObjectCard, LabelTables)> = targets
+        .par_iter()
+        .map(|o| {
+            let rel = format!("models/obj_{:06}.ply", o.obj_id);
+            let source = ObjectSource::Cad {
+                path: out.join(&rel),
+                scale: 1.0,
+            };
+            prepare_one_as(
+                o.obj_id,
+                &source,
+                Some(&rel),
+                Some(&o.info),
+                spec.card_params(),
+                &cards_dir,
+            )
+            .map(|(card, _)| {
+                let tables = LabelTables::new(&card);
+                (o.obj_id, (card, tables))
+            })
+            .map_err(|e| err(format!("objects: obj {}: {e}", o.obj_id)))
+        })
+        .collect::<Result<_, _>>()?;
+    let label_params = spec.label_params();
+
     // GPU resources, once.
     let mut gpu = GpuRenderer::new().map_err(err)?;
     let upload = |gpu: &mut GpuRenderer, key: u64, o: &JobObject| -> Result<(), RenderJobError> {
@@ -423,6 +459,7 @@ pub fn render_job(
     let written: Mutex<BTreeMap<u64, u64>> = Mutex::new(BTreeMap::new());
     let failure: Mutex<Option<RenderJobError>> = Mutex::new(None);
     let overflow = std::sync::atomic::AtomicU64::new(0);
+    let fallbacks = std::sync::atomic::AtomicU64::new(0);
     let (tx, rx) = mpsc::sync_channel::<RenderedView>(2);
     let rx = Mutex::new(rx);
     let ext_depth = match spec.output.depth {
@@ -458,11 +495,37 @@ pub fn render_job(
             written_depth[p]
         })
         .map_err(err)?;
+        let g_masks = &g.masks_visib;
+        // Keypoint labels from the visible masks (DESIGN section 5).
+        let mut labels = Vec::with_capacity(v.gt.len());
+        let mut kp_infos = Vec::with_capacity(v.gt.len());
+        for (k, g) in v.gt.iter().enumerate() {
+            let (card, tables) = &cards[&g.obj_id];
+            let set = KeypointSet::new(card, tables);
+            let mask = MaskView::new(w, h, &g_masks[k]).ok_or_else(|| err("mask size"))?;
+            let l = label_instance_with(
+                &set,
+                &g.pose(),
+                &camera,
+                &mask,
+                &label_params,
+                &VisibilitySources::default(),
+            );
+            if l.fallback {
+                fallbacks.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+            kp_infos.push(KpInfo::new(k, g.obj_id, &l));
+            labels.push(l);
+        }
+        let refs: Vec<_> = labels.iter().collect();
+        let gt_ids: Vec<i32> = (0..labels.len() as i32).collect();
+        let kp_npz = image_kp_npz(&refs, &gt_ids, spec.keypoints.n);
         let write = |sub: &str, name: String, bytes: &[u8]| -> Result<(), RenderJobError> {
             let p = dir.join(sub).join(name);
             std::fs::write(&p, bytes).map_err(|e| err(format!("{}: {e}", p.display())))
         };
         write("rgb", format!("{:06}.{ext}", v.im_id), &rgb)?;
+        write("kp", format!("{:06}.npz", v.im_id), &kp_npz)?;
         write("depth", format!("{:06}.{ext_depth}", v.im_id), &depth)?;
         for (k, (m, mv)) in g.masks.iter().zip(&g.masks_visib).enumerate() {
             write(
@@ -481,10 +544,12 @@ pub fn render_job(
             gt: BTreeMap::new(),
             camera: BTreeMap::new(),
             info: BTreeMap::new(),
+            kp: BTreeMap::new(),
         });
         c.gt.insert(v.im_id, v.gt);
         c.camera.insert(v.im_id, v.camera);
         c.info.insert(v.im_id, g.gt_info);
+        c.kp.insert(v.im_id, kp_infos);
         drop(e);
         *written
             .lock()
@@ -510,7 +575,7 @@ pub fn render_job(
         let r = (|| -> Result<(), RenderJobError> {
             for c in 0..n_chunks {
                 let d = tmp_chunk(c);
-                for sub in ["rgb", "depth", "mask", "mask_visib"] {
+                for sub in ["rgb", "depth", "mask", "mask_visib", "kp"] {
                     std::fs::create_dir_all(d.join(sub))
                         .map_err(|e| err(format!("{}: {e}", d.display())))?;
                 }
@@ -608,7 +673,14 @@ pub fn render_job(
                         })
                         .collect();
                     let frame = gpu
-                        .render_geometry(&camera, &inst, GeometryOptions::default())
+                        .render_geometry(
+                            &camera,
+                            &inst,
+                            GeometryOptions {
+                                instance_depth: false,
+                                annotated: Some(targets_here.len()),
+                            },
+                        )
                         .map_err(err)?;
                     let gt: Vec<GtInstance> = targets_here
                         .iter()
@@ -665,6 +737,7 @@ pub fn render_job(
             ("scene_gt.json", scene_json(&e.gt)),
             ("scene_camera.json", scene_json(&e.camera)),
             ("scene_gt_info.json", scene_json(&e.info)),
+            ("scene_kp_info.json", scene_json(&e.kp)),
         ] {
             std::fs::write(d.join(name), text)
                 .map_err(|x| cleanup(err(format!("{}: {x}", d.display()))))?;
@@ -672,17 +745,6 @@ pub fn render_job(
         std::fs::rename(&d, split_dir.join(format!("{c:06}")))
             .map_err(|x| cleanup(err(format!("{}: {x}", d.display()))))?;
     }
-    let labels = label_dataset(&LabelOptions {
-        root: out.to_path_buf(),
-        split: SPLIT.into(),
-        card: spec.card_params(),
-        labels: spec.label_params(),
-        internal: Default::default(),
-        external: Default::default(),
-        keep_going: false,
-        progress,
-    })
-    .map_err(|e| err(e.0))?;
     let summary = RenderSummary {
         images,
         scenes: n_scenes,
@@ -692,7 +754,7 @@ pub fn render_job(
         adapter: gpu.adapter().clone(),
         seconds: t0.elapsed().as_secs_f64(),
         render_seconds,
-        labels: Some(labels),
+        fallbacks: fallbacks.load(std::sync::atomic::Ordering::Relaxed),
     };
     // job.json is reproducible (spec, binary, adapter); summary.json holds the timings.
     let job_json = serde_json::json!({

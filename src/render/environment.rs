@@ -95,50 +95,58 @@ fn equirect_dir(u: f64, v: f64) -> DVec3 {
 /// convolved with the GGX lobe of roughness i / (LEVELS - 1) around the texel direction (N = V = R), by
 /// 256 Hammersley samples.
 pub fn prefiltered_specular(sky: &Sky) -> Vec<u8> {
-    let mut out = Vec::with_capacity(LEVELS * (ENV_WIDTH * ENV_HEIGHT * 4) as usize);
+    use rayon::prelude::*;
     const SAMPLES: u32 = 256;
-    for level in 0..LEVELS {
-        let rough = (level as f64 / (LEVELS - 1) as f64).max(0.02);
-        let a = rough * rough;
-        for j in 0..ENV_HEIGHT {
-            for i in 0..ENV_WIDTH {
-                let n = equirect_dir(
-                    (i as f64 + 0.5) / ENV_WIDTH as f64,
-                    (j as f64 + 0.5) / ENV_HEIGHT as f64,
-                );
-                let up = if n.z.abs() < 0.999 {
-                    DVec3::Z
-                } else {
-                    DVec3::X
-                };
-                let tx = up.cross(n).normalize();
-                let ty = n.cross(tx);
-                let (mut acc, mut wsum) = ([0f64; 3], 0f64);
-                for s in 0..SAMPLES {
-                    let e1 = (s as f64 + 0.5) / SAMPLES as f64;
-                    let e2 = (s.reverse_bits() as f64) / 4294967296.0;
-                    let phi = std::f64::consts::TAU * e2;
-                    let cos_t = ((1.0 - e1) / (1.0 + (a * a - 1.0) * e1)).sqrt();
-                    let sin_t = (1.0 - cos_t * cos_t).sqrt();
-                    let h = tx * (sin_t * phi.cos()) + ty * (sin_t * phi.sin()) + n * cos_t;
-                    let l = 2.0 * n.dot(h) * h - n;
-                    let nl = n.dot(l);
-                    if nl > 0.0 {
-                        let r = sky_radiance(sky, l);
-                        for k in 0..3 {
-                            acc[k] += r[k] * nl;
+    let rows: Vec<(usize, u32)> = (0..LEVELS)
+        .flat_map(|l| (0..ENV_HEIGHT).map(move |j| (l, j)))
+        .collect();
+    let rows: Vec<Vec<u8>> = rows
+        .par_iter()
+        .map(|&(level, j)| {
+            let mut out = Vec::with_capacity((ENV_WIDTH * 4) as usize);
+            let rough = (level as f64 / (LEVELS - 1) as f64).max(0.02);
+            let a = rough * rough;
+            {
+                for i in 0..ENV_WIDTH {
+                    let n = equirect_dir(
+                        (i as f64 + 0.5) / ENV_WIDTH as f64,
+                        (j as f64 + 0.5) / ENV_HEIGHT as f64,
+                    );
+                    let up = if n.z.abs() < 0.999 {
+                        DVec3::Z
+                    } else {
+                        DVec3::X
+                    };
+                    let tx = up.cross(n).normalize();
+                    let ty = n.cross(tx);
+                    let (mut acc, mut wsum) = ([0f64; 3], 0f64);
+                    for s in 0..SAMPLES {
+                        let e1 = (s as f64 + 0.5) / SAMPLES as f64;
+                        let e2 = (s.reverse_bits() as f64) / 4294967296.0;
+                        let phi = std::f64::consts::TAU * e2;
+                        let cos_t = ((1.0 - e1) / (1.0 + (a * a - 1.0) * e1)).sqrt();
+                        let sin_t = (1.0 - cos_t * cos_t).sqrt();
+                        let h = tx * (sin_t * phi.cos()) + ty * (sin_t * phi.sin()) + n * cos_t;
+                        let l = 2.0 * n.dot(h) * h - n;
+                        let nl = n.dot(l);
+                        if nl > 0.0 {
+                            let r = sky_radiance(sky, l);
+                            for k in 0..3 {
+                                acc[k] += r[k] * nl;
+                            }
+                            wsum += nl;
                         }
-                        wsum += nl;
                     }
+                    for v in acc {
+                        out.push(((v / wsum.max(1e-12)).clamp(0.0, 1.0) * 255.0).round() as u8);
+                    }
+                    out.push(255);
                 }
-                for v in acc {
-                    out.push(((v / wsum.max(1e-12)).clamp(0.0, 1.0) * 255.0).round() as u8);
-                }
-                out.push(255);
             }
-        }
-    }
-    out
+            out
+        })
+        .collect();
+    rows.concat()
 }
 
 #[cfg(test)]

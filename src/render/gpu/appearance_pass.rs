@@ -799,12 +799,20 @@ impl AppearancePass {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("appearance"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: ms_view,
+                    view: if SAMPLES > 1 { ms_view } else { &resolve_view },
                     depth_slice: None,
-                    resolve_target: Some(&resolve_view),
+                    resolve_target: if SAMPLES > 1 {
+                        Some(&resolve_view)
+                    } else {
+                        None
+                    },
                     ops: wgpu::Operations {
                         load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Discard,
+                        store: if SAMPLES > 1 {
+                            wgpu::StoreOp::Discard
+                        } else {
+                            wgpu::StoreOp::Store
+                        },
                     },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {

@@ -36,6 +36,10 @@ pub struct FrameContext<'a> {
 pub struct GeometryOptions {
     /// Each instance's own depth (Z of the instance drawn alone), for bop_toolkit's visibility rule.
     pub instance_depth: bool,
+    /// Only the first this-many instances are annotated: the others (distractors, the ground plane)
+    /// occlude and give depth, but their whole silhouettes are not drawn (their `full` entries are
+    /// then those of their in-image silhouettes). `None`: all.
+    pub annotated: Option<usize>,
 }
 
 /// Render targets of one size.
@@ -363,7 +367,12 @@ impl GeometryPass {
                     u32::MAX
                 },
             });
-            match silhouette_window(camera, &inst.pose, mesh.bbox.0, mesh.bbox.1, NEAR_MM) {
+            let window = if options.annotated.is_some_and(|n| k >= n) {
+                SilhouetteWindow::InsideImage
+            } else {
+                silhouette_window(camera, &inst.pose, mesh.bbox.0, mesh.bbox.1, NEAR_MM)
+            };
+            match window {
                 SilhouetteWindow::InsideImage => {}
                 SilhouetteWindow::Empty => {
                     fulls[k] = Some(FullSilhouette {
