@@ -8,6 +8,7 @@
 #   bash bench/run.sh raycast    # occlusion / closest-hit rays/s vs Open3D, and the visibility report time
 #   bash bench/run.sh prepare    # FPS, k-NN, t_ppr for N = 512 .. 4096
 #   bash bench/run.sh render-gt  # geometry frames/s (masks, gt_info, labels) vs pyrender
+#   bash bench/run.sh render     # PBR frames written/s (rgb, depth, masks, gt_info, labels) vs pyrender
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -101,4 +102,32 @@ if [[ $what == all || $what == render-gt ]]; then
   done
   emit "$(PYOPENGL_PLATFORM=egl "$PY" bench/peers/render_gt_pyrender.py "$ds" train "$OUT/render_gt_peer")"
   emit "$("$PY" bench/compare_render_gt.py "$ds/train" "$OUT/render_gt_peer")"
+fi
+
+if [[ $what == all || $what == render ]]; then
+  # Frames written per second: 5 Linemod objects per scene, 640x480, rgb jpg + depth png + masks +
+  # gt_info + labels. vapo-synth renders the Linemod PBR-style example job; the pyrender peer renders the
+  # same poses (scene_gt / scene_camera of that output) with the BlenderProc-style pipeline.
+  images=${RENDER_IMAGES:-40}
+  spec=$OUT/render_spec.json
+  d=$OUT/render_ds
+  rm -rf "$d" "$OUT/render_peer"
+  "$PY" - "$DATA" "$images" "$spec" <<'PYEOF'
+import json, sys
+from pathlib import Path
+data, images, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+spec = json.loads(Path("examples/lm_pbr.json").read_text())
+models = Path(data) / "lm" / "models"
+if models.is_dir():
+    spec["objects"] = [{"models": str(models.resolve()), "ids": [1, 5, 6, 8, 9]}]
+else:
+    spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
+spec["counts"]["images"] = images
+Path(out).write_text(json.dumps(spec))
+PYEOF
+  t0=$(date +%s.%N)
+  $B render "$spec" --out "$d" 2>/dev/null
+  t1=$(date +%s.%N)
+  emit "$("$PY" -c "import json,sys; s=json.load(open('$d/summary.json')); print(json.dumps({'impl': 'vapo-synth render', 'adapter': s['adapter']['name'] + ' (' + s['adapter']['backend'] + ')', 'images': s['images'], 'wall_seconds': round($t1 - $t0, 3), 'frames_per_s_wall': round(s['images'] / ($t1 - $t0), 3), 'frames_per_s_loop': round(s['images'] / s['render_seconds'], 3)}))")"
+  emit "$(PYOPENGL_PLATFORM=egl "$PY" bench/peers/render_pbr_pyrender.py "$d" "$OUT/render_peer")"
 fi
