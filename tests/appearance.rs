@@ -134,3 +134,111 @@ fn a_sampled_scene_renders_shaded_with_shadows_and_matches_the_geometry_pass() {
         / varied.len() as f64;
     assert!(var.sqrt() > 10.0, "image is nearly uniform");
 }
+
+#[test]
+fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A 100 x 100 mm square facing the camera; the texture's left half red, right half blue.
+    let (w, h) = (64u32, 32u32);
+    let mut tex = Vec::new();
+    for _y in 0..h {
+        for x in 0..w {
+            tex.extend_from_slice(if x < w / 2 {
+                &[220, 20, 20]
+            } else {
+                &[20, 20, 220]
+            });
+        }
+    }
+    let png = vapo_synth::util::png_frame::encode_png(
+        w,
+        h,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &tex,
+    );
+    std::fs::write(tmp.path().join("tex.png"), png).unwrap();
+    std::fs::write(
+        tmp.path().join("quad.mtl"),
+        "newmtl m\nKd 1 1 1\nmap_Kd tex.png\n",
+    )
+    .unwrap();
+    std::fs::write(
+        tmp.path().join("quad.obj"),
+        "mtllib quad.mtl\nusemtl m\nv -50 -50 0\nv 50 -50 0\nv 50 50 0\nv -50 50 0\n\
+         vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n",
+    )
+    .unwrap();
+    let mesh = vapo_synth::objects::source::load_mesh_file(&tmp.path().join("quad.obj")).unwrap();
+    let texture_path = mesh.texture.clone().expect("map_Kd recorded");
+    let image = vapo_synth::jobs::render_job::read_rgba(&texture_path).unwrap();
+    let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
+    gpu.upload_mesh(1, &mesh.positions, &mesh.triangles)
+        .unwrap();
+    gpu.upload_mesh_attributes(
+        1,
+        &mesh.normals,
+        mesh.colors.as_deref(),
+        mesh.uvs.as_deref(),
+        Some(&image),
+    )
+    .unwrap();
+    let draws = [AppearanceDraw {
+        mesh: 1,
+        model_to_world: vapo_synth::geometry::Pose::IDENTITY,
+        material: Material {
+            base_color: [1.0; 3],
+            roughness: 0.9,
+            metallic: 0.0,
+        },
+        texture: None,
+        world_uv_tile: None,
+        casts_shadow: true,
+    }];
+    let lighting = SceneLighting {
+        lights: vec![vapo_synth::render::lighting::KeyLight {
+            direction: glam::DVec3::Z,
+            colour: [1.0; 3],
+            intensity: 2.0,
+        }],
+        sky: vapo_synth::render::lighting::Sky {
+            zenith: [0.5; 3],
+            horizon: [0.5; 3],
+            ground: [0.5; 3],
+            intensity: 0.5,
+        },
+        centre: glam::DVec3::ZERO,
+        radius: 100.0,
+    };
+    gpu.begin_scene(&lighting, &draws).unwrap();
+    // Camera 300 mm above, looking down at the square (world z up), image x along world x.
+    let view = vapo_synth::scene::views::shell_view(
+        glam::DVec3::ZERO,
+        300.0,
+        std::f64::consts::FRAC_PI_2 - 1e-6,
+        -std::f64::consts::FRAC_PI_2,
+        0.0,
+    );
+    let cam = Camera {
+        fx: 300.0,
+        fy: 300.0,
+        cx: 80.0,
+        cy: 60.0,
+        width: 160,
+        height: 120,
+    };
+    let rgb = gpu.render_appearance(&cam, &view, &draws, None).unwrap();
+    let px = |u: usize, v: usize| {
+        let p = (v * 160 + u) * 3;
+        [rgb[p], rgb[p + 1], rgb[p + 2]]
+    };
+    // The square spans u in [30, 130]; which half is red depends on the view's handedness, so check
+    // that the two halves differ as the texture does: one red-dominant, the other blue-dominant.
+    let (l, r) = (px(55, 60), px(105, 60));
+    let red = |c: [u8; 3]| c[0] as i32 - c[2] as i32;
+    assert!(red(l) * red(r) < 0, "left {l:?} right {r:?}");
+    assert!(
+        red(l).abs() > 60 && red(r).abs() > 60,
+        "left {l:?} right {r:?}"
+    );
+}
