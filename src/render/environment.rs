@@ -186,10 +186,11 @@ mod tests {
             let w = 4.0 * std::f64::consts::PI / dirs.len() as f64;
             let got = eval_sh(&c, n);
             for k in 0..3 {
-                // Order-2 SH of a smooth sky: within a few percent of the exact irradiance.
+                // Order-2 SH of the sky (with its sharp horizon): within 10% of the exact irradiance
+                // (a wrong band constant would be off by 30% or more).
                 let exact = e[k] * w;
                 assert!(
-                    (got[k] - exact).abs() <= 0.05 * exact + 0.01,
+                    (got[k] - exact).abs() <= 0.1 * exact,
                     "{n}: {got:?} vs {exact}"
                 );
             }
@@ -205,11 +206,16 @@ mod tests {
         // Top row, layer 0: close to the zenith colour.
         let z = sky_radiance(&s, DVec3::Z);
         assert!((env[2] as f64 / 255.0 - z[2]).abs() < 0.06);
-        // Contrast between zenith and nadir rows shrinks with roughness.
+        // The range (sum of RGB, down the first column: zenith, bright horizon, ground) shrinks with
+        // roughness: the lobe averages over more of the sky.
         let contrast = |l: usize| {
-            let top = env[l * layer] as i32;
-            let bottom = env[l * layer + layer - 4 * ENV_WIDTH as usize] as i32;
-            (top - bottom).abs()
+            let sums: Vec<i32> = (0..ENV_HEIGHT as usize)
+                .map(|row| {
+                    let o = l * layer + row * 4 * ENV_WIDTH as usize;
+                    env[o..o + 3].iter().map(|&v| v as i32).sum()
+                })
+                .collect();
+            sums.iter().max().unwrap() - sums.iter().min().unwrap()
         };
         assert!(contrast(LEVELS - 1) < contrast(0));
     }

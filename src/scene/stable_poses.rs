@@ -115,16 +115,28 @@ mod tests {
     }
 
     #[test]
-    fn an_off_centre_mass_makes_faces_unstable() {
-        // A thin wedge-like tetrahedron with its centre of mass far out: fewer than 4 resting faces.
-        let pts = [
-            DVec3::new(0.0, 0.0, 0.0),
-            DVec3::new(10.0, 0.0, 0.0),
-            DVec3::new(0.0, 1.0, 0.0),
-            DVec3::new(0.0, 0.0, 1.0),
-        ];
+    fn a_leaning_prism_cannot_rest_on_its_narrow_overhanging_face() {
+        // An obtuse triangle A(0,0) B(10,0) C(11,1) in the xz-plane, extruded 1 mm along y. Its centre of
+        // mass (7, 0.5, 1/3) projects outside the narrow face BC, onto the other four faces.
+        let mut pts = Vec::new();
+        for y in [0.0, 1.0] {
+            for (x, z) in [(0.0, 0.0), (10.0, 0.0), (11.0, 1.0)] {
+                pts.push(DVec3::new(x, y, z));
+            }
+        }
         let h = convex_hull(&pts).unwrap();
-        let com = DVec3::new(9.0, 0.05, 0.05);
-        assert!(stable_poses(&h, com).len() < 4);
+        let (vol, com) = h.volume_centroid();
+        assert!((vol - 5.0).abs() < 1e-9, "{vol}");
+        assert!(
+            (com - DVec3::new(7.0, 0.5, 1.0 / 3.0)).length() < 1e-9,
+            "{com}"
+        );
+        let poses = stable_poses(&h, com);
+        assert_eq!(poses.len(), 4);
+        let bc_normal = DVec3::new(1.0, 0.0, -1.0).normalize();
+        for p in &poses {
+            let down = p.rotation.transpose() * -DVec3::Z;
+            assert!(down.dot(bc_normal) < 0.99, "rests on BC");
+        }
     }
 }
