@@ -90,6 +90,7 @@ fn a_sampled_scene_renders_shaded_with_shadows_and_matches_the_geometry_pass() {
     let lighting = SceneLighting {
         lights: scene.lights.clone(),
         sky: scene.sky,
+        environment_map: None,
         centre: glam::DVec3::ZERO,
         radius: scene.extent * 1.5,
     };
@@ -171,7 +172,7 @@ fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
     .unwrap();
     let mesh = vapo_synth::objects::source::load_mesh_file(&tmp.path().join("quad.obj")).unwrap();
     let texture_path = mesh.texture.clone().expect("map_Kd recorded");
-    let image = vapo_synth::jobs::render_job::read_rgba(&texture_path).unwrap();
+    let image = vapo_synth::util::image_file::read_rgba(&texture_path).unwrap();
     let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
     gpu.upload_mesh(1, &mesh.positions, &mesh.triangles)
         .unwrap();
@@ -207,6 +208,7 @@ fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
             ground: [0.5; 3],
             intensity: 0.5,
         },
+        environment_map: None,
         centre: glam::DVec3::ZERO,
         radius: 100.0,
     };

@@ -242,3 +242,63 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
         );
     }
 }
+
+#[test]
+fn an_hdr_environment_map_lights_the_scene() {
+    use vapo_synth::render::hdr_image::{encode_hdr, EquirectMap};
+    let tmp = tempfile::tempdir().unwrap();
+    let mean_rgb = |colour: [f32; 3], name: &str| -> [f64; 3] {
+        let map = EquirectMap {
+            width: 32,
+            height: 16,
+            rgb: vec![colour; 32 * 16],
+        };
+        std::fs::write(tmp.path().join(format!("{name}.hdr")), encode_hdr(&map)).unwrap();
+        let spec = format!(
+            r#"{{"objects": [{{"builtin": "sphere"}}, {{"builtin": "brick"}}], "counts": {{"images": 1, "views_per_scene": 1}},
+               "camera": {{"fx": 300, "fy": 300, "cx": 80, "cy": 60, "width": 160, "height": 120}},
+               "lights": {{"key_lights": [1, 1], "intensity": [0, 0], "environment": [1, 1], "environment_map": "{name}.hdr"}},
+               "keypoints": {{"n": 16, "k": 4}}, "output": {{"rgb": "png"}}}}"#
+        );
+        let path = tmp.path().join(format!("{name}.json"));
+        std::fs::write(&path, spec).unwrap();
+        let out = tmp.path().join(name);
+        render(&path, &out, "2");
+        let img =
+            vapo_synth::util::image_file::read_rgba(&out.join("train_pbr/000000/rgb/000000.png"))
+                .unwrap();
+        let mut m = [0f64; 3];
+        for p in img.data.chunks_exact(4) {
+            for k in 0..3 {
+                m[k] += p[k] as f64;
+            }
+        }
+        m.map(|v| v / (img.data.len() / 4) as f64)
+    };
+    let red = mean_rgb([1.5, 0.2, 0.1], "red");
+    let blue = mean_rgb([0.1, 0.2, 1.5], "blue");
+    assert!(red[0] > 2.0 * red[2], "red environment: {red:?}");
+    assert!(blue[2] > 2.0 * blue[0], "blue environment: {blue:?}");
+    // A missing map is an error naming the field.
+    let spec = tmp.path().join("missing.json");
+    std::fs::write(
+        &spec,
+        r#"{"objects": [{"builtin": "mug"}], "counts": {"images": 1}, "camera": {"preset": "lm"}, "lights": {"environment_map": "nope.hdr"}}"#,
+    )
+    .unwrap();
+    let o = Command::new(bin())
+        .args([
+            "render",
+            spec.to_str().unwrap(),
+            "--out",
+            tmp.path().join("m").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("lights.environment_map: "),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

@@ -2,11 +2,12 @@
 //! 12 images) rendered into `DIR`, its spec written next to it as `demo_job.json`, and
 //! `contact_sheet.png`: every image with its keypoints coloured by visibility and importance.
 
-use crate::jobs::render_job::{read_rgba, render_job, RenderSummary, SPLIT};
+use crate::jobs::render_job::{render_job, RenderSummary, SPLIT};
 use crate::jobs::spec::JobSpec;
 use crate::report::canvas::RgbCanvas;
 use crate::report::contact_sheet::{contact_sheet, Tile};
 use crate::util::atomic::write_atomic;
+use crate::util::image_file::read_rgba;
 use crate::util::npz::read_npz;
 use anyhow::{Context, Result};
 use std::path::Path;

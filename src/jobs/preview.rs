@@ -7,6 +7,7 @@ use crate::dataset::mask_png::read_mask_png;
 use crate::report::canvas::RgbCanvas;
 use crate::report::preview::{draw_preview, PreviewColour, PreviewInstance};
 use crate::util::atomic::write_atomic;
+use crate::util::image_file::read_rgba;
 use crate::util::npz::read_npz;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -26,67 +27,12 @@ pub struct PreviewOptions {
 
 /// The image's RGB, from `rgb/{im}.png` or `.jpg`, if present.
 fn read_rgb(scene_dir: &Path, im: u32) -> Result<Option<RgbCanvas>> {
-    let png_path = scene_dir.join("rgb").join(format!("{im:06}.png"));
-    if png_path.exists() {
-        let bytes =
-            std::fs::read(&png_path).with_context(|| format!("reading {}", png_path.display()))?;
-        let (info, data) = crate::util::png_frame::decode_png_frame(
-            &bytes,
-            png::Transformations::EXPAND | png::Transformations::STRIP_16,
-        )
-        .map_err(|e| anyhow::anyhow!("{}: {e}", png_path.display()))?;
-        let n = info.width as usize * info.height as usize;
-        let channels = data.len() / n.max(1);
-        let rgb: Vec<u8> = match channels {
-            1 => data[..n].iter().flat_map(|&g| [g, g, g]).collect(),
-            2 => data
-                .chunks_exact(2)
-                .take(n)
-                .flat_map(|p| [p[0], p[0], p[0]])
-                .collect(),
-            3 => data[..3 * n].to_vec(),
-            4 => data
-                .chunks_exact(4)
-                .take(n)
-                .flat_map(|p| [p[0], p[1], p[2]])
-                .collect(),
-            _ => bail!("{}: unsupported PNG layout", png_path.display()),
-        };
-        return Ok(Some(RgbCanvas {
-            width: info.width,
-            height: info.height,
-            data: rgb,
-        }));
-    }
-    let jpg_path = scene_dir.join("rgb").join(format!("{im:06}.jpg"));
-    if jpg_path.exists() {
-        let bytes =
-            std::fs::read(&jpg_path).with_context(|| format!("reading {}", jpg_path.display()))?;
-        let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
-        let pixels = dec
-            .decode()
-            .map_err(|e| anyhow::anyhow!("{}: not a valid JPEG: {e}", jpg_path.display()))?;
-        let info = dec.info().context("JPEG without a header")?;
-        let n = info.width as usize * info.height as usize;
-        let rgb: Vec<u8> = match info.pixel_format {
-            jpeg_decoder::PixelFormat::RGB24 => pixels,
-            jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&g| [g, g, g]).collect(),
-            other => bail!(
-                "{}: unsupported JPEG pixel format {other:?}",
-                jpg_path.display()
-            ),
-        };
-        if rgb.len() != 3 * n {
-            bail!(
-                "{}: decoded size does not match its header",
-                jpg_path.display()
-            );
+    for ext in ["png", "jpg"] {
+        let path = scene_dir.join("rgb").join(format!("{im:06}.{ext}"));
+        if path.exists() {
+            let img = read_rgba(&path).map_err(anyhow::Error::msg)?;
+            return Ok(Some(RgbCanvas::from_rgba(&img)));
         }
-        return Ok(Some(RgbCanvas {
-            width: info.width as u32,
-            height: info.height as u32,
-            data: rgb,
-        }));
     }
     Ok(None)
 }

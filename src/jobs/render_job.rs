@@ -32,12 +32,14 @@ use crate::render::gpu::appearance_pass::plane_mesh;
 use crate::render::gpu::{
     AdapterReport, AppearanceDraw, GeometryOptions, GpuRenderer, SceneLighting,
 };
+use crate::render::hdr_image::read_hdr;
 use crate::render::lighting::Material;
 use crate::render::procedural_texture::{procedural_texture, Rgba8};
 use crate::scene::placement::PlacementGeometry;
 use crate::scene::rng::SceneRng;
 use crate::scene::sample::{sample_scene, PlaneTexture, SceneParams};
 use crate::util::atomic::write_atomic;
+use crate::util::image_file::read_rgba;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -72,63 +74,6 @@ pub struct JobObject {
     pub texture: Option<Rgba8>,
     /// Where it came from, for messages and metadata.
     pub label: String,
-}
-
-/// Reads a PNG or JPEG as RGBA8.
-pub fn read_rgba(path: &Path) -> Result<Rgba8, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    let lower = path.to_string_lossy().to_lowercase();
-    if lower.ends_with(".jpg") || lower.ends_with(".jpeg") {
-        let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
-        let px = dec
-            .decode()
-            .map_err(|e| format!("{}: not a valid JPEG: {e}", path.display()))?;
-        let info = dec
-            .info()
-            .ok_or_else(|| format!("{}: no JPEG header", path.display()))?;
-        let data: Vec<u8> = match info.pixel_format {
-            jpeg_decoder::PixelFormat::RGB24 => px
-                .chunks_exact(3)
-                .flat_map(|p| [p[0], p[1], p[2], 255])
-                .collect(),
-            jpeg_decoder::PixelFormat::L8 => px.iter().flat_map(|&g| [g, g, g, 255]).collect(),
-            f => {
-                return Err(format!(
-                    "{}: unsupported JPEG pixel format {f:?}",
-                    path.display()
-                ))
-            }
-        };
-        return Ok(Rgba8 {
-            width: info.width as u32,
-            height: info.height as u32,
-            data,
-        });
-    }
-    let (info, data) = crate::util::png_frame::decode_png_frame(
-        &bytes,
-        png::Transformations::EXPAND | png::Transformations::STRIP_16,
-    )
-    .map_err(|e| format!("{}: {e}", path.display()))?;
-    let n = (info.width * info.height) as usize;
-    let data: Vec<u8> = match data.len() / n.max(1) {
-        1 => data[..n].iter().flat_map(|&g| [g, g, g, 255]).collect(),
-        2 => data
-            .chunks_exact(2)
-            .flat_map(|p| [p[0], p[0], p[0], p[1]])
-            .collect(),
-        3 => data
-            .chunks_exact(3)
-            .flat_map(|p| [p[0], p[1], p[2], 255])
-            .collect(),
-        4 => data[..4 * n].to_vec(),
-        _ => return Err(format!("{}: unsupported PNG layout", path.display())),
-    };
-    Ok(Rgba8 {
-        width: info.width,
-        height: info.height,
-        data,
-    })
 }
 
 /// Loads the objects of a spec list (`objects` or `distractors`), paths relative to `base`.
@@ -344,6 +289,12 @@ pub fn render_job(
     let targets = resolve_objects(&spec.objects, "objects", base)?;
     let distractors = resolve_objects(&spec.distractors, "distractors", base)?;
     let backgrounds = background_files(spec, base)?;
+    let environment_map = match &spec.lights.environment_map {
+        Some(p) => Some(Arc::new(
+            read_hdr(&base.join(p)).map_err(|e| err(format!("lights.environment_map: {e}")))?,
+        )),
+        None => None,
+    };
 
     // models/, camera.json.
     let models_dir = out.join("models");
@@ -650,9 +601,18 @@ pub fn render_job(
                         background = Some(key);
                     }
                 }
+                let mut sky = scene.sky;
+                if let Some(m) = &environment_map {
+                    // The background's gradient from the map's bands; lighting from the map itself.
+                    let pi = std::f64::consts::PI;
+                    sky.zenith = m.band_mean(0.0, pi / 6.0);
+                    sky.horizon = m.band_mean(pi / 2.0 - 0.1, pi / 2.0 + 0.1);
+                    sky.ground = m.band_mean(pi * 5.0 / 6.0, pi);
+                }
                 let lighting = SceneLighting {
                     lights: scene.lights.clone(),
-                    sky: scene.sky,
+                    sky,
+                    environment_map: environment_map.clone(),
                     centre: glam::DVec3::ZERO,
                     radius: scene.extent * 1.3,
                 };

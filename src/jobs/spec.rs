@@ -169,9 +169,13 @@ pub struct LightSpec {
     /// Key light elevation (degrees above the plane).
     #[serde(default = "default_light_elevation")]
     pub elevation_deg: [f64; 2],
-    /// Scale of the procedural sky's image-based lighting.
+    /// Scale of the environment's image-based lighting.
     #[serde(default = "default_env")]
     pub environment: [f64; 2],
+    /// A Radiance HDR (`.hdr`) equirectangular environment map (top row = zenith, world z up) for
+    /// image-based lighting instead of the procedural sky.
+    #[serde(default)]
+    pub environment_map: Option<PathBuf>,
 }
 
 fn default_lights() -> [u32; 2] {
@@ -194,6 +198,7 @@ impl Default for LightSpec {
             intensity: default_intensity(),
             elevation_deg: default_light_elevation(),
             environment: default_env(),
+            environment_map: None,
         }
     }
 }

@@ -1,9 +1,58 @@
-//! The procedural sky as image-based lighting (CPU side): its radiance, the 9 spherical-harmonics
-//! coefficients of the irradiance it gives (diffuse), and an equirectangular map prefiltered with the
-//! GGX lobe at several roughness levels (specular, split-sum). World frame: z up.
+//! Image-based lighting (CPU side), from the procedural sky or an HDR environment map: the radiance in a
+//! direction, the 9 spherical-harmonics coefficients of the irradiance it gives (diffuse), and an
+//! equirectangular map prefiltered with the GGX lobe at several roughness levels (specular, split sum),
+//! stored as RGBA16F. World frame: z up.
 
+use crate::render::hdr_image::EquirectMap;
 use crate::render::lighting::Sky;
 use glam::DVec3;
+
+/// Where the environment's radiance comes from.
+#[derive(Clone, Copy)]
+pub enum Environment<'a> {
+    Sky(&'a Sky),
+    Map(&'a EquirectMap),
+}
+
+impl Environment<'_> {
+    /// Radiance (before the intensity scale) in direction `d` (unit, world).
+    pub fn radiance(&self, d: DVec3) -> [f64; 3] {
+        match self {
+            Environment::Sky(s) => sky_radiance(s, d),
+            Environment::Map(m) => m.sample(d),
+        }
+    }
+}
+
+/// IEEE half-precision bits of `v` (round to nearest even; overflow to infinity, tiny values to zero).
+pub fn f32_to_f16(v: f32) -> u16 {
+    let b = v.to_bits();
+    let sign = ((b >> 16) & 0x8000) as u16;
+    let exp = ((b >> 23) & 0xff) as i32;
+    let man = b & 0x7f_ffff;
+    if exp == 0xff {
+        return sign | 0x7c00 | if man != 0 { 0x200 } else { 0 };
+    }
+    let e = exp - 127 + 15;
+    if e >= 0x1f {
+        return sign | 0x7c00;
+    }
+    if e <= 0 {
+        if e < -10 {
+            return sign;
+        }
+        let m = (man | 0x80_0000) >> (1 - e);
+        let round = (m >> 13)
+            + (((m & 0x1fff) > 0x1000 || ((m & 0x1fff) == 0x1000 && (m >> 13) & 1 == 1)) as u32);
+        return sign | round as u16;
+    }
+    let mut h = ((e as u32) << 10) | (man >> 13);
+    let rest = man & 0x1fff;
+    if rest > 0x1000 || (rest == 0x1000 && h & 1 == 1) {
+        h += 1;
+    }
+    sign | h as u16
+}
 
 /// Roughness levels of the prefiltered map (layer i has roughness i / (LEVELS - 1)).
 pub const LEVELS: usize = 6;
@@ -43,11 +92,11 @@ fn sh_basis(d: DVec3) -> [f64; 9] {
 
 /// Irradiance SH coefficients: `E(n) = sum_i c_i Y_i(n)` (radiance projected on SH and convolved with the
 /// clamped cosine: bands scaled by pi, 2pi/3, pi/4). Lambertian diffuse is `albedo E(n) / pi`.
-pub fn irradiance_sh(sky: &Sky) -> [[f32; 3]; 9] {
+pub fn irradiance_sh(env: Environment) -> [[f32; 3]; 9] {
     let dirs = crate::geometry::sphere::fibonacci_sphere(4096);
     let mut c = [[0f64; 3]; 9];
     for d in &dirs {
-        let l = sky_radiance(sky, *d);
+        let l = env.radiance(*d);
         for (ci, y) in c.iter_mut().zip(sh_basis(*d)) {
             for k in 0..3 {
                 ci[k] += l[k] * y;
@@ -91,10 +140,10 @@ fn equirect_dir(u: f64, v: f64) -> DVec3 {
     )
 }
 
-/// The prefiltered specular map: `LEVELS` RGBA8 layers of `ENV_WIDTH x ENV_HEIGHT`, layer i the sky
-/// convolved with the GGX lobe of roughness i / (LEVELS - 1) around the texel direction (N = V = R), by
-/// 256 Hammersley samples.
-pub fn prefiltered_specular(sky: &Sky) -> Vec<u8> {
+/// The prefiltered specular map: `LEVELS` RGBA16F layers of `ENV_WIDTH x ENV_HEIGHT` (little-endian
+/// bytes), layer i the environment convolved with the GGX lobe of roughness i / (LEVELS - 1) around the
+/// texel direction (N = V = R), by 256 Hammersley samples.
+pub fn prefiltered_specular(env: Environment) -> Vec<u8> {
     use rayon::prelude::*;
     const SAMPLES: u32 = 256;
     let rows: Vec<(usize, u32)> = (0..LEVELS)
@@ -103,7 +152,7 @@ pub fn prefiltered_specular(sky: &Sky) -> Vec<u8> {
     let rows: Vec<Vec<u8>> = rows
         .par_iter()
         .map(|&(level, j)| {
-            let mut out = Vec::with_capacity((ENV_WIDTH * 4) as usize);
+            let mut out = Vec::with_capacity((ENV_WIDTH * 8) as usize);
             let rough = (level as f64 / (LEVELS - 1) as f64).max(0.02);
             let a = rough * rough;
             {
@@ -130,7 +179,7 @@ pub fn prefiltered_specular(sky: &Sky) -> Vec<u8> {
                         let l = 2.0 * n.dot(h) * h - n;
                         let nl = n.dot(l);
                         if nl > 0.0 {
-                            let r = sky_radiance(sky, l);
+                            let r = env.radiance(l);
                             for k in 0..3 {
                                 acc[k] += r[k] * nl;
                             }
@@ -138,9 +187,10 @@ pub fn prefiltered_specular(sky: &Sky) -> Vec<u8> {
                         }
                     }
                     for v in acc {
-                        out.push(((v / wsum.max(1e-12)).clamp(0.0, 1.0) * 255.0).round() as u8);
+                        let c = (v / wsum.max(1e-12)) as f32;
+                        out.extend_from_slice(&f32_to_f16(c).to_le_bytes());
                     }
-                    out.push(255);
+                    out.extend_from_slice(&f32_to_f16(1.0).to_le_bytes());
                 }
             }
             out
@@ -165,7 +215,7 @@ mod tests {
     #[test]
     fn sh_irradiance_matches_brute_force_cosine_integration() {
         let s = sky();
-        let c = irradiance_sh(&s);
+        let c = irradiance_sh(Environment::Sky(&s));
         let dirs = crate::geometry::sphere::fibonacci_sphere(20000);
         for n in [
             DVec3::Z,
@@ -197,25 +247,64 @@ mod tests {
         }
     }
 
+    fn f16_to_f32(h: u16) -> f32 {
+        let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+        let e = ((h >> 10) & 0x1f) as i32;
+        let m = (h & 0x3ff) as f32;
+        sign * match e {
+            0 => m / 1024.0 * 2f32.powi(-14),
+            31 => f32::INFINITY,
+            _ => (1.0 + m / 1024.0) * 2f32.powi(e - 15),
+        }
+    }
+
+    #[test]
+    fn half_floats_round_to_nearest() {
+        for v in [0.0f32, 1.0, -2.5, 0.1, 65504.0, 6.1e-5, 3.0e-6, 1234.567] {
+            let back = f16_to_f32(f32_to_f16(v));
+            assert!((back - v).abs() <= v.abs() * 1e-3 + 6e-8, "{v} -> {back}");
+        }
+        assert_eq!(f32_to_f16(1.0), 0x3c00);
+        assert_eq!(f32_to_f16(1e6), 0x7c00);
+    }
+
+    #[test]
+    fn an_hdr_map_of_a_constant_sky_lights_like_it() {
+        let map = EquirectMap {
+            width: 8,
+            height: 4,
+            rgb: vec![[2.0, 1.0, 0.5]; 32],
+        };
+        let c = irradiance_sh(Environment::Map(&map));
+        // Constant radiance L gives irradiance pi L in every direction.
+        for n in [DVec3::Z, -DVec3::X] {
+            let e = eval_sh(&c, n);
+            assert!((e[0] - 2.0 * std::f64::consts::PI).abs() < 0.05, "{e:?}");
+        }
+    }
+
     #[test]
     fn prefiltered_layer_0_is_the_sky_and_rough_layers_are_smoother() {
         let s = sky();
-        let env = prefiltered_specular(&s);
+        let bytes = prefiltered_specular(Environment::Sky(&s));
+        let half = |b: &[u8]| f16_to_f32(u16::from_le_bytes([b[0], b[1]]));
+        let env: Vec<f32> = bytes.chunks_exact(2).map(half).collect();
         let layer = (ENV_WIDTH * ENV_HEIGHT * 4) as usize;
         assert_eq!(env.len(), LEVELS * layer);
         // Top row, layer 0: close to the zenith colour.
         let z = sky_radiance(&s, DVec3::Z);
-        assert!((env[2] as f64 / 255.0 - z[2]).abs() < 0.06);
+        assert!((env[2] as f64 - z[2]).abs() < 0.06);
         // The range (sum of RGB, down the first column: zenith, bright horizon, ground) shrinks with
         // roughness: the lobe averages over more of the sky.
         let contrast = |l: usize| {
-            let sums: Vec<i32> = (0..ENV_HEIGHT as usize)
+            let sums: Vec<f32> = (0..ENV_HEIGHT as usize)
                 .map(|row| {
                     let o = l * layer + row * 4 * ENV_WIDTH as usize;
-                    env[o..o + 3].iter().map(|&v| v as i32).sum()
+                    env[o..o + 3].iter().sum()
                 })
                 .collect();
-            sums.iter().max().unwrap() - sums.iter().min().unwrap()
+            sums.iter().copied().fold(f32::MIN, f32::max)
+                - sums.iter().copied().fold(f32::MAX, f32::min)
         };
         assert!(contrast(LEVELS - 1) < contrast(0));
     }

@@ -6,5 +6,6 @@ pub mod cpu_raster;
 pub mod environment;
 pub mod frame;
 pub mod gpu;
+pub mod hdr_image;
 pub mod lighting;
 pub mod procedural_texture;

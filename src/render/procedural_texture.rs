@@ -4,13 +4,7 @@
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// An RGBA8 image.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Rgba8 {
-    pub width: u32,
-    pub height: u32,
-    pub data: Vec<u8>,
-}
+pub use crate::util::image_file::Rgba8;
 
 fn colour(rng: &mut ChaCha8Rng) -> [f64; 3] {
     [0, 1, 2].map(|_| 0.15 + 0.75 * (rng.next_u32() as f64 / u32::MAX as f64))

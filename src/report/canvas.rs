@@ -20,6 +20,19 @@ impl RgbCanvas {
         }
     }
 
+    /// Drops the alpha channel of an RGBA8 image.
+    pub fn from_rgba(img: &crate::util::image_file::Rgba8) -> RgbCanvas {
+        RgbCanvas {
+            width: img.width,
+            height: img.height,
+            data: img
+                .data
+                .chunks_exact(4)
+                .flat_map(|p| [p[0], p[1], p[2]])
+                .collect(),
+        }
+    }
+
     #[inline]
     pub fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
         if x >= 0 && y >= 0 && x < self.width as i64 && y < self.height as i64 {

@@ -1,7 +1,8 @@
-//! Small format and file utilities shared by every layer: npy/npz containers, PNG frames, atomic writes
-//! and SIMD dispatch.
+//! Small format and file utilities shared by every layer: npy/npz containers, PNG frames, image files,
+//! atomic writes and SIMD dispatch.
 
 pub mod atomic;
+pub mod image_file;
 pub mod npz;
 pub mod png_frame;
 pub mod simd;

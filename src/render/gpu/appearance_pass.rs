@@ -10,8 +10,9 @@ use super::readback::{padded_bytes_per_row, read_buffers, unpad_rows, StagingBuf
 use super::GpuError;
 use crate::geometry::{Camera, Pose};
 use crate::render::environment::{
-    irradiance_sh, prefiltered_specular, ENV_HEIGHT, ENV_WIDTH, LEVELS,
+    irradiance_sh, prefiltered_specular, Environment, ENV_HEIGHT, ENV_WIDTH, LEVELS,
 };
+use crate::render::hdr_image::EquirectMap;
 use crate::render::lighting::{KeyLight, Material, Sky};
 use crate::render::procedural_texture::{mip_chain, Rgba8};
 use glam::{DMat4, DVec3, DVec4, Mat4};
@@ -45,7 +46,11 @@ pub struct AppearanceDraw {
 #[derive(Debug, Clone)]
 pub struct SceneLighting {
     pub lights: Vec<KeyLight>,
+    /// The procedural sky: image-based lighting unless `environment_map` is given, and the background's
+    /// colours in any case.
     pub sky: Sky,
+    /// An HDR equirectangular environment for image-based lighting (scaled by `sky.intensity`).
+    pub environment_map: Option<std::sync::Arc<EquirectMap>>,
     /// Centre and radius (mm, world) of what the shadow maps must cover.
     pub centre: DVec3,
     pub radius: f64,
@@ -355,7 +360,7 @@ impl AppearancePass {
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba8Unorm,
+            format: wgpu::TextureFormat::Rgba16Float,
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
@@ -520,6 +525,10 @@ impl AppearancePass {
                 lighting.lights.len()
             )));
         }
+        let env = match &lighting.environment_map {
+            Some(m) => Environment::Map(m),
+            None => Environment::Sky(&lighting.sky),
+        };
         queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture: &self.env_texture,
@@ -527,10 +536,10 @@ impl AppearancePass {
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
             },
-            &prefiltered_specular(&lighting.sky),
+            &prefiltered_specular(env),
             wgpu::TexelCopyBufferLayout {
                 offset: 0,
-                bytes_per_row: Some(4 * ENV_WIDTH),
+                bytes_per_row: Some(8 * ENV_WIDTH),
                 rows_per_image: Some(ENV_HEIGHT),
             },
             wgpu::Extent3d {
@@ -625,7 +634,7 @@ impl AppearancePass {
             light_clip,
             light_dir,
             light_colour,
-            sh: irradiance_sh(&lighting.sky),
+            sh: irradiance_sh(env),
             sky: lighting.sky,
         });
         Ok(())

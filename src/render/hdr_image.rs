@@ -1,0 +1,258 @@
+//! Radiance HDR (`.hdr`, RGBE) images, used as equirectangular environment maps: a reader for flat and
+//! run-length-encoded scanlines (`-Y H +X W` orientation), a flat writer, and direction look-ups.
+//!
+//! Map convention (world z up): column u = azimuth `atan2(y, x) / 2pi` (wrapping), row v = polar angle
+//! from +z (`acos(z) / pi`), so the image's top row is the zenith.
+
+use glam::DVec3;
+use std::path::Path;
+
+/// A float RGB image, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EquirectMap {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<[f32; 3]>,
+}
+
+fn rgbe_to_rgb(p: [u8; 4]) -> [f32; 3] {
+    if p[3] == 0 {
+        return [0.0; 3];
+    }
+    let f = (2f32).powi(p[3] as i32 - 136);
+    [p[0] as f32 * f, p[1] as f32 * f, p[2] as f32 * f]
+}
+
+fn rgb_to_rgbe(c: [f32; 3]) -> [u8; 4] {
+    let m = c[0].max(c[1]).max(c[2]);
+    if m < 1e-32 {
+        return [0; 4];
+    }
+    let e = m.log2().floor() as i32 + 1;
+    let f = 256.0 / (2f32).powi(e);
+    [
+        (c[0] * f).min(255.0) as u8,
+        (c[1] * f).min(255.0) as u8,
+        (c[2] * f).min(255.0) as u8,
+        (e + 128) as u8,
+    ]
+}
+
+/// Decodes a Radiance HDR file.
+pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
+    if !(bytes.starts_with(b"#?RADIANCE") || bytes.starts_with(b"#?RGBE")) {
+        return Err("not a Radiance HDR file (no #?RADIANCE header)".into());
+    }
+    let mut at = 0;
+    let mut line = || -> Result<String, String> {
+        let end = bytes[at..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .ok_or("truncated header")?;
+        let l = String::from_utf8_lossy(&bytes[at..at + end]).into_owned();
+        at += end + 1;
+        Ok(l)
+    };
+    loop {
+        let l = line()?;
+        if l.starts_with("FORMAT=") && l.trim() != "FORMAT=32-bit_rle_rgbe" {
+            return Err(format!("unsupported {l} (expected 32-bit_rle_rgbe)"));
+        }
+        if l.trim().is_empty() {
+            break;
+        }
+    }
+    let res = line()?;
+    let parts: Vec<&str> = res.split_whitespace().collect();
+    let (h, w) = match parts.as_slice() {
+        ["-Y", h, "+X", w] => (
+            h.parse::<u32>()
+                .map_err(|_| format!("bad resolution line `{res}`"))?,
+            w.parse::<u32>()
+                .map_err(|_| format!("bad resolution line `{res}`"))?,
+        ),
+        _ => {
+            return Err(format!(
+                "unsupported resolution line `{res}` (expected -Y H +X W)"
+            ))
+        }
+    };
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("image size {w}x{h} out of range (1 to 16384)"));
+    }
+    let data = &bytes[at..];
+    let mut pos = 0;
+    let mut rgb = Vec::with_capacity((w * h) as usize);
+    let mut scan = vec![[0u8; 4]; w as usize];
+    let byte = |pos: &mut usize| -> Result<u8, String> {
+        let b = *data.get(*pos).ok_or("truncated pixel data")?;
+        *pos += 1;
+        Ok(b)
+    };
+    for row in 0..h {
+        let head = [
+            *data.get(pos).ok_or("truncated pixel data")?,
+            *data.get(pos + 1).ok_or("truncated pixel data")?,
+        ];
+        if (8..=0x7fff).contains(&w) && head == [2, 2] {
+            // New run-length encoding: 4 header bytes, then each channel separately.
+            let hdr: Vec<u8> = (0..4).map(|_| byte(&mut pos)).collect::<Result<_, _>>()?;
+            if ((hdr[2] as u32) << 8 | hdr[3] as u32) != w {
+                return Err(format!("scanline {row}: length mismatch"));
+            }
+            for c in 0..4 {
+                let mut x = 0usize;
+                while x < w as usize {
+                    let n = byte(&mut pos)?;
+                    if n > 128 {
+                        let count = (n - 128) as usize;
+                        let v = byte(&mut pos)?;
+                        if x + count > w as usize {
+                            return Err(format!("scanline {row}: run past the end"));
+                        }
+                        for p in &mut scan[x..x + count] {
+                            p[c] = v;
+                        }
+                        x += count;
+                    } else {
+                        let count = n as usize;
+                        if count == 0 || x + count > w as usize {
+                            return Err(format!("scanline {row}: bad literal run"));
+                        }
+                        for p in &mut scan[x..x + count] {
+                            p[c] = byte(&mut pos)?;
+                        }
+                        x += count;
+                    }
+                }
+            }
+        } else {
+            for p in scan.iter_mut() {
+                for c in p.iter_mut() {
+                    *c = byte(&mut pos)?;
+                }
+            }
+        }
+        rgb.extend(scan.iter().map(|p| rgbe_to_rgb(*p)));
+    }
+    Ok(EquirectMap {
+        width: w,
+        height: h,
+        rgb,
+    })
+}
+
+/// Reads a Radiance HDR file.
+pub fn read_hdr(path: &Path) -> Result<EquirectMap, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    decode_hdr(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Encodes flat (not run-length encoded) RGBE scanlines.
+pub fn encode_hdr(map: &EquirectMap) -> Vec<u8> {
+    let mut out = format!(
+        "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {} +X {}\n",
+        map.height, map.width
+    )
+    .into_bytes();
+    for c in &map.rgb {
+        out.extend_from_slice(&rgb_to_rgbe(*c));
+    }
+    out
+}
+
+impl EquirectMap {
+    /// Bilinear radiance in direction `d` (unit, world z up).
+    pub fn sample(&self, d: DVec3) -> [f64; 3] {
+        let u = (d.y.atan2(d.x) / std::f64::consts::TAU).rem_euclid(1.0) * self.width as f64 - 0.5;
+        let v = (d.z.clamp(-1.0, 1.0).acos() / std::f64::consts::PI) * self.height as f64 - 0.5;
+        let (x0, y0) = (u.floor(), v.floor());
+        let (fx, fy) = (u - x0, v - y0);
+        let w = self.width as i64;
+        let at = |x: i64, y: i64| {
+            let x = x.rem_euclid(w);
+            let y = y.clamp(0, self.height as i64 - 1);
+            self.rgb[(y * w + x) as usize]
+        };
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let mut out = [0.0; 3];
+        for (k, o) in out.iter_mut().enumerate() {
+            let top = at(x0, y0)[k] as f64 * (1.0 - fx) + at(x0 + 1, y0)[k] as f64 * fx;
+            let bottom = at(x0, y0 + 1)[k] as f64 * (1.0 - fx) + at(x0 + 1, y0 + 1)[k] as f64 * fx;
+            *o = top * (1.0 - fy) + bottom * fy;
+        }
+        out
+    }
+
+    /// The mean radiance of the rows whose polar angle lies in `[a, b]` radians (for background colours).
+    pub fn band_mean(&self, a: f64, b: f64) -> [f32; 3] {
+        let mut acc = [0f64; 3];
+        let mut n = 0usize;
+        for y in 0..self.height {
+            let theta = (y as f64 + 0.5) / self.height as f64 * std::f64::consts::PI;
+            if theta < a || theta > b {
+                continue;
+            }
+            for x in 0..self.width {
+                let c = self.rgb[(y * self.width + x) as usize];
+                for k in 0..3 {
+                    acc[k] += c[k] as f64;
+                }
+                n += 1;
+            }
+        }
+        acc.map(|v| (v / n.max(1) as f64) as f32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flat_round_trip_within_rgbe_precision_and_direction_lookups() {
+        let (w, h) = (16u32, 8u32);
+        let rgb: Vec<[f32; 3]> = (0..w * h)
+            .map(|p| {
+                let (x, y) = (p % w, p / w);
+                [
+                    0.1 + x as f32,
+                    4.0 * (y as f32 + 1.0),
+                    0.001 + (x * y) as f32 * 0.5,
+                ]
+            })
+            .collect();
+        let map = EquirectMap {
+            width: w,
+            height: h,
+            rgb,
+        };
+        let back = decode_hdr(&encode_hdr(&map)).unwrap();
+        assert_eq!((back.width, back.height), (w, h));
+        for (a, b) in map.rgb.iter().zip(&back.rgb) {
+            let m = a[0].max(a[1]).max(a[2]);
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() <= m / 128.0, "{a:?} {b:?}");
+            }
+        }
+        // The zenith is the top row; +x is column 0's left edge (azimuth 0).
+        let z = map.sample(DVec3::Z);
+        assert!((z[1] - 4.0).abs() < 1e-6);
+        assert!(decode_hdr(b"P6 not hdr").is_err());
+        assert!(decode_hdr(&encode_hdr(&map)[..60]).is_err());
+    }
+
+    #[test]
+    fn run_length_encoded_scanlines_decode() {
+        // One 8-pixel scanline: each channel a run of 8 (128 + 8) of one value.
+        let mut f = b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 8\n".to_vec();
+        f.extend_from_slice(&[2, 2, 0, 8]);
+        for v in [128u8, 64, 32, 129] {
+            f.extend_from_slice(&[136, v]);
+        }
+        let m = decode_hdr(&f).unwrap();
+        assert_eq!(m.rgb.len(), 8);
+        // e = 129 -> 2^(129 - 136) = 1/128.
+        assert_eq!(m.rgb[5], [1.0, 0.5, 0.25]);
+    }
+}
