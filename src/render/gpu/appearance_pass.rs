@@ -2,7 +2,7 @@
 //!
 //! Per scene ([`AppearancePass::begin_scene`]): the sky's SH coefficients and prefiltered map are uploaded
 //! and the key lights' shadow maps rendered once (a scene's views share its poses and lights). Per view
-//! ([`AppearancePass::render_view`]): the background, then every instance, 4x MSAA into an sRGB target,
+//! ([`AppearancePass::render_view`]): every instance, then the background where nothing was drawn, 4x MSAA into an sRGB target,
 //! resolved and read back as RGB8. Pipelines, targets and buffers are created once and reused.
 
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
@@ -282,7 +282,9 @@ impl AppearancePass {
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::Always),
+                // Drawn last at depth 0 (infinitely far): only where nothing was drawn, so the early
+                // depth test skips the background's shading under the objects and the plane.
+                depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
@@ -838,9 +840,6 @@ impl AppearancePass {
             });
             pass.set_bind_group(0, &self.frame_group, &[]);
             pass.set_bind_group(1, &draw_group, &[0]);
-            pass.set_bind_group(2, &bg_group, &[]);
-            pass.set_pipeline(&self.background);
-            pass.draw(0..3, 0..1);
             pass.set_pipeline(&self.main);
             for (i, (m, attrs, group)) in planned.iter().enumerate() {
                 pass.set_bind_group(1, &draw_group, &[(i as u64 * STRIDE) as u32]);
@@ -850,6 +849,10 @@ impl AppearancePass {
                 pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
                 pass.draw_indexed(0..m.index_count, 0, 0..1);
             }
+            pass.set_bind_group(1, &draw_group, &[0]);
+            pass.set_bind_group(2, &bg_group, &[]);
+            pass.set_pipeline(&self.background);
+            pass.draw(0..3, 0..1);
         }
         let pitch = padded_bytes_per_row(w, 4);
         let size = pitch as u64 * h as u64;
