@@ -8,15 +8,17 @@
 //! One crate, layered; a layer uses only the layers below it:
 //!
 //! ```text
-//! cli (main.rs) ──> jobs (label, render-gt, preview, fixture, report: orchestration, files, progress)
+//! cli (main.rs) ──> jobs (spec, render, demo, label, render-gt, preview, fixture, report: orchestration)
 //!                     ├──> dataset (BOP reader/writer, scene_gt_info, bop19 rule, label files, mask/depth files)
-//!                     ├──> render  (gpu/ = wgpu only: id + depth + silhouettes; frames come back as CPU
-//!                     │             images; a CPU rasteriser for fixtures)
+//!                     ├──> scene   (convex hulls, stable poses, placement, views, lights, materials)
+//!                     ├──> render  (gpu/ = wgpu only: geometry and appearance passes; frames come back as
+//!                     │             CPU images; lighting inputs, environment maps, procedural textures)
 //!                     ├──> raytrace, report (BVH visibility, reference buffers; the accuracy report)
 //!                     ├──> labels  (visibility, symmetry, ppr, selection: pure functions)
 //!                     └──> objects (mesh I/O, normals, model info, built-ins, FPS, k-NN, PPR matrix, cards)
 //!                            └──> geometry (pose, camera, projection, sphere sampling, symmetry transforms)
-//! util (npz containers, PNG frames, atomic writes, SIMD dispatch) is used by every layer.
+//! util (npz containers, PNG frames, image files, atomic writes, SIMD dispatch) is used by every layer.
+//! `scene` draws the plain lighting types of `render::lighting`; nothing in `render` depends on `scene`.
 //! ```
 //!
 //! - [`geometry`] and [`labels`] are pure functions on plain data: no I/O, no globals. Each label equation
