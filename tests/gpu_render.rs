@@ -408,3 +408,43 @@ fn bad_requests_are_errors_not_panics() {
         .unwrap();
     assert!(f.masks[0].count() > 0);
 }
+
+#[test]
+fn the_ground_plane_depth_computed_on_the_cpu_equals_the_rendered_plane() {
+    let mut gpu = renderer();
+    let (pos, tris) = vapo_synth::render::gpu::appearance_pass::plane_mesh(2000.0);
+    gpu.upload_mesh(1, &pos, &tris).unwrap();
+    let cam = Camera {
+        fx: 200.0,
+        fy: 200.0,
+        cx: 80.0,
+        cy: 60.0,
+        width: 160,
+        height: 120,
+    };
+    let view =
+        vapo_synth::scene::views::shell_view(DVec3::new(10.0, -20.0, 0.0), 600.0, 0.35, 0.7, 0.2);
+    let f = gpu
+        .render_geometry(
+            &cam,
+            &[DrawInstance {
+                mesh: 1,
+                pose: view,
+            }],
+            GeometryOptions::default(),
+        )
+        .unwrap();
+    let cpu = cam.ground_plane_depth(&view, 2000.0);
+    let (mut both, mut differ) = (0, 0);
+    for (g, c) in f.depth.iter().zip(&cpu) {
+        if (*g > 0.0) != (*c > 0.0) {
+            differ += 1;
+        } else if *g > 0.0 {
+            both += 1;
+            assert!(((g - c) / c).abs() < 1e-4, "{g} vs {c}");
+        }
+    }
+    assert!(both > 5000, "{both}");
+    // Only pixel centres on the plane's far edge may fall on different sides.
+    assert!(differ * 200 <= both, "{differ} of {both}");
+}

@@ -87,6 +87,39 @@ impl Camera {
         )
     }
 
+    /// The camera Z (mm) of the ground plane z = 0 of the world (a square of half-size `half` mm around the
+    /// origin) through every pixel centre, row-major, 0 where the ray misses it; `world_to_camera` is the
+    /// camera's pose. (Exact ray-plane intersections; the renderer's plane rasterised gives the same
+    /// values to f32 precision.)
+    pub fn ground_plane_depth(
+        &self,
+        world_to_camera: &crate::geometry::Pose,
+        half: f64,
+    ) -> Vec<f32> {
+        let rt = world_to_camera.r.transpose();
+        let centre = -(rt * world_to_camera.t);
+        let mut out = Vec::with_capacity(self.width as usize * self.height as usize);
+        for j in 0..self.height {
+            for i in 0..self.width {
+                // Camera-frame direction with z = 1: the hit's parameter is its Z.
+                let d = rt * self.pixel_centre_ray(i, j);
+                let z = if d.z < 0.0 && centre.z > 0.0 {
+                    let t = -centre.z / d.z;
+                    let x = centre + t * d;
+                    if x.x.abs() <= half && x.y.abs() <= half {
+                        t as f32
+                    } else {
+                        0.0
+                    }
+                } else {
+                    0.0
+                };
+                out.push(z);
+            }
+        }
+        out
+    }
+
     /// The viewing ray direction (camera frame, not normalised, z = 1) through the centre of pixel (i, j).
     pub fn pixel_centre_ray(&self, i: u32, j: u32) -> DVec3 {
         DVec3::new(

@@ -186,6 +186,8 @@ struct RenderedView {
     n_targets: usize,
     gt: Vec<GtInstance>,
     camera: ImageCamera,
+    /// With a ground plane: the view's world-to-camera pose, to fill the plane's depth on the CPU.
+    plane_view: Option<Pose>,
 }
 
 /// The encoded outputs of one image and its JSON entries.
@@ -417,7 +419,15 @@ pub fn render_job(
         DepthFormat::Png => "png",
         DepthFormat::Exr => "exr",
     };
-    let encode_and_write = |v: RenderedView| -> Result<(), RenderJobError> {
+    let encode_and_write = |mut v: RenderedView| -> Result<(), RenderJobError> {
+        if let Some(view) = &v.plane_view {
+            let plane = camera.ground_plane_depth(view, PLANE_HALF_MM);
+            for ((d, &id), p) in v.frame.depth.iter_mut().zip(&v.frame.ids).zip(plane) {
+                if id == 0 {
+                    *d = p;
+                }
+            }
+        }
         let dir = tmp_chunk(v.chunk);
         let (w, h) = (camera.width, camera.height);
         let (rgb, ext) = encode_rgb(spec, w, h, &v.rgb).map_err(err)?;
@@ -585,7 +595,8 @@ pub fn render_job(
                             world_uv_tile: Some(PLANE_TILE_MM),
                             casts_shadow: false,
                         });
-                        geometry.push((PLANE_KEY, Pose::IDENTITY));
+                        // Not in the geometry pass: objects rest on the plane and the camera is above it,
+                        // so it occludes nothing; its depth is filled in exactly on the CPU.
                     }
                     None => {
                         // Floating: a background image (the user's, or procedural) behind everything.
@@ -667,6 +678,7 @@ pub fn render_job(
                             cam_R_w2c: Some(view.r_row_major()),
                             cam_t_w2c: Some(view.t.to_array()),
                         },
+                        plane_view: scene.plane.is_some().then_some(*view),
                     };
                     if tx.send(job).is_err() {
                         break;
