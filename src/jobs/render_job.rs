@@ -298,6 +298,8 @@ pub fn render_job(
         None => None,
     };
 
+    // The adapter first: without one nothing is written.
+    let mut gpu = GpuRenderer::new().map_err(err)?;
     // models/, camera.json.
     let models_dir = out.join("models");
     let mut infos = BTreeMap::new();
@@ -355,7 +357,6 @@ pub fn render_job(
     let label_params = spec.label_params();
 
     // GPU resources, once.
-    let mut gpu = GpuRenderer::new().map_err(err)?;
     let upload = |gpu: &mut GpuRenderer, key: u64, o: &JobObject| -> Result<(), RenderJobError> {
         gpu.upload_mesh(key, &o.mesh.positions, &o.mesh.triangles)
             .map_err(err)?;
