@@ -1,6 +1,7 @@
 //! `demo --out DIR`: the built-in job (`examples/demo.json`: the six built-in objects on a textured plane,
 //! 12 images) rendered into `DIR`, its spec written next to it as `demo_job.json`, and
-//! `contact_sheet.png`: every image with its keypoints coloured by visibility and importance.
+//! `contact_sheet.png`: every image with its keypoints coloured by visibility and importance. Running it
+//! again into the same folder replaces the earlier demo output.
 
 use crate::jobs::render_job::{render_job, RenderSummary, SPLIT};
 use crate::jobs::spec::JobSpec;
@@ -19,6 +20,16 @@ pub const DEMO_SPEC: &str = include_str!("../../examples/demo.json");
 pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
     let spec = JobSpec::from_json(DEMO_SPEC.as_bytes()).context("the built-in demo spec")?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // Rerunning the demo into its own earlier output replaces it (only when that output is a demo's).
+    let previous = out.join("demo_job.json");
+    if previous.exists() && std::fs::read(&previous).ok().as_deref() == Some(DEMO_SPEC.as_bytes()) {
+        for sub in [SPLIT, "models_kp", "models"] {
+            let p = out.join(sub);
+            if p.exists() {
+                std::fs::remove_dir_all(&p).with_context(|| format!("removing {}", p.display()))?;
+            }
+        }
+    }
     write_atomic(&out.join("demo_job.json"), DEMO_SPEC.as_bytes())
         .with_context(|| format!("writing {}", out.display()))?;
     let summary = render_job(&spec, out, out, progress)?;
