@@ -302,3 +302,62 @@ fn an_hdr_environment_map_lights_the_scene() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+#[test]
+fn a_folder_of_background_images_textures_the_plane() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bg = tmp.path().join("backgrounds");
+    std::fs::create_dir_all(&bg).unwrap();
+    let green: Vec<u8> = (0..32 * 32).flat_map(|_| [20u8, 200, 30]).collect();
+    std::fs::write(
+        bg.join("green.png"),
+        vapo_synth::util::png_frame::encode_png(
+            32,
+            32,
+            png::ColorType::Rgb,
+            png::BitDepth::Eight,
+            &green,
+        ),
+    )
+    .unwrap();
+    let spec = tmp.path().join("bg.json");
+    std::fs::write(
+        &spec,
+        r#"{"objects": [{"builtin": "brick"}], "counts": {"images": 1, "views_per_scene": 1, "objects_per_scene": [1, 1]},
+            "camera": {"fx": 300, "fy": 300, "cx": 80, "cy": 60, "width": 160, "height": 120},
+            "scene": {"elevation_deg": [60, 60]}, "background": {"images": "backgrounds"},
+            "keypoints": {"n": 16, "k": 4}, "output": {"rgb": "png"}}"#,
+    )
+    .unwrap();
+    let out = tmp.path().join("out");
+    render(&spec, &out, "2");
+    let img = vapo_synth::util::image_file::read_rgba(&out.join("train_pbr/000000/rgb/000000.png"))
+        .unwrap();
+    let (mut g, mut r) = (0u64, 0u64);
+    for p in img.data.chunks_exact(4) {
+        r += p[0] as u64;
+        g += p[1] as u64;
+    }
+    assert!(
+        g > 2 * r,
+        "the plane is not the green background image (r {r}, g {g})"
+    );
+    // An empty folder is an error naming the field.
+    std::fs::remove_file(bg.join("green.png")).unwrap();
+    let o = Command::new(bin())
+        .args([
+            "render",
+            spec.to_str().unwrap(),
+            "--out",
+            tmp.path().join("out2").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && msg.contains("background.images: ")
+            && msg.contains("has no .png or .jpg"),
+        "{msg}"
+    );
+}
