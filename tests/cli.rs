@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::bin;
+use common::{bin, snapshot};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -46,27 +46,6 @@ fn fixture(root: &Path, scenes: u32, images: u32) {
         "--seed",
         "1",
     ]);
-}
-
-/// All files under `dir`, relative, with their bytes.
-fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push((
-                    p.strip_prefix(dir).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                ));
-            }
-        }
-    }
-    out.sort();
-    out
 }
 
 #[test]

@@ -4,30 +4,10 @@
 
 mod common;
 
-use common::bin;
+use common::{bin, snapshot};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vapo_synth::jobs::spec::JobSpec;
-
-fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push((
-                    p.strip_prefix(dir).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                ));
-            }
-        }
-    }
-    out.sort();
-    out
-}
 
 #[test]
 fn every_example_spec_validates() {
@@ -180,7 +160,7 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
             .filter(|(p, _)| p != Path::new("summary.json"))
             .collect()
     };
-    let (fa, fb) = (strip(files(&a)), strip(files(&b)));
+    let (fa, fb) = (strip(snapshot(&a)), strip(snapshot(&b)));
     assert_eq!(
         fa.iter().map(|f| &f.0).collect::<Vec<_>>(),
         fb.iter().map(|f| &f.0).collect::<Vec<_>>()

@@ -96,3 +96,24 @@ pub fn labels(card: &ObjectCard, pose: &Pose, camera: &Camera, mask: &[u8]) -> I
 pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_vapo-synth"))
 }
+
+/// All files under `dir`, relative, with their bytes, sorted by path.
+pub fn snapshot(dir: &std::path::Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}

@@ -6,7 +6,10 @@
 //! resolved and read back as RGB8. Pipelines, targets and buffers are created once and reused.
 
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
-use super::readback::{padded_bytes_per_row, read_buffers, unpad_rows, StagingBuffer};
+use super::readback::{
+    copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows, StagingBuffer,
+};
+use super::targets::texture_2d;
 use super::GpuError;
 use crate::geometry::{Camera, Pose};
 use crate::render::environment::{
@@ -763,20 +766,7 @@ impl AppearancePass {
         );
         if self.targets.as_ref().is_none_or(|t| t.0 != w || t.1 != h) {
             let make = |format, samples, usage| {
-                device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some("appearance target"),
-                    size: wgpu::Extent3d {
-                        width: w,
-                        height: h,
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: samples,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage,
-                    view_formats: &[],
-                })
+                texture_2d(device, "appearance target", (w, h), format, samples, usage)
             };
             let ms = make(
                 COLOUR_FORMAT,
@@ -857,27 +847,7 @@ impl AppearancePass {
         let pitch = padded_bytes_per_row(w, 4);
         let size = pitch as u64 * h as u64;
         let staging = self.staging.get(device, size).clone();
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: resolve,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &staging,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(pitch),
-                    rows_per_image: Some(h),
-                },
-            },
-            wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
-        );
+        copy_texture_rows(&mut encoder, resolve, &staging, w, h, pitch);
         queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(oom.pop()) {
             return Err(GpuError::OutOfMemory {

@@ -2,7 +2,10 @@
 //! created once and reused (targets and buffers are recreated only when a frame needs them larger).
 
 use super::mesh_cache::{GpuMesh, MeshCache};
-use super::readback::{padded_bytes_per_row, read_buffers, unpad_rows, StagingBuffer};
+use super::readback::{
+    copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows, StagingBuffer,
+};
+use super::targets::texture_2d;
 use super::GpuError;
 use crate::geometry::Camera;
 use crate::render::frame::{
@@ -248,22 +251,8 @@ impl GeometryPass {
             .as_ref()
             .is_none_or(|t| t.width != width || t.height != height)
         {
-            let make = |label, format, usage| {
-                device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: wgpu::Extent3d {
-                        width,
-                        height,
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage,
-                    view_formats: &[],
-                })
-            };
+            let make =
+                |label, format, usage| texture_2d(device, label, (width, height), format, 1, usage);
             let id_depth_texture = make(
                 "id + depth target",
                 ID_DEPTH_FORMAT,
@@ -292,20 +281,14 @@ impl GeometryPass {
             .as_ref()
             .is_none_or(|c| c.0 < width || c.1 < height)
         {
-            let t = device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("silhouette canvas"),
-                size: wgpu::Extent3d {
-                    width,
-                    height,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: CANVAS_FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-                view_formats: &[],
-            });
+            let t = texture_2d(
+                device,
+                "silhouette canvas",
+                (width, height),
+                CANVAS_FORMAT,
+                1,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            );
             self.canvas = Some((width, height, t.create_view(&Default::default())));
         }
         &self.canvas.as_ref().expect("just created").2
@@ -558,27 +541,7 @@ impl GeometryPass {
         let staging_image = self.staging_image.get(device, image_bytes).clone();
         let staging_bits = self.staging_bits.get(device, bits_bytes).clone();
         let staging_depth = self.staging_depth.get(device, depth_bytes).clone();
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &id_depth_texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &staging_image,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(pitch),
-                    rows_per_image: Some(h),
-                },
-            },
-            wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
-        );
+        copy_texture_rows(&mut encoder, &id_depth_texture, &staging_image, w, h, pitch);
         let bits_copy = bits_bytes.next_multiple_of(4);
         encoder.copy_buffer_to_buffer(&bits, 0, &staging_bits, 0, Some(bits_copy));
         if options.instance_depth {

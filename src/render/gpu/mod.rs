@@ -11,6 +11,7 @@ pub mod error;
 pub mod geometry_pass;
 pub mod mesh_cache;
 pub mod readback;
+pub mod targets;
 
 pub use adapter::AdapterReport;
 pub use appearance_pass::{AppearanceDraw, SceneLighting};

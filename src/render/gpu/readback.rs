@@ -21,6 +21,39 @@ pub fn unpad_rows(padded: &[u8], row_bytes: usize, pitch: usize, rows: usize) ->
     out
 }
 
+/// Records the copy of a whole single-layer `width x height` texture into `buffer` with row pitch `pitch`
+/// (from [`padded_bytes_per_row`]).
+pub fn copy_texture_rows(
+    encoder: &mut wgpu::CommandEncoder,
+    texture: &wgpu::Texture,
+    buffer: &wgpu::Buffer,
+    width: u32,
+    height: u32,
+    pitch: u32,
+) {
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(pitch),
+                rows_per_image: Some(height),
+            },
+        },
+        wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+    );
+}
+
 /// A reusable MAP_READ staging buffer that grows when a frame needs more.
 pub struct StagingBuffer {
     label: &'static str,
