@@ -5,6 +5,7 @@ pub mod demo;
 pub mod fixture;
 pub mod frame_gt;
 pub mod label;
+pub mod overlap;
 pub mod preview;
 pub mod render_gt;
 pub mod render_job;

@@ -17,6 +17,7 @@ use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::Camera;
 use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
 use crate::jobs::label::{label_dataset, LabelOptions, LabelSummary};
+use crate::jobs::overlap::produce_consume;
 use crate::objects::prepare::list_models;
 use crate::objects::source::load_mesh_file;
 use crate::render::frame::DrawInstance;
@@ -25,7 +26,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
 use std::sync::Mutex;
 
 /// How `mask_visib` is decided when a scene has depth images.
@@ -249,13 +249,9 @@ fn render_scene(
         e
     };
     let infos: Mutex<BTreeMap<u32, Vec<GtInfo>>> = Mutex::new(BTreeMap::new());
-    let failure: Mutex<Option<RenderGtError>> = Mutex::new(None);
     let with_depth = std::sync::atomic::AtomicUsize::new(0);
     let overflow = std::sync::atomic::AtomicUsize::new(0);
     let workers = rayon::current_num_threads().max(1);
-    // The GPU renders on this thread; encoding and writing run on the workers, at most 2 frames ahead.
-    let (tx, rx) = mpsc::sync_channel::<RenderedImage>(2);
-    let rx = Mutex::new(rx);
     let encode = |job: RenderedImage| -> Result<EncodedImage, RenderGtError> {
         let RenderedImage {
             im_id,
@@ -327,79 +323,67 @@ fn render_scene(
         Ok(())
     };
     let mut instances = 0;
-    let render_result = std::thread::scope(|s| -> Result<(), RenderGtError> {
-        for _ in 0..workers {
-            s.spawn(|| loop {
-                let job = rx.lock().expect("not poisoned").recv();
-                let Ok(job) = job else { break };
-                if let Err(e) = encode(job).and_then(write) {
-                    failure.lock().expect("not poisoned").get_or_insert(e);
-                }
-            });
-        }
-        let result = (|| {
-            for (&im_id, insts) in gt {
-                if failure.lock().expect("not poisoned").is_some() {
-                    break;
-                }
-                let cam = &cams[&im_id];
-                let camera =
-                    Camera::from_k(&cam.cam_K, dataset_camera.width, dataset_camera.height);
-                let depth_path = dir.join("depth").join(format!("{im_id:06}.png"));
-                let real = if opts.depth_rule != DepthRule::Ignore && depth_path.exists() {
-                    let d = read_depth_png(&depth_path, cam.depth_scale)
-                        .map_err(|e| err(&depth_path, e))?;
-                    if (d.width, d.height) != (camera.width, camera.height) {
-                        return Err(err(
-                            &depth_path,
-                            format!(
-                                "is {}x{}, camera.json says {}x{}",
-                                d.width, d.height, camera.width, camera.height
-                            ),
-                        ));
+    let render_result = produce_consume(
+        workers,
+        2,
+        |send| {
+            (|| {
+                for (&im_id, insts) in gt {
+                    let cam = &cams[&im_id];
+                    let camera =
+                        Camera::from_k(&cam.cam_K, dataset_camera.width, dataset_camera.height);
+                    let depth_path = dir.join("depth").join(format!("{im_id:06}.png"));
+                    let real = if opts.depth_rule != DepthRule::Ignore && depth_path.exists() {
+                        let d = read_depth_png(&depth_path, cam.depth_scale)
+                            .map_err(|e| err(&depth_path, e))?;
+                        if (d.width, d.height) != (camera.width, camera.height) {
+                            return Err(err(
+                                &depth_path,
+                                format!(
+                                    "is {}x{}, camera.json says {}x{}",
+                                    d.width, d.height, camera.width, camera.height
+                                ),
+                            ));
+                        }
+                        Some(d.mm)
+                    } else {
+                        None
+                    };
+                    let draws: Vec<DrawInstance> = insts
+                        .iter()
+                        .map(|g| DrawInstance {
+                            mesh: g.obj_id as u64,
+                            pose: g.pose(),
+                        })
+                        .collect();
+                    instances += draws.len();
+                    let frame = gpu
+                        .render_geometry(
+                            &camera,
+                            &draws,
+                            GeometryOptions {
+                                instance_depth: real.is_some(),
+                                ..Default::default()
+                            },
+                        )
+                        .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;
+                    let job = RenderedImage {
+                        im_id,
+                        frame,
+                        camera,
+                        real,
+                        depth_scale: cam.depth_scale,
+                    };
+                    if !send(job) {
+                        break;
                     }
-                    Some(d.mm)
-                } else {
-                    None
-                };
-                let draws: Vec<DrawInstance> = insts
-                    .iter()
-                    .map(|g| DrawInstance {
-                        mesh: g.obj_id as u64,
-                        pose: g.pose(),
-                    })
-                    .collect();
-                instances += draws.len();
-                let frame = gpu
-                    .render_geometry(
-                        &camera,
-                        &draws,
-                        GeometryOptions {
-                            instance_depth: real.is_some(),
-                            ..Default::default()
-                        },
-                    )
-                    .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;
-                let job = RenderedImage {
-                    im_id,
-                    frame,
-                    camera,
-                    real,
-                    depth_scale: cam.depth_scale,
-                };
-                if tx.send(job).is_err() {
-                    break;
                 }
-            }
-            Ok(())
-        })();
-        drop(tx);
-        result
-    });
+                Ok(())
+            })()
+        },
+        |job| encode(job).and_then(write),
+    );
     if let Err(e) = render_result {
-        return Err(cleanup(e));
-    }
-    if let Some(e) = failure.into_inner().expect("not poisoned") {
         return Err(cleanup(e));
     }
     let infos = infos.into_inner().expect("not poisoned");

@@ -17,6 +17,7 @@ use crate::dataset::kp_files::{image_kp_npz, KpInfo};
 use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::Pose;
 use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
+use crate::jobs::overlap::produce_consume;
 use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
 use crate::labels::instance::{label_instance_with, KeypointSet, LabelTables, VisibilitySources};
 use crate::labels::MaskView;
@@ -44,7 +45,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::{mpsc, Arc, Mutex};
+use std::sync::{Arc, Mutex};
 
 /// The split folder of rendered data.
 pub const SPLIT: &str = "train_pbr";
@@ -411,11 +412,8 @@ pub fn render_job(
         .map_err(|e| err(format!("{}: {e}", split_dir.display())))?;
     let entries: Mutex<BTreeMap<u64, ChunkEntries>> = Mutex::new(BTreeMap::new());
     let written: Mutex<BTreeMap<u64, u64>> = Mutex::new(BTreeMap::new());
-    let failure: Mutex<Option<RenderJobError>> = Mutex::new(None);
     let overflow = std::sync::atomic::AtomicU64::new(0);
     let fallbacks = std::sync::atomic::AtomicU64::new(0);
-    let (tx, rx) = mpsc::sync_channel::<RenderedView>(2);
-    let rx = Mutex::new(rx);
     let ext_depth = match spec.output.depth {
         DepthFormat::Png => "png",
         DepthFormat::Exr => "exr",
@@ -524,173 +522,167 @@ pub fn render_job(
     let workers = rayon::current_num_threads().max(1);
     let mut instances = 0u64;
     let render_start = std::time::Instant::now();
-    let result = std::thread::scope(|s| -> Result<(), RenderJobError> {
-        for _ in 0..workers {
-            s.spawn(|| loop {
-                let job = rx.lock().expect("not poisoned").recv();
-                let Ok(job) = job else { break };
-                if let Err(e) = encode_and_write(job) {
-                    failure.lock().expect("not poisoned").get_or_insert(e);
-                }
-            });
-        }
-        let r = (|| -> Result<(), RenderJobError> {
-            for c in 0..n_chunks {
-                let d = tmp_chunk(c);
-                for sub in ["rgb", "depth", "mask", "mask_visib", "kp"] {
-                    std::fs::create_dir_all(d.join(sub))
-                        .map_err(|e| err(format!("{}: {e}", d.display())))?;
-                }
-            }
-            for scene_index in 0..n_scenes {
-                if failure.lock().expect("not poisoned").is_some() {
-                    break;
-                }
-                let mut rng = SceneRng::new(spec.seed, scene_index);
-                let scene = sample_scene(&mut rng, &params, &tg, &dg);
-                let mut draws: Vec<AppearanceDraw> = Vec::new();
-                let mut geometry: Vec<(u64, Pose)> = Vec::new();
-                let (mut targets_here, mut distractors_here) = (Vec::new(), Vec::new());
-                for o in &scene.objects {
-                    if o.distractor {
-                        distractors_here.push(o);
-                    } else {
-                        targets_here.push(o);
+    let result = produce_consume(
+        workers,
+        2,
+        |send| {
+            (|| -> Result<(), RenderJobError> {
+                for c in 0..n_chunks {
+                    let d = tmp_chunk(c);
+                    for sub in ["rgb", "depth", "mask", "mask_visib", "kp"] {
+                        std::fs::create_dir_all(d.join(sub))
+                            .map_err(|e| err(format!("{}: {e}", d.display())))?;
                     }
                 }
-                for o in targets_here.iter().chain(&distractors_here) {
-                    let key = if o.distractor {
-                        DISTRACTOR_KEY + o.object as u64
-                    } else {
-                        targets[o.object].obj_id as u64
-                    };
-                    draws.push(AppearanceDraw {
-                        mesh: key,
-                        model_to_world: o.model_to_world,
-                        material: o.material,
-                        texture: None,
-                        world_uv_tile: None,
-                        casts_shadow: true,
-                    });
-                    geometry.push((key, o.model_to_world));
-                }
-                let mut background = None;
-                match scene.plane {
-                    Some(tex) => {
-                        let image = match tex {
-                            PlaneTexture::Procedural { seed } => procedural_texture(seed, 256),
-                            PlaneTexture::Image { index } => {
-                                read_rgba(&backgrounds[index]).map_err(err)?
-                            }
-                        };
-                        gpu.upload_texture(PLANE_TEXTURE_KEY, &image).map_err(err)?;
-                        draws.push(AppearanceDraw {
-                            mesh: PLANE_KEY,
-                            model_to_world: Pose::IDENTITY,
-                            material: Material {
-                                base_color: [1.0; 3],
-                                roughness: 0.85,
-                                metallic: 0.0,
-                            },
-                            texture: Some(PLANE_TEXTURE_KEY),
-                            world_uv_tile: Some(PLANE_TILE_MM),
-                            casts_shadow: false,
-                        });
-                        // Not in the geometry pass: objects rest on the plane and the camera is above it,
-                        // so it occludes nothing; its depth is filled in exactly on the CPU.
-                    }
-                    None => {
-                        // Floating: a background image (the user's, or procedural) behind everything.
-                        let which = (rng.next_u64() % backgrounds.len().max(1) as u64) as usize;
-                        let key = BACKGROUND_KEY_BASE + which as u64;
-                        if backgrounds.is_empty() {
-                            gpu.upload_texture(key, &procedural_texture(rng.next_u64(), 256))
-                                .map_err(err)?;
-                        } else if background_loaded.insert(which, ()).is_none() {
-                            gpu.upload_texture(key, &read_rgba(&backgrounds[which]).map_err(err)?)
-                                .map_err(err)?;
+                for scene_index in 0..n_scenes {
+                    let mut rng = SceneRng::new(spec.seed, scene_index);
+                    let scene = sample_scene(&mut rng, &params, &tg, &dg);
+                    let mut draws: Vec<AppearanceDraw> = Vec::new();
+                    let mut geometry: Vec<(u64, Pose)> = Vec::new();
+                    let (mut targets_here, mut distractors_here) = (Vec::new(), Vec::new());
+                    for o in &scene.objects {
+                        if o.distractor {
+                            distractors_here.push(o);
+                        } else {
+                            targets_here.push(o);
                         }
-                        background = Some(key);
                     }
-                }
-                let mut sky = scene.sky;
-                if let Some(m) = &environment_map {
-                    // The background's gradient from the map's bands; lighting from the map itself.
-                    let pi = std::f64::consts::PI;
-                    sky.zenith = m.band_mean(0.0, pi / 6.0);
-                    sky.horizon = m.band_mean(pi / 2.0 - 0.1, pi / 2.0 + 0.1);
-                    sky.ground = m.band_mean(pi * 5.0 / 6.0, pi);
-                }
-                let lighting = SceneLighting {
-                    lights: scene.lights.clone(),
-                    sky,
-                    environment_map: environment_map.clone(),
-                    centre: glam::DVec3::ZERO,
-                    radius: scene.extent * 1.3,
-                };
-                gpu.begin_scene(&lighting, &draws).map_err(err)?;
-                for (v, view) in scene.views.iter().enumerate() {
-                    let g = scene_index * views + v as u64;
-                    if g >= images {
-                        break;
+                    for o in targets_here.iter().chain(&distractors_here) {
+                        let key = if o.distractor {
+                            DISTRACTOR_KEY + o.object as u64
+                        } else {
+                            targets[o.object].obj_id as u64
+                        };
+                        draws.push(AppearanceDraw {
+                            mesh: key,
+                            model_to_world: o.model_to_world,
+                            material: o.material,
+                            texture: None,
+                            world_uv_tile: None,
+                            casts_shadow: true,
+                        });
+                        geometry.push((key, o.model_to_world));
                     }
-                    let rgb = gpu
-                        .render_appearance(&camera, view, &draws, background)
-                        .map_err(err)?;
-                    let inst: Vec<DrawInstance> = geometry
-                        .iter()
-                        .map(|(key, m2w)| DrawInstance {
-                            mesh: *key,
-                            pose: view.compose(m2w),
-                        })
-                        .collect();
-                    let frame = gpu
-                        .render_geometry(
-                            &camera,
-                            &inst,
-                            GeometryOptions {
-                                instance_depth: false,
-                                annotated: Some(targets_here.len()),
-                            },
-                        )
-                        .map_err(err)?;
-                    let gt: Vec<GtInstance> = targets_here
-                        .iter()
-                        .map(|o| {
-                            let p = view.compose(&o.model_to_world);
-                            GtInstance {
-                                cam_R_m2c: p.r_row_major(),
-                                cam_t_m2c: p.t.to_array(),
-                                obj_id: targets[o.object].obj_id,
+                    let mut background = None;
+                    match scene.plane {
+                        Some(tex) => {
+                            let image = match tex {
+                                PlaneTexture::Procedural { seed } => procedural_texture(seed, 256),
+                                PlaneTexture::Image { index } => {
+                                    read_rgba(&backgrounds[index]).map_err(err)?
+                                }
+                            };
+                            gpu.upload_texture(PLANE_TEXTURE_KEY, &image).map_err(err)?;
+                            draws.push(AppearanceDraw {
+                                mesh: PLANE_KEY,
+                                model_to_world: Pose::IDENTITY,
+                                material: Material {
+                                    base_color: [1.0; 3],
+                                    roughness: 0.85,
+                                    metallic: 0.0,
+                                },
+                                texture: Some(PLANE_TEXTURE_KEY),
+                                world_uv_tile: Some(PLANE_TILE_MM),
+                                casts_shadow: false,
+                            });
+                            // Not in the geometry pass: objects rest on the plane and the camera is above it,
+                            // so it occludes nothing; its depth is filled in exactly on the CPU.
+                        }
+                        None => {
+                            // Floating: a background image (the user's, or procedural) behind everything.
+                            let which = (rng.next_u64() % backgrounds.len().max(1) as u64) as usize;
+                            let key = BACKGROUND_KEY_BASE + which as u64;
+                            if backgrounds.is_empty() {
+                                gpu.upload_texture(key, &procedural_texture(rng.next_u64(), 256))
+                                    .map_err(err)?;
+                            } else if background_loaded.insert(which, ()).is_none() {
+                                gpu.upload_texture(
+                                    key,
+                                    &read_rgba(&backgrounds[which]).map_err(err)?,
+                                )
+                                .map_err(err)?;
                             }
-                        })
-                        .collect();
-                    instances += gt.len() as u64;
-                    let job = RenderedView {
-                        chunk: g / chunk_size,
-                        im_id: (g % chunk_size) as u32,
-                        rgb,
-                        frame,
-                        n_targets: targets_here.len(),
-                        gt,
-                        camera: ImageCamera {
-                            cam_K: camera.k_row_major(),
-                            depth_scale: spec.output.depth_scale,
-                            cam_R_w2c: Some(view.r_row_major()),
-                            cam_t_w2c: Some(view.t.to_array()),
-                        },
-                        plane_view: scene.plane.is_some().then_some(*view),
+                            background = Some(key);
+                        }
+                    }
+                    let mut sky = scene.sky;
+                    if let Some(m) = &environment_map {
+                        // The background's gradient from the map's bands; lighting from the map itself.
+                        let pi = std::f64::consts::PI;
+                        sky.zenith = m.band_mean(0.0, pi / 6.0);
+                        sky.horizon = m.band_mean(pi / 2.0 - 0.1, pi / 2.0 + 0.1);
+                        sky.ground = m.band_mean(pi * 5.0 / 6.0, pi);
+                    }
+                    let lighting = SceneLighting {
+                        lights: scene.lights.clone(),
+                        sky,
+                        environment_map: environment_map.clone(),
+                        centre: glam::DVec3::ZERO,
+                        radius: scene.extent * 1.3,
                     };
-                    if tx.send(job).is_err() {
-                        break;
+                    gpu.begin_scene(&lighting, &draws).map_err(err)?;
+                    for (v, view) in scene.views.iter().enumerate() {
+                        let g = scene_index * views + v as u64;
+                        if g >= images {
+                            break;
+                        }
+                        let rgb = gpu
+                            .render_appearance(&camera, view, &draws, background)
+                            .map_err(err)?;
+                        let inst: Vec<DrawInstance> = geometry
+                            .iter()
+                            .map(|(key, m2w)| DrawInstance {
+                                mesh: *key,
+                                pose: view.compose(m2w),
+                            })
+                            .collect();
+                        let frame = gpu
+                            .render_geometry(
+                                &camera,
+                                &inst,
+                                GeometryOptions {
+                                    instance_depth: false,
+                                    annotated: Some(targets_here.len()),
+                                },
+                            )
+                            .map_err(err)?;
+                        let gt: Vec<GtInstance> = targets_here
+                            .iter()
+                            .map(|o| {
+                                let p = view.compose(&o.model_to_world);
+                                GtInstance {
+                                    cam_R_m2c: p.r_row_major(),
+                                    cam_t_m2c: p.t.to_array(),
+                                    obj_id: targets[o.object].obj_id,
+                                }
+                            })
+                            .collect();
+                        instances += gt.len() as u64;
+                        let job = RenderedView {
+                            chunk: g / chunk_size,
+                            im_id: (g % chunk_size) as u32,
+                            rgb,
+                            frame,
+                            n_targets: targets_here.len(),
+                            gt,
+                            camera: ImageCamera {
+                                cam_K: camera.k_row_major(),
+                                depth_scale: spec.output.depth_scale,
+                                cam_R_w2c: Some(view.r_row_major()),
+                                cam_t_w2c: Some(view.t.to_array()),
+                            },
+                            plane_view: scene.plane.is_some().then_some(*view),
+                        };
+                        if !send(job) {
+                            break;
+                        }
                     }
                 }
-            }
-            Ok(())
-        })();
-        drop(tx);
-        r
-    });
+                Ok(())
+            })()
+        },
+        encode_and_write,
+    );
     let cleanup = |e: RenderJobError| {
         for c in 0..n_chunks {
             let _ = std::fs::remove_dir_all(tmp_chunk(c));
@@ -698,9 +690,6 @@ pub fn render_job(
         e
     };
     result.map_err(cleanup)?;
-    if let Some(e) = failure.into_inner().expect("not poisoned") {
-        return Err(cleanup(e));
-    }
     let render_seconds = render_start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     // Scene files, then each chunk renamed into place.
