@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{random_pose, rng, test_data};
+use common::{random_pose, rng, square, test_data};
 use glam::{DMat3, DVec3};
 use vapo_synth::geometry::{Camera, Pose};
 use vapo_synth::objects::source::load_mesh_file;
@@ -32,19 +32,6 @@ fn small_camera() -> Camera {
         width: 64,
         height: 48,
     }
-}
-
-/// A square `[x0, x1] x [y0, y1]` in the plane z = 0 of its model frame.
-fn square(x0: f64, x1: f64, y0: f64, y1: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    (
-        vec![
-            DVec3::new(x0, y0, 0.0),
-            DVec3::new(x1, y0, 0.0),
-            DVec3::new(x1, y1, 0.0),
-            DVec3::new(x0, y1, 0.0),
-        ],
-        vec![[0, 1, 2], [0, 2, 3]],
-    )
 }
 
 fn at_z(z: f64) -> Pose {

@@ -1,25 +1,15 @@
 //! scene_gt_info of a hand-built scene, rendered by the GPU renderer, against values computed by hand
 //! (bop_toolkit's `calc_gt_info` rules, DESIGN section 7).
 
+mod common;
+
+use common::square;
 use glam::{DMat3, DVec3};
 use vapo_synth::dataset::gt_info::GtInfo;
 use vapo_synth::geometry::{Camera, Pose};
 use vapo_synth::jobs::frame_gt::{frame_gt, VisibilityRule};
 use vapo_synth::render::frame::DrawInstance;
 use vapo_synth::render::gpu::{GeometryOptions, GpuRenderer};
-
-/// A square `[x0, x1] x [y0, y1]` in the plane z = 0 of its model frame.
-fn square(x0: f64, x1: f64, y0: f64, y1: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    (
-        vec![
-            DVec3::new(x0, y0, 0.0),
-            DVec3::new(x1, y0, 0.0),
-            DVec3::new(x1, y1, 0.0),
-            DVec3::new(x0, y1, 0.0),
-        ],
-        vec![[0, 1, 2], [0, 2, 3]],
-    )
-}
 
 fn info(bbox_obj: [i64; 4], bbox_visib: [i64; 4], all: u64, valid: u64, visib: u64) -> GtInfo {
     GtInfo {

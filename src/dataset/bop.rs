@@ -5,6 +5,19 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// The folder of split `split` under dataset `root`, or why it cannot be used.
+pub fn split_folder(root: &Path, split: &str) -> Result<PathBuf, String> {
+    let dir = root.join(split);
+    if dir.is_dir() {
+        Ok(dir)
+    } else {
+        Err(format!(
+            "{}: is not a folder: no split `{split}` in this dataset",
+            dir.display()
+        ))
+    }
+}
+
 /// An error reading a BOP file: the file and where in it.
 #[derive(Debug, thiserror::Error)]
 pub enum BopError {

@@ -7,6 +7,7 @@
 
 use crate::dataset::bop::{
     list_scenes, mask_path, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json,
+    split_folder,
 };
 use crate::dataset::depth_png::read_depth_png;
 use crate::dataset::kp_files::{image_kp_npz, KpInfo};
@@ -297,13 +298,7 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
         .validate()
         .map_err(|e| LabelError(e.to_string()))?;
     let root = &opts.root;
-    let split_dir = root.join(&opts.split);
-    if !split_dir.is_dir() {
-        return Err(err(
-            &split_dir,
-            format!("is not a folder: no split `{}` in this dataset", opts.split),
-        ));
-    }
+    let split_dir = split_folder(root, &opts.split).map_err(LabelError)?;
     let models_dir = root.join("models");
     let models = list_models(&models_dir).map_err(|e| LabelError(e.to_string()))?;
     let info_path = models_dir.join("models_info.json");

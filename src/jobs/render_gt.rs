@@ -8,7 +8,8 @@
 //! scene depth can be written too, into `depth_rendered/` (16-bit PNG or float EXR).
 
 use crate::dataset::bop::{
-    list_scenes, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json, DatasetCamera,
+    list_scenes, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json, split_folder,
+    DatasetCamera,
 };
 use crate::dataset::depth_exr::encode_depth_exr;
 use crate::dataset::depth_png::{encode_depth_png, read_depth_png};
@@ -90,13 +91,7 @@ const OUTPUTS: [&str; 4] = ["mask", "mask_visib", "scene_gt_info.json", "depth_r
 /// Runs `render-gt` over a split.
 pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtError> {
     let root = &opts.root;
-    let split_dir = root.join(&opts.split);
-    if !split_dir.is_dir() {
-        return Err(err(
-            &split_dir,
-            format!("is not a folder: no split `{}` in this dataset", opts.split),
-        ));
-    }
+    let split_dir = split_folder(root, &opts.split).map_err(RenderGtError)?;
     let cam_path = root.join("camera.json");
     if !cam_path.exists() {
         return Err(err(

@@ -117,3 +117,16 @@ pub fn snapshot(dir: &std::path::Path) -> Vec<(PathBuf, Vec<u8>)> {
     out.sort();
     out
 }
+
+/// A square `[x0, x1] x [y0, y1]` in the plane z = 0 of its model frame, as two triangles.
+pub fn square(x0: f64, x1: f64, y0: f64, y1: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    (
+        vec![
+            DVec3::new(x0, y0, 0.0),
+            DVec3::new(x1, y0, 0.0),
+            DVec3::new(x1, y1, 0.0),
+            DVec3::new(x0, y1, 0.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+}
