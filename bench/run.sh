@@ -128,6 +128,6 @@ PYEOF
   t0=$(date +%s.%N)
   $B render "$spec" --out "$d" 2>/dev/null
   t1=$(date +%s.%N)
-  emit "$("$PY" -c "import json,sys; s=json.load(open('$d/summary.json')); print(json.dumps({'impl': 'vapo-synth render', 'adapter': s['adapter']['name'] + ' (' + s['adapter']['backend'] + ')', 'images': s['images'], 'wall_seconds': round($t1 - $t0, 3), 'frames_per_s_wall': round(s['images'] / ($t1 - $t0), 3), 'frames_per_s_loop': round(s['images'] / s['render_seconds'], 3)}))")"
+  emit "$("$PY" -c "import json,sys; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth render', 'adapter': s['adapter']['name'] + ' (' + s['adapter']['backend'] + ')', 'images': s['images'], 'wall_seconds': round($t1 - $t0, 3), 'frames_per_s_wall': round(s['images'] / ($t1 - $t0), 3), 'frames_per_s_loop': round(s['images'] / s['render_seconds'], 3)}))")"
   emit "$(PYOPENGL_PLATFORM=egl "$PY" bench/peers/render_pbr_pyrender.py "$d" "$OUT/render_peer")"
 fi

@@ -9,9 +9,10 @@ use vapo_synth::jobs::bench;
 use vapo_synth::jobs::demo::run_demo;
 use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
 use vapo_synth::jobs::label::{label_dataset, ExternalSource, InternalSource, LabelOptions};
+use vapo_synth::jobs::plan::{worker_index_from_env, Plan};
 use vapo_synth::jobs::preview::{write_preview, PreviewOptions};
 use vapo_synth::jobs::render_gt::{render_gt, DepthOutput, DepthRule, RenderGtOptions};
-use vapo_synth::jobs::render_job::render_job;
+use vapo_synth::jobs::render_job::{render_job, run_job, RunOptions};
 use vapo_synth::jobs::report::visibility_report;
 use vapo_synth::jobs::spec::JobSpec;
 use vapo_synth::labels::LabelParams;
@@ -204,6 +205,27 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Render some or all shards of a job (BOP chunks or webdataset tars); rerunning resumes.
+    ///
+    /// Shards whose manifest verifies are skipped, the rest are rendered again. With `--workers N`
+    /// and no `--worker`, the index comes from JOB_COMPLETION_INDEX (Kubernetes Indexed Job) or
+    /// SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN (Slurm array).
+    Batch {
+        /// The job spec.
+        job: PathBuf,
+        /// Output folder (shared by all workers).
+        #[arg(long)]
+        out: PathBuf,
+        /// Shards to render, e.g. `0,5-9` (default: all, or this worker's).
+        #[arg(long, conflicts_with_all = ["worker", "workers"])]
+        shards: Option<String>,
+        /// This worker's index (0-based); shards index, index + N, index + 2N, ...
+        #[arg(long, requires = "workers")]
+        worker: Option<u64>,
+        /// Number of workers splitting the job.
+        #[arg(long)]
+        workers: Option<u64>,
+    },
     /// Render the built-in demo job (the built-in objects, 12 images) and its contact sheet.
     Demo {
         #[arg(long)]
@@ -282,13 +304,18 @@ enum BenchCommand {
 
 fn print_render_summary(s: &vapo_synth::jobs::render_job::RenderSummary, out: &std::path::Path) {
     eprintln!(
-        "rendered {} images ({} scenes, {} instances, {} chunks) in {:.1} s ({:.1} images/s rendering) on {} -> {}",
+        "rendered {} images ({} scenes, {} instances, {} shards, {} complete shards skipped, {} fallbacks) in {:.1} s ({:.1} images/s rendering, peak memory {}) on {} -> {}",
         s.images,
         s.scenes,
         s.instances,
-        s.chunks,
+        s.shards_rendered,
+        s.shards_skipped,
+        s.fallbacks,
         s.seconds,
         s.images as f64 / s.render_seconds.max(1e-9),
+        s.peak_rss_bytes
+            .map(|b| format!("{:.0} MiB", b as f64 / (1 << 20) as f64))
+            .unwrap_or_else(|| "unknown".into()),
         s.adapter,
         out.display()
     );
@@ -491,6 +518,52 @@ fn run() -> Result<()> {
             let spec = JobSpec::read(&job)?;
             let base = job.parent().unwrap_or(std::path::Path::new("."));
             let s = render_job(&spec, base, &out, true)?;
+            print_render_summary(&s, &out);
+        }
+        Command::Batch {
+            job,
+            out,
+            shards,
+            worker,
+            workers,
+        } => {
+            let spec = JobSpec::read(&job)?;
+            spec.validate()?;
+            let base = job.parent().unwrap_or(std::path::Path::new("."));
+            let plan = Plan::new(
+                spec.counts.images,
+                spec.output.chunk_size as u64,
+                spec.counts.views_per_scene as u64,
+            );
+            let selected = match (shards, workers) {
+                (Some(list), _) => Some(plan.parse_shards(&list)?),
+                (None, Some(n)) => {
+                    let i = match worker {
+                        Some(i) => i,
+                        None => {
+                            worker_index_from_env(|k| std::env::var(k).ok())?.ok_or_else(|| {
+                                anyhow::anyhow!(
+                                    "--workers {n} needs --worker I, JOB_COMPLETION_INDEX or \
+                                     SLURM_ARRAY_TASK_ID"
+                                )
+                            })?
+                        }
+                    };
+                    let s = plan.worker_shards(i, n)?;
+                    eprintln!("worker {i} of {n}: shards {s:?} of {}", plan.shards());
+                    Some(s)
+                }
+                (None, None) => None,
+            };
+            let s = run_job(
+                &spec,
+                base,
+                &out,
+                &RunOptions {
+                    shards: selected,
+                    progress: true,
+                },
+            )?;
             print_render_summary(&s, &out);
         }
         Command::Demo { out } => {

@@ -157,7 +157,7 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
     render(&spec, &b, "2");
     let strip = |v: Vec<(PathBuf, Vec<u8>)>| -> Vec<(PathBuf, Vec<u8>)> {
         v.into_iter()
-            .filter(|(p, _)| p != Path::new("summary.json"))
+            .filter(|(p, _)| p != Path::new("job.json"))
             .collect()
     };
     let (fa, fb) = (strip(snapshot(&a)), strip(snapshot(&b)));
@@ -172,7 +172,6 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
     let names: Vec<String> = fa.iter().map(|f| f.0.display().to_string()).collect();
     for want in [
         "camera.json",
-        "job.json",
         "models/models_info.json",
         "models/obj_000001.ply",
         "models_kp/obj_000001.npz",
@@ -182,6 +181,8 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
         "train_pbr/000001/kp/000001.npz",
         "train_pbr/000001/scene_gt_info.json",
         "train_pbr/000001/scene_kp_info.json",
+        "tars/train_pbr_000001.tar",
+        "manifests/shard-000001.json",
     ] {
         assert!(names.iter().any(|n| n == want), "{want} missing");
     }

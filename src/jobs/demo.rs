@@ -23,10 +23,19 @@ pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
     // Rerunning the demo into its own earlier output replaces it (only when that output is a demo's).
     let previous = out.join("demo_job.json");
     if previous.exists() && std::fs::read(&previous).ok().as_deref() == Some(DEMO_SPEC.as_bytes()) {
-        for sub in [SPLIT, "models_kp", "models"] {
+        for sub in [
+            SPLIT,
+            "models_kp",
+            "models",
+            "manifests",
+            "tars",
+            "job.json",
+        ] {
             let p = out.join(sub);
-            if p.exists() {
+            if p.is_dir() {
                 std::fs::remove_dir_all(&p).with_context(|| format!("removing {}", p.display()))?;
+            } else if p.exists() {
+                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
             }
         }
     }

@@ -1,23 +1,35 @@
 //! `render JOB.json --out DIR`: a synthetic BOP dataset (DESIGN section 8) — `models/`, `models_kp/`,
 //! `camera.json`, and `train_pbr/{chunk:06d}/` with `rgb/`, `depth/`, `mask/`, `mask_visib/`, `kp/`,
-//! `scene_gt.json`, `scene_camera.json`, `scene_gt_info.json`, `scene_kp_info.json` — plus `job.json`
-//! (the spec as run, the binary version and the adapter) and `summary.json` (counts and timings).
+//! `scene_gt.json`, `scene_camera.json`, `scene_gt_info.json`, `scene_kp_info.json` and its canonical tar
+//! `tars/train_pbr_{chunk:06d}.tar` — or, with `output.layout = "webdataset"`, `shard-{n:06d}.tar` and
+//! `key_to_shard.json`; either way `manifests/shard-{n:06d}.json` per shard and `job.json` (the spec as
+//! run, its sha256, the binary version, the adapter, the plan and the last run's summary).
+//!
+//! `render` runs every shard, `batch` any subset ([`crate::jobs::plan`]); shards whose manifest verifies
+//! are skipped, so rerunning either after a crash resumes it.
 //!
 //! Scenes are sampled from `(seed, scene index)`; each scene's views share its poses, lights and shadow
 //! maps. Image g is view `g % views` of scene `g / views`, written as image `g % chunk_size` of chunk
 //! `g / chunk_size`. The GPU renders on one thread while the encoders (JPEG/PNG/EXR, masks, gt_info)
 //! and the keypoint labels (from each image's visible masks, with the cards prepared before rendering)
-//! run on the others. A chunk is written under a temporary name and renamed when complete.
+//! run on the others. A shard is written under a temporary name; the encoder that writes its last image
+//! adds the scene files, writes the tar (temporary name, fsync, rename), renames the chunk into place
+//! and writes the manifest last.
 
 use crate::dataset::bop::{scene_json, GtInstance, ImageCamera};
 use crate::dataset::depth_exr::encode_depth_exr;
 use crate::dataset::depth_png::encode_depth_png;
 use crate::dataset::gt_info::GtInfo;
 use crate::dataset::kp_files::{image_kp_npz, KpInfo};
+use crate::dataset::manifest::{file_entry, Manifest};
 use crate::dataset::mask_png::encode_gray_png;
+use crate::dataset::rle::{encode_rle, Rle};
+use crate::dataset::shards::{chunk_dir, key_to_shard_json, manifest_path, sample_key, Layout};
 use crate::geometry::Pose;
 use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
 use crate::jobs::overlap::produce_consume;
+use crate::jobs::plan::Plan;
+use crate::jobs::progress::Progress;
 use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
 use crate::labels::instance::{label_instance_with, KeypointSet, LabelTables, VisibilitySources};
 use crate::labels::MaskView;
@@ -25,7 +37,7 @@ use crate::objects::card::ObjectCard;
 use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
 use crate::objects::prepare::prepare_one_as;
-use crate::objects::source::load_mesh_file;
+use crate::objects::source::{load_mesh_file, sha256_hex};
 use crate::objects::ObjectSource;
 use crate::objects::{Builtin, Mesh};
 use crate::render::frame::{DrawInstance, GeometryFrame};
@@ -41,7 +53,8 @@ use crate::scene::rng::SceneRng;
 use crate::scene::sample::{sample_scene, PlaneTexture, SceneParams};
 use crate::util::atomic::write_atomic;
 use crate::util::image_file::read_rgba;
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::util::peak_memory::peak_rss_bytes;
+use crate::util::tar::write_tar;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -163,24 +176,37 @@ pub fn resolve_objects(
     Ok(out)
 }
 
-/// What `render` did.
+/// What a `render`/`batch` run did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RenderSummary {
+    /// Images rendered by this run (skipped shards not counted).
     pub images: u64,
     pub scenes: u64,
     pub instances: u64,
-    pub chunks: u64,
+    /// Shards rendered by this run, and shards skipped because their manifest verified.
+    pub shards_rendered: u64,
+    pub shards_skipped: u64,
     pub depth_overflow: u64,
     pub adapter: AdapterReport,
     pub seconds: f64,
     pub render_seconds: f64,
     /// Instances whose labels fell back to the first N/2 FPS keypoints.
     pub fallbacks: u64,
+    /// Peak resident memory of the process (Linux).
+    pub peak_rss_bytes: Option<u64>,
+}
+
+/// Which shards a run renders.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// `None`: every shard of the plan.
+    pub shards: Option<Vec<u64>>,
+    pub progress: bool,
 }
 
 /// One rendered view on its way to the encoders.
 struct RenderedView {
-    chunk: u64,
+    shard: u64,
     im_id: u32,
     rgb: Vec<u8>,
     frame: GeometryFrame,
@@ -191,12 +217,14 @@ struct RenderedView {
     plane_view: Option<Pose>,
 }
 
-/// The encoded outputs of one image and its JSON entries.
-struct ChunkEntries {
+/// The per-image JSON entries of a shard, and how many of its images are written.
+#[derive(Default)]
+struct ShardState {
     gt: BTreeMap<u32, Vec<GtInstance>>,
     camera: BTreeMap<u32, ImageCamera>,
     info: BTreeMap<u32, Vec<GtInfo>>,
     kp: BTreeMap<u32, Vec<KpInfo>>,
+    written: u64,
 }
 
 fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
@@ -272,21 +300,274 @@ fn encode_rgb(
     }
 }
 
-/// Runs a job into `out` (which must not hold a rendered split yet). `base` resolves relative paths.
+/// sha256 of the spec's JSON (field order is the struct's, so equal specs hash equally).
+pub fn spec_sha256(spec: &JobSpec) -> String {
+    sha256_hex(serde_json::to_string(spec).expect("plain data").as_bytes())
+}
+
+/// `VAPO_FAULT_AFTER_IMAGES=k`: abort the process after k images are written (tests of resume).
+fn fault_after_images() -> Result<Option<u64>, RenderJobError> {
+    match std::env::var("VAPO_FAULT_AFTER_IMAGES") {
+        Ok(v) => v.trim().parse::<u64>().map(Some).map_err(|_| {
+            err(format!(
+                "VAPO_FAULT_AFTER_IMAGES: '{v}' is not a non-negative integer"
+            ))
+        }),
+        Err(_) => Ok(None),
+    }
+}
+
+/// Removes the entries of `dir` whose names start with `prefix` (stale temporaries of a shard).
+fn remove_prefixed(dir: &Path, prefix: &str) -> std::io::Result<()> {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for e in rd.flatten() {
+        if e.file_name().to_string_lossy().starts_with(prefix) {
+            remove_path(&e.path())?;
+        }
+    }
+    Ok(())
+}
+
+fn remove_path(p: &Path) -> std::io::Result<()> {
+    match std::fs::symlink_metadata(p) {
+        Ok(m) if m.is_dir() => std::fs::remove_dir_all(p),
+        Ok(_) => std::fs::remove_file(p),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+/// Files and temporaries of one shard in an output folder.
+struct ShardFiles<'a> {
+    out: &'a Path,
+    layout: Layout,
+}
+
+impl ShardFiles<'_> {
+    /// Where shard n's images are written while it is rendered.
+    fn tmp_dir(&self, n: u64) -> PathBuf {
+        let pid = std::process::id();
+        match self.layout {
+            Layout::Bop => self.out.join(SPLIT).join(format!(".{n:06}.tmp-{pid}")),
+            Layout::Webdataset => self.out.join(format!(".shard-{n:06}.tmp-{pid}")),
+        }
+    }
+
+    /// Removes everything of shard n (manifest first, so nothing of it verifies meanwhile).
+    fn clear(&self, n: u64) -> std::io::Result<()> {
+        remove_path(&self.out.join(manifest_path(n)))?;
+        let tar = self.out.join(self.layout.tar(SPLIT, n));
+        remove_path(&tar)?;
+        let tar_name = tar
+            .file_name()
+            .expect("file")
+            .to_string_lossy()
+            .into_owned();
+        remove_prefixed(tar.parent().expect("parent"), &format!(".{tar_name}.tmp-"))?;
+        match self.layout {
+            Layout::Bop => {
+                remove_path(&self.out.join(chunk_dir(SPLIT, n)))?;
+                remove_prefixed(&self.out.join(SPLIT), &format!(".{n:06}.tmp-"))
+            }
+            Layout::Webdataset => remove_prefixed(self.out, &format!(".shard-{n:06}.tmp-")),
+        }
+    }
+}
+
+/// The sorted relative paths ('/'-separated) of the files under `dir`.
+fn files_under(dir: &Path) -> std::io::Result<Vec<String>> {
+    let mut out = Vec::new();
+    let mut stack = vec![(dir.to_path_buf(), String::new())];
+    while let Some((d, rel)) = stack.pop() {
+        for e in std::fs::read_dir(&d)? {
+            let e = e?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let r = if rel.is_empty() {
+                name
+            } else {
+                format!("{rel}/{name}")
+            };
+            if e.file_type()?.is_dir() {
+                stack.push((e.path(), r));
+            } else {
+                out.push(r);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Writes a canonical tar of `members` to `dest` under a temporary name, fsync'd, then renamed.
+fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Result<()> {
+    std::fs::create_dir_all(dest.parent().expect("parent"))?;
+    let tmp = crate::util::atomic::temp_path(dest);
+    let result = (|| {
+        let f = std::fs::File::create(&tmp)?;
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+        let refs: Vec<(String, &Path)> = members
+            .iter()
+            .map(|(n, p)| (n.clone(), p.as_path()))
+            .collect();
+        write_tar(&mut w, &refs)?;
+        let f = w.into_inner().map_err(|e| e.into_error())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, dest)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// What every manifest of a run shares.
+struct ManifestBase {
+    spec_sha256: String,
+    adapter: serde_json::Value,
+}
+
+/// Turns a shard's finished temporary folder into its final files and writes its manifest (last).
+fn finalize_shard(
+    files: &ShardFiles,
+    plan: &Plan,
+    n: u64,
+    state: ShardState,
+    base: &ManifestBase,
+) -> Result<(), RenderJobError> {
+    let io = |p: &Path, e: std::io::Error| err(format!("{}: {e}", p.display()));
+    let out = files.out;
+    let tmp = files.tmp_dir(n);
+    let tar_rel = files.layout.tar(SPLIT, n);
+    let mut listed: Vec<String> = Vec::new();
+    match files.layout {
+        Layout::Bop => {
+            for (name, text) in [
+                ("scene_gt.json", scene_json(&state.gt)),
+                ("scene_camera.json", scene_json(&state.camera)),
+                ("scene_gt_info.json", scene_json(&state.info)),
+                ("scene_kp_info.json", scene_json(&state.kp)),
+            ] {
+                std::fs::write(tmp.join(name), text).map_err(|e| io(&tmp, e))?;
+            }
+            let chunk = chunk_dir(SPLIT, n);
+            let rels = files_under(&tmp).map_err(|e| io(&tmp, e))?;
+            let members: Vec<(String, PathBuf)> = rels
+                .iter()
+                .map(|r| (format!("{chunk}/{r}"), tmp.join(r)))
+                .collect();
+            write_tar_atomic(&out.join(&tar_rel), &members)
+                .map_err(|e| io(&out.join(&tar_rel), e))?;
+            std::fs::rename(&tmp, out.join(&chunk)).map_err(|e| io(&tmp, e))?;
+            listed.extend(rels.iter().map(|r| format!("{chunk}/{r}")));
+        }
+        Layout::Webdataset => {
+            let rels = files_under(&tmp).map_err(|e| io(&tmp, e))?;
+            let members: Vec<(String, PathBuf)> =
+                rels.iter().map(|r| (r.clone(), tmp.join(r))).collect();
+            write_tar_atomic(&out.join(&tar_rel), &members)
+                .map_err(|e| io(&out.join(&tar_rel), e))?;
+            std::fs::remove_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
+        }
+    }
+    listed.push(tar_rel.clone());
+    let entries = listed
+        .iter()
+        .map(|r| file_entry(out, r).map_err(|e| io(&out.join(r), e)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let r = plan.shard_images(n);
+    let manifest = Manifest {
+        shard: n,
+        layout: files.layout.name().to_string(),
+        first_image: r.start,
+        images: r.end - r.start,
+        spec_sha256: base.spec_sha256.clone(),
+        binary_version: env!("CARGO_PKG_VERSION").to_string(),
+        adapter: base.adapter.clone(),
+        tar: tar_rel,
+        files: entries,
+    };
+    let mp = out.join(manifest_path(n));
+    write_atomic(&mp, manifest.to_json().as_bytes()).map_err(|e| io(&mp, e))
+}
+
+/// One JSON value on one line, as a webdataset member.
+fn json_bytes<T: serde::Serialize>(x: &T) -> Vec<u8> {
+    let mut s = serde_json::to_string(x).expect("plain data");
+    s.push('\n');
+    s.into_bytes()
+}
+
+/// The shard's members of one image: (file name relative to the shard's temporary folder, bytes).
+type Members = Vec<(String, Vec<u8>)>;
+
+/// Runs a job into `out` (`render`): every shard, skipping those whose manifest verifies.
 pub fn render_job(
     spec: &JobSpec,
     base: &Path,
     out: &Path,
     progress: bool,
 ) -> Result<RenderSummary, RenderJobError> {
+    run_job(
+        spec,
+        base,
+        out,
+        &RunOptions {
+            shards: None,
+            progress,
+        },
+    )
+}
+
+/// Runs the selected shards of a job into `out` (`batch`). `base` resolves relative paths. Shards whose
+/// manifest verifies are skipped; the others are cleared and rendered again.
+pub fn run_job(
+    spec: &JobSpec,
+    base: &Path,
+    out: &Path,
+    opts: &RunOptions,
+) -> Result<RenderSummary, RenderJobError> {
     let t0 = std::time::Instant::now();
     spec.validate().map_err(err)?;
     let camera = spec.resolve_camera(base).map_err(err)?;
-    let split_dir = out.join(SPLIT);
-    if split_dir.exists() {
+    let fault_after = fault_after_images()?;
+    let layout = spec.output.layout;
+    let plan = Plan::new(
+        spec.counts.images,
+        spec.output.chunk_size as u64,
+        spec.counts.views_per_scene as u64,
+    );
+    let selected: Vec<u64> = match &opts.shards {
+        Some(s) => {
+            if let Some(&bad) = s.iter().find(|&&n| n >= plan.shards()) {
+                return Err(err(format!(
+                    "shard {bad} does not exist; the job has {} shards",
+                    plan.shards()
+                )));
+            }
+            s.clone()
+        }
+        None => (0..plan.shards()).collect(),
+    };
+    let spec_hash = spec_sha256(spec);
+    // An output folder holds one job: refuse another spec's output.
+    let job_path = out.join("job.json");
+    if let Ok(bytes) = std::fs::read(&job_path) {
+        let other = serde_json::from_slice::<serde_json::Value>(&bytes)
+            .ok()
+            .and_then(|v| v["spec_sha256"].as_str().map(str::to_string));
+        if other.as_deref() != Some(spec_hash.as_str()) {
+            return Err(err(format!(
+                "{}: the folder holds the output of another job spec; render into a new folder \
+                 (or remove it)",
+                job_path.display()
+            )));
+        }
+    } else if out.join(SPLIT).exists() || out.join("manifests").exists() {
         return Err(err(format!(
-            "{}: exists; render into a new folder (or remove it)",
-            split_dir.display()
+            "{}: holds rendered data but no job.json; render into a new folder (or remove it)",
+            out.display()
         )));
     }
     let targets = resolve_objects(&spec.objects, "objects", base)?;
@@ -301,6 +582,25 @@ pub fn render_job(
 
     // The adapter first: without one nothing is written.
     let mut gpu = GpuRenderer::new().map_err(err)?;
+    let manifest_base = ManifestBase {
+        spec_sha256: spec_hash.clone(),
+        adapter: serde_json::to_value(gpu.adapter()).expect("plain data"),
+    };
+    let adapter = gpu.adapter().clone();
+    let job_json = |summary: Option<&RenderSummary>| {
+        let v = serde_json::json!({
+            "spec": spec,
+            "spec_sha256": spec_hash,
+            "binary_version": env!("CARGO_PKG_VERSION"),
+            "adapter": adapter,
+            "layout": layout,
+            "plan": { "images": plan.images, "shard_size": plan.shard_size, "shards": plan.shards() },
+            "last_run": summary,
+        });
+        serde_json::to_string_pretty(&v).expect("json") + "\n"
+    };
+    write_atomic(&job_path, job_json(None).as_bytes())
+        .map_err(|e| err(format!("{}: {e}", job_path.display())))?;
     // models/, camera.json.
     let models_dir = out.join("models");
     let mut infos = BTreeMap::new();
@@ -327,6 +627,35 @@ pub fn render_job(
             .as_bytes(),
     )
     .map_err(|e| err(format!("{}: {e}", out.display())))?;
+    if layout == Layout::Webdataset {
+        let keys = (0..plan.shards()).flat_map(|n| {
+            plan.shard_images(n)
+                .map(move |g| (n, (g - n * plan.shard_size) as u32))
+        });
+        let p = out.join("key_to_shard.json");
+        write_atomic(&p, key_to_shard_json(keys).as_bytes())
+            .map_err(|e| err(format!("{}: {e}", p.display())))?;
+    }
+
+    // Which shards are complete already.
+    let files = ShardFiles { out, layout };
+    let mut pending = Vec::new();
+    for &n in &selected {
+        let verified = Manifest::read(&out.join(manifest_path(n)))
+            .and_then(|m| m.verify(out, &spec_hash))
+            .is_ok();
+        if !verified {
+            files
+                .clear(n)
+                .map_err(|e| err(format!("clearing shard {n} in {}: {e}", out.display())))?;
+            pending.push(n);
+        }
+    }
+    let skipped = (selected.len() - pending.len()) as u64;
+    let images: u64 = pending
+        .iter()
+        .map(|&n| plan.shard_images(n).count() as u64)
+        .sum();
 
     // Object cards, before rendering: the encoders label each image from its masks in memory. They are
     // prepared from the written PLY under the name `label` would give them, so `label` on the output
@@ -393,25 +722,14 @@ pub fn render_job(
     let dg: Vec<&PlacementGeometry> = distractor_geoms.iter().collect();
     let params = scene_params(spec, backgrounds.len());
 
-    let images = spec.counts.images;
-    let views = spec.counts.views_per_scene as u64;
-    let chunk_size = spec.output.chunk_size as u64;
-    let n_scenes = images.div_ceil(views);
-    let n_chunks = images.div_ceil(chunk_size);
-    let bar = if progress {
-        ProgressBar::new(images)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} images  {per_sec}  eta {eta}")
-            .expect("valid template"),
-    );
-    let tmp_chunk = |c: u64| split_dir.join(format!(".{c:06}.tmp-{}", std::process::id()));
-    std::fs::create_dir_all(&split_dir)
-        .map_err(|e| err(format!("{}: {e}", split_dir.display())))?;
-    let entries: Mutex<BTreeMap<u64, ChunkEntries>> = Mutex::new(BTreeMap::new());
-    let written: Mutex<BTreeMap<u64, u64>> = Mutex::new(BTreeMap::new());
+    let views = plan.views_per_scene;
+    let chunk_size = plan.shard_size;
+    let progress = Progress::new(images, opts.progress);
+    if layout == Layout::Bop {
+        std::fs::create_dir_all(out.join(SPLIT))
+            .map_err(|e| err(format!("{}: {e}", out.join(SPLIT).display())))?;
+    }
+    let states: Mutex<BTreeMap<u64, ShardState>> = Mutex::new(BTreeMap::new());
     let overflow = std::sync::atomic::AtomicU64::new(0);
     let fallbacks = std::sync::atomic::AtomicU64::new(0);
     let ext_depth = match spec.output.depth {
@@ -427,7 +745,7 @@ pub fn render_job(
                 }
             }
         }
-        let dir = tmp_chunk(v.chunk);
+        let dir = files.tmp_dir(v.shard);
         let (w, h) = (camera.width, camera.height);
         let (rgb, ext) = encode_rgb(spec, w, h, &v.rgb).map_err(err)?;
         let (depth, over) = match spec.output.depth {
@@ -480,201 +798,244 @@ pub fn render_job(
         let refs: Vec<_> = labels.iter().collect();
         let gt_ids: Vec<i32> = (0..labels.len() as i32).collect();
         let kp_npz = image_kp_npz(&refs, &gt_ids, spec.keypoints.n);
-        let write = |sub: &str, name: String, bytes: &[u8]| -> Result<(), RenderJobError> {
-            let p = dir.join(sub).join(name);
-            std::fs::write(&p, bytes).map_err(|e| err(format!("{}: {e}", p.display())))
+        let im = v.im_id;
+        let members: Members = match layout {
+            Layout::Bop => {
+                let mut m = vec![
+                    (format!("rgb/{im:06}.{ext}"), rgb),
+                    (format!("kp/{im:06}.npz"), kp_npz),
+                    (format!("depth/{im:06}.{ext_depth}"), depth),
+                ];
+                for (k, (full, visib)) in g.masks.iter().zip(&g.masks_visib).enumerate() {
+                    m.push((
+                        format!("mask/{im:06}_{k:06}.png"),
+                        encode_gray_png(w, h, full),
+                    ));
+                    m.push((
+                        format!("mask_visib/{im:06}_{k:06}.png"),
+                        encode_gray_png(w, h, visib),
+                    ));
+                }
+                m
+            }
+            Layout::Webdataset => {
+                let key = sample_key(v.shard, im);
+                let rles = |ms: &[Vec<u8>]| {
+                    let map: BTreeMap<usize, Rle> = ms
+                        .iter()
+                        .enumerate()
+                        .map(|(k, m)| (k, encode_rle(w, h, m)))
+                        .collect();
+                    json_bytes(&map)
+                };
+                vec![
+                    (format!("{key}.rgb.{ext}"), rgb),
+                    (format!("{key}.depth.{ext_depth}"), depth),
+                    (format!("{key}.camera.json"), json_bytes(&v.camera)),
+                    (format!("{key}.gt.json"), json_bytes(&v.gt)),
+                    (format!("{key}.gt_info.json"), json_bytes(&g.gt_info)),
+                    (format!("{key}.kp_info.json"), json_bytes(&kp_infos)),
+                    (format!("{key}.mask.json"), rles(&g.masks)),
+                    (format!("{key}.mask_visib.json"), rles(&g.masks_visib)),
+                    (format!("{key}.kp.npz"), kp_npz),
+                ]
+            }
         };
-        write("rgb", format!("{:06}.{ext}", v.im_id), &rgb)?;
-        write("kp", format!("{:06}.npz", v.im_id), &kp_npz)?;
-        write("depth", format!("{:06}.{ext_depth}", v.im_id), &depth)?;
-        for (k, (m, mv)) in g.masks.iter().zip(&g.masks_visib).enumerate() {
-            write(
-                "mask",
-                format!("{:06}_{k:06}.png", v.im_id),
-                &encode_gray_png(w, h, m),
-            )?;
-            write(
-                "mask_visib",
-                format!("{:06}_{k:06}.png", v.im_id),
-                &encode_gray_png(w, h, mv),
-            )?;
+        for (name, bytes) in &members {
+            let p = dir.join(name);
+            std::fs::write(&p, bytes).map_err(|e| err(format!("{}: {e}", p.display())))?;
         }
-        let mut e = entries.lock().expect("not poisoned");
-        let c = e.entry(v.chunk).or_insert_with(|| ChunkEntries {
-            gt: BTreeMap::new(),
-            camera: BTreeMap::new(),
-            info: BTreeMap::new(),
-            kp: BTreeMap::new(),
-        });
-        c.gt.insert(v.im_id, v.gt);
-        c.camera.insert(v.im_id, v.camera);
-        c.info.insert(v.im_id, g.gt_info);
-        c.kp.insert(v.im_id, kp_infos);
-        drop(e);
-        *written
-            .lock()
-            .expect("not poisoned")
-            .entry(v.chunk)
-            .or_default() += 1;
-        bar.inc(1);
+        let mut st = states.lock().expect("not poisoned");
+        let s = st.entry(v.shard).or_default();
+        s.gt.insert(im, v.gt);
+        s.camera.insert(im, v.camera);
+        s.info.insert(im, g.gt_info);
+        s.kp.insert(im, kp_infos);
+        s.written += 1;
+        let complete = s.written == plan.shard_images(v.shard).count() as u64;
+        let finished = if complete { st.remove(&v.shard) } else { None };
+        drop(st);
+        progress.inc();
+        if let Some(k) = fault_after {
+            if progress.done() >= k {
+                eprintln!("VAPO_FAULT_AFTER_IMAGES={k}: aborting after {k} images");
+                std::process::abort();
+            }
+        }
+        if let Some(state) = finished {
+            finalize_shard(&files, &plan, v.shard, state, &manifest_base)?;
+        }
         Ok(())
     };
     let workers = rayon::current_num_threads().max(1);
     let mut instances = 0u64;
+    let mut scenes = 0u64;
     let render_start = std::time::Instant::now();
     let result = produce_consume(
         workers,
         2,
         |send| {
             (|| -> Result<(), RenderJobError> {
-                for c in 0..n_chunks {
-                    let d = tmp_chunk(c);
-                    for sub in ["rgb", "depth", "mask", "mask_visib", "kp"] {
+                for &n in &pending {
+                    let d = files.tmp_dir(n);
+                    let subs: &[&str] = match layout {
+                        Layout::Bop => &["rgb", "depth", "mask", "mask_visib", "kp"],
+                        Layout::Webdataset => &[""],
+                    };
+                    for sub in subs {
                         std::fs::create_dir_all(d.join(sub))
                             .map_err(|e| err(format!("{}: {e}", d.display())))?;
                     }
-                }
-                for scene_index in 0..n_scenes {
-                    let mut rng = SceneRng::new(spec.seed, scene_index);
-                    let scene = sample_scene(&mut rng, &params, &tg, &dg);
-                    let mut draws: Vec<AppearanceDraw> = Vec::new();
-                    let mut geometry: Vec<(u64, Pose)> = Vec::new();
-                    let (mut targets_here, mut distractors_here) = (Vec::new(), Vec::new());
-                    for o in &scene.objects {
-                        if o.distractor {
-                            distractors_here.push(o);
-                        } else {
-                            targets_here.push(o);
+                    let shard_images = plan.shard_images(n);
+                    for scene_index in plan.shard_scenes(n) {
+                        scenes += 1;
+                        let mut rng = SceneRng::new(spec.seed, scene_index);
+                        let scene = sample_scene(&mut rng, &params, &tg, &dg);
+                        let mut draws: Vec<AppearanceDraw> = Vec::new();
+                        let mut geometry: Vec<(u64, Pose)> = Vec::new();
+                        let (mut targets_here, mut distractors_here) = (Vec::new(), Vec::new());
+                        for o in &scene.objects {
+                            if o.distractor {
+                                distractors_here.push(o);
+                            } else {
+                                targets_here.push(o);
+                            }
                         }
-                    }
-                    for o in targets_here.iter().chain(&distractors_here) {
-                        let key = if o.distractor {
-                            DISTRACTOR_KEY + o.object as u64
-                        } else {
-                            targets[o.object].obj_id as u64
-                        };
-                        draws.push(AppearanceDraw {
-                            mesh: key,
-                            model_to_world: o.model_to_world,
-                            material: o.material,
-                            texture: None,
-                            world_uv_tile: None,
-                            casts_shadow: true,
-                        });
-                        geometry.push((key, o.model_to_world));
-                    }
-                    let mut background = None;
-                    match scene.plane {
-                        Some(tex) => {
-                            let image = match tex {
-                                PlaneTexture::Procedural { seed } => procedural_texture(seed, 256),
-                                PlaneTexture::Image { index } => {
-                                    read_rgba(&backgrounds[index]).map_err(err)?
-                                }
+                        for o in targets_here.iter().chain(&distractors_here) {
+                            let key = if o.distractor {
+                                DISTRACTOR_KEY + o.object as u64
+                            } else {
+                                targets[o.object].obj_id as u64
                             };
-                            gpu.upload_texture(PLANE_TEXTURE_KEY, &image).map_err(err)?;
                             draws.push(AppearanceDraw {
-                                mesh: PLANE_KEY,
-                                model_to_world: Pose::IDENTITY,
-                                material: Material {
-                                    base_color: [1.0; 3],
-                                    roughness: 0.85,
-                                    metallic: 0.0,
-                                },
-                                texture: Some(PLANE_TEXTURE_KEY),
-                                world_uv_tile: Some(PLANE_TILE_MM),
-                                casts_shadow: false,
+                                mesh: key,
+                                model_to_world: o.model_to_world,
+                                material: o.material,
+                                texture: None,
+                                world_uv_tile: None,
+                                casts_shadow: true,
                             });
-                            // Not in the geometry pass: objects rest on the plane and the camera is above it,
-                            // so it occludes nothing; its depth is filled in exactly on the CPU.
+                            geometry.push((key, o.model_to_world));
                         }
-                        None => {
-                            // Floating: a background image (the user's, or procedural) behind everything.
-                            let which = (rng.next_u64() % backgrounds.len().max(1) as u64) as usize;
-                            let key = BACKGROUND_KEY_BASE + which as u64;
-                            if backgrounds.is_empty() {
-                                gpu.upload_texture(key, &procedural_texture(rng.next_u64(), 256))
+                        let mut background = None;
+                        match scene.plane {
+                            Some(tex) => {
+                                let image = match tex {
+                                    PlaneTexture::Procedural { seed } => {
+                                        procedural_texture(seed, 256)
+                                    }
+                                    PlaneTexture::Image { index } => {
+                                        read_rgba(&backgrounds[index]).map_err(err)?
+                                    }
+                                };
+                                gpu.upload_texture(PLANE_TEXTURE_KEY, &image).map_err(err)?;
+                                draws.push(AppearanceDraw {
+                                    mesh: PLANE_KEY,
+                                    model_to_world: Pose::IDENTITY,
+                                    material: Material {
+                                        base_color: [1.0; 3],
+                                        roughness: 0.85,
+                                        metallic: 0.0,
+                                    },
+                                    texture: Some(PLANE_TEXTURE_KEY),
+                                    world_uv_tile: Some(PLANE_TILE_MM),
+                                    casts_shadow: false,
+                                });
+                                // Not in the geometry pass: objects rest on the plane and the camera is
+                                // above it, so it occludes nothing; its depth is filled in on the CPU.
+                            }
+                            None => {
+                                // Floating: a background image (the user's, or procedural) behind all.
+                                let which =
+                                    (rng.next_u64() % backgrounds.len().max(1) as u64) as usize;
+                                let key = BACKGROUND_KEY_BASE + which as u64;
+                                if backgrounds.is_empty() {
+                                    gpu.upload_texture(
+                                        key,
+                                        &procedural_texture(rng.next_u64(), 256),
+                                    )
                                     .map_err(err)?;
-                            } else if background_loaded.insert(which, ()).is_none() {
-                                gpu.upload_texture(
-                                    key,
-                                    &read_rgba(&backgrounds[which]).map_err(err)?,
+                                } else if background_loaded.insert(which, ()).is_none() {
+                                    gpu.upload_texture(
+                                        key,
+                                        &read_rgba(&backgrounds[which]).map_err(err)?,
+                                    )
+                                    .map_err(err)?;
+                                }
+                                background = Some(key);
+                            }
+                        }
+                        let mut sky = scene.sky;
+                        if let Some(m) = &environment_map {
+                            // The background's gradient from the map's bands; lighting from the map.
+                            let pi = std::f64::consts::PI;
+                            sky.zenith = m.band_mean(0.0, pi / 6.0);
+                            sky.horizon = m.band_mean(pi / 2.0 - 0.1, pi / 2.0 + 0.1);
+                            sky.ground = m.band_mean(pi * 5.0 / 6.0, pi);
+                        }
+                        let lighting = SceneLighting {
+                            lights: scene.lights.clone(),
+                            sky,
+                            environment_map: environment_map.clone(),
+                            centre: glam::DVec3::ZERO,
+                            radius: scene.extent * 1.3,
+                        };
+                        gpu.begin_scene(&lighting, &draws).map_err(err)?;
+                        for (v, view) in scene.views.iter().enumerate() {
+                            let g = scene_index * views + v as u64;
+                            if !shard_images.contains(&g) {
+                                continue;
+                            }
+                            let rgb = gpu
+                                .render_appearance(&camera, view, &draws, background)
+                                .map_err(err)?;
+                            let inst: Vec<DrawInstance> = geometry
+                                .iter()
+                                .map(|(key, m2w)| DrawInstance {
+                                    mesh: *key,
+                                    pose: view.compose(m2w),
+                                })
+                                .collect();
+                            let frame = gpu
+                                .render_geometry(
+                                    &camera,
+                                    &inst,
+                                    GeometryOptions {
+                                        instance_depth: false,
+                                        annotated: Some(targets_here.len()),
+                                    },
                                 )
                                 .map_err(err)?;
-                            }
-                            background = Some(key);
-                        }
-                    }
-                    let mut sky = scene.sky;
-                    if let Some(m) = &environment_map {
-                        // The background's gradient from the map's bands; lighting from the map itself.
-                        let pi = std::f64::consts::PI;
-                        sky.zenith = m.band_mean(0.0, pi / 6.0);
-                        sky.horizon = m.band_mean(pi / 2.0 - 0.1, pi / 2.0 + 0.1);
-                        sky.ground = m.band_mean(pi * 5.0 / 6.0, pi);
-                    }
-                    let lighting = SceneLighting {
-                        lights: scene.lights.clone(),
-                        sky,
-                        environment_map: environment_map.clone(),
-                        centre: glam::DVec3::ZERO,
-                        radius: scene.extent * 1.3,
-                    };
-                    gpu.begin_scene(&lighting, &draws).map_err(err)?;
-                    for (v, view) in scene.views.iter().enumerate() {
-                        let g = scene_index * views + v as u64;
-                        if g >= images {
-                            break;
-                        }
-                        let rgb = gpu
-                            .render_appearance(&camera, view, &draws, background)
-                            .map_err(err)?;
-                        let inst: Vec<DrawInstance> = geometry
-                            .iter()
-                            .map(|(key, m2w)| DrawInstance {
-                                mesh: *key,
-                                pose: view.compose(m2w),
-                            })
-                            .collect();
-                        let frame = gpu
-                            .render_geometry(
-                                &camera,
-                                &inst,
-                                GeometryOptions {
-                                    instance_depth: false,
-                                    annotated: Some(targets_here.len()),
+                            let gt: Vec<GtInstance> = targets_here
+                                .iter()
+                                .map(|o| {
+                                    let p = view.compose(&o.model_to_world);
+                                    GtInstance {
+                                        cam_R_m2c: p.r_row_major(),
+                                        cam_t_m2c: p.t.to_array(),
+                                        obj_id: targets[o.object].obj_id,
+                                    }
+                                })
+                                .collect();
+                            instances += gt.len() as u64;
+                            let job = RenderedView {
+                                shard: n,
+                                im_id: (g - n * chunk_size) as u32,
+                                rgb,
+                                frame,
+                                n_targets: targets_here.len(),
+                                gt,
+                                camera: ImageCamera {
+                                    cam_K: camera.k_row_major(),
+                                    depth_scale: spec.output.depth_scale,
+                                    cam_R_w2c: Some(view.r_row_major()),
+                                    cam_t_w2c: Some(view.t.to_array()),
                                 },
-                            )
-                            .map_err(err)?;
-                        let gt: Vec<GtInstance> = targets_here
-                            .iter()
-                            .map(|o| {
-                                let p = view.compose(&o.model_to_world);
-                                GtInstance {
-                                    cam_R_m2c: p.r_row_major(),
-                                    cam_t_m2c: p.t.to_array(),
-                                    obj_id: targets[o.object].obj_id,
-                                }
-                            })
-                            .collect();
-                        instances += gt.len() as u64;
-                        let job = RenderedView {
-                            chunk: g / chunk_size,
-                            im_id: (g % chunk_size) as u32,
-                            rgb,
-                            frame,
-                            n_targets: targets_here.len(),
-                            gt,
-                            camera: ImageCamera {
-                                cam_K: camera.k_row_major(),
-                                depth_scale: spec.output.depth_scale,
-                                cam_R_w2c: Some(view.r_row_major()),
-                                cam_t_w2c: Some(view.t.to_array()),
-                            },
-                            plane_view: scene.plane.is_some().then_some(*view),
-                        };
-                        if !send(job) {
-                            break;
+                                plane_view: scene.plane.is_some().then_some(*view),
+                            };
+                            if !send(job) {
+                                return Ok(());
+                            }
                         }
                     }
                 }
@@ -683,61 +1044,28 @@ pub fn render_job(
         },
         encode_and_write,
     );
-    let cleanup = |e: RenderJobError| {
-        for c in 0..n_chunks {
-            let _ = std::fs::remove_dir_all(tmp_chunk(c));
+    progress.finish();
+    if let Err(e) = result {
+        // Nothing of an unfinished shard may stay behind looking complete: its temporaries go.
+        for &n in &pending {
+            let _ = remove_path(&files.tmp_dir(n));
         }
-        e
-    };
-    result.map_err(cleanup)?;
-    let render_seconds = render_start.elapsed().as_secs_f64();
-    bar.finish_and_clear();
-    // Scene files, then each chunk renamed into place.
-    for (c, e) in entries.into_inner().expect("not poisoned") {
-        let d = tmp_chunk(c);
-        for (name, text) in [
-            ("scene_gt.json", scene_json(&e.gt)),
-            ("scene_camera.json", scene_json(&e.camera)),
-            ("scene_gt_info.json", scene_json(&e.info)),
-            ("scene_kp_info.json", scene_json(&e.kp)),
-        ] {
-            std::fs::write(d.join(name), text)
-                .map_err(|x| cleanup(err(format!("{}: {x}", d.display()))))?;
-        }
-        std::fs::rename(&d, split_dir.join(format!("{c:06}")))
-            .map_err(|x| cleanup(err(format!("{}: {x}", d.display()))))?;
+        return Err(e);
     }
     let summary = RenderSummary {
         images,
-        scenes: n_scenes,
+        scenes,
         instances,
-        chunks: n_chunks,
+        shards_rendered: pending.len() as u64,
+        shards_skipped: skipped,
         depth_overflow: overflow.load(std::sync::atomic::Ordering::Relaxed),
         adapter: gpu.adapter().clone(),
         seconds: t0.elapsed().as_secs_f64(),
-        render_seconds,
+        render_seconds: render_start.elapsed().as_secs_f64(),
         fallbacks: fallbacks.load(std::sync::atomic::Ordering::Relaxed),
+        peak_rss_bytes: peak_rss_bytes(),
     };
-    // job.json is reproducible (spec, binary, adapter); summary.json holds the timings.
-    let job_json = serde_json::json!({
-        "spec": spec,
-        "binary_version": env!("CARGO_PKG_VERSION"),
-        "adapter": summary.adapter,
-    });
-    for (name, value) in [
-        ("job.json", job_json),
-        (
-            "summary.json",
-            serde_json::to_value(&summary).expect("plain data"),
-        ),
-    ] {
-        write_atomic(
-            &out.join(name),
-            serde_json::to_string_pretty(&value)
-                .expect("json")
-                .as_bytes(),
-        )
-        .map_err(|e| err(format!("{}: {e}", out.display())))?;
-    }
+    write_atomic(&job_path, job_json(Some(&summary)).as_bytes())
+        .map_err(|e| err(format!("{}: {e}", job_path.display())))?;
     Ok(summary)
 }

@@ -6,6 +6,7 @@
 //! [`MAX_OBJECTS_PER_SCENE`] objects and distractors per scene, image sides of at most [`MAX_IMAGE_SIDE`]
 //! pixels, `n` keypoints in [8, 4096].
 
+pub use crate::dataset::shards::Layout;
 use crate::geometry::Camera;
 use crate::labels::LabelParams;
 use crate::objects::card::CardParams;
@@ -314,9 +315,12 @@ pub struct OutputSpec {
     /// PNG depth stores `round(Z / depth_scale)`.
     #[serde(default = "default_depth_scale")]
     pub depth_scale: f64,
-    /// Images per chunk folder `train_pbr/{chunk:06d}`.
+    /// Images per shard: a chunk folder `train_pbr/{chunk:06d}` or a webdataset tar.
     #[serde(default = "default_chunk")]
     pub chunk_size: u32,
+    /// `bop` (chunk folders plus a tar per chunk) or `webdataset` (`shard-{n:06d}.tar`).
+    #[serde(default)]
+    pub layout: Layout,
 }
 
 fn default_quality() -> u8 {
@@ -337,6 +341,7 @@ impl Default for OutputSpec {
             depth: DepthFormat::Png,
             depth_scale: default_depth_scale(),
             chunk_size: default_chunk(),
+            layout: Layout::Bop,
         }
     }
 }

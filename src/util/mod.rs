@@ -1,8 +1,10 @@
 //! Small format and file utilities shared by every layer: npy/npz containers, PNG frames, image files,
-//! atomic writes and SIMD dispatch.
+//! atomic writes, canonical tars, peak memory and SIMD dispatch.
 
 pub mod atomic;
 pub mod image_file;
 pub mod npz;
+pub mod peak_memory;
 pub mod png_frame;
 pub mod simd;
+pub mod tar;
