@@ -156,7 +156,10 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
         if draw.material.w > 0.5 {
             uv = v.world.xy / draw.extra.x;
         }
-        albedo *= textureSample(base_texture, base_sampler, uv).rgb;
+        // Wrapped by hand (the sampler repeats anyway), with the unwrapped derivatives so the mip level
+        // and seams are unchanged: llvmpipe's sampler takes seconds per frame on the far floor's large
+        // repeat coordinates otherwise.
+        albedo *= textureSampleGrad(base_texture, base_sampler, fract(uv), dpdx(uv), dpdy(uv)).rgb;
     }
     let roughness = clamp(draw.material.x, 0.02, 1.0);
     let metallic = draw.material.y;
