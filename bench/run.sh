@@ -9,6 +9,7 @@
 #   bash bench/run.sh prepare    # FPS, k-NN, t_ppr for N = 512 .. 4096
 #   bash bench/run.sh render-gt  # geometry frames/s (masks, gt_info, labels) vs pyrender
 #   bash bench/run.sh render     # PBR frames written/s (rgb, depth, masks, gt_info, labels) vs pyrender
+#   bash bench/run.sh batch      # batch images/s on 1 core vs 2 (taskset), peak RSS 1,000 vs 10,000 images
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -130,4 +131,56 @@ PYEOF
   t1=$(date +%s.%N)
   emit "$("$PY" -c "import json,sys; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth render', 'adapter': s['adapter']['name'] + ' (' + s['adapter']['backend'] + ')', 'images': s['images'], 'wall_seconds': round($t1 - $t0, 3), 'frames_per_s_wall': round(s['images'] / ($t1 - $t0), 3), 'frames_per_s_loop': round(s['images'] / s['render_seconds'], 3)}))")"
   emit "$(PYOPENGL_PLATFORM=egl "$PY" bench/peers/render_pbr_pyrender.py "$d" "$OUT/render_peer")"
+fi
+
+if [[ $what == all || $what == batch ]]; then
+  # Overlap: the Linemod PBR job (5 objects, 640x480, webdataset shards) on core 0 alone vs cores 0 and 1.
+  images=${BATCH_IMAGES:-32}
+  spec=$OUT/batch_spec.json
+  "$PY" - "$DATA" "$images" "$spec" <<'PYEOF'
+import json, sys
+from pathlib import Path
+data, images, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+spec = json.loads(Path("examples/lm_pbr.json").read_text())
+models = Path(data) / "lm" / "models"
+if models.is_dir():
+    spec["objects"] = [{"models": str(models.resolve()), "ids": [1, 5, 6, 8, 9]}]
+else:
+    spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
+spec["counts"]["images"] = images
+spec["output"]["layout"] = "webdataset"
+spec["output"]["chunk_size"] = 8
+Path(out).write_text(json.dumps(spec))
+PYEOF
+  for round in 1 2; do
+    for cpus in 0 0,1; do
+      d=$OUT/batch_cpus_${cpus/,/_}
+      rm -rf "$d"
+      t0=$(date +%s.%N)
+      taskset -c "$cpus" $B batch "$spec" --out "$d" 2>/dev/null
+      t1=$(date +%s.%N)
+      emit "$("$PY" -c "import json; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth batch', 'round': $round, 'cpus': '$cpus', 'images': s['images'], 'wall_seconds': round($t1 - $t0, 3), 'images_per_s': round(s['images'] / ($t1 - $t0), 3)}))")"
+    done
+  done
+  # Memory: the same small job (160x120, built-in objects, 1000-image webdataset shards) at 1,000 and
+  # 10,000 images; peak RSS from the run's summary (VmHWM).
+  for n in 1000 ${BATCH_BIG:-10000}; do
+    spec=$OUT/batch_mem_$n.json
+    cat >"$spec" <<EOF
+{
+  "objects": [{"builtin": "mug"}, {"builtin": "can"}, {"builtin": "brick"}, {"builtin": "rock"}, {"builtin": "spool"}],
+  "counts": {"images": $n, "views_per_scene": 4, "objects_per_scene": [2, 4]},
+  "camera": {"fx": 150, "fy": 150, "cx": 80, "cy": 60, "width": 160, "height": 120},
+  "scene": {"camera_distance": [450, 700]},
+  "keypoints": {"n": 128},
+  "output": {"chunk_size": 1000, "layout": "webdataset"},
+  "seed": 3
+}
+EOF
+    d=$OUT/batch_mem_$n
+    rm -rf "$d"
+    $B batch "$spec" --out "$d" 2>/dev/null
+    emit "$("$PY" -c "import json; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth batch (memory)', 'images': s['images'], 'seconds': round(s['seconds'], 1), 'peak_rss_mib': round(s['peak_rss_bytes'] / 2**20, 1)}))")"
+    rm -rf "$d"
+  done
 fi

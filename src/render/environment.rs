@@ -140,12 +140,49 @@ fn equirect_dir(u: f64, v: f64) -> DVec3 {
     )
 }
 
+/// One texel of the prefiltered specular map: the environment around the direction of texel `(i, j)`
+/// convolved with the GGX lobe of roughness `level / (LEVELS - 1)` (N = V = R), by 256 Hammersley samples.
+fn prefiltered_texel(env: Environment, level: usize, i: u32, j: u32) -> [f64; 3] {
+    const SAMPLES: u32 = 256;
+    let rough = (level as f64 / (LEVELS - 1) as f64).max(0.02);
+    let a = rough * rough;
+    let n = equirect_dir(
+        (i as f64 + 0.5) / ENV_WIDTH as f64,
+        (j as f64 + 0.5) / ENV_HEIGHT as f64,
+    );
+    let up = if n.z.abs() < 0.999 {
+        DVec3::Z
+    } else {
+        DVec3::X
+    };
+    let tx = up.cross(n).normalize();
+    let ty = n.cross(tx);
+    let (mut acc, mut wsum) = ([0f64; 3], 0f64);
+    for s in 0..SAMPLES {
+        let e1 = (s as f64 + 0.5) / SAMPLES as f64;
+        let e2 = (s.reverse_bits() as f64) / 4294967296.0;
+        let phi = std::f64::consts::TAU * e2;
+        let cos_t = ((1.0 - e1) / (1.0 + (a * a - 1.0) * e1)).sqrt();
+        let sin_t = (1.0 - cos_t * cos_t).sqrt();
+        let h = tx * (sin_t * phi.cos()) + ty * (sin_t * phi.sin()) + n * cos_t;
+        let l = 2.0 * n.dot(h) * h - n;
+        let nl = n.dot(l);
+        if nl > 0.0 {
+            let r = env.radiance(l);
+            for k in 0..3 {
+                acc[k] += r[k] * nl;
+            }
+            wsum += nl;
+        }
+    }
+    acc.map(|v| v / wsum.max(1e-12))
+}
+
 /// The prefiltered specular map: `LEVELS` RGBA16F layers of `ENV_WIDTH x ENV_HEIGHT` (little-endian
-/// bytes), layer i the environment convolved with the GGX lobe of roughness i / (LEVELS - 1) around the
-/// texel direction (N = V = R), by 256 Hammersley samples.
+/// bytes), texel by texel as [`prefiltered_texel`]. The procedural sky depends on elevation only, and the
+/// sample frame turns with the texel's azimuth, so one texel per row gives the whole row.
 pub fn prefiltered_specular(env: Environment) -> Vec<u8> {
     use rayon::prelude::*;
-    const SAMPLES: u32 = 256;
     let rows: Vec<(usize, u32)> = (0..LEVELS)
         .flat_map(|l| (0..ENV_HEIGHT).map(move |j| (l, j)))
         .collect();
@@ -153,45 +190,16 @@ pub fn prefiltered_specular(env: Environment) -> Vec<u8> {
         .par_iter()
         .map(|&(level, j)| {
             let mut out = Vec::with_capacity((ENV_WIDTH * 8) as usize);
-            let rough = (level as f64 / (LEVELS - 1) as f64).max(0.02);
-            let a = rough * rough;
-            {
-                for i in 0..ENV_WIDTH {
-                    let n = equirect_dir(
-                        (i as f64 + 0.5) / ENV_WIDTH as f64,
-                        (j as f64 + 0.5) / ENV_HEIGHT as f64,
-                    );
-                    let up = if n.z.abs() < 0.999 {
-                        DVec3::Z
-                    } else {
-                        DVec3::X
-                    };
-                    let tx = up.cross(n).normalize();
-                    let ty = n.cross(tx);
-                    let (mut acc, mut wsum) = ([0f64; 3], 0f64);
-                    for s in 0..SAMPLES {
-                        let e1 = (s as f64 + 0.5) / SAMPLES as f64;
-                        let e2 = (s.reverse_bits() as f64) / 4294967296.0;
-                        let phi = std::f64::consts::TAU * e2;
-                        let cos_t = ((1.0 - e1) / (1.0 + (a * a - 1.0) * e1)).sqrt();
-                        let sin_t = (1.0 - cos_t * cos_t).sqrt();
-                        let h = tx * (sin_t * phi.cos()) + ty * (sin_t * phi.sin()) + n * cos_t;
-                        let l = 2.0 * n.dot(h) * h - n;
-                        let nl = n.dot(l);
-                        if nl > 0.0 {
-                            let r = env.radiance(l);
-                            for k in 0..3 {
-                                acc[k] += r[k] * nl;
-                            }
-                            wsum += nl;
-                        }
-                    }
-                    for v in acc {
-                        let c = (v / wsum.max(1e-12)) as f32;
-                        out.extend_from_slice(&f32_to_f16(c).to_le_bytes());
-                    }
-                    out.extend_from_slice(&f32_to_f16(1.0).to_le_bytes());
+            let row_value = match env {
+                Environment::Sky(_) => Some(prefiltered_texel(env, level, 0, j)),
+                Environment::Map(_) => None,
+            };
+            for i in 0..ENV_WIDTH {
+                let c = row_value.unwrap_or_else(|| prefiltered_texel(env, level, i, j));
+                for v in c {
+                    out.extend_from_slice(&f32_to_f16(v as f32).to_le_bytes());
                 }
+                out.extend_from_slice(&f32_to_f16(1.0).to_le_bytes());
             }
             out
         })
@@ -307,5 +315,20 @@ mod tests {
                 - sums.iter().copied().fold(f32::MAX, f32::min)
         };
         assert!(contrast(LEVELS - 1) < contrast(0));
+    }
+
+    #[test]
+    fn a_sky_row_is_one_value_as_the_full_integration_gives_it() {
+        let sky = sky();
+        let env = Environment::Sky(&sky);
+        for (level, j) in [(0, 3), (2, 15), (5, 30)] {
+            let row = prefiltered_texel(env, level, 0, j);
+            for i in [1, 17, 40, 63] {
+                let full = prefiltered_texel(env, level, i, j);
+                for k in 0..3 {
+                    assert!((full[k] - row[k]).abs() <= 1e-9 * row[k].abs().max(1.0));
+                }
+            }
+        }
     }
 }
