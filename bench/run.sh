@@ -164,7 +164,8 @@ PYEOF
   done
   # Memory: the same small job (160x120, built-in objects, 1000-image webdataset shards) at 1,000 and
   # 10,000 images; peak RSS from the run's summary (VmHWM).
-  for n in 1000 ${BATCH_BIG:-10000}; do
+  # (BATCH_MEM=0 skips it: the 10,000-image run takes about 20 minutes here.)
+  [[ ${BATCH_MEM:-1} == 1 ]] && for n in 1000 ${BATCH_BIG:-10000}; do
     spec=$OUT/batch_mem_$n.json
     cat >"$spec" <<EOF
 {

@@ -41,4 +41,5 @@ pub mod raytrace;
 pub mod render;
 pub mod report;
 pub mod scene;
+pub mod server;
 pub mod util;

@@ -226,6 +226,32 @@ enum Command {
         #[arg(long)]
         workers: Option<u64>,
     },
+    /// Serve the HTTP job API (jobs, shards, metrics) from a data folder.
+    ///
+    /// Without tokens (--tokens FILE or VAPO_TOKENS=a,b) it binds loopback addresses only.
+    Serve {
+        /// Database (vapo.sqlite) and job outputs (jobs/{id}/).
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: std::net::SocketAddr,
+        /// Folders specs may read models, cameras, HDR maps and backgrounds from (repeatable);
+        /// relative spec paths resolve against the first.
+        #[arg(long = "models-root")]
+        models_roots: Vec<PathBuf>,
+        /// A file of bearer tokens, one per line.
+        #[arg(long)]
+        tokens: Option<PathBuf>,
+        /// Largest request body in bytes.
+        #[arg(long, default_value_t = 1 << 20)]
+        max_body: usize,
+        /// Most images per job.
+        #[arg(long, default_value_t = 1_000_000)]
+        max_images: u64,
+        /// Largest image in pixels (width x height).
+        #[arg(long, default_value_t = 4096 * 4096)]
+        max_pixels: u64,
+    },
     /// Render the built-in demo job (the built-in objects, 12 images) and its contact sheet.
     Demo {
         #[arg(long)]
@@ -562,10 +588,28 @@ fn run() -> Result<()> {
                 &RunOptions {
                     shards: selected,
                     progress: true,
+                    ..RunOptions::default()
                 },
             )?;
             print_render_summary(&s, &out);
         }
+        Command::Serve {
+            data,
+            addr,
+            models_roots,
+            tokens,
+            max_body,
+            max_images,
+            max_pixels,
+        } => serve(
+            data,
+            addr,
+            models_roots,
+            tokens,
+            max_body,
+            max_images,
+            max_pixels,
+        )?,
         Command::Demo { out } => {
             let s = run_demo(&out, true)?;
             print_render_summary(&s, &out);
@@ -637,4 +681,77 @@ fn run() -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `serve`: tokens, loopback rule, the worker thread, then the HTTP server until Ctrl-C / SIGTERM.
+fn serve(
+    data: PathBuf,
+    addr: std::net::SocketAddr,
+    models_roots: Vec<PathBuf>,
+    tokens_file: Option<PathBuf>,
+    max_body: usize,
+    max_images: u64,
+    max_pixels: u64,
+) -> anyhow::Result<()> {
+    use vapo_synth::jobs::service::{Service, ServiceConfig};
+    use vapo_synth::server::{router, AppState, HttpMetrics};
+    let mut tokens: Vec<String> = Vec::new();
+    if let Some(f) = &tokens_file {
+        let text = std::fs::read_to_string(f)
+            .map_err(|e| anyhow::anyhow!("--tokens {}: {e}", f.display()))?;
+        tokens.extend(
+            text.lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .map(String::from),
+        );
+        if tokens.is_empty() {
+            anyhow::bail!("--tokens {}: no tokens in the file", f.display());
+        }
+    }
+    if let Ok(v) = std::env::var("VAPO_TOKENS") {
+        tokens.extend(
+            v.split(',')
+                .map(str::trim)
+                .filter(|t| !t.is_empty())
+                .map(String::from),
+        );
+    }
+    if tokens.is_empty() && !addr.ip().is_loopback() {
+        anyhow::bail!(
+            "refusing to serve {addr} without authentication: give --tokens FILE or VAPO_TOKENS, or bind \
+             a loopback address (127.0.0.1)"
+        );
+    }
+    let service = Service::open(ServiceConfig {
+        data,
+        model_roots: models_roots,
+        max_images,
+        max_pixels,
+    })?;
+    let worker = service.clone();
+    std::thread::Builder::new()
+        .name("vapo-worker".into())
+        .spawn(move || worker.run_worker())?;
+    let state = AppState {
+        service,
+        tokens: std::sync::Arc::new(tokens),
+        metrics: std::sync::Arc::new(HttpMetrics::default()),
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .map_err(|e| anyhow::anyhow!("binding {addr}: {e}"))?;
+        eprintln!("listening on http://{}", listener.local_addr()?);
+        axum::serve(listener, router(state, max_body))
+            .with_graceful_shutdown(async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await?;
+        anyhow::Ok(())
+    })
 }

@@ -12,4 +12,6 @@ pub mod progress;
 pub mod render_gt;
 pub mod render_job;
 pub mod report;
+pub mod service;
 pub mod spec;
+pub mod store;

@@ -58,6 +58,7 @@ use crate::util::tar::write_tar;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// The split folder of rendered data.
@@ -196,12 +197,16 @@ pub struct RenderSummary {
     pub peak_rss_bytes: Option<u64>,
 }
 
-/// Which shards a run renders.
-#[derive(Debug, Clone, Default)]
-pub struct RunOptions {
+/// Which shards a run renders, and the service's hooks.
+#[derive(Clone, Default)]
+pub struct RunOptions<'a> {
     /// `None`: every shard of the plan.
     pub shards: Option<Vec<u64>>,
     pub progress: bool,
+    /// Set from outside to stop at the next image (the run then fails with "cancelled").
+    pub cancel: Option<Arc<AtomicBool>>,
+    /// Called with the manifest of every complete shard: those found complete, then each as it completes.
+    pub on_shard: Option<&'a (dyn Fn(&Manifest) + Sync)>,
 }
 
 /// One rendered view on its way to the encoders.
@@ -435,7 +440,7 @@ fn finalize_shard(
     n: u64,
     state: ShardState,
     base: &ManifestBase,
-) -> Result<(), RenderJobError> {
+) -> Result<Manifest, RenderJobError> {
     let io = |p: &Path, e: std::io::Error| err(format!("{}: {e}", p.display()));
     let out = files.out;
     let tmp = files.tmp_dir(n);
@@ -489,7 +494,8 @@ fn finalize_shard(
         files: entries,
     };
     let mp = out.join(manifest_path(n));
-    write_atomic(&mp, manifest.to_json().as_bytes()).map_err(|e| io(&mp, e))
+    write_atomic(&mp, manifest.to_json().as_bytes()).map_err(|e| io(&mp, e))?;
+    Ok(manifest)
 }
 
 /// One JSON value on one line, as a webdataset member.
@@ -514,8 +520,8 @@ pub fn render_job(
         base,
         out,
         &RunOptions {
-            shards: None,
             progress,
+            ..RunOptions::default()
         },
     )
 }
@@ -526,7 +532,7 @@ pub fn run_job(
     spec: &JobSpec,
     base: &Path,
     out: &Path,
-    opts: &RunOptions,
+    opts: &RunOptions<'_>,
 ) -> Result<RenderSummary, RenderJobError> {
     let t0 = std::time::Instant::now();
     spec.validate().map_err(err)?;
@@ -642,9 +648,11 @@ pub fn run_job(
     let mut pending = Vec::new();
     for &n in &selected {
         let verified = Manifest::read(&out.join(manifest_path(n)))
-            .and_then(|m| m.verify(out, &spec_hash))
-            .is_ok();
-        if !verified {
+            .and_then(|m| m.verify(out, &spec_hash).map(|()| m));
+        if let (Ok(m), Some(f)) = (&verified, opts.on_shard) {
+            f(m);
+        }
+        if verified.is_err() {
             files
                 .clear(n)
                 .map_err(|e| err(format!("clearing shard {n} in {}: {e}", out.display())))?;
@@ -863,7 +871,10 @@ pub fn run_job(
             }
         }
         if let Some(state) = finished {
-            finalize_shard(&files, &plan, v.shard, state, &manifest_base)?;
+            let m = finalize_shard(&files, &plan, v.shard, state, &manifest_base)?;
+            if let Some(f) = opts.on_shard {
+                f(&m);
+            }
         }
         Ok(())
     };
@@ -985,6 +996,13 @@ pub fn run_job(
                             let g = scene_index * views + v as u64;
                             if !shard_images.contains(&g) {
                                 continue;
+                            }
+                            if opts
+                                .cancel
+                                .as_ref()
+                                .is_some_and(|c| c.load(Ordering::SeqCst))
+                            {
+                                return Err(err("cancelled"));
                             }
                             let rgb = gpu
                                 .render_appearance(&camera, view, &draws, background)

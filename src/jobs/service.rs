@@ -1,0 +1,345 @@
+//! The job service behind `serve` (DESIGN section 10): validates and persists submitted jobs, runs them
+//! one at a time on a worker thread (the GPU is one device), records each shard as it completes, and
+//! resumes queued and running jobs after a restart (the shards already complete verify and are skipped, so
+//! the bytes equal an uninterrupted run). The HTTP layer only translates requests into these calls.
+
+use crate::dataset::manifest::Manifest;
+use crate::jobs::plan::Plan;
+use crate::jobs::render_job::{run_job, RunOptions};
+use crate::jobs::spec::{CameraSpec, JobSpec, ObjectEntry};
+use crate::jobs::store::{JobRecord, JobState, ShardRecord, Store};
+use std::path::{Component, Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+
+/// Limits and roots of a service.
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    /// Database and job outputs.
+    pub data: PathBuf,
+    /// The only folders a spec's paths may point into; relative paths resolve against the first.
+    pub model_roots: Vec<PathBuf>,
+    /// Most images one job may ask for.
+    pub max_images: u64,
+    /// Largest image (width x height) a job may ask for.
+    pub max_pixels: u64,
+}
+
+/// Why a request to the service failed; the HTTP layer maps each kind to a status.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// The spec (or a field of it) is invalid: 422.
+    #[error("{field}: {message}")]
+    Invalid { field: String, message: String },
+    /// A size limit: 413.
+    #[error("{field}: {message}")]
+    TooLarge { field: String, message: String },
+    /// A path outside the model roots: 403.
+    #[error("{field}: {message}")]
+    Forbidden { field: String, message: String },
+    #[error("{0}")]
+    NotFound(String),
+    /// Anything else: logged, answered 500 without details.
+    #[error("{0}")]
+    Internal(String),
+}
+
+fn internal(e: impl std::fmt::Display) -> ServiceError {
+    ServiceError::Internal(e.to_string())
+}
+
+/// The service's counters for `/metrics`.
+pub struct ServiceMetrics {
+    pub jobs_by_state: Vec<(JobState, u64)>,
+    pub images_rendered: u64,
+    pub render_seconds: f64,
+}
+
+/// The service: the store, the roots, and the worker's wake-up and cancel signals.
+pub struct Service {
+    config: ServiceConfig,
+    canonical_roots: Vec<PathBuf>,
+    store: Mutex<Store>,
+    wake: (Mutex<bool>, Condvar),
+    running: Mutex<Option<(String, Arc<AtomicBool>)>>,
+}
+
+impl Service {
+    /// Opens `DATA/vapo.sqlite` (creating `DATA`), checking the model roots exist.
+    pub fn open(config: ServiceConfig) -> Result<Arc<Service>, ServiceError> {
+        std::fs::create_dir_all(config.data.join("jobs"))
+            .map_err(|e| internal(format!("{}: {e}", config.data.display())))?;
+        let mut canonical_roots = Vec::new();
+        for r in &config.model_roots {
+            canonical_roots.push(
+                r.canonicalize()
+                    .map_err(|e| internal(format!("--models-root {}: {e}", r.display())))?,
+            );
+        }
+        let store = Store::open(&config.data.join("vapo.sqlite")).map_err(internal)?;
+        Ok(Arc::new(Service {
+            config,
+            canonical_roots,
+            store: Mutex::new(store),
+            wake: (Mutex::new(false), Condvar::new()),
+            running: Mutex::new(None),
+        }))
+    }
+
+    fn store(&self) -> std::sync::MutexGuard<'_, Store> {
+        self.store.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Where job `id` writes.
+    pub fn job_dir(&self, id: &str) -> PathBuf {
+        self.config.data.join("jobs").join(id)
+    }
+
+    /// Resolves a spec path inside the model roots: no `..`, and after following symlinks still inside.
+    fn check_path(&self, field: &str, p: &Path) -> Result<(), ServiceError> {
+        let forbidden = |message: String| ServiceError::Forbidden {
+            field: field.to_string(),
+            message,
+        };
+        if p.components().any(|c| matches!(c, Component::ParentDir)) {
+            return Err(forbidden("'..' is not allowed in paths".into()));
+        }
+        let Some(base) = self.canonical_roots.first() else {
+            return Err(forbidden(
+                "this server has no --models-root: only built-in objects are allowed".into(),
+            ));
+        };
+        let full = base.join(p);
+        let real = full.canonicalize().map_err(|_| ServiceError::Invalid {
+            field: field.to_string(),
+            message: format!("{} does not exist in the model roots", p.display()),
+        })?;
+        if !self.canonical_roots.iter().any(|r| real.starts_with(r)) {
+            return Err(forbidden(format!(
+                "{} is outside the configured model roots",
+                p.display()
+            )));
+        }
+        Ok(())
+    }
+
+    fn check_paths(&self, spec: &JobSpec) -> Result<(), ServiceError> {
+        for (list, name) in [
+            (&spec.objects, "objects"),
+            (&spec.distractors, "distractors"),
+        ] {
+            for (i, o) in list.iter().enumerate() {
+                match o {
+                    ObjectEntry::Builtin { .. } => {}
+                    ObjectEntry::Models { models, .. } => {
+                        self.check_path(&format!("{name}[{i}].models"), models)?
+                    }
+                    ObjectEntry::Mesh { mesh, .. } => {
+                        self.check_path(&format!("{name}[{i}].mesh"), mesh)?
+                    }
+                }
+            }
+        }
+        if let CameraSpec::File { file } = &spec.camera {
+            self.check_path("camera.file", file)?;
+        }
+        if let Some(p) = &spec.lights.environment_map {
+            self.check_path("lights.environment_map", p)?;
+        }
+        if let Some(p) = &spec.background.images {
+            self.check_path("background.images", p)?;
+        }
+        Ok(())
+    }
+
+    /// Validates a submitted spec (JSON bytes) and queues it.
+    pub fn submit(&self, body: &[u8]) -> Result<JobRecord, ServiceError> {
+        let spec = JobSpec::from_json(body).map_err(|e| ServiceError::Invalid {
+            field: e.path.clone(),
+            message: e.message.clone(),
+        })?;
+        spec.validate().map_err(|e| ServiceError::Invalid {
+            field: e.path.clone(),
+            message: e.message.clone(),
+        })?;
+        if spec.counts.images > self.config.max_images {
+            return Err(ServiceError::TooLarge {
+                field: "counts.images".into(),
+                message: format!(
+                    "this server takes at most {} images per job, got {}",
+                    self.config.max_images, spec.counts.images
+                ),
+            });
+        }
+        self.check_paths(&spec)?;
+        let base = self.canonical_roots.first().cloned().unwrap_or_default();
+        let camera = spec
+            .resolve_camera(&base)
+            .map_err(|e| ServiceError::Invalid {
+                field: e.path.clone(),
+                message: e.message.clone(),
+            })?;
+        let pixels = camera.width as u64 * camera.height as u64;
+        if pixels > self.config.max_pixels {
+            return Err(ServiceError::TooLarge {
+                field: "camera".into(),
+                message: format!(
+                    "images of {}x{} exceed this server's {} pixels",
+                    camera.width, camera.height, self.config.max_pixels
+                ),
+            });
+        }
+        let plan = Plan::new(
+            spec.counts.images,
+            spec.output.chunk_size as u64,
+            spec.counts.views_per_scene as u64,
+        );
+        let canonical = serde_json::to_string(&spec).map_err(internal)?;
+        let job = self
+            .store()
+            .insert_job(&canonical, plan.images, plan.shards())
+            .map_err(internal)?;
+        let (lock, cv) = &self.wake;
+        *lock.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        cv.notify_all();
+        Ok(job)
+    }
+
+    pub fn job(&self, id: &str) -> Result<JobRecord, ServiceError> {
+        self.store()
+            .job(id)
+            .map_err(internal)?
+            .ok_or_else(|| ServiceError::NotFound(format!("no job {id}")))
+    }
+
+    pub fn jobs(&self, after: i64, limit: u32) -> Result<Vec<JobRecord>, ServiceError> {
+        self.store().jobs(after, limit).map_err(internal)
+    }
+
+    /// Cancels a job: a queued one never starts, a running one stops at its next image (its complete
+    /// shards stay downloadable). Returns the job as it is now.
+    pub fn cancel(&self, id: &str) -> Result<JobRecord, ServiceError> {
+        self.job(id)?;
+        self.store().cancel(id).map_err(internal)?;
+        if let Some((running, flag)) = &*self.running.lock().unwrap_or_else(|p| p.into_inner()) {
+            if running == id {
+                flag.store(true, Ordering::SeqCst);
+            }
+        }
+        self.job(id)
+    }
+
+    pub fn shards(&self, id: &str) -> Result<Vec<ShardRecord>, ServiceError> {
+        self.job(id)?;
+        self.store().shards(id).map_err(internal)
+    }
+
+    /// The file of complete shard `n` of job `id`.
+    pub fn shard_file(&self, id: &str, n: u64) -> Result<(ShardRecord, PathBuf), ServiceError> {
+        let s = self
+            .shards(id)?
+            .into_iter()
+            .find(|s| s.n == n)
+            .ok_or_else(|| ServiceError::NotFound(format!("job {id} has no complete shard {n}")))?;
+        let path = self.job_dir(id).join(&s.name);
+        Ok((s, path))
+    }
+
+    /// Jobs per state, images rendered and render seconds, for `/metrics`.
+    pub fn metrics(&self) -> Result<ServiceMetrics, ServiceError> {
+        let s = self.store();
+        let jobs_by_state = s.counts_by_state().map_err(internal)?;
+        let (images_rendered, render_seconds) = s.totals().map_err(internal)?;
+        Ok(ServiceMetrics {
+            jobs_by_state,
+            images_rendered,
+            render_seconds,
+        })
+    }
+
+    /// The worker: runs runnable jobs in submission order, forever.
+    pub fn run_worker(self: Arc<Self>) {
+        loop {
+            let next = self.store().next_runnable();
+            match next {
+                Ok(Some(job)) => self.run_one(job),
+                Ok(None) => {
+                    let (lock, cv) = &self.wake;
+                    let mut woken = lock.lock().unwrap_or_else(|p| p.into_inner());
+                    if !*woken {
+                        woken = cv
+                            .wait_timeout(woken, std::time::Duration::from_secs(1))
+                            .unwrap_or_else(|p| p.into_inner())
+                            .0;
+                    }
+                    *woken = false;
+                }
+                Err(e) => {
+                    eprintln!("serve: job store: {e}");
+                    std::thread::sleep(std::time::Duration::from_secs(1));
+                }
+            }
+        }
+    }
+
+    fn run_one(&self, job: JobRecord) {
+        let id = job.id.clone();
+        let log_err = |r: Result<(), crate::jobs::store::StoreError>| {
+            if let Err(e) = r {
+                eprintln!("serve: job {id}: {e}");
+            }
+        };
+        log_err(self.store().set_state(&id, JobState::Running, None));
+        let cancel = Arc::new(AtomicBool::new(false));
+        *self.running.lock().unwrap_or_else(|p| p.into_inner()) =
+            Some((id.clone(), cancel.clone()));
+        let result = (|| -> Result<f64, String> {
+            let spec = JobSpec::from_json(job.spec.as_bytes()).map_err(|e| e.to_string())?;
+            let base = self.canonical_roots.first().cloned().unwrap_or_default();
+            let on_shard = {
+                let id = id.clone();
+                move |m: &Manifest| {
+                    let Some(tar) = m.files.iter().find(|f| f.path == m.tar) else {
+                        return;
+                    };
+                    let record = ShardRecord {
+                        n: m.shard,
+                        name: m.tar.clone(),
+                        size: tar.size,
+                        sha256: tar.sha256.clone(),
+                    };
+                    let s = self.store();
+                    if let Some(name) = m.adapter.get("name").and_then(|v| v.as_str()) {
+                        let _ = s.set_adapter(&id, name);
+                    }
+                    if let Err(e) = s.add_shard(&id, &record, m.images) {
+                        eprintln!("serve: job {id}: {e}");
+                    }
+                }
+            };
+            let opts = RunOptions {
+                shards: None,
+                progress: false,
+                cancel: Some(cancel.clone()),
+                on_shard: Some(&on_shard),
+            };
+            run_job(&spec, &base, &self.job_dir(&id), &opts)
+                .map(|s| s.render_seconds)
+                .map_err(|e| e.to_string())
+        })();
+        *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+        let cancelled = cancel.load(Ordering::SeqCst)
+            || matches!(self.store().job(&id), Ok(Some(j)) if j.state == JobState::Cancelled);
+        match result {
+            _ if cancelled => log_err(self.store().set_state(&id, JobState::Cancelled, None)),
+            Ok(seconds) => {
+                log_err(self.store().add_render_seconds(&id, seconds));
+                log_err(self.store().set_state(&id, JobState::Done, None));
+            }
+            Err(e) => {
+                eprintln!("serve: job {id} failed: {e}");
+                log_err(self.store().set_state(&id, JobState::Failed, Some(&e)));
+            }
+        }
+    }
+}

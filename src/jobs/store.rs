@@ -1,0 +1,433 @@
+//! The service's persistent state (DESIGN section 10): jobs and their complete shards in SQLite
+//! (`DATA/vapo.sqlite`, rusqlite with the bundled library), outputs on disk under `DATA/jobs/{id}/`.
+//! The schema is versioned with `PRAGMA user_version`; [`MIGRATIONS`] are applied in order at open, each
+//! in its own transaction, so a database of any earlier version is brought up to date.
+
+use rusqlite::{params, Connection, OptionalExtension};
+use std::path::Path;
+
+/// Schema migrations; entry i takes the database from version i to i + 1.
+pub const MIGRATIONS: &[&str] = &[
+    // 1: jobs and their complete shards.
+    "CREATE TABLE jobs (
+        id TEXT PRIMARY KEY,
+        seq INTEGER NOT NULL UNIQUE,
+        spec TEXT NOT NULL,
+        state TEXT NOT NULL,
+        images_total INTEGER NOT NULL,
+        images_done INTEGER NOT NULL DEFAULT 0,
+        shards_total INTEGER NOT NULL,
+        shards_done INTEGER NOT NULL DEFAULT 0,
+        adapter TEXT,
+        error TEXT,
+        render_seconds REAL NOT NULL DEFAULT 0,
+        created_unix INTEGER NOT NULL,
+        updated_unix INTEGER NOT NULL
+    );
+    CREATE INDEX jobs_by_state ON jobs (state, seq);
+    CREATE TABLE shards (
+        job_id TEXT NOT NULL REFERENCES jobs (id),
+        n INTEGER NOT NULL,
+        name TEXT NOT NULL,
+        size INTEGER NOT NULL,
+        sha256 TEXT NOT NULL,
+        PRIMARY KEY (job_id, n)
+    );",
+];
+
+/// A job's state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JobState {
+    Queued,
+    Running,
+    Done,
+    Failed,
+    Cancelled,
+}
+
+impl JobState {
+    pub const ALL: [JobState; 5] = [
+        JobState::Queued,
+        JobState::Running,
+        JobState::Done,
+        JobState::Failed,
+        JobState::Cancelled,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            JobState::Queued => "queued",
+            JobState::Running => "running",
+            JobState::Done => "done",
+            JobState::Failed => "failed",
+            JobState::Cancelled => "cancelled",
+        }
+    }
+
+    fn parse(s: &str) -> JobState {
+        JobState::ALL
+            .into_iter()
+            .find(|x| x.name() == s)
+            .unwrap_or(JobState::Failed)
+    }
+
+    /// Whether the job can still change.
+    pub fn is_active(self) -> bool {
+        matches!(self, JobState::Queued | JobState::Running)
+    }
+}
+
+/// One job as stored.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct JobRecord {
+    pub id: String,
+    #[serde(skip)]
+    pub seq: i64,
+    #[serde(skip)]
+    pub spec: String,
+    pub state: JobState,
+    pub images_total: u64,
+    pub images_done: u64,
+    pub shards_total: u64,
+    pub shards_done: u64,
+    pub adapter: Option<String>,
+    pub error: Option<String>,
+    pub render_seconds: f64,
+    pub created_unix: i64,
+    pub updated_unix: i64,
+}
+
+/// One complete shard as stored.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct ShardRecord {
+    pub n: u64,
+    pub name: String,
+    pub size: u64,
+    pub sha256: String,
+}
+
+/// A failure of the store (the database file and what was being done).
+#[derive(Debug, thiserror::Error)]
+#[error("job store: {0}")]
+pub struct StoreError(pub String);
+
+fn e(what: &str) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
+    move |x| StoreError(format!("{what}: {x}"))
+}
+
+fn now_unix() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0)
+}
+
+/// The job store.
+pub struct Store {
+    conn: Connection,
+}
+
+const JOB_COLUMNS: &str =
+    "id, seq, spec, state, images_total, images_done, shards_total, shards_done, \
+     adapter, error, render_seconds, created_unix, updated_unix";
+
+fn job_from_row(r: &rusqlite::Row) -> rusqlite::Result<JobRecord> {
+    Ok(JobRecord {
+        id: r.get(0)?,
+        seq: r.get(1)?,
+        spec: r.get(2)?,
+        state: JobState::parse(&r.get::<_, String>(3)?),
+        images_total: r.get::<_, i64>(4)? as u64,
+        images_done: r.get::<_, i64>(5)? as u64,
+        shards_total: r.get::<_, i64>(6)? as u64,
+        shards_done: r.get::<_, i64>(7)? as u64,
+        adapter: r.get(8)?,
+        error: r.get(9)?,
+        render_seconds: r.get(10)?,
+        created_unix: r.get(11)?,
+        updated_unix: r.get(12)?,
+    })
+}
+
+impl Store {
+    /// Opens (or creates) the database at `path` and applies pending migrations.
+    pub fn open(path: &Path) -> Result<Store, StoreError> {
+        let shown = path.display().to_string();
+        let mut conn = Connection::open(path).map_err(e(&shown))?;
+        conn.busy_timeout(std::time::Duration::from_secs(10))
+            .map_err(e(&shown))?;
+        conn.pragma_update(None, "journal_mode", "WAL")
+            .map_err(e(&shown))?;
+        let version: i64 = conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(e(&shown))?;
+        if version as usize > MIGRATIONS.len() {
+            return Err(StoreError(format!(
+                "{shown}: schema version {version} is newer than this binary knows ({}); use a newer \
+                 vapo-synth",
+                MIGRATIONS.len()
+            )));
+        }
+        for (i, sql) in MIGRATIONS.iter().enumerate().skip(version as usize) {
+            let tx = conn.transaction().map_err(e(&shown))?;
+            tx.execute_batch(sql).map_err(e(&shown))?;
+            tx.pragma_update(None, "user_version", (i + 1) as i64)
+                .map_err(e(&shown))?;
+            tx.commit().map_err(e(&shown))?;
+        }
+        Ok(Store { conn })
+    }
+
+    /// The schema version of the open database.
+    pub fn schema_version(&self) -> Result<i64, StoreError> {
+        self.conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(e("schema version"))
+    }
+
+    /// Adds a queued job; returns its record. The id is derived from the spec and submission order.
+    pub fn insert_job(
+        &self,
+        spec_json: &str,
+        images: u64,
+        shards: u64,
+    ) -> Result<JobRecord, StoreError> {
+        let seq: i64 = self
+            .conn
+            .query_row("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs", [], |r| {
+                r.get(0)
+            })
+            .map_err(e("next job"))?;
+        let now = now_unix();
+        let digest = crate::objects::source::sha256_hex(
+            format!("{seq}\n{now}\n{}\n{spec_json}", std::process::id()).as_bytes(),
+        );
+        let id = format!("j{seq:06}-{}", &digest[..8]);
+        self.conn
+            .execute(
+                "INSERT INTO jobs (id, seq, spec, state, images_total, shards_total, created_unix, \
+                 updated_unix) VALUES (?1, ?2, ?3, 'queued', ?4, ?5, ?6, ?6)",
+                params![id, seq, spec_json, images as i64, shards as i64, now],
+            )
+            .map_err(e("inserting a job"))?;
+        self.job(&id)?
+            .ok_or_else(|| StoreError("inserted job vanished".into()))
+    }
+
+    pub fn job(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        self.conn
+            .query_row(
+                &format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?1"),
+                [id],
+                job_from_row,
+            )
+            .optional()
+            .map_err(e("reading a job"))
+    }
+
+    /// Jobs in submission order, `limit` from the one after sequence number `after`.
+    pub fn jobs(&self, after: i64, limit: u32) -> Result<Vec<JobRecord>, StoreError> {
+        let mut st = self
+            .conn
+            .prepare(&format!(
+                "SELECT {JOB_COLUMNS} FROM jobs WHERE seq > ?1 ORDER BY seq LIMIT ?2"
+            ))
+            .map_err(e("listing jobs"))?;
+        let rows = st
+            .query_map(params![after, limit], job_from_row)
+            .map_err(e("listing jobs"))?;
+        rows.collect::<Result<_, _>>().map_err(e("listing jobs"))
+    }
+
+    /// The oldest job that is queued or was running (a restart resumes it).
+    pub fn next_runnable(&self) -> Result<Option<JobRecord>, StoreError> {
+        self.conn
+            .query_row(
+                &format!(
+                    "SELECT {JOB_COLUMNS} FROM jobs WHERE state IN ('queued', 'running') \
+                     ORDER BY seq LIMIT 1"
+                ),
+                [],
+                job_from_row,
+            )
+            .optional()
+            .map_err(e("next job"))
+    }
+
+    pub fn set_state(
+        &self,
+        id: &str,
+        state: JobState,
+        error: Option<&str>,
+    ) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET state = ?2, error = ?3, updated_unix = ?4 WHERE id = ?1",
+                params![id, state.name(), error, now_unix()],
+            )
+            .map(|_| ())
+            .map_err(e("updating a job"))
+    }
+
+    /// Cancels an active job; returns false when it had already finished.
+    pub fn cancel(&self, id: &str) -> Result<bool, StoreError> {
+        let n = self
+            .conn
+            .execute(
+                "UPDATE jobs SET state = 'cancelled', updated_unix = ?2 \
+                 WHERE id = ?1 AND state IN ('queued', 'running')",
+                params![id, now_unix()],
+            )
+            .map_err(e("cancelling a job"))?;
+        Ok(n > 0)
+    }
+
+    pub fn set_adapter(&self, id: &str, adapter: &str) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET adapter = ?2 WHERE id = ?1",
+                params![id, adapter],
+            )
+            .map(|_| ())
+            .map_err(e("updating a job"))
+    }
+
+    /// Records a complete shard (idempotent) and the job's counts.
+    pub fn add_shard(&self, id: &str, shard: &ShardRecord, images: u64) -> Result<(), StoreError> {
+        let tx = self.conn.unchecked_transaction().map_err(e("shard"))?;
+        let added = tx
+            .execute(
+                "INSERT OR IGNORE INTO shards (job_id, n, name, size, sha256) VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![id, shard.n as i64, shard.name, shard.size as i64, shard.sha256],
+            )
+            .map_err(e("recording a shard"))?;
+        if added > 0 {
+            tx.execute(
+                "UPDATE jobs SET shards_done = shards_done + 1, images_done = images_done + ?2, \
+                 updated_unix = ?3 WHERE id = ?1",
+                params![id, images as i64, now_unix()],
+            )
+            .map_err(e("recording a shard"))?;
+        }
+        tx.commit().map_err(e("recording a shard"))
+    }
+
+    pub fn add_render_seconds(&self, id: &str, seconds: f64) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET render_seconds = render_seconds + ?2 WHERE id = ?1",
+                params![id, seconds],
+            )
+            .map(|_| ())
+            .map_err(e("updating a job"))
+    }
+
+    pub fn shards(&self, id: &str) -> Result<Vec<ShardRecord>, StoreError> {
+        let mut st = self
+            .conn
+            .prepare("SELECT n, name, size, sha256 FROM shards WHERE job_id = ?1 ORDER BY n")
+            .map_err(e("listing shards"))?;
+        let rows = st
+            .query_map([id], |r| {
+                Ok(ShardRecord {
+                    n: r.get::<_, i64>(0)? as u64,
+                    name: r.get(1)?,
+                    size: r.get::<_, i64>(2)? as u64,
+                    sha256: r.get(3)?,
+                })
+            })
+            .map_err(e("listing shards"))?;
+        rows.collect::<Result<_, _>>().map_err(e("listing shards"))
+    }
+
+    /// Jobs per state, for `/metrics`.
+    pub fn counts_by_state(&self) -> Result<Vec<(JobState, u64)>, StoreError> {
+        JobState::ALL
+            .into_iter()
+            .map(|s| {
+                self.conn
+                    .query_row(
+                        "SELECT COUNT(*) FROM jobs WHERE state = ?1",
+                        [s.name()],
+                        |r| r.get::<_, i64>(0),
+                    )
+                    .map(|n| (s, n as u64))
+                    .map_err(e("counting jobs"))
+            })
+            .collect()
+    }
+
+    /// Images rendered and render seconds over all jobs, for `/metrics`.
+    pub fn totals(&self) -> Result<(u64, f64), StoreError> {
+        self.conn
+            .query_row(
+                "SELECT COALESCE(SUM(images_done), 0), COALESCE(SUM(render_seconds), 0) FROM jobs",
+                [],
+                |r| Ok((r.get::<_, i64>(0)? as u64, r.get::<_, f64>(1)?)),
+            )
+            .map_err(e("totals"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jobs_and_shards_persist_across_reopening_and_a_restart_resumes_running_jobs() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("vapo.sqlite");
+        let (a, b) = {
+            let s = Store::open(&db).unwrap();
+            assert_eq!(s.schema_version().unwrap(), MIGRATIONS.len() as i64);
+            let a = s.insert_job("{\"a\":1}", 10, 2).unwrap();
+            let b = s.insert_job("{\"b\":2}", 5, 1).unwrap();
+            assert_eq!(a.state, JobState::Queued);
+            assert!(a.seq < b.seq);
+            s.set_state(&a.id, JobState::Running, None).unwrap();
+            let shard = ShardRecord {
+                n: 0,
+                name: "shard-000000.tar".into(),
+                size: 1024,
+                sha256: "ab".into(),
+            };
+            s.add_shard(&a.id, &shard, 5).unwrap();
+            s.add_shard(&a.id, &shard, 5).unwrap(); // idempotent
+            (a.id, b.id)
+        };
+        let s = Store::open(&db).unwrap();
+        let ja = s.job(&a).unwrap().unwrap();
+        assert_eq!(
+            (ja.state, ja.shards_done, ja.images_done),
+            (JobState::Running, 1, 5)
+        );
+        assert_eq!(s.shards(&a).unwrap().len(), 1);
+        // The running job comes first again, then the queued one; cancelled jobs do not run.
+        assert_eq!(s.next_runnable().unwrap().unwrap().id, a);
+        s.set_state(&a, JobState::Done, None).unwrap();
+        assert_eq!(s.next_runnable().unwrap().unwrap().id, b);
+        assert!(s.cancel(&b).unwrap());
+        assert!(!s.cancel(&b).unwrap());
+        assert!(s.next_runnable().unwrap().is_none());
+        let page = s.jobs(0, 1).unwrap();
+        assert_eq!(page.len(), 1);
+        assert_eq!(s.jobs(page[0].seq, 10).unwrap()[0].id, b);
+        let counts = s.counts_by_state().unwrap();
+        assert!(
+            counts.contains(&(JobState::Done, 1)) && counts.contains(&(JobState::Cancelled, 1))
+        );
+    }
+
+    #[test]
+    fn a_database_from_a_newer_binary_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("vapo.sqlite");
+        {
+            let c = Connection::open(&db).unwrap();
+            c.pragma_update(None, "user_version", 99).unwrap();
+        }
+        let err = Store::open(&db).err().unwrap().to_string();
+        assert!(err.contains("schema version 99 is newer"), "{err}");
+    }
+}

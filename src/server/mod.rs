@@ -1,0 +1,353 @@
+//! `serve`: the HTTP job API (DESIGN section 10), axum on tokio. It holds no business logic: each handler
+//! validates the request's shape, calls [`crate::jobs::service::Service`], and turns the answer into JSON.
+//! Every request gets an `x-request-id`; a middleware checks the bearer token, measures latency for
+//! `/metrics`, and logs internal errors with the request id (clients only see "internal error").
+
+pub mod error;
+pub mod range;
+
+use crate::jobs::service::Service;
+use crate::jobs::store::{JobRecord, JobState};
+use axum::body::{Body, Bytes};
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use error::{ApiError, InternalDetail};
+use range::{parse_range, RangeRequest};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// The OpenAPI 3 document of the API, served at `/openapi.json`.
+pub const OPENAPI: &str = include_str!("openapi.json");
+
+/// Latency histogram buckets (seconds) of `/metrics`.
+const BUCKETS: [f64; 8] = [0.001, 0.005, 0.01, 0.05, 0.1, 0.5, 1.0, 5.0];
+
+/// Request counters for `/metrics`.
+#[derive(Default)]
+pub struct HttpMetrics {
+    requests: AtomicU64,
+    buckets: [AtomicU64; 8],
+    sum_micros: AtomicU64,
+}
+
+/// What the handlers share.
+#[derive(Clone)]
+pub struct AppState {
+    pub service: Arc<Service>,
+    /// Accepted bearer tokens; empty = no authentication (loopback only, checked at start).
+    pub tokens: Arc<Vec<String>>,
+    pub metrics: Arc<HttpMetrics>,
+}
+
+/// The API's router; `body_limit` bounds request bodies (413 beyond it).
+pub fn router(state: AppState, body_limit: usize) -> Router {
+    Router::new()
+        .route("/v1/jobs", get(list_jobs).post(create_job))
+        .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
+        .route("/v1/jobs/{id}/shards", get(list_shards))
+        .route("/v1/jobs/{id}/shards/{n}", get(download_shard))
+        .route(
+            "/healthz",
+            get(|| async { Json(serde_json::json!({"status": "ok"})) }),
+        )
+        .route("/metrics", get(metrics))
+        .route(
+            "/openapi.json",
+            get(|| async { ([(header::CONTENT_TYPE, "application/json")], OPENAPI) }),
+        )
+        .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such endpoint") })
+        .layer(DefaultBodyLimit::max(body_limit))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            around_request,
+        ))
+        .with_state(state)
+}
+
+static REQUEST_SEQ: AtomicU64 = AtomicU64::new(1);
+
+/// Request id, authentication, latency, and logging of internal errors.
+async fn around_request(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let t0 = std::time::Instant::now();
+    let id = format!("req-{}", REQUEST_SEQ.fetch_add(1, Ordering::Relaxed));
+    let path = req.uri().path().to_string();
+    let open = path == "/healthz";
+    let authorised = open
+        || state.tokens.is_empty()
+        || req
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .is_some_and(|t| state.tokens.iter().any(|k| constant_time_eq(k, t.trim())));
+    let mut response = if authorised {
+        next.run(req).await
+    } else {
+        let mut r = ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "missing or wrong bearer token (Authorization: Bearer <token>)",
+        )
+        .into_response();
+        r.headers_mut()
+            .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        r
+    };
+    if let Some(InternalDetail(detail)) = response.extensions_mut().remove::<InternalDetail>() {
+        eprintln!("serve: {id} {path}: internal error: {detail}");
+        *response.body_mut() = Body::from(
+            serde_json::json!({"error": "internal error", "request_id": id}).to_string(),
+        );
+        response.headers_mut().remove(header::CONTENT_LENGTH);
+    }
+    if let Ok(v) = HeaderValue::from_str(&id) {
+        response.headers_mut().insert("x-request-id", v);
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let m = &state.metrics;
+    m.requests.fetch_add(1, Ordering::Relaxed);
+    m.sum_micros
+        .fetch_add((secs * 1e6) as u64, Ordering::Relaxed);
+    for (b, le) in m.buckets.iter().zip(BUCKETS) {
+        if secs <= le {
+            b.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+    response
+}
+
+fn constant_time_eq(a: &str, b: &str) -> bool {
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+            == 0
+}
+
+/// A job as the API shows it.
+fn job_view(j: &JobRecord) -> serde_json::Value {
+    serde_json::json!({
+        "id": j.id,
+        "state": j.state,
+        "images_done": j.images_done,
+        "images_total": j.images_total,
+        "shards_done": j.shards_done,
+        "shards_total": j.shards_total,
+        "adapter": j.adapter,
+        "error": j.error,
+        "created_unix": j.created_unix,
+        "updated_unix": j.updated_unix,
+        "links": {
+            "self": format!("/v1/jobs/{}", j.id),
+            "shards": format!("/v1/jobs/{}/shards", j.id),
+        },
+    })
+}
+
+async fn create_job(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let body = body.map_err(|r| ApiError::field(r.status(), "(body)", r.body_text()))?;
+    if let Some(ct) = headers.get(header::CONTENT_TYPE) {
+        if !ct.to_str().unwrap_or("").starts_with("application/json") {
+            return Err(ApiError::field(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "(body)",
+                "send the job spec as application/json",
+            ));
+        }
+    }
+    let service = state.service.clone();
+    let job = tokio::task::spawn_blocking(move || service.submit(&body))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
+    let location = format!("/v1/jobs/{}", job.id);
+    let mut r = (StatusCode::CREATED, Json(job_view(&job))).into_response();
+    if let Ok(v) = HeaderValue::from_str(&location) {
+        r.headers_mut().insert(header::LOCATION, v);
+    }
+    Ok(r)
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Page {
+    #[serde(default)]
+    after: Option<String>,
+    #[serde(default)]
+    limit: Option<u32>,
+}
+
+async fn list_jobs(
+    State(state): State<AppState>,
+    page: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let Query(page) = page
+        .map_err(|r| ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "(query)", r.body_text()))?;
+    let limit = page.limit.unwrap_or(50);
+    if !(1..=500).contains(&limit) {
+        return Err(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "limit",
+            format!("must be in [1, 500], got {limit}"),
+        ));
+    }
+    let after = match &page.after {
+        None => 0,
+        Some(id) => state.service.job(id)?.seq,
+    };
+    let jobs = state.service.jobs(after, limit)?;
+    let next = (jobs.len() == limit as usize)
+        .then(|| {
+            jobs.last()
+                .map(|j| format!("/v1/jobs?after={}&limit={limit}", j.id))
+        })
+        .flatten();
+    Ok(Json(serde_json::json!({
+        "jobs": jobs.iter().map(job_view).collect::<Vec<_>>(),
+        "next": next,
+    })))
+}
+
+async fn get_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    Ok(Json(job_view(&state.service.job(&id)?)))
+}
+
+async fn cancel_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    Ok(Json(job_view(&state.service.cancel(&id)?)))
+}
+
+async fn list_shards(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let shards = state.service.shards(&id)?;
+    Ok(Json(serde_json::json!({
+        "shards": shards.iter().map(|s| serde_json::json!({
+            "n": s.n,
+            "name": s.name,
+            "size": s.size,
+            "sha256": s.sha256,
+            "url": format!("/v1/jobs/{id}/shards/{}", s.n),
+        })).collect::<Vec<_>>(),
+    })))
+}
+
+async fn download_shard(
+    State(state): State<AppState>,
+    Path((id, n)): Path<(String, String)>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let n: u64 = n.parse().map_err(|_| {
+        ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "n",
+            "must be a shard index",
+        )
+    })?;
+    let (shard, path) = state.service.shard_file(&id, n)?;
+    let internal = |e: std::io::Error| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("{}: {e}", path.display()),
+        )
+    };
+    let mut file = tokio::fs::File::open(&path).await.map_err(internal)?;
+    let len = shard.size;
+    let range = parse_range(
+        headers.get(header::RANGE).and_then(|v| v.to_str().ok()),
+        len,
+    );
+    use tokio::io::{AsyncReadExt, AsyncSeekExt};
+    let (status, start, count) = match range {
+        RangeRequest::Whole => (StatusCode::OK, 0, len),
+        RangeRequest::Part { start, end } => (StatusCode::PARTIAL_CONTENT, start, end - start + 1),
+        RangeRequest::Unsatisfiable => {
+            let mut r = ApiError::field(
+                StatusCode::RANGE_NOT_SATISFIABLE,
+                "Range",
+                format!("the shard has {len} bytes"),
+            )
+            .into_response();
+            if let Ok(v) = HeaderValue::from_str(&format!("bytes */{len}")) {
+                r.headers_mut().insert(header::CONTENT_RANGE, v);
+            }
+            return Ok(r);
+        }
+    };
+    file.seek(std::io::SeekFrom::Start(start))
+        .await
+        .map_err(internal)?;
+    let body = Body::from_stream(tokio_util::io::ReaderStream::new(file.take(count)));
+    let mut r = Response::new(body);
+    *r.status_mut() = status;
+    let h = r.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/x-tar"),
+    );
+    h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(count));
+    if let Ok(v) = HeaderValue::from_str(&format!("\"{}\"", shard.sha256)) {
+        h.insert(header::ETAG, v);
+    }
+    if status == StatusCode::PARTIAL_CONTENT {
+        if let Ok(v) = HeaderValue::from_str(&format!("bytes {start}-{}/{len}", start + count - 1))
+        {
+            h.insert(header::CONTENT_RANGE, v);
+        }
+    }
+    Ok(r)
+}
+
+async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
+    let m = state.service.metrics()?;
+    let (counts, images, seconds) = (m.jobs_by_state, m.images_rendered, m.render_seconds);
+    let mut s = String::new();
+    s.push_str("# HELP vapo_jobs Jobs by state.\n# TYPE vapo_jobs gauge\n");
+    for (st, n) in &counts {
+        s.push_str(&format!("vapo_jobs{{state=\"{}\"}} {n}\n", st.name()));
+    }
+    let queued = counts
+        .iter()
+        .find(|(st, _)| *st == JobState::Queued)
+        .map_or(0, |c| c.1);
+    s.push_str("# HELP vapo_queue_depth Jobs waiting to run.\n# TYPE vapo_queue_depth gauge\n");
+    s.push_str(&format!("vapo_queue_depth {queued}\n"));
+    s.push_str("# HELP vapo_images_rendered_total Images in complete shards.\n# TYPE vapo_images_rendered_total counter\n");
+    s.push_str(&format!("vapo_images_rendered_total {images}\n"));
+    s.push_str("# HELP vapo_render_seconds_total Seconds spent rendering finished jobs.\n# TYPE vapo_render_seconds_total counter\n");
+    s.push_str(&format!("vapo_render_seconds_total {seconds}\n"));
+    let m = &state.metrics;
+    s.push_str("# HELP vapo_http_request_duration_seconds HTTP request latency.\n# TYPE vapo_http_request_duration_seconds histogram\n");
+    for (b, le) in m.buckets.iter().zip(BUCKETS) {
+        s.push_str(&format!(
+            "vapo_http_request_duration_seconds_bucket{{le=\"{le}\"}} {}\n",
+            b.load(Ordering::Relaxed)
+        ));
+    }
+    let total = m.requests.load(Ordering::Relaxed);
+    s.push_str(&format!(
+        "vapo_http_request_duration_seconds_bucket{{le=\"+Inf\"}} {total}\n"
+    ));
+    s.push_str(&format!(
+        "vapo_http_request_duration_seconds_sum {}\n",
+        m.sum_micros.load(Ordering::Relaxed) as f64 / 1e6
+    ));
+    s.push_str(&format!(
+        "vapo_http_request_duration_seconds_count {total}\n"
+    ));
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], s).into_response())
+}

@@ -1,0 +1,328 @@
+//! `serve` through the real binary on loopback: a job POSTed, polled to completion and downloaded equals
+//! a `batch` run byte for byte (sha256 listed, Range requests); SIGKILL in the middle of a job and a
+//! restart give the same bytes; bad requests get their 4xx with a JSON body naming the field and leave
+//! nothing behind; tokens are required when configured and non-loopback binds are refused without them.
+
+mod common;
+
+use common::bin;
+use common::http::{request, HttpResponse};
+use sha2::{Digest, Sha256};
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+
+const TOKEN: &str = "test-token-123";
+
+/// 7 images in shards of 2 (4 shards), webdataset layout, 160x120.
+const SPEC: &str = r#"{
+  "objects": [{"builtin": "mug"}, {"builtin": "brick"}, {"builtin": "rock"}],
+  "counts": {"images": 7, "views_per_scene": 3, "objects_per_scene": [2, 3]},
+  "camera": {"fx": 200, "fy": 200, "cx": 80, "cy": 60, "width": 160, "height": 120},
+  "scene": {"camera_distance": [400, 550]},
+  "keypoints": {"n": 64, "k": 8},
+  "output": {"chunk_size": 2, "layout": "webdataset"},
+  "seed": 21
+}"#;
+
+struct Server {
+    child: Child,
+    addr: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start(data: &Path, roots: &[&Path], extra_env: &[(&str, &str)]) -> Server {
+    let mut c = Command::new(bin());
+    c.args([
+        "serve",
+        "--data",
+        data.to_str().unwrap(),
+        "--addr",
+        "127.0.0.1:0",
+    ])
+    .args(["--max-body", "65536", "--max-images", "1000"])
+    .env("VAPO_TOKENS", TOKEN)
+    .env("RAYON_NUM_THREADS", "2")
+    .env_remove("VAPO_FAULT_AFTER_IMAGES")
+    .stderr(Stdio::piped())
+    .stdout(Stdio::null());
+    for r in roots {
+        c.args(["--models-root", r.to_str().unwrap()]);
+    }
+    for (k, v) in extra_env {
+        c.env(k, v);
+    }
+    let mut child = c.spawn().unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let addr = loop {
+        let line = lines
+            .next()
+            .expect("serve exited before listening")
+            .unwrap();
+        if let Some(a) = line.strip_prefix("listening on http://") {
+            break a.to_string();
+        }
+    };
+    // Keep draining stderr so the server never blocks on a full pipe.
+    std::thread::spawn(move || for _ in lines.by_ref() {});
+    Server { child, addr }
+}
+
+fn auth() -> [(&'static str, &'static str); 2] {
+    [
+        ("Authorization", "Bearer test-token-123"),
+        ("Content-Type", "application/json"),
+    ]
+}
+
+fn get(s: &Server, path: &str) -> HttpResponse {
+    request(&s.addr, "GET", path, &auth(), b"")
+}
+
+fn wait_done(s: &Server, id: &str) -> serde_json::Value {
+    let t0 = std::time::Instant::now();
+    loop {
+        let j = get(s, &format!("/v1/jobs/{id}")).json();
+        match j["state"].as_str().unwrap() {
+            "done" => return j,
+            "failed" | "cancelled" => panic!("job ended {j}"),
+            _ => {}
+        }
+        assert!(t0.elapsed().as_secs() < 600, "job did not finish: {j}");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
+/// Every shard downloaded, checked against its listed sha256, as (name, bytes).
+fn download_all(s: &Server, id: &str) -> Vec<(String, Vec<u8>)> {
+    let list = get(s, &format!("/v1/jobs/{id}/shards")).json();
+    let mut out = Vec::new();
+    for sh in list["shards"].as_array().unwrap() {
+        let r = get(s, sh["url"].as_str().unwrap());
+        assert_eq!(r.status, 200);
+        assert_eq!(r.body.len() as u64, sh["size"].as_u64().unwrap());
+        assert_eq!(
+            format!("{:x}", Sha256::digest(&r.body)),
+            sh["sha256"].as_str().unwrap()
+        );
+        out.push((sh["name"].as_str().unwrap().to_string(), r.body));
+    }
+    out
+}
+
+fn batch_reference(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let spec = dir.join("spec.json");
+    std::fs::write(&spec, SPEC).unwrap();
+    let out = dir.join("ref");
+    let o = Command::new(bin())
+        .args([
+            "batch",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RAYON_NUM_THREADS", "1")
+        .env_remove("VAPO_FAULT_AFTER_IMAGES")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (0..4)
+        .map(|n| {
+            let name = format!("shard-{n:06}.tar");
+            let bytes = std::fs::read(out.join(&name)).unwrap();
+            (name, bytes)
+        })
+        .collect()
+}
+
+#[test]
+fn a_posted_job_downloads_as_the_batch_bytes_and_survives_sigkill() {
+    let tmp = tempfile::tempdir().unwrap();
+    let want = batch_reference(tmp.path());
+    let data = tmp.path().join("data");
+    let s = start(&data, &[], &[]);
+    assert_eq!(request(&s.addr, "GET", "/healthz", &[], b"").status, 200);
+    let r = request(&s.addr, "POST", "/v1/jobs", &auth(), SPEC.as_bytes());
+    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    let job = r.json();
+    let id = job["id"].as_str().unwrap().to_string();
+    assert_eq!(
+        r.header("location"),
+        Some(format!("/v1/jobs/{id}").as_str())
+    );
+    assert_eq!(job["images_total"], 7);
+    assert_eq!(job["shards_total"], 4);
+    let done = wait_done(&s, &id);
+    assert_eq!(done["images_done"], 7);
+    assert!(done["adapter"].as_str().is_some());
+    assert_eq!(download_all(&s, &id), want);
+    // Range: a middle slice, a suffix, and an unsatisfiable one.
+    let url = format!("/v1/jobs/{id}/shards/1");
+    let full = &want[1].1;
+    let mut h = auth().to_vec();
+    h.push(("Range", "bytes=1000-1999"));
+    let r = request(&s.addr, "GET", &url, &h, b"");
+    assert_eq!(r.status, 206);
+    assert_eq!(r.body, full[1000..2000]);
+    assert_eq!(
+        r.header("content-range").unwrap(),
+        format!("bytes 1000-1999/{}", full.len())
+    );
+    h.pop();
+    h.push(("Range", "bytes=-512"));
+    assert_eq!(
+        request(&s.addr, "GET", &url, &h, b"").body,
+        full[full.len() - 512..]
+    );
+    h.pop();
+    let far = format!("bytes={}-", full.len());
+    h.push(("Range", &far));
+    assert_eq!(request(&s.addr, "GET", &url, &h, b"").status, 416);
+    // Metrics and the listing.
+    let m = String::from_utf8(get(&s, "/metrics").body).unwrap();
+    assert!(m.contains("vapo_jobs{state=\"done\"} 1"), "{m}");
+    assert!(m.contains("vapo_images_rendered_total 7"), "{m}");
+    let list = get(&s, "/v1/jobs?limit=10").json();
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 1);
+    assert_eq!(get(&s, "/openapi.json").json()["openapi"], "3.0.3");
+
+    // SIGKILL in the middle of a second job, then a restart: the job completes with the same bytes.
+    let r = request(&s.addr, "POST", "/v1/jobs", &auth(), SPEC.as_bytes());
+    let id2 = r.json()["id"].as_str().unwrap().to_string();
+    let t0 = std::time::Instant::now();
+    loop {
+        let j = get(&s, &format!("/v1/jobs/{id2}")).json();
+        if j["shards_done"].as_u64().unwrap() >= 1 || j["state"] == "done" {
+            break;
+        }
+        assert!(t0.elapsed().as_secs() < 600);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let before = get(&s, &format!("/v1/jobs/{id2}")).json();
+    drop(s); // SIGKILL
+    eprintln!("killed with {} of 4 shards done", before["shards_done"]);
+    let s = start(&data, &[], &[]);
+    wait_done(&s, &id2);
+    assert_eq!(download_all(&s, &id2), want);
+    drop(s);
+
+    // The fault hook aborts the server after 3 images of a third job; a restart completes it.
+    let mut s = start(&data, &[], &[("VAPO_FAULT_AFTER_IMAGES", "3")]);
+    let r = request(&s.addr, "POST", "/v1/jobs", &auth(), SPEC.as_bytes());
+    let id3 = r.json()["id"].as_str().unwrap().to_string();
+    let status = s.child.wait().unwrap();
+    assert!(!status.success(), "the fault hook did not abort the server");
+    let s = start(&data, &[], &[]);
+    wait_done(&s, &id3);
+    assert_eq!(download_all(&s, &id3), want);
+}
+
+#[test]
+fn bad_requests_get_their_4xx_and_write_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("models");
+    std::fs::create_dir_all(&root).unwrap();
+    let outside = tmp.path().join("secret.ply");
+    std::fs::write(&outside, b"ply\n").unwrap();
+    std::os::unix::fs::symlink(&outside, root.join("link.ply")).unwrap();
+    let data = tmp.path().join("data");
+    let s = start(&data, &[&root], &[]);
+    let spec_with = |objects: &str| {
+        SPEC.replace(
+            r#"[{"builtin": "mug"}, {"builtin": "brick"}, {"builtin": "rock"}]"#,
+            objects,
+        )
+    };
+    let cases: Vec<(String, u16, &str)> = vec![
+        ("{".into(), 422, "(spec)"),
+        (
+            SPEC.replace("\"seed\": 21", "\"seed\": 21, \"colour\": 1"),
+            422,
+            "",
+        ),
+        (
+            SPEC.replace("\"chunk_size\": 2", "\"chunk_size\": 0"),
+            422,
+            "output.chunk_size",
+        ),
+        (
+            SPEC.replace("\"images\": 7", "\"images\": 5000"),
+            413,
+            "counts.images",
+        ),
+        (
+            spec_with(r#"[{"mesh": "../secret.ply", "obj_id": 1}]"#),
+            403,
+            "objects[0].mesh",
+        ),
+        (
+            spec_with(&format!(
+                r#"[{{"mesh": "{}", "obj_id": 1}}]"#,
+                outside.display()
+            )),
+            403,
+            "objects[0].mesh",
+        ),
+        (
+            spec_with(r#"[{"mesh": "link.ply", "obj_id": 1}]"#),
+            403,
+            "objects[0].mesh",
+        ),
+        (" ".repeat(70_000), 413, "(body)"),
+    ];
+    for (body, status, field) in &cases {
+        let r = request(&s.addr, "POST", "/v1/jobs", &auth(), body.as_bytes());
+        assert_eq!(r.status, *status, "{}", String::from_utf8_lossy(&r.body));
+        let j = r.json();
+        assert!(j["error"].as_str().is_some_and(|e| !e.is_empty()));
+        if !field.is_empty() {
+            assert_eq!(j["field"], *field, "{j}");
+        }
+    }
+    // Tokens: none, wrong, and the right one on a read.
+    let no = request(&s.addr, "GET", "/v1/jobs", &[], b"");
+    assert_eq!(no.status, 401);
+    assert!(no.json()["error"]
+        .as_str()
+        .unwrap()
+        .contains("bearer token"));
+    let wrong = request(
+        &s.addr,
+        "GET",
+        "/v1/jobs",
+        &[("Authorization", "Bearer nope")],
+        b"",
+    );
+    assert_eq!(wrong.status, 401);
+    assert_eq!(get(&s, "/v1/jobs/j999").status, 404);
+    assert_eq!(get(&s, "/v1/jobs?limit=0").status, 422);
+    assert_eq!(get(&s, "/v1/jobs?limt=3").status, 422);
+    // Nothing was queued or written.
+    assert_eq!(
+        get(&s, "/v1/jobs").json()["jobs"].as_array().unwrap().len(),
+        0
+    );
+    assert_eq!(std::fs::read_dir(data.join("jobs")).unwrap().count(), 0);
+    drop(s);
+    // Without tokens a non-loopback bind is refused, saying why.
+    let o = Command::new(bin())
+        .args([
+            "serve",
+            "--data",
+            data.to_str().unwrap(),
+            "--addr",
+            "0.0.0.0:0",
+        ])
+        .env_remove("VAPO_TOKENS")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr)
+        .contains("refusing to serve 0.0.0.0:0 without authentication"));
+}
