@@ -1,0 +1,133 @@
+//! The scale-out recipes in docker/ run for real: the exact command of the Kubernetes Indexed Job manifest
+//! and the Slurm array script, run locally once per index with the index variables their schedulers set,
+//! together give the same bytes as one `batch` run; the Dockerfile builds with the README's command.
+
+mod common;
+
+use common::{bin, snapshot};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const SPEC: &str = r#"{
+  "objects": [{"builtin": "can"}, {"builtin": "spool"}],
+  "counts": {"images": 8, "views_per_scene": 2, "objects_per_scene": [1, 2]},
+  "camera": {"fx": 200, "fy": 200, "cx": 80, "cy": 60, "width": 160, "height": 120},
+  "scene": {"camera_distance": [400, 550]},
+  "keypoints": {"n": 64, "k": 8},
+  "output": {"chunk_size": 2},
+  "seed": 9
+}"#;
+
+fn docker(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("docker")
+        .join(name)
+}
+
+fn without_job_json(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    snapshot(dir)
+        .into_iter()
+        .filter(|(p, _)| p != Path::new("job.json"))
+        .collect()
+}
+
+fn run_ok(c: &mut Command) {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("job.json");
+    std::fs::write(&spec, SPEC).unwrap();
+    let one = tmp.path().join("one");
+    run_ok(
+        Command::new(bin())
+            .args([
+                "batch",
+                spec.to_str().unwrap(),
+                "--out",
+                one.to_str().unwrap(),
+            ])
+            .env_remove("JOB_COMPLETION_INDEX")
+            .env_remove("SLURM_ARRAY_TASK_ID"),
+    );
+    let want = without_job_json(&one);
+
+    // Kubernetes: the container's command and the number of completions, from the manifest.
+    let manifest = std::fs::read_to_string(docker("k8s-indexed-job.yaml")).unwrap();
+    let command: Vec<String> = manifest
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("command:"))
+        .map(|c| serde_json::from_str(c.trim()).expect("command is a one-line JSON-style list"))
+        .expect("a command line");
+    let completions: u32 = manifest
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("completions:"))
+        .and_then(|n| n.trim().parse().ok())
+        .expect("completions");
+    assert_eq!(command[0], "vapo-synth");
+    let k8s_out = tmp.path().join("k8s");
+    for i in 0..completions {
+        let args: Vec<String> = command[1..]
+            .iter()
+            .map(|a| match a.as_str() {
+                "/jobs/job.json" => spec.display().to_string(),
+                "/out" => k8s_out.display().to_string(),
+                other => other.to_string(),
+            })
+            .collect();
+        run_ok(
+            Command::new(bin())
+                .args(&args)
+                .env("JOB_COMPLETION_INDEX", i.to_string())
+                .env_remove("SLURM_ARRAY_TASK_ID"),
+        );
+    }
+    assert_eq!(without_job_json(&k8s_out), want, "Kubernetes indices");
+
+    // Slurm: the script itself, once per array index (an array starting at 1, to check the offset).
+    let script = std::fs::read_to_string(docker("slurm-array.sh")).unwrap();
+    let array = script
+        .lines()
+        .find_map(|l| l.strip_prefix("#SBATCH --array="))
+        .expect("#SBATCH --array");
+    let (a, b) = array.split_once('-').unwrap();
+    let count = b.trim().parse::<u32>().unwrap() - a.trim().parse::<u32>().unwrap() + 1;
+    let slurm_out = tmp.path().join("slurm");
+    let bin_dir = bin().parent().unwrap().to_path_buf();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    for task in 1..=count {
+        run_ok(
+            Command::new("bash")
+                .arg(docker("slurm-array.sh"))
+                .env("PATH", &path)
+                .env("JOB", &spec)
+                .env("OUT", &slurm_out)
+                .env("SLURM_ARRAY_TASK_ID", task.to_string())
+                .env("SLURM_ARRAY_TASK_MIN", "1")
+                .env("SLURM_ARRAY_TASK_COUNT", count.to_string())
+                .env_remove("JOB_COMPLETION_INDEX"),
+        );
+    }
+    assert_eq!(without_job_json(&slurm_out), want, "Slurm array tasks");
+}
+
+#[test]
+fn the_dockerfile_builds_with_the_readme_command() {
+    let dockerfile = std::fs::read_to_string(docker("Dockerfile")).unwrap();
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let builds: Vec<&str> = dockerfile
+        .lines()
+        .filter_map(|l| l.strip_prefix("RUN cargo "))
+        .collect();
+    assert_eq!(builds, ["build --release --locked"]);
+    assert!(readme.contains("cargo build --release --locked"));
+    assert!(dockerfile.contains("mesa-vulkan-drivers libvulkan1"));
+}
