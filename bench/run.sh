@@ -10,6 +10,7 @@
 #   bash bench/run.sh render-gt  # geometry frames/s (masks, gt_info, labels) vs pyrender
 #   bash bench/run.sh render     # PBR frames written/s (rgb, depth, masks, gt_info, labels) vs pyrender
 #   bash bench/run.sh batch      # batch images/s on 1 core vs 2 (taskset), peak RSS 1,000 vs 10,000 images
+#   bash bench/run.sh serve      # the HTTP service under 200 polling clients and 20 submitted jobs
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -184,4 +185,9 @@ EOF
     emit "$("$PY" -c "import json; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth batch (memory)', 'images': s['images'], 'seconds': round(s['seconds'], 1), 'peak_rss_mib': round(s['peak_rss_bytes'] / 2**20, 1)}))")"
     rm -rf "$d"
   done
+fi
+
+if [[ $what == all || $what == serve ]]; then
+  # Load: 20 jobs submitted at once, 200 clients polling status for 60 s; errors, lost jobs, p50/p99.
+  emit "$("$PY" bench/load_serve.py "$B" --clients 200 --jobs 20 --seconds 60)"
 fi

@@ -245,6 +245,9 @@ enum Command {
         /// Largest request body in bytes.
         #[arg(long, default_value_t = 1 << 20)]
         max_body: usize,
+        /// Largest object upload (POST /v1/objects) in bytes.
+        #[arg(long, default_value_t = 256 << 20)]
+        max_upload: usize,
         /// Most images per job.
         #[arg(long, default_value_t = 1_000_000)]
         max_images: u64,
@@ -599,6 +602,7 @@ fn run() -> Result<()> {
             models_roots,
             tokens,
             max_body,
+            max_upload,
             max_images,
             max_pixels,
         } => serve(
@@ -606,7 +610,7 @@ fn run() -> Result<()> {
             addr,
             models_roots,
             tokens,
-            max_body,
+            (max_body, max_upload),
             max_images,
             max_pixels,
         )?,
@@ -689,7 +693,7 @@ fn serve(
     addr: std::net::SocketAddr,
     models_roots: Vec<PathBuf>,
     tokens_file: Option<PathBuf>,
-    max_body: usize,
+    (max_body, max_upload): (usize, usize),
     max_images: u64,
     max_pixels: u64,
 ) -> anyhow::Result<()> {
@@ -747,7 +751,7 @@ fn serve(
             .await
             .map_err(|e| anyhow::anyhow!("binding {addr}: {e}"))?;
         eprintln!("listening on http://{}", listener.local_addr()?);
-        axum::serve(listener, router(state, max_body))
+        axum::serve(listener, router(state, max_body, max_upload))
             .with_graceful_shutdown(async {
                 let _ = tokio::signal::ctrl_c().await;
             })

@@ -46,7 +46,14 @@ fn start(data: &Path, roots: &[&Path], extra_env: &[(&str, &str)]) -> Server {
         "--addr",
         "127.0.0.1:0",
     ])
-    .args(["--max-body", "65536", "--max-images", "1000"])
+    .args([
+        "--max-body",
+        "65536",
+        "--max-images",
+        "1000",
+        "--max-upload",
+        "4000000",
+    ])
     .env("VAPO_TOKENS", TOKEN)
     .env("RAYON_NUM_THREADS", "2")
     .env_remove("VAPO_FAULT_AFTER_IMAGES")
@@ -325,4 +332,126 @@ fn bad_requests_get_their_4xx_and_write_nothing() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr)
         .contains("refusing to serve 0.0.0.0:0 without authentication"));
+}
+
+#[test]
+fn uploaded_objects_are_content_addressed_checked_and_render() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let s = start(&data, &[], &[]);
+    let mesh = vapo_synth::objects::Builtin::Mug.mesh();
+    let mut ply = Vec::new();
+    vapo_synth::objects::ply::write_ply_binary(&mesh, &mut ply);
+    let octet = [
+        ("Authorization", "Bearer test-token-123"),
+        ("Content-Type", "application/octet-stream"),
+    ];
+    let r = request(
+        &s.addr,
+        "POST",
+        "/v1/objects?filename=mug.ply",
+        &octet,
+        &ply,
+    );
+    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    let again = request(
+        &s.addr,
+        "POST",
+        "/v1/objects?filename=mug.ply",
+        &octet,
+        &ply,
+    );
+    assert_eq!(
+        (again.status, again.json()["id"].as_str().unwrap()),
+        (200, id.as_str())
+    );
+    // A bundle: OBJ + MTL in a tar.
+    let dir = tmp.path().join("bundle");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("tet.obj"),
+        "mtllib tet.mtl\nv 0 0 0\nv 40 0 0\nv 0 40 0\nv 0 0 40\nusemtl red\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("tet.mtl"), "newmtl red\nKd 0.8 0.1 0.1\n").unwrap();
+    let mut tar = Vec::new();
+    let members: Vec<(String, &Path)> = vec![
+        ("tet.mtl".into(), &dir.join("tet.mtl")),
+        ("tet.obj".into(), &dir.join("tet.obj")),
+    ]
+    .into_iter()
+    .map(|(n, p)| (n, Box::leak(Box::new(p.to_path_buf())).as_path()))
+    .collect();
+    vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
+    let tar_h = [
+        ("Authorization", "Bearer test-token-123"),
+        ("Content-Type", "application/x-tar"),
+    ];
+    let b = request(&s.addr, "POST", "/v1/objects", &tar_h, &tar);
+    assert_eq!(b.status, 201, "{}", String::from_utf8_lossy(&b.body));
+    assert_eq!(b.json()["mesh"], "tet.obj");
+    // Refused uploads leave nothing behind.
+    let stored = || std::fs::read_dir(data.join("objects")).unwrap().count();
+    let before = stored();
+    let truncated = &ply[..ply.len() / 2];
+    let bad = request(
+        &s.addr,
+        "POST",
+        "/v1/objects?filename=mug2.ply",
+        &octet,
+        truncated,
+    );
+    assert_eq!(bad.status, 422);
+    assert_eq!(bad.json()["field"], "mug2.ply");
+    let trav = request(
+        &s.addr,
+        "POST",
+        "/v1/objects?filename=../x.ply",
+        &octet,
+        &ply,
+    );
+    assert_eq!(
+        (trav.status, trav.json()["field"].as_str().unwrap()),
+        (422, "../x.ply")
+    );
+    let none = request(&s.addr, "POST", "/v1/objects", &octet, &ply);
+    assert_eq!(
+        (none.status, none.json()["field"].as_str().unwrap()),
+        (422, "filename")
+    );
+    let big = vec![0u8; 4_100_000];
+    let r = request(
+        &s.addr,
+        "POST",
+        "/v1/objects?filename=big.ply",
+        &octet,
+        &big,
+    );
+    assert_eq!(r.status, 413, "{}", String::from_utf8_lossy(&r.body));
+    assert_eq!(stored(), before);
+    // A job using the uploaded objects, and one naming an unknown object.
+    let spec = SPEC
+        .replace(
+            r#"[{"builtin": "mug"}, {"builtin": "brick"}, {"builtin": "rock"}]"#,
+            &format!(
+                r#"[{{"object": "{id}", "obj_id": 1}}, {{"builtin": "brick"}}],
+  "distractors": [{{"object": "{}", "obj_id": 9}}]"#,
+                b.json()["id"].as_str().unwrap()
+            ),
+        )
+        .replace(
+            r#""objects_per_scene": [2, 3]"#,
+            r#""objects_per_scene": [2, 3], "distractors_per_scene": [1, 1]"#,
+        );
+    let r = request(&s.addr, "POST", "/v1/jobs", &auth(), spec.as_bytes());
+    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    let done = wait_done(&s, r.json()["id"].as_str().unwrap());
+    assert_eq!(done["images_done"], 7);
+    let unknown = spec.replace(&id, "o0000000000000000");
+    let r = request(&s.addr, "POST", "/v1/jobs", &auth(), unknown.as_bytes());
+    assert_eq!(
+        (r.status, r.json()["field"].as_str().unwrap()),
+        (422, "objects[0].object")
+    );
 }

@@ -33,6 +33,7 @@ use crate::jobs::progress::Progress;
 use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
 use crate::labels::instance::{label_instance_with, KeypointSet, LabelTables, VisibilitySources};
 use crate::labels::MaskView;
+use crate::objects::bundle::stored_mesh;
 use crate::objects::card::ObjectCard;
 use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
@@ -91,11 +92,13 @@ pub struct JobObject {
     pub label: String,
 }
 
-/// Loads the objects of a spec list (`objects` or `distractors`), paths relative to `base`.
+/// Loads the objects of a spec list (`objects` or `distractors`), paths relative to `base`, uploaded
+/// objects from `uploads` (the service's object store; `None` outside the service).
 pub fn resolve_objects(
     entries: &[ObjectEntry],
     list: &str,
     base: &Path,
+    uploads: Option<&Path>,
 ) -> Result<Vec<JobObject>, RenderJobError> {
     let mut out: Vec<JobObject> = Vec::new();
     for (i, e) in entries.iter().enumerate() {
@@ -172,6 +175,25 @@ pub fn resolve_objects(
                 let info = ModelInfo::compute(&m.positions);
                 add(*obj_id, m, info, path.display().to_string())?;
             }
+            ObjectEntry::Uploaded {
+                object,
+                obj_id,
+                scale,
+            } => {
+                let root = uploads.ok_or_else(|| {
+                    err(format!(
+                        "{at}.object: uploaded objects are only available to jobs of `serve`"
+                    ))
+                })?;
+                let path = stored_mesh(root, object)
+                    .map_err(|e| err(format!("{at}.object: {}", e.message)))?;
+                let mut m = load_mesh_file(&path).map_err(|e| err(format!("{at}.object: {e}")))?;
+                if *scale != 1.0 {
+                    m.scale(*scale);
+                }
+                let info = ModelInfo::compute(&m.positions);
+                add(*obj_id, m, info, format!("upload:{object}"))?;
+            }
         }
     }
     Ok(out)
@@ -207,6 +229,8 @@ pub struct RunOptions<'a> {
     pub cancel: Option<Arc<AtomicBool>>,
     /// Called with the manifest of every complete shard: those found complete, then each as it completes.
     pub on_shard: Option<&'a (dyn Fn(&Manifest) + Sync)>,
+    /// The service's store of uploaded objects (`ObjectEntry::Uploaded`).
+    pub uploads: Option<PathBuf>,
 }
 
 /// One rendered view on its way to the encoders.
@@ -576,8 +600,9 @@ pub fn run_job(
             out.display()
         )));
     }
-    let targets = resolve_objects(&spec.objects, "objects", base)?;
-    let distractors = resolve_objects(&spec.distractors, "distractors", base)?;
+    let uploads = opts.uploads.as_deref();
+    let targets = resolve_objects(&spec.objects, "objects", base, uploads)?;
+    let distractors = resolve_objects(&spec.distractors, "distractors", base, uploads)?;
     let backgrounds = background_files(spec, base)?;
     let environment_map = match &spec.lights.environment_map {
         Some(p) => Some(Arc::new(

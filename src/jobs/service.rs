@@ -90,6 +90,30 @@ impl Service {
         self.store.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// Where uploaded objects live.
+    pub fn objects_dir(&self) -> PathBuf {
+        self.config.data.join("objects")
+    }
+
+    /// Stores an uploaded object: one file (`name`, bytes) or the members of a tar bundle. Returns the
+    /// object's id, its mesh file, and whether it was new.
+    pub fn upload_object(
+        &self,
+        files: Vec<(String, Vec<u8>)>,
+    ) -> Result<(String, String, bool), ServiceError> {
+        let size: u64 = files.iter().map(|f| f.1.len() as u64).sum();
+        let n = files.len() as u64;
+        let (id, mesh, new) = crate::objects::bundle::store_bundle(&self.objects_dir(), &files)
+            .map_err(|e| ServiceError::Invalid {
+                field: e.file,
+                message: e.message,
+            })?;
+        self.store()
+            .add_object(&id, &mesh, n, size)
+            .map_err(internal)?;
+        Ok((id, mesh, new))
+    }
+
     /// Where job `id` writes.
     pub fn job_dir(&self, id: &str) -> PathBuf {
         self.config.data.join("jobs").join(id)
@@ -136,6 +160,14 @@ impl Service {
                     }
                     ObjectEntry::Mesh { mesh, .. } => {
                         self.check_path(&format!("{name}[{i}].mesh"), mesh)?
+                    }
+                    ObjectEntry::Uploaded { object, .. } => {
+                        if !self.store().has_object(object).map_err(internal)? {
+                            return Err(ServiceError::Invalid {
+                                field: format!("{name}[{i}].object"),
+                                message: format!("no uploaded object {object} (POST /v1/objects)"),
+                            });
+                        }
                     }
                 }
             }
@@ -322,6 +354,7 @@ impl Service {
                 progress: false,
                 cancel: Some(cancel.clone()),
                 on_shard: Some(&on_shard),
+                uploads: Some(self.objects_dir()),
             };
             run_job(&spec, &base, &self.job_dir(&id), &opts)
                 .map(|s| s.render_seconds)
@@ -338,6 +371,11 @@ impl Service {
             }
             Err(e) => {
                 eprintln!("serve: job {id} failed: {e}");
+                // The client sees paths relative to the data folder and model roots, not the server's.
+                let mut e = e.replace(&format!("{}/", self.config.data.display()), "");
+                for r in &self.canonical_roots {
+                    e = e.replace(&format!("{}/", r.display()), "");
+                }
                 log_err(self.store().set_state(&id, JobState::Failed, Some(&e)));
             }
         }

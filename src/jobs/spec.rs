@@ -53,6 +53,13 @@ pub enum ObjectEntry {
         #[serde(default = "one")]
         scale: f64,
     },
+    /// An object uploaded to the service (`POST /v1/objects`), by its content id.
+    Uploaded {
+        object: String,
+        obj_id: u32,
+        #[serde(default = "one")]
+        scale: f64,
+    },
 }
 
 fn one() -> f64 {
@@ -456,7 +463,8 @@ impl JobSpec {
                     ObjectEntry::Models { ids: Some(ids), .. } if ids.is_empty() => {
                         return fail(&format!("{p}.ids"), "must not be empty (omit it for all)");
                     }
-                    ObjectEntry::Mesh { scale, obj_id, .. } => {
+                    ObjectEntry::Mesh { scale, obj_id, .. }
+                    | ObjectEntry::Uploaded { scale, obj_id, .. } => {
                         if !(scale.is_finite() && *scale > 0.0) {
                             return fail(
                                 &format!("{p}.scale"),

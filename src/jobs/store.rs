@@ -33,6 +33,14 @@ pub const MIGRATIONS: &[&str] = &[
         sha256 TEXT NOT NULL,
         PRIMARY KEY (job_id, n)
     );",
+    // 2: uploaded objects (content-addressed; files under DATA/objects/{id}/).
+    "CREATE TABLE objects (
+        id TEXT PRIMARY KEY,
+        mesh TEXT NOT NULL,
+        files INTEGER NOT NULL,
+        size INTEGER NOT NULL,
+        created_unix INTEGER NOT NULL
+    );",
 ];
 
 /// A job's state.
@@ -339,6 +347,34 @@ impl Store {
             })
             .map_err(e("listing shards"))?;
         rows.collect::<Result<_, _>>().map_err(e("listing shards"))
+    }
+
+    /// Records an uploaded object (idempotent: the id is its content).
+    pub fn add_object(
+        &self,
+        id: &str,
+        mesh: &str,
+        files: u64,
+        size: u64,
+    ) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "INSERT OR IGNORE INTO objects (id, mesh, files, size, created_unix) \
+                 VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![id, mesh, files as i64, size as i64, now_unix()],
+            )
+            .map(|_| ())
+            .map_err(e("recording an object"))
+    }
+
+    /// Whether an uploaded object is recorded.
+    pub fn has_object(&self, id: &str) -> Result<bool, StoreError> {
+        self.conn
+            .query_row("SELECT COUNT(*) FROM objects WHERE id = ?1", [id], |r| {
+                r.get::<_, i64>(0)
+            })
+            .map(|n| n > 0)
+            .map_err(e("reading an object"))
     }
 
     /// Jobs per state, for `/metrics`.

@@ -1,6 +1,7 @@
 //! Objects: mesh I/O, normals, model info, built-in shapes, keypoints (FPS), k-NN, PPR matrix and cards.
 
 pub mod builtin;
+pub mod bundle;
 pub mod card;
 pub mod error;
 pub mod gltf_mesh;

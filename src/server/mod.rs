@@ -14,7 +14,7 @@ use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::{Json, Router};
 use error::{ApiError, InternalDetail};
 use range::{parse_range, RangeRequest};
@@ -44,9 +44,13 @@ pub struct AppState {
     pub metrics: Arc<HttpMetrics>,
 }
 
-/// The API's router; `body_limit` bounds request bodies (413 beyond it).
-pub fn router(state: AppState, body_limit: usize) -> Router {
+/// The API's router; `body_limit` bounds request bodies and `upload_limit` object uploads (413 beyond).
+pub fn router(state: AppState, body_limit: usize, upload_limit: usize) -> Router {
     Router::new()
+        .route(
+            "/v1/objects",
+            post(upload_object).layer(DefaultBodyLimit::max(upload_limit)),
+        )
         .route("/v1/jobs", get(list_jobs).post(create_job))
         .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
         .route("/v1/jobs/{id}/shards", get(list_shards))
@@ -173,6 +177,65 @@ async fn create_job(
         r.headers_mut().insert(header::LOCATION, v);
     }
     Ok(r)
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UploadQuery {
+    #[serde(default)]
+    filename: Option<String>,
+}
+
+/// `POST /v1/objects`: a tar bundle (`application/x-tar`) or one file named by `?filename=`.
+async fn upload_object(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    query: Result<Query<UploadQuery>, axum::extract::rejection::QueryRejection>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let Query(q) = query
+        .map_err(|r| ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "(query)", r.body_text()))?;
+    let body = body.map_err(|r| ApiError::field(r.status(), "(body)", r.body_text()))?;
+    let is_tar = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("application/x-tar"));
+    let files = if is_tar {
+        crate::util::tar::read_tar(&body).map_err(|e| {
+            ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "(body)",
+                format!("not a tar: {e}"),
+            )
+        })?
+    } else {
+        let name = q.filename.ok_or_else(|| {
+            ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "filename",
+                "name the file (?filename=mesh.ply) or send a tar bundle as application/x-tar",
+            )
+        })?;
+        vec![(name, body.to_vec())]
+    };
+    let service = state.service.clone();
+    let (id, mesh, new) = tokio::task::spawn_blocking(move || service.upload_object(files))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
+    let status = if new {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    };
+    Ok((
+        status,
+        Json(serde_json::json!({
+            "id": id,
+            "mesh": mesh,
+            "use": {"object": id, "obj_id": 1},
+        })),
+    )
+        .into_response())
 }
 
 #[derive(serde::Deserialize)]
