@@ -455,3 +455,54 @@ fn uploaded_objects_are_content_addressed_checked_and_render() {
         (422, "objects[0].object")
     );
 }
+
+#[test]
+fn visibility_reports_run_from_the_model_roots_in_three_formats() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("root");
+    let models = root.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    for (id, b) in [
+        (1, vapo_synth::objects::Builtin::Mug),
+        (2, vapo_synth::objects::Builtin::Brick),
+    ] {
+        let mut ply = Vec::new();
+        vapo_synth::objects::ply::write_ply_binary(&b.mesh(), &mut ply);
+        std::fs::write(models.join(format!("obj_{id:06}.ply")), ply).unwrap();
+    }
+    let data = tmp.path().join("data");
+    let s = start(&data, &[&root], &[]);
+    let body = br#"{"models": "models", "views": 4, "n": 64, "k": 8}"#;
+    let r = request(&s.addr, "POST", "/v1/reports/visibility", &auth(), body);
+    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    assert_eq!(
+        request(&s.addr, "POST", "/v1/reports/visibility", &auth(), body).status,
+        200
+    );
+    let j = get(&s, &format!("/v1/reports/{id}?format=json"));
+    assert_eq!(j.header("content-type"), Some("application/json"));
+    let report = j.json();
+    assert_eq!(report["objects"].as_array().unwrap().len(), 2, "{report}");
+    let md = get(&s, &format!("/v1/reports/{id}?format=md"));
+    assert!(String::from_utf8_lossy(&md.body).contains('|'));
+    let svg = get(&s, &format!("/v1/reports/{id}?format=svg"));
+    assert_eq!(svg.header("content-type"), Some("image/svg+xml"));
+    assert!(String::from_utf8_lossy(&svg.body).contains("<svg"));
+    // Bad requests.
+    let bad = |b: &[u8]| request(&s.addr, "POST", "/v1/reports/visibility", &auth(), b);
+    let r = bad(br#"{"models": "../root/models"}"#);
+    assert_eq!(
+        (r.status, r.json()["field"].as_str().unwrap()),
+        (403, "models")
+    );
+    let r = bad(br#"{"models": "models", "views": 0}"#);
+    assert_eq!(
+        (r.status, r.json()["field"].as_str().unwrap()),
+        (422, "views")
+    );
+    let r = bad(br#"{"models": "models", "colour": 1}"#);
+    assert_eq!(r.status, 422);
+    assert_eq!(get(&s, "/v1/reports/r0000000000000000").status, 404);
+    assert_eq!(get(&s, &format!("/v1/reports/{id}?format=pdf")).status, 422);
+}

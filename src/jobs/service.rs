@@ -48,6 +48,41 @@ fn internal(e: impl std::fmt::Display) -> ServiceError {
     ServiceError::Internal(e.to_string())
 }
 
+/// `POST /v1/reports/visibility`: a BOP models folder inside the model roots and the report's parameters.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportRequest {
+    pub models: PathBuf,
+    #[serde(default)]
+    pub ids: Option<Vec<u32>>,
+    #[serde(default = "default_views")]
+    pub views: usize,
+    #[serde(default = "default_eps")]
+    pub eps: f64,
+    #[serde(default = "default_n")]
+    pub n: usize,
+    #[serde(default = "default_k")]
+    pub k: usize,
+    #[serde(default = "default_c")]
+    pub c: f64,
+}
+
+fn default_views() -> usize {
+    8
+}
+fn default_eps() -> f64 {
+    1e-3
+}
+fn default_n() -> usize {
+    512
+}
+fn default_k() -> usize {
+    20
+}
+fn default_c() -> f64 {
+    0.85
+}
+
 /// The service's counters for `/metrics`.
 pub struct ServiceMetrics {
     pub jobs_by_state: Vec<(JobState, u64)>,
@@ -112,6 +147,109 @@ impl Service {
             .add_object(&id, &mesh, n, size)
             .map_err(internal)?;
         Ok((id, mesh, new))
+    }
+
+    /// Runs (or finds) a visibility report (back-face rule vs ray tracing) for a BOP models folder inside
+    /// the model roots. Returns its id and whether it was new. The id is the request's content.
+    pub fn visibility_report(&self, body: &[u8]) -> Result<(String, bool), ServiceError> {
+        let req: ReportRequest = {
+            let de = &mut serde_json::Deserializer::from_slice(body);
+            serde_path_to_error::deserialize(de).map_err(|e| ServiceError::Invalid {
+                field: match e.path().to_string().as_str() {
+                    "." => "(body)".to_string(),
+                    p => p.to_string(),
+                },
+                message: e.inner().to_string(),
+            })?
+        };
+        let invalid = |field: &str, message: String| ServiceError::Invalid {
+            field: field.to_string(),
+            message,
+        };
+        if !(1..=64).contains(&req.views) {
+            return Err(invalid(
+                "views",
+                format!("must be in [1, 64], got {}", req.views),
+            ));
+        }
+        if !(8..=4096).contains(&req.n) {
+            return Err(invalid("n", format!("must be in [8, 4096], got {}", req.n)));
+        }
+        if req.k == 0 || req.k >= req.n {
+            return Err(invalid(
+                "k",
+                format!("must be in [1, n - 1], got {}", req.k),
+            ));
+        }
+        if !(req.c > 0.0 && req.c < 1.0) {
+            return Err(invalid("c", format!("must be in (0, 1), got {}", req.c)));
+        }
+        if !(req.eps > 0.0 && req.eps < 0.1) {
+            return Err(invalid(
+                "eps",
+                format!("must be in (0, 0.1), got {}", req.eps),
+            ));
+        }
+        self.check_path("models", &req.models)?;
+        let canonical = serde_json::to_string(&req).map_err(internal)?;
+        let id = format!(
+            "r{}",
+            &crate::objects::source::sha256_hex(canonical.as_bytes())[..16]
+        );
+        let dir = self.config.data.join("reports").join(&id);
+        if dir.join("report.json").is_file() {
+            return Ok((id, false));
+        }
+        let tmp = self
+            .config
+            .data
+            .join("reports")
+            .join(format!(".{id}.tmp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&tmp);
+        let base = self.canonical_roots.first().cloned().unwrap_or_default();
+        let params = crate::objects::card::CardParams {
+            n: req.n,
+            k: req.k,
+            c: req.c,
+        };
+        let opts = crate::report::visibility::VisibilityReportOptions {
+            views: req.views,
+            eps_fraction: req.eps,
+        };
+        let result = crate::jobs::report::visibility_report(
+            &base.join(&req.models),
+            req.ids.as_deref(),
+            params,
+            opts,
+            &tmp,
+        );
+        if let Err(e) = result {
+            let _ = std::fs::remove_dir_all(&tmp);
+            let mut m = e.to_string();
+            for r in &self.canonical_roots {
+                m = m.replace(&format!("{}/", r.display()), "");
+            }
+            return Err(invalid("models", m));
+        }
+        match std::fs::rename(&tmp, &dir) {
+            Ok(()) => Ok((id, true)),
+            Err(_) if dir.join("report.json").is_file() => {
+                let _ = std::fs::remove_dir_all(&tmp);
+                Ok((id, false))
+            }
+            Err(e) => Err(internal(format!("{}: {e}", dir.display()))),
+        }
+    }
+
+    /// A stored report's file: `report.json`, `report.md` or `report.svg`.
+    pub fn report_file(&self, id: &str, file: &str) -> Result<Vec<u8>, ServiceError> {
+        let valid =
+            id.len() == 17 && id.starts_with('r') && id[1..].chars().all(|c| c.is_ascii_hexdigit());
+        let path = self.config.data.join("reports").join(id).join(file);
+        if !valid || !path.is_file() {
+            return Err(ServiceError::NotFound(format!("no report {id}")));
+        }
+        std::fs::read(&path).map_err(|e| internal(format!("{}: {e}", path.display())))
     }
 
     /// Where job `id` writes.

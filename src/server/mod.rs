@@ -52,6 +52,8 @@ pub fn router(state: AppState, body_limit: usize, upload_limit: usize) -> Router
             post(upload_object).layer(DefaultBodyLimit::max(upload_limit)),
         )
         .route("/v1/jobs", get(list_jobs).post(create_job))
+        .route("/v1/reports/visibility", post(create_report))
+        .route("/v1/reports/{id}", get(get_report))
         .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
         .route("/v1/jobs/{id}/shards", get(list_shards))
         .route("/v1/jobs/{id}/shards/{n}", get(download_shard))
@@ -177,6 +179,64 @@ async fn create_job(
         r.headers_mut().insert(header::LOCATION, v);
     }
     Ok(r)
+}
+
+async fn create_report(
+    State(state): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let body = body.map_err(|r| ApiError::field(r.status(), "(body)", r.body_text()))?;
+    let service = state.service.clone();
+    let (id, new) = tokio::task::spawn_blocking(move || service.visibility_report(&body))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
+    let status = if new {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    };
+    Ok((
+        status,
+        Json(serde_json::json!({
+            "id": id,
+            "links": {
+                "json": format!("/v1/reports/{id}?format=json"),
+                "markdown": format!("/v1/reports/{id}?format=md"),
+                "svg": format!("/v1/reports/{id}?format=svg"),
+            },
+        })),
+    )
+        .into_response())
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReportQuery {
+    #[serde(default)]
+    format: Option<String>,
+}
+
+async fn get_report(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    query: Result<Query<ReportQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(q) = query
+        .map_err(|r| ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "(query)", r.body_text()))?;
+    let (file, content_type) = match q.format.as_deref().unwrap_or("json") {
+        "json" => ("report.json", "application/json"),
+        "md" | "markdown" => ("report.md", "text/markdown; charset=utf-8"),
+        "svg" => ("report.svg", "image/svg+xml"),
+        other => {
+            return Err(ApiError::field(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "format",
+                format!("must be json, md or svg, got {other}"),
+            ))
+        }
+    };
+    let bytes = state.service.report_file(&id, file)?;
+    Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
 }
 
 #[derive(serde::Deserialize)]
