@@ -506,3 +506,61 @@ fn visibility_reports_run_from_the_model_roots_in_three_formats() {
     assert_eq!(get(&s, "/v1/reports/r0000000000000000").status, 404);
     assert_eq!(get(&s, &format!("/v1/reports/{id}?format=pdf")).status, 422);
 }
+
+#[test]
+fn cancelled_jobs_stop_and_queued_ones_never_start() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let s = start(&data, &[], &[]);
+    let long = SPEC.replace("\"images\": 7", "\"images\": 400");
+    let a = request(&s.addr, "POST", "/v1/jobs", &auth(), long.as_bytes()).json();
+    let b = request(&s.addr, "POST", "/v1/jobs", &auth(), SPEC.as_bytes()).json();
+    let (a, b) = (a["id"].as_str().unwrap(), b["id"].as_str().unwrap());
+    // b waits behind a: cancel it while queued.
+    let r = request(&s.addr, "DELETE", &format!("/v1/jobs/{b}"), &auth(), b"");
+    assert_eq!(
+        (r.status, r.json()["state"].as_str().unwrap()),
+        (200, "cancelled")
+    );
+    // a: cancel once it has a complete shard; it stops well before its 200 shards.
+    let t0 = std::time::Instant::now();
+    while get(&s, &format!("/v1/jobs/{a}")).json()["shards_done"]
+        .as_u64()
+        .unwrap()
+        < 1
+    {
+        assert!(t0.elapsed().as_secs() < 300);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let r = request(&s.addr, "DELETE", &format!("/v1/jobs/{a}"), &auth(), b"");
+    assert_eq!(r.json()["state"], "cancelled");
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let ja = get(&s, &format!("/v1/jobs/{a}")).json();
+    assert_eq!(ja["state"], "cancelled");
+    let done_then = ja["shards_done"].as_u64().unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let ja = get(&s, &format!("/v1/jobs/{a}")).json();
+    assert_eq!(
+        ja["shards_done"].as_u64().unwrap(),
+        done_then,
+        "the cancelled job kept rendering"
+    );
+    assert!(done_then < 200);
+    // Its complete shards stay downloadable; the queued job never ran.
+    assert_eq!(
+        get(&s, &format!("/v1/jobs/{a}/shards")).json()["shards"]
+            .as_array()
+            .unwrap()
+            .len() as u64,
+        done_then
+    );
+    let jb = get(&s, &format!("/v1/jobs/{b}")).json();
+    assert_eq!(
+        (
+            jb["state"].as_str().unwrap(),
+            jb["shards_done"].as_u64().unwrap()
+        ),
+        ("cancelled", 0)
+    );
+    assert!(!data.join("jobs").join(b).exists());
+}
