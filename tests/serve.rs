@@ -9,7 +9,7 @@ use common::bin;
 use common::http::{request, HttpResponse};
 use sha2::{Digest, Sha256};
 use std::io::{BufRead, BufReader};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
 const TOKEN: &str = "test-token-123";
@@ -448,6 +448,68 @@ fn uploaded_objects_are_content_addressed_checked_and_render() {
     assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
     let done = wait_done(&s, r.json()["id"].as_str().unwrap());
     assert_eq!(done["images_done"], 7);
+    // A bundle with model info: its symmetry reaches the job's models_info.json; bad info is refused.
+    std::fs::write(dir.join("mug.ply"), &ply).unwrap();
+    let info = r#"{"1": {"diameter": 150.0, "min_x": -60, "min_y": -60, "min_z": 0, "size_x": 120, "size_y": 120, "size_z": 100, "symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]}}"#;
+    std::fs::write(dir.join("models_info.json"), info).unwrap();
+    let bundle = |names: &[&str]| {
+        let mut tar = Vec::new();
+        let paths: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
+        let members: Vec<(String, &Path)> = names
+            .iter()
+            .zip(&paths)
+            .map(|(n, p)| (n.to_string(), p.as_path()))
+            .collect();
+        vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
+        tar
+    };
+    let with_info = request(
+        &s.addr,
+        "POST",
+        "/v1/objects",
+        &tar_h,
+        &bundle(&["models_info.json", "mug.ply"]),
+    );
+    assert_eq!(
+        with_info.status,
+        201,
+        "{}",
+        String::from_utf8_lossy(&with_info.body)
+    );
+    let info_id = with_info.json()["id"].as_str().unwrap().to_string();
+    let sym_spec = SPEC.replace(
+        r#"[{"builtin": "mug"}, {"builtin": "brick"}, {"builtin": "rock"}]"#,
+        &format!(r#"[{{"object": "{info_id}", "obj_id": 1}}, {{"builtin": "brick"}}]"#),
+    );
+    let r = request(&s.addr, "POST", "/v1/jobs", &auth(), sym_spec.as_bytes());
+    let sym_job = r.json()["id"].as_str().unwrap().to_string();
+    wait_done(&s, &sym_job);
+    let written: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(
+            data.join("jobs")
+                .join(&sym_job)
+                .join("models/models_info.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(written["1"]["diameter"], 150.0);
+    assert!(
+        written["1"]["symmetries_continuous"].is_array(),
+        "{written}"
+    );
+    std::fs::write(dir.join("models_info.json"), "{\"1\": {\"diameter\": -1}}").unwrap();
+    let bad_info = request(
+        &s.addr,
+        "POST",
+        "/v1/objects",
+        &tar_h,
+        &bundle(&["models_info.json", "mug.ply"]),
+    );
+    assert_eq!(
+        (bad_info.status, bad_info.json()["field"].as_str().unwrap()),
+        (422, "models_info.json")
+    );
     let unknown = spec.replace(&id, "o0000000000000000");
     let r = request(&s.addr, "POST", "/v1/jobs", &auth(), unknown.as_bytes());
     assert_eq!(

@@ -33,7 +33,7 @@ use crate::jobs::progress::Progress;
 use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
 use crate::labels::instance::{label_instance_with, KeypointSet, LabelTables, VisibilitySources};
 use crate::labels::MaskView;
-use crate::objects::bundle::stored_mesh;
+use crate::objects::bundle::{stored_mesh, stored_models_info};
 use crate::objects::card::ObjectCard;
 use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
@@ -188,10 +188,22 @@ pub fn resolve_objects(
                 let path = stored_mesh(root, object)
                     .map_err(|e| err(format!("{at}.object: {}", e.message)))?;
                 let mut m = load_mesh_file(&path).map_err(|e| err(format!("{at}.object: {e}")))?;
+                // The uploaded model info (symmetries, diameter) for this id, or its only entry; it is
+                // in the mesh's units, so with a scale the info is computed instead.
+                let given = stored_models_info(root, object)
+                    .map_err(|e| err(format!("{at}.object: {e}")))?
+                    .and_then(|map| match map.get(obj_id) {
+                        Some(i) => Some(i.clone()),
+                        None if map.len() == 1 => map.into_values().next(),
+                        None => None,
+                    });
                 if *scale != 1.0 {
                     m.scale(*scale);
                 }
-                let info = ModelInfo::compute(&m.positions);
+                let info = match given {
+                    Some(i) if *scale == 1.0 => i,
+                    _ => ModelInfo::compute(&m.positions),
+                };
                 add(*obj_id, m, info, format!("upload:{object}"))?;
             }
         }

@@ -1,12 +1,18 @@
 //! Uploaded objects: a mesh file, or a bundle of files that belong together (OBJ + MTL + textures, glTF +
-//! bin + images, plus an optional `models_info.json`-style `model_info.json`), stored content-addressed
+//! bin + images, plus an optional BOP `models_info.json` with the object's diameter, bounding box and
+//! symmetries), stored content-addressed
 //! under `ROOT/{id}/`. The id is `o` + the first 16 hex digits of the sha256 over the sorted
 //! `(name, sha256(bytes))` pairs, so the same files always get the same id. A bundle is written to a
 //! temporary folder, its mesh is loaded (every mesh error names the file and the element), and only then
 //! is it renamed into place: a bad upload leaves nothing behind.
 
+use crate::objects::model_info::{parse_models_info, read_models_info, ModelInfo};
 use crate::objects::source::{load_mesh_file, sha256_hex};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+/// The optional model-info member of a bundle (BOP `models_info.json` format).
+pub const MODEL_INFO: &str = "models_info.json";
 
 /// Most files in one bundle.
 pub const MAX_FILES: usize = 64;
@@ -109,6 +115,11 @@ pub fn store_bundle(
     files: &[(String, Vec<u8>)],
 ) -> Result<(String, String, bool), BundleError> {
     let mesh = mesh_name(files)?;
+    if let Some((_, b)) = files.iter().find(|(n, _)| n == MODEL_INFO) {
+        let text = std::str::from_utf8(b).map_err(|_| bad(MODEL_INFO, "not UTF-8 text"))?;
+        parse_models_info(Path::new(MODEL_INFO), text)
+            .map_err(|e| bad(MODEL_INFO, e.to_string()))?;
+    }
     let id = bundle_id(files);
     let dest = root.join(&id);
     if dest.is_dir() {
@@ -160,6 +171,20 @@ pub fn stored_mesh(root: &Path, id: &str) -> Result<PathBuf, BundleError> {
         [one] => Ok(dir.join(one)),
         _ => Err(bad(id, "the stored object has no single mesh file")),
     }
+}
+
+/// The model info a stored object came with (`None` without a `models_info.json`).
+pub fn stored_models_info(
+    root: &Path,
+    id: &str,
+) -> Result<Option<BTreeMap<u32, ModelInfo>>, BundleError> {
+    let p = root.join(id).join(MODEL_INFO);
+    if !p.is_file() {
+        return Ok(None);
+    }
+    read_models_info(&p)
+        .map(Some)
+        .map_err(|e| bad(MODEL_INFO, e.to_string()))
 }
 
 #[cfg(test)]
