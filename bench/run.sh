@@ -39,6 +39,27 @@ emit() { echo "$1" | tee -a "$results"; }
 machine=$(printf '{"machine": "%s", "cores": %s, "date": "%s"}' "$(lscpu | sed -n 's/^Model name: *//p' | head -1)" "$(nproc)" "$(date -u +%F)")
 emit "$machine"
 
+# lm_pbr_spec IMAGES OUT [LAYOUT CHUNK]: examples/lm_pbr.json with the Linemod models (or the built-in
+# objects without the data), IMAGES images, and optionally an output layout and shard size.
+lm_pbr_spec() {
+  "$PY" - "$DATA" "$@" <<'PYEOF'
+import json, sys
+from pathlib import Path
+data, images, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+spec = json.loads(Path("examples/lm_pbr.json").read_text())
+models = Path(data) / "lm" / "models"
+if models.is_dir():
+    spec["objects"] = [{"models": str(models.resolve()), "ids": [1, 5, 6, 8, 9]}]
+else:
+    spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
+spec["counts"]["images"] = images
+if len(sys.argv) > 4:
+    spec["output"]["layout"] = sys.argv[4]
+    spec["output"]["chunk_size"] = int(sys.argv[5])
+Path(out).write_text(json.dumps(spec))
+PYEOF
+}
+
 if [[ $what == all || $what == labels ]]; then
   # Warm (4 distinct masks, ~1.2 MB) and cold (64 distinct masks, ~20 MB: mask look-ups miss L2).
   # This VM is noisy (steal time): three interleaved rounds, each best of 10 repeats, both on core 1.
@@ -114,19 +135,7 @@ if [[ $what == all || $what == render ]]; then
   spec=$OUT/render_spec.json
   d=$OUT/render_ds
   rm -rf "$d" "$OUT/render_peer"
-  "$PY" - "$DATA" "$images" "$spec" <<'PYEOF'
-import json, sys
-from pathlib import Path
-data, images, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-spec = json.loads(Path("examples/lm_pbr.json").read_text())
-models = Path(data) / "lm" / "models"
-if models.is_dir():
-    spec["objects"] = [{"models": str(models.resolve()), "ids": [1, 5, 6, 8, 9]}]
-else:
-    spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
-spec["counts"]["images"] = images
-Path(out).write_text(json.dumps(spec))
-PYEOF
+  lm_pbr_spec "$images" "$spec"
   t0=$(date +%s.%N)
   $B render "$spec" --out "$d" 2>/dev/null
   t1=$(date +%s.%N)
@@ -138,21 +147,7 @@ if [[ $what == all || $what == batch ]]; then
   # Overlap: the Linemod PBR job (5 objects, 640x480, webdataset shards) on core 0 alone vs cores 0 and 1.
   images=${BATCH_IMAGES:-32}
   spec=$OUT/batch_spec.json
-  "$PY" - "$DATA" "$images" "$spec" <<'PYEOF'
-import json, sys
-from pathlib import Path
-data, images, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-spec = json.loads(Path("examples/lm_pbr.json").read_text())
-models = Path(data) / "lm" / "models"
-if models.is_dir():
-    spec["objects"] = [{"models": str(models.resolve()), "ids": [1, 5, 6, 8, 9]}]
-else:
-    spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
-spec["counts"]["images"] = images
-spec["output"]["layout"] = "webdataset"
-spec["output"]["chunk_size"] = 8
-Path(out).write_text(json.dumps(spec))
-PYEOF
+  lm_pbr_spec "$images" "$spec" webdataset 8
   for round in 1 2; do
     for cpus in 0 0,1; do
       d=$OUT/batch_cpus_${cpus/,/_}

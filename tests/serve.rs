@@ -375,15 +375,18 @@ fn uploaded_objects_are_content_addressed_checked_and_render() {
     )
     .unwrap();
     std::fs::write(dir.join("tet.mtl"), "newmtl red\nKd 0.8 0.1 0.1\n").unwrap();
-    let mut tar = Vec::new();
-    let members: Vec<(String, &Path)> = vec![
-        ("tet.mtl".into(), &dir.join("tet.mtl")),
-        ("tet.obj".into(), &dir.join("tet.obj")),
-    ]
-    .into_iter()
-    .map(|(n, p)| (n, Box::leak(Box::new(p.to_path_buf())).as_path()))
-    .collect();
-    vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
+    let bundle = |names: &[&str]| {
+        let mut tar = Vec::new();
+        let paths: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
+        let members: Vec<(String, &Path)> = names
+            .iter()
+            .zip(&paths)
+            .map(|(n, p)| (n.to_string(), p.as_path()))
+            .collect();
+        vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
+        tar
+    };
+    let tar = bundle(&["tet.mtl", "tet.obj"]);
     let tar_h = [
         ("Authorization", "Bearer test-token-123"),
         ("Content-Type", "application/x-tar"),
@@ -452,17 +455,6 @@ fn uploaded_objects_are_content_addressed_checked_and_render() {
     std::fs::write(dir.join("mug.ply"), &ply).unwrap();
     let info = r#"{"1": {"diameter": 150.0, "min_x": -60, "min_y": -60, "min_z": 0, "size_x": 120, "size_y": 120, "size_z": 100, "symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]}}"#;
     std::fs::write(dir.join("models_info.json"), info).unwrap();
-    let bundle = |names: &[&str]| {
-        let mut tar = Vec::new();
-        let paths: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
-        let members: Vec<(String, &Path)> = names
-            .iter()
-            .zip(&paths)
-            .map(|(n, p)| (n.to_string(), p.as_path()))
-            .collect();
-        vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
-        tar
-    };
     let with_info = request(
         &s.addr,
         "POST",

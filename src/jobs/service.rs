@@ -74,13 +74,13 @@ fn default_eps() -> f64 {
     1e-3
 }
 fn default_n() -> usize {
-    512
+    crate::objects::card::CardParams::default().n
 }
 fn default_k() -> usize {
-    20
+    crate::objects::card::CardParams::default().k
 }
 fn default_c() -> f64 {
-    0.85
+    crate::objects::card::CardParams::default().c
 }
 
 /// The service's counters for `/metrics`.

@@ -134,6 +134,33 @@ fn constant_time_eq(a: &str, b: &str) -> bool {
             == 0
 }
 
+/// Runs a service call off the async threads (SQLite, file writes, mesh loading, reports).
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, crate::jobs::service::ServiceError> + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+        .map_err(ApiError::from)
+}
+
+/// 201 for something new, 200 for content that was already stored.
+fn created_or_ok(new: bool) -> StatusCode {
+    if new {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    }
+}
+
+fn body_error(r: BytesRejection) -> ApiError {
+    ApiError::field(r.status(), "(body)", r.body_text())
+}
+
+fn query_error(r: axum::extract::rejection::QueryRejection) -> ApiError {
+    ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "(query)", r.body_text())
+}
+
 /// A job as the API shows it.
 fn job_view(j: &JobRecord) -> serde_json::Value {
     serde_json::json!({
@@ -159,7 +186,7 @@ async fn create_job(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let body = body.map_err(|r| ApiError::field(r.status(), "(body)", r.body_text()))?;
+    let body = body.map_err(body_error)?;
     if let Some(ct) = headers.get(header::CONTENT_TYPE) {
         if !ct.to_str().unwrap_or("").starts_with("application/json") {
             return Err(ApiError::field(
@@ -170,9 +197,7 @@ async fn create_job(
         }
     }
     let service = state.service.clone();
-    let job = tokio::task::spawn_blocking(move || service.submit(&body))
-        .await
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
+    let job = blocking(move || service.submit(&body)).await?;
     let location = format!("/v1/jobs/{}", job.id);
     let mut r = (StatusCode::CREATED, Json(job_view(&job))).into_response();
     if let Ok(v) = HeaderValue::from_str(&location) {
@@ -185,18 +210,11 @@ async fn create_report(
     State(state): State<AppState>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let body = body.map_err(|r| ApiError::field(r.status(), "(body)", r.body_text()))?;
+    let body = body.map_err(body_error)?;
     let service = state.service.clone();
-    let (id, new) = tokio::task::spawn_blocking(move || service.visibility_report(&body))
-        .await
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
-    let status = if new {
-        StatusCode::CREATED
-    } else {
-        StatusCode::OK
-    };
+    let (id, new) = blocking(move || service.visibility_report(&body)).await?;
     Ok((
-        status,
+        created_or_ok(new),
         Json(serde_json::json!({
             "id": id,
             "links": {
@@ -221,8 +239,7 @@ async fn get_report(
     Path(id): Path<String>,
     query: Result<Query<ReportQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Response, ApiError> {
-    let Query(q) = query
-        .map_err(|r| ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "(query)", r.body_text()))?;
+    let Query(q) = query.map_err(query_error)?;
     let (file, content_type) = match q.format.as_deref().unwrap_or("json") {
         "json" => ("report.json", "application/json"),
         "md" | "markdown" => ("report.md", "text/markdown; charset=utf-8"),
@@ -253,9 +270,8 @@ async fn upload_object(
     query: Result<Query<UploadQuery>, axum::extract::rejection::QueryRejection>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
-    let Query(q) = query
-        .map_err(|r| ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "(query)", r.body_text()))?;
-    let body = body.map_err(|r| ApiError::field(r.status(), "(body)", r.body_text()))?;
+    let Query(q) = query.map_err(query_error)?;
+    let body = body.map_err(body_error)?;
     let is_tar = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
@@ -279,16 +295,9 @@ async fn upload_object(
         vec![(name, body.to_vec())]
     };
     let service = state.service.clone();
-    let (id, mesh, new) = tokio::task::spawn_blocking(move || service.upload_object(files))
-        .await
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
-    let status = if new {
-        StatusCode::CREATED
-    } else {
-        StatusCode::OK
-    };
+    let (id, mesh, new) = blocking(move || service.upload_object(files)).await?;
     Ok((
-        status,
+        created_or_ok(new),
         Json(serde_json::json!({
             "id": id,
             "mesh": mesh,
@@ -311,8 +320,7 @@ async fn list_jobs(
     State(state): State<AppState>,
     page: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
-    let Query(page) = page
-        .map_err(|r| ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "(query)", r.body_text()))?;
+    let Query(page) = page.map_err(query_error)?;
     let limit = page.limit.unwrap_or(50);
     if !(1..=500).contains(&limit) {
         return Err(ApiError::field(
