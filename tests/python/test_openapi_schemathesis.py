@@ -61,6 +61,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
             capture_output=True,
             text=True,
             timeout=600,
+            cwd=tmp_path,  # schemathesis keeps a cache folder in its working directory
         )
         assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-2000:]
         assert "passed" in run.stdout
