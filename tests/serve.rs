@@ -394,6 +394,17 @@ fn uploaded_objects_are_content_addressed_checked_and_render() {
     let b = request(&s.addr, "POST", "/v1/objects", &tar_h, &tar);
     assert_eq!(b.status, 201, "{}", String::from_utf8_lossy(&b.body));
     assert_eq!(b.json()["mesh"], "tet.obj");
+    // The same files archived by GNU tar from the folder (`./` entries and prefixes): the same object.
+    let gnu = Command::new("tar")
+        .args(["-C", dir.to_str().unwrap(), "-cf", "-", "."])
+        .output()
+        .unwrap();
+    assert!(gnu.status.success());
+    let g = request(&s.addr, "POST", "/v1/objects", &tar_h, &gnu.stdout);
+    assert_eq!(
+        (g.status, g.json()["id"].clone()),
+        (200, b.json()["id"].clone())
+    );
     // Refused uploads leave nothing behind.
     let stored = || std::fs::read_dir(data.join("objects")).unwrap().count();
     let before = stored();

@@ -505,7 +505,7 @@ impl Service {
             _ if cancelled => log_err(self.store().set_state(&id, JobState::Cancelled, None)),
             Ok(seconds) => {
                 log_err(self.store().add_render_seconds(&id, seconds));
-                log_err(self.store().set_state(&id, JobState::Done, None));
+                log_err(self.store().finish(&id, JobState::Done, None));
             }
             Err(e) => {
                 eprintln!("serve: job {id} failed: {e}");
@@ -514,7 +514,7 @@ impl Service {
                 for r in &self.canonical_roots {
                     e = e.replace(&format!("{}/", r.display()), "");
                 }
-                log_err(self.store().set_state(&id, JobState::Failed, Some(&e)));
+                log_err(self.store().finish(&id, JobState::Failed, Some(&e)));
             }
         }
     }

@@ -278,6 +278,18 @@ impl Store {
             .map_err(e("updating a job"))
     }
 
+    /// Ends a running job (done or failed); a job cancelled meanwhile stays cancelled.
+    pub fn finish(&self, id: &str, state: JobState, error: Option<&str>) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET state = ?2, error = ?3, updated_unix = ?4 \
+                 WHERE id = ?1 AND state = 'running'",
+                params![id, state.name(), error, now_unix()],
+            )
+            .map(|_| ())
+            .map_err(e("finishing a job"))
+    }
+
     /// Cancels an active job; returns false when it had already finished.
     pub fn cancel(&self, id: &str) -> Result<bool, StoreError> {
         let n = self
@@ -443,8 +455,12 @@ mod tests {
         assert_eq!(s.next_runnable().unwrap().unwrap().id, a);
         s.set_state(&a, JobState::Done, None).unwrap();
         assert_eq!(s.next_runnable().unwrap().unwrap().id, b);
+        s.set_state(&b, JobState::Running, None).unwrap();
         assert!(s.cancel(&b).unwrap());
         assert!(!s.cancel(&b).unwrap());
+        // A run that ends after the cancel does not undo it.
+        s.finish(&b, JobState::Done, None).unwrap();
+        assert_eq!(s.job(&b).unwrap().unwrap().state, JobState::Cancelled);
         assert!(s.next_runnable().unwrap().is_none());
         let page = s.jobs(0, 1).unwrap();
         assert_eq!(page.len(), 1);

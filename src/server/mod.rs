@@ -277,13 +277,19 @@ async fn upload_object(
         .and_then(|v| v.to_str().ok())
         .is_some_and(|v| v.starts_with("application/x-tar"));
     let files = if is_tar {
-        crate::util::tar::read_tar(&body).map_err(|e| {
-            ApiError::field(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "(body)",
-                format!("not a tar: {e}"),
-            )
-        })?
+        // `tar cf` of a folder or of `./name` adds directory entries and `./` prefixes: drop them.
+        crate::util::tar::read_tar(&body)
+            .map_err(|e| {
+                ApiError::field(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "(body)",
+                    format!("not a tar: {e}"),
+                )
+            })?
+            .into_iter()
+            .filter(|(n, _)| !n.ends_with('/'))
+            .map(|(n, b)| (n.strip_prefix("./").map(str::to_string).unwrap_or(n), b))
+            .collect()
     } else {
         let name = q.filename.ok_or_else(|| {
             ApiError::field(
