@@ -7,7 +7,7 @@ use crate::jobs::render_job::{render_job, RenderSummary, SPLIT};
 use crate::jobs::spec::JobSpec;
 use crate::report::canvas::RgbCanvas;
 use crate::report::contact_sheet::{contact_sheet, Tile};
-use crate::util::atomic::write_atomic;
+use crate::util::atomic::{remove_path, write_atomic};
 use crate::util::image_file::read_rgba;
 use crate::util::npz::read_npz;
 use anyhow::{Context, Result};
@@ -32,11 +32,7 @@ pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
             "job.json",
         ] {
             let p = out.join(sub);
-            if p.is_dir() {
-                std::fs::remove_dir_all(&p).with_context(|| format!("removing {}", p.display()))?;
-            } else if p.exists() {
-                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-            }
+            remove_path(&p).with_context(|| format!("removing {}", p.display()))?;
         }
     }
     write_atomic(&out.join("demo_job.json"), DEMO_SPEC.as_bytes())
@@ -82,15 +78,7 @@ pub fn sheet_of(out: &Path, images: u64) -> Result<RgbCanvas> {
             }
         }
         tiles.push(Tile {
-            image: RgbCanvas {
-                width: img.width,
-                height: img.height,
-                data: img
-                    .data
-                    .chunks_exact(4)
-                    .flat_map(|p| [p[0], p[1], p[2]])
-                    .collect(),
-            },
+            image: RgbCanvas::from_rgba(&img),
             keypoints,
         });
     }

@@ -52,7 +52,7 @@ use crate::render::procedural_texture::{procedural_texture, Rgba8};
 use crate::scene::placement::PlacementGeometry;
 use crate::scene::rng::SceneRng;
 use crate::scene::sample::{sample_scene, PlaneTexture, SceneParams};
-use crate::util::atomic::write_atomic;
+use crate::util::atomic::{remove_path, write_atomic};
 use crate::util::image_file::read_rgba;
 use crate::util::peak_memory::peak_rss_bytes;
 use crate::util::tar::write_tar;
@@ -369,15 +369,6 @@ fn remove_prefixed(dir: &Path, prefix: &str) -> std::io::Result<()> {
         }
     }
     Ok(())
-}
-
-fn remove_path(p: &Path) -> std::io::Result<()> {
-    match std::fs::symlink_metadata(p) {
-        Ok(m) if m.is_dir() => std::fs::remove_dir_all(p),
-        Ok(_) => std::fs::remove_file(p),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(e),
-    }
 }
 
 /// Files and temporaries of one shard in an output folder.

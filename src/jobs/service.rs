@@ -125,6 +125,15 @@ impl Service {
         self.store.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// A message for a client: paths relative to the data folder and model roots, not the server's.
+    fn client_text(&self, message: &str) -> String {
+        let mut m = message.replace(&format!("{}/", self.config.data.display()), "");
+        for r in &self.canonical_roots {
+            m = m.replace(&format!("{}/", r.display()), "");
+        }
+        m
+    }
+
     /// Where uploaded objects live.
     pub fn objects_dir(&self) -> PathBuf {
         self.config.data.join("objects")
@@ -172,18 +181,12 @@ impl Service {
                 format!("must be in [1, 64], got {}", req.views),
             ));
         }
-        if !(8..=4096).contains(&req.n) {
-            return Err(invalid("n", format!("must be in [8, 4096], got {}", req.n)));
-        }
-        if req.k == 0 || req.k >= req.n {
-            return Err(invalid(
-                "k",
-                format!("must be in [1, n - 1], got {}", req.k),
-            ));
-        }
-        if !(req.c > 0.0 && req.c < 1.0) {
-            return Err(invalid("c", format!("must be in (0, 1), got {}", req.c)));
-        }
+        crate::jobs::spec::check_card_params("", req.n, req.k, req.c).map_err(|e| {
+            ServiceError::Invalid {
+                field: e.path,
+                message: e.message,
+            }
+        })?;
         if !(req.eps > 0.0 && req.eps < 0.1) {
             return Err(invalid(
                 "eps",
@@ -225,11 +228,7 @@ impl Service {
         );
         if let Err(e) = result {
             let _ = std::fs::remove_dir_all(&tmp);
-            let mut m = e.to_string();
-            for r in &self.canonical_roots {
-                m = m.replace(&format!("{}/", r.display()), "");
-            }
-            return Err(invalid("models", m));
+            return Err(invalid("models", self.client_text(&e.to_string())));
         }
         match std::fs::rename(&tmp, &dir) {
             Ok(()) => Ok((id, true)),
@@ -509,11 +508,7 @@ impl Service {
             }
             Err(e) => {
                 eprintln!("serve: job {id} failed: {e}");
-                // The client sees paths relative to the data folder and model roots, not the server's.
-                let mut e = e.replace(&format!("{}/", self.config.data.display()), "");
-                for r in &self.canonical_roots {
-                    e = e.replace(&format!("{}/", r.display()), "");
-                }
+                let e = self.client_text(&e);
                 log_err(self.store().finish(&id, JobState::Failed, Some(&e)));
             }
         }

@@ -378,6 +378,27 @@ pub struct JobSpec {
     pub seed: u64,
 }
 
+/// The card parameters' bounds (N in [8, 4096], k in [1, N - 1], c in (0, 1)); `prefix` is prepended to
+/// the field names in errors (`keypoints.` in a job spec).
+pub fn check_card_params(prefix: &str, n: usize, k: usize, c: f64) -> Result<(), SpecError> {
+    if !(8..=4096).contains(&n) {
+        return fail(
+            &format!("{prefix}n"),
+            format!("must be in [8, 4096], got {n}"),
+        );
+    }
+    if k == 0 || k >= n {
+        return fail(
+            &format!("{prefix}k"),
+            format!("must be in [1, n - 1], got {k}"),
+        );
+    }
+    if !(c.is_finite() && c > 0.0 && c < 1.0) {
+        return fail(&format!("{prefix}c"), format!("must be in (0, 1), got {c}"));
+    }
+    Ok(())
+}
+
 fn range_f(path: &str, r: [f64; 2], lo: f64, hi: f64) -> Result<(), SpecError> {
     for (i, v) in r.iter().enumerate() {
         if !(v.is_finite() && *v >= lo && *v <= hi) {
@@ -573,15 +594,7 @@ impl JobSpec {
             );
         }
         let k = &self.keypoints;
-        if !(8..=4096).contains(&k.n) {
-            return fail("keypoints.n", format!("must be in [8, 4096], got {}", k.n));
-        }
-        if k.k == 0 || k.k >= k.n {
-            return fail("keypoints.k", format!("must be in [1, n - 1], got {}", k.k));
-        }
-        if !(k.c.is_finite() && k.c > 0.0 && k.c < 1.0) {
-            return fail("keypoints.c", format!("must be in (0, 1), got {}", k.c));
-        }
+        check_card_params("keypoints.", k.n, k.k, k.c)?;
         if !(0.0..=1.0).contains(&k.min_visible_fraction) {
             return fail(
                 "keypoints.min_visible_fraction",

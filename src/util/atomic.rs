@@ -1,4 +1,5 @@
-//! Writes that never leave a half-written file: write to a temporary sibling, then rename.
+//! Writes that never leave a half-written file: write to a temporary sibling, then rename; and removal
+//! of a file or folder that may be absent.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -31,4 +32,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Removes a file or a folder (with its contents, without following a symlink); absent is fine.
+pub fn remove_path(p: &Path) -> std::io::Result<()> {
+    match std::fs::symlink_metadata(p) {
+        Ok(m) if m.is_dir() => std::fs::remove_dir_all(p),
+        Ok(_) => std::fs::remove_file(p),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e),
+    }
 }
