@@ -126,6 +126,10 @@ enum Command {
         /// Label all other scenes when one fails (the exit status still reports the failure).
         #[arg(long)]
         keep_going: bool,
+        /// A CAD-free object: `ID=SET.json`, its card from the reconstruction set's visible parts
+        /// (repeatable).
+        #[arg(long, value_parser = parse_recon_arg)]
+        recon: Vec<(u32, PathBuf)>,
     },
     /// Write a small BOP dataset (poses from a seed, masks from a CPU rasteriser) for tests and benchmarks.
     Fixture {
@@ -289,6 +293,19 @@ enum ReportCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Chamfer error (% of the CAD diameter) of each single-view reconstruction of a set and of the
+    /// combined visible parts, against the CAD model.
+    Recon {
+        /// Reconstruction set manifest (JSON).
+        #[arg(long)]
+        set: PathBuf,
+        /// The CAD model in the object frame (PLY, OBJ, glTF).
+        #[arg(long)]
+        cad: PathBuf,
+        /// Output folder for report_recon.json and report_recon.md.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -418,6 +435,7 @@ fn run() -> Result<()> {
             external,
             depth_tolerance,
             keep_going,
+            recon,
         } => {
             if !(depth_tolerance.is_finite() && depth_tolerance > 0.0) {
                 bail!("--depth-tolerance must be a positive number of mm, got {depth_tolerance}");
@@ -444,6 +462,7 @@ fn run() -> Result<()> {
                 },
                 keep_going,
                 progress: true,
+                recon: recon.into_iter().collect(),
             };
             let s = label_dataset(&opts)?;
             eprintln!(
@@ -502,6 +521,7 @@ fn run() -> Result<()> {
                 external: ExternalSource::Mask,
                 keep_going: false,
                 progress: true,
+                recon: Default::default(),
             });
             let opts = RenderGtOptions {
                 root: dataset,
@@ -667,6 +687,21 @@ fn run() -> Result<()> {
                 out.display()
             );
         }
+        Command::Report(ReportCommand::Recon { set, cad, out }) => {
+            let t0 = std::time::Instant::now();
+            let r = vapo_synth::jobs::recon_report::recon_report(&set, &cad, &out)?;
+            let best = &r.views[r.best_view];
+            eprintln!(
+                "{} views: best single view {} {:.1}%, combined visible parts {:.1}% of the diameter \
+                 ({:.2} s) -> {}",
+                r.views.len(),
+                r.best_view + 1,
+                best.chamfer_percent,
+                r.combined.chamfer_percent,
+                t0.elapsed().as_secs_f64(),
+                out.display()
+            );
+        }
         Command::Bench(BenchCommand::Labels {
             mesh,
             instances,
@@ -758,4 +793,19 @@ fn serve(
             .await?;
         anyhow::Ok(())
     })
+}
+
+/// `--recon ID=SET.json`.
+fn parse_recon_arg(s: &str) -> std::result::Result<(u32, PathBuf), String> {
+    let (id, path) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected ID=SET.json, got `{s}`"))?;
+    let id: u32 = id
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{id}` is not an object id (expected ID=SET.json)"))?;
+    if id == 0 || path.is_empty() {
+        return Err(format!("expected ID=SET.json with ID >= 1, got `{s}`"));
+    }
+    Ok((id, PathBuf::from(path)))
 }

@@ -629,3 +629,109 @@ fn cancelled_jobs_stop_and_queued_ones_never_start() {
     );
     assert!(!data.join("jobs").join(b).exists());
 }
+
+#[test]
+fn reconstruction_sets_render_from_the_model_roots_and_as_uploads() {
+    use common::recon_fixture::{write_set, Frame};
+    let tmp = tempfile::tempdir().unwrap();
+    let roots = tmp.path().join("roots");
+    let set_dir = roots.join("mugset");
+    std::fs::create_dir_all(&set_dir).unwrap();
+    let mug = vapo_synth::objects::Builtin::Mug.mesh();
+    write_set(&mug, &set_dir, 4, 0.05, Frame::Wonder3d);
+    // A set whose manifest names a mesh outside its folder.
+    let evil = roots.join("evil");
+    std::fs::create_dir_all(&evil).unwrap();
+    std::fs::write(
+        evil.join("set.json"),
+        r#"{"preset": "wonder3d", "diameter": 100, "views": [{"mesh": "../mugset/view_0.ply", "cam_R_m2c": [1,0,0,0,1,0,0,0,1]}]}"#,
+    )
+    .unwrap();
+    let data = tmp.path().join("data");
+    let s = start(&data, &[&roots], &[]);
+    let spec = |object: &str| {
+        format!(
+            r#"{{"objects": [{object}], "counts": {{"images": 2, "views_per_scene": 2, "objects_per_scene": [1, 1]}},
+               "camera": {{"fx": 200, "fy": 200, "cx": 80, "cy": 60, "width": 160, "height": 120}},
+               "keypoints": {{"n": 64, "k": 8}}, "output": {{"layout": "webdataset"}}, "seed": 3}}"#
+        )
+    };
+    let recon_views = |files: &[(String, Vec<u8>)]| -> Vec<serde_json::Value> {
+        let members = vapo_synth::util::tar::read_tar(&files[0].1).unwrap();
+        members
+            .iter()
+            .filter(|(n, _)| n.ends_with(".recon_view.json"))
+            .map(|(_, b)| serde_json::from_slice(b).unwrap())
+            .collect()
+    };
+    // From the model roots.
+    let r = request(
+        &s.addr,
+        "POST",
+        "/v1/jobs",
+        &auth(),
+        spec(r#"{"recon": "mugset/set.json", "obj_id": 1}"#).as_bytes(),
+    );
+    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    wait_done(&s, &id);
+    let from_roots = download_all(&s, &id);
+    let views = recon_views(&from_roots);
+    assert_eq!(views.len(), 2);
+    assert!(views
+        .iter()
+        .all(|v| v[0]["obj_id"] == 1 && v[0]["view"].is_u64()));
+    // A manifest pointing outside its folder is refused before anything runs.
+    let r = request(
+        &s.addr,
+        "POST",
+        "/v1/jobs",
+        &auth(),
+        spec(r#"{"recon": "evil/set.json", "obj_id": 1}"#).as_bytes(),
+    );
+    assert_eq!(r.status, 403, "{}", String::from_utf8_lossy(&r.body));
+    assert_eq!(r.json()["field"], "objects[0].recon");
+    // Uploaded as a bundle (manifest as recon_set.json + its meshes): the same dataset.
+    std::fs::rename(set_dir.join("set.json"), set_dir.join("recon_set.json")).unwrap();
+    let names = [
+        "recon_set.json",
+        "view_0.ply",
+        "view_1.ply",
+        "view_2.ply",
+        "view_3.ply",
+    ];
+    let paths: Vec<PathBuf> = names.iter().map(|n| set_dir.join(n)).collect();
+    let members: Vec<(String, &Path)> = names
+        .iter()
+        .zip(&paths)
+        .map(|(n, p)| (n.to_string(), p.as_path()))
+        .collect();
+    let mut tar = Vec::new();
+    vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
+    let tar_h = [
+        ("Authorization", "Bearer test-token-123"),
+        ("Content-Type", "application/x-tar"),
+    ];
+    let up = request(&s.addr, "POST", "/v1/objects", &tar_h, &tar);
+    assert_eq!(up.status, 201, "{}", String::from_utf8_lossy(&up.body));
+    assert_eq!(up.json()["mesh"], "recon_set.json");
+    let obj = up.json()["id"].as_str().unwrap().to_string();
+    let r = request(
+        &s.addr,
+        "POST",
+        "/v1/jobs",
+        &auth(),
+        spec(&format!(r#"{{"object": "{obj}", "obj_id": 1}}"#)).as_bytes(),
+    );
+    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    wait_done(&s, &id);
+    let uploaded = download_all(&s, &id);
+    assert_eq!(recon_views(&uploaded), views);
+    // A bundle whose manifest names a mesh it does not hold is refused, naming the manifest.
+    let mut short = Vec::new();
+    vapo_synth::util::tar::write_tar(&mut short, &members[..3]).unwrap();
+    let bad = request(&s.addr, "POST", "/v1/objects", &tar_h, &short);
+    assert_eq!(bad.status, 422, "{}", String::from_utf8_lossy(&bad.body));
+    assert_eq!(bad.json()["field"], "recon_set.json");
+}

@@ -8,6 +8,7 @@ pub mod gt_info;
 pub mod kp_files;
 pub mod manifest;
 pub mod mask_png;
+pub mod recon_view;
 pub mod rle;
 pub mod shards;
 pub mod visib_bop19;

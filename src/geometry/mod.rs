@@ -3,6 +3,7 @@
 //! No I/O, no GPU, no globals. All math is f64 (DESIGN section 3).
 
 pub mod camera;
+pub mod chamfer;
 pub mod nearest_view;
 pub mod pose;
 pub mod so3;

@@ -14,13 +14,17 @@ use crate::dataset::kp_files::{image_kp_npz, KpInfo};
 use crate::dataset::mask_png::read_mask_png;
 use crate::geometry::Camera;
 use crate::geometry::Pose;
+use crate::jobs::recon::ReconObject;
 use crate::labels::instance::KeypointSet;
 use crate::labels::instance::LabelTables;
 use crate::labels::instance::{label_instance_with, VisibilitySources};
 use crate::labels::LabelParams;
-use crate::objects::card::{CardParams, ObjectCard};
+use crate::objects::card::{CardParams, CardSource, ObjectCard};
+use crate::objects::model_info::exact_diameter;
 use crate::objects::model_info::read_models_info;
+use crate::objects::prepare::write_card;
 use crate::objects::prepare::{list_models, prepare_one_as};
+use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::load_mesh_file;
 use crate::objects::source::sha256_hex;
 use crate::objects::ObjectSource;
@@ -63,6 +67,9 @@ pub struct LabelOptions {
     pub external: ExternalSource,
     pub keep_going: bool,
     pub progress: bool,
+    /// CAD-free objects: obj_id -> reconstruction set manifest; their cards come from the set's
+    /// visible parts (DESIGN section 11) instead of `models/`.
+    pub recon: BTreeMap<u32, PathBuf>,
 }
 
 /// What labelling needs of one object: its card, the card's label tables, and its BVH when
@@ -102,8 +109,12 @@ fn card_for(
     params: CardParams,
     models: &BTreeMap<u32, PathBuf>,
     infos: &BTreeMap<u32, crate::objects::ModelInfo>,
+    recon: Option<&Path>,
 ) -> Result<(ObjectCard, bool), LabelError> {
     let cards = root.join("models_kp");
+    if let Some(set_path) = recon {
+        return recon_card_for(&cards, obj_id, params, set_path);
+    }
     let models_dir = root.join("models");
     let mesh = models.get(&obj_id).ok_or_else(|| {
         err(
@@ -116,6 +127,16 @@ fn card_for(
     if let Ok(card) = ObjectCard::load(&cards, obj_id) {
         if card.params == params && card.source.sha256 == sha {
             return Ok((card, false));
+        }
+        if let Some(r) = &card.recon {
+            return Err(err(
+                &ObjectCard::paths(&cards, obj_id).1,
+                format!(
+                    "is the stale card of a reconstruction set ({}); pass --recon {obj_id}=SET.json \
+                     to rebuild it from the set",
+                    r.set
+                ),
+            ));
         }
     }
     let source = ObjectSource::Cad {
@@ -138,6 +159,34 @@ fn card_for(
         &cards,
     )
     .map_err(|e| LabelError(e.to_string()))?;
+    Ok((card, true))
+}
+
+/// The card of a CAD-free object from its reconstruction set: reused when it was built from the same
+/// set (sha256) with the same N/k/c, rebuilt otherwise.
+fn recon_card_for(
+    cards: &Path,
+    obj_id: u32,
+    params: CardParams,
+    set_path: &Path,
+) -> Result<(ObjectCard, bool), LabelError> {
+    let e = |x: crate::objects::ObjectError| LabelError(x.to_string());
+    let set = load_recon_set(set_path).map_err(e)?;
+    if let Ok(card) = ObjectCard::load(cards, obj_id) {
+        if card.params == params && card.recon.as_ref().map(|r| &r.set_sha256) == Some(&set.sha256)
+        {
+            return Ok((card, false));
+        }
+    }
+    let label = set_path.display().to_string();
+    let source = CardSource {
+        file: label.clone(),
+        sha256: set.sha256.clone(),
+    };
+    let object = ReconObject::new(set).map_err(e)?;
+    let card = object.card(obj_id, params, source, &label).map_err(e)?;
+    let computed = exact_diameter(&object.combined.positions);
+    write_card(&card, cards, object.combined.normals_computed, computed).map_err(e)?;
     Ok((card, true))
 }
 
@@ -342,7 +391,10 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
     let used: Vec<u32> = used.into_iter().collect();
     let prepared: Vec<Result<(u32, ObjectCard, bool), LabelError>> = used
         .par_iter()
-        .map(|&id| card_for(root, id, opts.card, &models, &infos).map(|(c, p)| (id, c, p)))
+        .map(|&id| {
+            let recon = opts.recon.get(&id).map(PathBuf::as_path);
+            card_for(root, id, opts.card, &models, &infos, recon).map(|(c, p)| (id, c, p))
+        })
         .collect();
     let mut cards = BTreeMap::new();
     for r in prepared {
@@ -350,7 +402,12 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
         summary.cards_prepared += fresh as usize;
         let tables = LabelTables::new(&card);
         let bvh = if opts.internal == InternalSource::Raytraced {
-            let path = &models[&id];
+            let path = models.get(&id).ok_or_else(|| {
+                err(
+                    &models_dir,
+                    format!("has no obj_{id:06}.ply, needed by --visibility raytraced"),
+                )
+            })?;
             let mesh = load_mesh_file(path).map_err(|e| LabelError(e.to_string()))?;
             Some(MeshBvh::new(&mesh.positions, &mesh.triangles))
         } else {

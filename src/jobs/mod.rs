@@ -9,6 +9,8 @@ pub mod overlap;
 pub mod plan;
 pub mod preview;
 pub mod progress;
+pub mod recon;
+pub mod recon_report;
 pub mod render_gt;
 pub mod render_job;
 pub mod report;

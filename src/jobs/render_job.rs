@@ -23,6 +23,7 @@ use crate::dataset::gt_info::GtInfo;
 use crate::dataset::kp_files::{image_kp_npz, KpInfo};
 use crate::dataset::manifest::{file_entry, Manifest};
 use crate::dataset::mask_png::encode_gray_png;
+use crate::dataset::recon_view::ReconViewEntry;
 use crate::dataset::rle::{encode_rle, Rle};
 use crate::dataset::shards::{chunk_dir, key_to_shard_json, manifest_path, sample_key, Layout};
 use crate::geometry::Pose;
@@ -30,14 +31,18 @@ use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
 use crate::jobs::overlap::produce_consume;
 use crate::jobs::plan::Plan;
 use crate::jobs::progress::Progress;
+use crate::jobs::recon::ReconObject;
 use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
 use crate::labels::instance::{label_instance_with, KeypointSet, LabelTables, VisibilitySources};
 use crate::labels::MaskView;
-use crate::objects::bundle::{stored_mesh, stored_models_info};
-use crate::objects::card::ObjectCard;
+use crate::objects::bundle::{stored_mesh, stored_models_info, stored_recon_set};
+use crate::objects::card::{CardSource, ObjectCard};
+use crate::objects::model_info::exact_diameter;
 use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
 use crate::objects::prepare::prepare_one_as;
+use crate::objects::prepare::write_card;
+use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::{load_mesh_file, sha256_hex};
 use crate::objects::ObjectSource;
 use crate::objects::{Builtin, Mesh};
@@ -69,6 +74,12 @@ const DISTRACTOR_KEY: u64 = 1 << 32;
 const PLANE_KEY: u64 = u64::MAX;
 const PLANE_TEXTURE_KEY: u64 = u64::MAX - 1;
 const BACKGROUND_KEY_BASE: u64 = 1 << 40;
+/// Meshes of reconstruction sets: `RECON_KEY_BASE + (view << 32) + obj_id`.
+const RECON_KEY_BASE: u64 = 1 << 48;
+
+fn recon_key(obj_id: u32, view: usize) -> u64 {
+    RECON_KEY_BASE + ((view as u64) << 32) + obj_id as u64
+}
 /// Plane texture tile (mm) and half-size (mm).
 const PLANE_TILE_MM: f64 = 250.0;
 const PLANE_HALF_MM: f64 = 20_000.0;
@@ -90,6 +101,45 @@ pub struct JobObject {
     pub texture: Option<Rgba8>,
     /// Where it came from, for messages and metadata.
     pub label: String,
+    /// A CAD-free object: its reconstruction set (`mesh` is then the combined visible parts) and the
+    /// texture of each view's mesh.
+    pub recon: Option<ReconSource>,
+}
+
+/// The reconstruction set of a CAD-free job object.
+pub struct ReconSource {
+    pub object: Arc<ReconObject>,
+    pub textures: Vec<Option<Rgba8>>,
+    /// The set's path as the spec gives it (recorded in the card).
+    pub spec_path: String,
+}
+
+/// Loads a reconstruction set for a job: visibility, combined parts and each view's texture. `label`
+/// is recorded in the card; `field` names the spec field in errors.
+fn load_recon_source(
+    path: &Path,
+    label: &str,
+    at: &str,
+    field: &str,
+) -> Result<ReconSource, RenderJobError> {
+    let bad = |e: crate::objects::ObjectError| err(format!("{at}.{field}: {e}"));
+    let object = ReconObject::new(load_recon_set(path).map_err(bad)?).map_err(bad)?;
+    let textures = object
+        .set
+        .views
+        .iter()
+        .map(|v| match (&v.mesh.texture, &v.mesh.uvs) {
+            (Some(t), Some(_)) => read_rgba(t)
+                .map(Some)
+                .map_err(|e| err(format!("{at}.{field}: texture: {e}"))),
+            _ => Ok(None),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(ReconSource {
+        object: Arc::new(object),
+        textures,
+        spec_path: label.to_string(),
+    })
 }
 
 /// Loads the objects of a spec list (`objects` or `distractors`), paths relative to `base`, uploaded
@@ -123,6 +173,7 @@ pub fn resolve_objects(
                 info,
                 texture,
                 label,
+                recon: None,
             });
             Ok(())
         };
@@ -175,6 +226,17 @@ pub fn resolve_objects(
                 let info = ModelInfo::compute(&m.positions);
                 add(*obj_id, m, info, path.display().to_string())?;
             }
+            ObjectEntry::Recon { recon, obj_id } => {
+                let path = base.join(recon);
+                let source = load_recon_source(&path, &recon.display().to_string(), &at, "recon")?;
+                add(
+                    *obj_id,
+                    source.object.combined.clone(),
+                    source.object.info.clone(),
+                    path.display().to_string(),
+                )?;
+                out.last_mut().expect("just added").recon = Some(source);
+            }
             ObjectEntry::Uploaded {
                 object,
                 obj_id,
@@ -185,6 +247,23 @@ pub fn resolve_objects(
                         "{at}.object: uploaded objects are only available to jobs of `serve`"
                     ))
                 })?;
+                if let Some(set) = stored_recon_set(root, object) {
+                    if *scale != 1.0 {
+                        return Err(err(format!(
+                            "{at}.scale: a reconstruction set carries its own scale; remove `scale`"
+                        )));
+                    }
+                    let label = format!("upload:{object}");
+                    let source = load_recon_source(&set, &label, &at, "object")?;
+                    add(
+                        *obj_id,
+                        source.object.combined.clone(),
+                        source.object.info.clone(),
+                        label,
+                    )?;
+                    out.last_mut().expect("just added").recon = Some(source);
+                    continue;
+                }
                 let path = stored_mesh(root, object)
                     .map_err(|e| err(format!("{at}.object: {}", e.message)))?;
                 let mut m = load_mesh_file(&path).map_err(|e| err(format!("{at}.object: {e}")))?;
@@ -256,6 +335,8 @@ struct RenderedView {
     camera: ImageCamera,
     /// With a ground plane: the view's world-to-camera pose, to fill the plane's depth on the CPU.
     plane_view: Option<Pose>,
+    /// With CAD-free targets: the reconstruction drawn for each instance of `gt`.
+    recon_views: Option<Vec<ReconViewEntry>>,
 }
 
 /// The per-image JSON entries of a shard, and how many of its images are written.
@@ -265,6 +346,7 @@ struct ShardState {
     camera: BTreeMap<u32, ImageCamera>,
     info: BTreeMap<u32, Vec<GtInfo>>,
     kp: BTreeMap<u32, Vec<KpInfo>>,
+    recon_view: BTreeMap<u32, Vec<ReconViewEntry>>,
     written: u64,
 }
 
@@ -482,6 +564,13 @@ fn finalize_shard(
                 ("scene_kp_info.json", scene_json(&state.kp)),
             ] {
                 std::fs::write(tmp.join(name), text).map_err(|e| io(&tmp, e))?;
+            }
+            if !state.recon_view.is_empty() {
+                std::fs::write(
+                    tmp.join("scene_recon_view.json"),
+                    scene_json(&state.recon_view),
+                )
+                .map_err(|e| io(&tmp, e))?;
             }
             let chunk = chunk_dir(SPLIT, n);
             let rels = files_under(&tmp).map_err(|e| io(&tmp, e))?;
@@ -701,19 +790,42 @@ pub fn run_job(
         .par_iter()
         .map(|o| {
             let rel = format!("models/obj_{:06}.ply", o.obj_id);
-            let source = ObjectSource::Cad {
-                path: out.join(&rel),
-                scale: 1.0,
+            let card = match &o.recon {
+                // CAD-free: keypoints from the visible parts (DESIGN section 11); the card names the
+                // written model (the combined visible parts) so `label` on the output finds it current.
+                Some(r) => {
+                    let bytes = std::fs::read(out.join(&rel))
+                        .map_err(|e| crate::objects::ObjectError::io(out.join(&rel), e));
+                    bytes.and_then(|bytes| {
+                        let source = CardSource {
+                            file: rel.clone(),
+                            sha256: sha256_hex(&bytes),
+                        };
+                        let card =
+                            r.object
+                                .card(o.obj_id, spec.card_params(), source, &r.spec_path)?;
+                        let computed = exact_diameter(&o.mesh.positions);
+                        write_card(&card, &cards_dir, o.mesh.normals_computed, computed)?;
+                        Ok(card)
+                    })
+                }
+                None => {
+                    let source = ObjectSource::Cad {
+                        path: out.join(&rel),
+                        scale: 1.0,
+                    };
+                    prepare_one_as(
+                        o.obj_id,
+                        &source,
+                        Some(&rel),
+                        Some(&o.info),
+                        spec.card_params(),
+                        &cards_dir,
+                    )
+                    .map(|(card, _)| card)
+                }
             };
-            prepare_one_as(
-                o.obj_id,
-                &source,
-                Some(&rel),
-                Some(&o.info),
-                spec.card_params(),
-                &cards_dir,
-            )
-            .map(|(card, _)| {
+            card.map(|card| {
                 let tables = LabelTables::new(&card);
                 (o.obj_id, (card, tables))
             })
@@ -737,7 +849,23 @@ pub fn run_job(
     };
     for o in &targets {
         upload(&mut gpu, o.obj_id as u64, o)?;
+        if let Some(r) = &o.recon {
+            for (v, (view, texture)) in r.object.set.views.iter().zip(&r.textures).enumerate() {
+                let (m, key) = (&view.mesh, recon_key(o.obj_id, v));
+                gpu.upload_mesh(key, &m.positions, &m.triangles)
+                    .map_err(err)?;
+                gpu.upload_mesh_attributes(
+                    key,
+                    &m.normals,
+                    m.colors.as_deref(),
+                    m.uvs.as_deref(),
+                    texture.as_ref(),
+                )
+                .map_err(err)?;
+            }
+        }
     }
+    let has_recon = targets.iter().any(|o| o.recon.is_some());
     for (i, o) in distractors.iter().enumerate() {
         upload(&mut gpu, DISTRACTOR_KEY + i as u64, o)?;
     }
@@ -875,6 +1003,13 @@ pub fn run_job(
                     (format!("{key}.mask_visib.json"), rles(&g.masks_visib)),
                     (format!("{key}.kp.npz"), kp_npz),
                 ]
+                .into_iter()
+                .chain(
+                    v.recon_views
+                        .as_ref()
+                        .map(|r| (format!("{key}.recon_view.json"), json_bytes(r))),
+                )
+                .collect()
             }
         };
         for (name, bytes) in &members {
@@ -887,6 +1022,9 @@ pub fn run_job(
         s.camera.insert(im, v.camera);
         s.info.insert(im, g.gt_info);
         s.kp.insert(im, kp_infos);
+        if let Some(r) = v.recon_views {
+            s.recon_view.insert(im, r);
+        }
         s.written += 1;
         let complete = s.written == plan.shard_images(v.shard).count() as u64;
         let finished = if complete { st.remove(&v.shard) } else { None };
@@ -1032,10 +1170,37 @@ pub fn run_job(
                             {
                                 return Err(err("cancelled"));
                             }
+                            // CAD-free targets draw the reconstruction of the nearest view (DESIGN
+                            // section 11); shadow maps, once per scene, were drawn with the combined
+                            // visible parts.
+                            let recon_views = has_recon.then(|| {
+                                targets_here
+                                    .iter()
+                                    .map(|o| {
+                                        let t = &targets[o.object];
+                                        let chosen = t.recon.as_ref().map(|r| {
+                                            r.object.nearest(&view.compose(&o.model_to_world))
+                                        });
+                                        ReconViewEntry {
+                                            obj_id: t.obj_id,
+                                            view: chosen.map(|c| c.0),
+                                            angle_deg: chosen.map(|c| c.1),
+                                        }
+                                    })
+                                    .collect::<Vec<_>>()
+                            });
+                            let mut view_draws = draws.clone();
+                            let mut view_geometry = geometry.clone();
+                            for (k, e) in recon_views.iter().flatten().enumerate() {
+                                if let Some(v) = e.view {
+                                    view_draws[k].mesh = recon_key(e.obj_id, v);
+                                    view_geometry[k].0 = recon_key(e.obj_id, v);
+                                }
+                            }
                             let rgb = gpu
-                                .render_appearance(&camera, view, &draws, background)
+                                .render_appearance(&camera, view, &view_draws, background)
                                 .map_err(err)?;
-                            let inst: Vec<DrawInstance> = geometry
+                            let inst: Vec<DrawInstance> = view_geometry
                                 .iter()
                                 .map(|(key, m2w)| DrawInstance {
                                     mesh: *key,
@@ -1078,6 +1243,7 @@ pub fn run_job(
                                     cam_t_w2c: Some(view.t.to_array()),
                                 },
                                 plane_view: scene.plane.is_some().then_some(*view),
+                                recon_views,
                             };
                             if !send(job) {
                                 return Ok(());

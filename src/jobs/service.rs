@@ -284,6 +284,18 @@ impl Service {
         Ok(())
     }
 
+    /// The mesh paths of a reconstruction set manifest (given relative to the first model root), relative
+    /// to that root as well.
+    fn recon_set_meshes(&self, set: &Path) -> Result<Vec<PathBuf>, String> {
+        let base = self.canonical_roots.first().ok_or("no model roots")?;
+        let full = base.join(set);
+        let bytes = std::fs::read(&full).map_err(|e| format!("{}: {e}", set.display()))?;
+        let raw = crate::objects::recon_set::manifest_meshes(&bytes)
+            .map_err(|e| format!("{}: {e}", set.display()))?;
+        let dir = set.parent().unwrap_or(Path::new(""));
+        Ok(raw.iter().map(|m| dir.join(m)).collect())
+    }
+
     fn check_paths(&self, spec: &JobSpec) -> Result<(), ServiceError> {
         for (list, name) in [
             (&spec.objects, "objects"),
@@ -297,6 +309,19 @@ impl Service {
                     }
                     ObjectEntry::Mesh { mesh, .. } => {
                         self.check_path(&format!("{name}[{i}].mesh"), mesh)?
+                    }
+                    ObjectEntry::Recon { recon, .. } => {
+                        let field = format!("{name}[{i}].recon");
+                        self.check_path(&field, recon)?;
+                        // The set's meshes (relative to it, without `..`) must be inside the roots too.
+                        for mesh in self.recon_set_meshes(recon).map_err(|message| {
+                            ServiceError::Invalid {
+                                field: field.clone(),
+                                message,
+                            }
+                        })? {
+                            self.check_path(&field, &mesh)?;
+                        }
                     }
                     ObjectEntry::Uploaded { object, .. } => {
                         if !self.store().has_object(object).map_err(internal)? {

@@ -34,7 +34,7 @@ fn fail<T>(path: &str, message: impl Into<String>) -> Result<T, SpecError> {
     })
 }
 
-/// Where the objects of a job come from (each entry one of the three forms).
+/// Where the objects of a job come from (each entry one of these forms).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged, deny_unknown_fields)]
 pub enum ObjectEntry {
@@ -53,6 +53,9 @@ pub enum ObjectEntry {
         #[serde(default = "one")]
         scale: f64,
     },
+    /// A CAD-free object: a reconstruction set manifest (DESIGN section 11) and the id it gets. Each
+    /// rendered instance draws the mesh of the nearest view.
+    Recon { recon: PathBuf, obj_id: u32 },
     /// An object uploaded to the service (`POST /v1/objects`), by its content id.
     Uploaded {
         object: String,
@@ -495,6 +498,9 @@ impl JobSpec {
                         if *obj_id == 0 {
                             return fail(&format!("{p}.obj_id"), "must be >= 1");
                         }
+                    }
+                    ObjectEntry::Recon { obj_id: 0, .. } => {
+                        return fail(&format!("{p}.obj_id"), "must be >= 1");
                     }
                     _ => {}
                 }

@@ -14,6 +14,10 @@ use std::path::{Path, PathBuf};
 /// The optional model-info member of a bundle (BOP `models_info.json` format).
 pub const MODEL_INFO: &str = "models_info.json";
 
+/// The member that makes a bundle a reconstruction set (DESIGN section 11): its manifest, naming
+/// the bundle's meshes.
+pub const RECON_SET: &str = "recon_set.json";
+
 /// Most files in one bundle.
 pub const MAX_FILES: usize = 64;
 /// Mesh file extensions (lower case).
@@ -93,6 +97,12 @@ pub fn mesh_name(files: &[(String, Vec<u8>)]) -> Result<String, BundleError> {
         .map(|(n, _)| n)
         .filter(|n| is_mesh(n))
         .collect();
+    if files.iter().any(|(n, _)| n == RECON_SET) {
+        return match meshes.is_empty() {
+            true => Err(bad(RECON_SET, "the set's meshes are not in the upload")),
+            false => Ok(RECON_SET.to_string()),
+        };
+    }
     match meshes.as_slice() {
         [one] => Ok((*one).clone()),
         [] => Err(bad(
@@ -134,11 +144,16 @@ pub fn store_bundle(
         for (n, b) in files {
             std::fs::write(tmp.join(n), b).map_err(io)?;
         }
-        load_mesh_file(&tmp.join(&mesh)).map_err(|e| {
-            // The loader names the file by its temporary path; name it as uploaded.
+        // The loader names the file by its temporary path; name it as uploaded.
+        let named = |e: crate::objects::ObjectError| {
             let text = e.to_string().replace(&tmp.display().to_string(), "");
             bad(&mesh, text.trim_start_matches('/').to_string())
-        })?;
+        };
+        if mesh == RECON_SET {
+            crate::objects::recon_set::load_recon_set(&tmp.join(RECON_SET)).map_err(named)?;
+        } else {
+            load_mesh_file(&tmp.join(&mesh)).map_err(named)?;
+        }
         match std::fs::rename(&tmp, &dest) {
             Ok(()) => Ok(()),
             // Uploaded at the same moment by someone else: the same content is already in place.
@@ -154,8 +169,7 @@ pub fn store_bundle(
 
 /// The mesh file of stored object `id` under `root`.
 pub fn stored_mesh(root: &Path, id: &str) -> Result<PathBuf, BundleError> {
-    let valid =
-        id.len() == 17 && id.starts_with('o') && id[1..].chars().all(|c| c.is_ascii_hexdigit());
+    let valid = stored_mesh_dir_valid(id);
     let dir = root.join(id);
     if !valid || !dir.is_dir() {
         return Err(bad(id, "no uploaded object with this id"));
@@ -171,6 +185,16 @@ pub fn stored_mesh(root: &Path, id: &str) -> Result<PathBuf, BundleError> {
         [one] => Ok(dir.join(one)),
         _ => Err(bad(id, "the stored object has no single mesh file")),
     }
+}
+
+/// The reconstruction set manifest of stored object `id`, when it is one.
+pub fn stored_recon_set(root: &Path, id: &str) -> Option<PathBuf> {
+    let p = root.join(id).join(RECON_SET);
+    (stored_mesh_dir_valid(id) && p.is_file()).then_some(p)
+}
+
+fn stored_mesh_dir_valid(id: &str) -> bool {
+    id.len() == 17 && id.starts_with('o') && id[1..].chars().all(|c| c.is_ascii_hexdigit())
 }
 
 /// The model info a stored object came with (`None` without a `models_info.json`).

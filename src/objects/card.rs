@@ -88,6 +88,24 @@ pub struct ObjectCard {
     pub p_sym: Option<Vec<u32>>,
     /// The camera centre (index into the 2562 Fibonacci directions) that `p_sym` was taken from.
     pub p_sym_view: Option<usize>,
+    /// For a reconstruction set (DESIGN section 11): the set and each keypoint's source mesh.
+    pub recon: Option<ReconCard>,
+}
+
+/// What a card of a reconstruction set records: the set (file and identity) and, per keypoint, the mesh
+/// it came from (`source_mesh` in the npz; `vertex_ids` are then indices into that mesh).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReconCard {
+    pub set: String,
+    pub set_sha256: String,
+    pub views: usize,
+    /// Keypoints taken from each mesh (`floor(N/m)`, the first `N mod m` one more).
+    pub keypoints_per_view: Vec<usize>,
+    /// Vertices of each mesh visible from its own view.
+    pub visible_vertices: Vec<usize>,
+    #[serde(skip)]
+    pub source_mesh: Vec<u32>,
 }
 
 /// The JSON side of a card.
@@ -107,6 +125,8 @@ pub struct CardJson {
     pub normals_computed: bool,
     pub p_sym_view: Option<usize>,
     pub p_sym_count: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recon: Option<ReconCard>,
 }
 
 fn f32_round(v: DVec3) -> DVec3 {
@@ -192,8 +212,27 @@ impl ObjectCard {
         let candidates: Vec<DVec3> = surface.iter().map(|&i| mesh.positions[i]).collect();
         let fps = farthest_point_sampling(&candidates, params.n);
         let ids: Vec<usize> = fps.ids.iter().map(|&k| surface[k]).collect();
-        let keypoints: Vec<DVec3> = ids.iter().map(|&i| f32_round(mesh.positions[i])).collect();
-        let normals: Vec<DVec3> = ids.iter().map(|&i| f32_round(mesh.normals[i])).collect();
+        let keypoints: Vec<DVec3> = ids.iter().map(|&i| mesh.positions[i]).collect();
+        let normals: Vec<DVec3> = ids.iter().map(|&i| mesh.normals[i]).collect();
+        let vertex_ids = ids.iter().map(|&i| i as i64).collect();
+        Ok(Self::from_keypoints(
+            obj_id, keypoints, normals, vertex_ids, info, params, source,
+        ))
+    }
+
+    /// A card from chosen keypoints (in FPS order) and their normals: k-NN graph, `t_ppr`, and `p_sym`
+    /// when the object has discrete symmetries. Values are rounded to the f32 the npz stores.
+    pub fn from_keypoints(
+        obj_id: u32,
+        keypoints: Vec<DVec3>,
+        normals: Vec<DVec3>,
+        vertex_ids: Vec<i64>,
+        info: &ModelInfo,
+        params: CardParams,
+        source: CardSource,
+    ) -> ObjectCard {
+        let keypoints: Vec<DVec3> = keypoints.into_iter().map(f32_round).collect();
+        let normals: Vec<DVec3> = normals.into_iter().map(f32_round).collect();
         let knn = knn_graph(&keypoints, params.k);
         let t = ppr_matrix(&knn, params.n, params.k, params.c);
         let t_ppr = t.iter().map(|&v| v as f32).collect();
@@ -204,19 +243,20 @@ impl ObjectCard {
                 (Some(view), Some(ids))
             }
         };
-        Ok(ObjectCard {
+        ObjectCard {
             obj_id,
             params,
             info: info.clone(),
             source,
             keypoints,
             normals,
-            vertex_ids: ids.iter().map(|&i| i as i64).collect(),
+            vertex_ids,
             knn,
             t_ppr,
             p_sym,
             p_sym_view,
-        })
+            recon: None,
+        }
     }
 
     pub fn n(&self) -> usize {
@@ -251,6 +291,12 @@ impl ObjectCard {
             ps = Array::from_i32(&[v.len()], &v);
             entries.push(("p_sym", &ps));
         }
+        let sm;
+        if let Some(r) = &self.recon {
+            let v: Vec<i32> = r.source_mesh.iter().map(|&x| x as i32).collect();
+            sm = Array::from_i32(&[n], &v);
+            entries.push(("source_mesh", &sm));
+        }
         write_npz(&entries)
     }
 
@@ -268,6 +314,7 @@ impl ObjectCard {
             normals_computed,
             p_sym_view: self.p_sym_view,
             p_sym_count: self.p_sym.as_ref().map(|p| p.len()),
+            recon: self.recon.clone(),
         }
     }
 
@@ -359,6 +406,23 @@ impl ObjectCard {
             None => None,
         };
         let info = js.model_info.to_info(&json_path, "model_info")?;
+        let recon = match js.recon {
+            Some(mut r) => {
+                let v = get("source_mesh", &[n])?
+                    .to_i32()
+                    .map_err(|e| ObjectError::malformed(&npz_path, "source_mesh", e))?;
+                if v.iter().any(|&x| x < 0 || x as usize >= r.views) {
+                    return Err(ObjectError::malformed(
+                        &npz_path,
+                        "source_mesh",
+                        "index out of range",
+                    ));
+                }
+                r.source_mesh = v.into_iter().map(|x| x as u32).collect();
+                Some(r)
+            }
+            None => None,
+        };
         Ok(ObjectCard {
             obj_id,
             params: CardParams { n, k, c: js.c },
@@ -371,6 +435,7 @@ impl ObjectCard {
             t_ppr,
             p_sym,
             p_sym_view: js.p_sym_view,
+            recon,
         })
     }
 }

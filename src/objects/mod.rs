@@ -14,7 +14,10 @@ pub mod obj;
 pub mod ply;
 pub mod ppr_matrix;
 pub mod prepare;
+pub mod recon_keypoints;
+pub mod recon_set;
 pub mod source;
+pub mod surface_samples;
 
 pub use builtin::Builtin;
 pub use card::{CardParams, ObjectCard};

@@ -71,55 +71,17 @@ impl RawModelInfo {
                 format!("must be a positive number, got {}", self.diameter),
             ));
         }
-        let mut sym = Symmetries::none();
-        for (i, m) in self.symmetries_discrete.iter().flatten().enumerate() {
-            let field = format!("{where_}.symmetries_discrete[{i}]");
-            if m.len() != 16 || m.iter().any(|v| !v.is_finite()) {
-                return Err(bad(
-                    field,
-                    format!(
-                        "expected 16 finite numbers (row-major 4x4), got {}",
-                        m.len()
-                    ),
-                ));
-            }
-            let r = mat3_from_row_major(&[m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]]);
-            if orthonormality_error(&r) > ROTATION_TOLERANCE || r.determinant() < 0.0 {
-                return Err(bad(
-                    field,
-                    "the 3x3 part is not a rotation (within 1e-3)".to_string(),
-                ));
-            }
-            sym.discrete.push(DiscreteSymmetry {
-                r,
-                t: DVec3::new(m[3], m[7], m[11]),
-            });
-        }
-        for (i, c) in self.symmetries_continuous.iter().flatten().enumerate() {
-            let field = format!("{where_}.symmetries_continuous[{i}]");
-            if c.axis.len() != 3 || c.offset.len() != 3 {
-                return Err(bad(
-                    field,
-                    "axis and offset need 3 numbers each".to_string(),
-                ));
-            }
-            let axis = DVec3::new(c.axis[0], c.axis[1], c.axis[2]);
-            if !axis.is_finite() || axis.length() < 1e-9 {
-                return Err(bad(
-                    format!("{field}.axis"),
-                    "must be a non-zero vector".to_string(),
-                ));
-            }
-            sym.continuous.push(ContinuousSymmetry {
-                axis: axis.normalize(),
-                offset: DVec3::new(c.offset[0], c.offset[1], c.offset[2]),
-            });
-        }
+        let symmetries = parse_symmetries(
+            self.symmetries_discrete.as_deref(),
+            self.symmetries_continuous.as_deref(),
+            path,
+            where_,
+        )?;
         Ok(ModelInfo {
             diameter: self.diameter,
             min: DVec3::new(self.min_x, self.min_y, self.min_z),
             size: DVec3::new(self.size_x, self.size_y, self.size_z),
-            symmetries: sym,
+            symmetries,
         })
     }
 
@@ -156,6 +118,62 @@ impl RawModelInfo {
             }),
         }
     }
+}
+
+/// Validates BOP symmetry entries (`symmetries_discrete` row-major 4x4 with mm translation,
+/// `symmetries_continuous` `{axis, offset}`); `where_` prefixes the JSON path in errors.
+pub fn parse_symmetries(
+    discrete: Option<&[Vec<f64>]>,
+    continuous: Option<&[RawContinuous]>,
+    path: &Path,
+    where_: &str,
+) -> Result<Symmetries> {
+    let bad = |field: String, msg: String| ObjectError::malformed(path, field, msg);
+    let mut sym = Symmetries::none();
+    for (i, m) in discrete.unwrap_or_default().iter().enumerate() {
+        let field = format!("{where_}.symmetries_discrete[{i}]");
+        if m.len() != 16 || m.iter().any(|v| !v.is_finite()) {
+            return Err(bad(
+                field,
+                format!(
+                    "expected 16 finite numbers (row-major 4x4), got {}",
+                    m.len()
+                ),
+            ));
+        }
+        let r = mat3_from_row_major(&[m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]]);
+        if orthonormality_error(&r) > ROTATION_TOLERANCE || r.determinant() < 0.0 {
+            return Err(bad(
+                field,
+                "the 3x3 part is not a rotation (within 1e-3)".to_string(),
+            ));
+        }
+        sym.discrete.push(DiscreteSymmetry {
+            r,
+            t: DVec3::new(m[3], m[7], m[11]),
+        });
+    }
+    for (i, c) in continuous.unwrap_or_default().iter().enumerate() {
+        let field = format!("{where_}.symmetries_continuous[{i}]");
+        if c.axis.len() != 3 || c.offset.len() != 3 {
+            return Err(bad(
+                field,
+                "axis and offset need 3 numbers each".to_string(),
+            ));
+        }
+        let axis = DVec3::new(c.axis[0], c.axis[1], c.axis[2]);
+        if !axis.is_finite() || axis.length() < 1e-9 {
+            return Err(bad(
+                format!("{field}.axis"),
+                "must be a non-zero vector".to_string(),
+            ));
+        }
+        sym.continuous.push(ContinuousSymmetry {
+            axis: axis.normalize(),
+            offset: DVec3::new(c.offset[0], c.offset[1], c.offset[2]),
+        });
+    }
+    Ok(sym)
 }
 
 /// Reads a BOP `models_info.json` (object id → info).

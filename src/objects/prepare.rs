@@ -87,13 +87,7 @@ pub fn prepare_one_as(
         },
         &mesh_path,
     )?;
-    let (npz, json) = ObjectCard::paths(out, obj_id);
-    let js = serde_json::to_string_pretty(
-        &card.to_json(loaded.mesh.normals_computed, computed_diameter),
-    )
-    .expect("plain data serialises");
-    write_atomic(&npz, &card.to_npz()).map_err(|e| ObjectError::io(&npz, e))?;
-    write_atomic(&json, format!("{js}\n").as_bytes()).map_err(|e| ObjectError::io(&json, e))?;
+    let npz = write_card(&card, out, loaded.mesh.normals_computed, computed_diameter)?;
     let prepared = Prepared {
         obj_id,
         source: loaded.label,
@@ -104,6 +98,21 @@ pub fn prepare_one_as(
         npz,
     };
     Ok((card, prepared))
+}
+
+/// Writes a card's npz and JSON into `out` (each atomically); returns the npz path.
+pub fn write_card(
+    card: &ObjectCard,
+    out: &Path,
+    normals_computed: bool,
+    computed_diameter: f64,
+) -> Result<PathBuf> {
+    let (npz, json) = ObjectCard::paths(out, card.obj_id);
+    let js = serde_json::to_string_pretty(&card.to_json(normals_computed, computed_diameter))
+        .expect("plain data serialises");
+    write_atomic(&npz, &card.to_npz()).map_err(|e| ObjectError::io(&npz, e))?;
+    write_atomic(&json, format!("{js}\n").as_bytes()).map_err(|e| ObjectError::io(&json, e))?;
+    Ok(npz)
 }
 
 /// Prepares cards for the models of a BOP folder (all, or `ids`), in parallel.

@@ -6,4 +6,5 @@ pub mod chart;
 pub mod contact_sheet;
 pub mod font;
 pub mod preview;
+pub mod recon;
 pub mod visibility;

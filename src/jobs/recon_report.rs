@@ -1,0 +1,120 @@
+//! `report recon --set SET.json --cad MODEL.ply --out DIR`: the Chamfer error of each single-view
+//! reconstruction (its whole mesh) and of the combined visible parts against a CAD model (DESIGN
+//! section 11), written as `report_recon.json` and `report_recon.md`.
+
+use crate::geometry::chamfer::chamfer_distance;
+use crate::jobs::recon::ReconObject;
+use crate::objects::mesh::Mesh;
+use crate::objects::model_info::exact_diameter;
+use crate::objects::recon_set::load_recon_set;
+use crate::objects::source::load_mesh_file;
+use crate::objects::surface_samples::{area_uniform_samples, CHAMFER_SAMPLES};
+use crate::report::recon::{ChamferEntry, ReconReport};
+use crate::util::atomic::write_atomic;
+use rayon::prelude::*;
+use std::path::Path;
+
+/// A failure of `report recon`, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct ReconReportError(pub String);
+
+/// The seed of the surface samples (fixed: the report is reproducible).
+pub const SAMPLE_SEED: u64 = 0x7ec0;
+
+/// Computes the report of `recon` against the CAD mesh `cad`.
+pub fn chamfer_report(
+    recon: &ReconObject,
+    cad: &Mesh,
+    object: &str,
+    set_label: &str,
+    cad_label: &str,
+) -> Result<ReconReport, ReconReportError> {
+    let diameter = exact_diameter(&cad.positions);
+    let cad_samples = area_uniform_samples(cad, CHAMFER_SAMPLES, SAMPLE_SEED);
+    if cad_samples.is_empty() || !(diameter > 0.0) {
+        return Err(ReconReportError(format!(
+            "{cad_label}: the CAD mesh has no area"
+        )));
+    }
+    let entry = |name: String, mesh: &Mesh, file: String, seed: u64| {
+        let s = area_uniform_samples(mesh, CHAMFER_SAMPLES, seed);
+        if s.is_empty() {
+            return Err(ReconReportError(format!("{file}: {name} has no area")));
+        }
+        let c = chamfer_distance(&s, &cad_samples);
+        Ok(ChamferEntry {
+            name,
+            mesh: file,
+            chamfer_percent: 100.0 * c.symmetric / diameter,
+            chamfer_mm: c.symmetric,
+            recon_to_cad_mm: c.a_to_b,
+            cad_to_recon_mm: c.b_to_a,
+            area_mm2: mesh.area(),
+        })
+    };
+    let views = recon
+        .set
+        .views
+        .par_iter()
+        .enumerate()
+        .map(|(i, v)| {
+            entry(
+                format!("view {}", i + 1),
+                &v.mesh,
+                v.file.display().to_string(),
+                SAMPLE_SEED + 1 + i as u64,
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let combined = entry(
+        "combined".into(),
+        &recon.combined,
+        "visible parts of all views".into(),
+        SAMPLE_SEED + 1000,
+    )?;
+    let best_view = (0..views.len())
+        .min_by(|&a, &b| {
+            views[a]
+                .chamfer_percent
+                .total_cmp(&views[b].chamfer_percent)
+        })
+        .unwrap_or(0);
+    Ok(ReconReport {
+        object: object.to_string(),
+        set: set_label.to_string(),
+        cad: cad_label.to_string(),
+        cad_diameter: diameter,
+        samples: CHAMFER_SAMPLES,
+        seed: SAMPLE_SEED,
+        views,
+        combined,
+        best_view,
+    })
+}
+
+/// Runs `report recon` and writes its files into `out`.
+pub fn recon_report(set: &Path, cad: &Path, out: &Path) -> Result<ReconReport, ReconReportError> {
+    let e = |x: crate::objects::ObjectError| ReconReportError(x.to_string());
+    let recon = ReconObject::new(load_recon_set(set).map_err(e)?).map_err(e)?;
+    let cad_mesh = load_mesh_file(cad).map_err(e)?;
+    let object = set
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "object".into());
+    let report = chamfer_report(
+        &recon,
+        &cad_mesh,
+        &object,
+        &set.display().to_string(),
+        &cad.display().to_string(),
+    )?;
+    let io = |p: &Path, x: std::io::Error| ReconReportError(format!("{}: {x}", p.display()));
+    std::fs::create_dir_all(out).map_err(|x| io(out, x))?;
+    let json = out.join("report_recon.json");
+    let text = serde_json::to_string_pretty(&report).expect("plain data") + "\n";
+    write_atomic(&json, text.as_bytes()).map_err(|x| io(&json, x))?;
+    let md = out.join("report_recon.md");
+    write_atomic(&md, report.to_markdown().as_bytes()).map_err(|x| io(&md, x))?;
+    Ok(report)
+}

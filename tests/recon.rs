@@ -1,0 +1,285 @@
+//! CAD-free objects (DESIGN section 11) through the library and the real binary: a reconstruction set
+//! made from a real Linemod model by corrupting, per view, what that view cannot see; the Chamfer report;
+//! visible-part keypoints checked by brute-force ray casting; and a rendered CAD-free dataset that
+//! records the nearest view per instance, labels and previews like a CAD one.
+
+mod common;
+
+use common::recon_fixture::{write_set, Frame};
+use common::{bin, snapshot, test_data};
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use vapo_synth::geometry::nearest_view::nearest_view;
+use vapo_synth::geometry::sphere::fibonacci_sphere;
+use vapo_synth::geometry::Pose;
+use vapo_synth::jobs::recon::ReconObject;
+use vapo_synth::objects::card::{CardParams, CardSource};
+use vapo_synth::objects::mesh::bbox_of;
+use vapo_synth::objects::model_info::exact_diameter;
+use vapo_synth::objects::recon_set::load_recon_set;
+use vapo_synth::objects::source::load_mesh_file;
+use vapo_synth::objects::Builtin;
+use vapo_synth::raytrace::triangle::occluded_brute_force;
+
+#[test]
+fn linemod_recon_set_combined_parts_beat_every_view_and_keypoints_are_visible_from_their_source() {
+    let Some(data) = test_data("linemod_recon_set") else {
+        return;
+    };
+    let cad_path = data.join("lm/models/obj_000001.ply");
+    let cad = load_mesh_file(&cad_path).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let set_path = write_set(&cad, tmp.path(), 8, 0.15, Frame::Camera);
+
+    // The report through the binary.
+    let out = tmp.path().join("report");
+    let o = Command::new(bin())
+        .args(["report", "recon", "--set"])
+        .arg(&set_path)
+        .arg("--cad")
+        .arg(&cad_path)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report_recon.json")).unwrap()).unwrap();
+    let combined = r["combined"]["chamfer_percent"].as_f64().unwrap();
+    let views: Vec<f64> = r["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["chamfer_percent"].as_f64().unwrap())
+        .collect();
+    assert_eq!(views.len(), 8);
+    let best = views.iter().copied().fold(f64::INFINITY, f64::min);
+    eprintln!("views {views:?}, combined {combined}");
+    assert!(
+        combined < best,
+        "combined {combined} >= best single view {best}"
+    );
+    // The corruption is real: every single view is clearly off; the combination is close.
+    assert!(combined < 0.5 * best, "{views:?} {combined}");
+    let md = std::fs::read_to_string(out.join("report_recon.md")).unwrap();
+    assert!(
+        md.contains("| View | 1 | 2 | 3 | 4 | 5 | 6 | 7 | 8 | Combined |"),
+        "{md}"
+    );
+    assert!(md.contains(&format!("**{combined:.1}**")), "{md}");
+
+    // Every keypoint is visible from its source view: faces that view's camera and no triangle of its
+    // mesh lies on the segment (brute force over all triangles).
+    let set = load_recon_set(&set_path).unwrap();
+    let recon = ReconObject::new(set.clone()).unwrap();
+    let params = CardParams::default();
+    let source = CardSource {
+        file: "set.json".into(),
+        sha256: set.sha256.clone(),
+    };
+    let card = recon.card(1, params, source, "set.json").unwrap();
+    let rc = card.recon.as_ref().unwrap();
+    assert_eq!(rc.keypoints_per_view, vec![64; 8]);
+    let all: Vec<DVec3> = set
+        .views
+        .iter()
+        .flat_map(|v| v.mesh.positions.clone())
+        .collect();
+    let (lo, hi) = bbox_of(&all);
+    let d = exact_diameter(&all);
+    for j in 0..card.n() {
+        let i = rc.source_mesh[j] as usize;
+        let mesh = &set.views[i].mesh;
+        let v = card.vertex_ids[j] as usize;
+        let p = mesh.positions[v];
+        assert!((card.keypoints[j] - p).length() < 1e-4);
+        let cam = 0.5 * (lo + hi) - 2.0 * d * (set.views[i].cam_r_m2c.transpose() * DVec3::Z);
+        assert!(
+            (cam - p).dot(mesh.normals[v]) > 0.0,
+            "keypoint {j} faces away"
+        );
+        let dir = p - cam;
+        let eps = 1e-3 * d / dir.length();
+        assert!(
+            !occluded_brute_force(&mesh.positions, &mesh.triangles, cam, dir, 0.0, 1.0 - eps),
+            "keypoint {j} (view {i}, vertex {v}) is occluded in its source view"
+        );
+    }
+    // The union is in FPS order: the first keypoints spread over several source meshes.
+    let first: std::collections::BTreeSet<u32> = rc.source_mesh[..16].iter().copied().collect();
+    assert!(first.len() >= 4, "{first:?}");
+}
+
+/// The spec of the CAD-free render test: the reconstruction set of the mug (id 1) and a CAD brick.
+fn recon_spec(dir: &Path) -> PathBuf {
+    let spec = serde_json::json!({
+        "objects": [{"recon": "mug/set.json", "obj_id": 1}, {"builtin": "brick"}],
+        "counts": {"images": 9, "views_per_scene": 3, "objects_per_scene": [2, 2]},
+        "camera": {"fx": 300, "fy": 300, "cx": 160.5, "cy": 120.5, "width": 320, "height": 240},
+        "scene": {"camera_distance": [350, 450]},
+        "keypoints": {"n": 64, "k": 8},
+        "seed": 5
+    });
+    let p = dir.join("recon_job.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&spec).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_cad_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mug_dir = tmp.path().join("mug");
+    std::fs::create_dir_all(&mug_dir).unwrap();
+    let mug = Builtin::Mug.mesh();
+    write_set(&mug, &mug_dir, 6, 0.05, Frame::Wonder3d);
+    let spec = recon_spec(tmp.path());
+    let out = tmp.path().join("out");
+    let o = Command::new(bin())
+        .arg("render")
+        .arg(&spec)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // The nearest view of every instance, recomputed from scene_gt and the directions the test chose.
+    let chunk = out.join("train_pbr/000000");
+    let read = |name: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(chunk.join(name)).unwrap()).unwrap()
+    };
+    let (gt, rv) = (read("scene_gt.json"), read("scene_recon_view.json"));
+    let info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("models/models_info.json")).unwrap())
+            .unwrap();
+    let i1 = &info["1"];
+    let centre = DVec3::new(
+        i1["min_x"].as_f64().unwrap() + 0.5 * i1["size_x"].as_f64().unwrap(),
+        i1["min_y"].as_f64().unwrap() + 0.5 * i1["size_y"].as_f64().unwrap(),
+        i1["min_z"].as_f64().unwrap() + 0.5 * i1["size_z"].as_f64().unwrap(),
+    );
+    let dirs = fibonacci_sphere(6);
+    let (mut recon_instances, mut used_views) = (0, std::collections::BTreeSet::new());
+    for (im, insts) in gt.as_object().unwrap() {
+        let entries = rv[im].as_array().unwrap();
+        assert_eq!(entries.len(), insts.as_array().unwrap().len());
+        for (g, e) in insts.as_array().unwrap().iter().zip(entries) {
+            assert_eq!(g["obj_id"], e["obj_id"]);
+            if g["obj_id"] == 1 {
+                let f = |k: &str| -> Vec<f64> {
+                    g[k].as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_f64().unwrap())
+                        .collect()
+                };
+                let pose = Pose::from_bop(
+                    &f("cam_R_m2c").try_into().unwrap(),
+                    &f("cam_t_m2c").try_into().unwrap(),
+                );
+                let want = nearest_view(&dirs, &pose, centre).unwrap();
+                assert_eq!(e["view"].as_u64().unwrap() as usize, want, "image {im}");
+                used_views.insert(want);
+                recon_instances += 1;
+            } else {
+                assert!(e["view"].is_null() && e["angle_deg"].is_null());
+            }
+        }
+    }
+    assert!(recon_instances >= 3, "{recon_instances}");
+    assert!(used_views.len() >= 2, "{used_views:?}");
+
+    // The card is the set's: source meshes recorded; the model is the combined visible parts.
+    let card = vapo_synth::objects::card::ObjectCard::load(&out.join("models_kp"), 1).unwrap();
+    let rc = card.recon.as_ref().expect("a reconstruction card");
+    assert_eq!(rc.views, 6);
+    assert_eq!(rc.source_mesh.len(), 64);
+
+    // `label` on the output reproduces the kp files (it finds the set's card current).
+    let files = snapshot(&out);
+    let kp: Vec<_> = files
+        .iter()
+        .filter(|(p, _)| p.to_string_lossy().contains("/kp/") || p.ends_with("scene_kp_info.json"))
+        .cloned()
+        .collect();
+    assert!(kp.len() >= 2);
+    for (p, _) in &kp {
+        std::fs::remove_file(out.join(p)).unwrap();
+    }
+    let o = Command::new(bin())
+        .args([
+            "label",
+            "--split",
+            "train_pbr",
+            "--n",
+            "64",
+            "--k",
+            "8",
+            "--dataset",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (p, bytes) in &kp {
+        assert!(
+            &std::fs::read(out.join(p)).unwrap() == bytes,
+            "{} differs",
+            p.display()
+        );
+    }
+    // ... and with the set named explicitly (`--recon`), the same card and labels.
+    let o = Command::new(bin())
+        .args([
+            "label",
+            "--split",
+            "train_pbr",
+            "--n",
+            "64",
+            "--k",
+            "8",
+            "--recon",
+        ])
+        .arg(format!("1={}", mug_dir.join("set.json").display()))
+        .arg("--dataset")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again = vapo_synth::objects::card::ObjectCard::load(&out.join("models_kp"), 1).unwrap();
+    assert_eq!(again.keypoints, card.keypoints);
+    for (p, bytes) in &kp {
+        assert!(
+            &std::fs::read(out.join(p)).unwrap() == bytes,
+            "{} differs",
+            p.display()
+        );
+    }
+
+    // `preview` draws it.
+    let png = tmp.path().join("preview.png");
+    let o = Command::new(bin())
+        .args([
+            "preview",
+            "--split",
+            "train_pbr",
+            "--scene",
+            "0",
+            "--image",
+            "1",
+            "--dataset",
+        ])
+        .arg(&out)
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    if let Ok(keep) = std::env::var("VAPO_KEEP_OUTPUT") {
+        // For looking at: the dataset and the preview.
+        let _ = std::fs::remove_dir_all(&keep);
+        std::fs::rename(tmp.keep(), &keep).unwrap();
+    }
+}
