@@ -305,6 +305,9 @@ enum ReportCommand {
         /// Output folder for report_recon.json and report_recon.md.
         #[arg(long)]
         out: PathBuf,
+        /// The object's name in the table (default: the manifest's file name without extension).
+        #[arg(long)]
+        name: Option<String>,
     },
 }
 
@@ -687,9 +690,15 @@ fn run() -> Result<()> {
                 out.display()
             );
         }
-        Command::Report(ReportCommand::Recon { set, cad, out }) => {
+        Command::Report(ReportCommand::Recon {
+            set,
+            cad,
+            out,
+            name,
+        }) => {
             let t0 = std::time::Instant::now();
-            let r = vapo_synth::jobs::recon_report::recon_report(&set, &cad, &out)?;
+            let r =
+                vapo_synth::jobs::recon_report::recon_report(&set, &cad, name.as_deref(), &out)?;
             let best = &r.views[r.best_view];
             eprintln!(
                 "{} views: best single view {} {:.1}%, combined visible parts {:.1}% of the diameter \

@@ -31,11 +31,15 @@ fn linemod_recon_set_combined_parts_beat_every_view_and_keypoints_are_visible_fr
     let cad = load_mesh_file(&cad_path).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let set_path = write_set(&cad, tmp.path(), 8, 0.15, Frame::Camera);
+    if let Ok(keep) = std::env::var("VAPO_KEEP_SET") {
+        let _ = std::fs::remove_dir_all(&keep);
+        copy_dir(tmp.path(), Path::new(&keep));
+    }
 
     // The report through the binary.
     let out = tmp.path().join("report");
     let o = Command::new(bin())
-        .args(["report", "recon", "--set"])
+        .args(["report", "recon", "--name", "ape", "--set"])
         .arg(&set_path)
         .arg("--cad")
         .arg(&cad_path)
@@ -281,5 +285,15 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
         // For looking at: the dataset and the preview.
         let _ = std::fs::remove_dir_all(&keep);
         std::fs::rename(tmp.keep(), &keep).unwrap();
+    }
+}
+
+/// Copies the files of `from` into a new folder `to` (for looking at a fixture).
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        if e.path().is_file() {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
     }
 }

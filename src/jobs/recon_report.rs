@@ -32,7 +32,7 @@ pub fn chamfer_report(
 ) -> Result<ReconReport, ReconReportError> {
     let diameter = exact_diameter(&cad.positions);
     let cad_samples = area_uniform_samples(cad, CHAMFER_SAMPLES, SAMPLE_SEED);
-    if cad_samples.is_empty() || !(diameter > 0.0) {
+    if cad_samples.is_empty() || diameter.is_nan() || diameter <= 0.0 {
         return Err(ReconReportError(format!(
             "{cad_label}: the CAD mesh has no area"
         )));
@@ -53,6 +53,8 @@ pub fn chamfer_report(
             area_mm2: mesh.area(),
         })
     };
+    let again = area_uniform_samples(cad, CHAMFER_SAMPLES, SAMPLE_SEED + 2000);
+    let floor = 100.0 * chamfer_distance(&again, &cad_samples).symmetric / diameter;
     let views = recon
         .set
         .views
@@ -86,6 +88,7 @@ pub fn chamfer_report(
         cad: cad_label.to_string(),
         cad_diameter: diameter,
         samples: CHAMFER_SAMPLES,
+        sampling_floor_percent: floor,
         seed: SAMPLE_SEED,
         views,
         combined,
@@ -93,15 +96,22 @@ pub fn chamfer_report(
     })
 }
 
-/// Runs `report recon` and writes its files into `out`.
-pub fn recon_report(set: &Path, cad: &Path, out: &Path) -> Result<ReconReport, ReconReportError> {
+/// Runs `report recon` and writes its files into `out`; `name` labels the table's row (default: the
+/// manifest's file stem).
+pub fn recon_report(
+    set: &Path,
+    cad: &Path,
+    name: Option<&str>,
+    out: &Path,
+) -> Result<ReconReport, ReconReportError> {
     let e = |x: crate::objects::ObjectError| ReconReportError(x.to_string());
     let recon = ReconObject::new(load_recon_set(set).map_err(e)?).map_err(e)?;
     let cad_mesh = load_mesh_file(cad).map_err(e)?;
-    let object = set
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "object".into());
+    let object = name.map(str::to_string).unwrap_or_else(|| {
+        set.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "object".into())
+    });
     let report = chamfer_report(
         &recon,
         &cad_mesh,

@@ -25,7 +25,7 @@ pub fn area_uniform_samples(mesh: &Mesh, n: usize, seed: u64) -> Vec<DVec3> {
         total += 0.5 * (b - a).cross(c - a).length();
         cdf.push(total);
     }
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return Vec::new();
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

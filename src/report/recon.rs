@@ -28,6 +28,9 @@ pub struct ReconReport {
     pub cad: String,
     pub cad_diameter: f64,
     pub samples: usize,
+    /// The Chamfer distance (% of the diameter) between two independent sample sets of the CAD model
+    /// itself: the floor that sampling alone puts under every value.
+    pub sampling_floor_percent: f64,
     pub seed: u64,
     pub views: Vec<ChamferEntry>,
     pub combined: ChamferEntry,
@@ -41,8 +44,13 @@ impl ReconReport {
         let mut s = format!(
             "# Reconstruction error: {}\n\nChamfer distance (symmetric mean nearest-neighbour distance \
              between {} area-uniform samples of each side) in % of the CAD diameter ({:.2} mm).\n\
-             Set: `{}`; CAD: `{}`.\n\n",
-            self.object, self.samples, self.cad_diameter, self.set, self.cad
+             Set: `{}`; CAD: `{}`. Sampling alone gives {:.2}% (the CAD against itself).\n\n",
+            self.object,
+            self.samples,
+            self.cad_diameter,
+            self.set,
+            self.cad,
+            self.sampling_floor_percent
         );
         let all: Vec<f64> = self
             .views
