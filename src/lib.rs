@@ -15,7 +15,8 @@
 //!                     │             CPU images; lighting inputs, environment maps, procedural textures)
 //!                     ├──> raytrace, report (BVH visibility, reference buffers; the accuracy report)
 //!                     ├──> labels  (visibility, symmetry, ppr, selection: pure functions)
-//!                     └──> objects (mesh I/O, normals, model info, built-ins, FPS, k-NN, PPR matrix, cards)
+//!                     └──> objects (mesh I/O, normals, model info, built-ins, FPS, k-NN, PPR matrix, cards,
+//!                                reconstruction sets and their visible-part keypoints)
 //!                            └──> geometry (pose, camera, projection, sphere sampling, symmetry transforms)
 //! util (npz containers, PNG frames, image files, atomic writes, SIMD dispatch) is used by every layer.
 //! `scene` draws the plain lighting types of `render::lighting`; nothing in `render` depends on `scene`.
@@ -24,7 +25,9 @@
 //! - [`geometry`] and [`labels`] are pure functions on plain data: no I/O, no globals. Each label equation
 //!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it implements.
 //! - Importers in [`objects`] produce a CPU [`objects::Mesh`] before anything else looks at it. An object's
-//!   origin is an [`objects::ObjectSource`]; layers above take an [`objects::ObjectCard`] plus the mesh.
+//!   origin is an [`objects::ObjectSource`] (a CAD mesh or a built-in) or a reconstruction set
+//!   ([`objects::recon_set`], made ready by [`jobs::recon`]: its visibility needs the ray tracer, a layer
+//!   above `objects`); layers above take an [`objects::ObjectCard`] plus the mesh to draw for a pose.
 //! - Only [`render::gpu`] touches wgpu (shaders in `shaders/*.wgsl`); its device, pipelines and buffers are
 //!   created once, meshes are uploaded once per object, and every wait on the GPU is bounded.
 //! - Errors are `thiserror` enums that name the file and element (line, vertex, face, JSON path).

@@ -147,6 +147,24 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // `batch` of the same spec writes the same bytes.
+    let out2 = tmp.path().join("out2");
+    let o = Command::new(bin())
+        .arg("batch")
+        .arg(&spec)
+        .args(["--shards", "0", "--out"])
+        .arg(&out2)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let strip = |v: Vec<(PathBuf, Vec<u8>)>| -> Vec<(PathBuf, Vec<u8>)> {
+        v.into_iter()
+            .filter(|(p, _)| p != Path::new("job.json"))
+            .collect()
+    };
+    let (a, b) = (strip(snapshot(&out)), strip(snapshot(&out2)));
+    assert!(a.iter().any(|(p, _)| p.ends_with("scene_recon_view.json")));
+    assert!(a == b, "batch and render differ");
 
     // The nearest view of every instance, recomputed from scene_gt and the directions the test chose.
     let chunk = out.join("train_pbr/000000");
