@@ -179,7 +179,7 @@ fn prefiltered_texel(env: Environment, level: usize, i: u32, j: u32) -> [f64; 3]
 }
 
 /// The prefiltered specular map: `LEVELS` RGBA16F layers of `ENV_WIDTH x ENV_HEIGHT` (little-endian
-/// bytes), texel by texel as [`prefiltered_texel`]. The procedural sky depends on elevation only, and the
+/// bytes), texel by texel as `prefiltered_texel`. The procedural sky depends on elevation only, and the
 /// sample frame turns with the texel's azimuth, so one texel per row gives the whole row.
 pub fn prefiltered_specular(env: Environment) -> Vec<u8> {
     use rayon::prelude::*;
