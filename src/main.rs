@@ -95,6 +95,10 @@ enum Command {
         /// Scale from the mesh units to millimetres.
         #[arg(long, default_value_t = 1.0)]
         scale: f64,
+        /// A CAD-free object: `ID=SET.json`, its card from the reconstruction set's visible parts
+        /// (repeatable; alone or with --models / --builtin).
+        #[arg(long, value_parser = parse_recon_arg)]
+        recon: Vec<(u32, PathBuf)>,
         #[command(flatten)]
         kp: KeypointArgs,
         /// Output folder for obj_XXXXXX.npz / .json.
@@ -409,14 +413,36 @@ fn run() -> Result<()> {
             builtin,
             ids,
             scale,
+            recon,
             kp,
             out,
         } => {
             let done = match (models, builtin) {
                 (Some(m), None) => prepare_models(&m, ids.as_deref(), kp.params(), scale, &out)?,
                 (None, Some(b)) => prepare_builtins(&parse_builtins(&b)?, kp.params(), &out)?,
-                _ => bail!("prepare needs --models DIR or --builtin NAMES"),
+                (None, None) if !recon.is_empty() => Vec::new(),
+                _ => bail!("prepare needs --models DIR, --builtin NAMES or --recon ID=SET.json"),
             };
+            if !recon.is_empty() {
+                kp.params().validate()?;
+                std::fs::create_dir_all(&out)
+                    .with_context(|| format!("creating {}", out.display()))?;
+            }
+            for (id, set) in &recon {
+                let (card, _) = vapo_synth::jobs::recon::recon_card(&out, *id, kp.params(), set)?;
+                let r = card.recon.as_ref().expect("a set's card");
+                println!(
+                    "obj {:>3}: reconstruction set, {} views, visible vertices {:?}, keypoints per view {:?}, \
+                     diameter {:.3} mm, {} -> {}",
+                    id,
+                    r.views,
+                    r.visible_vertices,
+                    r.keypoints_per_view,
+                    card.info.diameter,
+                    set.display(),
+                    vapo_synth::objects::ObjectCard::paths(&out, *id).0.display()
+                );
+            }
             for p in &done {
                 println!(
                     "obj {:>3}: {} vertices, diameter {:.3} mm (mesh: {:.3}), {} -> {}",

@@ -218,6 +218,21 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
     assert_eq!(rc.views, 6);
     assert_eq!(rc.source_mesh.len(), 64);
 
+    // `prepare --recon` builds the same card (the npz; the JSON names its source differently).
+    let cards = tmp.path().join("cards");
+    let o = Command::new(bin())
+        .args(["prepare", "--n", "64", "--k", "8", "--recon"])
+        .arg(format!("1={}", mug_dir.join("set.json").display()))
+        .arg("--out")
+        .arg(&cards)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        std::fs::read(cards.join("obj_000001.npz")).unwrap()
+            == std::fs::read(out.join("models_kp/obj_000001.npz")).unwrap()
+    );
+
     // `label` on the output reproduces the kp files (it finds the set's card current).
     let files = snapshot(&out);
     let kp: Vec<_> = files

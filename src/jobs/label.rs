@@ -14,17 +14,14 @@ use crate::dataset::kp_files::{image_kp_npz, KpInfo};
 use crate::dataset::mask_png::read_mask_png;
 use crate::geometry::Camera;
 use crate::geometry::Pose;
-use crate::jobs::recon::ReconObject;
+use crate::jobs::recon::recon_card;
 use crate::labels::instance::KeypointSet;
 use crate::labels::instance::LabelTables;
 use crate::labels::instance::{label_instance_with, VisibilitySources};
 use crate::labels::LabelParams;
-use crate::objects::card::{CardParams, CardSource, ObjectCard};
-use crate::objects::model_info::exact_diameter;
+use crate::objects::card::{CardParams, ObjectCard};
 use crate::objects::model_info::read_models_info;
-use crate::objects::prepare::write_card;
 use crate::objects::prepare::{list_models, prepare_one_as};
-use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::load_mesh_file;
 use crate::objects::source::sha256_hex;
 use crate::objects::ObjectSource;
@@ -113,7 +110,7 @@ fn card_for(
 ) -> Result<(ObjectCard, bool), LabelError> {
     let cards = root.join("models_kp");
     if let Some(set_path) = recon {
-        return recon_card_for(&cards, obj_id, params, set_path);
+        return recon_card(&cards, obj_id, params, set_path).map_err(|e| LabelError(e.to_string()));
     }
     let models_dir = root.join("models");
     let mesh = models.get(&obj_id).ok_or_else(|| {
@@ -159,34 +156,6 @@ fn card_for(
         &cards,
     )
     .map_err(|e| LabelError(e.to_string()))?;
-    Ok((card, true))
-}
-
-/// The card of a CAD-free object from its reconstruction set: reused when it was built from the same
-/// set (sha256) with the same N/k/c, rebuilt otherwise.
-fn recon_card_for(
-    cards: &Path,
-    obj_id: u32,
-    params: CardParams,
-    set_path: &Path,
-) -> Result<(ObjectCard, bool), LabelError> {
-    let e = |x: crate::objects::ObjectError| LabelError(x.to_string());
-    let set = load_recon_set(set_path).map_err(e)?;
-    if let Ok(card) = ObjectCard::load(cards, obj_id) {
-        if card.params == params && card.recon.as_ref().map(|r| &r.set_sha256) == Some(&set.sha256)
-        {
-            return Ok((card, false));
-        }
-    }
-    let label = set_path.display().to_string();
-    let source = CardSource {
-        file: label.clone(),
-        sha256: set.sha256.clone(),
-    };
-    let object = ReconObject::new(set).map_err(e)?;
-    let card = object.card(obj_id, params, source, &label).map_err(e)?;
-    let computed = exact_diameter(&object.combined.positions);
-    write_card(&card, cards, object.combined.normals_computed, computed).map_err(e)?;
     Ok((card, true))
 }
 

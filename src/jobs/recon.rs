@@ -9,14 +9,16 @@ use crate::objects::card::{CardParams, CardSource, ObjectCard, ReconCard};
 use crate::objects::error::{ObjectError, Result};
 use crate::objects::mesh::{bbox_of, Mesh};
 use crate::objects::model_info::{exact_diameter, ModelInfo};
+use crate::objects::prepare::write_card;
 use crate::objects::recon_keypoints::{
     camera_facing_vertices, merge_meshes, recon_keypoints, view_camera_centre, visible_part,
 };
-use crate::objects::recon_set::ReconSet;
+use crate::objects::recon_set::{load_recon_set, ReconSet};
 use crate::raytrace::mesh_bvh::MeshBvh;
 use crate::raytrace::visibility::{raytraced_visibility, DEFAULT_EPS_FRACTION};
 use glam::DVec3;
 use rayon::prelude::*;
+use std::path::Path;
 
 /// A reconstruction set with its visibility worked out.
 #[derive(Debug, Clone)]
@@ -140,4 +142,32 @@ impl ReconObject {
             .clamp(-1.0, 1.0);
         (i, cos.acos().to_degrees())
     }
+}
+
+/// The card of a CAD-free object in `cards` (`obj_{id:06}.npz` + `.json`): reused when it was built from
+/// the same set (sha256) with the same N/k/c, built from the set and written otherwise. Returns the card
+/// and whether it was built.
+pub fn recon_card(
+    cards: &Path,
+    obj_id: u32,
+    params: CardParams,
+    set_path: &Path,
+) -> Result<(ObjectCard, bool)> {
+    let set = load_recon_set(set_path)?;
+    if let Ok(card) = ObjectCard::load(cards, obj_id) {
+        if card.params == params && card.recon.as_ref().map(|r| &r.set_sha256) == Some(&set.sha256)
+        {
+            return Ok((card, false));
+        }
+    }
+    let label = set_path.display().to_string();
+    let source = CardSource {
+        file: label.clone(),
+        sha256: set.sha256.clone(),
+    };
+    let object = ReconObject::new(set)?;
+    let card = object.card(obj_id, params, source, &label)?;
+    let computed = exact_diameter(&object.combined.positions);
+    write_card(&card, cards, object.combined.normals_computed, computed)?;
+    Ok((card, true))
 }
