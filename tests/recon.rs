@@ -210,6 +210,75 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
         }
     }
     assert!(recon_instances >= 3, "{recon_instances}");
+
+    // The mesh drawn is the recorded view's: each instance's full silhouette (`mask/`) matches a CPU
+    // rasterisation of that view's reconstruction at the pose better than any other view's.
+    let set = load_recon_set(&mug_dir.join("set.json")).unwrap();
+    let camera = vapo_synth::geometry::Camera {
+        fx: 300.0,
+        fy: 300.0,
+        cx: 160.5,
+        cy: 120.5,
+        width: 320,
+        height: 240,
+    };
+    for (im, insts) in gt.as_object().unwrap() {
+        for (k, (g, e)) in insts
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(rv[im].as_array().unwrap())
+            .enumerate()
+        {
+            if g["obj_id"] != 1 {
+                continue;
+            }
+            let f = |key: &str| -> Vec<f64> {
+                g[key]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            };
+            let pose = Pose::from_bop(
+                &f("cam_R_m2c").try_into().unwrap(),
+                &f("cam_t_m2c").try_into().unwrap(),
+            );
+            let im_id: u32 = im.parse().unwrap();
+            let mask = vapo_synth::dataset::mask_png::read_mask_png(
+                &chunk.join(format!("mask/{im_id:06}_{k:06}.png")),
+            )
+            .unwrap();
+            let iou: Vec<f64> = set
+                .views
+                .iter()
+                .map(|v| {
+                    let r = vapo_synth::render::cpu_raster::rasterise(
+                        &camera,
+                        &[vapo_synth::render::cpu_raster::RasterInstance {
+                            positions: &v.mesh.positions,
+                            triangles: &v.mesh.triangles,
+                            pose,
+                        }],
+                    );
+                    let (mut inter, mut union) = (0usize, 0usize);
+                    for (a, b) in r.silhouettes[0].iter().zip(&mask.data) {
+                        inter += (*a != 0 && *b != 0) as usize;
+                        union += (*a != 0 || *b != 0) as usize;
+                    }
+                    inter as f64 / union.max(1) as f64
+                })
+                .collect();
+            let chosen = e["view"].as_u64().unwrap() as usize;
+            eprintln!("image {im} instance {k}: view {chosen}, IoU per view {iou:.3?}");
+            let best = (0..iou.len())
+                .max_by(|&a, &b| iou[a].total_cmp(&iou[b]))
+                .unwrap();
+            assert_eq!(best, chosen, "image {im}: IoU per view {iou:?}");
+            assert!(iou[chosen] > 0.97, "image {im}: IoU per view {iou:?}");
+        }
+    }
     assert!(used_views.len() >= 2, "{used_views:?}");
 
     // The card is the set's: source meshes recorded; the model is the combined visible parts.
