@@ -205,6 +205,29 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Write a reconstruction set made from a CAD mesh (views on a Fibonacci sphere, each corrupted
+    /// where it cannot see), to try the CAD-free path without an image-based reconstructor.
+    ReconFixture {
+        /// The CAD mesh (PLY, OBJ, glTF) in mm.
+        #[arg(long, conflicts_with = "builtin")]
+        mesh: Option<PathBuf>,
+        /// A built-in object instead (mug, can, brick, sphere, rock, spool).
+        #[arg(long)]
+        builtin: Option<String>,
+        #[arg(long, default_value_t = 8)]
+        views: usize,
+        /// Largest displacement of unseen vertices, as a fraction of the diameter.
+        #[arg(long, default_value_t = 0.1)]
+        corrupt: f64,
+        /// Write the meshes as Wonder3D does (and the manifest with the wonder3d preset).
+        #[arg(long)]
+        wonder3d: bool,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output folder for set.json and view_{i}.ply.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Render a synthetic BOP dataset (train_pbr) from a job spec (JSON).
     Render {
         /// The job spec.
@@ -454,6 +477,32 @@ fn run() -> Result<()> {
                     p.npz.display()
                 );
             }
+        }
+        Command::ReconFixture {
+            mesh,
+            builtin,
+            views,
+            corrupt,
+            wonder3d,
+            seed,
+            out,
+        } => {
+            let cad = match (mesh, builtin) {
+                (Some(p), None) => vapo_synth::objects::source::load_mesh_file(&p)?,
+                (None, Some(b)) => Builtin::from_name(&b)
+                    .with_context(|| format!("--builtin: unknown built-in `{b}`"))?
+                    .mesh(),
+                _ => bail!("recon-fixture needs --mesh FILE or --builtin NAME"),
+            };
+            let frame = if wonder3d {
+                vapo_synth::jobs::recon_fixture::FixtureFrame::Wonder3d
+            } else {
+                vapo_synth::jobs::recon_fixture::FixtureFrame::Camera
+            };
+            let set = vapo_synth::jobs::recon_fixture::write_recon_fixture(
+                &cad, &out, views, corrupt, frame, seed,
+            )?;
+            println!("{views} views -> {}", set.display());
         }
         Command::Label {
             dataset,

@@ -5,7 +5,6 @@
 
 mod common;
 
-use common::recon_fixture::{write_set, Frame};
 use common::{bin, snapshot, test_data};
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -14,11 +13,11 @@ use vapo_synth::geometry::nearest_view::nearest_view;
 use vapo_synth::geometry::sphere::fibonacci_sphere;
 use vapo_synth::geometry::Pose;
 use vapo_synth::jobs::recon::ReconObject;
+use vapo_synth::jobs::recon_fixture::{write_recon_fixture, FixtureFrame};
 use vapo_synth::objects::card::{CardParams, CardSource};
 use vapo_synth::objects::mesh::bbox_of;
 use vapo_synth::objects::model_info::exact_diameter;
 use vapo_synth::objects::recon_set::load_recon_set;
-use vapo_synth::objects::source::load_mesh_file;
 use vapo_synth::objects::Builtin;
 use vapo_synth::raytrace::triangle::occluded_brute_force;
 
@@ -28,9 +27,24 @@ fn linemod_recon_set_combined_parts_beat_every_view_and_keypoints_are_visible_fr
         return;
     };
     let cad_path = data.join("lm/models/obj_000001.ply");
-    let cad = load_mesh_file(&cad_path).unwrap();
     let tmp = tempfile::tempdir().unwrap();
-    let set_path = write_set(&cad, tmp.path(), 8, 0.15, Frame::Camera);
+    // Through the binary: 8 views, unseen vertices displaced by up to 15% of the diameter.
+    let o = Command::new(bin())
+        .args([
+            "recon-fixture",
+            "--views",
+            "8",
+            "--corrupt",
+            "0.15",
+            "--mesh",
+        ])
+        .arg(&cad_path)
+        .arg("--out")
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let set_path = tmp.path().join("set.json");
     if let Ok(keep) = std::env::var("VAPO_KEEP_SET") {
         let _ = std::fs::remove_dir_all(&keep);
         copy_dir(tmp.path(), Path::new(&keep));
@@ -136,7 +150,7 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
     let mug_dir = tmp.path().join("mug");
     std::fs::create_dir_all(&mug_dir).unwrap();
     let mug = Builtin::Mug.mesh();
-    write_set(&mug, &mug_dir, 6, 0.05, Frame::Wonder3d);
+    write_recon_fixture(&mug, &mug_dir, 6, 0.05, FixtureFrame::Wonder3d, 0).unwrap();
     let spec = recon_spec(tmp.path());
     let out = tmp.path().join("out");
     let o = Command::new(bin())

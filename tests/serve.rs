@@ -632,13 +632,13 @@ fn cancelled_jobs_stop_and_queued_ones_never_start() {
 
 #[test]
 fn reconstruction_sets_render_from_the_model_roots_and_as_uploads() {
-    use common::recon_fixture::{write_set, Frame};
+    use vapo_synth::jobs::recon_fixture::{write_recon_fixture, FixtureFrame};
     let tmp = tempfile::tempdir().unwrap();
     let roots = tmp.path().join("roots");
     let set_dir = roots.join("mugset");
     std::fs::create_dir_all(&set_dir).unwrap();
     let mug = vapo_synth::objects::Builtin::Mug.mesh();
-    write_set(&mug, &set_dir, 4, 0.05, Frame::Wonder3d);
+    write_recon_fixture(&mug, &set_dir, 4, 0.05, FixtureFrame::Wonder3d, 0).unwrap();
     // A set whose manifest names a mesh outside its folder.
     let evil = roots.join("evil");
     std::fs::create_dir_all(&evil).unwrap();

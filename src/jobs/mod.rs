@@ -10,6 +10,7 @@ pub mod plan;
 pub mod preview;
 pub mod progress;
 pub mod recon;
+pub mod recon_fixture;
 pub mod recon_report;
 pub mod render_gt;
 pub mod render_job;

@@ -2,7 +2,6 @@
 #![allow(dead_code)]
 
 pub mod http;
-pub mod recon_fixture;
 
 use glam::{DMat3, DVec3};
 use rand::{Rng, SeedableRng};
