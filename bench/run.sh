@@ -11,6 +11,7 @@
 #   bash bench/run.sh render     # PBR frames written/s (rgb, depth, masks, gt_info, labels) vs pyrender
 #   bash bench/run.sh batch      # batch images/s on 1 core vs 2 (taskset), peak RSS 1,000 vs 10,000 images
 #   bash bench/run.sh serve      # the HTTP service under 200 polling clients and 20 submitted jobs
+#   bash bench/run.sh recon      # `report recon` (Chamfer per view + combined) vs trimesh + scipy, per model
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -179,6 +180,24 @@ EOF
     $B batch "$spec" --out "$d" 2>/dev/null
     emit "$("$PY" -c "import json; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth batch (memory)', 'images': s['images'], 'seconds': round(s['seconds'], 1), 'peak_rss_mib': round(s['peak_rss_bytes'] / 2**20, 1)}))")"
     rm -rf "$d"
+  done
+fi
+
+if [[ $what == all || $what == recon ]]; then
+  # CAD-free: per Linemod model, an 8-view fixture set (unseen parts displaced by up to 15% of the
+  # diameter), then `report recon` (visibility, combined parts, 9 Chamfer distances) against the peer
+  # computing the 8 single-view Chamfer distances with trimesh + scipy.
+  for ply in "$DATA"/lm/models/obj_*.ply; do
+    [[ -f $ply ]] || continue
+    name=$(basename "$ply" .ply)
+    d=$OUT/recon/$name
+    rm -rf "$d"
+    $B recon-fixture --mesh "$ply" --views 8 --corrupt 0.15 --out "$d/set" >/dev/null
+    t0=$(date +%s.%N)
+    $B report recon --name "$name" --set "$d/set/set.json" --cad "$ply" --out "$d/report" 2>/dev/null
+    t1=$(date +%s.%N)
+    emit "$("$PY" -c "import json; r=json.load(open('$d/report/report_recon.json')); print(json.dumps({'impl': 'vapo-synth report recon', 'object': '$name', 'seconds': round($t1 - $t0, 3), 'views_percent': [round(v['chamfer_percent'], 2) for v in r['views']], 'combined_percent': round(r['combined']['chamfer_percent'], 2), 'floor_percent': round(r['sampling_floor_percent'], 2)}))")"
+    emit "$("$PY" bench/peers/chamfer_trimesh.py "$d/set/set.json" "$ply" | "$PY" -c "import json,sys; r=json.load(sys.stdin); r['object']='$name'; r['views_percent']=[round(v, 2) for v in r['views_percent']]; print(json.dumps(r))")"
   done
 fi
 
