@@ -179,6 +179,7 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
     let (a, b) = (strip(snapshot(&out)), strip(snapshot(&out2)));
     assert!(a.iter().any(|(p, _)| p.ends_with("scene_recon_view.json")));
     assert!(a == b, "batch and render differ");
+    let a_rgb3 = std::fs::read(chunk_rgb3(&out)).unwrap();
 
     // The nearest view of every instance, recomputed from scene_gt and the directions the test chose.
     let chunk = out.join("train_pbr/000000");
@@ -377,6 +378,28 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
         );
     }
 
+    // Resume: the same inputs skip the shard; a changed set (other corruption) renders it again.
+    let run = |expect_skipped: u64| {
+        let o = Command::new(bin())
+            .arg("render")
+            .arg(&spec)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let job: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("job.json")).unwrap()).unwrap();
+        assert_eq!(job["last_run"]["shards_skipped"], expect_skipped, "{job}");
+    };
+    run(1);
+    write_recon_fixture(&mug, &mug_dir, 6, 0.05, FixtureFrame::Wonder3d, 1).unwrap();
+    run(0);
+    assert!(
+        std::fs::read(chunk.join("rgb/000003.jpg")).unwrap() != a_rgb3,
+        "not rendered again"
+    );
+
     // `preview` draws it.
     let png = tmp.path().join("preview.png");
     let o = Command::new(bin())
@@ -412,4 +435,8 @@ fn copy_dir(from: &Path, to: &Path) {
             std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
         }
     }
+}
+
+fn chunk_rgb3(out: &Path) -> PathBuf {
+    out.join("train_pbr/000000/rgb/000003.jpg")
 }

@@ -26,6 +26,10 @@ pub struct Manifest {
     pub images: u64,
     /// sha256 of the job spec's canonical JSON: a manifest from another spec never verifies.
     pub spec_sha256: String,
+    /// sha256 of the job's inputs as loaded (meshes, reconstruction sets, textures, environment map,
+    /// background images): a manifest written from other input files never verifies either.
+    #[serde(default)]
+    pub inputs_sha256: String,
     pub binary_version: String,
     pub adapter: serde_json::Value,
     /// The shard's canonical tar (relative path), also listed in `files`.
@@ -69,6 +73,8 @@ pub enum ManifestMismatch {
     Unreadable { path: String, message: String },
     #[error("{0}: written for another job spec")]
     OtherSpec(String),
+    #[error("{0}: written from other input files (meshes, sets, textures or images changed)")]
+    OtherInputs(String),
     #[error("{0}: missing")]
     FileMissing(String),
     #[error("{path}: {what} differs from the manifest")]
@@ -102,10 +108,21 @@ impl Manifest {
         })
     }
 
-    /// Checks every listed file under `root` (size first, then sha256) and the spec hash.
-    pub fn verify(&self, root: &Path, spec_sha256: &str) -> Result<(), ManifestMismatch> {
+    /// Checks the spec and input hashes, then every listed file under `root` (size first, then sha256).
+    pub fn verify(
+        &self,
+        root: &Path,
+        spec_sha256: &str,
+        inputs_sha256: &str,
+    ) -> Result<(), ManifestMismatch> {
         if self.spec_sha256 != spec_sha256 {
             return Err(ManifestMismatch::OtherSpec(format!("shard {}", self.shard)));
+        }
+        if self.inputs_sha256 != inputs_sha256 {
+            return Err(ManifestMismatch::OtherInputs(format!(
+                "shard {}",
+                self.shard
+            )));
         }
         for f in &self.files {
             let p = root.join(&f.path);
@@ -151,24 +168,29 @@ mod tests {
             first_image: 0,
             images: 1,
             spec_sha256: "s".into(),
+            inputs_sha256: "i".into(),
             binary_version: "0".into(),
             adapter: serde_json::Value::Null,
             tar: "a.bin".into(),
             files: vec![e],
         };
-        m.verify(dir.path(), "s").unwrap();
+        m.verify(dir.path(), "s", "i").unwrap();
         assert_eq!(
-            m.verify(dir.path(), "t"),
+            m.verify(dir.path(), "t", "i"),
             Err(ManifestMismatch::OtherSpec("shard 0".into()))
+        );
+        assert_eq!(
+            m.verify(dir.path(), "s", "j"),
+            Err(ManifestMismatch::OtherInputs("shard 0".into()))
         );
         std::fs::write(dir.path().join("a.bin"), b"abd").unwrap();
         assert!(matches!(
-            m.verify(dir.path(), "s"),
+            m.verify(dir.path(), "s", "i"),
             Err(ManifestMismatch::FileDiffers { what: "sha256", .. })
         ));
         std::fs::remove_file(dir.path().join("a.bin")).unwrap();
         assert_eq!(
-            m.verify(dir.path(), "s"),
+            m.verify(dir.path(), "s", "i"),
             Err(ManifestMismatch::FileMissing("a.bin".into()))
         );
         let p = dir.path().join("m.json");

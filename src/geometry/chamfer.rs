@@ -113,10 +113,10 @@ impl<'a> PointGrid<'a> {
     }
 }
 
-/// The mean nearest-neighbour distance from each point of `from` to the set of `grid`.
+/// The mean nearest-neighbour distance from each point of `from` to the set of `grid` (summed in order,
+/// so the value does not depend on threads).
 fn mean_nearest(from: &[DVec3], grid: &PointGrid) -> f64 {
-    use rayon::prelude::*;
-    let sum: f64 = from.par_iter().map(|p| grid.nearest_distance(*p)).sum();
+    let sum: f64 = from.iter().map(|p| grid.nearest_distance(*p)).sum();
     sum / from.len() as f64
 }
 

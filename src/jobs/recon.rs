@@ -85,11 +85,15 @@ impl ReconObject {
                 "no face of any mesh is visible from its own view (check cam_R_m2c and the transforms)",
             ));
         }
-        let mut info = ModelInfo::compute(&combined.positions);
-        if let Some(d) = set.diameter {
-            info.diameter = d;
-        }
-        info.symmetries = set.symmetries.clone();
+        let (lo, hi) = bbox_of(&combined.positions);
+        let info = ModelInfo {
+            diameter: set
+                .diameter
+                .unwrap_or_else(|| exact_diameter(&combined.positions)),
+            min: lo,
+            size: hi - lo,
+            symmetries: set.symmetries.clone(),
+        };
         Ok(ReconObject {
             set,
             visible,

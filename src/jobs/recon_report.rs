@@ -53,28 +53,30 @@ pub fn chamfer_report(
             area_mm2: mesh.area(),
         })
     };
-    let again = area_uniform_samples(cad, CHAMFER_SAMPLES, SAMPLE_SEED + 2000);
-    let floor = 100.0 * chamfer_distance(&again, &cad_samples).symmetric / diameter;
-    let views = recon
-        .set
-        .views
-        .par_iter()
-        .enumerate()
-        .map(|(i, v)| {
-            entry(
+    // Every distance on its own thread (each is computed sequentially, so the values do not depend on
+    // the number of threads): the views, the combination, and the CAD against itself.
+    let m = recon.set.views.len();
+    let mut entries = (0..m + 1)
+        .into_par_iter()
+        .map(|i| match recon.set.views.get(i) {
+            Some(v) => entry(
                 format!("view {}", i + 1),
                 &v.mesh,
                 v.file.display().to_string(),
                 SAMPLE_SEED + 1 + i as u64,
-            )
+            ),
+            None => entry(
+                "combined".into(),
+                &recon.combined,
+                "visible parts of all views".into(),
+                SAMPLE_SEED + 1000,
+            ),
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let combined = entry(
-        "combined".into(),
-        &recon.combined,
-        "visible parts of all views".into(),
-        SAMPLE_SEED + 1000,
-    )?;
+    let again = area_uniform_samples(cad, CHAMFER_SAMPLES, SAMPLE_SEED + 2000);
+    let floor = 100.0 * chamfer_distance(&again, &cad_samples).symmetric / diameter;
+    let combined = entries.pop().expect("m + 1 entries");
+    let views = entries;
     let best_view = (0..views.len())
         .min_by(|&a, &b| {
             views[a]

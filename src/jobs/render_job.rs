@@ -42,6 +42,7 @@ use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
 use crate::objects::prepare::prepare_one_as;
 use crate::objects::prepare::write_card;
+use crate::objects::recon_keypoints::merge_meshes;
 use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::{load_mesh_file, sha256_hex};
 use crate::objects::ObjectSource;
@@ -74,11 +75,24 @@ const DISTRACTOR_KEY: u64 = 1 << 32;
 const PLANE_KEY: u64 = u64::MAX;
 const PLANE_TEXTURE_KEY: u64 = u64::MAX - 1;
 const BACKGROUND_KEY_BASE: u64 = 1 << 40;
-/// Meshes of reconstruction sets: `RECON_KEY_BASE + (view << 32) + obj_id`.
+/// Meshes of reconstruction sets: `RECON_KEY_BASE + (view << 32) + obj_id` for targets, and with
+/// `RECON_DISTRACTOR` added and the distractor's index for distractors.
 const RECON_KEY_BASE: u64 = 1 << 48;
+const RECON_DISTRACTOR: u64 = 1 << 46;
 
 fn recon_key(obj_id: u32, view: usize) -> u64 {
     RECON_KEY_BASE + ((view as u64) << 32) + obj_id as u64
+}
+
+fn recon_distractor_key(index: usize, view: usize) -> u64 {
+    RECON_KEY_BASE + RECON_DISTRACTOR + ((view as u64) << 32) + index as u64
+}
+
+/// All meshes of a set in one (object frame): the conservative stand-in for placement (stable poses on
+/// its hull, interpenetration against it) and shadow maps, since every view's mesh lies inside it.
+fn all_views_mesh(object: &ReconObject) -> Mesh {
+    let parts: Vec<Mesh> = object.set.views.iter().map(|v| v.mesh.clone()).collect();
+    merge_meshes(&parts)
 }
 /// Plane texture tile (mm) and half-size (mm).
 const PLANE_TILE_MM: f64 = 250.0;
@@ -101,8 +115,9 @@ pub struct JobObject {
     pub texture: Option<Rgba8>,
     /// Where it came from, for messages and metadata.
     pub label: String,
-    /// A CAD-free object: its reconstruction set (`mesh` is then the combined visible parts) and the
-    /// texture of each view's mesh.
+    /// A CAD-free object: its reconstruction set and the texture of each view's mesh. `mesh` is then all
+    /// view meshes together (for placement and shadow maps); the model written to `models/` is the
+    /// combined visible parts, and each image draws the nearest view's mesh.
     pub recon: Option<ReconSource>,
 }
 
@@ -128,10 +143,11 @@ fn load_recon_source(
         .set
         .views
         .iter()
-        .map(|v| match (&v.mesh.texture, &v.mesh.uvs) {
+        .enumerate()
+        .map(|(i, v)| match (&v.mesh.texture, &v.mesh.uvs) {
             (Some(t), Some(_)) => read_rgba(t)
                 .map(Some)
-                .map_err(|e| err(format!("{at}.{field}: texture: {e}"))),
+                .map_err(|e| err(format!("{at}.{field}: views[{i}]: texture: {e}"))),
             _ => Ok(None),
         })
         .collect::<Result<Vec<_>, _>>()?;
@@ -231,7 +247,7 @@ pub fn resolve_objects(
                 let source = load_recon_source(&path, &recon.display().to_string(), &at, "recon")?;
                 add(
                     *obj_id,
-                    source.object.combined.clone(),
+                    all_views_mesh(&source.object),
                     source.object.info.clone(),
                     path.display().to_string(),
                 )?;
@@ -257,7 +273,7 @@ pub fn resolve_objects(
                     let source = load_recon_source(&set, &label, &at, "object")?;
                     add(
                         *obj_id,
-                        source.object.combined.clone(),
+                        all_views_mesh(&source.object),
                         source.object.info.clone(),
                         label,
                     )?;
@@ -428,6 +444,53 @@ pub fn spec_sha256(spec: &JobSpec) -> String {
     sha256_hex(serde_json::to_string(spec).expect("plain data").as_bytes())
 }
 
+/// sha256 over the job's inputs as loaded: each object's mesh (canonical PLY bytes; for a set, all its
+/// view meshes), its reconstruction set's identity and its texture's pixels, the environment map's
+/// pixels and the background images' bytes. Manifests record it, so a resume after an input file changed
+/// renders again instead of mixing old and new shards.
+fn inputs_sha256(
+    targets: &[JobObject],
+    distractors: &[JobObject],
+    environment_map: Option<&crate::render::hdr_image::EquirectMap>,
+    backgrounds: &[PathBuf],
+) -> Result<String, RenderJobError> {
+    let mut text = String::new();
+    for (list, objects) in [("objects", targets), ("distractors", distractors)] {
+        for o in objects {
+            let mut ply = Vec::new();
+            crate::objects::ply::write_ply_binary(&o.mesh, &mut ply);
+            let set = o
+                .recon
+                .as_ref()
+                .map_or("-", |r| r.object.set.sha256.as_str());
+            let texture = o
+                .texture
+                .as_ref()
+                .map_or("-".into(), |t| sha256_hex(&t.data));
+            text.push_str(&format!(
+                "{list} {} {} {set} {texture}\n",
+                o.obj_id,
+                sha256_hex(&ply)
+            ));
+        }
+    }
+    if let Some(m) = environment_map {
+        let bytes: Vec<u8> = m
+            .rgb
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        text.push_str(&format!("environment {}\n", sha256_hex(&bytes)));
+    }
+    for b in backgrounds {
+        let (_, sha) = crate::dataset::manifest::hash_file(b)
+            .map_err(|e| err(format!("background.images: {}: {e}", b.display())))?;
+        text.push_str(&format!("background {sha}\n"));
+    }
+    Ok(sha256_hex(text.as_bytes()))
+}
+
 /// `VAPO_FAULT_AFTER_IMAGES=k`: abort the process after k images are written (tests of resume).
 fn fault_after_images() -> Result<Option<u64>, RenderJobError> {
     match std::env::var("VAPO_FAULT_AFTER_IMAGES") {
@@ -539,6 +602,7 @@ fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Resu
 /// What every manifest of a run shares.
 struct ManifestBase {
     spec_sha256: String,
+    inputs_sha256: String,
     adapter: serde_json::Value,
 }
 
@@ -604,6 +668,7 @@ fn finalize_shard(
         first_image: r.start,
         images: r.end - r.start,
         spec_sha256: base.spec_sha256.clone(),
+        inputs_sha256: base.inputs_sha256.clone(),
         binary_version: env!("CARGO_PKG_VERSION").to_string(),
         adapter: base.adapter.clone(),
         tar: tar_rel,
@@ -705,8 +770,15 @@ pub fn run_job(
 
     // The adapter first: without one nothing is written.
     let mut gpu = GpuRenderer::new().map_err(err)?;
+    let inputs_hash = inputs_sha256(
+        &targets,
+        &distractors,
+        environment_map.as_deref(),
+        &backgrounds,
+    )?;
     let manifest_base = ManifestBase {
         spec_sha256: spec_hash.clone(),
+        inputs_sha256: inputs_hash.clone(),
         adapter: serde_json::to_value(gpu.adapter()).expect("plain data"),
     };
     let adapter = gpu.adapter().clone();
@@ -714,6 +786,7 @@ pub fn run_job(
         let v = serde_json::json!({
             "spec": spec,
             "spec_sha256": spec_hash,
+            "inputs_sha256": inputs_hash,
             "binary_version": env!("CARGO_PKG_VERSION"),
             "adapter": adapter,
             "layout": layout,
@@ -729,7 +802,8 @@ pub fn run_job(
     let mut infos = BTreeMap::new();
     for o in &targets {
         let mut ply = Vec::new();
-        crate::objects::ply::write_ply_binary(&o.mesh, &mut ply);
+        let model = o.recon.as_ref().map_or(&*o.mesh, |r| &r.object.combined);
+        crate::objects::ply::write_ply_binary(model, &mut ply);
         write_atomic(&models_dir.join(format!("obj_{:06}.ply", o.obj_id)), &ply)
             .map_err(|e| err(format!("{}: {e}", models_dir.display())))?;
         infos.insert(o.obj_id, o.info.clone());
@@ -765,7 +839,7 @@ pub fn run_job(
     let mut pending = Vec::new();
     for &n in &selected {
         let verified = Manifest::read(&out.join(manifest_path(n)))
-            .and_then(|m| m.verify(out, &spec_hash).map(|()| m));
+            .and_then(|m| m.verify(out, &spec_hash, &inputs_hash).map(|()| m));
         if let (Ok(m), Some(f)) = (&verified, opts.on_shard) {
             f(m);
         }
@@ -804,8 +878,9 @@ pub fn run_job(
                         let card =
                             r.object
                                 .card(o.obj_id, spec.card_params(), source, &r.spec_path)?;
-                        let computed = exact_diameter(&o.mesh.positions);
-                        write_card(&card, &cards_dir, o.mesh.normals_computed, computed)?;
+                        let combined = &r.object.combined;
+                        let computed = exact_diameter(&combined.positions);
+                        write_card(&card, &cards_dir, combined.normals_computed, computed)?;
                         Ok(card)
                     })
                 }
@@ -847,28 +922,38 @@ pub fn run_job(
         )
         .map_err(err)
     };
+    let upload_views = |gpu: &mut GpuRenderer,
+                        r: &ReconSource,
+                        key: &dyn Fn(usize) -> u64|
+     -> Result<(), RenderJobError> {
+        for (v, (view, texture)) in r.object.set.views.iter().zip(&r.textures).enumerate() {
+            let m = &view.mesh;
+            gpu.upload_mesh(key(v), &m.positions, &m.triangles)
+                .map_err(err)?;
+            gpu.upload_mesh_attributes(
+                key(v),
+                &m.normals,
+                m.colors.as_deref(),
+                m.uvs.as_deref(),
+                texture.as_ref(),
+            )
+            .map_err(err)?;
+        }
+        Ok(())
+    };
     for o in &targets {
         upload(&mut gpu, o.obj_id as u64, o)?;
         if let Some(r) = &o.recon {
-            for (v, (view, texture)) in r.object.set.views.iter().zip(&r.textures).enumerate() {
-                let (m, key) = (&view.mesh, recon_key(o.obj_id, v));
-                gpu.upload_mesh(key, &m.positions, &m.triangles)
-                    .map_err(err)?;
-                gpu.upload_mesh_attributes(
-                    key,
-                    &m.normals,
-                    m.colors.as_deref(),
-                    m.uvs.as_deref(),
-                    texture.as_ref(),
-                )
-                .map_err(err)?;
-            }
+            upload_views(&mut gpu, r, &|v| recon_key(o.obj_id, v))?;
+        }
+    }
+    for (i, o) in distractors.iter().enumerate() {
+        upload(&mut gpu, DISTRACTOR_KEY + i as u64, o)?;
+        if let Some(r) = &o.recon {
+            upload_views(&mut gpu, r, &|v| recon_distractor_key(i, v))?;
         }
     }
     let has_recon = targets.iter().any(|o| o.recon.is_some());
-    for (i, o) in distractors.iter().enumerate() {
-        upload(&mut gpu, DISTRACTOR_KEY + i as u64, o)?;
-    }
     let (pp, pt) = plane_mesh(PLANE_HALF_MM);
     gpu.upload_mesh(PLANE_KEY, &pp, &pt).map_err(err)?;
     gpu.upload_mesh_attributes(PLANE_KEY, &[glam::DVec3::Z; 4], None, None, None)
@@ -1170,9 +1255,9 @@ pub fn run_job(
                             {
                                 return Err(err("cancelled"));
                             }
-                            // CAD-free targets draw the reconstruction of the nearest view (DESIGN
-                            // section 11); shadow maps, once per scene, were drawn with the combined
-                            // visible parts.
+                            // CAD-free objects draw the reconstruction of the nearest view (DESIGN
+                            // section 11), recorded for targets; shadow maps, once per scene, were drawn
+                            // with all view meshes together.
                             let recon_views = has_recon.then(|| {
                                 targets_here
                                     .iter()
@@ -1195,6 +1280,14 @@ pub fn run_job(
                                 if let Some(v) = e.view {
                                     view_draws[k].mesh = recon_key(e.obj_id, v);
                                     view_geometry[k].0 = recon_key(e.obj_id, v);
+                                }
+                            }
+                            for (j, o) in distractors_here.iter().enumerate() {
+                                if let Some(r) = &distractors[o.object].recon {
+                                    let (v, _) = r.object.nearest(&view.compose(&o.model_to_world));
+                                    let k = targets_here.len() + j;
+                                    view_draws[k].mesh = recon_distractor_key(o.object, v);
+                                    view_geometry[k].0 = recon_distractor_key(o.object, v);
                                 }
                             }
                             let rgb = gpu

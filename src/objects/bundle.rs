@@ -98,6 +98,13 @@ pub fn mesh_name(files: &[(String, Vec<u8>)]) -> Result<String, BundleError> {
         .filter(|n| is_mesh(n))
         .collect();
     if files.iter().any(|(n, _)| n == RECON_SET) {
+        if files.iter().any(|(n, _)| n == MODEL_INFO) {
+            return Err(bad(
+                MODEL_INFO,
+                "a reconstruction set carries its diameter and symmetries in recon_set.json \
+                 (`diameter`, `symmetries_discrete`, `symmetries_continuous`); remove models_info.json",
+            ));
+        }
         return match meshes.is_empty() {
             true => Err(bad(RECON_SET, "the set's meshes are not in the upload")),
             false => Ok(RECON_SET.to_string()),

@@ -219,33 +219,135 @@ pub fn models_info_json(infos: &BTreeMap<u32, ModelInfo>) -> String {
     s
 }
 
-/// The exact maximum distance between two points.
+/// The exact maximum distance between two points: the same value as the maximum over all pairs of
+/// `(p - q).length_squared()` (then `sqrt`), found by a farthest-point search per point in a k-d tree.
 ///
-/// Points are sorted by distance `r` from the bbox centre; the pair (i, j) can only beat the best `D` if
-/// `r_i + r_j > D`, which prunes almost all pairs while keeping the result exact.
+/// A node is skipped when the largest squared distance from the query to its box cannot exceed the best
+/// so far; that bound is computed with the same f64 operations in the same order as the pair distance, and
+/// f64 subtraction, squaring and addition are monotone, so no pair that could beat it is skipped. Points
+/// are queried farthest from the bbox centre first, which finds a near-final best at once; a query whose
+/// bound against the whole set cannot beat the best is skipped outright. Round objects, where pruning by
+/// radius alone degenerates to all pairs, take O(n log n) here.
 pub fn exact_diameter(points: &[DVec3]) -> f64 {
     if points.len() < 2 {
         return 0.0;
     }
+    let tree = FarthestTree::new(points);
     let (lo, hi) = bbox_of(points);
     let c = 0.5 * (lo + hi);
-    let mut order: Vec<(f64, DVec3)> = points.iter().map(|p| ((*p - c).length(), *p)).collect();
-    order.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut order: Vec<(f64, usize)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| ((*p - c).length_squared(), i))
+        .collect();
+    order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     let mut best2 = 0.0f64;
-    for i in 0..order.len() {
-        let (ri, pi) = order[i];
-        let best = best2.sqrt();
-        if ri + order[0].0 <= best {
-            break;
-        }
-        for &(rj, pj) in &order[i + 1..] {
-            if ri + rj <= best {
-                break;
-            }
-            best2 = best2.max((pi - pj).length_squared());
-        }
+    for &(_, i) in &order {
+        tree.farthest(points[i], &mut best2);
     }
     best2.sqrt()
+}
+
+/// The largest squared distance from `p` to a point of the box `[lo, hi]`, as an upper bound of
+/// `(p - q).length_squared()` for every `q` in it (same operation order: `(x*x + y*y) + z*z`).
+#[inline]
+fn max_dist2(p: DVec3, lo: DVec3, hi: DVec3) -> f64 {
+    let d = (p - lo).abs().max((hi - p).abs());
+    d.length_squared()
+}
+
+/// A k-d tree over points for farthest-point queries (leaves of at most 16 points).
+struct FarthestTree<'a> {
+    points: &'a [DVec3],
+    /// Point indices, grouped by leaf.
+    order: Vec<usize>,
+    /// Nodes: box, and either children (`left`, `right`) or a leaf range of `order`.
+    nodes: Vec<FarthestNode>,
+}
+
+struct FarthestNode {
+    lo: DVec3,
+    hi: DVec3,
+    /// Leaf: `start..end` of `order`; internal: `usize::MAX` and the children in `left`/`right`.
+    start: usize,
+    end: usize,
+    left: usize,
+    right: usize,
+}
+
+impl<'a> FarthestTree<'a> {
+    fn new(points: &'a [DVec3]) -> FarthestTree<'a> {
+        let mut t = FarthestTree {
+            points,
+            order: (0..points.len()).collect(),
+            nodes: Vec::new(),
+        };
+        t.build(0, points.len());
+        t
+    }
+
+    fn build(&mut self, start: usize, end: usize) -> usize {
+        let (lo, hi) = self.order[start..end].iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(l, h), &i| (l.min(self.points[i]), h.max(self.points[i])),
+        );
+        let id = self.nodes.len();
+        self.nodes.push(FarthestNode {
+            lo,
+            hi,
+            start,
+            end,
+            left: usize::MAX,
+            right: usize::MAX,
+        });
+        if end - start > 16 {
+            let ext = hi - lo;
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
+            let mid = start + (end - start) / 2;
+            let pts = self.points;
+            self.order[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
+                pts[a][axis].total_cmp(&pts[b][axis])
+            });
+            let left = self.build(start, mid);
+            let right = self.build(mid, end);
+            let n = &mut self.nodes[id];
+            (n.start, n.left, n.right) = (usize::MAX, left, right);
+        }
+        id
+    }
+
+    /// Raises `best2` to the largest `(p - q).length_squared()` over the points q, where that beats it.
+    fn farthest(&self, p: DVec3, best2: &mut f64) {
+        let mut stack = vec![0usize];
+        while let Some(id) = stack.pop() {
+            let n = &self.nodes[id];
+            if max_dist2(p, n.lo, n.hi) <= *best2 {
+                continue;
+            }
+            if n.start != usize::MAX {
+                for &q in &self.order[n.start..n.end] {
+                    let d2 = (p - self.points[q]).length_squared();
+                    if d2 > *best2 {
+                        *best2 = d2;
+                    }
+                }
+            } else {
+                // The child that can reach farther is searched first (pushed last).
+                let (a, b) = (&self.nodes[n.left], &self.nodes[n.right]);
+                if max_dist2(p, a.lo, a.hi) > max_dist2(p, b.lo, b.hi) {
+                    stack.extend([n.right, n.left]);
+                } else {
+                    stack.extend([n.left, n.right]);
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -273,6 +375,23 @@ mod tests {
             }
         }
         assert_eq!(exact_diameter(&pts), brute);
+    }
+
+    #[test]
+    fn diameter_of_a_round_set_equals_brute_force() {
+        // Nearly spherical: every pair is a candidate by radius, the case the k-d tree is for.
+        let pts: Vec<DVec3> = crate::geometry::sphere::fibonacci_sphere(1500)
+            .iter()
+            .map(|p| *p * 50.0 * (1.0 + 0.01 * (p.x * 7.0).sin()) + DVec3::new(3.0, -2.0, 1.0))
+            .collect();
+        let mut brute = 0.0f64;
+        for a in &pts {
+            for b in &pts {
+                brute = brute.max((*a - *b).length_squared());
+            }
+        }
+        assert_eq!(exact_diameter(&pts), brute.sqrt());
+        assert_eq!(exact_diameter(&pts[..2]), (pts[0] - pts[1]).length());
     }
 
     #[test]

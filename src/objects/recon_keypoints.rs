@@ -10,7 +10,6 @@
 
 use super::card::surface_vertices;
 use super::error::{ObjectError, Result};
-use super::keypoints::farthest_point_sampling;
 use super::mesh::{bbox_of, Mesh};
 use glam::DVec3;
 use std::path::Path;
@@ -40,11 +39,21 @@ pub fn keypoints_per_view(n: usize, m: usize) -> Vec<usize> {
 /// FPS order of all `points` (DESIGN section 4's rule; an emitted point is never emitted again, so
 /// duplicated positions still give a permutation).
 pub fn fps_order(points: &[DVec3]) -> Vec<usize> {
+    fps_no_repeat(points, points.len()).0
+}
+
+/// The first `n` picks of DESIGN section 4's FPS, never emitting a point twice, and the distance each had
+/// when chosen (0 once only duplicates of emitted positions remain). Equal to
+/// [`farthest_point_sampling`] while the picks have positive distances.
+pub fn fps_no_repeat(points: &[DVec3], n: usize) -> (Vec<usize>, Vec<f64>) {
+    if n == 0 {
+        return (Vec::new(), Vec::new());
+    }
     let (lo, hi) = bbox_of(points);
     let mut far = 0.5 * (lo + hi);
     let mut dist = vec![10.0 * (hi - lo).length(); points.len()];
-    let mut order = Vec::with_capacity(points.len());
-    for _ in 0..points.len() {
+    let (mut order, mut dists) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for _ in 0..n.min(points.len()) {
         let mut best = usize::MAX;
         let mut best_d = f64::NEG_INFINITY;
         for (i, (p, d)) in points.iter().zip(dist.iter_mut()).enumerate() {
@@ -61,10 +70,11 @@ pub fn fps_order(points: &[DVec3]) -> Vec<usize> {
             }
         }
         order.push(best);
+        dists.push(best_d);
         dist[best] = -1.0;
         far = points[best];
     }
-    order
+    (order, dists)
 }
 
 /// The keypoints of a set: positions and normals (object frame), source mesh and vertex id in it.
@@ -99,8 +109,18 @@ pub fn recon_keypoints(
             ));
         }
         let pts: Vec<DVec3> = vis.iter().map(|&v| mesh.positions[v]).collect();
-        let fps = farthest_point_sampling(&pts, want);
-        cand.extend(fps.ids.iter().map(|&k| (i as u32, vis[k])));
+        let (ids, dists) = fps_no_repeat(&pts, want);
+        if dists.last().is_some_and(|&d| d <= 0.0) {
+            let distinct = dists.iter().filter(|&&d| d > 0.0).count();
+            return Err(ObjectError::unusable(
+                set,
+                format!(
+                    "views[{i}]: its visible vertices have only {distinct} distinct positions, fewer than \
+                     the {want} keypoints it must give (lower n, or use a finer mesh)"
+                ),
+            ));
+        }
+        cand.extend(ids.iter().map(|&k| (i as u32, vis[k])));
     }
     let union: Vec<DVec3> = cand
         .iter()
@@ -203,6 +223,7 @@ mod tests {
 
     #[test]
     fn fps_order_is_a_permutation_that_extends_fps() {
+        use crate::objects::keypoints::farthest_point_sampling;
         let mut pts: Vec<DVec3> = (0..200)
             .map(|i| {
                 let t = i as f64 * 0.61;

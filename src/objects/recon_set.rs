@@ -162,11 +162,18 @@ pub enum Target {
 }
 
 fn rotation_from(path: &Path, field: &str, v: &[f64], proper: bool) -> Result<DMat3> {
-    if v.len() != 9 || v.iter().any(|x| !x.is_finite()) {
+    if v.len() != 9 {
         return Err(ObjectError::malformed(
             path,
             field,
-            format!("expected 9 finite numbers (row-major 3x3), got {}", v.len()),
+            format!("expected 9 numbers (row-major 3x3), got {}", v.len()),
+        ));
+    }
+    if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+        return Err(ObjectError::malformed(
+            path,
+            format!("{field}[{k}]"),
+            "must be a finite number",
         ));
     }
     let r = mat3_from_row_major(&v.try_into().expect("9 numbers"));
@@ -214,9 +221,12 @@ fn mesh_path(set: &Path, field: &str, p: &Path) -> Result<PathBuf> {
     Ok(set.parent().unwrap_or(Path::new(".")).join(p))
 }
 
-/// The mesh paths a manifest names, as written (for path checks before loading).
-pub fn manifest_meshes(bytes: &[u8]) -> std::result::Result<Vec<PathBuf>, serde_json::Error> {
-    let raw: RawReconSet = serde_json::from_slice(bytes)?;
+/// The mesh paths a manifest names, as written (for path checks before loading); errors name the JSON
+/// path.
+pub fn manifest_meshes(bytes: &[u8]) -> std::result::Result<Vec<PathBuf>, String> {
+    let de = &mut serde_json::Deserializer::from_slice(bytes);
+    let raw: RawReconSet =
+        serde_path_to_error::deserialize(de).map_err(|e| format!("{}: {}", e.path(), e.inner()))?;
     Ok(raw.views.into_iter().map(|v| v.mesh).collect())
 }
 
@@ -341,6 +351,17 @@ pub fn parse_recon_set(
             }
         };
         transform_mesh(&mut mesh, lin, s, t);
+        if let Some(v) = mesh.positions.iter().position(|p| !p.is_finite()) {
+            return Err(ObjectError::malformed(
+                path,
+                format!("{at}.mesh"),
+                format!(
+                    "vertex {v} of {} is not finite in the object frame (a mesh of zero extent, or a \
+                     transform that overflows)",
+                    file.display()
+                ),
+            ));
+        }
         hasher_input.push_str(&sha);
         views.push(ReconView {
             file,
