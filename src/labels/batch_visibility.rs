@@ -113,23 +113,32 @@ pub fn visibility_all(
         uv: vec![[f32::NAN; 2]; n],
     };
     let (w, h) = (cam.width as f64, cam.height as f64);
-    let stride = mask.width as usize;
+    let stride = mask.width;
     let last = mask.data.len().saturating_sub(1);
+    let (wmax, hmax) = ((w - 1.0).max(0.0), (h - 1.0).max(0.0));
+    // Pass 1, branch-free so it vectorises: the in-image flag and the (clamped) mask index. floor(u) is in
+    // [0, w) iff 0 <= u < w, and truncation is floor there; NaN coordinates (Z = 0) clamp to 0 (f64::max
+    // returns the non-NaN operand), as the saturating cast did.
+    let mut idx = vec![0u32; n];
+    let mut inside = vec![false; n];
     for i in 0..n {
         let (z, u, v) = (p.z[i], p.u[i], p.v[i]);
         let front = z > 0.0;
-        // floor(u) in [0, w) iff 0 <= u < w; truncation is floor there. Branch-free, so the mask loads of
-        // successive keypoints overlap: the index is clamped into the mask and the flag masks the result.
-        let inside = front & (u >= 0.0) & (v >= 0.0) & (u < w) & (v < h);
-        let col = u.clamp(0.0, (w - 1.0).max(0.0)) as usize; // NaN casts to 0
-        let row = v.clamp(0.0, (h - 1.0).max(0.0)) as usize;
-        let idx = (row * stride + col).min(last);
-        let set = mask.data.get(idx).is_some_and(|&m| m != 0);
-        let ex = inside & set;
+        inside[i] = front & (u >= 0.0) & (v >= 0.0) & (u < w) & (v < h);
+        let col = u.max(0.0).min(wmax) as u32;
+        let row = v.max(0.0).min(hmax) as u32;
+        idx[i] = row.saturating_mul(stride).saturating_add(col);
+        out.uv[i] = if front {
+            [u as f32, v as f32]
+        } else {
+            [f32::NAN; 2]
+        };
+    }
+    // Pass 2: the mask look-ups (independent loads, so they overlap), then the flags.
+    for i in 0..n {
+        let set = mask.data.get((idx[i] as usize).min(last)).is_some_and(|&m| m != 0);
+        let ex = inside[i] & set;
         let inn = p.dn[i] > 0.0;
-        if front {
-            out.uv[i] = [u as f32, v as f32];
-        }
         out.v_ex[i] = ex as u8;
         out.v_in[i] = inn as u8;
         out.v[i] = (ex & inn) as u8;
