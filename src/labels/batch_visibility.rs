@@ -136,7 +136,10 @@ pub fn visibility_all(
     }
     // Pass 2: the mask look-ups (independent loads, so they overlap), then the flags.
     for i in 0..n {
-        let set = mask.data.get((idx[i] as usize).min(last)).is_some_and(|&m| m != 0);
+        let set = mask
+            .data
+            .get((idx[i] as usize).min(last))
+            .is_some_and(|&m| m != 0);
         let ex = inside[i] & set;
         let inn = p.dn[i] > 0.0;
         out.v_ex[i] = ex as u8;

@@ -47,7 +47,13 @@ impl LabelTables {
     pub fn new(card: &ObjectCard) -> Self {
         LabelTables {
             columns: KeypointColumns::new(&card.keypoints, &card.normals),
-            ppr: PprColumns::from_row_major(&card.t_ppr, card.n()),
+            ppr: PprColumns::with_groups(
+                &card.t_ppr,
+                card.n(),
+                &card.knn,
+                card.params.k,
+                crate::labels::ppr::PPR_GROUP_SIZE,
+            ),
         }
     }
 }

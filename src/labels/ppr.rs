@@ -30,11 +30,21 @@ pub fn importance(t_ppr: &[f32], v: &[u8]) -> Vec<f64> {
 
 /// `T_ppr` by columns, for the fast evaluation of Eq. ppr_solve: `r = T_ppr s = (1/N_vis) sum of the
 /// columns j with V(j) = 1`, each column contiguous so the sum vectorises. Built once per object.
+///
+/// Optionally with groups of spatially neighbouring keypoints (from the k-NN graph) and the f64 sum of
+/// each group's columns: neighbours are mostly visible or hidden together, so a fully visible group adds
+/// its precomputed sum instead of its columns. The sum is the same up to the order of f64 additions.
 #[derive(Debug, Clone)]
 pub struct PprColumns {
     n: usize,
     cols: Vec<f32>,
+    groups: Vec<Vec<u32>>,
+    /// Row-major (groups, n): the f64 sum of each group's columns, in member order.
+    group_sums: Vec<f64>,
 }
+
+/// Keypoints per group of [`PprColumns::with_groups`].
+pub const PPR_GROUP_SIZE: usize = 8;
 
 impl PprColumns {
     /// From the card's row-major `(n, n)` `t_ppr`.
@@ -46,7 +56,49 @@ impl PprColumns {
                 cols[j * n + i] = t_ppr[i * n + j];
             }
         }
-        PprColumns { n, cols }
+        PprColumns {
+            n,
+            cols,
+            groups: Vec::new(),
+            group_sums: Vec::new(),
+        }
+    }
+
+    /// [`PprColumns::from_row_major`] with groups of at most `size` keypoints: in index (FPS) order, each
+    /// keypoint not yet grouped starts a group and takes its nearest not yet grouped k-NN neighbours.
+    pub fn with_groups(t_ppr: &[f32], n: usize, knn: &[u32], k: usize, size: usize) -> PprColumns {
+        let mut p = Self::from_row_major(t_ppr, n);
+        let mut grouped = vec![false; n];
+        for i in 0..n {
+            if grouped[i] {
+                continue;
+            }
+            grouped[i] = true;
+            let mut g = vec![i as u32];
+            for &j in &knn[i * k..(i + 1) * k] {
+                if g.len() >= size {
+                    break;
+                }
+                if !grouped[j as usize] {
+                    grouped[j as usize] = true;
+                    g.push(j);
+                }
+            }
+            p.groups.push(g);
+        }
+        p.group_sums = vec![0f64; p.groups.len() * n];
+        for (g, members) in p.groups.iter().enumerate() {
+            let sum = &mut p.group_sums[g * n..(g + 1) * n];
+            for &j in members {
+                for (a, &x) in sum
+                    .iter_mut()
+                    .zip(&p.cols[j as usize * n..(j as usize + 1) * n])
+                {
+                    *a += x as f64;
+                }
+            }
+        }
+        p
     }
 
     pub fn n(&self) -> usize {
@@ -62,10 +114,26 @@ impl PprColumns {
         if visible.is_empty() {
             return acc;
         }
-        let cols: Vec<&[f32]> = visible
-            .iter()
-            .map(|&j| &self.cols[j * n..(j + 1) * n])
-            .collect();
+        let col = |j: usize| &self.cols[j * n..(j + 1) * n];
+        let cols: Vec<&[f32]> = if self.groups.is_empty() {
+            visible.iter().map(|&j| col(j)).collect()
+        } else {
+            let mut singles = Vec::with_capacity(visible.len());
+            for (g, members) in self.groups.iter().enumerate() {
+                let seen = members.iter().filter(|&&j| v[j as usize] != 0).count();
+                if seen == members.len() {
+                    add_f64(&mut acc, &self.group_sums[g * n..(g + 1) * n]);
+                } else if seen > 0 {
+                    singles.extend(
+                        members
+                            .iter()
+                            .filter(|&&j| v[j as usize] != 0)
+                            .map(|&j| col(j as usize)),
+                    );
+                }
+            }
+            singles
+        };
         sum_columns(&mut acc, &cols);
         let w = 1.0 / visible.len() as f64;
         for a in &mut acc {
@@ -79,6 +147,19 @@ crate::avx2_kernel!(
     /// `acc += sum of cols` in f64, eight columns per pass over `acc`.
     fn sum_columns(acc: &mut [f64], cols: &[&[f32]]) => sum_columns_portable
 );
+
+crate::avx2_kernel!(
+    /// `acc += x` in f64.
+    fn add_f64(acc: &mut [f64], x: &[f64]) => add_f64_portable
+);
+
+#[inline(always)]
+fn add_f64_portable(acc: &mut [f64], x: &[f64]) {
+    let x = &x[..acc.len()];
+    for (a, &b) in acc.iter_mut().zip(x) {
+        *a += b;
+    }
+}
 
 #[inline(always)]
 fn sum_columns_portable(acc: &mut [f64], cols: &[&[f32]]) {
