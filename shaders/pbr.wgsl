@@ -5,6 +5,8 @@
 // is sRGB and multisampled (anti-aliasing). World frame: z up.
 
 const PI: f32 = 3.14159265;
+// Above this roughness the specular environment term uses the SH irradiance (see fs_main).
+const ROUGH_ENV: f32 = 0.8;
 
 struct Frame {
     clip_from_world: mat4x4<f32>,
@@ -194,7 +196,16 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
     let sky_scale = frame.params.x;
     let irradiance = sh_irradiance(n);
     let r = reflect(-view, n);
-    let ambient_spec = prefiltered(r, roughness) * env_brdf(f0, roughness, nv);
+    // Very rough surfaces (the ground plane, roughness 0.85): the GGX-prefiltered environment is then
+    // close to the cosine-weighted irradiance about the reflection direction, which the SH terms give
+    // without the two environment-map samples (most pixels are the plane; on llvmpipe they are the cost).
+    var env = vec3<f32>(0.0);
+    if roughness > ROUGH_ENV {
+        env = sh_irradiance(r) / PI;
+    } else {
+        env = prefiltered(r, roughness);
+    }
+    let ambient_spec = env * env_brdf(f0, roughness, nv);
     let ambient_diff = (1.0 - metallic) * albedo * irradiance / PI;
     colour += (ambient_diff + ambient_spec) * sky_scale;
     return vec4<f32>(aces(colour * frame.params.y), 1.0);

@@ -331,4 +331,30 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn rough_specular_is_close_to_the_sh_irradiance() {
+        // The shader uses E(r) / pi for the specular environment above roughness 0.8 (shaders/pbr.wgsl,
+        // ROUGH_ENV): compare with the prefiltered map it replaces, at the plane's roughness 0.85
+        // (4.25 levels: a quarter of the way from level 4 to level 5), down the sky's elevations.
+        let s = sky();
+        let env = Environment::Sky(&s);
+        let c = irradiance_sh(env);
+        let mut worst = 0.0f64;
+        for j in 0..ENV_HEIGHT {
+            let (l4, l5) = (
+                prefiltered_texel(env, 4, 0, j),
+                prefiltered_texel(env, 5, 0, j),
+            );
+            let d = equirect_dir(0.5 / ENV_WIDTH as f64, (j as f64 + 0.5) / ENV_HEIGHT as f64);
+            let e = eval_sh(&c, d);
+            for k in 0..3 {
+                let want = l4[k] + 0.25 * (l5[k] - l4[k]);
+                let got = e[k] / std::f64::consts::PI;
+                worst = worst.max((got - want).abs() / want.abs().max(1e-6));
+            }
+        }
+        eprintln!("worst relative difference {worst:.3}");
+        assert!(worst < 0.15, "{worst}");
+    }
 }
