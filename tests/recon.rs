@@ -29,21 +29,20 @@ fn linemod_recon_set_combined_parts_beat_every_view_and_keypoints_are_visible_fr
     let cad_path = data.join("lm/models/obj_000001.ply");
     let tmp = tempfile::tempdir().unwrap();
     // Through the binary: 8 views, unseen vertices displaced by up to 15% of the diameter.
-    let o = Command::new(bin())
-        .args([
-            "recon-fixture",
-            "--views",
-            "8",
-            "--corrupt",
-            "0.15",
-            "--mesh",
-        ])
-        .arg(&cad_path)
-        .arg("--out")
-        .arg(tmp.path())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .args([
+                "recon-fixture",
+                "--views",
+                "8",
+                "--corrupt",
+                "0.15",
+                "--mesh",
+            ])
+            .arg(&cad_path)
+            .arg("--out")
+            .arg(tmp.path()),
+    );
     let set_path = tmp.path().join("set.json");
     if let Ok(keep) = std::env::var("VAPO_KEEP_SET") {
         let _ = std::fs::remove_dir_all(&keep);
@@ -52,16 +51,15 @@ fn linemod_recon_set_combined_parts_beat_every_view_and_keypoints_are_visible_fr
 
     // The report through the binary.
     let out = tmp.path().join("report");
-    let o = Command::new(bin())
-        .args(["report", "recon", "--name", "ape", "--set"])
-        .arg(&set_path)
-        .arg("--cad")
-        .arg(&cad_path)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .args(["report", "recon", "--name", "ape", "--set"])
+            .arg(&set_path)
+            .arg("--cad")
+            .arg(&cad_path)
+            .arg("--out")
+            .arg(&out),
+    );
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("report_recon.json")).unwrap()).unwrap();
     let combined = r["combined"]["chamfer_percent"].as_f64().unwrap();
@@ -153,24 +151,22 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
     write_recon_fixture(&mug, &mug_dir, 6, 0.05, FixtureFrame::Wonder3d, 0).unwrap();
     let spec = recon_spec(tmp.path());
     let out = tmp.path().join("out");
-    let o = Command::new(bin())
-        .arg("render")
-        .arg(&spec)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .arg("render")
+            .arg(&spec)
+            .arg("--out")
+            .arg(&out),
+    );
     // `batch` of the same spec writes the same bytes.
     let out2 = tmp.path().join("out2");
-    let o = Command::new(bin())
-        .arg("batch")
-        .arg(&spec)
-        .args(["--shards", "0", "--out"])
-        .arg(&out2)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .arg("batch")
+            .arg(&spec)
+            .args(["--shards", "0", "--out"])
+            .arg(&out2),
+    );
     let strip = |v: Vec<(PathBuf, Vec<u8>)>| -> Vec<(PathBuf, Vec<u8>)> {
         v.into_iter()
             .filter(|(p, _)| p != Path::new("job.json"))
@@ -204,17 +200,7 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
         for (g, e) in insts.as_array().unwrap().iter().zip(entries) {
             assert_eq!(g["obj_id"], e["obj_id"]);
             if g["obj_id"] == 1 {
-                let f = |k: &str| -> Vec<f64> {
-                    g[k].as_array()
-                        .unwrap()
-                        .iter()
-                        .map(|x| x.as_f64().unwrap())
-                        .collect()
-                };
-                let pose = Pose::from_bop(
-                    &f("cam_R_m2c").try_into().unwrap(),
-                    &f("cam_t_m2c").try_into().unwrap(),
-                );
+                let pose = pose_of(g);
                 let want = nearest_view(&dirs, &pose, centre).unwrap();
                 assert_eq!(e["view"].as_u64().unwrap() as usize, want, "image {im}");
                 used_views.insert(want);
@@ -248,18 +234,7 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
             if g["obj_id"] != 1 {
                 continue;
             }
-            let f = |key: &str| -> Vec<f64> {
-                g[key]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect()
-            };
-            let pose = Pose::from_bop(
-                &f("cam_R_m2c").try_into().unwrap(),
-                &f("cam_t_m2c").try_into().unwrap(),
-            );
+            let pose = pose_of(g);
             let im_id: u32 = im.parse().unwrap();
             let mask = vapo_synth::dataset::mask_png::read_mask_png(
                 &chunk.join(format!("mask/{im_id:06}_{k:06}.png")),
@@ -304,14 +279,13 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
 
     // `prepare --recon` builds the same card (the npz; the JSON names its source differently).
     let cards = tmp.path().join("cards");
-    let o = Command::new(bin())
-        .args(["prepare", "--n", "64", "--k", "8", "--recon"])
-        .arg(format!("1={}", mug_dir.join("set.json").display()))
-        .arg("--out")
-        .arg(&cards)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .args(["prepare", "--n", "64", "--k", "8", "--recon"])
+            .arg(format!("1={}", mug_dir.join("set.json").display()))
+            .arg("--out")
+            .arg(&cards),
+    );
     assert!(
         std::fs::read(cards.join("obj_000001.npz")).unwrap()
             == std::fs::read(out.join("models_kp/obj_000001.npz")).unwrap()
@@ -328,21 +302,20 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
     for (p, _) in &kp {
         std::fs::remove_file(out.join(p)).unwrap();
     }
-    let o = Command::new(bin())
-        .args([
-            "label",
-            "--split",
-            "train_pbr",
-            "--n",
-            "64",
-            "--k",
-            "8",
-            "--dataset",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .args([
+                "label",
+                "--split",
+                "train_pbr",
+                "--n",
+                "64",
+                "--k",
+                "8",
+                "--dataset",
+            ])
+            .arg(&out),
+    );
     for (p, bytes) in &kp {
         assert!(
             &std::fs::read(out.join(p)).unwrap() == bytes,
@@ -351,23 +324,22 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
         );
     }
     // ... and with the set named explicitly (`--recon`), the same card and labels.
-    let o = Command::new(bin())
-        .args([
-            "label",
-            "--split",
-            "train_pbr",
-            "--n",
-            "64",
-            "--k",
-            "8",
-            "--recon",
-        ])
-        .arg(format!("1={}", mug_dir.join("set.json").display()))
-        .arg("--dataset")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .args([
+                "label",
+                "--split",
+                "train_pbr",
+                "--n",
+                "64",
+                "--k",
+                "8",
+                "--recon",
+            ])
+            .arg(format!("1={}", mug_dir.join("set.json").display()))
+            .arg("--dataset")
+            .arg(&out),
+    );
     let again = vapo_synth::objects::card::ObjectCard::load(&out.join("models_kp"), 1).unwrap();
     assert_eq!(again.keypoints, card.keypoints);
     for (p, bytes) in &kp {
@@ -380,14 +352,13 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
 
     // Resume: the same inputs skip the shard; a changed set (other corruption) renders it again.
     let run = |expect_skipped: u64| {
-        let o = Command::new(bin())
-            .arg("render")
-            .arg(&spec)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        run_ok(
+            Command::new(bin())
+                .arg("render")
+                .arg(&spec)
+                .arg("--out")
+                .arg(&out),
+        );
         let job: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("job.json")).unwrap()).unwrap();
         assert_eq!(job["last_run"]["shards_skipped"], expect_skipped, "{job}");
@@ -402,23 +373,22 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
 
     // `preview` draws it.
     let png = tmp.path().join("preview.png");
-    let o = Command::new(bin())
-        .args([
-            "preview",
-            "--split",
-            "train_pbr",
-            "--scene",
-            "0",
-            "--image",
-            "1",
-            "--dataset",
-        ])
-        .arg(&out)
-        .arg("--out")
-        .arg(&png)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(
+        Command::new(bin())
+            .args([
+                "preview",
+                "--split",
+                "train_pbr",
+                "--scene",
+                "0",
+                "--image",
+                "1",
+                "--dataset",
+            ])
+            .arg(&out)
+            .arg("--out")
+            .arg(&png),
+    );
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     if let Ok(keep) = std::env::var("VAPO_KEEP_OUTPUT") {
         // For looking at: the dataset and the preview.
@@ -439,4 +409,26 @@ fn copy_dir(from: &Path, to: &Path) {
 
 fn chunk_rgb3(out: &Path) -> PathBuf {
     out.join("train_pbr/000000/rgb/000003.jpg")
+}
+
+/// Runs the binary's command and asserts it succeeded (showing its stderr otherwise).
+fn run_ok(cmd: &mut Command) {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The pose of one scene_gt entry.
+fn pose_of(g: &serde_json::Value) -> Pose {
+    let f = |key: &str| -> Vec<f64> {
+        g[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    Pose::from_bop(
+        &f("cam_R_m2c").try_into().unwrap(),
+        &f("cam_t_m2c").try_into().unwrap(),
+    )
 }

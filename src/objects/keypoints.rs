@@ -13,17 +13,31 @@ pub struct FpsResult {
 /// `n` times: `dist = min(dist, |x - far|)`, `i = argmax(dist)` (lowest index on ties), emit `i`,
 /// `far = x_i`. The bbox centre thus acts as a member of the set and every prefix is evenly spread.
 ///
-/// `points` must hold at least `n` points (checked by the caller).
+/// An emitted point is never emitted again: once only duplicates of emitted positions remain (distance
+/// 0), they are emitted in index order, so the ids stay distinct; before that this is exactly the rule
+/// above (an emitted point's distance is 0 from then on and never wins).
+///
+/// At most `points.len()` ids are emitted.
 pub fn farthest_point_sampling(points: &[DVec3], n: usize) -> FpsResult {
+    let n = n.min(points.len());
+    if n == 0 {
+        return FpsResult {
+            ids: Vec::new(),
+            distances: Vec::new(),
+        };
+    }
     let (lo, hi) = super::mesh::bbox_of(points);
     let mut far = 0.5 * (lo + hi);
     let mut dist = vec![10.0 * (hi - lo).length(); points.len()];
     let mut ids = Vec::with_capacity(n);
     let mut distances = Vec::with_capacity(n);
     for _ in 0..n {
-        let mut best = 0usize;
+        let mut best = usize::MAX;
         let mut best_d = f64::NEG_INFINITY;
         for (i, (p, d)) in points.iter().zip(dist.iter_mut()).enumerate() {
+            if *d < 0.0 {
+                continue; // emitted
+            }
             let e = (*p - far).length();
             if e < *d {
                 *d = e;
@@ -36,6 +50,7 @@ pub fn farthest_point_sampling(points: &[DVec3], n: usize) -> FpsResult {
         }
         ids.push(best);
         distances.push(best_d);
+        dist[best] = -1.0;
         far = points[best];
     }
     FpsResult { ids, distances }

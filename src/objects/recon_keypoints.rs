@@ -10,7 +10,8 @@
 
 use super::card::surface_vertices;
 use super::error::{ObjectError, Result};
-use super::mesh::{bbox_of, Mesh};
+use super::keypoints::{farthest_point_sampling, FpsResult};
+use super::mesh::Mesh;
 use glam::DVec3;
 use std::path::Path;
 
@@ -39,42 +40,7 @@ pub fn keypoints_per_view(n: usize, m: usize) -> Vec<usize> {
 /// FPS order of all `points` (DESIGN section 4's rule; an emitted point is never emitted again, so
 /// duplicated positions still give a permutation).
 pub fn fps_order(points: &[DVec3]) -> Vec<usize> {
-    fps_no_repeat(points, points.len()).0
-}
-
-/// The first `n` picks of DESIGN section 4's FPS, never emitting a point twice, and the distance each had
-/// when chosen (0 once only duplicates of emitted positions remain). Equal to
-/// [`farthest_point_sampling`] while the picks have positive distances.
-pub fn fps_no_repeat(points: &[DVec3], n: usize) -> (Vec<usize>, Vec<f64>) {
-    if n == 0 {
-        return (Vec::new(), Vec::new());
-    }
-    let (lo, hi) = bbox_of(points);
-    let mut far = 0.5 * (lo + hi);
-    let mut dist = vec![10.0 * (hi - lo).length(); points.len()];
-    let (mut order, mut dists) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for _ in 0..n.min(points.len()) {
-        let mut best = usize::MAX;
-        let mut best_d = f64::NEG_INFINITY;
-        for (i, (p, d)) in points.iter().zip(dist.iter_mut()).enumerate() {
-            if *d < 0.0 {
-                continue;
-            }
-            let e = (*p - far).length();
-            if e < *d {
-                *d = e;
-            }
-            if *d > best_d {
-                best_d = *d;
-                best = i;
-            }
-        }
-        order.push(best);
-        dists.push(best_d);
-        dist[best] = -1.0;
-        far = points[best];
-    }
-    (order, dists)
+    farthest_point_sampling(points, points.len()).ids
 }
 
 /// The keypoints of a set: positions and normals (object frame), source mesh and vertex id in it.
@@ -109,7 +75,10 @@ pub fn recon_keypoints(
             ));
         }
         let pts: Vec<DVec3> = vis.iter().map(|&v| mesh.positions[v]).collect();
-        let (ids, dists) = fps_no_repeat(&pts, want);
+        let FpsResult {
+            ids,
+            distances: dists,
+        } = farthest_point_sampling(&pts, want);
         if dists.last().is_some_and(|&d| d <= 0.0) {
             let distinct = dists.iter().filter(|&&d| d > 0.0).count();
             return Err(ObjectError::unusable(
@@ -223,16 +192,28 @@ mod tests {
 
     #[test]
     fn fps_order_is_a_permutation_that_extends_fps() {
-        use crate::objects::keypoints::farthest_point_sampling;
         let mut pts: Vec<DVec3> = (0..200)
             .map(|i| {
                 let t = i as f64 * 0.61;
                 DVec3::new(t.cos() * 30.0, (0.7 * t).sin() * 10.0, (i % 13) as f64)
             })
             .collect();
-        // Distinct points: the same as FPS over all of them.
+        // Distinct points: each pick is the farthest from the picks so far (bbox centre included).
         let order = fps_order(&pts);
-        assert_eq!(order, farthest_point_sampling(&pts, pts.len()).ids);
+        let (lo, hi) = crate::objects::mesh::bbox_of(&pts);
+        let mut set = vec![0.5 * (lo + hi)];
+        for &o in order.iter().take(40) {
+            let d = |p: &DVec3| {
+                set.iter()
+                    .map(|s| (*p - *s).length())
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let best = (0..pts.len())
+                .max_by(|&a, &b| d(&pts[a]).total_cmp(&d(&pts[b])).then(b.cmp(&a)))
+                .unwrap();
+            assert_eq!(o, best);
+            set.push(pts[o]);
+        }
         // Duplicates: still a permutation.
         pts.extend(pts.clone());
         let mut o = fps_order(&pts);
