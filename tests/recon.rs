@@ -302,53 +302,31 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
     for (p, _) in &kp {
         std::fs::remove_file(out.join(p)).unwrap();
     }
-    run_ok(
-        Command::new(bin())
-            .args([
-                "label",
-                "--split",
-                "train_pbr",
-                "--n",
-                "64",
-                "--k",
-                "8",
-                "--dataset",
-            ])
-            .arg(&out),
-    );
-    for (p, bytes) in &kp {
-        assert!(
-            &std::fs::read(out.join(p)).unwrap() == bytes,
-            "{} differs",
-            p.display()
+    // `label` with `extra` arguments reproduces every kp file.
+    let label_reproduces = |extra: &[String]| {
+        run_ok(
+            Command::new(bin())
+                .args(["label", "--split", "train_pbr", "--n", "64", "--k", "8"])
+                .args(extra)
+                .arg("--dataset")
+                .arg(&out),
         );
-    }
+        for (p, bytes) in &kp {
+            assert!(
+                &std::fs::read(out.join(p)).unwrap() == bytes,
+                "{} differs after label {extra:?}",
+                p.display()
+            );
+        }
+    };
+    label_reproduces(&[]);
     // ... and with the set named explicitly (`--recon`), the same card and labels.
-    run_ok(
-        Command::new(bin())
-            .args([
-                "label",
-                "--split",
-                "train_pbr",
-                "--n",
-                "64",
-                "--k",
-                "8",
-                "--recon",
-            ])
-            .arg(format!("1={}", mug_dir.join("set.json").display()))
-            .arg("--dataset")
-            .arg(&out),
-    );
+    label_reproduces(&[
+        "--recon".into(),
+        format!("1={}", mug_dir.join("set.json").display()),
+    ]);
     let again = vapo_synth::objects::card::ObjectCard::load(&out.join("models_kp"), 1).unwrap();
     assert_eq!(again.keypoints, card.keypoints);
-    for (p, bytes) in &kp {
-        assert!(
-            &std::fs::read(out.join(p)).unwrap() == bytes,
-            "{} differs",
-            p.display()
-        );
-    }
 
     // Resume: the same inputs skip the shard; a changed set (other corruption) renders it again.
     let run = |expect_skipped: u64| {
