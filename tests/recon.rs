@@ -325,6 +325,29 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
         "--recon".into(),
         format!("1={}", mug_dir.join("set.json").display()),
     ]);
+    // A set for an object the split does not hold is a mistake, not something to ignore.
+    let o = Command::new(bin())
+        .args([
+            "label",
+            "--split",
+            "train_pbr",
+            "--n",
+            "64",
+            "--k",
+            "8",
+            "--recon",
+        ])
+        .arg(format!("9={}", mug_dir.join("set.json").display()))
+        .arg("--dataset")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("--recon 9: object 9 appears in no scene_gt.json of this split"),
+        "{stderr}"
+    );
     let again = vapo_synth::objects::card::ObjectCard::load(&out.join("models_kp"), 1).unwrap();
     assert_eq!(again.keypoints, card.keypoints);
 

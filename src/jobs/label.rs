@@ -357,6 +357,12 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
             Err(e) => return Err(LabelError(e.to_string())),
         }
     }
+    if let Some(id) = opts.recon.keys().find(|id| !used.contains(id)) {
+        return Err(err(
+            &split_dir,
+            format!("--recon {id}: object {id} appears in no scene_gt.json of this split"),
+        ));
+    }
     let used: Vec<u32> = used.into_iter().collect();
     let prepared: Vec<Result<(u32, ObjectCard, bool), LabelError>> = used
         .par_iter()
