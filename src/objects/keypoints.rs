@@ -85,5 +85,15 @@ mod tests {
             set.push(pts[id]);
         }
         assert!(r.distances.windows(2).all(|w| w[1] <= w[0]));
+        // Every point once, duplicated positions included: distinct ids, distance 0 once only
+        // duplicates of emitted positions remain.
+        let mut twice = pts[..50].to_vec();
+        twice.extend_from_slice(&pts[..50]);
+        let all = farthest_point_sampling(&twice, 100);
+        let mut ids = all.ids.clone();
+        ids.sort();
+        assert_eq!(ids, (0..100).collect::<Vec<_>>());
+        assert!(all.distances[..50].iter().all(|&d| d > 0.0));
+        assert!(all.distances[50..].iter().all(|&d| d == 0.0));
     }
 }

@@ -191,29 +191,14 @@ mod tests {
     }
 
     #[test]
-    fn fps_order_is_a_permutation_that_extends_fps() {
+    fn fps_order_is_a_permutation_with_duplicates() {
         let mut pts: Vec<DVec3> = (0..200)
             .map(|i| {
                 let t = i as f64 * 0.61;
                 DVec3::new(t.cos() * 30.0, (0.7 * t).sin() * 10.0, (i % 13) as f64)
             })
             .collect();
-        // Distinct points: each pick is the farthest from the picks so far (bbox centre included).
-        let order = fps_order(&pts);
-        let (lo, hi) = crate::objects::mesh::bbox_of(&pts);
-        let mut set = vec![0.5 * (lo + hi)];
-        for &o in order.iter().take(40) {
-            let d = |p: &DVec3| {
-                set.iter()
-                    .map(|s| (*p - *s).length())
-                    .fold(f64::INFINITY, f64::min)
-            };
-            let best = (0..pts.len())
-                .max_by(|&a, &b| d(&pts[a]).total_cmp(&d(&pts[b])).then(b.cmp(&a)))
-                .unwrap();
-            assert_eq!(o, best);
-            set.push(pts[o]);
-        }
+        // (The FPS rule itself is checked against brute force in keypoints.rs.)
         // Duplicates: still a permutation.
         pts.extend(pts.clone());
         let mut o = fps_order(&pts);
