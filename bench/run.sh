@@ -91,6 +91,8 @@ fi
 if [[ $what == all || $what == raycast ]]; then
   # 1M segments from 2 x diameter to mesh vertices (the keypoint-visibility query); both on all cores.
   d=$OUT/raycast
+  # The portable kernels (what a CPU without AVX2 runs) first, then the AVX2 ones whose output is compared.
+  emit "$($B bench raycast "${MESH_ARGS[@]}" --rays 1000000 --repeat 3 --portable --out "$d" | sed 's/^{/{"kernels": "portable", /')"
   emit "$($B bench raycast "${MESH_ARGS[@]}" --rays 1000000 --repeat 3 --out "$d")"
   emit "$("$PY" bench/peers/raycast_open3d.py "$d/input.npz" --repeat 3 --out "$d/open3d_output.npz")"
   emit "$("$PY" bench/compare_raycast.py "$d/rust_output.npz" "$d/open3d_output.npz")"

@@ -362,6 +362,9 @@ enum BenchCommand {
         rays: usize,
         #[arg(long, default_value_t = 3)]
         repeat: usize,
+        /// Use the portable kernels even where the CPU has AVX2 (what a CPU without it gets).
+        #[arg(long)]
+        portable: bool,
         #[arg(long)]
         out: PathBuf,
     },
@@ -797,8 +800,9 @@ fn run() -> Result<()> {
             mesh,
             rays,
             repeat,
+            portable,
             out,
-        }) => bench::bench_raycast(mesh.as_deref(), rays, repeat, &out)?,
+        }) => bench::bench_raycast(mesh.as_deref(), rays, repeat, portable, &out)?,
         Command::Bench(BenchCommand::Prepare { mesh, n, k, c }) => {
             bench::bench_prepare(mesh.as_deref(), &n, k, c)?
         }

@@ -14,9 +14,14 @@ use vapo_synth::raytrace::triangle::{closest_brute_force, occluded_brute_force};
 use vapo_synth::raytrace::visibility::raytraced_visibility;
 use vapo_synth::raytrace::MeshBvh;
 
-/// Random segments around and through the mesh: occlusion and closest hit equal brute force on every ray.
+/// Random segments around and through the mesh: occlusion and closest hit equal brute force on every ray,
+/// with the SIMD kernels (where the CPU has them) and with the portable ones.
 fn check_against_brute_force(mesh: &Mesh, rays: usize, seed: u64) -> (usize, usize) {
     let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+    let portable = MeshBvh::new(&mesh.positions, &mesh.triangles).without_simd();
+    if !bvh.uses_avx2() {
+        eprintln!("note: no AVX2 on this CPU; only the portable kernels are checked");
+    }
     let (lo, hi) = mesh.bbox();
     let c = 0.5 * (lo + hi);
     let r = (hi - lo).length();
@@ -41,9 +46,19 @@ fn check_against_brute_force(mesh: &Mesh, rays: usize, seed: u64) -> (usize, usi
         let t_max = if i % 2 == 0 { 1.0 - 1e-4 } else { 1.0 };
         let want = occluded_brute_force(&mesh.positions, &mesh.triangles, a, dir, 0.0, t_max);
         assert_eq!(bvh.occluded(a, dir, 0.0, t_max), want, "ray {i}: occlusion");
+        assert_eq!(
+            portable.occluded(a, dir, 0.0, t_max),
+            want,
+            "ray {i}: occlusion (portable)"
+        );
         occluded += want as usize;
         let want = closest_brute_force(&mesh.positions, &mesh.triangles, a, dir, 0.0);
         assert_eq!(bvh.closest(a, dir, 0.0), want, "ray {i}: closest hit");
+        assert_eq!(
+            portable.closest(a, dir, 0.0),
+            want,
+            "ray {i}: closest hit (portable)"
+        );
         hits += want.is_some() as usize;
     }
     (occluded, hits)

@@ -204,7 +204,14 @@ pub fn bench_prepare(mesh: Option<&Path>, ns: &[usize], k: usize, c: f64) -> Res
 /// Occlusion and closest-hit rays/s on one mesh: `rays` segments from points on a sphere of radius
 /// 2 x diameter to mesh vertices (the keypoint-visibility query), ending 1e-3 x diameter short. Writes
 /// `input.npz` for the Open3D peer and `rust_output.npz` (`occluded` u8, `t_hit` f32) for comparison.
-pub fn bench_raycast(mesh: Option<&Path>, rays: usize, repeat: usize, out: &Path) -> Result<()> {
+/// `portable` selects the kernels a CPU without AVX2 runs.
+pub fn bench_raycast(
+    mesh: Option<&Path>,
+    rays: usize,
+    repeat: usize,
+    portable: bool,
+    out: &Path,
+) -> Result<()> {
     use crate::raytrace::MeshBvh;
     use rayon::prelude::*;
     let loaded = bench_mesh(mesh, Builtin::Mug)?;
@@ -227,8 +234,11 @@ pub fn bench_raycast(mesh: Option<&Path>, rays: usize, repeat: usize, out: &Path
         tfar.push((1.0 - eps / dir.length()) as f32 as f64);
     }
     let t0 = Instant::now();
-    let bvh = MeshBvh::new(&m.positions, &m.triangles);
+    let mut bvh = MeshBvh::new(&m.positions, &m.triangles);
     let build = t0.elapsed().as_secs_f64();
+    if portable {
+        bvh = bvh.without_simd();
+    }
     let mut best_occ = f64::INFINITY;
     let mut best_closest = f64::INFINITY;
     let mut occluded = Vec::new();
@@ -287,7 +297,7 @@ pub fn bench_raycast(mesh: Option<&Path>, rays: usize, repeat: usize, out: &Path
             "impl": "vapo-synth", "bench": "raycast", "object": loaded.label, "rays": rays,
             "triangles": m.triangles.len(), "build_s": build, "occlusion_s": best_occ,
             "occlusion_rays_per_s": rays as f64 / best_occ, "closest_s": best_closest,
-            "closest_rays_per_s": rays as f64 / best_closest, "threads": rayon::current_num_threads(),
+            "closest_rays_per_s": rays as f64 / best_closest, "threads": rayon::current_num_threads(), "avx2": bvh.uses_avx2(),
         })
     );
     Ok(())

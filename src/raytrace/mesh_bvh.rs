@@ -1,17 +1,20 @@
-//! A BVH over one mesh (obvhs CWBVH, built once), traversed in f32 with exact f64 triangle tests.
+//! A BVH over one mesh (built once by obvhs, laid out eight wide: [`super::wide_bvh`]), traversed in f32
+//! with exact f64 triangle tests.
 //!
 //! Node boxes are the f64 triangle bounds rounded outwards to f32, so every box contains its triangle
-//! exactly; the traversal's t bounds are widened by one f32 step in the same spirit. Hits are decided by
-//! [`intersect_triangle`] in f64, so queries agree with a brute-force loop over all triangles.
+//! exactly; the traversal's t bounds are widened by one f32 step in the same spirit. Hits are decided in
+//! f64 by the test of [`super::triangle::intersect_triangle`] (the triangles of a leaf four at once:
+//! [`TrianglePacket`]), so queries agree with a brute-force loop over all triangles.
+//!
+//! Where the CPU has AVX2, each query runs in one function compiled for it, with the BVH traversal, the
+//! box tests and the triangle tests inlined into it.
 
-use super::triangle::intersect_triangle;
+use super::simd::Simd;
+use super::triangle_packet::{TrianglePacket, LANES};
+use super::wide_bvh::{self, WideBvh, WideRay};
 use glam::{DVec3, Vec3A};
 use obvhs::aabb::Aabb;
-use obvhs::cwbvh::builder::build_cwbvh;
-use obvhs::cwbvh::CwBvh;
-use obvhs::ray::{Ray, RayHit};
-use obvhs::{Boundable, BvhBuildParams};
-use std::time::Duration;
+use obvhs::Boundable;
 
 /// One triangle in f64 with a conservative f32 box, widened by `margin` so that f32 ray-box tests of
 /// rays through an edge or a corner of the box cannot miss it.
@@ -50,22 +53,70 @@ impl Boundable for BoxedTriangle {
     }
 }
 
+/// The body of [`MeshBvh::occluded`], written out in each kernel's function so that the leaf closure is
+/// compiled with that function's target features (and inlined into the traversal).
+macro_rules! occluded_body {
+    ($bvh:expr, $origin:expr, $dir:expr, $t_min:expr, $t_max:expr, $simd:expr) => {{
+        let (bvh, origin, dir, t_min, t_max, simd) = ($bvh, $origin, $dir, $t_min, $t_max, $simd);
+        let ray = MeshBvh::ray(origin, dir, t_max);
+        bvh.bvh.any_hit(
+            &ray,
+            simd,
+            #[inline(always)]
+            |leaf| {
+                let (mask, _) = bvh.packets[leaf].intersect(origin, dir, t_min, t_max, simd);
+                mask != 0
+            },
+        )
+    }};
+}
+
+/// The body of [`MeshBvh::closest`] (see [`occluded_body`]).
+macro_rules! closest_body {
+    ($bvh:expr, $origin:expr, $dir:expr, $t_min:expr, $simd:expr) => {{
+        let (bvh, origin, dir, t_min, simd) = ($bvh, $origin, $dir, $t_min, $simd);
+        let ray = MeshBvh::ray(origin, dir, f64::INFINITY);
+        let mut best: Option<(f64, u32)> = None;
+        bvh.bvh.closest_hit(
+            &ray,
+            simd,
+            #[inline(always)]
+            |leaf| {
+                let (mut mask, t) =
+                    bvh.packets[leaf].intersect(origin, dir, t_min, f64::INFINITY, simd);
+                let mut shrunk = None;
+                while mask != 0 {
+                    let lane = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let t_max = best.map_or(f64::INFINITY, |b| b.0);
+                    let face = bvh.packet_faces[leaf][lane];
+                    if t[lane] < t_max || (t[lane] == t_max && best.is_none_or(|b| face < b.1)) {
+                        best = Some((t[lane], face));
+                        // Shrink the f32 bound without cutting off hits equal in f64.
+                        shrunk = Some(up(t[lane]).next_up());
+                    }
+                }
+                shrunk
+            },
+        );
+        best
+    }};
+}
+
 /// A mesh BVH. `Sync`: one instance serves all threads.
 pub struct MeshBvh {
-    bvh: CwBvh,
-    /// Triangles in BVH slot order.
-    slots: Vec<[DVec3; 3]>,
-    /// Mesh triangle index of each slot.
-    slot_face: Vec<u32>,
+    bvh: WideBvh,
+    /// The triangles of each leaf (at most four).
+    packets: Vec<TrianglePacket>,
+    /// Mesh triangle index of each packet lane.
+    packet_faces: Vec<[u32; LANES]>,
+    simd: Simd,
     pub triangle_count: usize,
 }
 
-fn to_f32(v: DVec3) -> Vec3A {
-    Vec3A::new(v.x as f32, v.y as f32, v.z as f32)
-}
-
 impl MeshBvh {
-    /// Builds the BVH (obvhs `very_slow_build`: SAH with pre-splits; the fastest traversal of its presets here).
+    /// Builds the BVH ([`wide_bvh::build_params`] with leaves of at most one packet: of the leaf sizes
+    /// 1 to 4 and collapse costs 1, 3 and 6, four and 3 traverse fastest on Linemod meshes).
     pub fn new(positions: &[DVec3], triangles: &[[u32; 3]]) -> MeshBvh {
         // A few f32 steps of the largest coordinate (5e-5 mm for a 100 mm object).
         let scale = positions
@@ -79,28 +130,46 @@ impl MeshBvh {
                 margin,
             })
             .collect();
-        let bvh = build_cwbvh(
-            &prims,
-            BvhBuildParams::very_slow_build(),
-            &mut Duration::default(),
-        );
-        let slot_face: Vec<u32> = bvh.primitive_indices.clone();
-        let slots = slot_face.iter().map(|&i| prims[i as usize].v).collect();
+        let bvh = WideBvh::build(&prims, wide_bvh::build_params(LANES as u32));
+        let mut packets = Vec::with_capacity(bvh.leaf_count());
+        let mut packet_faces = Vec::with_capacity(bvh.leaf_count());
+        for leaf in 0..bvh.leaf_count() {
+            let faces = bvh.leaf_primitives(leaf);
+            let tris: Vec<[DVec3; 3]> = faces.iter().map(|&f| prims[f as usize].v).collect();
+            packets.push(TrianglePacket::new(&tris));
+            let mut lanes = [u32::MAX; LANES];
+            lanes[..faces.len()].copy_from_slice(faces);
+            packet_faces.push(lanes);
+        }
         MeshBvh {
             bvh,
-            slots,
-            slot_face,
+            packets,
+            packet_faces,
+            simd: Simd::detect(),
             triangle_count: triangles.len(),
         }
     }
 
-    fn ray(origin: DVec3, dir: DVec3, t_max: f64) -> Ray {
+    /// The same tree with the portable kernels (for comparing them with the SIMD ones).
+    pub fn without_simd(mut self) -> MeshBvh {
+        self.simd = Simd::portable();
+        self
+    }
+
+    /// Whether the AVX2 kernels are in use.
+    pub fn uses_avx2(&self) -> bool {
+        self.simd.uses_avx2()
+    }
+
+    #[inline(always)]
+    fn ray(origin: DVec3, dir: DVec3, t_max: f64) -> WideRay {
         let tmax = if t_max.is_finite() {
             up(t_max)
         } else {
             f32::INFINITY
         };
-        Ray::new(to_f32(origin), to_f32(dir), 0.0, tmax)
+        let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
+        WideRay::new(f(origin), f(dir), 0.0, tmax)
     }
 
     /// Whether a triangle meets `origin + t dir` for `t_min < t < t_max` (exact f64 test per triangle).
@@ -108,38 +177,34 @@ impl MeshBvh {
         if t_max <= t_min {
             return false;
         }
-        let ray = Self::ray(origin, dir, t_max);
-        !self.bvh.ray_traverse_miss(ray, |_, slot| {
-            let [a, b, c] = self.slots[slot];
-            // Any value below the ray's tmax stops the traversal.
-            match intersect_triangle(origin, dir, a, b, c, t_min, t_max) {
-                Some(_) => 0.0,
-                None => f32::INFINITY,
-            }
-        })
+        #[cfg(target_arch = "x86_64")]
+        if self.simd.avx2 {
+            // SAFETY: `Simd::avx2` is only set where the CPU has AVX2.
+            return unsafe { self.occluded_avx2(origin, dir, t_min, t_max) };
+        }
+        occluded_body!(self, origin, dir, t_min, t_max, Simd::portable())
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn occluded_avx2(&self, origin: DVec3, dir: DVec3, t_min: f64, t_max: f64) -> bool {
+        occluded_body!(self, origin, dir, t_min, t_max, self.simd)
     }
 
     /// The closest hit `(t, mesh triangle index)` with `t > t_min`; ties at equal f64 `t` go to the lower
     /// triangle index.
     pub fn closest(&self, origin: DVec3, dir: DVec3, t_min: f64) -> Option<(f64, u32)> {
-        let ray = Self::ray(origin, dir, f64::INFINITY);
-        let mut best: Option<(f64, u32)> = None;
-        let mut hit = RayHit::none();
-        self.bvh.ray_traverse(ray, &mut hit, |_, slot| {
-            let [a, b, c] = self.slots[slot];
-            let t_max = best.map_or(f64::INFINITY, |b| b.0);
-            match intersect_triangle(origin, dir, a, b, c, t_min, f64::INFINITY) {
-                Some(t) if t <= t_max => {
-                    let face = self.slot_face[slot];
-                    if t < t_max || best.is_none_or(|b| face < b.1) {
-                        best = Some((t, face));
-                    }
-                    // Shrink the f32 bound without cutting off hits equal in f64.
-                    up(t).next_up()
-                }
-                _ => f32::INFINITY,
-            }
-        });
-        best
+        #[cfg(target_arch = "x86_64")]
+        if self.simd.avx2 {
+            // SAFETY: `Simd::avx2` is only set where the CPU has AVX2.
+            return unsafe { self.closest_avx2(origin, dir, t_min) };
+        }
+        closest_body!(self, origin, dir, t_min, Simd::portable())
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn closest_avx2(&self, origin: DVec3, dir: DVec3, t_min: f64) -> Option<(f64, u32)> {
+        closest_body!(self, origin, dir, t_min, self.simd)
     }
 }

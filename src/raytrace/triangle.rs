@@ -15,8 +15,21 @@ pub fn intersect_triangle(
     t_min: f64,
     t_max: f64,
 ) -> Option<f64> {
-    let e1 = b - a;
-    let e2 = c - a;
+    intersect_triangle_edges(origin, dir, a, b - a, c - a, t_min, t_max)
+}
+
+/// [`intersect_triangle`] for a triangle given as a corner and its two edges `e1 = b - a`, `e2 = c - a`
+/// (the same arithmetic, so the same result bit for bit).
+#[inline(always)]
+pub fn intersect_triangle_edges(
+    origin: DVec3,
+    dir: DVec3,
+    a: DVec3,
+    e1: DVec3,
+    e2: DVec3,
+    t_min: f64,
+    t_max: f64,
+) -> Option<f64> {
     let p = dir.cross(e2);
     let det = e1.dot(p);
     if det == 0.0 {
