@@ -101,6 +101,13 @@ fn batched_visibility_and_importance_equal_the_reference_functions() {
     let (mesh, card) = card_of(Builtin::Mug, 512);
     let cols = KeypointColumns::new(&card.keypoints, &card.normals);
     let ppr = PprColumns::from_row_major(&card.t_ppr, card.n());
+    let grouped = PprColumns::with_groups(
+        &card.t_ppr,
+        card.n(),
+        &card.knn,
+        card.params.k,
+        vapo_synth::labels::ppr::PPR_GROUP_SIZE,
+    );
     let cam = Camera::LINEMOD;
     let mut r = rng(21);
     for trial in 0..30 {
@@ -131,12 +138,15 @@ fn batched_visibility_and_importance_equal_the_reference_functions() {
             }
         }
         let fast = ppr.importance(&got.v);
+        let fast_grouped = grouped.importance(&got.v);
         let slow = importance(&card.t_ppr, &got.v);
         for i in 0..card.n() {
-            assert!(
-                (fast[i] - slow[i]).abs() <= 1e-12 * slow[i].abs().max(1e-300),
-                "trial {trial} entry {i}"
-            );
+            for (name, f) in [("columns", &fast), ("grouped", &fast_grouped)] {
+                assert!(
+                    (f[i] - slow[i]).abs() <= 1e-12 * slow[i].abs().max(1e-300),
+                    "trial {trial} entry {i} ({name})"
+                );
+            }
         }
     }
 }

@@ -50,29 +50,38 @@ pub struct Visibility {
     pub uv: Vec<[f32; 2]>,
 }
 
-/// Camera-frame Z, projection and `d . n` of every keypoint.
-struct Projected {
-    z: Vec<f64>,
-    u: Vec<f64>,
-    v: Vec<f64>,
-    dn: Vec<f64>,
-}
-
-/// `x_c = R p + t` (glam's `DMat3 * DVec3` order), `n_c = R n`, `d = -x_c`, `d . n_c`, and
-/// `u = fx X / Z + cx`, `v = fy Y / Z + cy`.
+/// Pass 1 of [`visibility_all`], one branch-free loop so it vectorises: `x_c = R p + t` (glam's
+/// `DMat3 * DVec3` order), `n_c = R n`, `d = -x_c`, `V_in = d . n_c > 0`, `u = fx X / Z + cx`,
+/// `v = fy Y / Z + cy` (NaN in `uv` behind the camera), the in-image flag and the mask index (clamped into
+/// the image and the mask). `floor(u)` is in `[0, w)` iff `0 <= u < w`, and truncation is floor there; NaN
+/// coordinates (`Z = 0`) clamp to 0 (`f64::max` returns the non-NaN operand). The index is computed
+/// exactly in f64 (pixel counts are far below 2^53).
 #[inline(always)]
-fn project_portable(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Projected) {
+fn project_portable(
+    k: &KeypointColumns,
+    pose: &Pose,
+    cam: &Camera,
+    mask: &MaskView,
+    look_up: &mut MaskLookUp,
+    out: &mut Visibility,
+) {
     let (c0, c1, c2, t) = (pose.r.x_axis, pose.r.y_axis, pose.r.z_axis, pose.t);
     let n = k.len();
+    let (idx, inside) = (&mut look_up.idx, &mut look_up.inside);
+    let (v_in, uv) = (&mut out.v_in, &mut out.uv);
     // Equal-length slices, borrowed apart: no bounds checks or aliasing in the loop, so it vectorises.
     let (kpx, kpy, kpz) = (&k.px[..n], &k.py[..n], &k.pz[..n]);
     let (knx, kny, knz) = (&k.nx[..n], &k.ny[..n], &k.nz[..n]);
-    let (oz, ou, ov, odn) = (
-        &mut out.z[..n],
-        &mut out.u[..n],
-        &mut out.v[..n],
-        &mut out.dn[..n],
+    let (idx, inside, v_in, uv) = (
+        &mut idx[..n],
+        &mut inside[..n],
+        &mut v_in[..n],
+        &mut uv[..n],
     );
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let stride = mask.width as f64;
+    let last = mask.data.len().saturating_sub(1).min(u32::MAX as usize) as f64;
+    let (wmax, hmax) = ((w - 1.0).max(0.0), (h - 1.0).max(0.0));
     for i in 0..n {
         let (px, py, pz) = (kpx[i], kpy[i], kpz[i]);
         let x = ((c0.x * px + c1.x * py) + c2.x * pz) + t.x;
@@ -82,14 +91,30 @@ fn project_portable(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Pr
         let ncx = (c0.x * nx + c1.x * ny) + c2.x * nz;
         let ncy = (c0.y * nx + c1.y * ny) + c2.y * nz;
         let ncz = (c0.z * nx + c1.z * ny) + c2.z * nz;
-        odn[i] = ((-x) * ncx + (-y) * ncy) + (-z) * ncz;
-        oz[i] = z;
-        ou[i] = cam.fx * x / z + cam.cx;
-        ov[i] = cam.fy * y / z + cam.cy;
+        let dn = ((-x) * ncx + (-y) * ncy) + (-z) * ncz;
+        v_in[i] = (dn > 0.0) as u8;
+        let u = cam.fx * x / z + cam.cx;
+        let v = cam.fy * y / z + cam.cy;
+        let front = z > 0.0;
+        inside[i] = (front & (u >= 0.0) & (v >= 0.0) & (u < w) & (v < h)) as u8;
+        let col = u.max(0.0).min(wmax).trunc();
+        let row = v.max(0.0).min(hmax).trunc();
+        idx[i] = (row * stride + col).min(last) as u32;
+        let nan = f32::NAN;
+        uv[i] = [
+            if front { u as f32 } else { nan },
+            if front { v as f32 } else { nan },
+        ];
     }
 }
 
-crate::avx2_kernel!(fn project(k: &KeypointColumns, pose: &Pose, cam: &Camera, out: &mut Projected) => project_portable);
+crate::avx2_kernel!(fn project(k: &KeypointColumns, pose: &Pose, cam: &Camera, mask: &MaskView, look_up: &mut MaskLookUp, out: &mut Visibility) => project_portable);
+
+/// Pass 1's results for the mask look-ups of pass 2: the mask index and the in-image flag per keypoint.
+struct MaskLookUp {
+    idx: Vec<u32>,
+    inside: Vec<u8>,
+}
 
 /// Evaluates every keypoint's `V_ex`, `V_in`, `V` and `(u, v)` under `pose`.
 pub fn visibility_all(
@@ -99,52 +124,26 @@ pub fn visibility_all(
     mask: &MaskView,
 ) -> Visibility {
     let n = k.len();
-    let mut p = Projected {
-        z: vec![0.0; n],
-        u: vec![0.0; n],
-        v: vec![0.0; n],
-        dn: vec![0.0; n],
-    };
-    project(k, pose, cam, &mut p);
     let mut out = Visibility {
         v_ex: vec![0; n],
         v_in: vec![0; n],
         v: vec![0; n],
         uv: vec![[f32::NAN; 2]; n],
     };
-    let (w, h) = (cam.width as f64, cam.height as f64);
-    let stride = mask.width;
-    let last = mask.data.len().saturating_sub(1);
-    let (wmax, hmax) = ((w - 1.0).max(0.0), (h - 1.0).max(0.0));
-    // Pass 1, branch-free so it vectorises: the in-image flag and the (clamped) mask index. floor(u) is in
-    // [0, w) iff 0 <= u < w, and truncation is floor there; NaN coordinates (Z = 0) clamp to 0 (f64::max
-    // returns the non-NaN operand), as the saturating cast did.
-    let mut idx = vec![0u32; n];
-    let mut inside = vec![false; n];
-    for i in 0..n {
-        let (z, u, v) = (p.z[i], p.u[i], p.v[i]);
-        let front = z > 0.0;
-        inside[i] = front & (u >= 0.0) & (v >= 0.0) & (u < w) & (v < h);
-        let col = u.max(0.0).min(wmax) as u32;
-        let row = v.max(0.0).min(hmax) as u32;
-        idx[i] = row.saturating_mul(stride).saturating_add(col);
-        out.uv[i] = if front {
-            [u as f32, v as f32]
-        } else {
-            [f32::NAN; 2]
-        };
-    }
+    let mut look_up = MaskLookUp {
+        idx: vec![0; n],
+        inside: vec![0; n],
+    };
+    project(k, pose, cam, mask, &mut look_up, &mut out);
     // Pass 2: the mask look-ups (independent loads, so they overlap), then the flags.
     for i in 0..n {
         let set = mask
             .data
-            .get((idx[i] as usize).min(last))
+            .get(look_up.idx[i] as usize)
             .is_some_and(|&m| m != 0);
-        let ex = inside[i] & set;
-        let inn = p.dn[i] > 0.0;
+        let ex = (look_up.inside[i] != 0) & set;
         out.v_ex[i] = ex as u8;
-        out.v_in[i] = inn as u8;
-        out.v[i] = (ex & inn) as u8;
+        out.v[i] = ex as u8 & out.v_in[i];
     }
     out
 }

@@ -109,33 +109,37 @@ impl PprColumns {
     /// visible. Equal to [`importance`] up to the order of the f64 additions.
     pub fn importance(&self, v: &[u8]) -> Vec<f64> {
         let n = self.n;
-        let visible: Vec<usize> = (0..n).filter(|&j| v[j] != 0).collect();
+        let v = &v[..n];
+        // Counts and compactions without data-dependent branches: visibility differs per instance, so
+        // branches on it are mispredicted about half the time.
+        let n_vis: usize = v.iter().map(|&x| (x != 0) as usize).sum();
         let mut acc = vec![0f64; n];
-        if visible.is_empty() {
+        if n_vis == 0 {
             return acc;
         }
-        let col = |j: usize| &self.cols[j * n..(j + 1) * n];
-        let cols: Vec<&[f32]> = if self.groups.is_empty() {
-            visible.iter().map(|&j| col(j)).collect()
+        // The visible columns still to add one by one, compacted into `single[..m]`.
+        let mut single = vec![0u32; n];
+        let mut m = 0;
+        if self.groups.is_empty() {
+            for (j, &x) in v.iter().enumerate() {
+                single[m] = j as u32;
+                m += (x != 0) as usize;
+            }
         } else {
-            let mut singles = Vec::with_capacity(visible.len());
             for (g, members) in self.groups.iter().enumerate() {
-                let seen = members.iter().filter(|&&j| v[j as usize] != 0).count();
+                let seen: usize = members.iter().map(|&j| (v[j as usize] != 0) as usize).sum();
                 if seen == members.len() {
                     add_f64(&mut acc, &self.group_sums[g * n..(g + 1) * n]);
-                } else if seen > 0 {
-                    singles.extend(
-                        members
-                            .iter()
-                            .filter(|&&j| v[j as usize] != 0)
-                            .map(|&j| col(j as usize)),
-                    );
+                } else {
+                    for &j in members {
+                        single[m] = j;
+                        m += (v[j as usize] != 0) as usize;
+                    }
                 }
             }
-            singles
-        };
-        sum_columns(&mut acc, &cols);
-        let w = 1.0 / visible.len() as f64;
+        }
+        sum_columns(&mut acc, &self.cols, &single[..m]);
+        let w = 1.0 / n_vis as f64;
         for a in &mut acc {
             *a *= w;
         }
@@ -144,8 +148,9 @@ impl PprColumns {
 }
 
 crate::avx2_kernel!(
-    /// `acc += sum of cols` in f64, eight columns per pass over `acc`.
-    fn sum_columns(acc: &mut [f64], cols: &[&[f32]]) => sum_columns_portable
+    /// `acc += sum of the columns `which` of the column-major `cols`` in f64, eight columns per pass over
+    /// `acc`.
+    fn sum_columns(acc: &mut [f64], cols: &[f32], which: &[u32]) => sum_columns_portable
 );
 
 crate::avx2_kernel!(
@@ -162,18 +167,20 @@ fn add_f64_portable(acc: &mut [f64], x: &[f64]) {
 }
 
 #[inline(always)]
-fn sum_columns_portable(acc: &mut [f64], cols: &[&[f32]]) {
-    let mut octs = cols.chunks_exact(8);
+fn sum_columns_portable(acc: &mut [f64], cols: &[f32], which: &[u32]) {
+    let n = acc.len();
+    let col = |j: u32| &cols[j as usize * n..(j as usize + 1) * n];
+    let mut octs = which.chunks_exact(8);
     for q in &mut octs {
-        let c: [&[f32]; 8] = std::array::from_fn(|k| &q[k][..acc.len()]);
-        for i in 0..acc.len() {
+        let c: [&[f32]; 8] = std::array::from_fn(|k| col(q[k]));
+        for i in 0..n {
             let a = (c[0][i] as f64 + c[1][i] as f64) + (c[2][i] as f64 + c[3][i] as f64);
             let b = (c[4][i] as f64 + c[5][i] as f64) + (c[6][i] as f64 + c[7][i] as f64);
             acc[i] += a + b;
         }
     }
-    for c in octs.remainder() {
-        for (a, &x) in acc.iter_mut().zip(c.iter()) {
+    for &j in octs.remainder() {
+        for (a, &x) in acc.iter_mut().zip(col(j)) {
             *a += x as f64;
         }
     }
