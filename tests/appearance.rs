@@ -244,3 +244,96 @@ fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
         "left {l:?} right {r:?}"
     );
 }
+
+/// Back faces of closed meshes are culled in the appearance pass; that must not change the image. The
+/// same scene is drawn with each closed built-in object as uploaded (culled) and with one degenerate
+/// triangle appended (no longer a closed surface by `closed_orientation`, so drawn two-sided, and the
+/// triangle itself covers nothing). Only anti-aliased silhouette samples may differ.
+#[test]
+fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
+    use vapo_synth::objects::closed_surface::closed_orientation;
+    let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
+    let objects: Vec<_> = [Builtin::Rock, Builtin::Brick, Builtin::Can, Builtin::Spool]
+        .iter()
+        .map(|b| Arc::new(b.mesh()))
+        .collect();
+    const TWO_SIDED: u64 = 100;
+    for (k, m) in objects.iter().enumerate() {
+        assert!(closed_orientation(&m.positions, &m.triangles).is_some());
+        let mut open = m.triangles.clone();
+        open.push([0, 0, 1]);
+        assert!(closed_orientation(&m.positions, &open).is_none());
+        for (key, tris) in [(k as u64, &m.triangles), (TWO_SIDED + k as u64, &open)] {
+            gpu.upload_mesh(key, &m.positions, tris).unwrap();
+            gpu.upload_mesh_attributes(key, &m.normals, m.colors.as_deref(), None, None)
+                .unwrap();
+        }
+    }
+    let geoms: Vec<PlacementGeometry> = objects
+        .iter()
+        .map(|m| PlacementGeometry::new(m.clone()))
+        .collect();
+    let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
+    let cam = Camera::LINEMOD;
+    let (mut differing, mut object_pixels) = (0, 0);
+    for seed in 0..3 {
+        let scene = sample_scene(
+            &mut SceneRng::new(seed, 0),
+            &SceneParams {
+                on_plane: false,
+                ..params()
+            },
+            &refs,
+            &[],
+        );
+        let draws = |offset: u64| -> Vec<AppearanceDraw> {
+            scene
+                .objects
+                .iter()
+                .map(|o| AppearanceDraw {
+                    mesh: offset + o.object as u64,
+                    model_to_world: o.model_to_world,
+                    material: o.material,
+                    texture: None,
+                    world_uv_tile: None,
+                    casts_shadow: true,
+                })
+                .collect()
+        };
+        let lighting = SceneLighting {
+            lights: scene.lights.clone(),
+            sky: scene.sky,
+            environment_map: None,
+            centre: glam::DVec3::ZERO,
+            radius: scene.extent * 1.5,
+        };
+        let mut frames = Vec::new();
+        for offset in [0, TWO_SIDED] {
+            let d = draws(offset);
+            gpu.begin_scene(&lighting, &d).unwrap();
+            frames.push(gpu.render_appearance(&cam, &scene.views[0], &d, None).unwrap());
+        }
+        let inst: Vec<DrawInstance> = scene
+            .objects
+            .iter()
+            .map(|o| DrawInstance {
+                mesh: o.object as u64,
+                pose: scene.views[0].compose(&o.model_to_world),
+            })
+            .collect();
+        let geo = gpu
+            .render_geometry(&cam, &inst, GeometryOptions::default())
+            .unwrap();
+        object_pixels += geo.ids.iter().filter(|&&i| i != 0).count();
+        differing += frames[0]
+            .chunks_exact(3)
+            .zip(frames[1].chunks_exact(3))
+            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
+            .count();
+    }
+    assert!(object_pixels > 10_000, "objects cover {object_pixels} pixels");
+    assert!(
+        differing * 500 < object_pixels,
+        "{differing} pixels differ between culled and two-sided drawing ({object_pixels} object pixels)"
+    );
+}

@@ -193,3 +193,63 @@ fn linemod_discrete_symmetries_give_the_same_labels_up_to_the_residue() {
         );
     }
 }
+
+/// Back-face culling in the appearance pass is invisible exactly when, from outside, the first surface a
+/// ray meets is front-facing. For every Linemod model that `closed_orientation` calls closed, ray-trace
+/// rays from a sphere at twice the diameter towards random surface vertices and check the winding of the
+/// first triangle hit (outward: `dir . n < 0`).
+#[test]
+fn closed_linemod_models_show_only_front_faces_from_outside() {
+    use glam::DVec3;
+    use vapo_synth::objects::closed_surface::{closed_orientation, SurfaceOrientation};
+    use vapo_synth::objects::ModelInfo;
+    use vapo_synth::raytrace::MeshBvh;
+    let Some(data) = test_data("closed-surface culling (Linemod)") else {
+        return;
+    };
+    let mut closed = Vec::new();
+    let mut r = rng(41);
+    for entry in std::fs::read_dir(data.join("lm/models")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "ply") {
+            continue;
+        }
+        let mesh = load_mesh_file(&path).unwrap();
+        let Some(facing) = closed_orientation(&mesh.positions, &mesh.triangles) else {
+            continue;
+        };
+        let id: u32 = path.file_stem().unwrap().to_str().unwrap()[4..]
+            .parse()
+            .unwrap();
+        closed.push(id);
+        let info = ModelInfo::compute(&mesh.positions);
+        let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+        let mut back = 0;
+        for _ in 0..4000 {
+            let d = DVec3::new(
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+            )
+            .normalize_or(DVec3::Z);
+            let o = info.centre() + 2.0 * info.diameter * d;
+            let p = mesh.positions[r.random_range(0..mesh.positions.len())];
+            // Aim a little off the vertex, so the ray does not run exactly through an edge or corner.
+            let jitter = 1e-3 * info.diameter * DVec3::new(r.random(), r.random(), r.random());
+            let dir = p + jitter - o;
+            if let Some((_, f)) = bvh.closest(o, dir, 0.0) {
+                let [a, b, c] = mesh.triangles[f as usize].map(|i| mesh.positions[i as usize]);
+                let n = (b - a).cross(c - a);
+                let front = match facing {
+                    SurfaceOrientation::Outward => dir.dot(n) < 0.0,
+                    SurfaceOrientation::Inward => dir.dot(n) > 0.0,
+                };
+                back += !front as usize;
+            }
+        }
+        assert_eq!(back, 0, "{}: a back face was hit first", path.display());
+    }
+    // Known from the data: five of the eight models are closed (can, eggbox and lamp are not).
+    closed.sort();
+    assert_eq!(closed, vec![1, 6, 8, 9, 11]);
+}

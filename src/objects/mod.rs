@@ -3,6 +3,7 @@
 pub mod builtin;
 pub mod bundle;
 pub mod card;
+pub mod closed_surface;
 pub mod error;
 pub mod gltf_mesh;
 pub mod keypoints;

@@ -12,6 +12,7 @@ use super::readback::{
 use super::targets::texture_2d;
 use super::GpuError;
 use crate::geometry::{Camera, Pose};
+use crate::objects::closed_surface::SurfaceOrientation;
 use crate::render::environment::{
     irradiance_sh, prefiltered_specular, Environment, ENV_HEIGHT, ENV_WIDTH, LEVELS,
 };
@@ -61,7 +62,9 @@ pub struct SceneLighting {
 
 /// The reusable resources of the appearance and shadow passes.
 pub struct AppearancePass {
-    main: wgpu::RenderPipeline,
+    /// The PBR pipeline drawing both sides, culling back faces, and culling front faces (for meshes that
+    /// are closed surfaces facing inward): [`Self::culled`] picks one per mesh.
+    main: [wgpu::RenderPipeline; 3],
     background: wgpu::RenderPipeline,
     shadow: wgpu::RenderPipeline,
     draw_layout: wgpu::BindGroupLayout,
@@ -85,6 +88,19 @@ pub struct AppearancePass {
     )>,
     staging: StagingBuffer,
     scene: Option<SceneState>,
+}
+
+impl AppearancePass {
+    /// The index into [`AppearancePass::main`] for a mesh: back faces of a closed surface are never
+    /// visible from outside it, so they are culled (half the triangles the rasteriser sets up; a software
+    /// rasteriser's main per-frame cost); open meshes are drawn two-sided.
+    fn culled(facing: Option<SurfaceOrientation>) -> usize {
+        match facing {
+            None => 0,
+            Some(SurfaceOrientation::Outward) => 1,
+            Some(SurfaceOrientation::Inward) => 2,
+        }
+    }
 }
 
 /// The per-scene values of the frame uniform.
@@ -242,36 +258,43 @@ impl AppearancePass {
             blend: None,
             write_mask: wgpu::ColorWrites::ALL,
         })];
-        let main = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("pbr"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &pbr,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &buffers,
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Greater),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: ms,
-            fragment: Some(wgpu::FragmentState {
-                module: &pbr,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &colour_target,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let main_with = |cull_mode| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("pbr"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &pbr,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    cull_mode,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Greater),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: ms,
+                fragment: Some(wgpu::FragmentState {
+                    module: &pbr,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &colour_target,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let main = [
+            main_with(None),
+            main_with(Some(wgpu::Face::Back)),
+            main_with(Some(wgpu::Face::Front)),
+        ];
         let background = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("background"),
             layout: Some(&layout),
@@ -830,8 +853,8 @@ impl AppearancePass {
             });
             pass.set_bind_group(0, &self.frame_group, &[]);
             pass.set_bind_group(1, &draw_group, &[0]);
-            pass.set_pipeline(&self.main);
             for (i, (m, attrs, group)) in planned.iter().enumerate() {
+                pass.set_pipeline(&self.main[Self::culled(m.facing)]);
                 pass.set_bind_group(1, &draw_group, &[(i as u64 * STRIDE) as u32]);
                 pass.set_bind_group(2, group, &[]);
                 pass.set_vertex_buffer(0, m.vertices.slice(..));

@@ -1,6 +1,7 @@
 //! Meshes on the GPU: each object's vertex (f32 x 3, model frame, mm) and index (u32) buffers, uploaded
 //! once and drawn in every frame after.
 
+use crate::objects::closed_surface::{closed_orientation, SurfaceOrientation};
 use glam::DVec3;
 use std::collections::HashMap;
 use wgpu::util::DeviceExt;
@@ -15,6 +16,9 @@ pub struct GpuMesh {
     pub attributes: Option<wgpu::Buffer>,
     /// Whether the mesh has its own texture (and uvs) uploaded under the same key.
     pub textured: bool,
+    /// The orientation when the mesh is a closed surface (the appearance pass then culls its back faces,
+    /// as a renderer with single-sided materials does), `None` otherwise (drawn two-sided).
+    pub facing: Option<SurfaceOrientation>,
 }
 
 /// Bytes per vertex of the attribute buffer.
@@ -61,6 +65,7 @@ impl MeshCache {
             usage: wgpu::BufferUsages::INDEX,
         });
         let bbox = crate::objects::mesh::bbox_of(positions);
+        let facing = closed_orientation(positions, triangles);
         self.meshes.insert(
             key,
             GpuMesh {
@@ -70,6 +75,7 @@ impl MeshCache {
                 bbox,
                 attributes: None,
                 textured: false,
+                facing,
             },
         );
     }
