@@ -117,9 +117,12 @@ impl PprColumns {
         if n_vis == 0 {
             return acc;
         }
-        // The visible columns still to add one by one, compacted into `single[..m]`.
+        // The visible columns still to add one by one, compacted into `single[..m]`, and the fully
+        // visible groups, `full[..f]`.
         let mut single = vec![0u32; n];
         let mut m = 0;
+        let mut full = vec![0u32; self.groups.len()];
+        let mut f = 0;
         if self.groups.is_empty() {
             for (j, &x) in v.iter().enumerate() {
                 single[m] = j as u32;
@@ -129,7 +132,8 @@ impl PprColumns {
             for (g, members) in self.groups.iter().enumerate() {
                 let seen: usize = members.iter().map(|&j| (v[j as usize] != 0) as usize).sum();
                 if seen == members.len() {
-                    add_f64(&mut acc, &self.group_sums[g * n..(g + 1) * n]);
+                    full[f] = g as u32;
+                    f += 1;
                 } else {
                     for &j in members {
                         single[m] = j;
@@ -138,6 +142,7 @@ impl PprColumns {
                 }
             }
         }
+        sum_rows_f64(&mut acc, &self.group_sums, &full[..f]);
         sum_columns(&mut acc, &self.cols, &single[..m]);
         let w = 1.0 / n_vis as f64;
         for a in &mut acc {
@@ -154,15 +159,25 @@ crate::avx2_kernel!(
 );
 
 crate::avx2_kernel!(
-    /// `acc += x` in f64.
-    fn add_f64(acc: &mut [f64], x: &[f64]) => add_f64_portable
+    /// `acc += sum of the rows `which` of the row-major f64 `rows``, four rows per pass over `acc`.
+    fn sum_rows_f64(acc: &mut [f64], rows: &[f64], which: &[u32]) => sum_rows_f64_portable
 );
 
 #[inline(always)]
-fn add_f64_portable(acc: &mut [f64], x: &[f64]) {
-    let x = &x[..acc.len()];
-    for (a, &b) in acc.iter_mut().zip(x) {
-        *a += b;
+fn sum_rows_f64_portable(acc: &mut [f64], rows: &[f64], which: &[u32]) {
+    let n = acc.len();
+    let row = |g: u32| &rows[g as usize * n..(g as usize + 1) * n];
+    let mut quads = which.chunks_exact(4);
+    for q in &mut quads {
+        let r: [&[f64]; 4] = std::array::from_fn(|k| row(q[k]));
+        for i in 0..n {
+            acc[i] += (r[0][i] + r[1][i]) + (r[2][i] + r[3][i]);
+        }
+    }
+    for &g in quads.remainder() {
+        for (a, &x) in acc.iter_mut().zip(row(g)) {
+            *a += x;
+        }
     }
 }
 
