@@ -311,7 +311,10 @@ fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
         for offset in [0, TWO_SIDED] {
             let d = draws(offset);
             gpu.begin_scene(&lighting, &d).unwrap();
-            frames.push(gpu.render_appearance(&cam, &scene.views[0], &d, None).unwrap());
+            frames.push(
+                gpu.render_appearance(&cam, &scene.views[0], &d, None)
+                    .unwrap(),
+            );
         }
         let inst: Vec<DrawInstance> = scene
             .objects
@@ -331,7 +334,10 @@ fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
             .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
             .count();
     }
-    assert!(object_pixels > 10_000, "objects cover {object_pixels} pixels");
+    assert!(
+        object_pixels > 10_000,
+        "objects cover {object_pixels} pixels"
+    );
     assert!(
         differing * 500 < object_pixels,
         "{differing} pixels differ between culled and two-sided drawing ({object_pixels} object pixels)"
