@@ -246,9 +246,10 @@ fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
 }
 
 /// Back faces of closed meshes are culled in the appearance pass; that must not change the image. The
-/// same scene is drawn with each closed built-in object as uploaded (culled) and with one degenerate
-/// triangle appended (no longer a closed surface by `closed_orientation`, so drawn two-sided, and the
-/// triangle itself covers nothing). Only anti-aliased silhouette samples may differ.
+/// same scene is drawn with each closed built-in object as uploaded (outward: back faces culled), with its
+/// winding reversed (inside out: front faces culled), and with one degenerate triangle appended (no longer
+/// a closed surface by `closed_orientation`, so drawn two-sided; the triangle itself covers nothing).
+/// Only anti-aliased silhouette samples may differ.
 #[test]
 fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
     use vapo_synth::objects::closed_surface::closed_orientation;
@@ -257,13 +258,23 @@ fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
         .iter()
         .map(|b| Arc::new(b.mesh()))
         .collect();
+    use vapo_synth::objects::closed_surface::SurfaceOrientation;
     const TWO_SIDED: u64 = 100;
+    const INSIDE_OUT: u64 = 200;
     for (k, m) in objects.iter().enumerate() {
-        assert!(closed_orientation(&m.positions, &m.triangles).is_some());
+        let outward = Some(SurfaceOrientation::Outward);
+        assert_eq!(closed_orientation(&m.positions, &m.triangles), outward);
         let mut open = m.triangles.clone();
         open.push([0, 0, 1]);
         assert!(closed_orientation(&m.positions, &open).is_none());
-        for (key, tris) in [(k as u64, &m.triangles), (TWO_SIDED + k as u64, &open)] {
+        let flipped: Vec<[u32; 3]> = m.triangles.iter().map(|&[a, b, c]| [a, c, b]).collect();
+        let inward = Some(SurfaceOrientation::Inward);
+        assert_eq!(closed_orientation(&m.positions, &flipped), inward);
+        for (key, tris) in [
+            (k as u64, &m.triangles),
+            (TWO_SIDED + k as u64, &open),
+            (INSIDE_OUT + k as u64, &flipped),
+        ] {
             gpu.upload_mesh(key, &m.positions, tris).unwrap();
             gpu.upload_mesh_attributes(key, &m.normals, m.colors.as_deref(), None, None)
                 .unwrap();
@@ -308,7 +319,7 @@ fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
             radius: scene.extent * 1.5,
         };
         let mut frames = Vec::new();
-        for offset in [0, TWO_SIDED] {
+        for offset in [TWO_SIDED, 0, INSIDE_OUT] {
             let d = draws(offset);
             gpu.begin_scene(&lighting, &d).unwrap();
             frames.push(
@@ -328,11 +339,13 @@ fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
             .render_geometry(&cam, &inst, GeometryOptions::default())
             .unwrap();
         object_pixels += geo.ids.iter().filter(|&&i| i != 0).count();
-        differing += frames[0]
-            .chunks_exact(3)
-            .zip(frames[1].chunks_exact(3))
-            .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
-            .count();
+        for culled in &frames[1..] {
+            differing += frames[0]
+                .chunks_exact(3)
+                .zip(culled.chunks_exact(3))
+                .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
+                .count();
+        }
     }
     assert!(
         object_pixels > 10_000,

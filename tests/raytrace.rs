@@ -64,6 +64,76 @@ fn check_against_brute_force(mesh: &Mesh, rays: usize, seed: u64) -> (usize, usi
     (occluded, hits)
 }
 
+/// Cameras far from the mesh (10 to 20 diameters, as a camera a metre from a Linemod object): segments
+/// aimed at vertices and just past them, occlusion and closest hit equal brute force with both kernels.
+/// (The f32 ray must start near the mesh: rounding a far origin moves it more than the boxes' margin.)
+fn check_far_cameras(mesh: &Mesh, rays: usize, seed: u64) -> usize {
+    let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+    let portable = MeshBvh::new(&mesh.positions, &mesh.triangles).without_simd();
+    let (lo, hi) = mesh.bbox();
+    let c = 0.5 * (lo + hi);
+    let r = (hi - lo).length();
+    let mut rng = rng(seed);
+    let mut occluded = 0;
+    for i in 0..rays {
+        let d = DVec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize_or(DVec3::X);
+        let a = c + rng.random_range(10.0..20.0) * r * d;
+        let p = mesh.positions[rng.random_range(0..mesh.positions.len())];
+        // At a vertex, ending 1e-4 short (as keypoint queries do) or running through it: the vertex is
+        // on the boundary of its triangles' boxes, where an f32 ray rounded far away would miss them.
+        let dir = p - a;
+        let t_max = if i % 2 == 0 { 1.0 - 1e-4 } else { 1.5 };
+        let want = occluded_brute_force(&mesh.positions, &mesh.triangles, a, dir, 0.0, t_max);
+        assert_eq!(bvh.occluded(a, dir, 0.0, t_max), want, "ray {i}: occlusion");
+        assert_eq!(
+            portable.occluded(a, dir, 0.0, t_max),
+            want,
+            "ray {i}: occlusion (portable)"
+        );
+        occluded += want as usize;
+        let want = closest_brute_force(&mesh.positions, &mesh.triangles, a, dir, 0.0);
+        assert_eq!(bvh.closest(a, dir, 0.0), want, "ray {i}: closest hit");
+        assert_eq!(
+            portable.closest(a, dir, 0.0),
+            want,
+            "ray {i}: closest (portable)"
+        );
+    }
+    occluded
+}
+
+#[test]
+fn far_cameras_equal_brute_force_on_a_generated_and_a_real_mesh() {
+    let occ = check_far_cameras(&Builtin::Mug.mesh(), 1500, 3);
+    assert!(occ > 200, "test set too easy: {occ} occluded");
+    if let Some(data) = test_data("far cameras vs brute force (Linemod)") {
+        let mesh = load_mesh_file(&data.join("lm/models/obj_000001.ply")).unwrap();
+        let occ = check_far_cameras(&mesh, 1500, 4);
+        assert!(occ > 200, "test set too easy: {occ} occluded");
+    }
+}
+
+/// Rays with a non-finite origin or direction, or an empty or NaN range, meet nothing (as brute force).
+#[test]
+fn degenerate_queries_meet_nothing() {
+    let m = Builtin::Rock.mesh();
+    let bvh = MeshBvh::new(&m.positions, &m.triangles);
+    let o = DVec3::new(0.0, 0.0, -500.0);
+    for bad in [f64::NAN, f64::INFINITY] {
+        assert!(!bvh.occluded(DVec3::splat(bad), DVec3::Z, 0.0, 1.0));
+        assert!(!bvh.occluded(o, DVec3::new(0.0, bad, 1.0), 0.0, 1.0));
+        assert_eq!(bvh.closest(o, DVec3::new(bad, 0.0, 1.0), 0.0), None);
+    }
+    assert!(!bvh.occluded(o, DVec3::Z * 1000.0, 0.5, 0.5));
+    assert!(!bvh.occluded(o, DVec3::Z * 1000.0, 0.0, f64::NAN));
+    assert!(bvh.occluded(o, DVec3::Z * 1000.0, 0.0, 1.0));
+}
+
 #[test]
 fn bvh_queries_equal_brute_force_on_a_generated_mesh() {
     let (occ, hits) = check_against_brute_force(&Builtin::Mug.mesh(), 3000, 1);

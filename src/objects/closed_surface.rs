@@ -16,10 +16,13 @@ pub enum SurfaceOrientation {
 /// The orientation of a closed surface, or `None` when the mesh is not one: after welding vertices at
 /// identical positions, every directed edge must occur exactly once and its reverse exactly once (each
 /// edge between two triangles that traverse it in opposite directions), no triangle may be degenerate,
-/// and the signed volume (divergence theorem) must be non-zero.
+/// and every connected component must enclose a volume (divergence theorem) clearly away from zero, all
+/// of the same sign. A mesh with one part inside out is therefore not one surface of one orientation.
 ///
-/// For such a surface seen from outside, the first surface a viewing ray meets is one it enters, so it is
-/// front-facing; back faces are never visible and culling them leaves the image unchanged.
+/// For such a surface seen from outside every part, the first surface a viewing ray meets is one it
+/// enters, so it is front-facing, and culling back faces leaves the image unchanged. That assumes the
+/// surface does not intersect itself so as to turn a region inside out, and that the camera and its near
+/// plane are outside the solid (true of the scenes `render` samples, whose objects are far from the camera).
 pub fn closed_orientation(
     positions: &[DVec3],
     triangles: &[[u32; 3]],
@@ -38,7 +41,8 @@ pub fn closed_orientation(
         })
         .collect();
     let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * triangles.len());
-    let mut volume6 = 0.0;
+    let mut parts = Components::new(positions.len());
+    let mut welded = Vec::with_capacity(triangles.len());
     for t in triangles {
         let [a, b, c] = t.map(|i| weld.get(i as usize).copied());
         let (Some(a), Some(b), Some(c)) = (a, b, c) else {
@@ -54,18 +58,66 @@ pub fn closed_orientation(
                 return None;
             }
         }
-        let [pa, pb, pc] = [a, b, c].map(|i| positions[i as usize]);
-        volume6 += pa.dot(pb.cross(pc));
+        parts.join(a, b);
+        parts.join(b, c);
+        welded.push([a, b, c]);
     }
     if edges.keys().any(|&(a, b)| !edges.contains_key(&(b, a))) {
         return None;
     }
-    if volume6 > 0.0 {
-        Some(SurfaceOrientation::Outward)
-    } else if volume6 < 0.0 {
-        Some(SurfaceOrientation::Inward)
+    // Per component: six times the signed volume, and the sum of its terms' magnitudes (its rounding
+    // scale).
+    let mut volume: HashMap<u32, (f64, f64)> = HashMap::new();
+    for [a, b, c] in welded {
+        let [pa, pb, pc] = [a, b, c].map(|i| positions[i as usize]);
+        let term = pa.dot(pb.cross(pc));
+        let v = volume.entry(parts.root(a)).or_insert((0.0, 0.0));
+        v.0 += term;
+        v.1 += term.abs();
+    }
+    let mut sign = 0.0;
+    for (v, scale) in volume.values() {
+        if v.abs() <= 1e-9 * scale {
+            return None;
+        }
+        if sign * v < 0.0 {
+            return None;
+        }
+        sign = v.signum();
+    }
+    Some(if sign > 0.0 {
+        SurfaceOrientation::Outward
     } else {
-        None
+        SurfaceOrientation::Inward
+    })
+}
+
+/// Connected components of vertices (union-find with path halving).
+struct Components {
+    parent: Vec<u32>,
+}
+
+impl Components {
+    fn new(n: usize) -> Components {
+        Components {
+            parent: (0..n as u32).collect(),
+        }
+    }
+
+    fn root(&mut self, mut i: u32) -> u32 {
+        while self.parent[i as usize] != i {
+            let up = self.parent[self.parent[i as usize] as usize];
+            self.parent[i as usize] = up;
+            i = up;
+        }
+        i
+    }
+
+    fn join(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.root(a), self.root(b));
+        if ra != rb {
+            self.parent[ra.max(rb) as usize] = ra.min(rb);
+        }
     }
 }
 
@@ -125,6 +177,32 @@ mod tests {
         assert_eq!(closed_orientation(&p, &[[0, 0, 1]]), None);
         assert_eq!(closed_orientation(&p, &[[0, 1, 99]]), None);
         assert_eq!(closed_orientation(&p, &[]), None);
+    }
+
+    /// Two cubes, one of them inside out: each part is closed, the total volume is positive, but the
+    /// parts disagree, so the mesh is not one orientation (culling would show the inverted cube's inside).
+    #[test]
+    fn parts_of_opposite_orientation_are_not_one_surface() {
+        let (p, t) = cube();
+        let big: Vec<DVec3> = p.iter().map(|v| 3.0 * *v + DVec3::X * 10.0).collect();
+        let mut q = p.clone();
+        q.extend(&big);
+        let n = p.len() as u32;
+        let both_out: Vec<[u32; 3]> = t
+            .iter()
+            .copied()
+            .chain(t.iter().map(|&[a, b, c]| [a + n, b + n, c + n]))
+            .collect();
+        assert_eq!(
+            closed_orientation(&q, &both_out),
+            Some(SurfaceOrientation::Outward)
+        );
+        let mixed: Vec<[u32; 3]> = t
+            .iter()
+            .map(|&[a, b, c]| [a, c, b])
+            .chain(t.iter().map(|&[a, b, c]| [a + n, b + n, c + n]))
+            .collect();
+        assert_eq!(closed_orientation(&q, &mixed), None);
     }
 
     #[test]

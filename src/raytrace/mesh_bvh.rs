@@ -173,8 +173,15 @@ impl MeshBvh {
     }
 
     /// Whether a triangle meets `origin + t dir` for `t_min < t < t_max` (exact f64 test per triangle).
+    /// `t_min` must not be negative.
     pub fn occluded(&self, origin: DVec3, dir: DVec3, t_min: f64, t_max: f64) -> bool {
-        if t_max <= t_min {
+        debug_assert!(
+            t_min >= 0.0 || t_min.is_nan(),
+            "MeshBvh::occluded: t_min {t_min} < 0"
+        );
+        // An empty or NaN range, or a non-finite ray: no triangle test can succeed.
+        let empty = t_max <= t_min || t_max.is_nan() || t_min.is_nan();
+        if empty || !origin.is_finite() || !dir.is_finite() {
             return false;
         }
         #[cfg(target_arch = "x86_64")]
@@ -193,7 +200,15 @@ impl MeshBvh {
 
     /// The closest hit `(t, mesh triangle index)` with `t > t_min`; ties at equal f64 `t` go to the lower
     /// triangle index.
+    /// `t_min` must not be negative.
     pub fn closest(&self, origin: DVec3, dir: DVec3, t_min: f64) -> Option<(f64, u32)> {
+        debug_assert!(
+            t_min >= 0.0 || t_min.is_nan(),
+            "MeshBvh::closest: t_min {t_min} < 0"
+        );
+        if t_min.is_nan() || !origin.is_finite() || !dir.is_finite() {
+            return None;
+        }
         #[cfg(target_arch = "x86_64")]
         if self.simd.avx2 {
             // SAFETY: `Simd::avx2` is only set where the CPU has AVX2.

@@ -6,8 +6,12 @@
 //! plain loop elsewhere. obvhs's own 8-wide CWBVH quantises child boxes to bytes, which costs a
 //! dequantisation per node on the CPU; full f32 boxes trade memory (224 bytes a node) for that.
 //!
-//! The box test is conservative: the far distance is scaled up by a few f32 steps (as in Ize's robust BVH
-//! traversal), and the caller's boxes carry their own margin, so a primitive the ray meets is never culled.
+//! The box test is conservative: the far distance (never negative: rays start at `t >= 0`) is scaled up by
+//! a few f32 steps (as in Ize's robust BVH traversal), and the caller's boxes carry their own margin, so a
+//! primitive the ray meets is never culled. The scaling also covers the f32 rounding of a distant origin:
+//! it widens the interval by 2^-21 of the distance travelled, more than the origin's own rounding
+//! (2^-24 of its distance from the coordinate origin) once the ray has come from afar, while near the mesh
+//! the boxes' margin covers it. Rays with a non-finite origin or direction meet nothing.
 //! Leaves are tested by a closure, as in obvhs; it receives the leaf's number, and
 //! [`WideBvh::leaf_primitives`] names the primitives in it (so the caller can keep them in packets).
 
@@ -72,10 +76,14 @@ pub struct WideRay {
     neg: [bool; 3],
     pub tmin: f32,
     pub tmax: f32,
+    /// Origin and direction are finite (a ray that is not meets nothing).
+    finite: bool,
 }
 
 impl WideRay {
+    /// A ray; `tmin` must not be negative (the box test's widening assumes `t >= 0`).
     pub fn new(origin: [f32; 3], dir: [f32; 3], tmin: f32, tmax: f32) -> WideRay {
+        debug_assert!(tmin >= 0.0, "WideRay: tmin {tmin} < 0");
         // A zero component gives +-f32::MAX rather than an infinity, so `0 * inv` is 0, never NaN.
         let inv = |d: f32| {
             let i = 1.0 / d;
@@ -91,6 +99,7 @@ impl WideRay {
             neg: dir.map(|d| d.is_sign_negative()),
             tmin,
             tmax,
+            finite: origin.iter().chain(&dir).all(|x| x.is_finite()) && tmin >= 0.0,
         }
     }
 }
@@ -146,7 +155,7 @@ impl WideBvh {
     /// stops at the first. Inlined, so that the caller's AVX2 function compiles it (and `hit`) for AVX2.
     #[inline(always)]
     pub fn any_hit<F: FnMut(usize) -> bool>(&self, ray: &WideRay, simd: Simd, hit: F) -> bool {
-        if self.nodes.is_empty() {
+        if self.nodes.is_empty() || !ray.finite {
             return false;
         }
         let mut inline = [MaybeUninit::uninit(); INLINE_STACK];
@@ -167,7 +176,7 @@ impl WideBvh {
     /// `tmax` when it finds an intersection, and boxes beyond it are skipped.
     #[inline(always)]
     pub fn closest_hit<F: FnMut(usize) -> Option<f32>>(&self, ray: &WideRay, simd: Simd, hit: F) {
-        if self.nodes.is_empty() {
+        if self.nodes.is_empty() || !ray.finite {
             return;
         }
         let mut inline = [MaybeUninit::uninit(); INLINE_STACK];
@@ -401,8 +410,9 @@ mod avx2 {
     use super::{Node8, WideRay, ROBUST_FAR, WIDTH};
     use std::arch::x86_64::*;
 
-    /// The hit mask of a node's eight boxes and their entry distances, eight lanes at once. NaN cannot
-    /// arise (the inverse direction is finite); `max`/`min` keep the ray bound as the second operand.
+    /// The hit mask of a node's eight boxes and their entry distances, eight lanes at once. For finite
+    /// rays NaN cannot arise (the inverse direction is finite; empty slots give +-inf); `max`/`min` keep
+    /// the ray bound as the second operand.
     #[inline]
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn node_mask(node: &Node8, ray: &WideRay) -> (u32, [f32; WIDTH]) {

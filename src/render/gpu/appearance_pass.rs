@@ -93,12 +93,15 @@ pub struct AppearancePass {
 impl AppearancePass {
     /// The index into [`AppearancePass::main`] for a mesh: back faces of a closed surface are never
     /// visible from outside it, so they are culled (half the triangles the rasteriser sets up; a software
-    /// rasteriser's main per-frame cost); open meshes are drawn two-sided.
-    fn culled(facing: Option<SurfaceOrientation>) -> usize {
-        match facing {
-            None => 0,
-            Some(SurfaceOrientation::Outward) => 1,
-            Some(SurfaceOrientation::Inward) => 2,
+    /// rasteriser's main per-frame cost); open meshes are drawn two-sided. `mirrored`: the mesh is drawn
+    /// through a reflection, which swaps its front and back.
+    fn culled(facing: Option<SurfaceOrientation>, mirrored: bool) -> usize {
+        match (facing, mirrored) {
+            (None, _) => 0,
+            (Some(SurfaceOrientation::Outward), false)
+            | (Some(SurfaceOrientation::Inward), true) => 1,
+            (Some(SurfaceOrientation::Inward), false)
+            | (Some(SurfaceOrientation::Outward), true) => 2,
         }
     }
 }
@@ -772,7 +775,9 @@ impl AppearancePass {
             v.extend([d.world_uv_tile.unwrap_or(1.0) as f32, 0.0, 0.0, 0.0]);
             let o = i * STRIDE as usize;
             bytes[o..o + v.len() * 4].copy_from_slice(&f32s(&v));
-            planned.push((m, attrs.clone(), group));
+            // A reflection (negative determinant) reverses the winding on screen.
+            let mirrored = d.model_to_world.r.determinant() * world_to_camera.r.determinant() < 0.0;
+            planned.push((m, attrs.clone(), group, Self::culled(m.facing, mirrored)));
         }
         let (draw_buffer, draw_group) = Self::slots(
             device,
@@ -853,8 +858,8 @@ impl AppearancePass {
             });
             pass.set_bind_group(0, &self.frame_group, &[]);
             pass.set_bind_group(1, &draw_group, &[0]);
-            for (i, (m, attrs, group)) in planned.iter().enumerate() {
-                pass.set_pipeline(&self.main[Self::culled(m.facing)]);
+            for (i, (m, attrs, group, pipeline)) in planned.iter().enumerate() {
+                pass.set_pipeline(&self.main[*pipeline]);
                 pass.set_bind_group(1, &draw_group, &[(i as u64 * STRIDE) as u32]);
                 pass.set_bind_group(2, group, &[]);
                 pass.set_vertex_buffer(0, m.vertices.slice(..));
