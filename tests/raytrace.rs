@@ -14,36 +14,24 @@ use vapo_synth::raytrace::triangle::{closest_brute_force, occluded_brute_force};
 use vapo_synth::raytrace::visibility::raytraced_visibility;
 use vapo_synth::raytrace::MeshBvh;
 
-/// Random segments around and through the mesh: occlusion and closest hit equal brute force on every ray,
-/// with the SIMD kernels (where the CPU has them) and with the portable ones.
-fn check_against_brute_force(mesh: &Mesh, rays: usize, seed: u64) -> (usize, usize) {
+/// Segments from `segment(i, rng)` (origin, direction, `t_max`): occlusion and closest hit equal brute
+/// force on every ray, with the SIMD kernels (where the CPU has them) and with the portable ones. Returns
+/// how many were occluded and how many rays hit.
+fn check_segments(
+    mesh: &Mesh,
+    rays: usize,
+    seed: u64,
+    mut segment: impl FnMut(usize, &mut rand_chacha::ChaCha8Rng) -> (DVec3, DVec3, f64),
+) -> (usize, usize) {
     let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
     let portable = MeshBvh::new(&mesh.positions, &mesh.triangles).without_simd();
     if !bvh.uses_avx2() {
         eprintln!("note: no AVX2 on this CPU; only the portable kernels are checked");
     }
-    let (lo, hi) = mesh.bbox();
-    let c = 0.5 * (lo + hi);
-    let r = (hi - lo).length();
     let mut rng = rng(seed);
     let (mut occluded, mut hits) = (0, 0);
     for i in 0..rays {
-        let mut pick = || {
-            DVec3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            )
-        };
-        let a = c + r * pick();
-        // Half the segments end on a vertex (like keypoint queries), half anywhere.
-        let b = if i % 2 == 0 {
-            mesh.positions[i * 7919 % mesh.positions.len()]
-        } else {
-            c + 0.5 * r * pick()
-        };
-        let dir = b - a;
-        let t_max = if i % 2 == 0 { 1.0 - 1e-4 } else { 1.0 };
+        let (a, dir, t_max) = segment(i, &mut rng);
         let want = occluded_brute_force(&mesh.positions, &mesh.triangles, a, dir, 0.0, t_max);
         assert_eq!(bvh.occluded(a, dir, 0.0, t_max), want, "ray {i}: occlusion");
         assert_eq!(
@@ -64,46 +52,43 @@ fn check_against_brute_force(mesh: &Mesh, rays: usize, seed: u64) -> (usize, usi
     (occluded, hits)
 }
 
-/// Cameras far from the mesh (10 to 20 diameters, as a camera a metre from a Linemod object): segments
-/// aimed at vertices and just past them, occlusion and closest hit equal brute force with both kernels.
-/// (The f32 ray must start near the mesh: rounding a far origin moves it more than the boxes' margin.)
-fn check_far_cameras(mesh: &Mesh, rays: usize, seed: u64) -> usize {
-    let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
-    let portable = MeshBvh::new(&mesh.positions, &mesh.triangles).without_simd();
+fn unit_cube_point(rng: &mut rand_chacha::ChaCha8Rng) -> DVec3 {
+    DVec3::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    )
+}
+
+/// Random segments around and through the mesh; half end on a vertex (like keypoint queries).
+fn check_against_brute_force(mesh: &Mesh, rays: usize, seed: u64) -> (usize, usize) {
     let (lo, hi) = mesh.bbox();
-    let c = 0.5 * (lo + hi);
-    let r = (hi - lo).length();
-    let mut rng = rng(seed);
-    let mut occluded = 0;
-    for i in 0..rays {
-        let d = DVec3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        )
-        .normalize_or(DVec3::X);
+    let (c, r) = (0.5 * (lo + hi), (hi - lo).length());
+    check_segments(mesh, rays, seed, |i, rng| {
+        let a = c + r * unit_cube_point(rng);
+        if i % 2 == 0 {
+            let b = mesh.positions[i * 7919 % mesh.positions.len()];
+            (a, b - a, 1.0 - 1e-4)
+        } else {
+            let b = c + 0.5 * r * unit_cube_point(rng);
+            (a, b - a, 1.0)
+        }
+    })
+}
+
+/// Cameras far from the mesh (10 to 20 diameters, as a camera a metre from a Linemod object), aimed at
+/// vertices: ending 1e-4 short (as keypoint queries do) or running through them. The vertex lies on the
+/// boundary of its triangles' boxes, and rounding a far origin to f32 moves the ray by more than the
+/// boxes' margin: the traversal's widening must cover it.
+fn check_far_cameras(mesh: &Mesh, rays: usize, seed: u64) -> usize {
+    let (lo, hi) = mesh.bbox();
+    let (c, r) = (0.5 * (lo + hi), (hi - lo).length());
+    let (occluded, _) = check_segments(mesh, rays, seed, |i, rng| {
+        let d = unit_cube_point(rng).normalize_or(DVec3::X);
         let a = c + rng.random_range(10.0..20.0) * r * d;
         let p = mesh.positions[rng.random_range(0..mesh.positions.len())];
-        // At a vertex, ending 1e-4 short (as keypoint queries do) or running through it: the vertex is
-        // on the boundary of its triangles' boxes, where an f32 ray rounded far away would miss them.
-        let dir = p - a;
-        let t_max = if i % 2 == 0 { 1.0 - 1e-4 } else { 1.5 };
-        let want = occluded_brute_force(&mesh.positions, &mesh.triangles, a, dir, 0.0, t_max);
-        assert_eq!(bvh.occluded(a, dir, 0.0, t_max), want, "ray {i}: occlusion");
-        assert_eq!(
-            portable.occluded(a, dir, 0.0, t_max),
-            want,
-            "ray {i}: occlusion (portable)"
-        );
-        occluded += want as usize;
-        let want = closest_brute_force(&mesh.positions, &mesh.triangles, a, dir, 0.0);
-        assert_eq!(bvh.closest(a, dir, 0.0), want, "ray {i}: closest hit");
-        assert_eq!(
-            portable.closest(a, dir, 0.0),
-            want,
-            "ray {i}: closest (portable)"
-        );
-    }
+        (a, p - a, if i % 2 == 0 { 1.0 - 1e-4 } else { 1.5 })
+    });
     occluded
 }
 
