@@ -11,7 +11,7 @@ use vapo_synth::render::lighting::Material;
 use vapo_synth::render::procedural_texture::procedural_texture;
 use vapo_synth::scene::placement::PlacementGeometry;
 use vapo_synth::scene::rng::SceneRng;
-use vapo_synth::scene::sample::{sample_scene, PlaneTexture, SceneParams};
+use vapo_synth::scene::sample::{sample_scene, PlaneTexture, SampledScene, SceneParams};
 
 const PLANE: u64 = 1000;
 const PLANE_TEXTURE: u64 = 2000;
@@ -35,6 +35,45 @@ fn params() -> SceneParams {
         base_color_jitter: 0.05,
         background_images: 0,
     }
+}
+
+/// The appearance draws of a scene's objects, each mesh uploaded under `offset + object index`.
+fn object_draws(scene: &SampledScene, offset: u64) -> Vec<AppearanceDraw> {
+    scene
+        .objects
+        .iter()
+        .map(|o| AppearanceDraw {
+            mesh: offset + o.object as u64,
+            model_to_world: o.model_to_world,
+            material: o.material,
+            texture: None,
+            world_uv_tile: None,
+            casts_shadow: true,
+        })
+        .collect()
+}
+
+/// The scene's key lights and sky, shadow maps over 1.5 x its extent.
+fn scene_lighting(scene: &SampledScene) -> SceneLighting {
+    SceneLighting {
+        lights: scene.lights.clone(),
+        sky: scene.sky,
+        environment_map: None,
+        centre: glam::DVec3::ZERO,
+        radius: scene.extent * 1.5,
+    }
+}
+
+/// The scene's objects as seen from its first view, for the geometry pass.
+fn first_view_instances(scene: &SampledScene) -> Vec<DrawInstance> {
+    scene
+        .objects
+        .iter()
+        .map(|o| DrawInstance {
+            mesh: o.object as u64,
+            pose: scene.views[0].compose(&o.model_to_world),
+        })
+        .collect()
 }
 
 #[test]
@@ -63,18 +102,7 @@ fn a_sampled_scene_renders_shaded_with_shadows_and_matches_the_geometry_pass() {
     };
     gpu.upload_texture(PLANE_TEXTURE, &procedural_texture(seed, 256))
         .unwrap();
-    let mut draws: Vec<AppearanceDraw> = scene
-        .objects
-        .iter()
-        .map(|o| AppearanceDraw {
-            mesh: o.object as u64,
-            model_to_world: o.model_to_world,
-            material: o.material,
-            texture: None,
-            world_uv_tile: None,
-            casts_shadow: true,
-        })
-        .collect();
+    let mut draws = object_draws(&scene, 0);
     draws.push(AppearanceDraw {
         mesh: PLANE,
         model_to_world: vapo_synth::geometry::Pose::IDENTITY,
@@ -87,14 +115,7 @@ fn a_sampled_scene_renders_shaded_with_shadows_and_matches_the_geometry_pass() {
         world_uv_tile: Some(200.0),
         casts_shadow: false,
     });
-    let lighting = SceneLighting {
-        lights: scene.lights.clone(),
-        sky: scene.sky,
-        environment_map: None,
-        centre: glam::DVec3::ZERO,
-        radius: scene.extent * 1.5,
-    };
-    gpu.begin_scene(&lighting, &draws).unwrap();
+    gpu.begin_scene(&scene_lighting(&scene), &draws).unwrap();
     let cam = Camera::LINEMOD;
     let view = scene.views[0];
     let rgb = gpu.render_appearance(&cam, &view, &draws, None).unwrap();
@@ -110,16 +131,12 @@ fn a_sampled_scene_renders_shaded_with_shadows_and_matches_the_geometry_pass() {
         std::fs::write(std::path::Path::new(&dir).join("appearance.png"), png).unwrap();
     }
     // The geometry pass of the same view: objects' pixels are where the shading is.
-    let inst: Vec<DrawInstance> = scene
-        .objects
-        .iter()
-        .map(|o| DrawInstance {
-            mesh: o.object as u64,
-            pose: view.compose(&o.model_to_world),
-        })
-        .collect();
     let geo = gpu
-        .render_geometry(&cam, &inst, GeometryOptions::default())
+        .render_geometry(
+            &cam,
+            &first_view_instances(&scene),
+            GeometryOptions::default(),
+        )
         .unwrap();
     let fg = geo.ids.iter().filter(|&&i| i != 0).count();
     assert!(fg > 5000, "objects cover {fg} pixels");
@@ -297,46 +314,22 @@ fn culling_back_faces_of_closed_meshes_leaves_the_appearance_unchanged() {
             &refs,
             &[],
         );
-        let draws = |offset: u64| -> Vec<AppearanceDraw> {
-            scene
-                .objects
-                .iter()
-                .map(|o| AppearanceDraw {
-                    mesh: offset + o.object as u64,
-                    model_to_world: o.model_to_world,
-                    material: o.material,
-                    texture: None,
-                    world_uv_tile: None,
-                    casts_shadow: true,
-                })
-                .collect()
-        };
-        let lighting = SceneLighting {
-            lights: scene.lights.clone(),
-            sky: scene.sky,
-            environment_map: None,
-            centre: glam::DVec3::ZERO,
-            radius: scene.extent * 1.5,
-        };
+        let lighting = scene_lighting(&scene);
         let mut frames = Vec::new();
         for offset in [TWO_SIDED, 0, INSIDE_OUT] {
-            let d = draws(offset);
+            let d = object_draws(&scene, offset);
             gpu.begin_scene(&lighting, &d).unwrap();
             frames.push(
                 gpu.render_appearance(&cam, &scene.views[0], &d, None)
                     .unwrap(),
             );
         }
-        let inst: Vec<DrawInstance> = scene
-            .objects
-            .iter()
-            .map(|o| DrawInstance {
-                mesh: o.object as u64,
-                pose: scene.views[0].compose(&o.model_to_world),
-            })
-            .collect();
         let geo = gpu
-            .render_geometry(&cam, &inst, GeometryOptions::default())
+            .render_geometry(
+                &cam,
+                &first_view_instances(&scene),
+                GeometryOptions::default(),
+            )
             .unwrap();
         object_pixels += geo.ids.iter().filter(|&&i| i != 0).count();
         for culled in &frames[1..] {
