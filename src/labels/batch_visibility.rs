@@ -67,16 +67,14 @@ fn project_portable(
 ) {
     let (c0, c1, c2, t) = (pose.r.x_axis, pose.r.y_axis, pose.r.z_axis, pose.t);
     let n = k.len();
-    let (idx, inside) = (&mut look_up.idx, &mut look_up.inside);
-    let (v_in, uv) = (&mut out.v_in, &mut out.uv);
     // Equal-length slices, borrowed apart: no bounds checks or aliasing in the loop, so it vectorises.
     let (kpx, kpy, kpz) = (&k.px[..n], &k.py[..n], &k.pz[..n]);
     let (knx, kny, knz) = (&k.nx[..n], &k.ny[..n], &k.nz[..n]);
     let (idx, inside, v_in, uv) = (
-        &mut idx[..n],
-        &mut inside[..n],
-        &mut v_in[..n],
-        &mut uv[..n],
+        &mut look_up.idx[..n],
+        &mut look_up.inside[..n],
+        &mut out.v_in[..n],
+        &mut out.uv[..n],
     );
     let (w, h) = (cam.width as f64, cam.height as f64);
     let stride = mask.width as f64;
