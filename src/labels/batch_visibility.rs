@@ -55,7 +55,8 @@ pub struct Visibility {
 /// `v = fy Y / Z + cy` (NaN in `uv` behind the camera), the in-image flag and the mask index (clamped into
 /// the image and the mask). `floor(u)` is in `[0, w)` iff `0 <= u < w`, and truncation is floor there; NaN
 /// coordinates (`Z = 0`) clamp to 0 (`f64::max` returns the non-NaN operand). The index is computed
-/// exactly in f64 (pixel counts are far below 2^53).
+/// exactly in f64 (pixel counts are far below 2^53), and converted without the saturating `as` (which
+/// does not vectorise): it is finite and in `[0, u32::MAX]` by construction.
 #[inline(always)]
 fn project_portable(
     k: &KeypointColumns,
@@ -97,7 +98,10 @@ fn project_portable(
         inside[i] = (front & (u >= 0.0) & (v >= 0.0) & (u < w) & (v < h)) as u8;
         let col = u.max(0.0).min(wmax).trunc();
         let row = v.max(0.0).min(hmax).trunc();
-        idx[i] = (row * stride + col).min(last) as u32;
+        let at = (row * stride + col).min(last);
+        // SAFETY: `row` and `col` are finite and non-negative (clamped; NaN clamps to 0), `stride` is
+        // finite, so `at` is finite and in `[0, last]` with `last <= u32::MAX`.
+        idx[i] = unsafe { at.to_int_unchecked::<u32>() };
         let nan = f32::NAN;
         uv[i] = [
             if front { u as f32 } else { nan },
