@@ -104,10 +104,17 @@ fn batched_visibility_and_importance_equal_the_reference_functions() {
     let grouped = PprColumns::with_groups(
         &card.t_ppr,
         card.n(),
-        &card.knn,
-        card.params.k,
-        vapo_synth::labels::ppr::PPR_GROUP_SIZE,
+        &vapo_synth::labels::ppr_groups::covisible_groups(
+            &card.keypoints,
+            &card.normals,
+            &card.knn,
+            card.params.k,
+            card.info.centre(),
+            card.info.diameter,
+            vapo_synth::labels::ppr::PPR_GROUP_SIZE,
+        ),
     );
+    assert!(grouped.groups() > 0 && grouped.groups() < card.n() / 4);
     let cam = Camera::LINEMOD;
     let mut r = rng(21);
     for trial in 0..30 {

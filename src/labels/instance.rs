@@ -2,7 +2,8 @@
 
 use super::batch_visibility::{visibility_all, KeypointColumns, Visibility};
 use super::mask::MaskView;
-use super::ppr::PprColumns;
+use super::ppr::{PprColumns, PPR_GROUP_SIZE};
+use super::ppr_groups::covisible_groups;
 use super::selection::select_keypoints;
 use super::symmetry::{canonical_pose, Canonical};
 use super::visibility::{external_visibility_depth, overall_visibility};
@@ -50,9 +51,15 @@ impl LabelTables {
             ppr: PprColumns::with_groups(
                 &card.t_ppr,
                 card.n(),
-                &card.knn,
-                card.params.k,
-                crate::labels::ppr::PPR_GROUP_SIZE,
+                &covisible_groups(
+                    &card.keypoints,
+                    &card.normals,
+                    &card.knn,
+                    card.params.k,
+                    card.info.centre(),
+                    card.info.diameter,
+                    PPR_GROUP_SIZE,
+                ),
             ),
         }
     }

@@ -6,6 +6,7 @@ pub mod batch_visibility;
 pub mod instance;
 pub mod mask;
 pub mod ppr;
+pub mod ppr_groups;
 pub mod selection;
 pub mod symmetry;
 pub mod visibility;

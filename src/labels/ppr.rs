@@ -31,14 +31,16 @@ pub fn importance(t_ppr: &[f32], v: &[u8]) -> Vec<f64> {
 /// `T_ppr` by columns, for the fast evaluation of Eq. ppr_solve: `r = T_ppr s = (1/N_vis) sum of the
 /// columns j with V(j) = 1`, each column contiguous so the sum vectorises. Built once per object.
 ///
-/// Optionally with groups of spatially neighbouring keypoints (from the k-NN graph) and the f64 sum of
-/// each group's columns: neighbours are mostly visible or hidden together, so a fully visible group adds
-/// its precomputed sum instead of its columns. The sum is the same up to the order of f64 additions.
+/// Optionally with a partition of the keypoints into groups (see [`super::ppr_groups`]) and the f64 sum of
+/// each group's columns: a fully visible group adds its precomputed sum instead of its columns. The sum is
+/// the same up to the order of f64 additions.
 #[derive(Debug, Clone)]
 pub struct PprColumns {
     n: usize,
     cols: Vec<f32>,
-    groups: Vec<Vec<u32>>,
+    /// The groups' members, one group after the other; group `g` is `members[starts[g]..starts[g + 1]]`.
+    members: Vec<u32>,
+    starts: Vec<usize>,
     /// Row-major (groups, n): the f64 sum of each group's columns, in member order.
     group_sums: Vec<f64>,
 }
@@ -59,35 +61,33 @@ impl PprColumns {
         PprColumns {
             n,
             cols,
-            groups: Vec::new(),
+            members: Vec::new(),
+            starts: vec![0],
             group_sums: Vec::new(),
         }
     }
 
-    /// [`PprColumns::from_row_major`] with groups of at most `size` keypoints: in index (FPS) order, each
-    /// keypoint not yet grouped starts a group and takes its nearest not yet grouped k-NN neighbours.
-    pub fn with_groups(t_ppr: &[f32], n: usize, knn: &[u32], k: usize, size: usize) -> PprColumns {
+    /// [`PprColumns::from_row_major`] with `groups`, which must partition `0..n` (each keypoint in exactly
+    /// one group; a programming error otherwise).
+    pub fn with_groups(t_ppr: &[f32], n: usize, groups: &[Vec<u32>]) -> PprColumns {
         let mut p = Self::from_row_major(t_ppr, n);
-        let mut grouped = vec![false; n];
-        for i in 0..n {
-            if grouped[i] {
-                continue;
+        let mut seen = vec![false; n];
+        for g in groups {
+            for &j in g {
+                assert!(
+                    (j as usize) < n && !std::mem::replace(&mut seen[j as usize], true),
+                    "PPR groups must partition the keypoints: {j} is out of range or repeated"
+                );
             }
-            grouped[i] = true;
-            let mut g = vec![i as u32];
-            for &j in &knn[i * k..(i + 1) * k] {
-                if g.len() >= size {
-                    break;
-                }
-                if !grouped[j as usize] {
-                    grouped[j as usize] = true;
-                    g.push(j);
-                }
-            }
-            p.groups.push(g);
+            p.members.extend_from_slice(g);
+            p.starts.push(p.members.len());
         }
-        p.group_sums = vec![0f64; p.groups.len() * n];
-        for (g, members) in p.groups.iter().enumerate() {
+        assert!(
+            seen.iter().all(|&s| s),
+            "PPR groups must cover every keypoint"
+        );
+        p.group_sums = vec![0f64; groups.len() * n];
+        for (g, members) in groups.iter().enumerate() {
             let sum = &mut p.group_sums[g * n..(g + 1) * n];
             for &j in members {
                 for (a, &x) in sum
@@ -103,6 +103,11 @@ impl PprColumns {
 
     pub fn n(&self) -> usize {
         self.n
+    }
+
+    /// Number of groups (0 without groups).
+    pub fn groups(&self) -> usize {
+        self.starts.len() - 1
     }
 
     /// Importance, Eq. ppr_solve with the restart vector of Eq. def_restart_vector; `r = 0` when nothing is
@@ -121,24 +126,23 @@ impl PprColumns {
         // visible groups, `full[..f]`.
         let mut single = vec![0u32; n];
         let mut m = 0;
-        let mut full = vec![0u32; self.groups.len()];
+        let mut full = vec![0u32; self.groups()];
         let mut f = 0;
-        if self.groups.is_empty() {
+        if self.groups() == 0 {
             for (j, &x) in v.iter().enumerate() {
                 single[m] = j as u32;
                 m += (x != 0) as usize;
             }
         } else {
-            for (g, members) in self.groups.iter().enumerate() {
+            for (g, w) in self.starts.windows(2).enumerate() {
+                let members = &self.members[w[0]..w[1]];
                 let seen: usize = members.iter().map(|&j| (v[j as usize] != 0) as usize).sum();
-                if seen == members.len() {
-                    full[f] = g as u32;
-                    f += 1;
-                } else {
-                    for &j in members {
-                        single[m] = j;
-                        m += (v[j as usize] != 0) as usize;
-                    }
+                let partial = seen != members.len();
+                full[f] = g as u32;
+                f += !partial as usize;
+                for &j in members {
+                    single[m] = j;
+                    m += ((v[j as usize] != 0) & partial) as usize;
                 }
             }
         }
