@@ -134,16 +134,19 @@ impl PprColumns {
                 m += (x != 0) as usize;
             }
         } else {
+            // One pass per group: its visible members are appended to `single`, and taken back (a select,
+            // not a branch) when that was all of them.
             for (g, w) in self.starts.windows(2).enumerate() {
                 let members = &self.members[w[0]..w[1]];
-                let seen: usize = members.iter().map(|&j| (v[j as usize] != 0) as usize).sum();
-                let partial = seen != members.len();
-                full[f] = g as u32;
-                f += !partial as usize;
+                let start = m;
                 for &j in members {
                     single[m] = j;
-                    m += ((v[j as usize] != 0) & partial) as usize;
+                    m += (v[j as usize] != 0) as usize;
                 }
+                let whole = m - start == members.len();
+                full[f] = g as u32;
+                f += whole as usize;
+                m = if whole { start } else { m };
             }
         }
         sum_rows_f64(&mut acc, &self.group_sums, &full[..f]);
