@@ -149,3 +149,36 @@ pub fn visibility_all(
     }
     out
 }
+
+/// The number of non-zero flags. Counted in byte lanes over blocks of 255 (no lane can overflow), which
+/// vectorises to a compare and a subtract per 16-64 flags; `filter().count()` widens every flag to 64 bits.
+pub fn count_set(flags: &[u8]) -> usize {
+    flags
+        .chunks(255)
+        .map(|block| block.iter().fold(0u8, |s, &x| s + (x != 0) as u8) as usize)
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count_set;
+
+    /// Equal to a plain count for lengths around the 255-flag blocks, all flags set (the most a block
+    /// can hold) and flags other than 1.
+    #[test]
+    fn count_set_equals_a_plain_count() {
+        for n in [0, 1, 254, 255, 256, 510, 511, 512, 1000, 4096] {
+            for flags in [
+                vec![1u8; n],
+                (0..n).map(|i| (i % 3 == 0) as u8 * (i % 7) as u8).collect(),
+                (0..n).map(|i| (i * 37 % 256) as u8).collect::<Vec<u8>>(),
+            ] {
+                assert_eq!(
+                    count_set(&flags),
+                    flags.iter().filter(|&&x| x != 0).count(),
+                    "length {n}"
+                );
+            }
+        }
+    }
+}

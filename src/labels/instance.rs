@@ -1,6 +1,6 @@
 //! All labels of one object instance (DESIGN section 5).
 
-use super::batch_visibility::{visibility_all, KeypointColumns, Visibility};
+use super::batch_visibility::{count_set, visibility_all, KeypointColumns, Visibility};
 use super::mask::MaskView;
 use super::ppr::{PprColumns, PPR_GROUP_SIZE};
 use super::ppr_groups::covisible_groups;
@@ -160,8 +160,7 @@ pub fn label_instance_with(
             v[i] = overall_visibility(v_ex[i] != 0, v_in[i] != 0) as u8;
         }
     }
-    let count = |a: &[u8]| a.iter().filter(|&&x| x != 0).count();
-    let (n_ex, n_in, n_vis) = (count(&v_ex), count(&v_in), count(&v));
+    let (n_ex, n_in, n_vis) = (count_set(&v_ex), count_set(&v_in), count_set(&v));
     let importance: Vec<f32> = set
         .tables
         .ppr

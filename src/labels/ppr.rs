@@ -117,7 +117,7 @@ impl PprColumns {
         let v = &v[..n];
         // Counts and compactions without data-dependent branches: visibility differs per instance, so
         // branches on it are mispredicted about half the time.
-        let n_vis: usize = v.iter().map(|&x| (x != 0) as usize).sum();
+        let n_vis = super::batch_visibility::count_set(v);
         let mut acc = vec![0f64; n];
         if n_vis == 0 {
             return acc;
