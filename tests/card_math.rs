@@ -101,19 +101,9 @@ fn batched_visibility_and_importance_equal_the_reference_functions() {
     let (mesh, card) = card_of(Builtin::Mug, 512);
     let cols = KeypointColumns::new(&card.keypoints, &card.normals);
     let ppr = PprColumns::from_row_major(&card.t_ppr, card.n());
-    let grouped = PprColumns::with_groups(
-        &card.t_ppr,
-        card.n(),
-        &vapo_synth::labels::ppr_groups::covisible_groups(
-            &card.keypoints,
-            &card.normals,
-            &card.knn,
-            card.params.k,
-            card.info.centre(),
-            card.info.diameter,
-            vapo_synth::labels::ppr::PPR_GROUP_SIZE,
-        ),
-    );
+    // The grouped layout the labels use (co-visible groups of up to PPR_GROUP_SIZE).
+    let tables = vapo_synth::labels::instance::LabelTables::new(&card);
+    let grouped = &tables.ppr;
     assert!(grouped.groups() > 0 && grouped.groups() < card.n() / 4);
     let cam = Camera::LINEMOD;
     let mut r = rng(21);
