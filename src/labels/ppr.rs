@@ -45,7 +45,7 @@ pub struct PprColumns {
     group_sums: Vec<f64>,
 }
 
-/// Keypoints per group of [`PprColumns::with_groups`].
+/// The largest group the label tables use ([`super::ppr_groups::covisible_groups`]).
 pub const PPR_GROUP_SIZE: usize = 8;
 
 impl PprColumns {
