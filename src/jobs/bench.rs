@@ -3,6 +3,7 @@
 
 use crate::geometry::so3::rotation_from_uniforms;
 use crate::geometry::{Camera, Pose};
+use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
 use crate::labels::instance::KeypointSet;
 use crate::labels::instance::LabelTables;
 use crate::labels::{label_instance, InstanceLabels, LabelParams, MaskView};
@@ -13,9 +14,7 @@ use crate::objects::ppr_matrix::{ppr_matrix, ppr_residual};
 use crate::objects::source::ObjectSource;
 use crate::objects::{Builtin, ModelInfo};
 use crate::render::cpu_raster::{rasterise, RasterInstance};
-use crate::util::atomic::write_atomic;
 use crate::util::npz::{write_npz, Array};
-use anyhow::Result;
 use glam::DVec3;
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -119,7 +118,7 @@ pub fn bench_labels(
         best = best.min(t0.elapsed().as_secs_f64());
     }
     let results: Vec<InstanceLabels> = (0..instances).map(label_one).collect();
-    std::fs::create_dir_all(out)?;
+    std::fs::create_dir_all(out).at("creating", out)?;
     // The peer's input: the same card arrays (f32 values widened), poses, camera and masks.
     let n = card.n();
     let kp: Vec<f64> = card.keypoints.iter().flat_map(|p| p.to_array()).collect();
@@ -146,10 +145,10 @@ pub fn bench_labels(
             &Array::from_f64(&[], &[params.min_visible_fraction]),
         ),
     ]);
-    write_atomic(&out.join("input.npz"), &input)?;
+    write_file(&out.join("input.npz"), &input)?;
     let refs: Vec<&InstanceLabels> = results.iter().collect();
     let gt: Vec<i32> = (0..instances as i32).collect();
-    write_atomic(
+    write_file(
         &out.join("rust_output.npz"),
         &crate::dataset::kp_files::image_kp_npz(&refs, &gt, n),
     )?;
@@ -168,11 +167,11 @@ pub fn bench_prepare(mesh: Option<&Path>, ns: &[usize], k: usize, c: f64) -> Res
     let loaded = bench_mesh(mesh, Builtin::Rock)?;
     for &n in ns {
         if n > loaded.mesh.positions.len() {
-            anyhow::bail!(
+            return Err(ToolError::invalid(format!(
                 "{} has {} vertices, fewer than N = {n}",
                 loaded.label,
                 loaded.mesh.positions.len()
-            );
+            )));
         }
         let t0 = Instant::now();
         let fps = farthest_point_sampling(&loaded.mesh.positions, n);
@@ -260,7 +259,7 @@ pub fn bench_raycast(
             .collect::<Vec<f32>>();
         best_closest = best_closest.min(t0.elapsed().as_secs_f64());
     }
-    std::fs::create_dir_all(out)?;
+    std::fs::create_dir_all(out).at("creating", out)?;
     let flat = |v: &[DVec3]| -> Vec<f32> {
         v.iter()
             .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
@@ -285,12 +284,12 @@ pub fn bench_raycast(
         ("directions", &Array::from_f32(&[rays, 3], &flat(&dirs))),
         ("tfar", &Array::from_f32(&[rays], &tf)),
     ]);
-    write_atomic(&out.join("input.npz"), &input)?;
+    write_file(&out.join("input.npz"), &input)?;
     let output = write_npz(&[
         ("occluded", &Array::from_u8(&[rays], &occluded)),
         ("t_hit", &Array::from_f32(&[rays], &t_hit)),
     ]);
-    write_atomic(&out.join("rust_output.npz"), &output)?;
+    write_file(&out.join("rust_output.npz"), &output)?;
     println!(
         "{}",
         json!({

@@ -5,12 +5,12 @@
 
 use crate::jobs::render_job::{render_job, RenderSummary, SPLIT};
 use crate::jobs::spec::JobSpec;
+use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
 use crate::report::canvas::RgbCanvas;
 use crate::report::contact_sheet::{contact_sheet, Tile};
-use crate::util::atomic::{remove_path, write_atomic};
+use crate::util::atomic::remove_path;
 use crate::util::image_file::read_rgba;
 use crate::util::npz::read_npz;
-use anyhow::{Context, Result};
 use std::path::Path;
 
 /// The demo's job spec.
@@ -18,8 +18,9 @@ pub const DEMO_SPEC: &str = include_str!("../../examples/demo.json");
 
 /// Runs the demo into `out`.
 pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
-    let spec = JobSpec::from_json(DEMO_SPEC.as_bytes()).context("the built-in demo spec")?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let spec = JobSpec::from_json(DEMO_SPEC.as_bytes())
+        .map_err(|e| ToolError::invalid(format!("the built-in demo spec: {e}")))?;
+    std::fs::create_dir_all(out).at("creating", out)?;
     // Rerunning the demo into its own earlier output replaces it (only when that output is a demo's).
     let previous = out.join("demo_job.json");
     if previous.exists() && std::fs::read(&previous).ok().as_deref() == Some(DEMO_SPEC.as_bytes()) {
@@ -32,15 +33,13 @@ pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
             "job.json",
         ] {
             let p = out.join(sub);
-            remove_path(&p).with_context(|| format!("removing {}", p.display()))?;
+            remove_path(&p).at("removing", &p)?;
         }
     }
-    write_atomic(&out.join("demo_job.json"), DEMO_SPEC.as_bytes())
-        .with_context(|| format!("writing {}", out.display()))?;
+    write_file(&out.join("demo_job.json"), DEMO_SPEC.as_bytes())?;
     let summary = render_job(&spec, out, out, progress)?;
     let sheet = sheet_of(out, spec.counts.images)?;
-    write_atomic(&out.join("contact_sheet.png"), &sheet.to_png())
-        .with_context(|| format!("writing {}", out.display()))?;
+    write_file(&out.join("contact_sheet.png"), &sheet.to_png())?;
     Ok(summary)
 }
 
@@ -53,21 +52,20 @@ pub fn sheet_of(out: &Path, images: u64) -> Result<RgbCanvas> {
             .iter()
             .map(|e| chunk.join("rgb").join(format!("{im:06}.{e}")))
             .find(|p| p.exists())
-            .with_context(|| format!("{}: no rgb image {im}", chunk.display()))?;
-        let img = read_rgba(&rgb_path).map_err(anyhow::Error::msg)?;
+            .ok_or_else(|| ToolError::invalid(format!("{}: no rgb image {im}", chunk.display())))?;
+        let img = read_rgba(&rgb_path).map_err(ToolError::invalid)?;
         let kp_path = chunk.join("kp").join(format!("{im:06}.npz"));
-        let kp = read_npz(
-            &std::fs::read(&kp_path).with_context(|| format!("reading {}", kp_path.display()))?,
-        )
-        .map_err(|e| anyhow::anyhow!("{}: {e}", kp_path.display()))?;
+        let kp = read_npz(&std::fs::read(&kp_path).at("reading", &kp_path)?)
+            .map_err(|e| ToolError::invalid(format!("{}: {e}", kp_path.display())))?;
         let arr = |k: &str| {
             kp.get(k)
-                .with_context(|| format!("{}: no `{k}`", kp_path.display()))
+                .ok_or_else(|| ToolError::invalid(format!("{}: no `{k}`", kp_path.display())))
         };
-        let uv = arr("uv")?.to_f32().map_err(anyhow::Error::msg)?;
-        let v_ex = arr("v_ex")?.to_u8().map_err(anyhow::Error::msg)?;
-        let v_in = arr("v_in")?.to_u8().map_err(anyhow::Error::msg)?;
-        let imp = arr("importance")?.to_f32().map_err(anyhow::Error::msg)?;
+        let bad = |e: String| ToolError::invalid(format!("{}: {e}", kp_path.display()));
+        let uv = arr("uv")?.to_f32().map_err(bad)?;
+        let v_ex = arr("v_ex")?.to_u8().map_err(bad)?;
+        let v_in = arr("v_in")?.to_u8().map_err(bad)?;
+        let imp = arr("importance")?.to_f32().map_err(bad)?;
         let n = *arr("v_ex")?.shape.get(1).unwrap_or(&0);
         let mut keypoints = Vec::with_capacity(v_ex.len());
         for (inst, chunk_imp) in imp.chunks(n.max(1)).enumerate() {

@@ -7,13 +7,12 @@ use crate::dataset::depth_png::encode_depth_png;
 use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::so3::rotation_from_uniforms;
 use crate::geometry::{Camera, Pose};
+use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
 use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
 use crate::objects::source::load_mesh_file;
 use crate::objects::{Builtin, Mesh};
 use crate::render::cpu_raster::{rasterise, RasterInstance};
-use crate::util::atomic::write_atomic;
-use anyhow::{bail, Context, Result};
 use glam::DVec3;
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -56,11 +55,12 @@ fn image_rng(seed: u64, scene: u32, image: u32) -> ChaCha8Rng {
 /// Writes the fixture dataset under `root`; returns the number of images written.
 pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
     if spec.objects == 0 || spec.images == 0 || spec.scenes == 0 {
-        bail!("--scenes, --images and --objects must be at least 1");
+        return Err(ToolError::invalid(
+            "--scenes, --images and --objects must be at least 1",
+        ));
     }
     let models_out = root.join("models");
-    std::fs::create_dir_all(&models_out)
-        .with_context(|| format!("creating {}", models_out.display()))?;
+    std::fs::create_dir_all(&models_out).at("creating", &models_out)?;
     // Meshes and model info of the objects used.
     let mut objects: BTreeMap<u32, (Mesh, ModelInfo)> = BTreeMap::new();
     match &spec.models {
@@ -73,7 +73,7 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
                 let info = b.model_info(&mesh);
                 let mut ply = Vec::new();
                 crate::objects::ply::write_ply_binary(&mesh, &mut ply);
-                write_atomic(&models_out.join(format!("obj_{:06}.ply", b.id())), &ply)?;
+                write_file(&models_out.join(format!("obj_{:06}.ply", b.id())), &ply)?;
                 objects.insert(b.id(), (mesh, info));
             }
         }
@@ -95,16 +95,18 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
                     .cloned()
                     .unwrap_or_else(|| ModelInfo::compute(&mesh.positions));
                 std::fs::copy(path, models_out.join(format!("obj_{id:06}.ply")))
-                    .with_context(|| format!("copying {}", path.display()))?;
+                    .at("copying", path)?;
                 objects.insert(*id, (mesh, info));
             }
         }
     }
     if objects.is_empty() {
-        bail!("no objects selected for the fixture (check --ids)");
+        return Err(ToolError::invalid(
+            "no objects selected for the fixture (check --ids)",
+        ));
     }
     let infos: BTreeMap<u32, ModelInfo> = objects.iter().map(|(k, v)| (*k, v.1.clone())).collect();
-    write_atomic(
+    write_file(
         &models_out.join("models_info.json"),
         models_info_json(&infos).as_bytes(),
     )?;
@@ -118,17 +120,16 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         height: cam.height,
         depth_scale: 1.0,
     };
-    write_atomic(
-        &root.join("camera.json"),
-        serde_json::to_string_pretty(&dcam)?.as_bytes(),
-    )?;
+    let camera_json = serde_json::to_string_pretty(&dcam)
+        .map_err(|e| ToolError::invalid(format!("camera.json: {e}")))?;
+    write_file(&root.join("camera.json"), camera_json.as_bytes())?;
 
     let ids: Vec<u32> = objects.keys().copied().collect();
     for scene in 1..=spec.scenes {
         let dir = root.join(&spec.split).join(format!("{scene:06}"));
-        std::fs::create_dir_all(dir.join("mask"))?;
-        std::fs::create_dir_all(dir.join("mask_visib"))?;
-        std::fs::create_dir_all(dir.join("depth"))?;
+        for sub in ["mask", "mask_visib", "depth"] {
+            std::fs::create_dir_all(dir.join(sub)).at("creating", &dir.join(sub))?;
+        }
         let per_image: Vec<Result<(u32, Vec<GtInstance>)>> = (0..spec.images)
             .into_par_iter()
             .map(|im| {
@@ -166,13 +167,13 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
                     .collect();
                 let frame = rasterise(&cam, &inst);
                 let (depth, _) = encode_depth_png(cam.width, cam.height, &frame.depth, DEPTH_SCALE);
-                write_atomic(&dir.join("depth").join(format!("{im:06}.png")), &depth)?;
+                write_file(&dir.join("depth").join(format!("{im:06}.png")), &depth)?;
                 for k in 0..gts.len() {
                     let full = encode_gray_png(cam.width, cam.height, &frame.silhouettes[k]);
                     let vis = encode_gray_png(cam.width, cam.height, &frame.visible_mask(k));
                     let name = format!("{im:06}_{k:06}.png");
-                    write_atomic(&dir.join("mask").join(&name), &full)?;
-                    write_atomic(&dir.join("mask_visib").join(&name), &vis)?;
+                    write_file(&dir.join("mask").join(&name), &full)?;
+                    write_file(&dir.join("mask_visib").join(&name), &vis)?;
                 }
                 Ok((im, gts))
             })
@@ -192,8 +193,8 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
                 },
             );
         }
-        write_atomic(&dir.join("scene_gt.json"), scene_json(&gt_map).as_bytes())?;
-        write_atomic(
+        write_file(&dir.join("scene_gt.json"), scene_json(&gt_map).as_bytes())?;
+        write_file(
             &dir.join("scene_camera.json"),
             scene_json(&cam_map).as_bytes(),
         )?;

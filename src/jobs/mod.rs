@@ -18,3 +18,4 @@ pub mod report;
 pub mod service;
 pub mod spec;
 pub mod store;
+pub mod tool_error;

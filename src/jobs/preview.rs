@@ -4,12 +4,11 @@
 use crate::dataset::bop::{read_scene_gt, DatasetCamera};
 use crate::dataset::depth_png::read_depth_png;
 use crate::dataset::mask_png::read_mask_png;
+use crate::jobs::tool_error::{write_file, Result, ToolError};
 use crate::report::canvas::RgbCanvas;
 use crate::report::preview::{draw_preview, PreviewColour, PreviewInstance};
-use crate::util::atomic::write_atomic;
 use crate::util::image_file::read_rgba;
 use crate::util::npz::read_npz;
-use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
 /// Options of `preview`.
@@ -30,7 +29,7 @@ fn read_rgb(scene_dir: &Path, im: u32) -> Result<Option<RgbCanvas>> {
     for ext in ["png", "jpg"] {
         let path = scene_dir.join("rgb").join(format!("{im:06}.{ext}"));
         if path.exists() {
-            let img = read_rgba(&path).map_err(anyhow::Error::msg)?;
+            let img = read_rgba(&path).map_err(ToolError::invalid)?;
             return Ok(Some(RgbCanvas::from_rgba(&img)));
         }
     }
@@ -68,45 +67,36 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
         .join(format!("{:06}", opts.scene));
     let gt_path = scene_dir.join("scene_gt.json");
     let gt = read_scene_gt(&gt_path)?;
-    let insts = gt
-        .get(&opts.image)
-        .with_context(|| format!("{}: no image {}", gt_path.display(), opts.image))?;
-    let kp_path = scene_dir.join("kp").join(format!("{:06}.npz", opts.image));
-    let kp_bytes = std::fs::read(&kp_path).with_context(|| {
-        format!(
-            "{}: no keypoint labels; run `vapo-synth label` (or `render-gt`) on this dataset first",
-            kp_path.display()
-        )
+    let insts = gt.get(&opts.image).ok_or_else(|| {
+        ToolError::invalid(format!("{}: no image {}", gt_path.display(), opts.image))
     })?;
-    let kp = read_npz(&kp_bytes).map_err(|e| anyhow::anyhow!("{}: {e}", kp_path.display()))?;
+    let kp_path = scene_dir.join("kp").join(format!("{:06}.npz", opts.image));
+    // Every problem with the labels file, named with the file (and the array).
+    let bad = |what: String| ToolError::invalid(format!("{}: {what}", kp_path.display()));
+    let kp_bytes = std::fs::read(&kp_path).map_err(|e| {
+        bad(format!(
+            "no keypoint labels; run `vapo-synth label` (or `render-gt`) on this dataset first: {e}"
+        ))
+    })?;
+    let kp = read_npz(&kp_bytes).map_err(|e| bad(e.to_string()))?;
     let get = |name: &str| {
         kp.get(name)
-            .with_context(|| format!("{}: no array `{name}`", kp_path.display()))
+            .ok_or_else(|| bad(format!("no array `{name}`")))
     };
-    let conv = |r: Result<Vec<u8>, String>, name: &str| {
-        r.map_err(|e| anyhow::anyhow!("{}: `{name}`: {e}", kp_path.display()))
-    };
-    let v_ex = conv(get("v_ex")?.to_u8(), "v_ex")?;
-    let v_in = conv(get("v_in")?.to_u8(), "v_in")?;
+    let conv = |name: &'static str| move |e: String| bad(format!("`{name}`: {e}"));
+    let v_ex = get("v_ex")?.to_u8().map_err(conv("v_ex"))?;
+    let v_in = get("v_in")?.to_u8().map_err(conv("v_in"))?;
     let uv_arr = get("uv")?;
-    let uv: Vec<f32> = uv_arr
-        .to_f32()
-        .map_err(|e| anyhow::anyhow!("{}: `uv`: {e}", kp_path.display()))?;
-    let importance = get("importance")?
-        .to_f32()
-        .map_err(|e| anyhow::anyhow!("{}: `importance`: {e}", kp_path.display()))?;
+    let uv: Vec<f32> = uv_arr.to_f32().map_err(conv("uv"))?;
+    let importance = get("importance")?.to_f32().map_err(conv("importance"))?;
     let sel_arr = get("selected")?;
-    let selected = sel_arr
-        .to_i32()
-        .map_err(|e| anyhow::anyhow!("{}: `selected`: {e}", kp_path.display()))?;
-    let gt_ids = get("gt_ids")?
-        .to_i32()
-        .map_err(|e| anyhow::anyhow!("{}: `gt_ids`: {e}", kp_path.display()))?;
+    let selected = sel_arr.to_i32().map_err(conv("selected"))?;
+    let gt_ids = get("gt_ids")?.to_i32().map_err(conv("gt_ids"))?;
     let (m, n) = (uv_arr.shape[0], *uv_arr.shape.get(1).unwrap_or(&0));
     let n_sel = *sel_arr.shape.get(1).unwrap_or(&0);
     if gt_ids.len() != m || v_ex.len() != m * n || v_in.len() != m * n || importance.len() != m * n
     {
-        bail!("{}: array shapes disagree", kp_path.display());
+        return Err(bad("array shapes disagree".into()));
     }
     let uv: Vec<[f32; 2]> = uv.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
 
@@ -123,16 +113,16 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
                     crate::dataset::bop::read_scene_camera(&scene_dir.join("scene_camera.json"))?;
                 let scale = cams.get(&opts.image).map_or(1.0, |c| c.depth_scale);
                 let d = read_depth_png(&depth_path, scale)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", depth_path.display()))?;
+                    .map_err(|e| ToolError::invalid(format!("{}: {e}", depth_path.display())))?;
                 shade_depth(&d.mm, d.width, d.height)
             } else if cam_path.exists() {
                 let c: DatasetCamera = crate::dataset::bop::read_dataset_camera(&cam_path)?;
                 RgbCanvas::filled(c.width, c.height, [70, 70, 70])
             } else {
-                bail!(
+                return Err(ToolError::invalid(format!(
                     "{}: no rgb/ or depth/ image and no camera.json to size the preview",
                     scene_dir.display()
-                );
+                )));
             }
         }
     };
@@ -143,15 +133,15 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
         for kind in ["mask", "mask_visib"] {
             let p = crate::dataset::bop::mask_path(&scene_dir, kind, opts.image, gt_id as usize);
             pair.push(if p.exists() {
-                let mask =
-                    read_mask_png(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+                let mask = read_mask_png(&p)
+                    .map_err(|e| ToolError::invalid(format!("{}: {e}", p.display())))?;
                 if (mask.width, mask.height) != (w, h) {
-                    bail!(
+                    return Err(ToolError::invalid(format!(
                         "{}: is {}x{}, the image {w}x{h}",
                         p.display(),
                         mask.width,
                         mask.height
-                    );
+                    )));
                 }
                 Some(mask.data)
             } else {
@@ -177,7 +167,6 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
         })
         .collect();
     let canvas = draw_preview(background, &instances, opts.colour, opts.zoom);
-    write_atomic(&opts.out, &canvas.to_png())
-        .with_context(|| format!("writing {}", opts.out.display()))?;
+    write_file(&opts.out, &canvas.to_png())?;
     Ok(m)
 }

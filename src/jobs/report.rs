@@ -1,6 +1,7 @@
 //! `report visibility`: loads the models, builds cards and BVHs in memory, evaluates the back-face rule
 //! against ray tracing and writes `report.json`, `report.md`, `report.svg` and `report.png`.
 
+use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
 use crate::objects::card::{CardParams, CardSource, ObjectCard};
 use crate::objects::model_info::{read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
@@ -9,8 +10,6 @@ use crate::raytrace::MeshBvh;
 use crate::report::visibility::{
     assemble, object_stats, VisibilityReport, VisibilityReportOptions,
 };
-use crate::util::atomic::write_atomic;
-use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -24,13 +23,16 @@ pub fn visibility_report(
     out: &Path,
 ) -> Result<VisibilityReport> {
     if opts.views == 0 || opts.views > 100_000 {
-        bail!("--views must be in 1..=100000, got {}", opts.views);
+        return Err(ToolError::invalid(format!(
+            "--views must be in 1..=100000, got {}",
+            opts.views
+        )));
     }
     if !(opts.eps_fraction > 0.0 && opts.eps_fraction < 0.1) {
-        bail!(
+        return Err(ToolError::invalid(format!(
             "--eps must be in (0, 0.1) (a fraction of the diameter), got {}",
             opts.eps_fraction
-        );
+        )));
     }
     let files = list_models(models)?;
     let info_path = models.join("models_info.json");
@@ -43,21 +45,23 @@ pub fn visibility_report(
         .map(|i| i.to_vec())
         .unwrap_or_else(|| files.keys().copied().collect());
     if wanted.is_empty() {
-        bail!("{}: no obj_XXXXXX.ply files", models.display());
+        return Err(ToolError::invalid(format!(
+            "{}: no obj_XXXXXX.ply files",
+            models.display()
+        )));
     }
     let stats = wanted
         .par_iter()
         .map(|id| {
-            let path = files
-                .get(id)
-                .with_context(|| format!("{}: has no obj_{id:06}.ply", models.display()))?;
+            let path = files.get(id).ok_or_else(|| {
+                ToolError::invalid(format!("{}: has no obj_{id:06}.ply", models.display()))
+            })?;
             let mesh = load_mesh_file(path)?;
             let info = infos
                 .get(id)
                 .cloned()
                 .unwrap_or_else(|| ModelInfo::compute(&mesh.positions));
-            let bytes =
-                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            let bytes = std::fs::read(path).at("reading", path)?;
             let source = CardSource {
                 file: path.display().to_string(),
                 sha256: sha256_hex(&bytes),
@@ -68,14 +72,18 @@ pub fn visibility_report(
         })
         .collect::<Result<Vec<_>>>()?;
     let report = assemble(stats, opts);
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out).at("creating", out)?;
     let chart = report.chart();
-    write_atomic(
-        &out.join("report.json"),
-        (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
-    )?;
-    write_atomic(&out.join("report.md"), report.to_markdown().as_bytes())?;
-    write_atomic(&out.join("report.svg"), chart.to_svg().as_bytes())?;
-    write_atomic(&out.join("report.png"), &chart.to_png())?;
+    let json = serde_json::to_string_pretty(&report)
+        .map_err(|e| ToolError::invalid(format!("report.json: {e}")))?
+        + "\n";
+    for (name, bytes) in [
+        ("report.json", json.into_bytes()),
+        ("report.md", report.to_markdown().into_bytes()),
+        ("report.svg", chart.to_svg().into_bytes()),
+        ("report.png", chart.to_png()),
+    ] {
+        write_file(&out.join(name), &bytes)?;
+    }
     Ok(report)
 }
