@@ -25,9 +25,10 @@
 //! - [`geometry`] and [`labels`] are pure functions on plain data: no I/O, no globals. Each label equation
 //!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it implements.
 //! - Importers in [`objects`] produce a CPU [`objects::Mesh`] before anything else looks at it. An object's
-//!   origin is an [`objects::ObjectSource`] (a CAD mesh or a built-in) or a reconstruction set
-//!   ([`objects::recon_set`], made ready by [`jobs::recon`]: its visibility needs the ray tracer, a layer
-//!   above `objects`); layers above take an [`objects::ObjectCard`] plus the mesh to draw for a pose.
+//!   origin is an [`objects::ObjectSource`]: one mesh ([`objects::MeshSource`], a CAD file or a built-in)
+//!   or a reconstruction set ([`objects::recon_set`], made ready by [`jobs::recon`]: its visibility needs
+//!   the ray tracer, a layer above `objects`); layers above take an [`objects::ObjectCard`] plus the mesh
+//!   to draw for a pose.
 //! - Only [`render::gpu`] touches wgpu (shaders in `shaders/*.wgsl`); its device, pipelines and buffers are
 //!   created once, meshes are uploaded once per object, and every wait on the GPU is bounded.
 //! - Errors are `thiserror` enums that name the file and element (line, vertex, face, JSON path).

@@ -11,7 +11,7 @@ use crate::objects::card::{CardParams, CardSource, ObjectCard};
 use crate::objects::keypoints::farthest_point_sampling;
 use crate::objects::knn::knn_graph;
 use crate::objects::ppr_matrix::{ppr_matrix, ppr_residual};
-use crate::objects::source::ObjectSource;
+use crate::objects::source::MeshSource;
 use crate::objects::{Builtin, ModelInfo};
 use crate::render::cpu_raster::{rasterise, RasterInstance};
 use crate::util::npz::{write_npz, Array};
@@ -25,11 +25,11 @@ use std::time::Instant;
 /// The benchmark's mesh: the given file, or a built-in object.
 fn bench_mesh(mesh: Option<&Path>, default: Builtin) -> Result<crate::objects::source::LoadedMesh> {
     let source = match mesh {
-        Some(p) => ObjectSource::Cad {
+        Some(p) => MeshSource::Cad {
             path: p.to_path_buf(),
             scale: 1.0,
         },
-        None => ObjectSource::Builtin(default),
+        None => MeshSource::Builtin(default),
     };
     Ok(source.load()?)
 }

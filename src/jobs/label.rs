@@ -24,7 +24,7 @@ use crate::objects::model_info::read_models_info;
 use crate::objects::prepare::{list_models, prepare_one_as};
 use crate::objects::source::load_mesh_file;
 use crate::objects::source::sha256_hex;
-use crate::objects::ObjectSource;
+use crate::objects::MeshSource;
 use crate::raytrace::visibility::{raytraced_visibility, DEFAULT_EPS_FRACTION};
 use crate::raytrace::MeshBvh;
 use crate::util::atomic::write_atomic;
@@ -136,7 +136,7 @@ fn card_for(
             ));
         }
     }
-    let source = ObjectSource::Cad {
+    let source = MeshSource::Cad {
         path: mesh.clone(),
         scale: 1.0,
     };

@@ -44,9 +44,9 @@ use crate::objects::prepare::prepare_one_as;
 use crate::objects::prepare::write_card;
 use crate::objects::recon_keypoints::merge_meshes;
 use crate::objects::recon_set::load_recon_set;
-use crate::objects::source::{load_mesh_file, sha256_hex};
-use crate::objects::ObjectSource;
+use crate::objects::source::sha256_hex;
 use crate::objects::{Builtin, Mesh};
+use crate::objects::{MeshSource, ObjectSource};
 use crate::render::frame::{DrawInstance, GeometryFrame};
 use crate::render::gpu::appearance_pass::plane_mesh;
 use crate::render::gpu::{
@@ -169,37 +169,71 @@ pub fn resolve_objects(
     let mut out: Vec<JobObject> = Vec::new();
     for (i, e) in entries.iter().enumerate() {
         let at = format!("{list}[{i}]");
+        // Loads one object of the entry: `field` is the spec field its errors name (after `at`),
+        // `info` the model info given for a mesh (else a built-in's or computed; a reconstruction set
+        // has its own), `label` where it came from, and `card_label` the name a reconstruction set's
+        // card records.
         let mut add = |obj_id: u32,
-                       mesh: Mesh,
-                       info: ModelInfo,
-                       label: String|
+                       source: ObjectSource,
+                       field: &str,
+                       info: Option<ModelInfo>,
+                       label: String,
+                       card_label: &str|
          -> Result<(), RenderJobError> {
             if out.iter().any(|o| o.obj_id == obj_id) {
                 return Err(err(format!("{at}: object id {obj_id} is listed twice")));
             }
-            let texture = match (&mesh.texture, &mesh.uvs) {
-                (Some(t), Some(_)) => {
-                    Some(read_rgba(t).map_err(|e| err(format!("{at}: texture: {e}")))?)
-                }
-                _ => None,
+            let texture_of = |mesh: &Mesh| match (&mesh.texture, &mesh.uvs) {
+                (Some(t), Some(_)) => read_rgba(t)
+                    .map(Some)
+                    .map_err(|e| err(format!("{at}: texture: {e}"))),
+                _ => Ok(None),
             };
-            out.push(JobObject {
-                obj_id,
-                mesh: Arc::new(mesh),
-                info,
-                texture,
-                label,
-                recon: None,
-            });
+            let object = match source {
+                ObjectSource::Mesh(m) => {
+                    let mesh = m.mesh().map_err(|e| err(format!("{at}{field}: {e}")))?;
+                    let info = info.unwrap_or_else(|| m.model_info(&mesh));
+                    let texture = texture_of(&mesh)?;
+                    JobObject {
+                        obj_id,
+                        mesh: Arc::new(mesh),
+                        info,
+                        texture,
+                        label,
+                        recon: None,
+                    }
+                }
+                ObjectSource::ReconSet { manifest } => {
+                    let field = field.trim_start_matches('.');
+                    let source = load_recon_source(&manifest, card_label, &at, field)?;
+                    let mesh = all_views_mesh(&source.object);
+                    let texture = texture_of(&mesh)?;
+                    JobObject {
+                        obj_id,
+                        mesh: Arc::new(mesh),
+                        info: source.object.info.clone(),
+                        texture,
+                        label,
+                        recon: Some(source),
+                    }
+                }
+            };
+            out.push(object);
             Ok(())
         };
         match e {
             ObjectEntry::Builtin { builtin } => {
                 let b = Builtin::from_name(builtin)
                     .ok_or_else(|| err(format!("{at}.builtin: unknown built-in `{builtin}`")))?;
-                let mesh = b.mesh();
-                let info = b.model_info(&mesh);
-                add(b.id(), mesh, info, format!("builtin:{}", b.name()))?;
+                let label = format!("builtin:{}", b.name());
+                add(
+                    b.id(),
+                    ObjectSource::Mesh(MeshSource::Builtin(b)),
+                    ".builtin",
+                    None,
+                    label,
+                    "",
+                )?;
             }
             ObjectEntry::Models { models, ids } => {
                 let dir = base.join(models);
@@ -221,12 +255,19 @@ pub fn resolve_objects(
                             dir.display()
                         ))
                     })?;
-                    let mesh = load_mesh_file(path).map_err(|e| err(format!("{at}: {e}")))?;
-                    let info = infos
-                        .get(id)
-                        .cloned()
-                        .unwrap_or_else(|| ModelInfo::compute(&mesh.positions));
-                    add(*id, mesh, info, path.display().to_string())?;
+                    let source = MeshSource::Cad {
+                        path: path.clone(),
+                        scale: 1.0,
+                    };
+                    let label = path.display().to_string();
+                    add(
+                        *id,
+                        ObjectSource::Mesh(source),
+                        "",
+                        infos.get(id).cloned(),
+                        label,
+                        "",
+                    )?;
                 }
             }
             ObjectEntry::Mesh {
@@ -235,23 +276,31 @@ pub fn resolve_objects(
                 scale,
             } => {
                 let path = base.join(mesh);
-                let mut m = load_mesh_file(&path).map_err(|e| err(format!("{at}.mesh: {e}")))?;
-                if *scale != 1.0 {
-                    m.scale(*scale);
-                }
-                let info = ModelInfo::compute(&m.positions);
-                add(*obj_id, m, info, path.display().to_string())?;
-            }
-            ObjectEntry::Recon { recon, obj_id } => {
-                let path = base.join(recon);
-                let source = load_recon_source(&path, &recon.display().to_string(), &at, "recon")?;
+                let label = path.display().to_string();
+                let source = MeshSource::Cad {
+                    path,
+                    scale: *scale,
+                };
                 add(
                     *obj_id,
-                    all_views_mesh(&source.object),
-                    source.object.info.clone(),
-                    path.display().to_string(),
+                    ObjectSource::Mesh(source),
+                    ".mesh",
+                    None,
+                    label,
+                    "",
                 )?;
-                out.last_mut().expect("just added").recon = Some(source);
+            }
+            ObjectEntry::Recon { recon, obj_id } => {
+                let manifest = base.join(recon);
+                let label = manifest.display().to_string();
+                add(
+                    *obj_id,
+                    ObjectSource::ReconSet { manifest },
+                    ".recon",
+                    None,
+                    label,
+                    &recon.display().to_string(),
+                )?;
             }
             ObjectEntry::Uploaded {
                 object,
@@ -263,26 +312,25 @@ pub fn resolve_objects(
                         "{at}.object: uploaded objects are only available to jobs of `serve`"
                     ))
                 })?;
-                if let Some(set) = stored_recon_set(root, object) {
+                let label = format!("upload:{object}");
+                if let Some(manifest) = stored_recon_set(root, object) {
                     if *scale != 1.0 {
                         return Err(err(format!(
                             "{at}.scale: a reconstruction set carries its own scale; remove `scale`"
                         )));
                     }
-                    let label = format!("upload:{object}");
-                    let source = load_recon_source(&set, &label, &at, "object")?;
                     add(
                         *obj_id,
-                        all_views_mesh(&source.object),
-                        source.object.info.clone(),
-                        label,
+                        ObjectSource::ReconSet { manifest },
+                        ".object",
+                        None,
+                        label.clone(),
+                        &label,
                     )?;
-                    out.last_mut().expect("just added").recon = Some(source);
                     continue;
                 }
                 let path = stored_mesh(root, object)
                     .map_err(|e| err(format!("{at}.object: {}", e.message)))?;
-                let mut m = load_mesh_file(&path).map_err(|e| err(format!("{at}.object: {e}")))?;
                 // The uploaded model info (symmetries, diameter) for this id, or its only entry; it is
                 // in the mesh's units, so with a scale the info is computed instead.
                 let given = stored_models_info(root, object)
@@ -291,15 +339,20 @@ pub fn resolve_objects(
                         Some(i) => Some(i.clone()),
                         None if map.len() == 1 => map.into_values().next(),
                         None => None,
-                    });
-                if *scale != 1.0 {
-                    m.scale(*scale);
-                }
-                let info = match given {
-                    Some(i) if *scale == 1.0 => i,
-                    _ => ModelInfo::compute(&m.positions),
+                    })
+                    .filter(|_| *scale == 1.0);
+                let source = MeshSource::Cad {
+                    path,
+                    scale: *scale,
                 };
-                add(*obj_id, m, info, format!("upload:{object}"))?;
+                add(
+                    *obj_id,
+                    ObjectSource::Mesh(source),
+                    ".object",
+                    given,
+                    label,
+                    "",
+                )?;
             }
         }
     }
@@ -885,7 +938,7 @@ pub fn run_job(
                     })
                 }
                 None => {
-                    let source = ObjectSource::Cad {
+                    let source = MeshSource::Cad {
                         path: out.join(&rel),
                         scale: 1.0,
                     };

@@ -25,4 +25,4 @@ pub use card::{CardParams, ObjectCard};
 pub use error::ObjectError;
 pub use mesh::Mesh;
 pub use model_info::ModelInfo;
-pub use source::ObjectSource;
+pub use source::{MeshSource, ObjectSource};

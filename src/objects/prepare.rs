@@ -4,7 +4,7 @@ use super::builtin::Builtin;
 use super::card::{CardParams, CardSource, ObjectCard};
 use super::error::{ObjectError, Result};
 use super::model_info::{exact_diameter, read_models_info, ModelInfo};
-use super::source::ObjectSource;
+use super::source::MeshSource;
 use crate::util::atomic::write_atomic;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -43,7 +43,7 @@ pub fn list_models(models: &Path) -> Result<BTreeMap<u32, PathBuf>> {
 /// Builds and writes (atomically) the card of one object; `info` overrides computed model info.
 pub fn prepare_one(
     obj_id: u32,
-    source: &ObjectSource,
+    source: &MeshSource,
     info: Option<&ModelInfo>,
     params: CardParams,
     out: &Path,
@@ -55,7 +55,7 @@ pub fn prepare_one(
 /// not depend on where the dataset lies) as the card's source file instead of the path it was read from.
 pub fn prepare_one_as(
     obj_id: u32,
-    source: &ObjectSource,
+    source: &MeshSource,
     file_label: Option<&str>,
     info: Option<&ModelInfo>,
     params: CardParams,
@@ -65,17 +65,12 @@ pub fn prepare_one_as(
     if let Some(l) = file_label {
         loaded.label = l.to_string();
     }
-    let mesh_path = match source {
-        ObjectSource::Cad { path, .. } => path.clone(),
-        ObjectSource::Builtin(b) => PathBuf::from(format!("builtin:{}", b.name())),
-    };
+    let mesh_path = source.path();
     let computed_diameter = exact_diameter(&loaded.mesh.positions);
     let info_from_file = info.is_some();
-    let info = match (info, source) {
-        (Some(i), _) => i.clone(),
-        (None, ObjectSource::Builtin(b)) => b.model_info(&loaded.mesh),
-        (None, _) => ModelInfo::compute(&loaded.mesh.positions),
-    };
+    let info = info
+        .cloned()
+        .unwrap_or_else(|| source.model_info(&loaded.mesh));
     let card = ObjectCard::build(
         obj_id,
         &loaded.mesh,
@@ -158,7 +153,7 @@ pub fn prepare_models(
     std::fs::create_dir_all(out).map_err(|e| ObjectError::io(out, e))?;
     jobs.par_iter()
         .map(|(id, path)| {
-            let source = ObjectSource::Cad {
+            let source = MeshSource::Cad {
                 path: path.clone(),
                 scale,
             };
@@ -177,6 +172,6 @@ pub fn prepare_builtins(
     std::fs::create_dir_all(out).map_err(|e| ObjectError::io(out, e))?;
     which
         .par_iter()
-        .map(|b| prepare_one(b.id(), &ObjectSource::Builtin(*b), None, params, out).map(|(_, p)| p))
+        .map(|b| prepare_one(b.id(), &MeshSource::Builtin(*b), None, params, out).map(|(_, p)| p))
         .collect()
 }

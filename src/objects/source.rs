@@ -1,5 +1,6 @@
-//! Object sources: where an object's mesh comes from. Every layer above `objects` takes a card plus the
-//! mesh to draw, never a raw file.
+//! Object sources (DESIGN section 2): where an object comes from — one mesh (a CAD file or a built-in),
+//! or a reconstruction set of meshes. Every layer above `objects` takes a card plus the mesh to draw,
+//! never a raw file.
 
 use super::builtin::Builtin;
 use super::error::{ObjectError, Result};
@@ -10,9 +11,20 @@ use super::ply::{read_ply, write_ply_binary};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
-/// An object's mesh source.
+/// Where an object comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ObjectSource {
+    /// One mesh, drawn for every pose.
+    Mesh(MeshSource),
+    /// A reconstruction set (DESIGN section 11; [`super::recon_set`]), by its manifest: one mesh per input
+    /// view, and each pose draws the nearest view's. Its keypoints need the ray tracer, a layer above
+    /// `objects`, so `jobs::recon::ReconObject` makes it ready.
+    ReconSet { manifest: PathBuf },
+}
+
+/// An object that is one mesh.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MeshSource {
     /// A CAD mesh file (PLY, OBJ, glTF/GLB) with a scale to millimetres.
     Cad { path: PathBuf, scale: f64 },
     /// A procedural built-in object.
@@ -28,37 +40,62 @@ pub struct LoadedMesh {
     pub sha256: String,
 }
 
-impl ObjectSource {
-    pub fn load(&self) -> Result<LoadedMesh> {
+impl MeshSource {
+    /// The mesh, scaled to millimetres.
+    pub fn mesh(&self) -> Result<Mesh> {
         match self {
-            ObjectSource::Cad { path, scale } => {
-                let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
-                let mut mesh = load_mesh_file(path)?;
+            MeshSource::Cad { path, scale } => {
                 if !(scale.is_finite() && *scale > 0.0) {
                     return Err(ObjectError::parameter(
                         "scale",
                         format!("must be > 0, got {scale}"),
                     ));
                 }
+                let mut mesh = load_mesh_file(path)?;
                 if *scale != 1.0 {
                     mesh.scale(*scale);
                 }
-                Ok(LoadedMesh {
-                    mesh,
-                    label: path.display().to_string(),
-                    sha256: sha256_hex(&bytes),
-                })
+                Ok(mesh)
             }
-            ObjectSource::Builtin(b) => {
-                let mesh = b.mesh();
+            MeshSource::Builtin(b) => Ok(b.mesh()),
+        }
+    }
+
+    /// [`MeshSource::mesh`] with its label and the sha256 of its bytes (the file, or a built-in's binary
+    /// PLY), which a card records.
+    pub fn load(&self) -> Result<LoadedMesh> {
+        let mesh = self.mesh()?;
+        let (label, bytes) = match self {
+            MeshSource::Cad { path, .. } => (
+                path.display().to_string(),
+                std::fs::read(path).map_err(|e| ObjectError::io(path, e))?,
+            ),
+            MeshSource::Builtin(b) => {
                 let mut ply = Vec::new();
                 write_ply_binary(&mesh, &mut ply);
-                Ok(LoadedMesh {
-                    mesh,
-                    label: format!("builtin:{}", b.name()),
-                    sha256: sha256_hex(&ply),
-                })
+                (format!("builtin:{}", b.name()), ply)
             }
+        };
+        Ok(LoadedMesh {
+            mesh,
+            label,
+            sha256: sha256_hex(&bytes),
+        })
+    }
+
+    /// The path a card's errors and `mesh_path` name: the file, or `builtin:<name>`.
+    pub fn path(&self) -> PathBuf {
+        match self {
+            MeshSource::Cad { path, .. } => path.clone(),
+            MeshSource::Builtin(b) => PathBuf::from(format!("builtin:{}", b.name())),
+        }
+    }
+
+    /// Model info when none is given: a built-in's exact one, else computed from `mesh`.
+    pub fn model_info(&self, mesh: &Mesh) -> super::model_info::ModelInfo {
+        match self {
+            MeshSource::Builtin(b) => b.model_info(mesh),
+            MeshSource::Cad { .. } => super::model_info::ModelInfo::compute(&mesh.positions),
         }
     }
 }
