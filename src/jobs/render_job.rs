@@ -183,42 +183,33 @@ pub fn resolve_objects(
             if out.iter().any(|o| o.obj_id == obj_id) {
                 return Err(err(format!("{at}: object id {obj_id} is listed twice")));
             }
-            let texture_of = |mesh: &Mesh| match (&mesh.texture, &mesh.uvs) {
-                (Some(t), Some(_)) => read_rgba(t)
-                    .map(Some)
-                    .map_err(|e| err(format!("{at}: texture: {e}"))),
-                _ => Ok(None),
-            };
-            let object = match source {
+            let (mesh, info, recon) = match source {
                 ObjectSource::Mesh(m) => {
                     let mesh = m.mesh().map_err(|e| err(format!("{at}{field}: {e}")))?;
                     let info = info.unwrap_or_else(|| m.model_info(&mesh));
-                    let texture = texture_of(&mesh)?;
-                    JobObject {
-                        obj_id,
-                        mesh: Arc::new(mesh),
-                        info,
-                        texture,
-                        label,
-                        recon: None,
-                    }
+                    (mesh, info, None)
                 }
                 ObjectSource::ReconSet { manifest } => {
                     let field = field.trim_start_matches('.');
                     let source = load_recon_source(&manifest, card_label, &at, field)?;
-                    let mesh = all_views_mesh(&source.object);
-                    let texture = texture_of(&mesh)?;
-                    JobObject {
-                        obj_id,
-                        mesh: Arc::new(mesh),
-                        info: source.object.info.clone(),
-                        texture,
-                        label,
-                        recon: Some(source),
-                    }
+                    let info = source.object.info.clone();
+                    (all_views_mesh(&source.object), info, Some(source))
                 }
             };
-            out.push(object);
+            let texture = match (&mesh.texture, &mesh.uvs) {
+                (Some(t), Some(_)) => {
+                    Some(read_rgba(t).map_err(|e| err(format!("{at}: texture: {e}")))?)
+                }
+                _ => None,
+            };
+            out.push(JobObject {
+                obj_id,
+                mesh: Arc::new(mesh),
+                info,
+                texture,
+                label,
+                recon,
+            });
             Ok(())
         };
         match e {
