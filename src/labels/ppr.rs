@@ -73,6 +73,7 @@ impl PprColumns {
         let mut p = Self::from_row_major(t_ppr, n);
         let mut seen = vec![false; n];
         for g in groups {
+            assert!(!g.is_empty(), "PPR groups must not be empty");
             for &j in g {
                 assert!(
                     (j as usize) < n && !std::mem::replace(&mut seen[j as usize], true),
@@ -228,4 +229,66 @@ pub fn random_walk_with_restart(knn: &[u32], k: usize, c: f64, s: &[f64], tol: f
         }
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 9 x 9 `T_ppr` with entries of very different magnitudes.
+    fn t_ppr() -> Vec<f32> {
+        (0..81)
+            .map(|x| ((x * 37 % 23) as f32 + 1.0) * 10f32.powi(-(x % 5)))
+            .collect()
+    }
+
+    /// Groups {0,1,2} whole, {3,4,5} partial, {6,7,8} hidden, and every other pattern of the 9
+    /// keypoints: the grouped importance equals the plain one, and so does the layout without groups.
+    #[test]
+    fn grouped_importance_equals_the_plain_sum() {
+        let t = t_ppr();
+        let groups = vec![vec![0, 1, 2], vec![5, 3, 4], vec![8, 6, 7]];
+        let grouped = PprColumns::with_groups(&t, 9, &groups);
+        let plain = PprColumns::from_row_major(&t, 9);
+        assert_eq!((grouped.groups(), plain.groups()), (3, 0));
+        let mut patterns = vec![vec![1, 1, 1, 1, 0, 1, 0, 0, 0]];
+        patterns.extend((0..512u32).map(|bits| (0..9).map(|i| (bits >> i & 1) as u8).collect()));
+        for v in patterns {
+            let want = importance(&t, &v);
+            for got in [grouped.importance(&v), plain.importance(&v)] {
+                for i in 0..9 {
+                    assert!(
+                        (got[i] - want[i]).abs() <= 1e-15 * want[i].abs(),
+                        "{v:?}: entry {i}: {} vs {}",
+                        got[i],
+                        want[i]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "out of range or repeated")]
+    fn groups_with_a_repeated_keypoint_are_refused() {
+        PprColumns::with_groups(&t_ppr(), 9, &[vec![0, 1, 2, 3], vec![3, 4, 5, 6, 7, 8]]);
+    }
+
+    #[test]
+    #[should_panic(expected = "out of range or repeated")]
+    fn groups_with_a_keypoint_out_of_range_are_refused() {
+        PprColumns::with_groups(&t_ppr(), 9, &[vec![0, 1, 2, 3, 4, 5, 6, 7, 9]]);
+    }
+
+    #[test]
+    #[should_panic(expected = "cover every keypoint")]
+    fn groups_missing_a_keypoint_are_refused() {
+        PprColumns::with_groups(&t_ppr(), 9, &[vec![0, 1, 2, 3], vec![4, 5, 6, 7]]);
+    }
+
+    #[test]
+    #[should_panic(expected = "must not be empty")]
+    fn empty_groups_are_refused() {
+        PprColumns::with_groups(&t_ppr(), 9, &[vec![0, 1, 2, 3, 4, 5, 6, 7, 8], vec![]]);
+    }
 }

@@ -19,11 +19,11 @@ const PATTERN_VIEWS: usize = 256;
 const PATTERN_DISTANCE: f64 = 4.0;
 const WORDS: usize = PATTERN_VIEWS / 64;
 
-/// Partitions the `n` keypoints into groups of at most `size`, in index (FPS) order: each keypoint not
-/// yet grouped starts a group, which then takes, while it has fewer than `size` members, the not yet
-/// grouped k-NN neighbour of any member with the smallest summed Hamming distance between its back-face
-/// visibility pattern (Eq. visib_inner from each camera centre) and the members' (lowest index on ties).
-/// `knn` is row-major `(n, k)`.
+/// Partitions the `n` keypoints into groups of at most `max(size, 1)`, in index (FPS) order: each
+/// keypoint not yet grouped starts a group, which then takes, while it has fewer than that many members,
+/// the not yet grouped k-NN neighbour of any member with the smallest summed Hamming distance between its
+/// back-face visibility pattern (Eq. visib_inner from each camera centre) and the members' (lowest index
+/// on ties). `knn` is row-major `(n, k)`.
 pub fn covisible_groups(
     keypoints: &[DVec3],
     normals: &[DVec3],
@@ -34,6 +34,8 @@ pub fn covisible_groups(
     size: usize,
 ) -> Vec<Vec<u32>> {
     let n = keypoints.len();
+    assert_eq!(normals.len(), n, "one normal per keypoint");
+    assert_eq!(knn.len(), n * k, "k neighbours per keypoint");
     let patterns = visibility_patterns(keypoints, normals, centre, diameter);
     let pattern = |i: u32| &patterns[i as usize * WORDS..(i as usize + 1) * WORDS];
     let distance = |a: u32, b: u32| -> u32 {

@@ -45,13 +45,13 @@ impl MeshSource {
     pub fn mesh(&self) -> Result<Mesh> {
         match self {
             MeshSource::Cad { path, scale } => {
+                let mut mesh = load_mesh_file(path)?;
                 if !(scale.is_finite() && *scale > 0.0) {
                     return Err(ObjectError::parameter(
                         "scale",
                         format!("must be > 0, got {scale}"),
                     ));
                 }
-                let mut mesh = load_mesh_file(path)?;
                 if *scale != 1.0 {
                     mesh.scale(*scale);
                 }
@@ -64,16 +64,16 @@ impl MeshSource {
     /// [`MeshSource::mesh`] with its label and the sha256 of its bytes (the file, or a built-in's binary
     /// PLY), which a card records.
     pub fn load(&self) -> Result<LoadedMesh> {
-        let mesh = self.mesh()?;
-        let (label, bytes) = match self {
-            MeshSource::Cad { path, .. } => (
-                path.display().to_string(),
-                std::fs::read(path).map_err(|e| ObjectError::io(path, e))?,
-            ),
+        let (mesh, label, bytes) = match self {
+            MeshSource::Cad { path, .. } => {
+                let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
+                (self.mesh()?, path.display().to_string(), bytes)
+            }
             MeshSource::Builtin(b) => {
+                let mesh = b.mesh();
                 let mut ply = Vec::new();
                 write_ply_binary(&mesh, &mut ply);
-                (format!("builtin:{}", b.name()), ply)
+                (mesh, format!("builtin:{}", b.name()), ply)
             }
         };
         Ok(LoadedMesh {
