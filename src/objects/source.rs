@@ -64,26 +64,27 @@ impl MeshSource {
     /// [`MeshSource::mesh`] with its label and the sha256 of its bytes (the file, or a built-in's binary
     /// PLY), which a card records.
     pub fn load(&self) -> Result<LoadedMesh> {
-        let (mesh, label, bytes) = match self {
+        let (mesh, bytes) = match self {
             MeshSource::Cad { path, .. } => {
                 let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
-                (self.mesh()?, path.display().to_string(), bytes)
+                (self.mesh()?, bytes)
             }
             MeshSource::Builtin(b) => {
                 let mesh = b.mesh();
                 let mut ply = Vec::new();
                 write_ply_binary(&mesh, &mut ply);
-                (mesh, format!("builtin:{}", b.name()), ply)
+                (mesh, ply)
             }
         };
         Ok(LoadedMesh {
             mesh,
-            label,
+            label: self.path().display().to_string(),
             sha256: sha256_hex(&bytes),
         })
     }
 
-    /// The path a card's errors and `mesh_path` name: the file, or `builtin:<name>`.
+    /// The path a card's errors and `mesh_path` name, and the loaded mesh's label: the file, or
+    /// `builtin:<name>`.
     pub fn path(&self) -> PathBuf {
         match self {
             MeshSource::Cad { path, .. } => path.clone(),
