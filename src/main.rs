@@ -20,6 +20,7 @@ use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
 use vapo_synth::objects::{Builtin, CardParams};
 use vapo_synth::report::preview::PreviewColour;
 use vapo_synth::report::visibility::VisibilityReportOptions;
+use vapo_synth::util::read_limits::{set_process_policy, ReadLimits, ReadPolicy};
 
 #[derive(Parser)]
 #[command(
@@ -30,6 +31,36 @@ use vapo_synth::report::visibility::VisibilityReportOptions;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    #[command(flatten)]
+    limits: LimitArgs,
+}
+
+/// Bounds of every reader of mesh and image files (every command; `serve` applies them to uploads too).
+#[derive(clap::Args, Clone, Copy)]
+struct LimitArgs {
+    /// Largest width or height of an image a reader decodes (textures, backgrounds, maps).
+    #[arg(long, global = true, default_value_t = ReadLimits::DEFAULT.max_image_side)]
+    max_image_side: u32,
+    /// Largest width x height of an image a reader decodes.
+    #[arg(long, global = true, default_value_t = ReadLimits::DEFAULT.max_image_pixels)]
+    max_image_pixels: u64,
+    /// Most vertices a mesh file may declare.
+    #[arg(long, global = true, default_value_t = ReadLimits::DEFAULT.max_vertices)]
+    max_vertices: u64,
+    /// Most faces a mesh file may declare.
+    #[arg(long, global = true, default_value_t = ReadLimits::DEFAULT.max_faces)]
+    max_faces: u64,
+}
+
+impl LimitArgs {
+    fn limits(self) -> ReadLimits {
+        ReadLimits {
+            max_image_side: self.max_image_side,
+            max_image_pixels: self.max_image_pixels,
+            max_vertices: self.max_vertices,
+            max_faces: self.max_faces,
+        }
+    }
 }
 
 #[derive(clap::Args, Clone, Copy)]
@@ -285,6 +316,28 @@ enum Command {
         /// Largest image in pixels (width x height).
         #[arg(long, default_value_t = 4096 * 4096)]
         max_pixels: u64,
+        /// Free space (MiB) the data folder keeps: uploads and jobs are refused (507) below it.
+        #[arg(long, default_value_t = 1024)]
+        min_free_mb: u64,
+        /// Most uploads checked at once (429 beyond).
+        #[arg(long, default_value_t = 2)]
+        max_concurrent_uploads: usize,
+        /// Most visibility reports computed at once (429 beyond).
+        #[arg(long, default_value_t = 1)]
+        max_concurrent_reports: usize,
+        /// Seconds a client has to send a request's line and headers, and between pieces of a body.
+        #[arg(long, default_value_t = 30)]
+        request_timeout_s: u64,
+    },
+    /// Run one reader of untrusted files on FILE and say what it read or why it refused it (exit 3).
+    #[command(hide = true)]
+    CheckInput {
+        /// mesh, image, hdr, exr, tar, npz, spec, recon, models-info, depth-png, mask-png or bundle.
+        kind: String,
+        file: PathBuf,
+        /// Confine the files a mesh refers to its folder, as `serve` does.
+        #[arg(long)]
+        confined: bool,
     },
     /// Render the built-in demo job (the built-in objects, 12 images) and its contact sheet.
     Demo {
@@ -406,7 +459,18 @@ fn print_render_summary(s: &vapo_synth::jobs::render_job::RenderSummary, out: &s
     }
 }
 
+#[global_allocator]
+static ALLOCATOR: vapo_synth::util::capped_alloc::CappedAllocator =
+    vapo_synth::util::capped_alloc::CappedAllocator;
+
 fn main() {
+    // Test hook of the hostile-input suite: cap live heap bytes.
+    if let Some(cap) = std::env::var("VAPO_MAX_LIVE_BYTES")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        vapo_synth::util::capped_alloc::set_cap(cap);
+    }
     if let Err(e) = run() {
         eprintln!("error: {e:#}");
         std::process::exit(1);
@@ -433,6 +497,11 @@ fn parse_builtins(names: &[String]) -> Result<Vec<Builtin>> {
 
 fn run() -> Result<()> {
     let cli = Cli::parse();
+    let confine = matches!(cli.command, Command::Serve { .. });
+    set_process_policy(ReadPolicy {
+        limits: cli.limits.limits(),
+        confine_references: confine,
+    });
     match cli.command {
         Command::Prepare {
             models,
@@ -706,15 +775,42 @@ fn run() -> Result<()> {
             max_upload,
             max_images,
             max_pixels,
-        } => serve(
+            min_free_mb,
+            max_concurrent_uploads,
+            max_concurrent_reports,
+            request_timeout_s,
+        } => serve(ServeArgs {
             data,
             addr,
             models_roots,
-            tokens,
-            (max_body, max_upload),
+            tokens_file: tokens,
+            max_body,
+            max_upload,
             max_images,
             max_pixels,
-        )?,
+            min_free_mb,
+            max_concurrent_uploads,
+            max_concurrent_reports,
+            request_timeout_s,
+            limits: cli.limits.limits(),
+        })?,
+        Command::CheckInput {
+            kind,
+            file,
+            confined,
+        } => {
+            let policy = ReadPolicy {
+                limits: cli.limits.limits(),
+                confine_references: confined,
+            };
+            match vapo_synth::jobs::check_input::check_input(&kind, &file, &policy) {
+                Ok(summary) => println!("{summary}"),
+                Err(e) => {
+                    eprintln!("refused: {e}");
+                    std::process::exit(3);
+                }
+            }
+        }
         Command::Demo { out } => {
             let s = run_demo(&out, true)?;
             print_render_summary(&s, &out);
@@ -810,21 +906,32 @@ fn run() -> Result<()> {
     Ok(())
 }
 
-/// `serve`: tokens, loopback rule, the worker thread, then the HTTP server until Ctrl-C / SIGTERM.
-fn serve(
+/// The flags of `serve`.
+struct ServeArgs {
     data: PathBuf,
     addr: std::net::SocketAddr,
     models_roots: Vec<PathBuf>,
     tokens_file: Option<PathBuf>,
-    (max_body, max_upload): (usize, usize),
+    max_body: usize,
+    max_upload: usize,
     max_images: u64,
     max_pixels: u64,
-) -> anyhow::Result<()> {
+    min_free_mb: u64,
+    max_concurrent_uploads: usize,
+    max_concurrent_reports: usize,
+    request_timeout_s: u64,
+    limits: ReadLimits,
+}
+
+/// `serve`: tokens, loopback rule, the data-folder lock, the worker thread, then the HTTP server until
+/// SIGINT or SIGTERM (stop accepting, stop the running job at its next image and requeue it, exit 0).
+fn serve(a: ServeArgs) -> anyhow::Result<()> {
     use vapo_synth::jobs::service::{Service, ServiceConfig};
+    use vapo_synth::server::listen::{serve_until, ListenTimeouts};
     use vapo_synth::server::{router, AppState, HttpMetrics};
     let mut tokens: Vec<String> = Vec::new();
-    if let Some(f) = &tokens_file {
-        let text = std::fs::read_to_string(f)
+    if let Some(f) = &a.tokens_file {
+        let text = vapo_synth::util::bounded_file::read_regular_text(f)
             .map_err(|e| anyhow::anyhow!("--tokens {}: {e}", f.display()))?;
         tokens.extend(
             text.lines()
@@ -844,6 +951,7 @@ fn serve(
                 .map(String::from),
         );
     }
+    let addr = a.addr;
     if tokens.is_empty() && !addr.ip().is_loopback() {
         anyhow::bail!(
             "refusing to serve {addr} without authentication: give --tokens FILE or VAPO_TOKENS, or bind \
@@ -851,17 +959,21 @@ fn serve(
         );
     }
     let service = Service::open(ServiceConfig {
-        data,
-        model_roots: models_roots,
-        max_images,
-        max_pixels,
+        data: a.data,
+        model_roots: a.models_roots,
+        max_images: a.max_images,
+        max_pixels: a.max_pixels,
+        limits: a.limits,
+        min_free_bytes: a.min_free_mb << 20,
+        max_concurrent_uploads: a.max_concurrent_uploads,
+        max_concurrent_reports: a.max_concurrent_reports,
     })?;
     let worker = service.clone();
-    std::thread::Builder::new()
+    let worker_thread = std::thread::Builder::new()
         .name("vapo-worker".into())
         .spawn(move || worker.run_worker())?;
     let state = AppState {
-        service,
+        service: service.clone(),
         tokens: std::sync::Arc::new(tokens),
         metrics: std::sync::Arc::new(HttpMetrics::default()),
     };
@@ -869,18 +981,38 @@ fn serve(
         .worker_threads(2)
         .enable_all()
         .build()?;
+    let t = std::time::Duration::from_secs(a.request_timeout_s.max(1));
+    let timeouts = ListenTimeouts {
+        headers: t,
+        body: t,
+        drain: std::time::Duration::from_secs(10),
+    };
+    let (max_body, max_upload) = (a.max_body, a.max_upload);
     rt.block_on(async move {
         let listener = tokio::net::TcpListener::bind(addr)
             .await
             .map_err(|e| anyhow::anyhow!("binding {addr}: {e}"))?;
         eprintln!("listening on http://{}", listener.local_addr()?);
-        axum::serve(listener, router(state, max_body, max_upload))
-            .with_graceful_shutdown(async {
-                let _ = tokio::signal::ctrl_c().await;
-            })
-            .await?;
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let shutdown = async move {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            eprintln!("serve: shutting down (the running job stops at its next image)");
+        };
+        serve_until(
+            listener,
+            router(state, max_body, max_upload),
+            timeouts,
+            shutdown,
+        )
+        .await?;
         anyhow::Ok(())
-    })
+    })?;
+    service.shutdown();
+    let _ = worker_thread.join();
+    Ok(())
 }
 
 /// `--recon ID=SET.json`.

@@ -104,7 +104,7 @@ impl DatasetCamera {
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, BopError> {
-    let text = std::fs::read_to_string(path).map_err(|e| BopError::Io {
+    let text = crate::util::bounded_file::read_regular_text(path).map_err(|e| BopError::Io {
         path: path.to_path_buf(),
         error: e,
     })?;

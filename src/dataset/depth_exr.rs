@@ -87,26 +87,48 @@ pub fn decode_depth_exr(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
             break;
         }
         let kind = cstr(&mut at)?;
-        let size = i32_at(at)? as usize;
+        let size =
+            usize::try_from(i32_at(at)?).map_err(|_| format!("attribute {name}: negative size"))?;
         at += 4;
-        let value = bytes.get(at..at + size).ok_or("truncated attribute")?;
+        let value = at
+            .checked_add(size)
+            .and_then(|end| bytes.get(at..end))
+            .ok_or("truncated attribute")?;
         match (name.as_str(), kind.as_str()) {
             ("channels", _) if !value.starts_with(b"Z\0") || value.len() != 19 => {
                 return Err("expected one channel named Z".into())
             }
             ("compression", _) if value != [0] => return Err("compressed EXR not supported".into()),
             ("dataWindow", "box2i") => {
-                let v: Vec<i32> = value
+                let v: Vec<i64> = value
                     .chunks_exact(4)
-                    .map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")))
+                    .map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")) as i64)
                     .collect();
-                window = Some(((v[2] - v[0] + 1) as u32, (v[3] - v[1] + 1) as u32));
+                let [x0, y0, x1, y1] = v[..] else {
+                    return Err("dataWindow must hold four integers".into());
+                };
+                let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+                if w <= 0 || h <= 0 {
+                    return Err(format!("dataWindow is empty ({w}x{h})"));
+                }
+                crate::util::read_limits::ReadPolicy::current()
+                    .limits
+                    .check_image(w as u64, h as u64)?;
+                window = Some((w as u32, h as u32));
             }
             _ => {}
         }
         at += size;
     }
     let (w, h) = window.ok_or("no dataWindow")?;
+    // Offsets table, then per scanline 8 header bytes and the row: refuse a window the data cannot hold.
+    let need = h as u64 * 8 + h as u64 * (8 + 4 * w as u64);
+    if need > (bytes.len() - at.min(bytes.len())) as u64 {
+        return Err(format!(
+            "the dataWindow ({w}x{h}) needs {need} bytes of pixel data, the file has {}",
+            bytes.len().saturating_sub(at)
+        ));
+    }
     at += h as usize * 8;
     let mut z = Vec::with_capacity(w as usize * h as usize);
     for y in 0..h as i32 {
@@ -137,5 +159,14 @@ mod tests {
         assert_eq!(decode_depth_exr(&exr).unwrap(), (5, 3, z));
         assert!(decode_depth_exr(&exr[..exr.len() - 2]).is_err());
         assert!(decode_depth_exr(b"not an exr").is_err());
+        // Every byte of the header bit-flipped, and every truncation: an error, never a panic.
+        for i in 0..exr.len() {
+            for bit in [0x01u8, 0x80] {
+                let mut m = exr.clone();
+                m[i] ^= bit;
+                let _ = decode_depth_exr(&m);
+            }
+            let _ = decode_depth_exr(&exr[..i]);
+        }
     }
 }

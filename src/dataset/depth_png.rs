@@ -12,7 +12,8 @@ pub struct DepthImage {
 
 /// Decodes a 16-bit (or 8-bit) grey depth PNG and scales it by `depth_scale` to millimetres.
 pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    let bytes =
+        crate::util::bounded_file::read_regular(path).map_err(|e| format!("cannot read: {e}"))?;
     let (info, buf) =
         crate::util::png_frame::decode_png_frame(&bytes, png::Transformations::IDENTITY)?;
     if info.color_type != png::ColorType::Grayscale {

@@ -23,7 +23,8 @@ impl Mask {
 
 /// Decodes a PNG mask file; errors are human-readable (the caller adds the path).
 pub fn read_mask_png(path: &Path) -> Result<Mask, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    let bytes =
+        crate::util::bounded_file::read_regular(path).map_err(|e| format!("cannot read: {e}"))?;
     decode_mask_png(&bytes)
 }
 

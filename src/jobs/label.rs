@@ -119,7 +119,7 @@ fn card_for(
             format!("has no obj_{obj_id:06}.ply, used in scene_gt"),
         )
     })?;
-    let bytes = std::fs::read(mesh).map_err(|e| err(mesh, e))?;
+    let bytes = crate::util::bounded_file::read_regular(mesh).map_err(|e| err(mesh, e))?;
     let sha = sha256_hex(&bytes);
     if let Ok(card) = ObjectCard::load(&cards, obj_id) {
         if card.params == params && card.source.sha256 == sha {

@@ -1,6 +1,7 @@
 //! Jobs: the commands' orchestration (files, parallelism, progress, summaries).
 
 pub mod bench;
+pub mod check_input;
 pub mod demo;
 pub mod fixture;
 pub mod frame_gt;

@@ -380,6 +380,9 @@ pub struct RunOptions<'a> {
     pub cancel: Option<Arc<AtomicBool>>,
     /// Called with the manifest of every complete shard: those found complete, then each as it completes.
     pub on_shard: Option<&'a (dyn Fn(&Manifest) + Sync)>,
+    /// Called with the index of every shard that is not complete, before its files are cleared for
+    /// rendering (the service drops its record, so no listing shows a file that is being replaced).
+    pub on_shard_cleared: Option<&'a (dyn Fn(u64) + Sync)>,
     /// The service's store of uploaded objects (`ObjectEntry::Uploaded`).
     pub uploads: Option<PathBuf>,
 }
@@ -888,6 +891,9 @@ pub fn run_job(
             f(m);
         }
         if verified.is_err() {
+            if let Some(f) = opts.on_shard_cleared {
+                f(n);
+            }
             files
                 .clear(n)
                 .map_err(|e| err(format!("clearing shard {n} in {}: {e}", out.display())))?;

@@ -61,7 +61,7 @@ pub fn visibility_report(
                 .get(id)
                 .cloned()
                 .unwrap_or_else(|| ModelInfo::compute(&mesh.positions));
-            let bytes = std::fs::read(path).at("reading", path)?;
+            let bytes = crate::util::bounded_file::read_regular(path).at("reading", path)?;
             let source = CardSource {
                 file: path.display().to_string(),
                 sha256: sha256_hex(&bytes),

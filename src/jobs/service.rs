@@ -7,7 +7,8 @@ use crate::dataset::manifest::Manifest;
 use crate::jobs::plan::Plan;
 use crate::jobs::render_job::{run_job, RunOptions};
 use crate::jobs::spec::{CameraSpec, JobSpec, ObjectEntry};
-use crate::jobs::store::{JobRecord, JobState, ShardRecord, Store};
+use crate::jobs::store::{JobRecord, JobState, ShardRecord, StartOutcome, Store};
+use crate::util::read_limits::ReadLimits;
 use std::path::{Component, Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -23,6 +24,13 @@ pub struct ServiceConfig {
     pub max_images: u64,
     /// Largest image (width x height) a job may ask for.
     pub max_pixels: u64,
+    /// Bounds of every reader of uploaded or referenced files (images, meshes).
+    pub limits: ReadLimits,
+    /// Free bytes the data folder must keep: uploads and new jobs are refused (507) below it.
+    pub min_free_bytes: u64,
+    /// Most uploads checked at once, and most visibility reports computed at once (429 beyond).
+    pub max_concurrent_uploads: usize,
+    pub max_concurrent_reports: usize,
 }
 
 /// Why a request to the service failed; the HTTP layer maps each kind to a status.
@@ -39,6 +47,15 @@ pub enum ServiceError {
     Forbidden { field: String, message: String },
     #[error("{0}")]
     NotFound(String),
+    /// The request conflicts with the resource's state (DELETE of a done job without `purge`): 409.
+    #[error("{field}: {message}")]
+    Conflict { field: String, message: String },
+    /// The data folder is below its free-space floor: 507.
+    #[error("{0}")]
+    InsufficientStorage(String),
+    /// Too many uploads or reports at once: 429 with `Retry-After` (seconds).
+    #[error("{message}")]
+    Busy { message: String, retry_after_s: u64 },
     /// Anything else: logged, answered 500 without details.
     #[error("{0}")]
     Internal(String),
@@ -90,13 +107,84 @@ pub struct ServiceMetrics {
     pub render_seconds: f64,
 }
 
-/// The service: the store, the roots, and the worker's wake-up and cancel signals.
+/// The service: the store, the roots, and the worker's wake-up, cancel and shutdown signals.
 pub struct Service {
     config: ServiceConfig,
     canonical_roots: Vec<PathBuf>,
     store: Mutex<Store>,
     wake: (Mutex<bool>, Condvar),
     running: Mutex<Option<(String, Arc<AtomicBool>)>>,
+    /// Set by [`Service::shutdown`]: the worker stops the running job at its next image and exits.
+    stopping: AtomicBool,
+    /// True while the worker thread is in its loop (`/healthz` answers 503 otherwise).
+    worker_alive: AtomicBool,
+    /// The exclusive lock on `DATA/serve.lock`, held for the service's life.
+    _lock: DataLock,
+    uploads_running: Slots,
+    reports_running: Slots,
+    /// Reports being computed or failed in this process (done ones are on disk).
+    reports: Mutex<std::collections::HashMap<String, ReportState>>,
+}
+
+/// Where a visibility report stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReportState {
+    Running,
+    Done,
+    /// The computation failed; the message is for the client.
+    Failed(String),
+}
+
+/// A counter of work in progress with a ceiling; [`Slots::take`] hands out a guard or refuses.
+#[derive(Clone)]
+struct Slots {
+    used: Arc<Mutex<usize>>,
+    max: usize,
+}
+
+/// A taken slot, given back when dropped (it may move to the thread doing the work).
+struct SlotGuard(Slots);
+
+impl Slots {
+    fn new(max: usize) -> Slots {
+        Slots {
+            used: Arc::new(Mutex::new(0)),
+            max: max.max(1),
+        }
+    }
+
+    fn take(&self, what: &str) -> Result<SlotGuard, ServiceError> {
+        let mut n = self.used.lock().unwrap_or_else(|p| p.into_inner());
+        if *n >= self.max {
+            return Err(ServiceError::Busy {
+                message: format!("{} {what} are already running; retry shortly", self.max),
+                retry_after_s: 2,
+            });
+        }
+        *n += 1;
+        Ok(SlotGuard(self.clone()))
+    }
+}
+
+impl Drop for SlotGuard {
+    fn drop(&mut self) {
+        let mut n = self.0.used.lock().unwrap_or_else(|p| p.into_inner());
+        *n = n.saturating_sub(1);
+    }
+}
+
+/// Test hook: a job whose spec has `"seed"` equal to this value panics in the worker (the poison-job
+/// test), when the process runs with `VAPO_TEST_PANIC_SEED` set to it.
+fn poison_seed() -> Option<u64> {
+    std::env::var("VAPO_TEST_PANIC_SEED").ok()?.parse().ok()
+}
+
+/// A panic's message.
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".to_string())
 }
 
 impl Service {
@@ -111,6 +199,9 @@ impl Service {
                     .map_err(|e| internal(format!("--models-root {}: {e}", r.display())))?,
             );
         }
+        let lock = DataLock::acquire(&config.data).map_err(ServiceError::Internal)?;
+        let (config_uploads, config_reports) =
+            (config.max_concurrent_uploads, config.max_concurrent_reports);
         let store = Store::open(&config.data.join("vapo.sqlite")).map_err(internal)?;
         Ok(Arc::new(Service {
             config,
@@ -118,7 +209,50 @@ impl Service {
             store: Mutex::new(store),
             wake: (Mutex::new(false), Condvar::new()),
             running: Mutex::new(None),
+            stopping: AtomicBool::new(false),
+            worker_alive: AtomicBool::new(false),
+            _lock: lock,
+            uploads_running: Slots::new(config_uploads),
+            reports_running: Slots::new(config_reports),
+            reports: Mutex::new(Default::default()),
         }))
+    }
+
+    /// The read limits of this service.
+    pub fn limits(&self) -> ReadLimits {
+        self.config.limits
+    }
+
+    /// Whether the worker thread is running its loop.
+    pub fn worker_alive(&self) -> bool {
+        self.worker_alive.load(Ordering::SeqCst)
+    }
+
+    /// Asks the worker to stop: the running job stops at its next image and goes back to the queue (a
+    /// graceful shutdown is not an attempt), then the worker returns.
+    pub fn shutdown(&self) {
+        self.stopping.store(true, Ordering::SeqCst);
+        if let Some((_, flag)) = &*self.running.lock().unwrap_or_else(|p| p.into_inner()) {
+            flag.store(true, Ordering::SeqCst);
+        }
+        let (lock, cv) = &self.wake;
+        *lock.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        cv.notify_all();
+    }
+
+    /// Refuses new work when the data folder has less free space than its floor (507).
+    fn check_free_space(&self) -> Result<(), ServiceError> {
+        let free = free_bytes(&self.config.data).map_err(internal)?;
+        if free < self.config.min_free_bytes {
+            return Err(ServiceError::InsufficientStorage(format!(
+                "the server's data folder has {} MiB free, below its floor of {} MiB \
+                 (--min-free-mb); delete finished jobs (DELETE /v1/jobs/{{id}}?purge=true) or unused \
+                 objects",
+                free >> 20,
+                self.config.min_free_bytes >> 20
+            )));
+        }
+        Ok(())
     }
 
     fn store(&self) -> std::sync::MutexGuard<'_, Store> {
@@ -145,22 +279,30 @@ impl Service {
         &self,
         files: Vec<(String, Vec<u8>)>,
     ) -> Result<(String, String, bool), ServiceError> {
+        self.check_free_space()?;
+        let _slot = self.uploads_running.take("uploads")?;
         let size: u64 = files.iter().map(|f| f.1.len() as u64).sum();
         let n = files.len() as u64;
-        let (id, mesh, new) = crate::objects::bundle::store_bundle(&self.objects_dir(), &files)
-            .map_err(|e| ServiceError::Invalid {
-                field: e.file,
-                message: e.message,
-            })?;
+        let (id, mesh, new) =
+            crate::objects::bundle::store_bundle(&self.objects_dir(), &files, &self.config.limits)
+                .map_err(|e| ServiceError::Invalid {
+                    field: e.file,
+                    message: e.message,
+                })?;
         self.store()
             .add_object(&id, &mesh, n, size)
             .map_err(internal)?;
         Ok((id, mesh, new))
     }
 
-    /// Runs (or finds) a visibility report (back-face rule vs ray tracing) for a BOP models folder inside
-    /// the model roots. Returns its id and whether it was new. The id is the request's content.
-    pub fn visibility_report(&self, body: &[u8]) -> Result<(String, bool), ServiceError> {
+    /// Starts (or finds) a visibility report (back-face rule vs ray tracing) for a BOP models folder
+    /// inside the model roots. The request is validated here (422/403 at once); the computation runs on
+    /// its own thread, at most `max_concurrent_reports` at a time (429 beyond). Returns the report's id
+    /// (the request's content) and its state.
+    pub fn start_visibility_report(
+        self: &Arc<Self>,
+        body: &[u8],
+    ) -> Result<(String, ReportState), ServiceError> {
         let req: ReportRequest = {
             let de = &mut serde_json::Deserializer::from_slice(body);
             serde_path_to_error::deserialize(de).map_err(|e| ServiceError::Invalid {
@@ -199,15 +341,54 @@ impl Service {
             "r{}",
             &crate::objects::source::sha256_hex(canonical.as_bytes())[..16]
         );
-        let dir = self.config.data.join("reports").join(&id);
-        if dir.join("report.json").is_file() {
-            return Ok((id, false));
+        let state = self.report_state(&id);
+        if matches!(state, Some(ReportState::Done | ReportState::Running)) {
+            return Ok((id, state.expect("matched")));
         }
-        let tmp = self
-            .config
-            .data
-            .join("reports")
-            .join(format!(".{id}.tmp-{}", std::process::id()));
+        self.check_free_space()?;
+        // The slot is taken now (saturation is answered at once) and moves to the thread.
+        let slot = self.reports_running.take("reports")?;
+        self.reports
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(id.clone(), ReportState::Running);
+        let me = self.clone();
+        let rid = id.clone();
+        let spawned = std::thread::Builder::new()
+            .name("vapo-report".into())
+            .spawn(move || {
+                let _slot = slot;
+                let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    me.compute_report(&rid, &req)
+                }))
+                .unwrap_or_else(|p| Err(format!("internal error: {}", panic_text(&*p))));
+                let state = match outcome {
+                    Ok(()) => ReportState::Done,
+                    Err(e) => ReportState::Failed(e),
+                };
+                me.reports
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .insert(rid, state);
+            });
+        if let Err(e) = spawned {
+            self.reports
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .remove(&id);
+            return Err(internal(e));
+        }
+        Ok((id, ReportState::Running))
+    }
+
+    /// Computes a validated report into `DATA/reports/{id}` (temporary folder, then rename).
+    fn compute_report(&self, id: &str, req: &ReportRequest) -> Result<(), String> {
+        let dir = self.config.data.join("reports").join(id);
+        let tmp = self.config.data.join("reports").join(format!(
+            ".{id}.tmp-{}-{:?}",
+            std::process::id(),
+            std::thread::current().id()
+        ));
         let _ = std::fs::remove_dir_all(&tmp);
         let base = self.canonical_roots.first().cloned().unwrap_or_default();
         let params = crate::objects::card::CardParams {
@@ -228,16 +409,46 @@ impl Service {
         );
         if let Err(e) = result {
             let _ = std::fs::remove_dir_all(&tmp);
-            return Err(invalid("models", self.client_text(&e.to_string())));
+            return Err(self.client_text(&e.to_string()));
         }
         match std::fs::rename(&tmp, &dir) {
-            Ok(()) => Ok((id, true)),
+            Ok(()) => {
+                let _ = crate::util::atomic::sync_dir(&self.config.data.join("reports"));
+                Ok(())
+            }
             Err(_) if dir.join("report.json").is_file() => {
                 let _ = std::fs::remove_dir_all(&tmp);
-                Ok((id, false))
+                Ok(())
             }
-            Err(e) => Err(internal(format!("{}: {e}", dir.display()))),
+            Err(e) => {
+                eprintln!("serve: report {id}: {}: {e}", dir.display());
+                Err("internal error while storing the report".into())
+            }
         }
+    }
+
+    /// The state of report `id`: done (on disk), running or failed (in this process), or unknown.
+    pub fn report_state(&self, id: &str) -> Option<ReportState> {
+        let valid =
+            id.len() == 17 && id.starts_with('r') && id[1..].chars().all(|c| c.is_ascii_hexdigit());
+        if !valid {
+            return None;
+        }
+        if self
+            .config
+            .data
+            .join("reports")
+            .join(id)
+            .join("report.json")
+            .is_file()
+        {
+            return Some(ReportState::Done);
+        }
+        self.reports
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(id)
+            .cloned()
     }
 
     /// A stored report's file: `report.json`, `report.md` or `report.svg`.
@@ -289,7 +500,8 @@ impl Service {
     fn recon_set_meshes(&self, set: &Path) -> Result<Vec<PathBuf>, String> {
         let base = self.canonical_roots.first().ok_or("no model roots")?;
         let full = base.join(set);
-        let bytes = std::fs::read(&full).map_err(|e| format!("{}: {e}", set.display()))?;
+        let bytes = crate::util::bounded_file::read_regular(&full)
+            .map_err(|e| format!("{}: {e}", set.display()))?;
         let raw = crate::objects::recon_set::manifest_meshes(&bytes)
             .map_err(|e| format!("{}: {e}", set.display()))?;
         let dir = set.parent().unwrap_or(Path::new(""));
@@ -346,8 +558,27 @@ impl Service {
         Ok(())
     }
 
+    /// Deletes an uploaded object that no queued or running job uses, with its files.
+    pub fn delete_object(&self, id: &str) -> Result<(), ServiceError> {
+        let dir = crate::objects::bundle::stored_mesh_dir(&self.objects_dir(), id)
+            .ok_or_else(|| ServiceError::NotFound(format!("no uploaded object {id}")))?;
+        let s = self.store();
+        if s.object_in_use(id).map_err(internal)? {
+            return Err(ServiceError::Conflict {
+                field: "id".into(),
+                message: format!("object {id} is used by a queued or running job"),
+            });
+        }
+        s.delete_object(id).map_err(internal)?;
+        crate::util::atomic::remove_path(&dir)
+            .map_err(|e| internal(format!("{}: {e}", dir.display())))?;
+        let _ = crate::util::atomic::sync_dir(&self.objects_dir());
+        Ok(())
+    }
+
     /// Validates a submitted spec (JSON bytes) and queues it.
     pub fn submit(&self, body: &[u8]) -> Result<JobRecord, ServiceError> {
+        self.check_free_space()?;
         let spec = JobSpec::from_json(body).map_err(|e| ServiceError::Invalid {
             field: e.path.clone(),
             message: e.message.clone(),
@@ -411,16 +642,44 @@ impl Service {
     }
 
     /// Cancels a job: a queued one never starts, a running one stops at its next image (its complete
-    /// shards stay downloadable). Returns the job as it is now.
+    /// shards stay downloadable). A `done` job cannot be cancelled (409). Returns the job as it is now.
     pub fn cancel(&self, id: &str) -> Result<JobRecord, ServiceError> {
-        self.job(id)?;
-        self.store().cancel(id).map_err(internal)?;
+        let job = self.job(id)?;
+        let cancelled = self.store().cancel(id).map_err(internal)?;
+        if !cancelled && (job.state == JobState::Done || self.job(id)?.state == JobState::Done) {
+            return Err(ServiceError::Conflict {
+                field: "id".into(),
+                message: format!(
+                    "job {id} is done; DELETE /v1/jobs/{id}?purge=true deletes it and its files"
+                ),
+            });
+        }
         if let Some((running, flag)) = &*self.running.lock().unwrap_or_else(|p| p.into_inner()) {
             if running == id {
                 flag.store(true, Ordering::SeqCst);
             }
         }
         self.job(id)
+    }
+
+    /// Deletes a finished job (done, failed or cancelled), its records and its files. An active job must
+    /// be cancelled first (409).
+    pub fn purge(&self, id: &str) -> Result<JobRecord, ServiceError> {
+        let job = self.job(id)?;
+        if !self.store().delete_job(id).map_err(internal)? {
+            return Err(ServiceError::Conflict {
+                field: "purge".into(),
+                message: format!(
+                    "job {id} is {}; cancel it (DELETE without purge) and purge it once it has stopped",
+                    job.state.name()
+                ),
+            });
+        }
+        let dir = self.job_dir(id);
+        crate::util::atomic::remove_path(&dir)
+            .map_err(|e| internal(format!("{}: {e}", dir.display())))?;
+        let _ = crate::util::atomic::sync_dir(&self.config.data.join("jobs"));
+        Ok(job)
     }
 
     pub fn shards(&self, id: &str) -> Result<Vec<ShardRecord>, ServiceError> {
@@ -451,9 +710,11 @@ impl Service {
         })
     }
 
-    /// The worker: runs runnable jobs in submission order, forever.
+    /// The worker: runs runnable jobs in submission order until [`Service::shutdown`]. A panic inside a
+    /// job fails that job (with the panic's message) and the loop goes on.
     pub fn run_worker(self: Arc<Self>) {
-        loop {
+        self.worker_alive.store(true, Ordering::SeqCst);
+        while !self.stopping.load(Ordering::SeqCst) {
             let next = self.store().next_runnable();
             match next {
                 Ok(Some(job)) => self.run_one(job),
@@ -474,6 +735,7 @@ impl Service {
                 }
             }
         }
+        self.worker_alive.store(false, Ordering::SeqCst);
     }
 
     fn run_one(&self, job: JobRecord) {
@@ -483,50 +745,49 @@ impl Service {
                 eprintln!("serve: job {id}: {e}");
             }
         };
-        log_err(self.store().set_state(&id, JobState::Running, None));
         let cancel = Arc::new(AtomicBool::new(false));
+        // Registered before the start, so a DELETE from now on reaches the flag or finds the job
+        // cancelled in the store (the start is guarded by the state).
         *self.running.lock().unwrap_or_else(|p| p.into_inner()) =
             Some((id.clone(), cancel.clone()));
-        let result = (|| -> Result<f64, String> {
-            let spec = JobSpec::from_json(job.spec.as_bytes()).map_err(|e| e.to_string())?;
-            let base = self.canonical_roots.first().cloned().unwrap_or_default();
-            let on_shard = {
-                let id = id.clone();
-                move |m: &Manifest| {
-                    let Some(tar) = m.files.iter().find(|f| f.path == m.tar) else {
-                        return;
-                    };
-                    let record = ShardRecord {
-                        n: m.shard,
-                        name: m.tar.clone(),
-                        size: tar.size,
-                        sha256: tar.sha256.clone(),
-                    };
-                    let s = self.store();
-                    if let Some(name) = m.adapter.get("name").and_then(|v| v.as_str()) {
-                        let _ = s.set_adapter(&id, name);
-                    }
-                    if let Err(e) = s.add_shard(&id, &record, m.images) {
-                        eprintln!("serve: job {id}: {e}");
-                    }
-                }
-            };
-            let opts = RunOptions {
-                shards: None,
-                progress: false,
-                cancel: Some(cancel.clone()),
-                on_shard: Some(&on_shard),
-                uploads: Some(self.objects_dir()),
-            };
-            run_job(&spec, &base, &self.job_dir(&id), &opts)
-                .map(|s| s.render_seconds)
-                .map_err(|e| e.to_string())
-        })();
+        match self.store().start(&id) {
+            Ok(StartOutcome::Started) => {}
+            Ok(StartOutcome::NotRunnable) => {
+                *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+                return;
+            }
+            Ok(StartOutcome::FailedAfterCrashes) => {
+                eprintln!("serve: job {id} failed: it ended the process twice without progress");
+                *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+                return;
+            }
+            Err(e) => {
+                eprintln!("serve: job {id}: {e}");
+                *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+                std::thread::sleep(std::time::Duration::from_secs(1));
+                return;
+            }
+        }
+        if self.stopping.load(Ordering::SeqCst) {
+            cancel.store(true, Ordering::SeqCst);
+        }
+        let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            self.run_spec(&job, &cancel)
+        }));
+        let result = match run {
+            Ok(r) => r,
+            Err(p) => Err(format!(
+                "internal error: the job panicked: {}",
+                panic_text(&*p)
+            )),
+        };
         *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
-        let cancelled = cancel.load(Ordering::SeqCst)
-            || matches!(self.store().job(&id), Ok(Some(j)) if j.state == JobState::Cancelled);
+        let state_now = self.store().job(&id).ok().flatten().map(|j| j.state);
         match result {
-            _ if cancelled => log_err(self.store().set_state(&id, JobState::Cancelled, None)),
+            _ if state_now == Some(JobState::Cancelled) => {}
+            _ if cancel.load(Ordering::SeqCst) && self.stopping.load(Ordering::SeqCst) => {
+                log_err(self.store().requeue(&id))
+            }
             Ok(seconds) => {
                 log_err(self.store().add_render_seconds(&id, seconds));
                 log_err(self.store().finish(&id, JobState::Done, None));
@@ -538,4 +799,106 @@ impl Service {
             }
         }
     }
+
+    /// Runs one job's spec into its folder, recording shards as they complete.
+    fn run_spec(&self, job: &JobRecord, cancel: &Arc<AtomicBool>) -> Result<f64, String> {
+        let id = &job.id;
+        let spec = JobSpec::from_json(job.spec.as_bytes()).map_err(|e| e.to_string())?;
+        if poison_seed().is_some_and(|s| s == spec.seed) {
+            panic!("VAPO_TEST_PANIC_SEED: a poison job (test hook)");
+        }
+        let base = self.canonical_roots.first().cloned().unwrap_or_default();
+        let on_shard = |m: &Manifest| {
+            let Some(tar) = m.files.iter().find(|f| f.path == m.tar) else {
+                return;
+            };
+            let record = ShardRecord {
+                n: m.shard,
+                name: m.tar.clone(),
+                size: tar.size,
+                sha256: tar.sha256.clone(),
+            };
+            let s = self.store();
+            if let Some(name) = m.adapter.get("name").and_then(|v| v.as_str()) {
+                let _ = s.set_adapter(id, name);
+            }
+            if let Err(e) = s.add_shard(id, &record, m.images) {
+                eprintln!("serve: job {id}: {e}");
+            }
+        };
+        let on_shard_cleared = |n: u64| {
+            if let Err(e) = self.store().remove_shard(id, n) {
+                eprintln!("serve: job {id}: {e}");
+            }
+        };
+        let opts = RunOptions {
+            shards: None,
+            progress: false,
+            cancel: Some(cancel.clone()),
+            on_shard: Some(&on_shard),
+            on_shard_cleared: Some(&on_shard_cleared),
+            uploads: Some(self.objects_dir()),
+        };
+        run_job(&spec, &base, &self.job_dir(id), &opts)
+            .map(|s| s.render_seconds)
+            .map_err(|e| e.to_string())
+    }
+}
+
+/// The exclusive lock on a data folder (`DATA/serve.lock`): a second server on the same folder refuses to
+/// start and names the holder written in the file.
+pub struct DataLock {
+    _file: std::fs::File,
+}
+
+impl DataLock {
+    pub fn acquire(data: &Path) -> Result<DataLock, String> {
+        use std::io::{Read, Seek, Write};
+        let path = data.join("serve.lock");
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut holder = String::new();
+                let _ = (&file).take(4096).read_to_string(&mut holder);
+                return Err(format!(
+                    "the data folder {} is in use by another server ({}); stop it or give another --data",
+                    data.display(),
+                    holder.trim()
+                ));
+            }
+            Err(std::fs::TryLockError::Error(e)) => {
+                return Err(format!("{}: cannot lock: {e}", path.display()))
+            }
+        }
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+        let text = format!("pid {} on {}", std::process::id(), host.trim());
+        let _ = file.set_len(0);
+        let _ = file.seek(std::io::SeekFrom::Start(0));
+        let _ = file.write_all(text.as_bytes());
+        let _ = file.sync_data();
+        Ok(DataLock { _file: file })
+    }
+}
+
+/// Free bytes (for unprivileged users) of the file system holding `dir`.
+fn free_bytes(dir: &Path) -> Result<u64, String> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).map_err(|e| e.to_string())?;
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: `c` is a NUL-terminated path and `st` a valid out-pointer for the call.
+    if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
+        return Err(format!(
+            "{}: statvfs: {}",
+            dir.display(),
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(st.f_bavail as u64 * st.f_frsize as u64)
 }

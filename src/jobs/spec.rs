@@ -452,7 +452,7 @@ impl JobSpec {
 
     /// Reads a spec file.
     pub fn read(path: &Path) -> Result<JobSpec, SpecError> {
-        let bytes = std::fs::read(path).map_err(|e| SpecError {
+        let bytes = crate::util::bounded_file::read_regular(path).map_err(|e| SpecError {
             path: path.display().to_string(),
             message: format!("cannot read: {e}"),
         })?;

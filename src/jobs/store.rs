@@ -41,7 +41,26 @@ pub const MIGRATIONS: &[&str] = &[
         size INTEGER NOT NULL,
         created_unix INTEGER NOT NULL
     );",
+    // 3: crash accounting, and the image count of each shard (to undo it when a shard is rendered again). `attempts` counts consecutive runs that ended the process without completing
+    // a new shard; `shards_at_start` is `shards_done` when the current run started.
+    "ALTER TABLE jobs ADD COLUMN attempts INTEGER NOT NULL DEFAULT 0;
+     ALTER TABLE jobs ADD COLUMN shards_at_start INTEGER NOT NULL DEFAULT 0;
+     ALTER TABLE shards ADD COLUMN images INTEGER NOT NULL DEFAULT 0;",
 ];
+
+/// Consecutive runs that ended the process without completing a shard after which a job is failed.
+pub const MAX_CRASHED_ATTEMPTS: i64 = 2;
+
+/// What [`Store::start`] decided for a job picked up by the worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartOutcome {
+    /// The job is now running.
+    Started,
+    /// The job was cancelled meanwhile (or is no longer runnable): do not run it.
+    NotRunnable,
+    /// Its last runs ended the process without progress [`MAX_CRASHED_ATTEMPTS`] times: now failed.
+    FailedAfterCrashes,
+}
 
 /// A job's state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -234,12 +253,14 @@ impl Store {
             .map_err(e("reading a job"))
     }
 
-    /// Jobs in submission order, `limit` from the one after sequence number `after`.
+    /// Jobs in submission order, `limit` from the one after sequence number `after`; their `spec` is left
+    /// empty (a listing never reads whole specs).
     pub fn jobs(&self, after: i64, limit: u32) -> Result<Vec<JobRecord>, StoreError> {
         let mut st = self
             .conn
             .prepare(&format!(
-                "SELECT {JOB_COLUMNS} FROM jobs WHERE seq > ?1 ORDER BY seq LIMIT ?2"
+                "SELECT {} FROM jobs WHERE seq > ?1 ORDER BY seq LIMIT ?2",
+                JOB_COLUMNS.replace("spec,", "'' AS spec,")
             ))
             .map_err(e("listing jobs"))?;
         let rows = st
@@ -263,6 +284,8 @@ impl Store {
             .map_err(e("next job"))
     }
 
+    /// Sets a job's state unconditionally (tests and migrations; the worker uses the guarded
+    /// transitions [`Store::start`], [`Store::finish`], [`Store::requeue`] and [`Store::cancel`]).
     pub fn set_state(
         &self,
         id: &str,
@@ -276,6 +299,141 @@ impl Store {
             )
             .map(|_| ())
             .map_err(e("updating a job"))
+    }
+
+    /// Starts a run of a queued job, or of one found `running` (its last run ended the process). A run
+    /// that ended the process without completing a new shard counts one attempt; after
+    /// [`MAX_CRASHED_ATTEMPTS`] the job is failed instead of started. Each case is one statement guarded
+    /// by the current state, so a job cancelled meanwhile is never started.
+    pub fn start(&self, id: &str) -> Result<StartOutcome, StoreError> {
+        let now = now_unix();
+        let failed = self
+            .conn
+            .execute(
+                "UPDATE jobs SET state = 'failed', updated_unix = ?2, error = ?3 \
+                 WHERE id = ?1 AND state = 'running' AND shards_done <= shards_at_start \
+                 AND attempts + 1 >= ?4",
+                params![
+                    id,
+                    now,
+                    format!(
+                        "the server stopped {MAX_CRASHED_ATTEMPTS} times in a row while running this \
+                         job without completing a new shard (a crash, an out-of-memory kill or a \
+                         SIGKILL); it is not retried"
+                    ),
+                    MAX_CRASHED_ATTEMPTS
+                ],
+            )
+            .map_err(e("starting a job"))?;
+        if failed > 0 {
+            return Ok(StartOutcome::FailedAfterCrashes);
+        }
+        let started = self
+            .conn
+            .execute(
+                "UPDATE jobs SET \
+                   attempts = CASE WHEN state = 'running' AND shards_done <= shards_at_start \
+                              THEN attempts + 1 ELSE 0 END, \
+                   state = 'running', shards_at_start = shards_done, updated_unix = ?2 \
+                 WHERE id = ?1 AND state IN ('queued', 'running')",
+                params![id, now],
+            )
+            .map_err(e("starting a job"))?;
+        Ok(if started > 0 {
+            StartOutcome::Started
+        } else {
+            StartOutcome::NotRunnable
+        })
+    }
+
+    /// Puts a running job back in the queue (a graceful shutdown: not an attempt).
+    pub fn requeue(&self, id: &str) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET state = 'queued', attempts = 0, updated_unix = ?2 \
+                 WHERE id = ?1 AND state = 'running'",
+                params![id, now_unix()],
+            )
+            .map(|_| ())
+            .map_err(e("requeueing a job"))
+    }
+
+    /// The consecutive crashed attempts recorded for a job.
+    pub fn attempts(&self, id: &str) -> Result<i64, StoreError> {
+        self.conn
+            .query_row("SELECT attempts FROM jobs WHERE id = ?1", [id], |r| {
+                r.get(0)
+            })
+            .map_err(e("reading a job"))
+    }
+
+    /// Removes a shard's record before it is rendered again (its counts go with it).
+    pub fn remove_shard(&self, id: &str, n: u64) -> Result<(), StoreError> {
+        let tx = self.conn.unchecked_transaction().map_err(e("shard"))?;
+        let images: Option<i64> = tx
+            .query_row(
+                "SELECT images FROM shards WHERE job_id = ?1 AND n = ?2",
+                params![id, n as i64],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(e("removing a shard"))?;
+        if let Some(images) = images {
+            tx.execute(
+                "DELETE FROM shards WHERE job_id = ?1 AND n = ?2",
+                params![id, n as i64],
+            )
+            .map_err(e("removing a shard"))?;
+            tx.execute(
+                "UPDATE jobs SET shards_done = MAX(shards_done - 1, 0), \
+                 shards_at_start = MIN(shards_at_start, MAX(shards_done - 1, 0)), \
+                 images_done = MAX(images_done - ?2, 0), updated_unix = ?3 WHERE id = ?1",
+                params![id, images, now_unix()],
+            )
+            .map_err(e("removing a shard"))?;
+        }
+        tx.commit().map_err(e("removing a shard"))
+    }
+
+    /// Deletes a job that is no longer active and its shard records; returns false when it is active or
+    /// absent.
+    pub fn delete_job(&self, id: &str) -> Result<bool, StoreError> {
+        let tx = self
+            .conn
+            .unchecked_transaction()
+            .map_err(e("deleting a job"))?;
+        let n = tx
+            .execute(
+                "DELETE FROM jobs WHERE id = ?1 AND state IN ('done', 'failed', 'cancelled')",
+                [id],
+            )
+            .map_err(e("deleting a job"))?;
+        if n > 0 {
+            tx.execute("DELETE FROM shards WHERE job_id = ?1", [id])
+                .map_err(e("deleting a job"))?;
+        }
+        tx.commit().map_err(e("deleting a job"))?;
+        Ok(n > 0)
+    }
+
+    /// Whether a queued or running job's spec names uploaded object `object`.
+    pub fn object_in_use(&self, object: &str) -> Result<bool, StoreError> {
+        self.conn
+            .query_row(
+                "SELECT COUNT(*) FROM jobs WHERE state IN ('queued', 'running') AND instr(spec, ?1) > 0",
+                [format!("\"{object}\"")],
+                |r| r.get::<_, i64>(0),
+            )
+            .map(|n| n > 0)
+            .map_err(e("reading jobs"))
+    }
+
+    /// Forgets an uploaded object's record; returns whether it existed.
+    pub fn delete_object(&self, id: &str) -> Result<bool, StoreError> {
+        self.conn
+            .execute("DELETE FROM objects WHERE id = ?1", [id])
+            .map(|n| n > 0)
+            .map_err(e("deleting an object"))
     }
 
     /// Ends a running job (done or failed); a job cancelled meanwhile stays cancelled.
@@ -318,10 +476,32 @@ impl Store {
         let tx = self.conn.unchecked_transaction().map_err(e("shard"))?;
         let added = tx
             .execute(
-                "INSERT OR IGNORE INTO shards (job_id, n, name, size, sha256) VALUES (?1, ?2, ?3, ?4, ?5)",
-                params![id, shard.n as i64, shard.name, shard.size as i64, shard.sha256],
+                "INSERT OR IGNORE INTO shards (job_id, n, name, size, sha256, images) \
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+                params![
+                    id,
+                    shard.n as i64,
+                    shard.name,
+                    shard.size as i64,
+                    shard.sha256,
+                    images as i64
+                ],
             )
             .map_err(e("recording a shard"))?;
+        if added == 0 {
+            // Recorded before: the file it describes is the one on disk now.
+            tx.execute(
+                "UPDATE shards SET name = ?3, size = ?4, sha256 = ?5 WHERE job_id = ?1 AND n = ?2",
+                params![
+                    id,
+                    shard.n as i64,
+                    shard.name,
+                    shard.size as i64,
+                    shard.sha256
+                ],
+            )
+            .map_err(e("recording a shard"))?;
+        }
         if added > 0 {
             tx.execute(
                 "UPDATE jobs SET shards_done = shards_done + 1, images_done = images_done + ?2, \

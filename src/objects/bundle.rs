@@ -6,10 +6,15 @@
 //! temporary folder, its mesh is loaded (every mesh error names the file and the element), and only then
 //! is it renamed into place: a bad upload leaves nothing behind.
 
+use crate::objects::mesh::Mesh;
 use crate::objects::model_info::{parse_models_info, read_models_info, ModelInfo};
-use crate::objects::source::{load_mesh_file, sha256_hex};
+use crate::objects::source::{load_mesh_file_with, sha256_hex};
+use crate::util::atomic::sync_dir;
+use crate::util::image_file::probe_image;
+use crate::util::read_limits::{ReadLimits, ReadPolicy};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The optional model-info member of a bundle (BOP `models_info.json` format).
 pub const MODEL_INFO: &str = "models_info.json";
@@ -126,11 +131,45 @@ pub fn mesh_name(files: &[(String, Vec<u8>)]) -> Result<String, BundleError> {
     }
 }
 
-/// Stores a bundle under `root`: returns its id, its mesh file name, and whether it was new.
+/// Distinguishes the temporary folders of concurrent uploads in one process.
+static UPLOAD_SEQ: AtomicU64 = AtomicU64::new(0);
+
+/// Checks every texture the loaded meshes refer to: present in the bundle, and its header within the
+/// limits, so that a stored object cannot fail later in a way the upload did not see.
+fn check_textures(tmp: &Path, meshes: &[&Mesh], limits: &ReadLimits) -> Result<(), BundleError> {
+    for m in meshes {
+        if let Some(t) = &m.texture {
+            let name = t
+                .strip_prefix(tmp.canonicalize().unwrap_or(tmp.to_path_buf()))
+                .unwrap_or(t)
+                .display()
+                .to_string();
+            probe_image(t, limits).map_err(|e| {
+                let text = e.replace(&tmp.display().to_string(), "");
+                let text = match tmp.canonicalize() {
+                    Ok(c) => text.replace(&c.display().to_string(), ""),
+                    Err(_) => text,
+                };
+                bad(&name, text.trim_start_matches('/').to_string())
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// Stores a bundle under `root`: returns its id, its mesh file name, and whether it was new. The mesh
+/// is loaded under `limits` with its references confined to the bundle, and every texture is checked.
+/// Concurrent uploads, of the same files or not, each write their own temporary folder; the first rename
+/// wins and the others find the same content in place.
 pub fn store_bundle(
     root: &Path,
     files: &[(String, Vec<u8>)],
+    limits: &ReadLimits,
 ) -> Result<(String, String, bool), BundleError> {
+    let policy = ReadPolicy {
+        limits: *limits,
+        confine_references: true,
+    };
     let mesh = mesh_name(files)?;
     if let Some((_, b)) = files.iter().find(|(n, _)| n == MODEL_INFO) {
         let text = std::str::from_utf8(b).map_err(|_| bad(MODEL_INFO, "not UTF-8 text"))?;
@@ -144,7 +183,11 @@ pub fn store_bundle(
     }
     let io = |e: std::io::Error| bad("(store)", e.to_string());
     std::fs::create_dir_all(root).map_err(io)?;
-    let tmp = root.join(format!(".{id}.tmp-{}", std::process::id()));
+    let tmp = root.join(format!(
+        ".{id}.tmp-{}-{}",
+        std::process::id(),
+        UPLOAD_SEQ.fetch_add(1, Ordering::Relaxed)
+    ));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(io)?;
     let result = (|| {
@@ -153,16 +196,24 @@ pub fn store_bundle(
         }
         // The loader names the file by its temporary path; name it as uploaded.
         let named = |e: crate::objects::ObjectError| {
-            let text = e.to_string().replace(&tmp.display().to_string(), "");
+            let mut text = e.to_string().replace(&tmp.display().to_string(), "");
+            if let Ok(c) = tmp.canonicalize() {
+                text = text.replace(&c.display().to_string(), "");
+            }
             bad(&mesh, text.trim_start_matches('/').to_string())
         };
         if mesh == RECON_SET {
-            crate::objects::recon_set::load_recon_set(&tmp.join(RECON_SET)).map_err(named)?;
+            let set = crate::objects::recon_set::load_recon_set_with(&tmp.join(RECON_SET), &policy)
+                .map_err(named)?;
+            let meshes: Vec<&Mesh> = set.views.iter().map(|v| &v.mesh).collect();
+            check_textures(&tmp, &meshes, limits)?;
         } else {
-            load_mesh_file(&tmp.join(&mesh)).map_err(named)?;
+            let m = load_mesh_file_with(&tmp.join(&mesh), &policy).map_err(named)?;
+            check_textures(&tmp, &[&m], limits)?;
         }
+        sync_dir(&tmp).map_err(io)?;
         match std::fs::rename(&tmp, &dest) {
-            Ok(()) => Ok(()),
+            Ok(()) => sync_dir(root).map_err(io),
             // Uploaded at the same moment by someone else: the same content is already in place.
             Err(_) if dest.is_dir() => Ok(()),
             Err(e) => Err(io(e)),
@@ -200,6 +251,12 @@ pub fn stored_recon_set(root: &Path, id: &str) -> Option<PathBuf> {
     (stored_mesh_dir_valid(id) && p.is_file()).then_some(p)
 }
 
+/// The folder of stored object `id`, when `id` is a valid object id and the folder exists.
+pub fn stored_mesh_dir(root: &Path, id: &str) -> Option<PathBuf> {
+    let dir = root.join(id);
+    (stored_mesh_dir_valid(id) && dir.is_dir()).then_some(dir)
+}
+
 fn stored_mesh_dir_valid(id: &str) -> bool {
     id.len() == 17 && id.starts_with('o') && id[1..].chars().all(|c| c.is_ascii_hexdigit())
 }
@@ -230,10 +287,10 @@ mod tests {
     fn the_same_files_get_the_same_id_and_a_bad_mesh_leaves_nothing() {
         let dir = tempfile::tempdir().unwrap();
         let files = vec![("tri.obj".to_string(), tri_obj())];
-        let (id, mesh, new) = store_bundle(dir.path(), &files).unwrap();
+        let (id, mesh, new) = store_bundle(dir.path(), &files, &ReadLimits::DEFAULT).unwrap();
         assert!(new && mesh == "tri.obj" && id.len() == 17);
         assert_eq!(
-            store_bundle(dir.path(), &files).unwrap(),
+            store_bundle(dir.path(), &files, &ReadLimits::DEFAULT).unwrap(),
             (id.clone(), mesh, false)
         );
         assert_eq!(
@@ -251,7 +308,7 @@ mod tests {
         assert_ne!(bundle_id(&two), bundle_id(&files));
         // A corrupt mesh: refused, naming the file, and nothing stays.
         let bad_files = vec![("tri.obj".to_string(), b"v 0 0 0\nf 1 2 9\n".to_vec())];
-        let e = store_bundle(dir.path(), &bad_files).unwrap_err();
+        let e = store_bundle(dir.path(), &bad_files, &ReadLimits::DEFAULT).unwrap_err();
         assert_eq!(e.file, "tri.obj");
         let entries: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().collect();
         assert_eq!(entries.len(), 1, "only the good object is stored");

@@ -329,8 +329,8 @@ impl ObjectCard {
     /// Loads a card written by [`ObjectCard::to_npz`] / [`ObjectCard::to_json`].
     pub fn load(dir: &Path, obj_id: u32) -> Result<ObjectCard> {
         let (npz_path, json_path) = Self::paths(dir, obj_id);
-        let text =
-            std::fs::read_to_string(&json_path).map_err(|e| ObjectError::io(&json_path, e))?;
+        let text = crate::util::bounded_file::read_regular_text(&json_path)
+            .map_err(|e| ObjectError::io(&json_path, e))?;
         let js: CardJson = serde_json::from_str(&text).map_err(|e| {
             ObjectError::malformed(
                 &json_path,
@@ -347,7 +347,8 @@ impl ObjectCard {
                 ),
             ));
         }
-        let bytes = std::fs::read(&npz_path).map_err(|e| ObjectError::io(&npz_path, e))?;
+        let bytes = crate::util::bounded_file::read_regular(&npz_path)
+            .map_err(|e| ObjectError::io(&npz_path, e))?;
         let arrays =
             read_npz(&bytes).map_err(|e| ObjectError::malformed(&npz_path, "archive", e))?;
         let n = js.n;

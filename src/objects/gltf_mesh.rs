@@ -3,15 +3,22 @@
 
 use super::error::{ObjectError, Result};
 use super::mesh::Mesh;
+use crate::util::bounded_file::read_regular;
+use crate::util::file_reference::resolve_reference;
+use crate::util::read_limits::ReadPolicy;
 use glam::{DMat4, DVec3, Mat4};
 use std::path::Path;
 
-/// Reads a glTF or GLB file into one mesh (in the file's units; apply a scale to reach mm).
-pub fn read_gltf(path: &Path) -> Result<Mesh> {
-    let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
+/// Reads a glTF or GLB file into one mesh (in the file's units; apply a scale to reach mm) under
+/// `policy`: buffer and image URIs resolve through [`resolve_reference`] (confined in `serve`), the node
+/// graph must be a forest (a cycle or a node with two parents is refused, so traversal ends), and the
+/// vertex and face counts are checked against the limits.
+pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
+    let bytes =
+        crate::util::bounded_file::read_regular(path).map_err(|e| ObjectError::io(path, e))?;
+    check_primitive_accessors(path, &bytes)?;
     let gltf = gltf::Gltf::from_slice(&bytes)
         .map_err(|e| ObjectError::malformed(path, "document", e.to_string()))?;
-    let dir = path.parent().unwrap_or(Path::new("."));
     let mut buffers: Vec<Vec<u8>> = Vec::new();
     for b in gltf.document.buffers() {
         let data = match b.source() {
@@ -39,8 +46,13 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
                         )
                     })?
                 } else {
-                    let file = dir.join(uri);
-                    std::fs::read(&file).map_err(|e| ObjectError::io(file, e))?
+                    let at = format!("buffers[{}].uri", b.index());
+                    let uri = percent_decode(uri)
+                        .ok_or_else(|| ObjectError::malformed(path, &at, "bad %-escape"))?;
+                    let file = resolve_reference(path, &uri, policy.confine_references)
+                        .map_err(|e| ObjectError::malformed(path, &at, e.to_string()))?;
+                    read_regular(&file)
+                        .map_err(|e| ObjectError::malformed(path, &at, format!("`{uri}` {e}")))?
                 }
             }
         };
@@ -76,7 +88,18 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
             .map(|n| (n, DMat4::IDENTITY))
             .collect(),
     };
+    let node_count = gltf.document.nodes().len();
+    let mut reached = vec![false; node_count];
+    let (mut vertices, mut faces) = (0u64, 0u64);
     while let Some((node, parent)) = stack.pop() {
+        if std::mem::replace(&mut reached[node.index()], true) {
+            return Err(ObjectError::malformed(
+                path,
+                format!("nodes[{}]", node.index()),
+                "is reached twice: the node graph has a cycle or a node with two parents (glTF \
+                 requires a forest)",
+            ));
+        }
         let local = Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
         let world = parent * local;
         for child in node.children() {
@@ -91,6 +114,17 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
                 .read_positions()
                 .ok_or_else(|| ObjectError::malformed(path, &loc, "has no POSITION attribute"))?
                 .collect();
+            vertices += positions.len() as u64;
+            if vertices > policy.limits.max_vertices {
+                return Err(ObjectError::malformed(
+                    path,
+                    &loc,
+                    format!(
+                        "more than {} vertices in all (--max-vertices)",
+                        policy.limits.max_vertices
+                    ),
+                ));
+            }
             let base = mesh.positions.len() as u32;
             let n = positions.len() as u32;
             for p in &positions {
@@ -148,7 +182,12 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
                 {
                     if let gltf::image::Source::Uri { uri, .. } = info.texture().source().source() {
                         if !uri.starts_with("data:") {
-                            mesh.texture = Some(dir.join(uri));
+                            let at = format!("images[{}].uri", info.texture().source().index());
+                            let uri = percent_decode(uri)
+                                .ok_or_else(|| ObjectError::malformed(path, &at, "bad %-escape"))?;
+                            let file = resolve_reference(path, &uri, policy.confine_references)
+                                .map_err(|e| ObjectError::malformed(path, &at, e.to_string()))?;
+                            mesh.texture = Some(file);
                         }
                     }
                 }
@@ -157,6 +196,17 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
                 Some(i) => i.into_u32().collect(),
                 None => (0..n).collect(),
             };
+            faces += (idx.len() / 3) as u64;
+            if faces > policy.limits.max_faces {
+                return Err(ObjectError::malformed(
+                    path,
+                    &loc,
+                    format!(
+                        "more than {} faces in all (--max-faces)",
+                        policy.limits.max_faces
+                    ),
+                ));
+            }
             if let Some(bad) = idx.iter().find(|&&i| i >= n) {
                 return Err(ObjectError::malformed(
                     path,
@@ -210,6 +260,71 @@ pub fn read_gltf(path: &Path) -> Result<Mesh> {
     Ok(mesh)
 }
 
+/// Checks that every primitive's attribute, index and morph-target accessor exists, before `gltf`
+/// validates the document: gltf-json 1.4's validation indexes the POSITION accessor unchecked and
+/// panics on an out-of-range one.
+fn check_primitive_accessors(path: &Path, bytes: &[u8]) -> Result<()> {
+    let json: &[u8] = if bytes.starts_with(b"glTF") {
+        match gltf::Glb::from_slice(bytes) {
+            Ok(glb) => return check_root_accessors(path, &glb.json),
+            Err(e) => return Err(ObjectError::malformed(path, "document", e.to_string())),
+        }
+    } else {
+        bytes
+    };
+    check_root_accessors(path, json)
+}
+
+fn check_root_accessors(path: &Path, json: &[u8]) -> Result<()> {
+    let root = gltf::json::Root::from_slice(json)
+        .map_err(|e| ObjectError::malformed(path, "document", e.to_string()))?;
+    let n = root.accessors.len();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let targets = prim.targets.iter().flatten().flat_map(|t| {
+                [&t.positions, &t.normals, &t.tangents]
+                    .into_iter()
+                    .flatten()
+                    .map(|i| i.value())
+            });
+            let used = prim
+                .attributes
+                .values()
+                .map(|i| i.value())
+                .chain(prim.indices.iter().map(|i| i.value()))
+                .chain(targets);
+            for a in used {
+                if a >= n {
+                    return Err(ObjectError::malformed(
+                        path,
+                        format!("meshes[{m}].primitives[{p}]"),
+                        format!("refers to accessor {a}, but the file has {n}"),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Decodes the `%XX` escapes of a URI reference (glTF URIs are RFC 3986 references).
+fn percent_decode(uri: &str) -> Option<String> {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            let hex = std::str::from_utf8(b.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
 /// Standard base64 (RFC 4648, padding optional).
 fn decode_base64(s: &str) -> Option<Vec<u8>> {
     let mut out = Vec::with_capacity(s.len() * 3 / 4);
@@ -244,5 +359,7 @@ mod tests {
         assert_eq!(super::decode_base64("aGVsbG8=").unwrap(), b"hello");
         assert_eq!(super::decode_base64("AAEC").unwrap(), vec![0, 1, 2]);
         assert!(super::decode_base64("a*b").is_none());
+        assert_eq!(super::percent_decode("a%20b.bin").unwrap(), "a b.bin");
+        assert!(super::percent_decode("a%2").is_none());
     }
 }

@@ -178,7 +178,8 @@ pub fn parse_symmetries(
 
 /// Reads a BOP `models_info.json` (object id → info).
 pub fn read_models_info(path: &Path) -> Result<BTreeMap<u32, ModelInfo>> {
-    let text = std::fs::read_to_string(path).map_err(|e| ObjectError::io(path, e))?;
+    let text =
+        crate::util::bounded_file::read_regular_text(path).map_err(|e| ObjectError::io(path, e))?;
     parse_models_info(path, &text)
 }
 

@@ -2,20 +2,84 @@
 
 use super::error::{ObjectError, Result};
 use super::mesh::Mesh;
+use crate::util::bounded_file::read_regular;
+use crate::util::file_reference::resolve_reference;
+use crate::util::read_limits::{ReadLimits, ReadPolicy};
 use glam::DVec3;
-use std::path::Path;
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
 
-/// Reads an OBJ file; all groups are merged into one mesh, polygons triangulated. The first material
-/// with a diffuse texture (`map_Kd`) gives the texture; a material's `Kd` becomes the vertex colour.
-pub fn read_obj(path: &Path) -> Result<Mesh> {
-    let text = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
+/// Most `mtllib` files one OBJ may load (a file repeating one `mtllib` line loads it once).
+const MAX_MTL_FILES: usize = 64;
+
+/// Reads an OBJ file under `policy`; all groups are merged into one mesh, polygons triangulated. The first
+/// material with a diffuse texture (`map_Kd`) gives the texture; a material's `Kd` becomes the vertex
+/// colour. `mtllib` and `map_Kd` resolve through [`resolve_reference`] (confined in `serve`), and MTL
+/// files are opened only when they are regular files.
+pub fn read_obj(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
+    let text = read_regular(path).map_err(|e| ObjectError::io(path, e))?;
+    check_counts(path, &text, &policy.limits)?;
     let opts = tobj::LoadOptions {
         single_index: true,
         triangulate: true,
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, materials) = match tobj::load_obj(path, &opts) {
+    // The first refused reference (absolute, `..`, outside, not a regular file) fails the load; tobj only
+    // sees an empty material list for it.
+    let refused: RefCell<Option<ObjectError>> = RefCell::new(None);
+    let loaded: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
+    let material_loader = |name: &Path| -> tobj::MTLLoadResult {
+        let empty = || Ok((Vec::new(), Default::default()));
+        let reference = name.to_string_lossy();
+        let file = match resolve_reference(path, &reference, policy.confine_references) {
+            Ok(f) => f,
+            Err(e) if e.missing => return Err(tobj::LoadError::OpenFileFailed),
+            Err(e) => {
+                refused.borrow_mut().get_or_insert(ObjectError::malformed(
+                    path,
+                    "mtllib",
+                    e.to_string(),
+                ));
+                return empty();
+            }
+        };
+        let mut seen = loaded.borrow_mut();
+        if seen.contains(&file) {
+            return empty();
+        }
+        if seen.len() >= MAX_MTL_FILES {
+            refused.borrow_mut().get_or_insert(ObjectError::malformed(
+                path,
+                "mtllib",
+                format!("more than {MAX_MTL_FILES} material libraries"),
+            ));
+            return empty();
+        }
+        seen.push(file.clone());
+        match read_regular(&file) {
+            // tobj 4 panics on a colour line with fewer than three numbers: refuse those first.
+            Ok(bytes) if short_colour_line(&bytes) => Err(tobj::LoadError::MaterialParseError),
+            Ok(bytes) => tobj::load_mtl_buf(&mut std::io::Cursor::new(bytes)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                Err(tobj::LoadError::OpenFileFailed)
+            }
+            Err(e) => {
+                refused.borrow_mut().get_or_insert(ObjectError::malformed(
+                    path,
+                    "mtllib",
+                    format!("`{reference}` {e}"),
+                ));
+                empty()
+            }
+        }
+    };
+    let loaded_obj =
+        tobj::load_obj_buf(&mut std::io::Cursor::new(&text[..]), &opts, material_loader);
+    if let Some(e) = refused.into_inner() {
+        return Err(e);
+    }
+    let (models, materials) = match loaded_obj {
         Ok(r) => r,
         Err(e) => {
             let location = locate_obj_problem(&String::from_utf8_lossy(&text))
@@ -39,7 +103,9 @@ pub fn read_obj(path: &Path) -> Result<Mesh> {
         let kd = material.and_then(|mat| mat.diffuse);
         if mesh.texture.is_none() {
             if let Some(tex) = material.and_then(|mat| mat.diffuse_texture.as_ref()) {
-                mesh.texture = Some(path.parent().unwrap_or(Path::new(".")).join(tex));
+                let file = resolve_reference(path, tex, policy.confine_references)
+                    .map_err(|e| ObjectError::malformed(path, "map_Kd", e.to_string()))?;
+                mesh.texture = Some(file);
             }
         }
         for i in 0..nv {
@@ -91,6 +157,41 @@ pub fn read_obj(path: &Path) -> Result<Mesh> {
     }
     mesh.finish(path)?;
     Ok(mesh)
+}
+
+/// Whether an MTL has a `Ka`/`Kd`/`Ks`/`Ke` line without three numbers (tobj would panic on it).
+fn short_colour_line(mtl: &[u8]) -> bool {
+    String::from_utf8_lossy(mtl).lines().any(|line| {
+        let mut w = line.split_whitespace();
+        matches!(w.next(), Some("Ka" | "Kd" | "Ks" | "Ke"))
+            && w.take(3).filter(|t| t.parse::<f32>().is_ok()).count() < 3
+    })
+}
+
+/// Counts `v` and `f` lines against the mesh limits before `tobj` builds anything.
+fn check_counts(path: &Path, text: &[u8], limits: &ReadLimits) -> Result<()> {
+    let (mut v, mut f) = (0u64, 0u64);
+    for line in text.split(|&b| b == b'\n') {
+        let line = line.trim_ascii_start();
+        if line.starts_with(b"v ") || line.starts_with(b"v\t") {
+            v += 1;
+        } else if line.starts_with(b"f ") || line.starts_with(b"f\t") {
+            f += 1;
+        }
+    }
+    for (n, cap, what, flag) in [
+        (v, limits.max_vertices, "vertices", "--max-vertices"),
+        (f, limits.max_faces, "faces", "--max-faces"),
+    ] {
+        if n > cap {
+            return Err(ObjectError::malformed(
+                path,
+                "file",
+                format!("{n} {what}, more than this reader's limit of {cap} ({flag})"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Finds the first line `tobj` would reject and says why (tobj's errors carry no line numbers).

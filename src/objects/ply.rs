@@ -4,6 +4,9 @@
 
 use super::error::{ObjectError, Result};
 use super::mesh::Mesh;
+use crate::util::bounded_file::read_regular;
+use crate::util::file_reference::resolve_reference;
+use crate::util::read_limits::{ReadLimits, ReadPolicy};
 use glam::DVec3;
 use std::path::Path;
 
@@ -398,16 +401,70 @@ enum VertexSlot {
     Skip,
 }
 
-/// Reads a PLY mesh. Polygons are triangulated as fans; other elements are skipped.
-pub fn read_ply(path: &Path) -> Result<Mesh> {
-    let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
-    parse_ply(path, &bytes)
+/// Reads a PLY mesh under `policy` (limits, confinement of `comment TextureFile`). Polygons are
+/// triangulated as fans; other elements are skipped.
+pub fn read_ply(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
+    let bytes = read_regular(path).map_err(|e| ObjectError::io(path, e))?;
+    parse_ply(path, &bytes, policy)
+}
+
+/// The fewest body bytes one record of `el` can take: binary, its scalars and list counts (a list may be
+/// empty); ASCII, one character and a separator per property.
+fn min_record_bytes(el: &Element, format: Format) -> u64 {
+    match format {
+        Format::Ascii => 2 * el.props.len().max(1) as u64,
+        Format::BinaryLittle | Format::BinaryBig => el
+            .props
+            .iter()
+            .map(|p| match p {
+                Property::Scalar { ty, .. } => ty.size() as u64,
+                Property::List { count, .. } => count.size() as u64,
+            })
+            .sum::<u64>(),
+    }
+}
+
+/// Checks the header's counts against the mesh limits and against the bytes present, before anything is
+/// reserved: a header that declares more records than the body can hold is refused.
+fn check_counts(path: &Path, header: &Header, body_len: u64, limits: &ReadLimits) -> Result<()> {
+    let mut need = 0u64;
+    for el in &header.elements {
+        let (cap, flag) = match el.name.as_str() {
+            "vertex" => (limits.max_vertices, "--max-vertices"),
+            "face" => (limits.max_faces, "--max-faces"),
+            _ => (u64::MAX, ""),
+        };
+        if el.count as u64 > cap {
+            return Err(ObjectError::malformed(
+                path,
+                "header",
+                format!(
+                    "element `{}` declares {} records, more than this reader's limit of {cap} ({flag})",
+                    el.name, el.count
+                ),
+            ));
+        }
+        need = need
+            .saturating_add((el.count as u64).saturating_mul(min_record_bytes(el, header.format)));
+    }
+    if need > body_len + 1 {
+        return Err(ObjectError::malformed(
+            path,
+            "header",
+            format!(
+                "the header's element counts need at least {need} bytes of data but the file has {body_len} \
+                 after the header (truncated, or the counts are too large)"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Parses PLY bytes; `path` names the file in errors and anchors `comment TextureFile`.
-pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Mesh> {
+pub fn parse_ply(path: &Path, bytes: &[u8], policy: &ReadPolicy) -> Result<Mesh> {
     let header = parse_header(path, bytes)?;
     let body_bytes = &bytes[header.body_start..];
+    check_counts(path, &header, body_bytes.len() as u64, &policy.limits)?;
     let mut body: Box<dyn Body> = match header.format {
         Format::Ascii => {
             let text = std::str::from_utf8(body_bytes).map_err(|e| {
@@ -663,7 +720,9 @@ pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         mesh.uvs = Some(uvs);
     }
     if let Some(tex) = header.texture_file {
-        mesh.texture = Some(path.parent().unwrap_or(Path::new(".")).join(tex));
+        let file = resolve_reference(path, &tex, policy.confine_references)
+            .map_err(|e| ObjectError::malformed(path, "comment TextureFile", e.to_string()))?;
+        mesh.texture = Some(file);
     }
     mesh.finish(path)?;
     Ok(mesh)

@@ -21,7 +21,7 @@
 use super::error::{ObjectError, Result};
 use super::mesh::{bbox_of, Mesh};
 use super::model_info::{exact_diameter, parse_symmetries, RawContinuous, ROTATION_TOLERANCE};
-use super::source::{load_mesh_file, sha256_hex};
+use super::source::sha256_hex;
 use crate::geometry::nearest_view::view_direction;
 use crate::geometry::pose::{mat3_from_row_major, orthonormality_error};
 use crate::geometry::Symmetries;
@@ -230,12 +230,34 @@ pub fn manifest_meshes(bytes: &[u8]) -> std::result::Result<Vec<PathBuf>, String
     Ok(raw.views.into_iter().map(|v| v.mesh).collect())
 }
 
-/// Reads and validates a reconstruction set manifest and its meshes (transformed into the object frame).
+/// Reads and validates a reconstruction set manifest and its meshes (transformed into the object frame),
+/// under the process's read policy.
 pub fn load_recon_set(path: &Path) -> Result<ReconSet> {
-    let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
+    load_recon_set_with(path, &crate::util::read_limits::ReadPolicy::current())
+}
+
+/// [`load_recon_set`] under `policy`: confined, each mesh must resolve (after symlinks) inside the
+/// manifest's folder, as the files a mesh refers to must.
+pub fn load_recon_set_with(
+    path: &Path,
+    policy: &crate::util::read_limits::ReadPolicy,
+) -> Result<ReconSet> {
+    use crate::util::bounded_file::read_regular;
+    let bytes = read_regular(path).map_err(|e| ObjectError::io(path, e))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
     parse_recon_set(path, &bytes, |p| {
-        let bytes = std::fs::read(p).map_err(|e| ObjectError::io(p, e))?;
-        Ok((load_mesh_file(p)?, sha256_hex(&bytes)))
+        let file = if policy.confine_references {
+            let rel = p.strip_prefix(dir).unwrap_or(p).to_string_lossy();
+            crate::util::file_reference::resolve_reference(path, &rel, true)
+                .map_err(|e| ObjectError::malformed(path, "views", e.to_string()))?
+        } else {
+            p.to_path_buf()
+        };
+        let bytes = read_regular(&file).map_err(|e| ObjectError::io(p, e))?;
+        Ok((
+            crate::objects::source::load_mesh_file_with(&file, policy)?,
+            sha256_hex(&bytes),
+        ))
     })
 }
 

@@ -8,6 +8,8 @@ use super::gltf_mesh::read_gltf;
 use super::mesh::Mesh;
 use super::obj::read_obj;
 use super::ply::{read_ply, write_ply_binary};
+use crate::util::bounded_file::read_regular;
+use crate::util::read_limits::ReadPolicy;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
@@ -66,7 +68,7 @@ impl MeshSource {
     pub fn load(&self) -> Result<LoadedMesh> {
         let (mesh, bytes) = match self {
             MeshSource::Cad { path, .. } => {
-                let bytes = std::fs::read(path).map_err(|e| ObjectError::io(path, e))?;
+                let bytes = read_regular(path).map_err(|e| ObjectError::io(path, e))?;
                 (self.mesh()?, bytes)
             }
             MeshSource::Builtin(b) => {
@@ -101,16 +103,21 @@ impl MeshSource {
     }
 }
 
-/// Loads a mesh by its extension: `.ply`, `.obj`, `.gltf`, `.glb`.
+/// Loads a mesh by its extension: `.ply`, `.obj`, `.gltf`, `.glb`, under the process's read policy.
 pub fn load_mesh_file(path: &Path) -> Result<Mesh> {
+    load_mesh_file_with(path, &ReadPolicy::current())
+}
+
+/// [`load_mesh_file`] under an explicit policy (limits, confinement of the files a mesh refers to).
+pub fn load_mesh_file_with(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
     match ext.as_str() {
-        "ply" => read_ply(path),
-        "obj" => read_obj(path),
-        "gltf" | "glb" => read_gltf(path),
+        "ply" => read_ply(path, policy),
+        "obj" => read_obj(path, policy),
+        "gltf" | "glb" => read_gltf(path, policy),
         other => Err(ObjectError::unusable(
             path,
             format!("unsupported mesh format `.{other}` (expected .ply, .obj, .gltf or .glb)"),

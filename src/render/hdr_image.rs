@@ -77,12 +77,22 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
             ))
         }
     };
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(format!("image size {w}x{h} out of range (1 to 16384)"));
-    }
+    crate::util::read_limits::ReadPolicy::current()
+        .limits
+        .check_image(w as u64, h as u64)?;
     let data = &bytes[at..];
+    // Every scanline takes at least 4 bytes (flat pixel, or the run-length header plus runs of at most
+    // 127 per channel): a header that declares more rows than the data can hold is refused before the
+    // pixels are allocated.
+    let min_row = 4.max(4 + 8 * (w as u64).div_ceil(127)).min(4 * w as u64);
+    if (h as u64).saturating_mul(min_row.max(1)) > data.len() as u64 {
+        return Err(format!(
+            "the header declares {w}x{h} pixels but only {} bytes of pixel data follow (truncated?)",
+            data.len()
+        ));
+    }
     let mut pos = 0;
-    let mut rgb = Vec::with_capacity((w * h) as usize);
+    let mut rgb = Vec::with_capacity((w as usize) * (h as usize));
     let mut scan = vec![[0u8; 4]; w as usize];
     let byte = |pos: &mut usize| -> Result<u8, String> {
         let b = *data.get(*pos).ok_or("truncated pixel data")?;
@@ -144,7 +154,8 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
 
 /// Reads a Radiance HDR file.
 pub fn read_hdr(path: &Path) -> Result<EquirectMap, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let bytes = crate::util::bounded_file::read_regular(path)
+        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     decode_hdr(&bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 

@@ -1,4 +1,5 @@
-//! The one error type of the HTTP layer: a status and a JSON body `{"error": ..., "field": ...}`.
+//! The one error type of the HTTP layer: a status and a JSON body `{"code": ..., "error": ..., "field":
+//! ...}`; `code` is stable and machine-readable (see [`ApiError::code`]), `error` is for people.
 //! Internal errors are answered `{"error": "internal error", "request_id": ...}`; their details travel in
 //! a response extension to the request middleware, which logs them with the request id.
 
@@ -12,6 +13,10 @@ pub struct ApiError {
     pub status: StatusCode,
     pub message: String,
     pub field: Option<String>,
+    /// Overrides the code derived from the status.
+    pub code: Option<&'static str>,
+    /// `Retry-After` seconds (429).
+    pub retry_after_s: Option<u64>,
 }
 
 /// The details of an internal error, for the log only.
@@ -24,6 +29,8 @@ impl ApiError {
             status,
             message: message.into(),
             field: None,
+            code: None,
+            retry_after_s: None,
         }
     }
 
@@ -32,6 +39,38 @@ impl ApiError {
             status,
             message: message.into(),
             field: Some(field.to_string()),
+            code: None,
+            retry_after_s: None,
+        }
+    }
+
+    pub fn with_code(mut self, code: &'static str) -> ApiError {
+        self.code = Some(code);
+        self
+    }
+
+    /// The stable code: the override, else one per status.
+    pub fn code(&self) -> &'static str {
+        if let Some(c) = self.code {
+            return c;
+        }
+        match self.status {
+            StatusCode::BAD_REQUEST => "bad_request",
+            StatusCode::UNAUTHORIZED => "unauthorized",
+            StatusCode::FORBIDDEN => "forbidden",
+            StatusCode::NOT_FOUND => "not_found",
+            StatusCode::METHOD_NOT_ALLOWED => "method_not_allowed",
+            StatusCode::CONFLICT => "conflict",
+            StatusCode::PAYLOAD_TOO_LARGE => "too_large",
+            StatusCode::UNSUPPORTED_MEDIA_TYPE => "unsupported_media_type",
+            StatusCode::RANGE_NOT_SATISFIABLE => "range_not_satisfiable",
+            StatusCode::UNPROCESSABLE_ENTITY => "invalid",
+            StatusCode::TOO_MANY_REQUESTS => "busy",
+            StatusCode::REQUEST_TIMEOUT => "timeout",
+            StatusCode::INSUFFICIENT_STORAGE => "insufficient_storage",
+            StatusCode::SERVICE_UNAVAILABLE => "unavailable",
+            s if s.is_server_error() => "internal",
+            _ => "error",
         }
     }
 }
@@ -49,6 +88,20 @@ impl From<ServiceError> for ApiError {
                 ApiError::field(StatusCode::FORBIDDEN, &field, message)
             }
             ServiceError::NotFound(m) => ApiError::new(StatusCode::NOT_FOUND, m),
+            ServiceError::Conflict { field, message } => {
+                ApiError::field(StatusCode::CONFLICT, &field, message)
+            }
+            ServiceError::InsufficientStorage(m) => {
+                ApiError::new(StatusCode::INSUFFICIENT_STORAGE, m)
+            }
+            ServiceError::Busy {
+                message,
+                retry_after_s,
+            } => {
+                let mut e = ApiError::new(StatusCode::TOO_MANY_REQUESTS, message);
+                e.retry_after_s = Some(retry_after_s);
+                e
+            }
             ServiceError::Internal(m) => ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, m),
         }
     }
@@ -56,19 +109,30 @@ impl From<ServiceError> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        if self.status.is_server_error() {
+        let code = self.code();
+        if self.status.is_server_error()
+            && self.status != StatusCode::INSUFFICIENT_STORAGE
+            && self.status != StatusCode::SERVICE_UNAVAILABLE
+        {
             let mut r = (
                 self.status,
-                axum::Json(serde_json::json!({ "error": "internal error" })),
+                axum::Json(serde_json::json!({ "code": code, "error": "internal error" })),
             )
                 .into_response();
             r.extensions_mut().insert(InternalDetail(self.message));
             return r;
         }
-        let mut body = serde_json::json!({ "error": self.message });
+        let mut body = serde_json::json!({ "code": code, "error": self.message });
         if let Some(f) = self.field {
             body["field"] = serde_json::Value::String(f);
         }
-        (self.status, axum::Json(body)).into_response()
+        let mut r = (self.status, axum::Json(body)).into_response();
+        if let Some(s) = self.retry_after_s {
+            r.headers_mut().insert(
+                axum::http::header::RETRY_AFTER,
+                axum::http::HeaderValue::from(s),
+            );
+        }
+        r
     }
 }

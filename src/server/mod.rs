@@ -4,9 +4,10 @@
 //! `/metrics`, and logs internal errors with the request id (clients only see "internal error").
 
 pub mod error;
+pub mod listen;
 pub mod range;
 
-use crate::jobs::service::Service;
+use crate::jobs::service::{ReportState, Service};
 use crate::jobs::store::{JobRecord, JobState};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
@@ -14,7 +15,7 @@ use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
+use axum::routing::{delete, get, post};
 use axum::{Json, Router};
 use error::{ApiError, InternalDetail};
 use range::{parse_range, RangeRequest};
@@ -39,7 +40,8 @@ pub struct HttpMetrics {
 #[derive(Clone)]
 pub struct AppState {
     pub service: Arc<Service>,
-    /// Accepted bearer tokens; empty = no authentication (loopback only, checked at start).
+    /// Accepted bearer tokens; empty = no authentication (loopback only, checked at start, and then
+    /// every request's `Host` must be a loopback name: no DNS rebinding).
     pub tokens: Arc<Vec<String>>,
     pub metrics: Arc<HttpMetrics>,
 }
@@ -51,16 +53,14 @@ pub fn router(state: AppState, body_limit: usize, upload_limit: usize) -> Router
             "/v1/objects",
             post(upload_object).layer(DefaultBodyLimit::max(upload_limit)),
         )
+        .route("/v1/objects/{id}", delete(delete_object))
         .route("/v1/jobs", get(list_jobs).post(create_job))
         .route("/v1/reports/visibility", post(create_report))
         .route("/v1/reports/{id}", get(get_report))
         .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
         .route("/v1/jobs/{id}/shards", get(list_shards))
         .route("/v1/jobs/{id}/shards/{n}", get(download_shard))
-        .route(
-            "/healthz",
-            get(|| async { Json(serde_json::json!({"status": "ok"})) }),
-        )
+        .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
         .route(
             "/openapi.json",
@@ -77,21 +77,68 @@ pub fn router(state: AppState, body_limit: usize, upload_limit: usize) -> Router
 
 static REQUEST_SEQ: AtomicU64 = AtomicU64::new(1);
 
-/// Request id, authentication, latency, and logging of internal errors.
+/// Whether a `Host` header names this machine's loopback interface (`localhost`, `127.x.y.z`, `[::1]`,
+/// with or without a port).
+fn is_loopback_host(host: &str) -> bool {
+    let name = if let Some(rest) = host.strip_prefix('[') {
+        match rest.split_once(']') {
+            Some((inner, tail)) if tail.is_empty() || tail.starts_with(':') => inner,
+            _ => return false,
+        }
+    } else {
+        host.rsplit_once(':').map_or(host, |(h, port)| {
+            if port.chars().all(|c| c.is_ascii_digit()) {
+                h
+            } else {
+                host
+            }
+        })
+    };
+    name.eq_ignore_ascii_case("localhost")
+        || name
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The token of an `Authorization: Bearer <token>` header (the scheme in any case).
+fn bearer_token(value: &str) -> Option<&str> {
+    let (scheme, token) = value.trim().split_once(' ')?;
+    scheme.eq_ignore_ascii_case("bearer").then(|| token.trim())
+}
+
+/// Request id, loopback `Host` rule, authentication, latency, the request id in every error body, and
+/// logging of internal errors.
 async fn around_request(State(state): State<AppState>, req: Request, next: Next) -> Response {
     let t0 = std::time::Instant::now();
     let id = format!("req-{}", REQUEST_SEQ.fetch_add(1, Ordering::Relaxed));
     let path = req.uri().path().to_string();
+    let method = req.method().clone();
     let open = path == "/healthz";
+    let host = req
+        .headers()
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .or_else(|| req.uri().authority().map(|a| a.as_str()))
+        .unwrap_or("");
+    let host_ok = !state.tokens.is_empty() || is_loopback_host(host);
     let authorised = open
         || state.tokens.is_empty()
         || req
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .is_some_and(|t| state.tokens.iter().any(|k| constant_time_eq(k, t.trim())));
-    let mut response = if authorised {
+            .and_then(bearer_token)
+            .is_some_and(|t| state.tokens.iter().any(|k| constant_time_eq(k, t)));
+    let mut response = if !host_ok {
+        ApiError::field(
+            StatusCode::FORBIDDEN,
+            "Host",
+            "this server has no tokens and answers only requests addressed to a loopback name \
+             (localhost, 127.0.0.1, [::1]); give it --tokens to serve other names",
+        )
+        .with_code("host_not_allowed")
+        .into_response()
+    } else if authorised {
         next.run(req).await
     } else {
         let mut r = ApiError::new(
@@ -104,11 +151,10 @@ async fn around_request(State(state): State<AppState>, req: Request, next: Next)
         r
     };
     if let Some(InternalDetail(detail)) = response.extensions_mut().remove::<InternalDetail>() {
-        eprintln!("serve: {id} {path}: internal error: {detail}");
-        *response.body_mut() = Body::from(
-            serde_json::json!({"error": "internal error", "request_id": id}).to_string(),
-        );
-        response.headers_mut().remove(header::CONTENT_LENGTH);
+        eprintln!("serve: {id} {method} {path}: internal error: {detail}");
+    }
+    if response.status().is_client_error() || response.status().is_server_error() {
+        response = with_request_id(response, &id).await;
     }
     if let Ok(v) = HeaderValue::from_str(&id) {
         response.headers_mut().insert("x-request-id", v);
@@ -126,12 +172,76 @@ async fn around_request(State(state): State<AppState>, req: Request, next: Next)
     response
 }
 
+/// Adds `request_id` to a JSON error body (error bodies are small; others pass unchanged).
+async fn with_request_id(response: Response, id: &str) -> Response {
+    let is_json = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
+    if !is_json {
+        return response;
+    }
+    let (mut parts, body) = response.into_parts();
+    let Ok(bytes) = axum::body::to_bytes(body, 1 << 16).await else {
+        return Response::from_parts(parts, Body::empty());
+    };
+    let body = match serde_json::from_slice::<serde_json::Value>(&bytes) {
+        Ok(serde_json::Value::Object(mut m)) => {
+            m.insert(
+                "request_id".into(),
+                serde_json::Value::String(id.to_string()),
+            );
+            parts.headers.remove(header::CONTENT_LENGTH);
+            Body::from(serde_json::Value::Object(m).to_string())
+        }
+        _ => Body::from(bytes),
+    };
+    Response::from_parts(parts, body)
+}
+
+/// Compares two tokens in time that depends on neither's content nor length: their SHA-256 digests are
+/// compared without an early exit.
 fn constant_time_eq(a: &str, b: &str) -> bool {
-    a.len() == b.len()
-        && a.bytes()
-            .zip(b.bytes())
-            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
-            == 0
+    use sha2::{Digest, Sha256};
+    let (x, y) = (Sha256::digest(a.as_bytes()), Sha256::digest(b.as_bytes()));
+    x.iter()
+        .zip(y.iter())
+        .fold(0u8, |acc, (p, q)| acc | (p ^ q))
+        == 0
+}
+
+/// The media type of a request (`type/subtype` in lower case, parameters dropped), or `None`.
+fn media_type(headers: &HeaderMap) -> Option<String> {
+    let v = headers.get(header::CONTENT_TYPE)?.to_str().ok()?;
+    Some(v.split(';').next()?.trim().to_ascii_lowercase())
+}
+
+/// Accepts only the documented media types of an operation (415 otherwise, also when none is given).
+fn require_media_type(headers: &HeaderMap, allowed: &[&str]) -> Result<String, ApiError> {
+    match media_type(headers) {
+        Some(t) if allowed.contains(&t.as_str()) => Ok(t),
+        got => Err(ApiError::field(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "Content-Type",
+            format!(
+                "expected {}, got {}",
+                allowed.join(" or "),
+                got.as_deref().unwrap_or("no Content-Type")
+            ),
+        )),
+    }
+}
+
+async fn healthz(State(state): State<AppState>) -> Response {
+    if state.service.worker_alive() {
+        Json(serde_json::json!({"status": "ok", "worker": "running"})).into_response()
+    } else {
+        (
+            StatusCode::SERVICE_UNAVAILABLE,
+            Json(serde_json::json!({"status": "unavailable", "worker": "stopped"})),
+        )
+            .into_response()
+    }
 }
 
 /// Runs a service call off the async threads (SQLite, file writes, mesh loading, reports).
@@ -186,16 +296,8 @@ async fn create_job(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
+    require_media_type(&headers, &["application/json"])?;
     let body = body.map_err(body_error)?;
-    if let Some(ct) = headers.get(header::CONTENT_TYPE) {
-        if !ct.to_str().unwrap_or("").starts_with("application/json") {
-            return Err(ApiError::field(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "(body)",
-                "send the job spec as application/json",
-            ));
-        }
-    }
     let service = state.service.clone();
     let job = blocking(move || service.submit(&body)).await?;
     let location = format!("/v1/jobs/{}", job.id);
@@ -206,25 +308,46 @@ async fn create_job(
     Ok(r)
 }
 
+/// `POST /v1/reports/visibility`: 202 with the report's id and a `Location` (the computation runs off
+/// the request path), or 200 when the same report is already done.
 async fn create_report(
     State(state): State<AppState>,
+    headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
+    require_media_type(&headers, &["application/json"])?;
     let body = body.map_err(body_error)?;
     let service = state.service.clone();
-    let (id, new) = blocking(move || service.visibility_report(&body)).await?;
-    Ok((
-        created_or_ok(new),
-        Json(serde_json::json!({
-            "id": id,
-            "links": {
-                "json": format!("/v1/reports/{id}?format=json"),
-                "markdown": format!("/v1/reports/{id}?format=md"),
-                "svg": format!("/v1/reports/{id}?format=svg"),
-            },
-        })),
-    )
-        .into_response())
+    let (id, report) = blocking(move || service.start_visibility_report(&body)).await?;
+    let status = match report {
+        ReportState::Done => StatusCode::OK,
+        _ => StatusCode::ACCEPTED,
+    };
+    let mut r = (status, Json(report_view(&id, &report))).into_response();
+    if let Ok(v) = HeaderValue::from_str(&format!("/v1/reports/{id}")) {
+        r.headers_mut().insert(header::LOCATION, v);
+    }
+    Ok(r)
+}
+
+/// A report's state as the API shows it.
+fn report_view(id: &str, state: &ReportState) -> serde_json::Value {
+    let (name, error) = match state {
+        ReportState::Running => ("running", None),
+        ReportState::Done => ("done", None),
+        ReportState::Failed(e) => ("failed", Some(e.clone())),
+    };
+    serde_json::json!({
+        "id": id,
+        "state": name,
+        "error": error,
+        "links": {
+            "self": format!("/v1/reports/{id}"),
+            "json": format!("/v1/reports/{id}?format=json"),
+            "markdown": format!("/v1/reports/{id}?format=md"),
+            "svg": format!("/v1/reports/{id}?format=svg"),
+        },
+    })
 }
 
 #[derive(serde::Deserialize)]
@@ -252,6 +375,24 @@ async fn get_report(
             ))
         }
     };
+    match state.service.report_state(&id) {
+        None => {
+            return Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("no report {id}"),
+            ))
+        }
+        Some(ReportState::Done) => {}
+        Some(other @ ReportState::Running) => {
+            return Ok((StatusCode::ACCEPTED, Json(report_view(&id, &other))).into_response())
+        }
+        Some(ReportState::Failed(e)) => {
+            return Err(
+                ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, "models", e)
+                    .with_code("report_failed"),
+            )
+        }
+    }
     let bytes = state.service.report_file(&id, file)?;
     Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
 }
@@ -271,25 +412,12 @@ async fn upload_object(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let Query(q) = query.map_err(query_error)?;
+    let kind = require_media_type(&headers, &["application/x-tar", "application/octet-stream"])?;
     let body = body.map_err(body_error)?;
-    let is_tar = headers
-        .get(header::CONTENT_TYPE)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.starts_with("application/x-tar"));
-    let files = if is_tar {
-        // `tar cf` of a folder or of `./name` adds directory entries and `./` prefixes: drop them.
-        crate::util::tar::read_tar(&body)
-            .map_err(|e| {
-                ApiError::field(
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                    "(body)",
-                    format!("not a tar: {e}"),
-                )
-            })?
-            .into_iter()
-            .filter(|(n, _)| !n.ends_with('/'))
-            .map(|(n, b)| (n.strip_prefix("./").map(str::to_string).unwrap_or(n), b))
-            .collect()
+    let files = if kind == "application/x-tar" {
+        // Folders and `./` prefixes are dropped; links, devices and FIFOs are refused by name.
+        crate::util::upload_tar::read_bundle_tar(&body, crate::objects::bundle::MAX_FILES)
+            .map_err(|e| ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, &e.member, e.message))?
     } else {
         let name = q.filename.ok_or_else(|| {
             ApiError::field(
@@ -359,11 +487,41 @@ async fn get_job(
     Ok(Json(job_view(&state.service.job(&id)?)))
 }
 
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DeleteQuery {
+    #[serde(default)]
+    purge: Option<bool>,
+}
+
+/// `DELETE /v1/jobs/{id}`: cancels an active job; `?purge=true` deletes a finished one with its files.
 async fn cancel_job(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    query: Result<Query<DeleteQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<serde_json::Value>, ApiError> {
-    Ok(Json(job_view(&state.service.cancel(&id)?)))
+    let Query(q) = query.map_err(query_error)?;
+    let service = state.service.clone();
+    if q.purge == Some(true) {
+        let job = blocking(move || service.purge(&id)).await?;
+        let mut v = job_view(&job);
+        v["purged"] = serde_json::Value::Bool(true);
+        return Ok(Json(v));
+    }
+    Ok(Json(job_view(
+        &blocking(move || service.cancel(&id)).await?,
+    )))
+}
+
+/// `DELETE /v1/objects/{id}`: deletes an uploaded object no queued or running job uses.
+async fn delete_object(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let service = state.service.clone();
+    let rid = id.clone();
+    blocking(move || service.delete_object(&rid)).await?;
+    Ok(Json(serde_json::json!({"id": id, "deleted": true})))
 }
 
 async fn list_shards(

@@ -2,9 +2,14 @@
 //! atomic writes, canonical tars, peak memory and SIMD dispatch.
 
 pub mod atomic;
+pub mod bounded_file;
+pub mod capped_alloc;
+pub mod file_reference;
 pub mod image_file;
 pub mod npz;
 pub mod peak_memory;
 pub mod png_frame;
+pub mod read_limits;
 pub mod simd;
 pub mod tar;
+pub mod upload_tar;

@@ -175,9 +175,13 @@ impl Array {
                     .map_err(|_| format!("bad shape entry {s}"))
             })
             .collect::<Result<_, _>>()?;
-        let n: usize = shape.iter().product::<usize>() * dtype.size();
-        let data = bytes
-            .get(start + hlen..start + hlen + n)
+        let n = shape
+            .iter()
+            .try_fold(dtype.size(), |acc, &d| acc.checked_mul(d))
+            .ok_or("the shape's size overflows")?;
+        let data = (start + hlen)
+            .checked_add(n)
+            .and_then(|end| bytes.get(start + hlen..end))
             .ok_or_else(|| format!("truncated data: expected {n} bytes"))?
             .to_vec();
         Ok(Array { dtype, shape, data })
@@ -313,8 +317,10 @@ pub fn read_npz(bytes: &[u8]) -> Result<BTreeMap<String, Array>, String> {
             return Err(format!("entry {name}: bad local header"));
         }
         let start = lo + 30 + u16_at(bytes, lo + 26)? as usize + u16_at(bytes, lo + 28)? as usize;
-        let data = bytes
-            .get(start..start + csize as usize)
+        let data = usize::try_from(csize)
+            .ok()
+            .and_then(|c| start.checked_add(c))
+            .and_then(|end| bytes.get(start..end))
             .ok_or_else(|| format!("entry {name} is truncated"))?;
         let arr = Array::from_npy(data).map_err(|e| format!("entry {name}: {e}"))?;
         out.insert(name.trim_end_matches(".npy").to_string(), arr);
@@ -341,5 +347,14 @@ mod tests {
         assert_eq!(back["c"].shape, vec![0]);
         // Canonical: the same input gives the same bytes.
         assert_eq!(z, write_npz(&[("a", &a), ("b", &b), ("c", &c)]));
+        // Every byte bit-flipped and every truncation: an error or a value, never a panic.
+        for i in 0..z.len() {
+            for bit in [0x01u8, 0x10, 0x80] {
+                let mut m = z.clone();
+                m[i] ^= bit;
+                let _ = read_npz(&m);
+            }
+            let _ = read_npz(&z[..i]);
+        }
     }
 }

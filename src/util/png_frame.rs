@@ -11,7 +11,14 @@ pub fn decode_png_frame(
     let mut reader = dec
         .read_info()
         .map_err(|e| format!("not a valid PNG: {e}"))?;
-    let mut buf = vec![0u8; reader.output_buffer_size()];
+    let (w, h) = (reader.info().width, reader.info().height);
+    crate::util::read_limits::ReadPolicy::current()
+        .limits
+        .check_image(w as u64, h as u64)?;
+    let mut buf = Vec::new();
+    buf.try_reserve_exact(reader.output_buffer_size())
+        .map_err(|_| format!("a {w}x{h} PNG does not fit in memory"))?;
+    buf.resize(reader.output_buffer_size(), 0);
     let info = reader
         .next_frame(&mut buf)
         .map_err(|e| format!("corrupt PNG data: {e}"))?;

@@ -1,0 +1,81 @@
+//! `check-input KIND FILE` (a hidden command, for the hostile-input suite and for users who want to know
+//! whether a file would be accepted): runs one reader of untrusted bytes on one file, under the process's
+//! read policy, and says what it read or why it refused the file. The suite runs it in a child process
+//! per case, with a time limit and a cap on live heap bytes (`VAPO_MAX_LIVE_BYTES`): a reader must
+//! answer with an error, never panic, abort or hang.
+
+use crate::util::bounded_file::read_regular;
+use crate::util::read_limits::ReadPolicy;
+use std::path::Path;
+
+/// The readers `check-input` can run.
+pub const KINDS: [&str; 12] = [
+    "mesh",
+    "image",
+    "hdr",
+    "exr",
+    "tar",
+    "npz",
+    "spec",
+    "recon",
+    "models-info",
+    "depth-png",
+    "mask-png",
+    "bundle",
+];
+
+/// Runs reader `kind` on `path` under `policy`; `Ok` holds a one-line summary, `Err` the reader's error.
+pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<String, String> {
+    let bytes = || read_regular(path).map_err(|e| format!("{}: cannot read: {e}", path.display()));
+    match kind {
+        "mesh" => crate::objects::source::load_mesh_file_with(path, policy)
+            .map(|m| {
+                format!(
+                    "mesh: {} vertices, {} triangles",
+                    m.positions.len(),
+                    m.triangles.len()
+                )
+            })
+            .map_err(|e| e.to_string()),
+        "image" => crate::util::image_file::read_rgba_with(path, &policy.limits)
+            .map(|i| format!("image: {}x{}", i.width, i.height)),
+        "hdr" => crate::render::hdr_image::read_hdr(path)
+            .map(|m| format!("hdr: {}x{}", m.width, m.height)),
+        "exr" => crate::dataset::depth_exr::decode_depth_exr(&bytes()?)
+            .map(|(w, h, _)| format!("exr: {w}x{h}")),
+        "tar" => crate::util::upload_tar::read_bundle_tar(&bytes()?, 64)
+            .map(|f| format!("tar: {} files", f.len()))
+            .map_err(|e| e.to_string()),
+        "npz" => crate::util::npz::read_npz(&bytes()?).map(|m| format!("npz: {} arrays", m.len())),
+        "spec" => {
+            let spec =
+                crate::jobs::spec::JobSpec::from_json(&bytes()?).map_err(|e| e.to_string())?;
+            spec.validate().map_err(|e| e.to_string())?;
+            Ok(format!("spec: {} images", spec.counts.images))
+        }
+        "recon" => crate::objects::recon_set::load_recon_set_with(path, policy)
+            .map(|s| format!("recon: {} views", s.views.len()))
+            .map_err(|e| e.to_string()),
+        "models-info" => crate::objects::model_info::read_models_info(path)
+            .map(|m| format!("models_info: {} objects", m.len()))
+            .map_err(|e| e.to_string()),
+        "depth-png" => crate::dataset::depth_png::read_depth_png(path, 1.0)
+            .map(|d| format!("depth: {}x{}", d.width, d.height)),
+        "mask-png" => crate::dataset::mask_png::read_mask_png(path)
+            .map(|m| format!("mask: {}x{}", m.width, m.height)),
+        "bundle" => {
+            // An upload as `serve` takes it: the tar's members stored and checked in a scratch folder.
+            let files = crate::util::upload_tar::read_bundle_tar(&bytes()?, 64)
+                .map_err(|e| e.to_string())?;
+            let scratch = std::env::temp_dir().join(format!("vapo-check-{}", std::process::id()));
+            let r = crate::objects::bundle::store_bundle(&scratch, &files, &policy.limits);
+            let _ = std::fs::remove_dir_all(&scratch);
+            r.map(|(id, mesh, _)| format!("bundle: {id} ({mesh})"))
+                .map_err(|e| e.to_string())
+        }
+        other => Err(format!(
+            "unknown kind `{other}` (expected one of {})",
+            KINDS.join(", ")
+        )),
+    }
+}
