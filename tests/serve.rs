@@ -6,13 +6,11 @@
 mod common;
 
 use common::bin;
-use common::http::{request, HttpResponse};
+use common::http::request;
+use common::server::{auth, get, start, wait_done, Server};
 use sha2::{Digest, Sha256};
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-
-const TOKEN: &str = "test-token-123";
+use std::process::Command;
 
 /// 7 images in shards of 2 (4 shards), webdataset layout, 160x120.
 const SPEC: &str = r#"{
@@ -24,87 +22,6 @@ const SPEC: &str = r#"{
   "output": {"chunk_size": 2, "layout": "webdataset"},
   "seed": 21
 }"#;
-
-struct Server {
-    child: Child,
-    addr: String,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn start(data: &Path, roots: &[&Path], extra_env: &[(&str, &str)]) -> Server {
-    let mut c = Command::new(bin());
-    c.args([
-        "serve",
-        "--data",
-        data.to_str().unwrap(),
-        "--addr",
-        "127.0.0.1:0",
-    ])
-    .args([
-        "--max-body",
-        "65536",
-        "--max-images",
-        "1000",
-        "--max-upload",
-        "4000000",
-    ])
-    .env("VAPO_TOKENS", TOKEN)
-    .env("RAYON_NUM_THREADS", "2")
-    .env_remove("VAPO_FAULT_AFTER_IMAGES")
-    .stderr(Stdio::piped())
-    .stdout(Stdio::null());
-    for r in roots {
-        c.args(["--models-root", r.to_str().unwrap()]);
-    }
-    for (k, v) in extra_env {
-        c.env(k, v);
-    }
-    let mut child = c.spawn().unwrap();
-    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-    let addr = loop {
-        let line = lines
-            .next()
-            .expect("serve exited before listening")
-            .unwrap();
-        if let Some(a) = line.strip_prefix("listening on http://") {
-            break a.to_string();
-        }
-    };
-    // Keep draining stderr so the server never blocks on a full pipe.
-    std::thread::spawn(move || for _ in lines.by_ref() {});
-    Server { child, addr }
-}
-
-fn auth() -> [(&'static str, &'static str); 2] {
-    [
-        ("Authorization", "Bearer test-token-123"),
-        ("Content-Type", "application/json"),
-    ]
-}
-
-fn get(s: &Server, path: &str) -> HttpResponse {
-    request(&s.addr, "GET", path, &auth(), b"")
-}
-
-fn wait_done(s: &Server, id: &str) -> serde_json::Value {
-    let t0 = std::time::Instant::now();
-    loop {
-        let j = get(s, &format!("/v1/jobs/{id}")).json();
-        match j["state"].as_str().unwrap() {
-            "done" => return j,
-            "failed" | "cancelled" => panic!("job ended {j}"),
-            _ => {}
-        }
-        assert!(t0.elapsed().as_secs() < 600, "job did not finish: {j}");
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    }
-}
 
 /// Every shard downloaded, checked against its listed sha256, as (name, bytes).
 fn download_all(s: &Server, id: &str) -> Vec<(String, Vec<u8>)> {
@@ -538,12 +455,29 @@ fn visibility_reports_run_from_the_model_roots_in_three_formats() {
     let data = tmp.path().join("data");
     let s = start(&data, &[&root], &[]);
     let body = br#"{"models": "models", "views": 4, "n": 64, "k": 8}"#;
+    // Computed off the request path: 202 with a Location, polled until done.
     let r = request(&s.addr, "POST", "/v1/reports/visibility", &auth(), body);
-    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
     let id = r.json()["id"].as_str().unwrap().to_string();
     assert_eq!(
-        request(&s.addr, "POST", "/v1/reports/visibility", &auth(), body).status,
-        200
+        r.header("location"),
+        Some(format!("/v1/reports/{id}").as_str())
+    );
+    let t0 = std::time::Instant::now();
+    loop {
+        let g = get(&s, &format!("/v1/reports/{id}"));
+        match g.status {
+            200 => break,
+            202 => assert_eq!(g.json()["state"], "running"),
+            other => panic!("report: {other} {}", String::from_utf8_lossy(&g.body)),
+        }
+        assert!(t0.elapsed().as_secs() < 300, "the report did not finish");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let again = request(&s.addr, "POST", "/v1/reports/visibility", &auth(), body);
+    assert_eq!(
+        (again.status, again.json()["state"].as_str()),
+        (200, Some("done"))
     );
     let j = get(&s, &format!("/v1/reports/{id}?format=json"));
     assert_eq!(j.header("content-type"), Some("application/json"));

@@ -402,16 +402,19 @@ impl Store {
             .conn
             .unchecked_transaction()
             .map_err(e("deleting a job"))?;
+        // Shards first (they refer to the job), only when the job is finished.
+        tx.execute(
+            "DELETE FROM shards WHERE job_id = ?1 AND EXISTS (SELECT 1 FROM jobs WHERE id = ?1 \
+             AND state IN ('done', 'failed', 'cancelled'))",
+            [id],
+        )
+        .map_err(e("deleting a job"))?;
         let n = tx
             .execute(
                 "DELETE FROM jobs WHERE id = ?1 AND state IN ('done', 'failed', 'cancelled')",
                 [id],
             )
             .map_err(e("deleting a job"))?;
-        if n > 0 {
-            tx.execute("DELETE FROM shards WHERE job_id = ?1", [id])
-                .map_err(e("deleting a job"))?;
-        }
         tx.commit().map_err(e("deleting a job"))?;
         Ok(n > 0)
     }
@@ -649,6 +652,59 @@ mod tests {
         assert!(
             counts.contains(&(JobState::Done, 1)) && counts.contains(&(JobState::Cancelled, 1))
         );
+    }
+
+    #[test]
+    fn crashed_runs_count_attempts_progress_resets_them_and_cancel_beats_start() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(&dir.path().join("vapo.sqlite")).unwrap();
+        let shard = |n: u64| ShardRecord {
+            n,
+            name: format!("shard-{n:06}.tar"),
+            size: 10 + n,
+            sha256: format!("{n:064}"),
+        };
+        let a = s.insert_job("{}", 10, 5).unwrap().id;
+        assert_eq!(s.start(&a).unwrap(), StartOutcome::Started);
+        // The process dies; the next start finds it running without progress: one attempt.
+        assert_eq!(s.start(&a).unwrap(), StartOutcome::Started);
+        assert_eq!(s.attempts(&a).unwrap(), 1);
+        // This run completes a shard before dying: progress resets the count.
+        s.add_shard(&a, &shard(0), 2).unwrap();
+        assert_eq!(s.start(&a).unwrap(), StartOutcome::Started);
+        assert_eq!(s.attempts(&a).unwrap(), 0);
+        assert_eq!(s.start(&a).unwrap(), StartOutcome::Started);
+        assert_eq!(s.start(&a).unwrap(), StartOutcome::FailedAfterCrashes);
+        let j = s.job(&a).unwrap().unwrap();
+        assert_eq!(j.state, JobState::Failed);
+        assert!(j.error.unwrap().contains("stopped 2 times"));
+        // A graceful stop requeues without counting.
+        let b = s.insert_job("{}", 10, 5).unwrap().id;
+        s.start(&b).unwrap();
+        s.requeue(&b).unwrap();
+        assert_eq!(s.job(&b).unwrap().unwrap().state, JobState::Queued);
+        assert_eq!(s.start(&b).unwrap(), StartOutcome::Started);
+        assert_eq!(s.attempts(&b).unwrap(), 0);
+        // Cancelled before the pick-up: never started.
+        let c = s.insert_job("{}", 10, 5).unwrap().id;
+        assert!(s.cancel(&c).unwrap());
+        assert_eq!(s.start(&c).unwrap(), StartOutcome::NotRunnable);
+        assert_eq!(s.job(&c).unwrap().unwrap().state, JobState::Cancelled);
+        // A re-rendered shard: its record goes, then comes back with the new file's size and hash.
+        s.add_shard(&b, &shard(1), 2).unwrap();
+        s.remove_shard(&b, 1).unwrap();
+        let jb = s.job(&b).unwrap().unwrap();
+        assert_eq!((jb.shards_done, jb.images_done), (0, 0));
+        assert!(s.shards(&b).unwrap().is_empty());
+        let mut newer = shard(1);
+        newer.size = 99;
+        s.add_shard(&b, &newer, 2).unwrap();
+        assert_eq!(s.shards(&b).unwrap(), vec![newer.clone()]);
+        // Purging: only finished jobs, with their shards.
+        assert!(!s.delete_job(&b).unwrap());
+        s.finish(&b, JobState::Done, None).unwrap();
+        assert!(s.delete_job(&b).unwrap());
+        assert!(s.job(&b).unwrap().is_none() && s.shards(&b).unwrap().is_empty());
     }
 
     #[test]

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod http;
+pub mod server;
 
 use glam::{DMat3, DVec3};
 use rand::{Rng, SeedableRng};
