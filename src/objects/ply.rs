@@ -424,15 +424,13 @@ fn min_record_bytes(el: &Element, format: Format) -> u64 {
     }
 }
 
-/// Checks the header's counts against the mesh limits and against the bytes present, before anything is
-/// reserved: a header that declares more records than the body can hold is refused.
-fn check_counts(path: &Path, header: &Header, body_len: u64, limits: &ReadLimits) -> Result<()> {
-    let mut need = 0u64;
+/// Checks the header's counts against the mesh limits (`--max-vertices`, `--max-faces`).
+fn check_caps(path: &Path, header: &Header, limits: &ReadLimits) -> Result<()> {
     for el in &header.elements {
         let (cap, flag) = match el.name.as_str() {
             "vertex" => (limits.max_vertices, "--max-vertices"),
             "face" => (limits.max_faces, "--max-faces"),
-            _ => (u64::MAX, ""),
+            _ => continue,
         };
         if el.count as u64 > cap {
             return Err(ObjectError::malformed(
@@ -444,27 +442,23 @@ fn check_counts(path: &Path, header: &Header, body_len: u64, limits: &ReadLimits
                 ),
             ));
         }
-        need = need
-            .saturating_add((el.count as u64).saturating_mul(min_record_bytes(el, header.format)));
-    }
-    if need > body_len + 1 {
-        return Err(ObjectError::malformed(
-            path,
-            "header",
-            format!(
-                "the header's element counts need at least {need} bytes of data but the file has {body_len} \
-                 after the header (truncated, or the counts are too large)"
-            ),
-        ));
     }
     Ok(())
+}
+
+/// How many records of `el` to reserve room for: the declared count, but never more than the body's
+/// bytes can hold, so a header that declares more than the file has reserves nothing it cannot fill
+/// (the reader then stops at the first record past the data, naming it).
+fn reservation(el: &Element, format: Format, body_len: usize) -> usize {
+    el.count
+        .min(body_len / min_record_bytes(el, format).max(1) as usize + 1)
 }
 
 /// Parses PLY bytes; `path` names the file in errors and anchors `comment TextureFile`.
 pub fn parse_ply(path: &Path, bytes: &[u8], policy: &ReadPolicy) -> Result<Mesh> {
     let header = parse_header(path, bytes)?;
     let body_bytes = &bytes[header.body_start..];
-    check_counts(path, &header, body_bytes.len() as u64, &policy.limits)?;
+    check_caps(path, &header, &policy.limits)?;
     let mut body: Box<dyn Body> = match header.format {
         Format::Ascii => {
             let text = std::str::from_utf8(body_bytes).map_err(|e| {
@@ -565,7 +559,8 @@ pub fn parse_ply(path: &Path, bytes: &[u8], policy: &ReadPolicy) -> Result<Mesh>
                     };
                     slots.push(slot);
                 }
-                mesh.positions.reserve(el.count);
+                mesh.positions
+                    .reserve(reservation(el, header.format, body_bytes.len()));
                 for i in 0..el.count {
                     body.begin("vertex", i)?;
                     let mut p = [0.0f64; 3];
@@ -626,7 +621,8 @@ pub fn parse_ply(path: &Path, bytes: &[u8], policy: &ReadPolicy) -> Result<Mesh>
                             "element face has no list property `vertex_indices`",
                         )
                     })?;
-                mesh.triangles.reserve(el.count);
+                mesh.triangles
+                    .reserve(reservation(el, header.format, body_bytes.len()));
                 let mut poly: Vec<u32> = Vec::with_capacity(8);
                 for f in 0..el.count {
                     body.begin("face", f)?;
