@@ -14,6 +14,8 @@ spec:
   template:
     spec:
       restartPolicy: Never
+      # The image runs as the non-root user vapo (uid 10001); fsGroup makes the output volume writable.
+      securityContext: { runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001 }
       containers:
         - name: batch
           image: vapo-synth:latest

@@ -638,7 +638,8 @@ fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Resu
         write_tar(&mut w, &refs)?;
         let f = w.into_inner().map_err(|e| e.into_error())?;
         f.sync_all()?;
-        std::fs::rename(&tmp, dest)
+        std::fs::rename(&tmp, dest)?;
+        crate::util::atomic::sync_dir(dest.parent().expect("parent"))
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -692,6 +693,9 @@ fn finalize_shard(
             write_tar_atomic(&out.join(&tar_rel), &members)
                 .map_err(|e| io(&out.join(&tar_rel), e))?;
             std::fs::rename(&tmp, out.join(&chunk)).map_err(|e| io(&tmp, e))?;
+            let parent = out.join(&chunk);
+            let parent = parent.parent().expect("chunk parent");
+            crate::util::atomic::sync_dir(parent).map_err(|e| io(parent, e))?;
             listed.extend(rels.iter().map(|r| format!("{chunk}/{r}")));
         }
         Layout::Webdataset => {
