@@ -328,6 +328,9 @@ enum Command {
         /// Seconds a client has to send a request's line and headers, and between pieces of a body.
         #[arg(long, default_value_t = 30)]
         request_timeout_s: u64,
+        /// Log lines on stderr: `text` for people, `json` (one object per line) for log collectors.
+        #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+        log_format: LogFormat,
     },
     /// Run one reader of untrusted files on FILE and say what it read or why it refused it (exit 3).
     #[command(hide = true)]
@@ -779,6 +782,7 @@ fn run() -> Result<()> {
             max_concurrent_uploads,
             max_concurrent_reports,
             request_timeout_s,
+            log_format,
         } => serve(ServeArgs {
             data,
             addr,
@@ -792,6 +796,7 @@ fn run() -> Result<()> {
             max_concurrent_uploads,
             max_concurrent_reports,
             request_timeout_s,
+            log_format,
             limits: cli.limits.limits(),
         })?,
         Command::CheckInput {
@@ -906,6 +911,13 @@ fn run() -> Result<()> {
     Ok(())
 }
 
+/// The format of `serve`'s log lines.
+#[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq)]
+enum LogFormat {
+    Text,
+    Json,
+}
+
 /// The flags of `serve`.
 struct ServeArgs {
     data: PathBuf,
@@ -920,12 +932,21 @@ struct ServeArgs {
     max_concurrent_uploads: usize,
     max_concurrent_reports: usize,
     request_timeout_s: u64,
+    log_format: LogFormat,
     limits: ReadLimits,
 }
 
 /// `serve`: tokens, loopback rule, the data-folder lock, the worker thread, then the HTTP server until
 /// SIGINT or SIGTERM (stop accepting, stop the running job at its next image and requeue it, exit 0).
 fn serve(a: ServeArgs) -> anyhow::Result<()> {
+    let logs = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(false);
+    match a.log_format {
+        LogFormat::Text => logs.init(),
+        LogFormat::Json => logs.json().flatten_event(true).init(),
+    }
     use vapo_synth::jobs::service::{Service, ServiceConfig};
     use vapo_synth::server::listen::{serve_until, ListenTimeouts};
     use vapo_synth::server::{router, AppState, HttpMetrics};
@@ -999,7 +1020,7 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
                 _ = tokio::signal::ctrl_c() => {}
                 _ = term.recv() => {}
             }
-            eprintln!("serve: shutting down (the running job stops at its next image)");
+            tracing::info!("shutting down: the running job stops at its next image");
         };
         serve_until(
             listener,

@@ -584,3 +584,103 @@ fn sigterm_requeues_the_running_job_and_exits_zero_and_purge_frees_finished_jobs
         "a graceful stop is not an attempt"
     );
 }
+
+#[test]
+fn json_logs_carry_the_request_id_of_the_response_and_slow_clients_time_out() {
+    use std::io::{BufRead, BufReader};
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let mut server = Server {
+        child: std::process::Command::new(common::bin())
+            .args([
+                "serve",
+                "--data",
+                data.to_str().unwrap(),
+                "--addr",
+                "127.0.0.1:0",
+            ])
+            .args([
+                "--min-free-mb",
+                "1",
+                "--log-format",
+                "json",
+                "--request-timeout-s",
+                "1",
+            ])
+            .env("VAPO_TOKENS", "test-token-123")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+        addr: String::new(),
+    };
+    let mut lines = BufReader::new(server.child.stderr.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    let addr = first
+        .strip_prefix("listening on http://")
+        .unwrap()
+        .to_string();
+    let r = request(&addr, "GET", "/v1/jobs/j-none", &auth(), b"");
+    assert_eq!(r.status, 404);
+    let rid = r.header("x-request-id").unwrap().to_string();
+    assert_eq!(r.json()["request_id"], rid.as_str());
+    // Headers sent too slowly: the server closes the connection after --request-timeout-s.
+    let mut slow = std::net::TcpStream::connect(&addr).unwrap();
+    slow.set_read_timeout(Some(Duration::from_secs(20)))
+        .unwrap();
+    slow.write_all(b"GET /v1/jobs HTTP/1.1\r\nHost: 127.0.0.1\r\n")
+        .unwrap();
+    let t0 = Instant::now();
+    let mut buf = Vec::new();
+    let _ = slow.read_to_end(&mut buf);
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "a slow client held the connection"
+    );
+    // A body sent too slowly: the request ends (408 or a closed connection) instead of waiting.
+    let mut slow = std::net::TcpStream::connect(&addr).unwrap();
+    slow.set_read_timeout(Some(Duration::from_secs(20)))
+        .unwrap();
+    slow.write_all(
+        b"POST /v1/jobs HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer test-token-123\r\n\
+          Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{\"objects\"",
+    )
+    .unwrap();
+    let t0 = Instant::now();
+    let mut buf = Vec::new();
+    let _ = slow.read_to_end(&mut buf);
+    assert!(
+        t0.elapsed() < Duration::from_secs(10),
+        "a slow body held the request"
+    );
+    let text = String::from_utf8_lossy(&buf);
+    assert!(
+        text.is_empty() || text.starts_with("HTTP/1.1 408"),
+        "{text}"
+    );
+    drop(server);
+    // The log has one JSON object per line; the request's line has its id, method, path, status.
+    let logged: Vec<serde_json::Value> = lines
+        .map_while(Result::ok)
+        .map(|l| serde_json::from_str(&l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
+        .collect();
+    let line = logged
+        .iter()
+        .find(|v| v["request_id"] == rid.as_str())
+        .unwrap_or_else(|| panic!("no log line for {rid}: {logged:?}"));
+    assert_eq!(
+        (
+            &line["method"],
+            &line["path"],
+            &line["status"],
+            &line["job_id"]
+        ),
+        (
+            &serde_json::json!("GET"),
+            &serde_json::json!("/v1/jobs/j-none"),
+            &serde_json::json!(404),
+            &serde_json::json!("j-none")
+        )
+    );
+    assert!(line["latency_ms"].is_number());
+}

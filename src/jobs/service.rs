@@ -421,7 +421,7 @@ impl Service {
                 Ok(())
             }
             Err(e) => {
-                eprintln!("serve: report {id}: {}: {e}", dir.display());
+                tracing::error!(report_id = %id, path = %dir.display(), error = %e, "storing a report failed");
                 Err("internal error while storing the report".into())
             }
         }
@@ -730,7 +730,7 @@ impl Service {
                     *woken = false;
                 }
                 Err(e) => {
-                    eprintln!("serve: job store: {e}");
+                    tracing::error!(error = %e, "job store");
                     std::thread::sleep(std::time::Duration::from_secs(1));
                 }
             }
@@ -742,7 +742,7 @@ impl Service {
         let id = job.id.clone();
         let log_err = |r: Result<(), crate::jobs::store::StoreError>| {
             if let Err(e) = r {
-                eprintln!("serve: job {id}: {e}");
+                tracing::error!(job_id = %id, error = %e, "job store");
             }
         };
         let cancel = Arc::new(AtomicBool::new(false));
@@ -757,12 +757,12 @@ impl Service {
                 return;
             }
             Ok(StartOutcome::FailedAfterCrashes) => {
-                eprintln!("serve: job {id} failed: it ended the process twice without progress");
+                tracing::warn!(job_id = %id, "job failed: it ended the process twice without progress");
                 *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
                 return;
             }
             Err(e) => {
-                eprintln!("serve: job {id}: {e}");
+                tracing::error!(job_id = %id, error = %e, "job store");
                 *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
                 std::thread::sleep(std::time::Duration::from_secs(1));
                 return;
@@ -771,6 +771,7 @@ impl Service {
         if self.stopping.load(Ordering::SeqCst) {
             cancel.store(true, Ordering::SeqCst);
         }
+        tracing::info!(job_id = %id, "job started");
         let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             self.run_spec(&job, &cancel)
         }));
@@ -791,9 +792,10 @@ impl Service {
             Ok(seconds) => {
                 log_err(self.store().add_render_seconds(&id, seconds));
                 log_err(self.store().finish(&id, JobState::Done, None));
+                tracing::info!(job_id = %id, render_seconds = seconds, "job done");
             }
             Err(e) => {
-                eprintln!("serve: job {id} failed: {e}");
+                tracing::warn!(job_id = %id, error = %e, "job failed");
                 let e = self.client_text(&e);
                 log_err(self.store().finish(&id, JobState::Failed, Some(&e)));
             }
@@ -823,12 +825,12 @@ impl Service {
                 let _ = s.set_adapter(id, name);
             }
             if let Err(e) = s.add_shard(id, &record, m.images) {
-                eprintln!("serve: job {id}: {e}");
+                tracing::error!(job_id = %id, error = %e, "job store");
             }
         };
         let on_shard_cleared = |n: u64| {
             if let Err(e) = self.store().remove_shard(id, n) {
-                eprintln!("serve: job {id}: {e}");
+                tracing::error!(job_id = %id, error = %e, "job store");
             }
         };
         let opts = RunOptions {

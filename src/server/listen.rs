@@ -42,7 +42,7 @@ pub async fn serve_until(
                 Ok(c) => c,
                 // Out of file descriptors and the like: wait a little instead of spinning.
                 Err(e) => {
-                    eprintln!("serve: accept: {e}");
+                    tracing::warn!(error = %e, "accept failed");
                     tokio::time::sleep(Duration::from_millis(100)).await;
                     continue;
                 }

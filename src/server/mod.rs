@@ -151,7 +151,7 @@ async fn around_request(State(state): State<AppState>, req: Request, next: Next)
         r
     };
     if let Some(InternalDetail(detail)) = response.extensions_mut().remove::<InternalDetail>() {
-        eprintln!("serve: {id} {method} {path}: internal error: {detail}");
+        tracing::error!(request_id = %id, %method, %path, %detail, "internal error");
     }
     if response.status().is_client_error() || response.status().is_server_error() {
         response = with_request_id(response, &id).await;
@@ -160,6 +160,19 @@ async fn around_request(State(state): State<AppState>, req: Request, next: Next)
         response.headers_mut().insert("x-request-id", v);
     }
     let secs = t0.elapsed().as_secs_f64();
+    let job_id = path
+        .strip_prefix("/v1/jobs/")
+        .and_then(|rest| rest.split('/').next())
+        .unwrap_or("");
+    tracing::info!(
+        request_id = %id,
+        job_id,
+        %method,
+        %path,
+        status = response.status().as_u16(),
+        latency_ms = secs * 1e3,
+        "request"
+    );
     let m = &state.metrics;
     m.requests.fetch_add(1, Ordering::Relaxed);
     m.sum_micros
@@ -263,7 +276,20 @@ fn created_or_ok(new: bool) -> StatusCode {
     }
 }
 
+/// A body that could not be read: 408 when the client sent it too slowly (`--request-timeout-s`), else
+/// the rejection's own status (413 over the size limit, 400 for a broken body).
 fn body_error(r: BytesRejection) -> ApiError {
+    let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(&r);
+    while let Some(e) = cause {
+        if e.is::<tower_http::timeout::TimeoutError>() {
+            return ApiError::field(
+                StatusCode::REQUEST_TIMEOUT,
+                "(body)",
+                "the request body arrived too slowly (--request-timeout-s)",
+            );
+        }
+        cause = e.source();
+    }
     ApiError::field(r.status(), "(body)", r.body_text())
 }
 
