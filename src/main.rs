@@ -993,10 +993,18 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
     let worker_thread = std::thread::Builder::new()
         .name("vapo-worker".into())
         .spawn(move || worker.run_worker())?;
+    let document =
+        vapo_synth::server::openapi::document(&vapo_synth::server::openapi::DocumentLimits {
+            max_images: a.max_images,
+            max_pixels: a.max_pixels,
+            max_body: a.max_body,
+            max_upload: a.max_upload,
+        });
     let state = AppState {
         service: service.clone(),
         tokens: std::sync::Arc::new(tokens),
         metrics: std::sync::Arc::new(HttpMetrics::default()),
+        openapi: std::sync::Arc::new(document.to_string()),
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -177,7 +177,7 @@ fn bad_requests_get_their_4xx_and_write_nothing() {
         ),
         (
             SPEC.replace("\"images\": 7", "\"images\": 5000"),
-            413,
+            422,
             "counts.images",
         ),
         (

@@ -6,7 +6,7 @@
 use crate::dataset::manifest::Manifest;
 use crate::jobs::plan::Plan;
 use crate::jobs::render_job::{run_job, RunOptions};
-use crate::jobs::spec::{CameraSpec, JobSpec, ObjectEntry};
+use crate::jobs::spec::{CameraSpec, JobSpec, ObjectEntry, MAX_KEYPOINTS, MIN_KEYPOINTS};
 use crate::jobs::store::{JobRecord, JobState, ShardRecord, StartOutcome, Store};
 use crate::util::read_limits::ReadLimits;
 use std::path::{Component, Path, PathBuf};
@@ -39,14 +39,18 @@ pub enum ServiceError {
     /// The spec (or a field of it) is invalid: 422.
     #[error("{field}: {message}")]
     Invalid { field: String, message: String },
-    /// A size limit: 413.
+    /// Over one of this server's limits that the OpenAPI document states (`--max-images`,
+    /// `--max-pixels`): 422 with code `too_large`.
     #[error("{field}: {message}")]
-    TooLarge { field: String, message: String },
+    OverLimit { field: String, message: String },
     /// A path outside the model roots: 403.
     #[error("{field}: {message}")]
     Forbidden { field: String, message: String },
     #[error("{0}")]
     NotFound(String),
+    /// A resource a request names (an uploaded object in a spec) does not exist: 404 with the field.
+    #[error("{field}: {message}")]
+    NotFoundField { field: String, message: String },
     /// The request conflicts with the resource's state (DELETE of a done job without `purge`): 409.
     #[error("{field}: {message}")]
     Conflict { field: String, message: String },
@@ -66,23 +70,32 @@ fn internal(e: impl std::fmt::Display) -> ServiceError {
 }
 
 /// `POST /v1/reports/visibility`: a BOP models folder inside the model roots and the report's parameters.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ReportRequest {
     pub models: PathBuf,
     #[serde(default)]
     pub ids: Option<Vec<u32>>,
     #[serde(default = "default_views")]
+    #[schemars(range(min = 1, max = MAX_REPORT_VIEWS))]
     pub views: usize,
     #[serde(default = "default_eps")]
+    #[schemars(extend("exclusiveMinimum" = 0.0, "exclusiveMaximum" = 0.1))]
     pub eps: f64,
     #[serde(default = "default_n")]
+    #[schemars(range(min = MIN_KEYPOINTS, max = MAX_KEYPOINTS))]
     pub n: usize,
-    #[serde(default = "default_k")]
-    pub k: usize,
+    /// >= 1, capped at n - 1; by default 20, or n - 1 when n is 20 or less.
+    #[serde(default)]
+    #[schemars(range(min = 1))]
+    pub k: Option<usize>,
     #[serde(default = "default_c")]
+    #[schemars(extend("exclusiveMinimum" = 0.0, "exclusiveMaximum" = 1.0))]
     pub c: f64,
 }
+
+/// Most views of a visibility report.
+pub const MAX_REPORT_VIEWS: usize = 64;
 
 fn default_views() -> usize {
     8
@@ -92,9 +105,6 @@ fn default_eps() -> f64 {
 }
 fn default_n() -> usize {
     crate::objects::card::CardParams::default().n
-}
-fn default_k() -> usize {
-    crate::objects::card::CardParams::default().k
 }
 fn default_c() -> f64 {
     crate::objects::card::CardParams::default().c
@@ -303,27 +313,27 @@ impl Service {
         self: &Arc<Self>,
         body: &[u8],
     ) -> Result<(String, ReportState), ServiceError> {
-        let req: ReportRequest = {
-            let de = &mut serde_json::Deserializer::from_slice(body);
-            serde_path_to_error::deserialize(de).map_err(|e| ServiceError::Invalid {
-                field: match e.path().to_string().as_str() {
-                    "." => "(body)".to_string(),
-                    p => p.to_string(),
-                },
-                message: e.inner().to_string(),
-            })?
-        };
+        let mut req: ReportRequest =
+            crate::util::json_request::parse_json_request(body).map_err(|e| {
+                ServiceError::Invalid {
+                    field: e.path,
+                    message: e.message,
+                }
+            })?;
         let invalid = |field: &str, message: String| ServiceError::Invalid {
             field: field.to_string(),
             message,
         };
-        if !(1..=64).contains(&req.views) {
+        if !(1..=MAX_REPORT_VIEWS).contains(&req.views) {
             return Err(invalid(
                 "views",
-                format!("must be in [1, 64], got {}", req.views),
+                format!("must be in [1, {MAX_REPORT_VIEWS}], got {}", req.views),
             ));
         }
-        crate::jobs::spec::check_card_params("", req.n, req.k, req.c).map_err(|e| {
+        // The canonical request (and so the id) always states k.
+        let k = crate::jobs::spec::cap_k(req.k, req.n);
+        req.k = Some(k);
+        crate::jobs::spec::check_card_params("", req.n, k, req.c).map_err(|e| {
             ServiceError::Invalid {
                 field: e.path,
                 message: e.message,
@@ -393,7 +403,7 @@ impl Service {
         let base = self.canonical_roots.first().cloned().unwrap_or_default();
         let params = crate::objects::card::CardParams {
             n: req.n,
-            k: req.k,
+            k: crate::jobs::spec::cap_k(req.k, req.n),
             c: req.c,
         };
         let opts = crate::report::visibility::VisibilityReportOptions {
@@ -537,7 +547,7 @@ impl Service {
                     }
                     ObjectEntry::Uploaded { object, .. } => {
                         if !self.store().has_object(object).map_err(internal)? {
-                            return Err(ServiceError::Invalid {
+                            return Err(ServiceError::NotFoundField {
                                 field: format!("{name}[{i}].object"),
                                 message: format!("no uploaded object {object} (POST /v1/objects)"),
                             });
@@ -587,8 +597,9 @@ impl Service {
             field: e.path.clone(),
             message: e.message.clone(),
         })?;
+        // Over this server's limits: 422 (the OpenAPI document states both), code `too_large`.
         if spec.counts.images > self.config.max_images {
-            return Err(ServiceError::TooLarge {
+            return Err(ServiceError::OverLimit {
                 field: "counts.images".into(),
                 message: format!(
                     "this server takes at most {} images per job, got {}",
@@ -606,7 +617,7 @@ impl Service {
             })?;
         let pixels = camera.width as u64 * camera.height as u64;
         if pixels > self.config.max_pixels {
-            return Err(ServiceError::TooLarge {
+            return Err(ServiceError::OverLimit {
                 field: "camera".into(),
                 message: format!(
                     "images of {}x{} exceed this server's {} pixels",

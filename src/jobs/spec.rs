@@ -17,6 +17,11 @@ pub const MAX_IMAGES: u64 = 10_000_000;
 pub const MAX_VIEWS: u32 = 1000;
 pub const MAX_OBJECTS_PER_SCENE: u32 = 32;
 pub const MAX_IMAGE_SIDE: u32 = 4096;
+pub const MIN_KEYPOINTS: usize = 8;
+pub const MAX_KEYPOINTS: usize = 4096;
+pub const MAX_CHUNK_SIZE: u32 = 1_000_000;
+/// The camera presets (`camera.preset`).
+pub const CAMERA_PRESETS: [&str; 2] = ["lm", "ycbv"];
 pub const MAX_SPEC_BYTES: usize = 1 << 20;
 
 /// A spec error: the JSON path and what was expected.
@@ -35,7 +40,7 @@ fn fail<T>(path: &str, message: impl Into<String>) -> Result<T, SpecError> {
 }
 
 /// Where the objects of a job come from (each entry one of these forms).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged, deny_unknown_fields)]
 pub enum ObjectEntry {
     /// A built-in object by name (`mug`, `can`, `brick`, `sphere`, `rock`, `spool`).
@@ -44,23 +49,33 @@ pub enum ObjectEntry {
     Models {
         models: PathBuf,
         #[serde(default)]
+        #[schemars(length(min = 1))]
         ids: Option<Vec<u32>>,
     },
     /// One mesh file (PLY, OBJ, glTF/GLB) with the id it gets and a scale to mm.
     Mesh {
         mesh: PathBuf,
+        #[schemars(range(min = 1))]
         obj_id: u32,
         #[serde(default = "one")]
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         scale: f64,
     },
     /// A CAD-free object: a reconstruction set manifest (DESIGN section 11) and the id it gets. Each
     /// rendered instance draws the mesh of the nearest view.
-    Recon { recon: PathBuf, obj_id: u32 },
+    Recon {
+        recon: PathBuf,
+        #[schemars(range(min = 1))]
+        obj_id: u32,
+    },
     /// An object uploaded to the service (`POST /v1/objects`), by its content id.
     Uploaded {
+        #[schemars(regex(pattern = r"^o[0-9a-f]{16}$"))]
         object: String,
+        #[schemars(range(min = 1))]
         obj_id: u32,
         #[serde(default = "one")]
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         scale: f64,
     },
 }
@@ -70,17 +85,21 @@ fn one() -> f64 {
 }
 
 /// Image counts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Counts {
+    #[schemars(range(min = 1, max = MAX_IMAGES))]
     pub images: u64,
     /// Camera views per sampled scene (they share poses, lights and shadow maps).
     #[serde(default = "default_views")]
+    #[schemars(range(min = 1, max = MAX_VIEWS))]
     pub views_per_scene: u32,
     /// Target objects per scene, `[min, max]` inclusive.
     #[serde(default = "default_objects")]
+    #[schemars(inner(range(min = 1, max = MAX_OBJECTS_PER_SCENE)))]
     pub objects_per_scene: [u32; 2],
     #[serde(default)]
+    #[schemars(inner(range(max = MAX_OBJECTS_PER_SCENE)))]
     pub distractors_per_scene: [u32; 2],
 }
 
@@ -92,7 +111,7 @@ fn default_objects() -> [u32; 2] {
 }
 
 /// The camera: a preset, a BOP `camera.json`, or intrinsics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(untagged, deny_unknown_fields)]
 pub enum CameraSpec {
     Preset {
@@ -102,17 +121,23 @@ pub enum CameraSpec {
         file: PathBuf,
     },
     Intrinsics {
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         fx: f64,
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         fy: f64,
         cx: f64,
         cy: f64,
+        #[schemars(range(min = 1, max = MAX_IMAGE_SIDE))]
         width: u32,
+        #[schemars(range(min = 1, max = MAX_IMAGE_SIDE))]
         height: u32,
     },
 }
 
 /// How objects are placed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Placement {
     /// Resting on a textured plane in stable poses (from the convex hull), no interpenetration.
@@ -123,22 +148,26 @@ pub enum Placement {
 }
 
 /// Sampling ranges of scenes and views.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SceneSpec {
     #[serde(default)]
     pub placement: Placement,
     /// Camera distance to the scene centre (mm).
     #[serde(default = "default_distance")]
+    #[schemars(inner(range(min = 10.0, max = 100_000.0)))]
     pub camera_distance: [f64; 2],
     /// Camera elevation above the plane (degrees).
     #[serde(default = "default_elevation")]
+    #[schemars(inner(range(min = 1.0, max = 90.0)))]
     pub elevation_deg: [f64; 2],
     /// In-plane roll of the camera (degrees).
     #[serde(default = "default_roll")]
+    #[schemars(inner(range(min = -180.0, max = 180.0)))]
     pub roll_deg: [f64; 2],
     /// Radius (mm) of the disc objects are dropped in, as a multiple of the largest diameter.
     #[serde(default = "default_spread")]
+    #[schemars(range(min = 0.1, max = 100.0))]
     pub spread: f64,
 }
 
@@ -168,20 +197,24 @@ impl Default for SceneSpec {
 }
 
 /// Key lights and the environment.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LightSpec {
     /// Shadow-casting key lights, `[min, max]`, each 1 or 2.
     #[serde(default = "default_lights")]
+    #[schemars(inner(range(min = 1, max = 2)))]
     pub key_lights: [u32; 2],
     /// Key light intensity range.
     #[serde(default = "default_intensity")]
+    #[schemars(inner(range(min = 0.0, max = 100.0)))]
     pub intensity: [f64; 2],
     /// Key light elevation (degrees above the plane).
     #[serde(default = "default_light_elevation")]
+    #[schemars(inner(range(min = 5.0, max = 90.0)))]
     pub elevation_deg: [f64; 2],
     /// Scale of the environment's image-based lighting.
     #[serde(default = "default_env")]
+    #[schemars(inner(range(min = 0.0, max = 10.0)))]
     pub environment: [f64; 2],
     /// A Radiance HDR (`.hdr`) equirectangular environment map (top row = zenith, world z up) for
     /// image-based lighting instead of the procedural sky.
@@ -215,15 +248,18 @@ impl Default for LightSpec {
 }
 
 /// Material jitter around each mesh's own colours.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
     #[serde(default = "default_roughness")]
+    #[schemars(inner(range(min = 0.02, max = 1.0)))]
     pub roughness: [f64; 2],
     #[serde(default = "default_metallic")]
+    #[schemars(inner(range(min = 0.0, max = 1.0)))]
     pub metallic: [f64; 2],
     /// Multiplicative jitter of the base colour, each channel in `1 ± jitter`.
     #[serde(default = "default_jitter")]
+    #[schemars(range(min = 0.0, max = 0.5))]
     pub base_color_jitter: f64,
 }
 
@@ -248,7 +284,7 @@ impl Default for MaterialSpec {
 }
 
 /// The background behind and under the objects.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BackgroundSpec {
     /// A folder of PNG/JPEG images used as plane textures; procedural textures when absent.
@@ -256,18 +292,71 @@ pub struct BackgroundSpec {
     pub images: Option<PathBuf>,
 }
 
-/// Keypoint and label parameters.
+/// Keypoint and label parameters (read as [`KeypointSpecInput`], whose schema it has).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, from = "KeypointSpecInput")]
 pub struct KeypointSpec {
-    #[serde(default = "default_n")]
     pub n: usize,
-    #[serde(default = "default_k")]
     pub k: usize,
-    #[serde(default = "default_c")]
     pub c: f64,
-    #[serde(default = "default_min_visible")]
     pub min_visible_fraction: f64,
+}
+
+/// [`KeypointSpec`] as a spec writes it: `k` may be left out.
+#[derive(Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+struct KeypointSpecInput {
+    #[serde(default = "default_n")]
+    #[schemars(range(min = MIN_KEYPOINTS, max = MAX_KEYPOINTS))]
+    n: usize,
+    /// k of the k-NN graph, >= 1; a k of n or more is capped at n - 1 (every other keypoint is a
+    /// neighbour). By default 20, or n - 1 when n is 20 or less.
+    #[serde(default)]
+    #[schemars(range(min = 1))]
+    k: Option<usize>,
+    #[serde(default = "default_c")]
+    #[schemars(extend("exclusiveMinimum" = 0.0, "exclusiveMaximum" = 1.0))]
+    c: f64,
+    #[serde(default = "default_min_visible")]
+    #[schemars(range(min = 0.0, max = 1.0))]
+    min_visible_fraction: f64,
+}
+
+impl From<KeypointSpecInput> for KeypointSpec {
+    fn from(i: KeypointSpecInput) -> Self {
+        KeypointSpec {
+            n: i.n,
+            k: cap_k(i.k, i.n),
+            c: i.c,
+            min_visible_fraction: i.min_visible_fraction,
+        }
+    }
+}
+
+impl schemars::JsonSchema for KeypointSpec {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "KeypointSpec".into()
+    }
+
+    fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        KeypointSpecInput::json_schema(generator)
+    }
+}
+
+/// The k of the k-NN graph a spec asks for: as given but at most n - 1 (a k of n - 1 or more means every
+/// other keypoint is a neighbour), or [`default_k_for`] when left out.
+pub fn cap_k(k: Option<usize>, n: usize) -> usize {
+    match k {
+        // 0 stays 0, for `validate` to refuse.
+        Some(k) => k.min(n.saturating_sub(1).max(1)),
+        None => default_k_for(n),
+    }
+}
+
+/// The default k of the k-NN graph for `n` keypoints: 20, but at most n - 1 (a spec that gives only a
+/// small `n` stays valid; specs with n > 20 keep k = 20).
+pub fn default_k_for(n: usize) -> usize {
+    default_k().min(n.saturating_sub(1)).max(1)
 }
 
 fn default_n() -> usize {
@@ -295,7 +384,9 @@ impl Default for KeypointSpec {
 }
 
 /// RGB encoding.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum RgbFormat {
     #[default]
@@ -304,7 +395,9 @@ pub enum RgbFormat {
 }
 
 /// Depth encoding.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum DepthFormat {
     #[default]
@@ -313,20 +406,23 @@ pub enum DepthFormat {
 }
 
 /// Output encodings and layout.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
     #[serde(default)]
     pub rgb: RgbFormat,
     #[serde(default = "default_quality")]
+    #[schemars(range(min = 1, max = 100))]
     pub jpeg_quality: u8,
     #[serde(default)]
     pub depth: DepthFormat,
     /// PNG depth stores `round(Z / depth_scale)`.
     #[serde(default = "default_depth_scale")]
+    #[schemars(range(max = 100.0), extend("exclusiveMinimum" = 0.0))]
     pub depth_scale: f64,
     /// Images per shard: a chunk folder `train_pbr/{chunk:06d}` or a webdataset tar.
     #[serde(default = "default_chunk")]
+    #[schemars(range(min = 1, max = MAX_CHUNK_SIZE))]
     pub chunk_size: u32,
     /// `bop` (chunk folders plus a tar per chunk) or `webdataset` (`shard-{n:06d}.tar`).
     #[serde(default)]
@@ -357,9 +453,10 @@ impl Default for OutputSpec {
 }
 
 /// A render job.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JobSpec {
+    #[schemars(length(min = 1))]
     pub objects: Vec<ObjectEntry>,
     #[serde(default)]
     pub distractors: Vec<ObjectEntry>,
@@ -384,10 +481,10 @@ pub struct JobSpec {
 /// The card parameters' bounds (N in [8, 4096], k in [1, N - 1], c in (0, 1)); `prefix` is prepended to
 /// the field names in errors (`keypoints.` in a job spec).
 pub fn check_card_params(prefix: &str, n: usize, k: usize, c: f64) -> Result<(), SpecError> {
-    if !(8..=4096).contains(&n) {
+    if !(MIN_KEYPOINTS..=MAX_KEYPOINTS).contains(&n) {
         return fail(
             &format!("{prefix}n"),
-            format!("must be in [8, 4096], got {n}"),
+            format!("must be in [{MIN_KEYPOINTS}, {MAX_KEYPOINTS}], got {n}"),
         );
     }
     if k == 0 || k >= n {
@@ -434,18 +531,15 @@ impl JobSpec {
                 format!("is {} bytes; at most {MAX_SPEC_BYTES}", bytes.len()),
             );
         }
-        let de = &mut serde_json::Deserializer::from_slice(bytes);
-        let spec: JobSpec = serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            SpecError {
-                path: if path == "." || path == "?" {
+        let spec: JobSpec =
+            crate::util::json_request::parse_json_request(bytes).map_err(|e| SpecError {
+                path: if e.path == "(body)" {
                     "(spec)".into()
                 } else {
-                    path
+                    e.path
                 },
-                message: e.into_inner().to_string(),
-            }
-        })?;
+                message: e.message,
+            })?;
         spec.validate()?;
         Ok(spec)
     }
@@ -620,10 +714,10 @@ impl JobSpec {
                 format!("must be in (0, 100], got {}", o.depth_scale),
             );
         }
-        if o.chunk_size == 0 || o.chunk_size > 1_000_000 {
+        if o.chunk_size == 0 || o.chunk_size > MAX_CHUNK_SIZE {
             return fail(
                 "output.chunk_size",
-                format!("must be in [1, 1000000], got {}", o.chunk_size),
+                format!("must be in [1, {MAX_CHUNK_SIZE}], got {}", o.chunk_size),
             );
         }
         Ok(())

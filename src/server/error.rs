@@ -81,13 +81,17 @@ impl From<ServiceError> for ApiError {
             ServiceError::Invalid { field, message } => {
                 ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, &field, message)
             }
-            ServiceError::TooLarge { field, message } => {
-                ApiError::field(StatusCode::PAYLOAD_TOO_LARGE, &field, message)
+            ServiceError::OverLimit { field, message } => {
+                ApiError::field(StatusCode::UNPROCESSABLE_ENTITY, &field, message)
+                    .with_code("too_large")
             }
             ServiceError::Forbidden { field, message } => {
                 ApiError::field(StatusCode::FORBIDDEN, &field, message)
             }
             ServiceError::NotFound(m) => ApiError::new(StatusCode::NOT_FOUND, m),
+            ServiceError::NotFoundField { field, message } => {
+                ApiError::field(StatusCode::NOT_FOUND, &field, message)
+            }
             ServiceError::Conflict { field, message } => {
                 ApiError::field(StatusCode::CONFLICT, &field, message)
             }

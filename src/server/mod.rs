@@ -5,6 +5,7 @@
 
 pub mod error;
 pub mod listen;
+pub mod openapi;
 pub mod range;
 
 use crate::jobs::service::{ReportState, Service};
@@ -21,9 +22,6 @@ use error::{ApiError, InternalDetail};
 use range::{parse_range, RangeRequest};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-
-/// The OpenAPI 3 document of the API, served at `/openapi.json`.
-pub const OPENAPI: &str = include_str!("openapi.json");
 
 /// Latency histogram buckets (seconds) of `/metrics`.
 const BUCKETS: [f64; 8] = [0.001, 0.005, 0.01, 0.05, 0.1, 0.5, 1.0, 5.0];
@@ -44,6 +42,8 @@ pub struct AppState {
     /// every request's `Host` must be a loopback name: no DNS rebinding).
     pub tokens: Arc<Vec<String>>,
     pub metrics: Arc<HttpMetrics>,
+    /// The OpenAPI document ([`openapi::document`]), generated at start.
+    pub openapi: Arc<String>,
 }
 
 /// The API's router; `body_limit` bounds request bodies and `upload_limit` object uploads (413 beyond).
@@ -62,10 +62,7 @@ pub fn router(state: AppState, body_limit: usize, upload_limit: usize) -> Router
         .route("/v1/jobs/{id}/shards/{n}", get(download_shard))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
-        .route(
-            "/openapi.json",
-            get(|| async { ([(header::CONTENT_TYPE, "application/json")], OPENAPI) }),
-        )
+        .route("/openapi.json", get(openapi_document))
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such endpoint") })
         .layer(DefaultBodyLimit::max(body_limit))
         .layer(middleware::from_fn_with_state(
@@ -243,6 +240,14 @@ fn require_media_type(headers: &HeaderMap, allowed: &[&str]) -> Result<String, A
             ),
         )),
     }
+}
+
+async fn openapi_document(State(state): State<AppState>) -> Response {
+    (
+        [(header::CONTENT_TYPE, "application/json")],
+        state.openapi.as_str().to_owned(),
+    )
+        .into_response()
 }
 
 async fn healthz(State(state): State<AppState>) -> Response {

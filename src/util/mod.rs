@@ -6,6 +6,7 @@ pub mod bounded_file;
 pub mod capped_alloc;
 pub mod file_reference;
 pub mod image_file;
+pub mod json_request;
 pub mod npz;
 pub mod peak_memory;
 pub mod png_frame;

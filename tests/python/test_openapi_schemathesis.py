@@ -1,11 +1,19 @@
-"""`schemathesis` against the running service's `/openapi.json`: no 5xx, every status code documented,
-every response body and content type as the schema says. A real job is submitted and finished first, so
-listings and job ids have something to return.
+"""`schemathesis --checks all` against the running service's generated `/openapi.json`: no 5xx, every
+status code documented, every response body and content type as the schema says, every schema-valid
+request accepted and every schema-violating one rejected. A real job is submitted and finished first, so
+listings and job ids have something to return. The rules JSON Schema cannot state are applied to
+generated bodies by the one hook `schemathesis_hooks.py` (beside this file).
+
+`use_after_free` is the one check left out: it assumes a 2xx DELETE removes the resource, while
+`DELETE /v1/jobs/{id}` cancels a job whose record and complete shards stay readable by design (README:
+the API table); `?purge=true` is the DELETE that removes, and a purged job answers 404.
 """
 
 import json
+import os
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -34,7 +42,12 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
     if not cli.exists():
         pytest.skip("schemathesis is not installed in this Python (tests/python/requirements.txt)")
     proc = subprocess.Popen(
-        [str(vapo_bin), "serve", "--data", str(tmp_path / "data"), "--addr", "127.0.0.1:0"],
+        # Small limits (stated in the generated document) keep the jobs schemathesis gets accepted
+        # cheap for the worker: at most 2 images of at most 640 x 480 (the presets' size).
+        [
+            str(vapo_bin), "serve", "--data", str(tmp_path / "data"), "--addr", "127.0.0.1:0",
+            "--max-images", "2", "--max-pixels", str(640 * 480), "--min-free-mb", "1",
+        ],
         stderr=subprocess.PIPE,
         text=True,
         env={"VAPO_TOKENS": "tok", "PATH": "/usr/bin:/bin"},
@@ -42,6 +55,8 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
     try:
         line = proc.stderr.readline()
         assert line.startswith("listening on http://"), line
+        # The server logs every request on stderr: keep reading it so it never blocks on a full pipe.
+        threading.Thread(target=lambda: [None for _ in proc.stderr], daemon=True).start()
         base = line.strip().removeprefix("listening on ")
         status, job = call(base, "POST", "/v1/jobs", json.dumps(SPEC).encode())
         assert status == 201
@@ -53,15 +68,21 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
             [
                 str(cli), "run", base + "/openapi.json",
                 "-H", "Authorization: Bearer tok",
-                "-c", "not_a_server_error,status_code_conformance,content_type_conformance,"
-                "response_schema_conformance",
+                "--checks", "all",
+                "--exclude-checks", "use_after_free",
                 "-n", "40",
                 "--seed", "1",
+                "--request-timeout", "30",
             ],
             capture_output=True,
             text=True,
             timeout=600,
             cwd=tmp_path,  # schemathesis keeps a cache folder in its working directory
+            env=dict(
+                os.environ,
+                PYTHONPATH=str(Path(__file__).parent),
+                SCHEMATHESIS_HOOKS="schemathesis_hooks",
+            ),
         )
         assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-2000:]
         assert "passed" in run.stdout
