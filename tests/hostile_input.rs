@@ -9,6 +9,7 @@
 
 mod common;
 
+use common::files::{png, png_declaring, tar_of};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -226,20 +227,6 @@ fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
     out
 }
 
-fn png(w: u32, h: u32) -> Vec<u8> {
-    let px: Vec<u8> = (0..w * h * 3).map(|i| (i * 7 % 251) as u8).collect();
-    vapo_synth::util::png_frame::encode_png(w, h, png::ColorType::Rgb, png::BitDepth::Eight, &px)
-}
-
-/// `png` with its IHDR saying `w` x `h` (CRC fixed, so only the declared size is hostile).
-fn png_declaring(mut p: Vec<u8>, w: u32, h: u32) -> Vec<u8> {
-    p[16..20].copy_from_slice(&w.to_be_bytes());
-    p[20..24].copy_from_slice(&h.to_be_bytes());
-    let crc = crc32fast::hash(&p[12..29]);
-    p[29..33].copy_from_slice(&crc.to_be_bytes());
-    p
-}
-
 fn jpeg(w: u16, h: u16) -> Vec<u8> {
     let px: Vec<u8> = (0..w as u32 * h as u32 * 3)
         .map(|i| (i % 253) as u8)
@@ -249,17 +236,6 @@ fn jpeg(w: u16, h: u16) -> Vec<u8> {
         .encode(&px, w, h, jpeg_encoder::ColorType::Rgb)
         .unwrap();
     out
-}
-
-fn tar_bundle(members: &[(&str, &[u8])]) -> Vec<u8> {
-    let mut b = tar::Builder::new(Vec::new());
-    for (n, d) in members {
-        let mut h = tar::Header::new_ustar();
-        h.set_size(d.len() as u64);
-        h.set_mode(0o644);
-        b.append_data(&mut h, n, *d).unwrap();
-    }
-    b.into_inner().unwrap()
 }
 
 fn seeds() -> Vec<(Case, usize)> {
@@ -317,7 +293,7 @@ fn seeds() -> Vec<(Case, usize)> {
             .flat_map(|i| (i * 100).to_be_bytes())
             .collect::<Vec<u8>>(),
     );
-    let bundle = tar_bundle(&[
+    let bundle = tar_of(&[
         ("m.obj", obj_text(&brick).as_bytes()),
         ("m.mtl", &mtl),
         ("tex.png", &tex),
@@ -447,6 +423,22 @@ fn seeds() -> Vec<(Case, usize)> {
             16,
         ),
     ]
+}
+
+/// A hostile glTF beside a good buffer and texture.
+fn gltf_case(name: &str, json: String, buf: &[u8], tex: &[u8]) -> Case {
+    Case {
+        name: name.to_string(),
+        kind: "mesh",
+        read: "m.gltf".into(),
+        files: vec![
+            f("m.gltf", json),
+            f("tri.bin", buf.to_vec()),
+            f("tex.png", tex.to_vec()),
+        ],
+        confined: false,
+        must_refuse: true,
+    }
 }
 
 /// Hand-made hostile variants: inflated counts, deeper nesting, cycles, hostile references.
@@ -609,54 +601,24 @@ fn targeted() -> Vec<Case> {
             ],
             true,
         ),
-        refuse(
-            "gltf-cycle-self",
-            "mesh",
-            vec![
-                f("m.gltf", gltf_json("tri.bin", "[0]")),
-                f("tri.bin", buf.clone()),
-                f("tex.png", tex.clone()),
-            ],
-            false,
-        ),
-        refuse(
+        gltf_case("gltf-cycle-self", gltf_json("tri.bin", "[0]"), &buf, &tex),
+        gltf_case(
             "gltf-cycle",
-            "mesh",
-            vec![
-                f(
-                    "m.gltf",
-                    gltf.replace(r#"{"children":[2]}"#, r#"{"children":[0, 2]}"#),
-                ),
-                f("tri.bin", buf.clone()),
-                f("tex.png", tex.clone()),
-            ],
-            false,
+            gltf.replace(r#"{"children":[2]}"#, r#"{"children":[0, 2]}"#),
+            &buf,
+            &tex,
         ),
-        refuse(
+        gltf_case(
             "gltf-count-inflated",
-            "mesh",
-            vec![
-                f(
-                    "m.gltf",
-                    gltf.replacen(r#""count":3"#, r#""count":1000000000"#, 1),
-                ),
-                f("tri.bin", buf.clone()),
-                f("tex.png", tex.clone()),
-            ],
-            false,
+            gltf.replacen(r#""count":3"#, r#""count":1000000000"#, 1),
+            &buf,
+            &tex,
         ),
-        refuse(
+        gltf_case(
             "gltf-bytelength-inflated",
-            "mesh",
-            vec![
-                f(
-                    "m.gltf",
-                    gltf.replace(r#""byteLength":42"#, r#""byteLength":4000000000"#),
-                ),
-                f("tri.bin", buf.clone()),
-                f("tex.png", tex.clone()),
-            ],
-            false,
+            gltf.replace(r#""byteLength":42"#, r#""byteLength":4000000000"#),
+            &buf,
+            &tex,
         ),
         refuse(
             "png-2^31",
@@ -741,7 +703,7 @@ fn targeted() -> Vec<Case> {
             "tar-size-inflated",
             "tar",
             vec![f("b.tar", {
-                let mut t = tar_bundle(&[("m.obj", obj.as_bytes())]);
+                let mut t = tar_of(&[("m.obj", obj.as_bytes())]);
                 t[124..136].copy_from_slice(b"77777777777\0");
                 let sum: u32 = t[..512]
                     .iter()
@@ -764,7 +726,7 @@ fn targeted() -> Vec<Case> {
             "bundle",
             vec![f(
                 "b.tar",
-                tar_bundle(&[
+                tar_of(&[
                     ("m.obj", obj.as_bytes()),
                     ("m.mtl", &mtl),
                     ("tex.png", &png_declaring(png(4, 4), 1 << 31, 1 << 31)),
@@ -777,7 +739,7 @@ fn targeted() -> Vec<Case> {
             "bundle",
             vec![f(
                 "b.tar",
-                tar_bundle(&[("m.obj", obj.as_bytes()), ("m.mtl", &mtl)]),
+                tar_of(&[("m.obj", obj.as_bytes()), ("m.mtl", &mtl)]),
             )],
             false,
         ),

@@ -114,7 +114,12 @@ fn a_posted_job_downloads_as_the_batch_bytes_and_survives_sigkill() {
     assert!(m.contains("vapo_images_rendered_total 7"), "{m}");
     let list = get(&s, "/v1/jobs?limit=10").json();
     assert_eq!(list["jobs"].as_array().unwrap().len(), 1);
-    assert_eq!(get(&s, "/openapi.json").json()["openapi"], "3.0.3");
+    let doc = get(&s, "/openapi.json").json();
+    assert_eq!(doc["openapi"], "3.1.0");
+    assert_eq!(
+        doc["info"]["x-limits"]["max_images"], 1000,
+        "this server's --max-images"
+    );
 
     // SIGKILL in the middle of a second job, then a restart: the job completes with the same bytes.
     let r = request(&s.addr, "POST", "/v1/jobs", &auth(), SPEC.as_bytes());
@@ -434,7 +439,7 @@ fn uploaded_objects_are_content_addressed_checked_and_render() {
     let r = request(&s.addr, "POST", "/v1/jobs", &auth(), unknown.as_bytes());
     assert_eq!(
         (r.status, r.json()["field"].as_str().unwrap()),
-        (422, "objects[0].object")
+        (404, "objects[0].object")
     );
 }
 

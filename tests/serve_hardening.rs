@@ -7,6 +7,7 @@
 
 mod common;
 
+use common::files::{png, png_declaring, tar_of};
 use common::http::{request, HttpResponse};
 use common::server::{auth, get, start, start_with_args, wait_done, Server};
 use std::io::{Read, Write};
@@ -47,6 +48,13 @@ fn post(s: &Server, path: &str, content_type: &str, body: &[u8]) -> HttpResponse
     )
 }
 
+/// POSTs a job spec and returns the new job's id.
+fn post_job(s: &Server, spec: &str) -> String {
+    let r = post(s, "/v1/jobs", "application/json", spec.as_bytes());
+    assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
+    r.json()["id"].as_str().unwrap().to_string()
+}
+
 fn upload(s: &Server, name: &str, bytes: &[u8]) -> HttpResponse {
     post(
         s,
@@ -54,17 +62,6 @@ fn upload(s: &Server, name: &str, bytes: &[u8]) -> HttpResponse {
         "application/octet-stream",
         bytes,
     )
-}
-
-fn tar_of(members: &[(&str, &[u8])]) -> Vec<u8> {
-    let mut b = tar::Builder::new(Vec::new());
-    for (n, d) in members {
-        let mut h = tar::Header::new_ustar();
-        h.set_size(d.len() as u64);
-        h.set_mode(0o644);
-        b.append_data(&mut h, n, *d).unwrap();
-    }
-    b.into_inner().unwrap()
 }
 
 fn brick_obj(mtllib: &str) -> Vec<u8> {
@@ -119,22 +116,6 @@ fn gltf(buffer_uri: &str, root_children: &str) -> Vec<u8> {
 "accessors":[{{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}}]}}"#
     )
     .into_bytes()
-}
-
-/// A PNG whose header declares `w` x `h` (CRC fixed).
-fn png_declaring(w: u32, h: u32) -> Vec<u8> {
-    let mut p = vapo_synth::util::png_frame::encode_png(
-        4,
-        4,
-        png::ColorType::Rgb,
-        png::BitDepth::Eight,
-        &[9u8; 48],
-    );
-    p[16..20].copy_from_slice(&w.to_be_bytes());
-    p[20..24].copy_from_slice(&h.to_be_bytes());
-    let crc = crc32fast::hash(&p[12..29]);
-    p[29..33].copy_from_slice(&crc.to_be_bytes());
-    p
 }
 
 /// Asserts a 4xx JSON error with a `code`, the request id of its header, answered within 10 s.
@@ -208,7 +189,7 @@ fn hostile_uploads_and_requests_get_4xx_json_in_seconds_and_the_server_then_rend
             let tar = tar_of(&[
                 ("m.obj", &brick_obj("m.mtl")),
                 ("m.mtl", mtl),
-                ("t.png", &png_declaring(1 << 31, 1 << 31)),
+                ("t.png", &png_declaring(png(4, 4), 1 << 31, 1 << 31)),
             ]);
             post(&s, "/v1/objects", "application/x-tar", &tar)
         });
@@ -401,16 +382,10 @@ fn a_poison_job_and_a_job_that_kills_the_server_twice_end_failed_and_the_queue_g
     // A panic in a job: that job fails with the message, the worker lives on.
     {
         let s = start(&data, &[], &[("VAPO_TEST_PANIC_SEED", "666")]);
-        let poison = post(
-            &s,
-            "/v1/jobs",
-            "application/json",
-            SMALL.replace("\"seed\": 3", "\"seed\": 666").as_bytes(),
-        )
-        .json();
-        let next = post(&s, "/v1/jobs", "application/json", SMALL.as_bytes()).json();
-        wait_done(&s, next["id"].as_str().unwrap());
-        let p = get(&s, &format!("/v1/jobs/{}", poison["id"].as_str().unwrap())).json();
+        let poison = post_job(&s, &SMALL.replace("\"seed\": 3", "\"seed\": 666"));
+        let next = post_job(&s, SMALL);
+        wait_done(&s, &next);
+        let p = get(&s, &format!("/v1/jobs/{poison}")).json();
         assert_eq!(p["state"], "failed", "{p}");
         assert!(p["error"].as_str().unwrap().contains("panicked"), "{p}");
         assert_eq!(get(&s, "/healthz").json()["worker"], "running");
@@ -418,16 +393,8 @@ fn a_poison_job_and_a_job_that_kills_the_server_twice_end_failed_and_the_queue_g
     // SIGKILL while a job renders, twice, without a shard completing: the job is failed at the next
     // start and the job queued behind it completes.
     let mut s = start(&data, &[], &[]);
-    let bad = post(&s, "/v1/jobs", "application/json", long_job(77).as_bytes()).json();
-    let bad = bad["id"].as_str().unwrap().to_string();
-    let after = post(
-        &s,
-        "/v1/jobs",
-        "application/json",
-        SMALL.replace("\"seed\": 3", "\"seed\": 4").as_bytes(),
-    )
-    .json();
-    let after = after["id"].as_str().unwrap().to_string();
+    let bad = post_job(&s, &long_job(77));
+    let after = post_job(&s, &SMALL.replace("\"seed\": 3", "\"seed\": 4"));
     for _ in 0..2 {
         let t0 = Instant::now();
         while get(&s, &format!("/v1/jobs/{bad}")).json()["state"] != "running" {
@@ -500,8 +467,7 @@ fn sigterm_requeues_the_running_job_and_exits_zero_and_purge_frees_finished_jobs
     let data = tmp.path().join("data");
     let s = start(&data, &[], &[]);
     // Purge: a done job is not cancelled (409), it is deleted with its files.
-    let small = post(&s, "/v1/jobs", "application/json", SMALL.as_bytes()).json();
-    let small = small["id"].as_str().unwrap().to_string();
+    let small = post_job(&s, SMALL);
     wait_done(&s, &small);
     let t0 = Instant::now();
     let r = request(
@@ -553,8 +519,7 @@ fn sigterm_requeues_the_running_job_and_exits_zero_and_purge_frees_finished_jobs
     );
 
     // SIGTERM while a job renders: exit 0, and the job is queued again, not failed.
-    let long = post(&s, "/v1/jobs", "application/json", long_job(5).as_bytes()).json();
-    let long = long["id"].as_str().unwrap().to_string();
+    let long = post_job(&s, &long_job(5));
     let t0 = Instant::now();
     while get(&s, &format!("/v1/jobs/{long}")).json()["state"] != "running" {
         assert!(t0.elapsed().as_secs() < 60);

@@ -1,7 +1,7 @@
 //! Reading a JSON request body into a typed value the way JSON Schema reads JSON: a number with no
 //! fractional part is an integer, so `"images": 8.0` is the integer 8 (JSON Schema, and so the OpenAPI
 //! document, calls `8.0` an integer; serde alone would refuse it for an integer field). Errors name the
-//! JSON path of the value at fault.
+//! JSON path of the value at fault, with its line and column.
 
 use serde::de::DeserializeOwned;
 use serde_json::Value;
@@ -13,43 +13,56 @@ pub struct JsonRequestError {
     pub message: String,
 }
 
-/// Parses `bytes` as JSON, turns integral floats into integers, and deserializes a `T`.
+/// Deserializes a `T` from `bytes`; where that fails, tries again with integral floats turned into
+/// integers. Errors are those of the first try, which carry the line and column.
 pub fn parse_json_request<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, JsonRequestError> {
-    let mut value: Value = serde_json::from_slice(bytes).map_err(|e| JsonRequestError {
-        path: "(body)".into(),
-        message: e.to_string(),
-    })?;
-    integral_floats_to_integers(&mut value);
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        JsonRequestError {
-            path: if path == "." || path == "?" {
-                "(body)".into()
-            } else {
-                path
-            },
-            message: e.into_inner().to_string(),
+    let de = &mut serde_json::Deserializer::from_slice(bytes);
+    let first = match serde_path_to_error::deserialize(de) {
+        Ok(v) => return Ok(v),
+        Err(e) => e,
+    };
+    if let Ok(mut value) = serde_json::from_slice::<Value>(bytes) {
+        if integral_floats_to_integers(&mut value) {
+            if let Ok(v) = T::deserialize(value) {
+                return Ok(v);
+            }
         }
+    }
+    let path = first.path().to_string();
+    Err(JsonRequestError {
+        path: if path == "." || path == "?" {
+            "(body)".into()
+        } else {
+            path
+        },
+        message: first.into_inner().to_string(),
     })
 }
 
 /// Replaces every float with no fractional part that fits an `i64` or `u64` by that integer (floats
-/// keep their value: an `f64` field reads `8` as `8.0`).
-fn integral_floats_to_integers(v: &mut Value) {
+/// keep their value: an `f64` field reads `8` as `8.0`). Returns whether anything changed.
+fn integral_floats_to_integers(v: &mut Value) -> bool {
     match v {
         Value::Number(n) if n.is_f64() => {
             let f = n.as_f64().unwrap_or(f64::NAN);
             if f.is_finite() && f.fract() == 0.0 {
-                if f >= 0.0 && f < 18_446_744_073_709_551_616.0 {
+                if (0.0..18_446_744_073_709_551_616.0).contains(&f) {
                     *v = Value::from(f as u64);
-                } else if f < 0.0 && f >= -9_223_372_036_854_775_808.0 {
+                    return true;
+                } else if (-9_223_372_036_854_775_808.0..0.0).contains(&f) {
                     *v = Value::from(f as i64);
+                    return true;
                 }
             }
+            false
         }
-        Value::Array(a) => a.iter_mut().for_each(integral_floats_to_integers),
-        Value::Object(m) => m.values_mut().for_each(integral_floats_to_integers),
-        _ => {}
+        Value::Array(a) => a
+            .iter_mut()
+            .fold(false, |any, x| integral_floats_to_integers(x) | any),
+        Value::Object(m) => m
+            .values_mut()
+            .fold(false, |any, x| integral_floats_to_integers(x) | any),
+        _ => false,
     }
 }
 
@@ -78,6 +91,7 @@ mod tests {
         );
         let e = parse_json_request::<T>(br#"{"n": 8.5, "x": 2, "list": []}"#).unwrap_err();
         assert_eq!(e.path, "n");
+        assert!(e.message.contains("line 1 column"), "{}", e.message);
         let e = parse_json_request::<T>(br#"{"n": 1, "x": 2, "list": [1e30]}"#).unwrap_err();
         assert_eq!(e.path, "list[0]");
         let e = parse_json_request::<T>(b"{").unwrap_err();
