@@ -649,3 +649,60 @@ fn json_logs_carry_the_request_id_of_the_response_and_slow_clients_time_out() {
     );
     assert!(line["latency_ms"].is_number());
 }
+
+#[test]
+fn concurrent_identical_uploads_store_one_object_and_leave_no_temporary_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let s = start(&data, &[], &[]);
+    let mtl = b"newmtl m\nmap_Kd t.png\n";
+    let bundle = tar_of(&[
+        ("m.obj", &brick_obj("m.mtl")),
+        ("m.mtl", mtl),
+        ("t.png", &png(8, 8)),
+    ]);
+    let statuses: Vec<(u16, String)> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..8)
+            .map(|_| {
+                sc.spawn(|| {
+                    let r = post(&s, "/v1/objects", "application/x-tar", &bundle);
+                    let id = if r.status < 300 {
+                        r.json()["id"].as_str().unwrap().to_string()
+                    } else {
+                        String::new()
+                    };
+                    (r.status, id)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    // Stored (201), already stored (200), or refused while --max-concurrent-uploads are busy (429).
+    assert!(
+        statuses.iter().all(|(st, _)| [200, 201, 429].contains(st)),
+        "{statuses:?}"
+    );
+    let ids: std::collections::BTreeSet<&String> = statuses
+        .iter()
+        .filter(|(st, _)| *st < 300)
+        .map(|(_, id)| id)
+        .collect();
+    assert_eq!(ids.len(), 1, "one content id: {statuses:?}");
+    let entries: Vec<String> = std::fs::read_dir(data.join("objects"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        entries,
+        vec![(*ids.iter().next().unwrap()).clone()],
+        "no partial or temporary folder"
+    );
+    // The stored object is complete: a job renders it.
+    let id = ids.iter().next().unwrap();
+    let spec = SMALL.replace(
+        r#"{"builtin": "mug"}, {"builtin": "brick"}"#,
+        &format!(r#"{{"object": "{id}", "obj_id": 1}}"#),
+    );
+    wait_done(&s, &post_job(&s, &spec));
+}

@@ -214,8 +214,12 @@ pub fn store_bundle(
         sync_dir(&tmp).map_err(io)?;
         match std::fs::rename(&tmp, &dest) {
             Ok(()) => sync_dir(root).map_err(io),
-            // Uploaded at the same moment by someone else: the same content is already in place.
-            Err(_) if dest.is_dir() => Ok(()),
+            // Uploaded at the same moment by someone else: the same content is already in place, and
+            // this upload's copy goes.
+            Err(_) if dest.is_dir() => {
+                let _ = std::fs::remove_dir_all(&tmp);
+                Ok(())
+            }
             Err(e) => Err(io(e)),
         }
     })();

@@ -287,7 +287,7 @@ def test_volume_folders_owned_before_volume(dockerfile_text):
 def test_embedded_files_found():
     # Guards the include_str! scan itself: an empty list would make the keep-check below vacuous.
     files = embedded_files()
-    assert "src/server/openapi.json" in files and any(f.startswith("shaders/") for f in files), files
+    assert "src/server/openapi_paths.json" in files and any(f.startswith("shaders/") for f in files), files
     for f in files:
         assert (REPO_ROOT / f).is_file(), f
 
