@@ -24,10 +24,14 @@ const SMALL: &str = r#"{
   "seed": 3
 }"#;
 
-/// A job whose one shard takes long: 400 images in a single shard.
+/// A job whose one shard takes long: 400 images of 320 x 240 in a single shard.
 fn long_job(seed: u64) -> String {
     SMALL
         .replace("\"images\": 4", "\"images\": 400")
+        .replace(
+            r#""fx": 100, "fy": 100, "cx": 40, "cy": 30, "width": 80, "height": 60"#,
+            r#""fx": 400, "fy": 400, "cx": 160, "cy": 120, "width": 320, "height": 240"#,
+        )
         .replace(
             "\"layout\": \"webdataset\"",
             "\"layout\": \"webdataset\", \"chunk_size\": 400",
