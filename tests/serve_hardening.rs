@@ -710,3 +710,58 @@ fn concurrent_identical_uploads_store_one_object_and_leave_no_temporary_folder()
     );
     wait_done(&s, &post_job(&s, &spec));
 }
+
+#[test]
+fn every_error_has_a_json_body_with_a_code_and_healthz_reports_a_stopped_worker() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = start(&tmp.path().join("data"), &[], &[]);
+    let t0 = Instant::now();
+    // Answered by the framework, not a handler: still JSON with a code and the request id.
+    let r = request(&s.addr, "PATCH", "/v1/jobs", &auth(), b"");
+    assert_eq!(
+        assert_refused("PATCH", &r, 405, t0)["code"],
+        "method_not_allowed"
+    );
+    let r = get(&s, "/v1/nothing-here");
+    assert_eq!(
+        assert_refused("unknown path", &r, 404, t0)["code"],
+        "not_found"
+    );
+    drop(s);
+
+    // A service whose worker is not running: /healthz answers 503 (the server here runs in-process
+    // without starting the worker thread).
+    use vapo_synth::jobs::service::{Service, ServiceConfig};
+    let service = Service::open(ServiceConfig {
+        data: tmp.path().join("data2"),
+        model_roots: vec![],
+        max_images: 10,
+        max_pixels: 1 << 20,
+        limits: vapo_synth::util::read_limits::ReadLimits::DEFAULT,
+        min_free_bytes: 0,
+        max_concurrent_uploads: 1,
+        max_concurrent_reports: 1,
+    })
+    .unwrap();
+    assert!(!service.worker_alive());
+    let state = vapo_synth::server::AppState {
+        service,
+        tokens: std::sync::Arc::new(vec![]),
+        metrics: Default::default(),
+        openapi: std::sync::Arc::new("{}".into()),
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .unwrap();
+    let addr = listener.local_addr().unwrap().to_string();
+    let app = vapo_synth::server::router(state, 1 << 16, 1 << 16);
+    rt.spawn(async move { axum::serve(listener, app).await });
+    let r = request(&addr, "GET", "/healthz", &[], b"");
+    assert_eq!(r.status, 503);
+    assert_eq!(r.json()["worker"], "stopped");
+}

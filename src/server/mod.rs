@@ -182,14 +182,30 @@ async fn around_request(State(state): State<AppState>, req: Request, next: Next)
     response
 }
 
-/// Adds `request_id` to a JSON error body (error bodies are small; others pass unchanged).
+/// Adds `request_id` to a JSON error body (error bodies are small). An error answered by the framework
+/// itself (a 405, a malformed path) gets the JSON body every error has: `code`, `error`, `request_id`.
 async fn with_request_id(response: Response, id: &str) -> Response {
     let is_json = response
         .headers()
         .get(header::CONTENT_TYPE)
         .is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
     if !is_json {
-        return response;
+        let status = response.status();
+        let (mut parts, body) = response.into_parts();
+        let text = axum::body::to_bytes(body, 1 << 16)
+            .await
+            .ok()
+            .map(|b| String::from_utf8_lossy(&b).trim().to_string())
+            .filter(|t| !t.is_empty())
+            .unwrap_or_else(|| status.canonical_reason().unwrap_or("error").to_string());
+        let code = ApiError::new(status, "").code();
+        parts.headers.remove(header::CONTENT_LENGTH);
+        parts.headers.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/json"),
+        );
+        let body = serde_json::json!({"code": code, "error": text, "request_id": id});
+        return Response::from_parts(parts, Body::from(body.to_string()));
     }
     let (mut parts, body) = response.into_parts();
     let Ok(bytes) = axum::body::to_bytes(body, 1 << 16).await else {
