@@ -1004,7 +1004,7 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
         service: service.clone(),
         tokens: std::sync::Arc::new(tokens),
         metrics: std::sync::Arc::new(HttpMetrics::default()),
-        openapi: std::sync::Arc::new(document.to_string()),
+        openapi: document.to_string().into(),
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -311,15 +311,21 @@ fn hostile_uploads_and_requests_get_4xx_json_in_seconds_and_the_server_then_rend
 
 /// Sends a raw request with the given `Host` header and returns the status.
 fn status_with_host(addr: &str, host: &str) -> u16 {
-    let mut c = std::net::TcpStream::connect(addr).unwrap();
-    write!(
-        c,
-        "GET /v1/jobs HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
-    let mut out = String::new();
-    c.read_to_string(&mut out).unwrap();
+    let request = format!("GET /v1/jobs HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n");
+    let (_, out) = send_raw(addr, request.as_bytes());
     out.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+/// Writes `bytes` on a new connection and reads until the server closes it (at most 20 s); returns how
+/// long the server took to close and what it sent.
+fn send_raw(addr: &str, bytes: &[u8]) -> (Duration, String) {
+    let mut c = std::net::TcpStream::connect(addr).unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    c.write_all(bytes).unwrap();
+    let t0 = Instant::now();
+    let mut buf = Vec::new();
+    let _ = c.read_to_end(&mut buf);
+    (t0.elapsed(), String::from_utf8_lossy(&buf).into_owned())
 }
 
 #[test]
@@ -594,35 +600,21 @@ fn json_logs_carry_the_request_id_of_the_response_and_slow_clients_time_out() {
     let rid = r.header("x-request-id").unwrap().to_string();
     assert_eq!(r.json()["request_id"], rid.as_str());
     // Headers sent too slowly: the server closes the connection after --request-timeout-s.
-    let mut slow = std::net::TcpStream::connect(&addr).unwrap();
-    slow.set_read_timeout(Some(Duration::from_secs(20)))
-        .unwrap();
-    slow.write_all(b"GET /v1/jobs HTTP/1.1\r\nHost: 127.0.0.1\r\n")
-        .unwrap();
-    let t0 = Instant::now();
-    let mut buf = Vec::new();
-    let _ = slow.read_to_end(&mut buf);
+    let (took, _) = send_raw(&addr, b"GET /v1/jobs HTTP/1.1\r\nHost: 127.0.0.1\r\n");
     assert!(
-        t0.elapsed() < Duration::from_secs(10),
+        took < Duration::from_secs(10),
         "a slow client held the connection"
     );
     // A body sent too slowly: the request ends (408 or a closed connection) instead of waiting.
-    let mut slow = std::net::TcpStream::connect(&addr).unwrap();
-    slow.set_read_timeout(Some(Duration::from_secs(20)))
-        .unwrap();
-    slow.write_all(
+    let (took, text) = send_raw(
+        &addr,
         b"POST /v1/jobs HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer test-token-123\r\n\
           Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{\"objects\"",
-    )
-    .unwrap();
-    let t0 = Instant::now();
-    let mut buf = Vec::new();
-    let _ = slow.read_to_end(&mut buf);
+    );
     assert!(
-        t0.elapsed() < Duration::from_secs(10),
+        took < Duration::from_secs(10),
         "a slow body held the request"
     );
-    let text = String::from_utf8_lossy(&buf);
     assert!(
         text.is_empty() || text.starts_with("HTTP/1.1 408"),
         "{text}"
@@ -748,7 +740,7 @@ fn every_error_has_a_json_body_with_a_code_and_healthz_reports_a_stopped_worker(
         service,
         tokens: std::sync::Arc::new(vec![]),
         metrics: Default::default(),
-        openapi: std::sync::Arc::new("{}".into()),
+        openapi: axum::body::Bytes::from_static(b"{}"),
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)

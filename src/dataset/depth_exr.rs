@@ -123,10 +123,10 @@ pub fn decode_depth_exr(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
     let (w, h) = window.ok_or("no dataWindow")?;
     // Offsets table, then per scanline 8 header bytes and the row: refuse a window the data cannot hold.
     let need = h as u64 * 8 + h as u64 * (8 + 4 * w as u64);
-    if need > (bytes.len() - at.min(bytes.len())) as u64 {
+    let have = bytes.len().saturating_sub(at) as u64;
+    if need > have {
         return Err(format!(
-            "the dataWindow ({w}x{h}) needs {need} bytes of pixel data, the file has {}",
-            bytes.len().saturating_sub(at)
+            "the dataWindow ({w}x{h}) needs {need} bytes of pixel data, the file has {have}"
         ));
     }
     at += h as usize * 8;

@@ -47,12 +47,10 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
             .map(|f| format!("tar: {} files", f.len()))
             .map_err(|e| e.to_string()),
         "npz" => crate::util::npz::read_npz(&bytes()?).map(|m| format!("npz: {} arrays", m.len())),
-        "spec" => {
-            let spec =
-                crate::jobs::spec::JobSpec::from_json(&bytes()?).map_err(|e| e.to_string())?;
-            spec.validate().map_err(|e| e.to_string())?;
-            Ok(format!("spec: {} images", spec.counts.images))
-        }
+        // `from_json` validates as it reads.
+        "spec" => crate::jobs::spec::JobSpec::from_json(&bytes()?)
+            .map(|spec| format!("spec: {} images", spec.counts.images))
+            .map_err(|e| e.to_string()),
         "recon" => crate::objects::recon_set::load_recon_set_with(path, policy)
             .map(|s| format!("recon: {} views", s.views.len()))
             .map_err(|e| e.to_string()),

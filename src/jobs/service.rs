@@ -183,6 +183,11 @@ impl Drop for SlotGuard {
     }
 }
 
+/// Whether `id` has the form of a report id (`r` and 16 hex digits), so it is safe as a folder name.
+fn is_report_id(id: &str) -> bool {
+    id.len() == 17 && id.starts_with('r') && id[1..].chars().all(|c| c.is_ascii_hexdigit())
+}
+
 /// Test hook: a job whose spec has `"seed"` equal to this value panics in the worker (the poison-job
 /// test), when the process runs with `VAPO_TEST_PANIC_SEED` set to it.
 fn poison_seed() -> Option<u64> {
@@ -226,11 +231,6 @@ impl Service {
             reports_running: Slots::new(config_reports),
             reports: Mutex::new(Default::default()),
         }))
-    }
-
-    /// The read limits of this service.
-    pub fn limits(&self) -> ReadLimits {
-        self.config.limits
     }
 
     /// Whether the worker thread is running its loop.
@@ -331,9 +331,13 @@ impl Service {
             ));
         }
         // The canonical request (and so the id) always states k.
-        let k = crate::jobs::spec::cap_k(req.k, req.n);
-        req.k = Some(k);
-        crate::jobs::spec::check_card_params("", req.n, k, req.c).map_err(|e| {
+        let params = crate::objects::card::CardParams {
+            n: req.n,
+            k: crate::jobs::spec::cap_k(req.k, req.n),
+            c: req.c,
+        };
+        req.k = Some(params.k);
+        crate::jobs::spec::check_card_params("", params.n, params.k, params.c).map_err(|e| {
             ServiceError::Invalid {
                 field: e.path,
                 message: e.message,
@@ -369,7 +373,7 @@ impl Service {
             .spawn(move || {
                 let _slot = slot;
                 let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    me.compute_report(&rid, &req)
+                    me.compute_report(&rid, &req, params)
                 }))
                 .unwrap_or_else(|p| Err(format!("internal error: {}", panic_text(&*p))));
                 let state = match outcome {
@@ -392,7 +396,12 @@ impl Service {
     }
 
     /// Computes a validated report into `DATA/reports/{id}` (temporary folder, then rename).
-    fn compute_report(&self, id: &str, req: &ReportRequest) -> Result<(), String> {
+    fn compute_report(
+        &self,
+        id: &str,
+        req: &ReportRequest,
+        params: crate::objects::card::CardParams,
+    ) -> Result<(), String> {
         let dir = self.config.data.join("reports").join(id);
         let tmp = self.config.data.join("reports").join(format!(
             ".{id}.tmp-{}-{:?}",
@@ -401,11 +410,6 @@ impl Service {
         ));
         let _ = std::fs::remove_dir_all(&tmp);
         let base = self.canonical_roots.first().cloned().unwrap_or_default();
-        let params = crate::objects::card::CardParams {
-            n: req.n,
-            k: crate::jobs::spec::cap_k(req.k, req.n),
-            c: req.c,
-        };
         let opts = crate::report::visibility::VisibilityReportOptions {
             views: req.views,
             eps_fraction: req.eps,
@@ -439,9 +443,7 @@ impl Service {
 
     /// The state of report `id`: done (on disk), running or failed (in this process), or unknown.
     pub fn report_state(&self, id: &str) -> Option<ReportState> {
-        let valid =
-            id.len() == 17 && id.starts_with('r') && id[1..].chars().all(|c| c.is_ascii_hexdigit());
-        if !valid {
+        if !is_report_id(id) {
             return None;
         }
         if self
@@ -463,10 +465,8 @@ impl Service {
 
     /// A stored report's file: `report.json`, `report.md` or `report.svg`.
     pub fn report_file(&self, id: &str, file: &str) -> Result<Vec<u8>, ServiceError> {
-        let valid =
-            id.len() == 17 && id.starts_with('r') && id[1..].chars().all(|c| c.is_ascii_hexdigit());
         let path = self.config.data.join("reports").join(id).join(file);
-        if !valid || !path.is_file() {
+        if !is_report_id(id) || !path.is_file() {
             return Err(ServiceError::NotFound(format!("no report {id}")));
         }
         std::fs::read(&path).map_err(|e| internal(format!("{}: {e}", path.display())))
@@ -589,13 +589,10 @@ impl Service {
     /// Validates a submitted spec (JSON bytes) and queues it.
     pub fn submit(&self, body: &[u8]) -> Result<JobRecord, ServiceError> {
         self.check_free_space()?;
+        // `from_json` validates as it reads.
         let spec = JobSpec::from_json(body).map_err(|e| ServiceError::Invalid {
-            field: e.path.clone(),
-            message: e.message.clone(),
-        })?;
-        spec.validate().map_err(|e| ServiceError::Invalid {
-            field: e.path.clone(),
-            message: e.message.clone(),
+            field: e.path,
+            message: e.message,
         })?;
         // Over this server's limits: 422 (the OpenAPI document states both), code `too_large`.
         if spec.counts.images > self.config.max_images {
@@ -749,6 +746,11 @@ impl Service {
         self.worker_alive.store(false, Ordering::SeqCst);
     }
 
+    /// Records the job the worker runs (with its cancel flag), or that it runs none.
+    fn set_running(&self, running: Option<(String, Arc<AtomicBool>)>) {
+        *self.running.lock().unwrap_or_else(|p| p.into_inner()) = running;
+    }
+
     fn run_one(&self, job: JobRecord) {
         let id = job.id.clone();
         let log_err = |r: Result<(), crate::jobs::store::StoreError>| {
@@ -759,22 +761,21 @@ impl Service {
         let cancel = Arc::new(AtomicBool::new(false));
         // Registered before the start, so a DELETE from now on reaches the flag or finds the job
         // cancelled in the store (the start is guarded by the state).
-        *self.running.lock().unwrap_or_else(|p| p.into_inner()) =
-            Some((id.clone(), cancel.clone()));
+        self.set_running(Some((id.clone(), cancel.clone())));
         match self.store().start(&id) {
             Ok(StartOutcome::Started) => {}
             Ok(StartOutcome::NotRunnable) => {
-                *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+                self.set_running(None);
                 return;
             }
             Ok(StartOutcome::FailedAfterCrashes) => {
                 tracing::warn!(job_id = %id, "job failed: it ended the process twice without progress");
-                *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+                self.set_running(None);
                 return;
             }
             Err(e) => {
                 tracing::error!(job_id = %id, error = %e, "job store");
-                *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+                self.set_running(None);
                 std::thread::sleep(std::time::Duration::from_secs(1));
                 return;
             }
@@ -793,7 +794,7 @@ impl Service {
                 panic_text(&*p)
             )),
         };
-        *self.running.lock().unwrap_or_else(|p| p.into_inner()) = None;
+        self.set_running(None);
         let state_now = self.store().job(&id).ok().flatten().map(|j| j.state);
         match result {
             _ if state_now == Some(JobState::Cancelled) => {}

@@ -636,7 +636,10 @@ impl JobSpec {
                 if camera_preset(preset).is_none() {
                     return fail(
                         "camera.preset",
-                        format!("unknown preset `{preset}` (expected lm or ycbv)"),
+                        format!(
+                            "unknown preset `{preset}` (expected {})",
+                            CAMERA_PRESETS.join(" or ")
+                        ),
                     );
                 }
             }

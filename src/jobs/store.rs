@@ -41,8 +41,9 @@ pub const MIGRATIONS: &[&str] = &[
         size INTEGER NOT NULL,
         created_unix INTEGER NOT NULL
     );",
-    // 3: crash accounting, and the image count of each shard (to undo it when a shard is rendered again). `attempts` counts consecutive runs that ended the process without completing
-    // a new shard; `shards_at_start` is `shards_done` when the current run started.
+    // 3: crash accounting and each shard's image count. `attempts` counts consecutive runs that ended the
+    // process without completing a new shard; `shards_at_start` is `shards_done` when the current run
+    // started; `shards.images` undoes a shard's count when it is rendered again.
     "ALTER TABLE jobs ADD COLUMN attempts INTEGER NOT NULL DEFAULT 0;
      ALTER TABLE jobs ADD COLUMN shards_at_start INTEGER NOT NULL DEFAULT 0;
      ALTER TABLE shards ADD COLUMN images INTEGER NOT NULL DEFAULT 0;",
@@ -284,8 +285,9 @@ impl Store {
             .map_err(e("next job"))
     }
 
-    /// Sets a job's state unconditionally (tests and migrations; the worker uses the guarded
-    /// transitions [`Store::start`], [`Store::finish`], [`Store::requeue`] and [`Store::cancel`]).
+    /// Sets a job's state unconditionally, for tests; the service uses the guarded transitions
+    /// [`Store::start`], [`Store::finish`], [`Store::requeue`] and [`Store::cancel`].
+    #[cfg(test)]
     pub fn set_state(
         &self,
         id: &str,

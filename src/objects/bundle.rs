@@ -137,24 +137,24 @@ static UPLOAD_SEQ: AtomicU64 = AtomicU64::new(0);
 /// Checks every texture the loaded meshes refer to: present in the bundle, and its header within the
 /// limits, so that a stored object cannot fail later in a way the upload did not see.
 fn check_textures(tmp: &Path, meshes: &[&Mesh], limits: &ReadLimits) -> Result<(), BundleError> {
+    let real = tmp.canonicalize().unwrap_or_else(|_| tmp.to_path_buf());
     for m in meshes {
         if let Some(t) = &m.texture {
-            let name = t
-                .strip_prefix(tmp.canonicalize().unwrap_or(tmp.to_path_buf()))
-                .unwrap_or(t)
-                .display()
-                .to_string();
-            probe_image(t, limits).map_err(|e| {
-                let text = e.replace(&tmp.display().to_string(), "");
-                let text = match tmp.canonicalize() {
-                    Ok(c) => text.replace(&c.display().to_string(), ""),
-                    Err(_) => text,
-                };
-                bad(&name, text.trim_start_matches('/').to_string())
-            })?;
+            let name = t.strip_prefix(&real).unwrap_or(t).display().to_string();
+            probe_image(t, limits).map_err(|e| bad(&name, as_uploaded(&e, tmp)))?;
         }
     }
     Ok(())
+}
+
+/// A loader's message with the temporary folder's path (as given and as resolved) taken out, so that it
+/// names files as they were uploaded.
+fn as_uploaded(message: &str, tmp: &Path) -> String {
+    let mut text = message.replace(&tmp.display().to_string(), "");
+    if let Ok(real) = tmp.canonicalize() {
+        text = text.replace(&real.display().to_string(), "");
+    }
+    text.trim_start_matches('/').to_string()
 }
 
 /// Stores a bundle under `root`: returns its id, its mesh file name, and whether it was new. The mesh
@@ -195,13 +195,7 @@ pub fn store_bundle(
             std::fs::write(tmp.join(n), b).map_err(io)?;
         }
         // The loader names the file by its temporary path; name it as uploaded.
-        let named = |e: crate::objects::ObjectError| {
-            let mut text = e.to_string().replace(&tmp.display().to_string(), "");
-            if let Ok(c) = tmp.canonicalize() {
-                text = text.replace(&c.display().to_string(), "");
-            }
-            bad(&mesh, text.trim_start_matches('/').to_string())
-        };
+        let named = |e: crate::objects::ObjectError| bad(&mesh, as_uploaded(&e.to_string(), &tmp));
         if mesh == RECON_SET {
             let set = crate::objects::recon_set::load_recon_set_with(&tmp.join(RECON_SET), &policy)
                 .map_err(named)?;

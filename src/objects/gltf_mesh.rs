@@ -14,8 +14,7 @@ use std::path::Path;
 /// graph must be a forest (a cycle or a node with two parents is refused, so traversal ends), and the
 /// vertex and face counts are checked against the limits.
 pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
-    let bytes =
-        crate::util::bounded_file::read_regular(path).map_err(|e| ObjectError::io(path, e))?;
+    let bytes = read_regular(path).map_err(|e| ObjectError::io(path, e))?;
     check_primitive_accessors(path, &bytes)?;
     let gltf = gltf::Gltf::from_slice(&bytes)
         .map_err(|e| ObjectError::malformed(path, "document", e.to_string()))?;
@@ -47,10 +46,7 @@ pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
                     })?
                 } else {
                     let at = format!("buffers[{}].uri", b.index());
-                    let uri = percent_decode(uri)
-                        .ok_or_else(|| ObjectError::malformed(path, &at, "bad %-escape"))?;
-                    let file = resolve_reference(path, &uri, policy.confine_references)
-                        .map_err(|e| ObjectError::malformed(path, &at, e.to_string()))?;
+                    let file = resolve_uri(path, &at, uri, policy)?;
                     read_regular(&file)
                         .map_err(|e| ObjectError::malformed(path, &at, format!("`{uri}` {e}")))?
                 }
@@ -115,16 +111,10 @@ pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
                 .ok_or_else(|| ObjectError::malformed(path, &loc, "has no POSITION attribute"))?
                 .collect();
             vertices += positions.len() as u64;
-            if vertices > policy.limits.max_vertices {
-                return Err(ObjectError::malformed(
-                    path,
-                    &loc,
-                    format!(
-                        "more than {} vertices in all (--max-vertices)",
-                        policy.limits.max_vertices
-                    ),
-                ));
-            }
+            policy
+                .limits
+                .check_mesh(vertices, faces)
+                .map_err(|e| ObjectError::malformed(path, &loc, e))?;
             let base = mesh.positions.len() as u32;
             let n = positions.len() as u32;
             for p in &positions {
@@ -183,11 +173,7 @@ pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
                     if let gltf::image::Source::Uri { uri, .. } = info.texture().source().source() {
                         if !uri.starts_with("data:") {
                             let at = format!("images[{}].uri", info.texture().source().index());
-                            let uri = percent_decode(uri)
-                                .ok_or_else(|| ObjectError::malformed(path, &at, "bad %-escape"))?;
-                            let file = resolve_reference(path, &uri, policy.confine_references)
-                                .map_err(|e| ObjectError::malformed(path, &at, e.to_string()))?;
-                            mesh.texture = Some(file);
+                            mesh.texture = Some(resolve_uri(path, &at, uri, policy)?);
                         }
                     }
                 }
@@ -197,16 +183,10 @@ pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
                 None => (0..n).collect(),
             };
             faces += (idx.len() / 3) as u64;
-            if faces > policy.limits.max_faces {
-                return Err(ObjectError::malformed(
-                    path,
-                    &loc,
-                    format!(
-                        "more than {} faces in all (--max-faces)",
-                        policy.limits.max_faces
-                    ),
-                ));
-            }
+            policy
+                .limits
+                .check_mesh(vertices, faces)
+                .map_err(|e| ObjectError::malformed(path, &loc, e))?;
             if let Some(bad) = idx.iter().find(|&&i| i >= n) {
                 return Err(ObjectError::malformed(
                     path,
@@ -305,6 +285,20 @@ fn check_root_accessors(path: &Path, json: &[u8]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The file a glTF URI reference (`at`: its JSON location) names: %-escapes decoded, then resolved
+/// against the glTF's folder under `policy`.
+fn resolve_uri(
+    path: &Path,
+    at: &str,
+    uri: &str,
+    policy: &ReadPolicy,
+) -> Result<std::path::PathBuf> {
+    let uri =
+        percent_decode(uri).ok_or_else(|| ObjectError::malformed(path, at, "bad %-escape"))?;
+    resolve_reference(path, &uri, policy.confine_references)
+        .map_err(|e| ObjectError::malformed(path, at, e.to_string()))
 }
 
 /// Decodes the `%XX` escapes of a URI reference (glTF URIs are RFC 3986 references).

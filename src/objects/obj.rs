@@ -179,19 +179,9 @@ fn check_counts(path: &Path, text: &[u8], limits: &ReadLimits) -> Result<()> {
             f += 1;
         }
     }
-    for (n, cap, what, flag) in [
-        (v, limits.max_vertices, "vertices", "--max-vertices"),
-        (f, limits.max_faces, "faces", "--max-faces"),
-    ] {
-        if n > cap {
-            return Err(ObjectError::malformed(
-                path,
-                "file",
-                format!("{n} {what}, more than this reader's limit of {cap} ({flag})"),
-            ));
-        }
-    }
-    Ok(())
+    limits
+        .check_mesh(v, f)
+        .map_err(|e| ObjectError::malformed(path, "file", e))
 }
 
 /// Finds the first line `tobj` would reject and says why (tobj's errors carry no line numbers).

@@ -424,26 +424,19 @@ fn min_record_bytes(el: &Element, format: Format) -> u64 {
     }
 }
 
-/// Checks the header's counts against the mesh limits (`--max-vertices`, `--max-faces`).
+/// Checks the header's vertex and face counts against the mesh limits.
 fn check_caps(path: &Path, header: &Header, limits: &ReadLimits) -> Result<()> {
-    for el in &header.elements {
-        let (cap, flag) = match el.name.as_str() {
-            "vertex" => (limits.max_vertices, "--max-vertices"),
-            "face" => (limits.max_faces, "--max-faces"),
-            _ => continue,
-        };
-        if el.count as u64 > cap {
-            return Err(ObjectError::malformed(
-                path,
-                "header",
-                format!(
-                    "element `{}` declares {} records, more than this reader's limit of {cap} ({flag})",
-                    el.name, el.count
-                ),
-            ));
-        }
-    }
-    Ok(())
+    let count = |name: &str| {
+        header
+            .elements
+            .iter()
+            .filter(|e| e.name == name)
+            .map(|e| e.count as u64)
+            .sum::<u64>()
+    };
+    limits
+        .check_mesh(count("vertex"), count("face"))
+        .map_err(|e| ObjectError::malformed(path, "header", e))
 }
 
 /// How many records of `el` to reserve room for: the declared count, but never more than the body's

@@ -84,8 +84,8 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
     // Every scanline takes at least 4 bytes (flat pixel, or the run-length header plus runs of at most
     // 127 per channel): a header that declares more rows than the data can hold is refused before the
     // pixels are allocated.
-    let min_row = 4.max(4 + 8 * (w as u64).div_ceil(127)).min(4 * w as u64);
-    if (h as u64).saturating_mul(min_row.max(1)) > data.len() as u64 {
+    let min_row = (4 + 8 * (w as u64).div_ceil(127)).min(4 * w as u64);
+    if (h as u64).saturating_mul(min_row) > data.len() as u64 {
         return Err(format!(
             "the header declares {w}x{h} pixels but only {} bytes of pixel data follow (truncated?)",
             data.len()

@@ -42,8 +42,8 @@ pub struct AppState {
     /// every request's `Host` must be a loopback name: no DNS rebinding).
     pub tokens: Arc<Vec<String>>,
     pub metrics: Arc<HttpMetrics>,
-    /// The OpenAPI document ([`openapi::document`]), generated at start.
-    pub openapi: Arc<String>,
+    /// The OpenAPI document ([`openapi::document`]), generated at start; served without a copy.
+    pub openapi: Bytes,
 }
 
 /// The API's router; `body_limit` bounds request bodies and `upload_limit` object uploads (413 beyond).
@@ -259,11 +259,7 @@ fn require_media_type(headers: &HeaderMap, allowed: &[&str]) -> Result<String, A
 }
 
 async fn openapi_document(State(state): State<AppState>) -> Response {
-    (
-        [(header::CONTENT_TYPE, "application/json")],
-        state.openapi.as_str().to_owned(),
-    )
-        .into_response()
+    ([(header::CONTENT_TYPE, "application/json")], state.openapi).into_response()
 }
 
 async fn healthz(State(state): State<AppState>) -> Response {

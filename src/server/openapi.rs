@@ -4,7 +4,7 @@
 //! their bounds (`#[schemars(range(...))]` next to the constants `validate` uses) and this server's
 //! limits: `counts.images` at most `--max-images`, image sides at most what `--max-pixels` allows, the
 //! built-in object and camera preset names as enums. Rules JSON Schema cannot state (ordered `[min, max]`
-//! ranges, `k < n`, width x height within `--max-pixels`, distractors only with a `distractors` list) are
+//! ranges, width x height within `--max-pixels`, distractors only with a `distractors` list) are
 //! enforced by `validate` and applied to generated bodies by the schemathesis hook
 //! `tests/python/schemathesis_hooks.py`.
 

@@ -53,6 +53,23 @@ impl ReadLimits {
     }
 }
 
+impl ReadLimits {
+    /// Checks a mesh's vertex and face counts (declared or read so far); the message names the flag.
+    pub fn check_mesh(&self, vertices: u64, faces: u64) -> Result<(), String> {
+        for (n, cap, what, flag) in [
+            (vertices, self.max_vertices, "vertices", "--max-vertices"),
+            (faces, self.max_faces, "faces", "--max-faces"),
+        ] {
+            if n > cap {
+                return Err(format!(
+                    "{n} {what}, more than this reader's limit of {cap} ({flag})"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for ReadLimits {
     fn default() -> Self {
         ReadLimits::DEFAULT
