@@ -26,7 +26,7 @@
 //!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it implements.
 //! - Importers in [`objects`] produce a CPU [`objects::Mesh`] before anything else looks at it. An object's
 //!   origin is an [`objects::ObjectSource`]: one mesh ([`objects::MeshSource`], a CAD file or a built-in)
-//!   or a reconstruction set ([`objects::recon_set`], made ready by [`jobs::recon`]: its visibility needs
+//!   or a reconstruction set ([`objects::recon_set`], made ready by [`pipeline::recon`]: its visibility needs
 //!   the ray tracer, a layer above `objects`); layers above take an [`objects::ObjectCard`] plus the mesh
 //!   to draw for a pose.
 //! - Only [`render::gpu`] touches wgpu (shaders in `shaders/*.wgsl`); its device, pipelines and buffers are
@@ -36,14 +36,16 @@
 //! Conventions (DESIGN section 3): millimetres; OpenCV camera axes; `x_c = R x_m + t`; pixel (i, j) covers
 //! `[i, i+1) x [j, j+1)` and a point's pixel is `(floor u, floor v)` — bop_toolkit's convention.
 
+pub mod commands;
 pub mod dataset;
 pub mod geometry;
-pub mod jobs;
 pub mod labels;
 pub mod objects;
+pub mod pipeline;
 pub mod raytrace;
 pub mod render;
 pub mod report;
 pub mod scene;
 pub mod server;
+pub mod service;
 pub mod util;

@@ -4,20 +4,20 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
+use vapo_synth::commands::bench;
+use vapo_synth::commands::demo::run_demo;
+use vapo_synth::commands::fixture::{write_fixture, FixtureSpec};
+use vapo_synth::commands::label::{label_dataset, ExternalSource, InternalSource, LabelOptions};
+use vapo_synth::commands::preview::{write_preview, PreviewOptions};
+use vapo_synth::commands::render_gt::{render_gt, DepthOutput, DepthRule, RenderGtOptions};
 use vapo_synth::geometry::Camera;
-use vapo_synth::jobs::bench;
-use vapo_synth::jobs::demo::run_demo;
-use vapo_synth::jobs::fixture::{write_fixture, FixtureSpec};
-use vapo_synth::jobs::label::{label_dataset, ExternalSource, InternalSource, LabelOptions};
-use vapo_synth::jobs::plan::{worker_index_from_env, Plan};
-use vapo_synth::jobs::preview::{write_preview, PreviewOptions};
-use vapo_synth::jobs::render_gt::{render_gt, DepthOutput, DepthRule, RenderGtOptions};
-use vapo_synth::jobs::render_job::{render_job, run_job, RunOptions};
-use vapo_synth::jobs::report::visibility_report;
-use vapo_synth::jobs::spec::JobSpec;
 use vapo_synth::labels::LabelParams;
 use vapo_synth::objects::prepare::{prepare_builtins, prepare_models};
 use vapo_synth::objects::{Builtin, CardParams};
+use vapo_synth::pipeline::plan::{worker_index_from_env, Plan};
+use vapo_synth::pipeline::spec::JobSpec;
+use vapo_synth::pipeline::visibility_report::visibility_report;
+use vapo_synth::pipeline::{render_job, run_job, RunOptions};
 use vapo_synth::report::preview::PreviewColour;
 use vapo_synth::report::visibility::VisibilityReportOptions;
 use vapo_synth::util::read_limits::{set_process_policy, ReadLimits, ReadPolicy};
@@ -437,7 +437,7 @@ enum BenchCommand {
     },
 }
 
-fn print_render_summary(s: &vapo_synth::jobs::render_job::RenderSummary, out: &std::path::Path) {
+fn print_render_summary(s: &vapo_synth::pipeline::RenderSummary, out: &std::path::Path) {
     eprintln!(
         "rendered {} images ({} scenes, {} instances, {} shards, {} complete shards skipped, {} fallbacks) in {:.1} s ({:.1} images/s rendering, peak memory {}) on {} -> {}",
         s.images,
@@ -527,7 +527,8 @@ fn run() -> Result<()> {
                     .with_context(|| format!("creating {}", out.display()))?;
             }
             for (id, set) in &recon {
-                let (card, _) = vapo_synth::jobs::recon::recon_card(&out, *id, kp.params(), set)?;
+                let (card, _) =
+                    vapo_synth::pipeline::recon::recon_card(&out, *id, kp.params(), set)?;
                 let r = card.recon.as_ref().expect("a set's card");
                 println!(
                     "obj {:>3}: reconstruction set, {} views, visible vertices {:?}, keypoints per view {:?}, \
@@ -570,11 +571,11 @@ fn run() -> Result<()> {
                 _ => bail!("recon-fixture needs --mesh FILE or --builtin NAME"),
             };
             let frame = if wonder3d {
-                vapo_synth::jobs::recon_fixture::FixtureFrame::Wonder3d
+                vapo_synth::commands::recon_fixture::FixtureFrame::Wonder3d
             } else {
-                vapo_synth::jobs::recon_fixture::FixtureFrame::Camera
+                vapo_synth::commands::recon_fixture::FixtureFrame::Camera
             };
-            let set = vapo_synth::jobs::recon_fixture::write_recon_fixture(
+            let set = vapo_synth::commands::recon_fixture::write_recon_fixture(
                 &cad, &out, views, corrupt, frame, seed,
             )?;
             println!("{views} views -> {}", set.display());
@@ -808,7 +809,7 @@ fn run() -> Result<()> {
                 limits: cli.limits.limits(),
                 confine_references: confined,
             };
-            match vapo_synth::jobs::check_input::check_input(&kind, &file, &policy) {
+            match vapo_synth::commands::check_input::check_input(&kind, &file, &policy) {
                 Ok(summary) => println!("{summary}"),
                 Err(e) => {
                     eprintln!("refused: {e}");
@@ -876,8 +877,12 @@ fn run() -> Result<()> {
             name,
         }) => {
             let t0 = std::time::Instant::now();
-            let r =
-                vapo_synth::jobs::recon_report::recon_report(&set, &cad, name.as_deref(), &out)?;
+            let r = vapo_synth::commands::recon_report::recon_report(
+                &set,
+                &cad,
+                name.as_deref(),
+                &out,
+            )?;
             let best = &r.views[r.best_view];
             eprintln!(
                 "{} views: best single view {} {:.1}%, combined visible parts {:.1}% of the diameter \
@@ -947,9 +952,9 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
         LogFormat::Text => logs.init(),
         LogFormat::Json => logs.json().flatten_event(true).init(),
     }
-    use vapo_synth::jobs::service::{Service, ServiceConfig};
     use vapo_synth::server::listen::{serve_until, ListenTimeouts};
     use vapo_synth::server::{router, AppState, HttpMetrics};
+    use vapo_synth::service::{Service, ServiceConfig};
     let mut tokens: Vec<String> = Vec::new();
     if let Some(f) = &a.tokens_file {
         let text = vapo_synth::util::bounded_file::read_regular_text(f)

@@ -7,7 +7,7 @@ use common::square;
 use glam::{DMat3, DVec3};
 use vapo_synth::dataset::gt_info::GtInfo;
 use vapo_synth::geometry::{Camera, Pose};
-use vapo_synth::jobs::frame_gt::{frame_gt, VisibilityRule};
+use vapo_synth::pipeline::frame_gt::{frame_gt, VisibilityRule};
 use vapo_synth::render::frame::DrawInstance;
 use vapo_synth::render::gpu::{GeometryOptions, GpuRenderer};
 

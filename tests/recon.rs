@@ -9,16 +9,16 @@ use common::{bin, snapshot, test_data};
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use vapo_synth::commands::recon_fixture::{write_recon_fixture, FixtureFrame};
 use vapo_synth::geometry::nearest_view::nearest_view;
 use vapo_synth::geometry::sphere::fibonacci_sphere;
 use vapo_synth::geometry::Pose;
-use vapo_synth::jobs::recon::ReconObject;
-use vapo_synth::jobs::recon_fixture::{write_recon_fixture, FixtureFrame};
 use vapo_synth::objects::card::{CardParams, CardSource};
 use vapo_synth::objects::mesh::bbox_of;
 use vapo_synth::objects::model_info::exact_diameter;
 use vapo_synth::objects::recon_set::load_recon_set;
 use vapo_synth::objects::Builtin;
+use vapo_synth::pipeline::recon::ReconObject;
 use vapo_synth::raytrace::triangle::occluded_brute_force;
 
 #[test]

@@ -7,7 +7,7 @@ mod common;
 use common::{bin, snapshot};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use vapo_synth::jobs::spec::JobSpec;
+use vapo_synth::pipeline::spec::JobSpec;
 
 #[test]
 fn every_example_spec_validates() {
@@ -21,7 +21,7 @@ fn every_example_spec_validates() {
     }
     assert!(n >= 2, "{n} example specs");
     assert_eq!(
-        JobSpec::from_json(vapo_synth::jobs::demo::DEMO_SPEC.as_bytes()).unwrap(),
+        JobSpec::from_json(vapo_synth::commands::demo::DEMO_SPEC.as_bytes()).unwrap(),
         JobSpec::read(&dir.join("demo.json")).unwrap()
     );
 }

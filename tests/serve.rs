@@ -571,7 +571,7 @@ fn cancelled_jobs_stop_and_queued_ones_never_start() {
 
 #[test]
 fn reconstruction_sets_render_from_the_model_roots_and_as_uploads() {
-    use vapo_synth::jobs::recon_fixture::{write_recon_fixture, FixtureFrame};
+    use vapo_synth::commands::recon_fixture::{write_recon_fixture, FixtureFrame};
     let tmp = tempfile::tempdir().unwrap();
     let roots = tmp.path().join("roots");
     let set_dir = roots.join("mugset");

@@ -550,9 +550,9 @@ fn sigterm_requeues_the_running_job_and_exits_zero_and_purge_frees_finished_jobs
         std::thread::sleep(Duration::from_millis(50));
     };
     assert_eq!(status.code(), Some(0));
-    let store = vapo_synth::jobs::store::Store::open(&data.join("vapo.sqlite")).unwrap();
+    let store = vapo_synth::service::store::Store::open(&data.join("vapo.sqlite")).unwrap();
     let j = store.job(&long).unwrap().unwrap();
-    assert_eq!(j.state, vapo_synth::jobs::store::JobState::Queued);
+    assert_eq!(j.state, vapo_synth::service::store::JobState::Queued);
     assert_eq!(
         store.attempts(&long).unwrap(),
         0,
@@ -723,7 +723,7 @@ fn every_error_has_a_json_body_with_a_code_and_healthz_reports_a_stopped_worker(
 
     // A service whose worker is not running: /healthz answers 503 (the server here runs in-process
     // without starting the worker thread).
-    use vapo_synth::jobs::service::{Service, ServiceConfig};
+    use vapo_synth::service::{Service, ServiceConfig};
     let service = Service::open(ServiceConfig {
         data: tmp.path().join("data2"),
         model_roots: vec![],

@@ -20,7 +20,7 @@ pub enum ObjectSource {
     Mesh(MeshSource),
     /// A reconstruction set (DESIGN section 11; [`super::recon_set`]), by its manifest: one mesh per input
     /// view, and each pose draws the nearest view's. Its keypoints need the ray tracer, a layer above
-    /// `objects`, so `jobs::recon::ReconObject` makes it ready.
+    /// `objects`, so `pipeline::recon::ReconObject` makes it ready.
     ReconSet { manifest: PathBuf },
 }
 

@@ -3,7 +3,7 @@
 //! Internal errors are answered `{"error": "internal error", "request_id": ...}`; their details travel in
 //! a response extension to the request middleware, which logs them with the request id.
 
-use crate::jobs::service::ServiceError;
+use crate::service::ServiceError;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 

@@ -1,5 +1,5 @@
 //! `serve`: the HTTP job API (DESIGN section 10), axum on tokio. It holds no business logic: each handler
-//! validates the request's shape, calls [`crate::jobs::service::Service`], and turns the answer into JSON.
+//! validates the request's shape, calls [`crate::service::Service`], and turns the answer into JSON.
 //! Every request gets an `x-request-id`; a middleware checks the bearer token, measures latency for
 //! `/metrics`, and logs internal errors with the request id (clients only see "internal error").
 
@@ -8,8 +8,8 @@ pub mod listen;
 pub mod openapi;
 pub mod range;
 
-use crate::jobs::service::{ReportState, Service};
-use crate::jobs::store::{JobRecord, JobState};
+use crate::service::store::{JobRecord, JobState};
+use crate::service::{ReportState, Service};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
@@ -276,7 +276,7 @@ async fn healthz(State(state): State<AppState>) -> Response {
 
 /// Runs a service call off the async threads (SQLite, file writes, mesh loading, reports).
 async fn blocking<T: Send + 'static>(
-    f: impl FnOnce() -> Result<T, crate::jobs::service::ServiceError> + Send + 'static,
+    f: impl FnOnce() -> Result<T, crate::service::ServiceError> + Send + 'static,
 ) -> Result<T, ApiError> {
     tokio::task::spawn_blocking(f)
         .await

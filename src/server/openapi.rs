@@ -8,9 +8,9 @@
 //! enforced by `validate` and applied to generated bodies by the schemathesis hook
 //! `tests/python/schemathesis_hooks.py`.
 
-use crate::jobs::service::ReportRequest;
-use crate::jobs::spec::{JobSpec, CAMERA_PRESETS, MAX_IMAGES, MAX_IMAGE_SIDE};
 use crate::objects::Builtin;
+use crate::pipeline::spec::{JobSpec, CAMERA_PRESETS, MAX_IMAGES, MAX_IMAGE_SIDE};
+use crate::service::ReportRequest;
 use serde_json::{json, Value};
 
 /// The paths, responses and response schemas (hand-written: they describe what handlers answer).

@@ -7,6 +7,7 @@
 //! A scene is written into a hidden temporary folder and moved into place when complete. The rendered
 //! scene depth can be written too, into `depth_rendered/` (16-bit PNG or float EXR).
 
+use crate::commands::label::{label_dataset, LabelOptions, LabelSummary};
 use crate::dataset::bop::{
     list_scenes, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json, split_folder,
     DatasetCamera,
@@ -16,11 +17,10 @@ use crate::dataset::depth_png::{encode_depth_png, read_depth_png};
 use crate::dataset::gt_info::GtInfo;
 use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::Camera;
-use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
-use crate::jobs::label::{label_dataset, LabelOptions, LabelSummary};
-use crate::jobs::overlap::produce_consume;
 use crate::objects::prepare::list_models;
 use crate::objects::source::load_mesh_file;
+use crate::pipeline::frame_gt::{frame_gt, VisibilityRule};
+use crate::pipeline::overlap::produce_consume;
 use crate::render::frame::DrawInstance;
 use crate::render::gpu::{AdapterReport, GeometryOptions, GpuRenderer};
 use indicatif::{ProgressBar, ProgressStyle};

@@ -3,11 +3,13 @@
 //! resumes queued and running jobs after a restart (the shards already complete verify and are skipped, so
 //! the bytes equal an uninterrupted run). The HTTP layer only translates requests into these calls.
 
+pub mod store;
+
 use crate::dataset::manifest::Manifest;
-use crate::jobs::plan::Plan;
-use crate::jobs::render_job::{run_job, RunOptions};
-use crate::jobs::spec::{CameraSpec, JobSpec, ObjectEntry, MAX_KEYPOINTS, MIN_KEYPOINTS};
-use crate::jobs::store::{JobRecord, JobState, ShardRecord, StartOutcome, Store};
+use crate::pipeline::plan::Plan;
+use crate::pipeline::spec::{CameraSpec, JobSpec, ObjectEntry, MAX_KEYPOINTS, MIN_KEYPOINTS};
+use crate::pipeline::{run_job, RunOptions};
+use crate::service::store::{JobRecord, JobState, ShardRecord, StartOutcome, Store};
 use crate::util::read_limits::ReadLimits;
 use std::path::{Component, Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -333,16 +335,16 @@ impl Service {
         // The canonical request (and so the id) always states k.
         let params = crate::objects::card::CardParams {
             n: req.n,
-            k: crate::jobs::spec::cap_k(req.k, req.n),
+            k: crate::pipeline::spec::cap_k(req.k, req.n),
             c: req.c,
         };
         req.k = Some(params.k);
-        crate::jobs::spec::check_card_params("", params.n, params.k, params.c).map_err(|e| {
-            ServiceError::Invalid {
+        crate::pipeline::spec::check_card_params("", params.n, params.k, params.c).map_err(
+            |e| ServiceError::Invalid {
                 field: e.path,
                 message: e.message,
-            }
-        })?;
+            },
+        )?;
         if !(req.eps > 0.0 && req.eps < 0.1) {
             return Err(invalid(
                 "eps",
@@ -414,7 +416,7 @@ impl Service {
             views: req.views,
             eps_fraction: req.eps,
         };
-        let result = crate::jobs::report::visibility_report(
+        let result = crate::pipeline::visibility_report::visibility_report(
             &base.join(&req.models),
             req.ids.as_deref(),
             params,
@@ -753,7 +755,7 @@ impl Service {
 
     fn run_one(&self, job: JobRecord) {
         let id = job.id.clone();
-        let log_err = |r: Result<(), crate::jobs::store::StoreError>| {
+        let log_err = |r: Result<(), crate::service::store::StoreError>| {
             if let Err(e) = r {
                 tracing::error!(job_id = %id, error = %e, "job store");
             }

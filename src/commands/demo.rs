@@ -3,9 +3,9 @@
 //! `contact_sheet.png`: every image with its keypoints coloured by visibility and importance. Running it
 //! again into the same folder replaces the earlier demo output.
 
-use crate::jobs::render_job::{render_job, RenderSummary, SPLIT};
-use crate::jobs::spec::JobSpec;
-use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
+use crate::commands::error::{write_file, IoContext, Result, ToolError};
+use crate::pipeline::spec::JobSpec;
+use crate::pipeline::{render_job, RenderSummary, SPLIT};
 use crate::report::canvas::RgbCanvas;
 use crate::report::contact_sheet::{contact_sheet, Tile};
 use crate::util::atomic::remove_path;

@@ -1,9 +1,9 @@
 //! Benchmark drivers behind `vapo-synth bench ...`: they time this crate's implementation and write the
 //! exact input the committed peer scripts (bench/peers/) time in the same run.
 
+use crate::commands::error::{write_file, IoContext, Result, ToolError};
 use crate::geometry::so3::rotation_from_uniforms;
 use crate::geometry::{Camera, Pose};
-use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
 use crate::labels::instance::KeypointSet;
 use crate::labels::instance::LabelTables;
 use crate::labels::{label_instance, InstanceLabels, LabelParams, MaskView};

@@ -8,7 +8,6 @@
 
 use crate::geometry::pose::mat3_to_row_major;
 use crate::geometry::sphere::fibonacci_sphere;
-use crate::jobs::recon::visible_vertices;
 use crate::objects::error::{ObjectError, Result};
 use crate::objects::mesh::{bbox_of, Mesh};
 use crate::objects::model_info::exact_diameter;
@@ -16,6 +15,7 @@ use crate::objects::normals::area_weighted_vertex_normals;
 use crate::objects::ply::write_ply_binary;
 use crate::objects::recon_keypoints::view_camera_centre;
 use crate::objects::recon_set::{MAX_VIEWS, WONDER3D_SWAP};
+use crate::pipeline::recon::visible_vertices;
 use crate::raytrace::mesh_bvh::MeshBvh;
 use crate::util::atomic::write_atomic;
 use glam::{DMat3, DVec3};

@@ -48,7 +48,7 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
             .map_err(|e| e.to_string()),
         "npz" => crate::util::npz::read_npz(&bytes()?).map(|m| format!("npz: {} arrays", m.len())),
         // `from_json` validates as it reads.
-        "spec" => crate::jobs::spec::JobSpec::from_json(&bytes()?)
+        "spec" => crate::pipeline::spec::JobSpec::from_json(&bytes()?)
             .map(|spec| format!("spec: {} images", spec.counts.images))
             .map_err(|e| e.to_string()),
         "recon" => crate::objects::recon_set::load_recon_set_with(path, policy)

@@ -1,7 +1,7 @@
 //! `report visibility`: loads the models, builds cards and BVHs in memory, evaluates the back-face rule
 //! against ray tracing and writes `report.json`, `report.md`, `report.svg` and `report.png`.
 
-use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
+use crate::commands::error::{write_file, IoContext, Result, ToolError};
 use crate::objects::card::{CardParams, CardSource, ObjectCard};
 use crate::objects::model_info::{read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;

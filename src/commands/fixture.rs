@@ -2,12 +2,12 @@
 //! `{split}/{scene:06}/scene_gt.json`, `scene_camera.json`, `mask/`, `mask_visib/`, `depth/`), poses drawn from a
 //! seeded ChaCha stream and masks from the CPU rasteriser. For tests and benchmarks of `label`.
 
+use crate::commands::error::{write_file, IoContext, Result, ToolError};
 use crate::dataset::bop::{scene_json, DatasetCamera, GtInstance, ImageCamera};
 use crate::dataset::depth_png::encode_depth_png;
 use crate::dataset::mask_png::encode_gray_png;
 use crate::geometry::so3::rotation_from_uniforms;
 use crate::geometry::{Camera, Pose};
-use crate::jobs::tool_error::{write_file, IoContext, Result, ToolError};
 use crate::objects::model_info::{models_info_json, read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
 use crate::objects::source::load_mesh_file;

@@ -3,8 +3,8 @@
 //! `source`), so a chain printer shows them once.
 
 use crate::dataset::bop::BopError;
-use crate::jobs::render_job::RenderJobError;
 use crate::objects::ObjectError;
+use crate::pipeline::RenderJobError;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]

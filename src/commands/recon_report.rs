@@ -3,12 +3,12 @@
 //! section 11), written as `report_recon.json` and `report_recon.md`.
 
 use crate::geometry::chamfer::chamfer_distance;
-use crate::jobs::recon::ReconObject;
 use crate::objects::mesh::Mesh;
 use crate::objects::model_info::exact_diameter;
 use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::load_mesh_file;
 use crate::objects::surface_samples::{area_uniform_samples, CHAMFER_SAMPLES};
+use crate::pipeline::recon::ReconObject;
 use crate::report::recon::{ChamferEntry, ReconReport};
 use crate::util::atomic::write_atomic;
 use rayon::prelude::*;

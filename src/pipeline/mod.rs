@@ -5,7 +5,7 @@
 //! `key_to_shard.json`; either way `manifests/shard-{n:06d}.json` per shard and `job.json` (the spec as
 //! run, its sha256, the binary version, the adapter, the plan and the last run's summary).
 //!
-//! `render` runs every shard, `batch` any subset ([`crate::jobs::plan`]); shards whose manifest verifies
+//! `render` runs every shard, `batch` any subset ([`crate::pipeline::plan`]); shards whose manifest verifies
 //! are skipped, so rerunning either after a crash resumes it.
 //!
 //! Scenes are sampled from `(seed, scene index)`; each scene's views share its poses, lights and shadow
@@ -15,6 +15,14 @@
 //! run on the others. A shard is written under a temporary name; the encoder that writes its last image
 //! adds the scene files, writes the tar (temporary name, fsync, rename), renames the chunk into place
 //! and writes the manifest last.
+
+pub mod frame_gt;
+pub mod overlap;
+pub mod plan;
+pub mod progress;
+pub mod recon;
+pub mod spec;
+pub mod visibility_report;
 
 use crate::dataset::bop::{scene_json, GtInstance, ImageCamera};
 use crate::dataset::depth_exr::encode_depth_exr;
@@ -27,12 +35,6 @@ use crate::dataset::recon_view::ReconViewEntry;
 use crate::dataset::rle::{encode_rle, Rle};
 use crate::dataset::shards::{chunk_dir, key_to_shard_json, manifest_path, sample_key, Layout};
 use crate::geometry::Pose;
-use crate::jobs::frame_gt::{frame_gt, VisibilityRule};
-use crate::jobs::overlap::produce_consume;
-use crate::jobs::plan::Plan;
-use crate::jobs::progress::Progress;
-use crate::jobs::recon::ReconObject;
-use crate::jobs::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
 use crate::labels::instance::{label_instance_with, KeypointSet, LabelTables, VisibilitySources};
 use crate::labels::MaskView;
 use crate::objects::bundle::{stored_mesh, stored_models_info, stored_recon_set};
@@ -47,6 +49,12 @@ use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::sha256_hex;
 use crate::objects::{Builtin, Mesh};
 use crate::objects::{MeshSource, ObjectSource};
+use crate::pipeline::frame_gt::{frame_gt, VisibilityRule};
+use crate::pipeline::overlap::produce_consume;
+use crate::pipeline::plan::Plan;
+use crate::pipeline::progress::Progress;
+use crate::pipeline::recon::ReconObject;
+use crate::pipeline::spec::{DepthFormat, JobSpec, ObjectEntry, Placement, RgbFormat};
 use crate::render::frame::{DrawInstance, GeometryFrame};
 use crate::render::gpu::appearance_pass::plane_mesh;
 use crate::render::gpu::{

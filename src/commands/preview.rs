@@ -1,10 +1,10 @@
 //! `preview`: draws one labelled image of a BOP dataset (see [`crate::report::preview`]) from its files:
 //! `rgb/` (PNG or JPEG) or, without it, the depth image shaded; `mask/`, `mask_visib/` and `kp/`.
 
+use crate::commands::error::{write_file, Result, ToolError};
 use crate::dataset::bop::{read_scene_gt, DatasetCamera};
 use crate::dataset::depth_png::read_depth_png;
 use crate::dataset::mask_png::read_mask_png;
-use crate::jobs::tool_error::{write_file, Result, ToolError};
 use crate::report::canvas::RgbCanvas;
 use crate::report::preview::{draw_preview, PreviewColour, PreviewInstance};
 use crate::util::image_file::read_rgba;
