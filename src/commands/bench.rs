@@ -1,7 +1,7 @@
 //! Benchmark drivers behind `vapo-synth bench ...`: they time this crate's implementation and write the
 //! exact input the committed peer scripts (bench/peers/) time in the same run.
 
-use crate::commands::error::{write_file, IoContext, Result, ToolError};
+use crate::commands::error::{write_file, CommandError, IoContext, Result};
 use crate::geometry::so3::rotation_from_uniforms;
 use crate::geometry::{Camera, Pose};
 use crate::labels::instance::KeypointSet;
@@ -167,7 +167,7 @@ pub fn bench_prepare(mesh: Option<&Path>, ns: &[usize], k: usize, c: f64) -> Res
     let loaded = bench_mesh(mesh, Builtin::Rock)?;
     for &n in ns {
         if n > loaded.mesh.positions.len() {
-            return Err(ToolError::invalid(format!(
+            return Err(CommandError::invalid(format!(
                 "{} has {} vertices, fewer than N = {n}",
                 loaded.label,
                 loaded.mesh.positions.len()
@@ -300,4 +300,69 @@ pub fn bench_raycast(
         })
     );
     Ok(())
+}
+
+/// The benchmarks (see bench/run.sh, which runs the peers on the same input).
+#[derive(clap::Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Per-instance labels on one core; writes the numpy peer's input.
+    Labels {
+        /// PLY of the object (default: the built-in mug).
+        #[arg(long)]
+        mesh: Option<std::path::PathBuf>,
+        #[arg(long, default_value_t = 2000)]
+        instances: usize,
+        #[arg(long, default_value_t = 64)]
+        distinct: usize,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
+    /// Occlusion and closest-hit rays/s; writes the Open3D peer's input.
+    Raycast {
+        #[arg(long)]
+        mesh: Option<std::path::PathBuf>,
+        #[arg(long, default_value_t = 1_000_000)]
+        rays: usize,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Use the portable kernels even where the CPU has AVX2 (what a CPU without it gets).
+        #[arg(long)]
+        portable: bool,
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
+    /// FPS, k-NN and t_ppr times for several N.
+    Prepare {
+        #[arg(long)]
+        mesh: Option<std::path::PathBuf>,
+        #[arg(long, value_delimiter = ',', default_value = "512,1024,2048,4096")]
+        n: Vec<usize>,
+        #[arg(long, default_value_t = 20)]
+        k: usize,
+        #[arg(long, default_value_t = 0.85)]
+        c: f64,
+    },
+}
+
+/// Runs a benchmark.
+pub fn run(command: BenchCommand) -> Result<()> {
+    match command {
+        BenchCommand::Labels {
+            mesh,
+            instances,
+            distinct,
+            repeat,
+            out,
+        } => bench_labels(mesh.as_deref(), instances, distinct, repeat, &out),
+        BenchCommand::Raycast {
+            mesh,
+            rays,
+            repeat,
+            portable,
+            out,
+        } => bench_raycast(mesh.as_deref(), rays, repeat, portable, &out),
+        BenchCommand::Prepare { mesh, n, k, c } => bench_prepare(mesh.as_deref(), &n, k, c),
+    }
 }

@@ -77,3 +77,32 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
         )),
     }
 }
+
+/// The arguments of `check-input`.
+#[derive(clap::Args, Debug)]
+pub struct CheckInputArgs {
+    /// mesh, image, hdr, exr, tar, npz, spec, recon, models-info, depth-png, mask-png or bundle.
+    kind: String,
+    file: std::path::PathBuf,
+    /// Confine the files a mesh refers to its folder, as `serve` does.
+    #[arg(long)]
+    confined: bool,
+}
+
+/// Runs `check-input`: prints what the reader read, or fails with [`CommandError::Refused`] (exit 3).
+pub fn run(
+    a: CheckInputArgs,
+    limits: crate::util::read_limits::ReadLimits,
+) -> crate::commands::error::Result<()> {
+    let policy = ReadPolicy {
+        limits,
+        confine_references: a.confined,
+    };
+    match check_input(&a.kind, &a.file, &policy) {
+        Ok(summary) => {
+            println!("{summary}");
+            Ok(())
+        }
+        Err(e) => Err(crate::commands::error::CommandError::Refused(e)),
+    }
+}

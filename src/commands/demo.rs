@@ -3,9 +3,9 @@
 //! `contact_sheet.png`: every image with its keypoints coloured by visibility and importance. Running it
 //! again into the same folder replaces the earlier demo output.
 
-use crate::commands::error::{write_file, IoContext, Result, ToolError};
+use crate::commands::error::{write_file, CommandError, IoContext, Result};
 use crate::pipeline::spec::JobSpec;
-use crate::pipeline::{render_job, RenderSummary, SPLIT};
+use crate::pipeline::{run_job, RenderSummary, RunOptions, SPLIT};
 use crate::report::canvas::RgbCanvas;
 use crate::report::contact_sheet::{contact_sheet, Tile};
 use crate::util::atomic::remove_path;
@@ -19,7 +19,7 @@ pub const DEMO_SPEC: &str = include_str!("../../examples/demo.json");
 /// Runs the demo into `out`.
 pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
     let spec = JobSpec::from_json(DEMO_SPEC.as_bytes())
-        .map_err(|e| ToolError::invalid(format!("the built-in demo spec: {e}")))?;
+        .map_err(|e| CommandError::invalid(format!("the built-in demo spec: {e}")))?;
     std::fs::create_dir_all(out).at("creating", out)?;
     // Rerunning the demo into its own earlier output replaces it (only when that output is a demo's).
     let previous = out.join("demo_job.json");
@@ -37,7 +37,11 @@ pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
         }
     }
     write_file(&out.join("demo_job.json"), DEMO_SPEC.as_bytes())?;
-    let summary = render_job(&spec, out, out, progress)?;
+    let opts = RunOptions {
+        progress,
+        ..RunOptions::default()
+    };
+    let summary = run_job(&spec, out, out, &opts)?;
     let sheet = sheet_of(out, spec.counts.images)?;
     write_file(&out.join("contact_sheet.png"), &sheet.to_png())?;
     Ok(summary)
@@ -52,16 +56,18 @@ pub fn sheet_of(out: &Path, images: u64) -> Result<RgbCanvas> {
             .iter()
             .map(|e| chunk.join("rgb").join(format!("{im:06}.{e}")))
             .find(|p| p.exists())
-            .ok_or_else(|| ToolError::invalid(format!("{}: no rgb image {im}", chunk.display())))?;
-        let img = read_rgba(&rgb_path).map_err(ToolError::invalid)?;
+            .ok_or_else(|| {
+                CommandError::invalid(format!("{}: no rgb image {im}", chunk.display()))
+            })?;
+        let img = read_rgba(&rgb_path).map_err(CommandError::invalid)?;
         let kp_path = chunk.join("kp").join(format!("{im:06}.npz"));
         let kp = read_npz(&std::fs::read(&kp_path).at("reading", &kp_path)?)
-            .map_err(|e| ToolError::invalid(format!("{}: {e}", kp_path.display())))?;
+            .map_err(|e| CommandError::invalid(format!("{}: {e}", kp_path.display())))?;
         let arr = |k: &str| {
             kp.get(k)
-                .ok_or_else(|| ToolError::invalid(format!("{}: no `{k}`", kp_path.display())))
+                .ok_or_else(|| CommandError::invalid(format!("{}: no `{k}`", kp_path.display())))
         };
-        let bad = |e: String| ToolError::invalid(format!("{}: {e}", kp_path.display()));
+        let bad = |e: String| CommandError::invalid(format!("{}: {e}", kp_path.display()));
         let uv = arr("uv")?.to_f32().map_err(bad)?;
         let v_ex = arr("v_ex")?.to_u8().map_err(bad)?;
         let v_in = arr("v_in")?.to_u8().map_err(bad)?;
@@ -81,4 +87,23 @@ pub fn sheet_of(out: &Path, images: u64) -> Result<RgbCanvas> {
         });
     }
     Ok(contact_sheet(&tiles, 4, 2))
+}
+
+/// The arguments of `demo`.
+#[derive(clap::Args, Debug)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(long)]
+    out: std::path::PathBuf,
+}
+
+/// Runs `demo` and prints where its contact sheet is.
+pub fn run(a: DemoArgs) -> Result<()> {
+    let s = run_demo(&a.out, true)?;
+    crate::commands::render::print_summary(&s, &a.out);
+    eprintln!(
+        "contact sheet: {}",
+        a.out.join("contact_sheet.png").display()
+    );
+    Ok(())
 }

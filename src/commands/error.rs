@@ -1,14 +1,19 @@
-//! The error of the tool commands (`demo`, `fixture`, `preview`, `report visibility`, `bench`): one
-//! message that says what failed and on which file or flag. OS errors are part of the message (not a
+//! The error of the commands: what failed and on which file or flag. OS errors are part of the message (not a
 //! `source`), so a chain printer shows them once.
 
+use crate::commands::label::LabelError;
+use crate::commands::recon_report::ReconReportError;
+use crate::commands::render_gt::RenderGtError;
 use crate::dataset::bop::BopError;
 use crate::objects::ObjectError;
-use crate::pipeline::RenderJobError;
+use crate::pipeline::plan::PlanError;
+use crate::pipeline::spec::SpecError;
+use crate::pipeline::PipelineError;
+use crate::service::ServiceError;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
-pub enum ToolError {
+pub enum CommandError {
     /// A file operation failed: `creating out/models: Permission denied (os error 13)`.
     #[error("{action} {}: {error}", path.display())]
     Io {
@@ -16,24 +21,90 @@ pub enum ToolError {
         path: PathBuf,
         error: std::io::Error,
     },
-    /// Bad arguments or unusable input; the message names the flag or the file.
+    /// A flag (or a combination of flags) that cannot be used.
+    #[error("{flag}: {message}")]
+    Argument { flag: &'static str, message: String },
+    /// Unusable input; the message names the file and what is wrong in it.
     #[error("{0}")]
     Invalid(String),
+    /// An operating-system resource that is not a file (a thread, a runtime, a signal handler).
+    #[error("{action}: {error}")]
+    System {
+        action: &'static str,
+        error: std::io::Error,
+    },
+    /// `serve` could not listen on its address.
+    #[error("binding {addr}: {error}")]
+    Bind {
+        addr: std::net::SocketAddr,
+        error: std::io::Error,
+    },
+    /// `check-input`: the reader refused the file (exit status 3).
+    #[error("{0}")]
+    Refused(String),
+    /// `label --keep-going`: this many scenes failed (each was reported).
+    #[error("{0} scene(s) failed")]
+    ScenesFailed(usize),
     #[error(transparent)]
     Objects(#[from] ObjectError),
     #[error(transparent)]
-    Render(#[from] RenderJobError),
+    Pipeline(#[from] PipelineError),
     #[error(transparent)]
     Dataset(#[from] BopError),
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    #[error(transparent)]
+    Label(#[from] LabelError),
+    #[error(transparent)]
+    RenderGt(#[from] RenderGtError),
+    #[error(transparent)]
+    ReconReport(#[from] ReconReportError),
+    #[error(transparent)]
+    Service(#[from] ServiceError),
 }
 
-impl ToolError {
+impl CommandError {
     pub fn invalid(message: impl std::fmt::Display) -> Self {
-        ToolError::Invalid(message.to_string())
+        CommandError::Invalid(message.to_string())
+    }
+
+    pub fn argument(flag: &'static str, message: impl std::fmt::Display) -> Self {
+        CommandError::Argument {
+            flag,
+            message: message.to_string(),
+        }
+    }
+
+    /// The process exit status: 3 when `check-input` refused a file, else 1.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CommandError::Refused(_) => 3,
+            _ => 1,
+        }
+    }
+
+    /// The line printed on stderr: `error: ...` (each source appended once), or `refused: ...`.
+    pub fn report(&self) -> String {
+        if let CommandError::Refused(m) = self {
+            return format!("refused: {m}");
+        }
+        let mut text = format!("error: {self}");
+        let mut source = std::error::Error::source(self);
+        while let Some(s) = source {
+            let m = s.to_string();
+            if !text.contains(&m) {
+                text.push_str(": ");
+                text.push_str(&m);
+            }
+            source = s.source();
+        }
+        text
     }
 }
 
-pub type Result<T> = std::result::Result<T, ToolError>;
+pub type Result<T> = std::result::Result<T, CommandError>;
 
 /// Names the operation and the path of an I/O result's error.
 pub trait IoContext<T> {
@@ -42,7 +113,7 @@ pub trait IoContext<T> {
 
 impl<T> IoContext<T> for std::io::Result<T> {
     fn at(self, action: &'static str, path: &Path) -> Result<T> {
-        self.map_err(|error| ToolError::Io {
+        self.map_err(|error| CommandError::Io {
             action,
             path: path.to_path_buf(),
             error,

@@ -2,7 +2,7 @@
 //! `{split}/{scene:06}/scene_gt.json`, `scene_camera.json`, `mask/`, `mask_visib/`, `depth/`), poses drawn from a
 //! seeded ChaCha stream and masks from the CPU rasteriser. For tests and benchmarks of `label`.
 
-use crate::commands::error::{write_file, IoContext, Result, ToolError};
+use crate::commands::error::{write_file, CommandError, IoContext, Result};
 use crate::dataset::bop::{scene_json, DatasetCamera, GtInstance, ImageCamera};
 use crate::dataset::depth_png::encode_depth_png;
 use crate::dataset::mask_png::encode_gray_png;
@@ -55,7 +55,7 @@ fn image_rng(seed: u64, scene: u32, image: u32) -> ChaCha8Rng {
 /// Writes the fixture dataset under `root`; returns the number of images written.
 pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
     if spec.objects == 0 || spec.images == 0 || spec.scenes == 0 {
-        return Err(ToolError::invalid(
+        return Err(CommandError::invalid(
             "--scenes, --images and --objects must be at least 1",
         ));
     }
@@ -101,7 +101,7 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         }
     }
     if objects.is_empty() {
-        return Err(ToolError::invalid(
+        return Err(CommandError::invalid(
             "no objects selected for the fixture (check --ids)",
         ));
     }
@@ -121,7 +121,7 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         depth_scale: 1.0,
     };
     let camera_json = serde_json::to_string_pretty(&dcam)
-        .map_err(|e| ToolError::invalid(format!("camera.json: {e}")))?;
+        .map_err(|e| CommandError::invalid(format!("camera.json: {e}")))?;
     write_file(&root.join("camera.json"), camera_json.as_bytes())?;
 
     let ids: Vec<u32> = objects.keys().copied().collect();
@@ -200,4 +200,45 @@ pub fn write_fixture(spec: &FixtureSpec, root: &Path) -> Result<usize> {
         )?;
     }
     Ok((spec.scenes * spec.images) as usize)
+}
+
+/// The arguments of `fixture`.
+#[derive(clap::Args, Debug)]
+pub struct FixtureArgs {
+    /// BOP models folder to draw objects from (default: the built-in objects).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    #[arg(long, value_delimiter = ',')]
+    ids: Option<Vec<u32>>,
+    #[arg(long, default_value = "train")]
+    split: String,
+    #[arg(long, default_value_t = 1)]
+    scenes: u32,
+    /// Images per scene.
+    #[arg(long, default_value_t = 10)]
+    images: u32,
+    /// Objects per image.
+    #[arg(long, default_value_t = 3)]
+    objects: u32,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `fixture`.
+pub fn run(a: FixtureArgs) -> Result<()> {
+    let spec = FixtureSpec {
+        models: a.models,
+        ids: a.ids,
+        split: a.split,
+        scenes: a.scenes,
+        images: a.images,
+        objects: a.objects,
+        seed: a.seed,
+        camera: Camera::LINEMOD,
+    };
+    let n = write_fixture(&spec, &a.out)?;
+    eprintln!("wrote {n} images to {}", a.out.display());
+    Ok(())
 }

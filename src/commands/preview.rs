@@ -1,7 +1,7 @@
 //! `preview`: draws one labelled image of a BOP dataset (see [`crate::report::preview`]) from its files:
 //! `rgb/` (PNG or JPEG) or, without it, the depth image shaded; `mask/`, `mask_visib/` and `kp/`.
 
-use crate::commands::error::{write_file, Result, ToolError};
+use crate::commands::error::{write_file, CommandError, Result};
 use crate::dataset::bop::{read_scene_gt, DatasetCamera};
 use crate::dataset::depth_png::read_depth_png;
 use crate::dataset::mask_png::read_mask_png;
@@ -29,7 +29,7 @@ fn read_rgb(scene_dir: &Path, im: u32) -> Result<Option<RgbCanvas>> {
     for ext in ["png", "jpg"] {
         let path = scene_dir.join("rgb").join(format!("{im:06}.{ext}"));
         if path.exists() {
-            let img = read_rgba(&path).map_err(ToolError::invalid)?;
+            let img = read_rgba(&path).map_err(CommandError::invalid)?;
             return Ok(Some(RgbCanvas::from_rgba(&img)));
         }
     }
@@ -68,11 +68,11 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
     let gt_path = scene_dir.join("scene_gt.json");
     let gt = read_scene_gt(&gt_path)?;
     let insts = gt.get(&opts.image).ok_or_else(|| {
-        ToolError::invalid(format!("{}: no image {}", gt_path.display(), opts.image))
+        CommandError::invalid(format!("{}: no image {}", gt_path.display(), opts.image))
     })?;
     let kp_path = scene_dir.join("kp").join(format!("{:06}.npz", opts.image));
     // Every problem with the labels file, named with the file (and the array).
-    let bad = |what: String| ToolError::invalid(format!("{}: {what}", kp_path.display()));
+    let bad = |what: String| CommandError::invalid(format!("{}: {what}", kp_path.display()));
     let kp_bytes = std::fs::read(&kp_path).map_err(|e| {
         bad(format!(
             "no keypoint labels; run `vapo-synth label` (or `render-gt`) on this dataset first: {e}"
@@ -113,13 +113,13 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
                     crate::dataset::bop::read_scene_camera(&scene_dir.join("scene_camera.json"))?;
                 let scale = cams.get(&opts.image).map_or(1.0, |c| c.depth_scale);
                 let d = read_depth_png(&depth_path, scale)
-                    .map_err(|e| ToolError::invalid(format!("{}: {e}", depth_path.display())))?;
+                    .map_err(|e| CommandError::invalid(format!("{}: {e}", depth_path.display())))?;
                 shade_depth(&d.mm, d.width, d.height)
             } else if cam_path.exists() {
                 let c: DatasetCamera = crate::dataset::bop::read_dataset_camera(&cam_path)?;
                 RgbCanvas::filled(c.width, c.height, [70, 70, 70])
             } else {
-                return Err(ToolError::invalid(format!(
+                return Err(CommandError::invalid(format!(
                     "{}: no rgb/ or depth/ image and no camera.json to size the preview",
                     scene_dir.display()
                 )));
@@ -134,9 +134,9 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
             let p = crate::dataset::bop::mask_path(&scene_dir, kind, opts.image, gt_id as usize);
             pair.push(if p.exists() {
                 let mask = read_mask_png(&p)
-                    .map_err(|e| ToolError::invalid(format!("{}: {e}", p.display())))?;
+                    .map_err(|e| CommandError::invalid(format!("{}: {e}", p.display())))?;
                 if (mask.width, mask.height) != (w, h) {
-                    return Err(ToolError::invalid(format!(
+                    return Err(CommandError::invalid(format!(
                         "{}: is {}x{}, the image {w}x{h}",
                         p.display(),
                         mask.width,
@@ -169,4 +169,51 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
     let canvas = draw_preview(background, &instances, opts.colour, opts.zoom);
     write_file(&opts.out, &canvas.to_png())?;
     Ok(m)
+}
+
+/// `--colour` on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ColourArg {
+    Visibility,
+    Importance,
+}
+
+/// The arguments of `preview`.
+#[derive(clap::Args, Debug)]
+pub struct PreviewArgs {
+    #[arg(long)]
+    dataset: PathBuf,
+    #[arg(long)]
+    split: String,
+    #[arg(long)]
+    scene: u32,
+    #[arg(long)]
+    image: u32,
+    /// Keypoint colours.
+    #[arg(long, value_enum, default_value = "visibility")]
+    colour: ColourArg,
+    /// Enlargement of the drawing (1 to 8), so that dense keypoints stay legible.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=8))]
+    zoom: u32,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `preview`.
+pub fn run(a: PreviewArgs) -> Result<()> {
+    let n = write_preview(&PreviewOptions {
+        root: a.dataset,
+        split: a.split,
+        scene: a.scene,
+        image: a.image,
+        colour: match a.colour {
+            ColourArg::Visibility => PreviewColour::Visibility,
+            ColourArg::Importance => PreviewColour::Importance,
+        },
+        zoom: a.zoom,
+        out: a.out.clone(),
+    })?;
+    eprintln!("drew {n} instances -> {}", a.out.display());
+    Ok(())
 }

@@ -155,3 +155,52 @@ pub fn write_recon_fixture(
     write_atomic(&path, text.as_bytes()).map_err(|e| ObjectError::io(&path, e))?;
     Ok(path)
 }
+
+/// The arguments of `recon-fixture`.
+#[derive(clap::Args, Debug)]
+pub struct ReconFixtureArgs {
+    /// The CAD mesh (PLY, OBJ, glTF) in mm.
+    #[arg(long, conflicts_with = "builtin")]
+    mesh: Option<PathBuf>,
+    /// A built-in object instead (mug, can, brick, sphere, rock, spool).
+    #[arg(long)]
+    builtin: Option<String>,
+    #[arg(long, default_value_t = 8)]
+    views: usize,
+    /// Largest displacement of unseen vertices, as a fraction of the diameter.
+    #[arg(long, default_value_t = 0.1)]
+    corrupt: f64,
+    /// Write the meshes as Wonder3D does (and the manifest with the wonder3d preset).
+    #[arg(long)]
+    wonder3d: bool,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder for set.json and view_{i}.ply.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Runs `recon-fixture`.
+pub fn run(a: ReconFixtureArgs) -> crate::commands::error::Result<()> {
+    use crate::commands::error::CommandError;
+    let cad = match (&a.mesh, &a.builtin) {
+        (Some(p), None) => crate::objects::source::load_mesh_file(p)?,
+        (None, Some(b)) => crate::objects::Builtin::from_name(b)
+            .ok_or_else(|| CommandError::argument("--builtin", format!("unknown built-in `{b}`")))?
+            .mesh(),
+        _ => {
+            return Err(CommandError::argument(
+                "recon-fixture",
+                "needs --mesh FILE or --builtin NAME",
+            ))
+        }
+    };
+    let frame = if a.wonder3d {
+        FixtureFrame::Wonder3d
+    } else {
+        FixtureFrame::Camera
+    };
+    let set = write_recon_fixture(&cad, &a.out, a.views, a.corrupt, frame, a.seed)?;
+    println!("{} views -> {}", a.views, set.display());
+    Ok(())
+}

@@ -7,7 +7,9 @@
 //! A scene is written into a hidden temporary folder and moved into place when complete. The rendered
 //! scene depth can be written too, into `depth_rendered/` (16-bit PNG or float EXR).
 
-use crate::commands::label::{label_dataset, LabelOptions, LabelSummary};
+use crate::commands::label::{
+    label_dataset, ExternalSource, InternalSource, LabelOptions, LabelSummary,
+};
 use crate::dataset::bop::{
     list_scenes, read_dataset_camera, read_scene_camera, read_scene_gt, scene_json, split_folder,
     DatasetCamera,
@@ -407,4 +409,101 @@ fn render_scene(
         with_depth.load(std::sync::atomic::Ordering::Relaxed),
         overflow.load(std::sync::atomic::Ordering::Relaxed),
     ))
+}
+
+/// `--write-depth` on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum DepthArg {
+    Png,
+    Exr,
+}
+
+/// The arguments of `render-gt`.
+#[derive(clap::Args, Debug)]
+pub struct RenderGtArgs {
+    /// Dataset root (with models/, camera.json and the split folder).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Split folder, e.g. test.
+    #[arg(long)]
+    split: String,
+    /// Replace existing mask/, mask_visib/ and scene_gt_info.json.
+    #[arg(long)]
+    overwrite: bool,
+    /// With depth images: bop_toolkit's bop19 tolerance (mm).
+    #[arg(long, default_value_t = 15.0)]
+    delta: f64,
+    /// Ignore depth images (exclusive masks from the id buffer).
+    #[arg(long)]
+    ignore_depth: bool,
+    /// Also write the rendered scene depth into depth_rendered/ (png: 16-bit, the image's depth_scale;
+    /// exr: float32 mm).
+    #[arg(long, value_enum)]
+    write_depth: Option<DepthArg>,
+    /// Masks and scene_gt_info only, no keypoint labels.
+    #[arg(long)]
+    no_labels: bool,
+    #[command(flatten)]
+    kp: crate::commands::args::KeypointArgs,
+}
+
+/// Runs `render-gt` and prints its summary.
+pub fn run(a: RenderGtArgs) -> crate::commands::error::Result<()> {
+    if !(a.delta.is_finite() && a.delta >= 0.0) {
+        return Err(crate::commands::error::CommandError::argument(
+            "--delta",
+            format!("must be a non-negative number of mm, got {}", a.delta),
+        ));
+    }
+    let labels = (!a.no_labels).then(|| LabelOptions {
+        root: a.dataset.clone(),
+        split: a.split.clone(),
+        card: a.kp.params(),
+        labels: crate::labels::LabelParams::default(),
+        internal: InternalSource::BackFace,
+        external: ExternalSource::Mask,
+        keep_going: false,
+        progress: true,
+        recon: Default::default(),
+    });
+    let opts = RenderGtOptions {
+        root: a.dataset,
+        split: a.split,
+        overwrite: a.overwrite,
+        depth_rule: if a.ignore_depth {
+            DepthRule::Ignore
+        } else {
+            DepthRule::Bop19 { delta_mm: a.delta }
+        },
+        write_depth: a.write_depth.map(|d| match d {
+            DepthArg::Png => DepthOutput::Png,
+            DepthArg::Exr => DepthOutput::Exr,
+        }),
+        labels,
+        progress: true,
+    };
+    let s = render_gt(&opts)?;
+    if s.depth_overflow > 0 {
+        eprintln!(
+            "warning: {} rendered depth values did not fit the 16-bit PNG and were written 0",
+            s.depth_overflow
+        );
+    }
+    eprintln!(
+        "rendered {} images, {} instances in {} scenes ({} with depth, bop19 rule) in {:.2} s ({:.1} frames/s) on {}",
+        s.images,
+        s.instances,
+        s.scenes,
+        s.images_with_depth,
+        s.render_seconds,
+        s.images as f64 / s.render_seconds.max(1e-9),
+        s.adapter
+    );
+    if let Some(l) = s.labels {
+        eprintln!(
+            "labelled {} images, {} instances ({} fallbacks, {} cards prepared) in {:.2} s",
+            l.images, l.instances, l.fallbacks, l.cards_prepared, l.seconds
+        );
+    }
+    Ok(())
 }

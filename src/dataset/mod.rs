@@ -10,5 +10,6 @@ pub mod manifest;
 pub mod mask_png;
 pub mod recon_view;
 pub mod rle;
+pub mod shard_writer;
 pub mod shards;
 pub mod visib_bop19;

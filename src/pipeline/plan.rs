@@ -27,6 +27,15 @@ impl Plan {
         }
     }
 
+    /// The plan of a job spec.
+    pub fn for_spec(spec: &crate::pipeline::spec::JobSpec) -> Plan {
+        Plan::new(
+            spec.counts.images,
+            spec.output.chunk_size as u64,
+            spec.counts.views_per_scene as u64,
+        )
+    }
+
     /// The number of shards.
     pub fn shards(&self) -> u64 {
         self.images.div_ceil(self.shard_size)

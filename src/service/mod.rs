@@ -624,11 +624,7 @@ impl Service {
                 ),
             });
         }
-        let plan = Plan::new(
-            spec.counts.images,
-            spec.output.chunk_size as u64,
-            spec.counts.views_per_scene as u64,
-        );
+        let plan = Plan::for_spec(&spec);
         let canonical = serde_json::to_string(&spec).map_err(internal)?;
         let job = self
             .store()

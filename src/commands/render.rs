@@ -1,0 +1,113 @@
+//! `render` (every shard of a job) and `batch` (some shards: a list, or this worker's share under
+//! Kubernetes Indexed Jobs or Slurm arrays).
+
+use crate::commands::error::{CommandError, Result};
+use crate::pipeline::plan::{worker_index_from_env, Plan};
+use crate::pipeline::spec::JobSpec;
+use crate::pipeline::{run_job, RenderSummary, RunOptions};
+use std::path::{Path, PathBuf};
+
+/// The arguments of `render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// The job spec.
+    job: PathBuf,
+    /// Output folder (models/, models_kp/, camera.json, train_pbr/, job.json).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// The arguments of `batch`.
+#[derive(clap::Args, Debug)]
+pub struct BatchArgs {
+    /// The job spec.
+    job: PathBuf,
+    /// Output folder (shared by all workers).
+    #[arg(long)]
+    out: PathBuf,
+    /// Shards to render, e.g. `0,5-9` (default: all, or this worker's).
+    #[arg(long, conflicts_with_all = ["worker", "workers"])]
+    shards: Option<String>,
+    /// This worker's index (0-based); shards index, index + N, index + 2N, ...
+    #[arg(long, requires = "workers")]
+    worker: Option<u64>,
+    /// Number of workers splitting the job.
+    #[arg(long)]
+    workers: Option<u64>,
+}
+
+/// The folder relative spec paths resolve against: the spec's own.
+fn spec_base(job: &Path) -> &Path {
+    job.parent().unwrap_or(Path::new("."))
+}
+
+/// Runs `render`.
+pub fn run_render(a: RenderArgs) -> Result<()> {
+    let spec = JobSpec::read(&a.job)?;
+    let opts = RunOptions {
+        progress: true,
+        ..RunOptions::default()
+    };
+    let s = run_job(&spec, spec_base(&a.job), &a.out, &opts)?;
+    print_summary(&s, &a.out);
+    Ok(())
+}
+
+/// Runs `batch`.
+pub fn run_batch(a: BatchArgs) -> Result<()> {
+    let spec = JobSpec::read(&a.job)?;
+    spec.validate()?;
+    let plan = Plan::for_spec(&spec);
+    let selected = match (&a.shards, a.workers) {
+        (Some(list), _) => Some(plan.parse_shards(list)?),
+        (None, Some(n)) => {
+            let i = match a.worker {
+                Some(i) => i,
+                None => worker_index_from_env(|k| std::env::var(k).ok())?.ok_or_else(|| {
+                    CommandError::argument(
+                        "--workers",
+                        format!("--workers {n} needs --worker I, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID"),
+                    )
+                })?,
+            };
+            let s = plan.worker_shards(i, n)?;
+            eprintln!("worker {i} of {n}: shards {s:?} of {}", plan.shards());
+            Some(s)
+        }
+        (None, None) => None,
+    };
+    let opts = RunOptions {
+        shards: selected,
+        progress: true,
+        ..RunOptions::default()
+    };
+    let s = run_job(&spec, spec_base(&a.job), &a.out, &opts)?;
+    print_summary(&s, &a.out);
+    Ok(())
+}
+
+/// The closing lines of a render on stderr.
+pub fn print_summary(s: &RenderSummary, out: &Path) {
+    eprintln!(
+        "rendered {} images ({} scenes, {} instances, {} shards, {} complete shards skipped, {} fallbacks) in {:.1} s ({:.1} images/s rendering, peak memory {}) on {} -> {}",
+        s.images,
+        s.scenes,
+        s.instances,
+        s.shards_rendered,
+        s.shards_skipped,
+        s.fallbacks,
+        s.seconds,
+        s.images as f64 / s.render_seconds.max(1e-9),
+        s.peak_rss_bytes
+            .map(|b| format!("{:.0} MiB", b as f64 / (1 << 20) as f64))
+            .unwrap_or_else(|| "unknown".into()),
+        s.adapter,
+        out.display()
+    );
+    if s.depth_overflow > 0 {
+        eprintln!(
+            "warning: {} depth values did not fit the 16-bit PNG and were written 0",
+            s.depth_overflow
+        );
+    }
+}

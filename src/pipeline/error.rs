@@ -1,0 +1,74 @@
+//! The error of a render job and of the visibility report: what failed, naming the spec field, the
+//! object, the file or the shard.
+
+use crate::dataset::shard_writer::ShardError;
+use crate::objects::ObjectError;
+use crate::pipeline::plan::PlanError;
+use crate::pipeline::spec::SpecError;
+use crate::render::gpu::GpuError;
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The spec does not validate.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    /// A shard selection that does not fit the plan.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// An object of the spec could not be loaded: `at` is its spec path (`objects[2].mesh`).
+    #[error("{at}: {error}")]
+    Object { at: String, error: ObjectError },
+    /// A spec field whose input cannot be used: `objects[0].ids[1]: no obj_000007.ply in models`.
+    #[error("{field}: {message}")]
+    Input { field: String, message: String },
+    /// A file operation failed.
+    #[error("{action} {}: {error}", path.display())]
+    Io {
+        action: &'static str,
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The output folder holds something this job must not overwrite.
+    #[error("{}: {reason}; render into a new folder (or remove it)", path.display())]
+    OutputFolder { path: PathBuf, reason: &'static str },
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Shard(#[from] ShardError),
+    /// A rendered frame that the label stage cannot use (sizes that do not agree).
+    #[error("labelling a frame: {message}")]
+    Frame { message: String },
+    /// Encoding an image failed.
+    #[error("{format} encoding failed: {message}")]
+    Encode {
+        format: &'static str,
+        message: String,
+    },
+    /// A test hook's environment variable has a value it cannot use.
+    #[error("{name}: '{value}' is not a non-negative integer")]
+    Environment { name: &'static str, value: String },
+    /// The run was cancelled from outside ([`crate::pipeline::RunOptions::cancel`]).
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl PipelineError {
+    /// An input problem of spec field `field`.
+    pub fn input(field: impl Into<String>, message: impl std::fmt::Display) -> Self {
+        PipelineError::Input {
+            field: field.into(),
+            message: message.to_string(),
+        }
+    }
+
+    pub fn io(action: &'static str, path: impl Into<PathBuf>, error: std::io::Error) -> Self {
+        PipelineError::Io {
+            action,
+            path: path.into(),
+            error,
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, PipelineError>;

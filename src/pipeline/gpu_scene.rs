@@ -1,0 +1,338 @@
+//! The job's resources on the GPU and the draw lists of each scene and view: meshes are uploaded once
+//! under a [`MeshKey`], textures under a [`TextureKey`]; [`SceneDraws`] is one sampled scene's draw list
+//! and [`SceneDraws::for_view`] the list of one view (CAD-free objects swapped for their nearest view's
+//! mesh). Building draw lists is CPU work; only [`GpuScene`] calls the renderer.
+
+use crate::dataset::recon_view::ReconViewEntry;
+use crate::geometry::Pose;
+use crate::pipeline::error::Result;
+use crate::pipeline::objects::{JobObject, LoadedObject};
+use crate::pipeline::sample_stage::{Backdrop, SceneSample};
+use crate::render::frame::DrawInstance;
+use crate::render::gpu::appearance_pass::plane_mesh;
+use crate::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
+use crate::render::hdr_image::EquirectMap;
+use crate::render::lighting::Material;
+use crate::render::procedural_texture::procedural_texture;
+use crate::scene::sample::PlaneTexture;
+use crate::util::image_file::read_rgba;
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Plane texture tile (mm) and half-size (mm).
+pub const PLANE_TILE_MM: f64 = 250.0;
+pub const PLANE_HALF_MM: f64 = 20_000.0;
+
+/// A mesh on the GPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum MeshKey {
+    /// A target by its object id.
+    Target(u32),
+    /// A distractor by its index in the spec's list.
+    Distractor(usize),
+    /// The mesh of view `view` of a CAD-free target.
+    TargetView { obj_id: u32, view: usize },
+    /// The mesh of view `view` of a CAD-free distractor.
+    DistractorView { index: usize, view: usize },
+    /// The ground plane.
+    Plane,
+}
+
+impl MeshKey {
+    /// The renderer's cache key: distinct for distinct keys (object ids and indices are below 2^32,
+    /// views below 2^14).
+    pub fn id(self) -> u64 {
+        const DISTRACTOR: u64 = 1 << 32;
+        const VIEWS: u64 = 1 << 48;
+        const VIEW_OF_DISTRACTOR: u64 = 1 << 46;
+        match self {
+            MeshKey::Target(id) => id as u64,
+            MeshKey::Distractor(i) => DISTRACTOR + i as u64,
+            MeshKey::TargetView { obj_id, view } => VIEWS + ((view as u64) << 32) + obj_id as u64,
+            MeshKey::DistractorView { index, view } => {
+                VIEWS + VIEW_OF_DISTRACTOR + ((view as u64) << 32) + index as u64
+            }
+            MeshKey::Plane => u64::MAX,
+        }
+    }
+}
+
+/// A texture on the GPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TextureKey {
+    /// The ground plane's texture of the current scene.
+    Plane,
+    /// Background image `index` (the user's), or 0 for the current scene's procedural one.
+    Background(usize),
+}
+
+impl TextureKey {
+    pub fn id(self) -> u64 {
+        match self {
+            TextureKey::Plane => u64::MAX - 1,
+            TextureKey::Background(i) => (1 << 40) + i as u64,
+        }
+    }
+}
+
+/// One scene's draw list: targets first, then distractors, then the plane (appearance only).
+#[derive(Debug, Clone)]
+pub struct SceneDraws {
+    pub draws: Vec<AppearanceDraw>,
+    /// The objects of the geometry pass (the plane occludes nothing and is not among them).
+    pub geometry: Vec<(MeshKey, Pose)>,
+    pub n_targets: usize,
+    /// A floating scene's background texture.
+    pub background: Option<TextureKey>,
+    pub on_plane: bool,
+}
+
+/// One view's draw lists.
+pub struct ViewDraws {
+    pub appearance: Vec<AppearanceDraw>,
+    pub geometry: Vec<DrawInstance>,
+    /// With CAD-free targets in the job: the view drawn for each target (`None` for a mesh target).
+    pub recon_views: Option<Vec<ReconViewEntry>>,
+}
+
+impl SceneDraws {
+    /// The draw list of a sampled scene.
+    pub fn new(s: &SceneSample, targets: &[JobObject]) -> SceneDraws {
+        let mut draws = Vec::with_capacity(s.order.len() + 1);
+        let mut geometry = Vec::with_capacity(s.order.len());
+        for &k in &s.order {
+            let o = &s.scene.objects[k];
+            let key = if o.distractor {
+                MeshKey::Distractor(o.object)
+            } else {
+                MeshKey::Target(targets[o.object].obj_id())
+            };
+            draws.push(AppearanceDraw {
+                mesh: key.id(),
+                model_to_world: o.model_to_world,
+                material: o.material,
+                texture: None,
+                world_uv_tile: None,
+                casts_shadow: true,
+            });
+            geometry.push((key, o.model_to_world));
+        }
+        let mut background = None;
+        match s.backdrop {
+            // Not in the geometry pass: objects rest on the plane and the camera is above it, so it
+            // occludes nothing; its depth is filled in on the CPU.
+            Backdrop::Plane(_) => draws.push(AppearanceDraw {
+                mesh: MeshKey::Plane.id(),
+                model_to_world: Pose::IDENTITY,
+                material: Material {
+                    base_color: [1.0; 3],
+                    roughness: 0.85,
+                    metallic: 0.0,
+                },
+                texture: Some(TextureKey::Plane.id()),
+                world_uv_tile: Some(PLANE_TILE_MM),
+                casts_shadow: false,
+            }),
+            Backdrop::Image { index } => background = Some(TextureKey::Background(index)),
+            Backdrop::Procedural { .. } => background = Some(TextureKey::Background(0)),
+        }
+        SceneDraws {
+            draws,
+            geometry,
+            n_targets: s.n_targets,
+            background,
+            on_plane: matches!(s.backdrop, Backdrop::Plane(_)),
+        }
+    }
+
+    /// The draw lists of view `view` (world to camera). CAD-free objects draw the reconstruction of the
+    /// nearest view (DESIGN section 11), recorded for targets; shadow maps, once per scene, were drawn
+    /// with all view meshes together.
+    pub fn for_view(
+        &self,
+        view: &Pose,
+        s: &SceneSample,
+        targets: &[JobObject],
+        distractors: &[JobObject],
+    ) -> ViewDraws {
+        let mut appearance = self.draws.clone();
+        let mut geometry = self.geometry.clone();
+        let has_recon = targets.iter().any(|t| t.recon().is_some());
+        let mut entries = Vec::new();
+        for (k, &i) in s.order.iter().enumerate() {
+            let o = &s.scene.objects[i];
+            let (list, entry) = if o.distractor {
+                (distractors, None)
+            } else {
+                (targets, Some(targets[o.object].obj_id()))
+            };
+            let Some(r) = list[o.object].recon() else {
+                if let Some(obj_id) = entry.filter(|_| has_recon) {
+                    entries.push(ReconViewEntry {
+                        obj_id,
+                        view: None,
+                        angle_deg: None,
+                    });
+                }
+                continue;
+            };
+            let (v, angle) = r.object.nearest(&view.compose(&o.model_to_world));
+            let key = match entry {
+                Some(obj_id) => {
+                    entries.push(ReconViewEntry {
+                        obj_id,
+                        view: Some(v),
+                        angle_deg: Some(angle),
+                    });
+                    MeshKey::TargetView { obj_id, view: v }
+                }
+                None => MeshKey::DistractorView {
+                    index: o.object,
+                    view: v,
+                },
+            };
+            appearance[k].mesh = key.id();
+            geometry[k].0 = key;
+        }
+        ViewDraws {
+            appearance,
+            geometry: geometry
+                .iter()
+                .map(|(key, m2w)| DrawInstance {
+                    mesh: key.id(),
+                    pose: view.compose(m2w),
+                })
+                .collect(),
+            recon_views: has_recon.then_some(entries),
+        }
+    }
+}
+
+/// The renderer with the job's meshes uploaded, and the textures that follow the scenes.
+pub struct GpuScene {
+    pub gpu: GpuRenderer,
+    backgrounds: Vec<PathBuf>,
+    backgrounds_loaded: BTreeSet<usize>,
+    environment_map: Option<Arc<EquirectMap>>,
+}
+
+impl GpuScene {
+    /// Uploads every mesh of the job (and each view mesh of CAD-free objects) and the ground plane.
+    pub fn new(
+        mut gpu: GpuRenderer,
+        targets: &[JobObject],
+        distractors: &[JobObject],
+        backgrounds: Vec<PathBuf>,
+        environment_map: Option<Arc<EquirectMap>>,
+    ) -> Result<GpuScene> {
+        for o in targets {
+            upload_object(&mut gpu, MeshKey::Target(o.obj_id()), o, |view| {
+                MeshKey::TargetView {
+                    obj_id: o.obj_id(),
+                    view,
+                }
+            })?;
+        }
+        for (index, o) in distractors.iter().enumerate() {
+            upload_object(&mut gpu, MeshKey::Distractor(index), o, |view| {
+                MeshKey::DistractorView { index, view }
+            })?;
+        }
+        let (pp, pt) = plane_mesh(PLANE_HALF_MM);
+        let plane = MeshKey::Plane.id();
+        gpu.upload_mesh(plane, &pp, &pt)?;
+        gpu.upload_mesh_attributes(plane, &[glam::DVec3::Z; 4], None, None, None)?;
+        Ok(GpuScene {
+            gpu,
+            backgrounds,
+            backgrounds_loaded: BTreeSet::new(),
+            environment_map,
+        })
+    }
+
+    /// Uploads the scene's plane or background texture and renders its shadow maps.
+    pub fn begin(&mut self, s: &SceneSample, draws: &SceneDraws) -> Result<()> {
+        match s.backdrop {
+            Backdrop::Plane(tex) => {
+                let image = match tex {
+                    PlaneTexture::Procedural { seed } => procedural_texture(seed, 256),
+                    PlaneTexture::Image { index } => read_background(&self.backgrounds, index)?,
+                };
+                self.gpu.upload_texture(TextureKey::Plane.id(), &image)?;
+            }
+            Backdrop::Procedural { seed } => {
+                let key = TextureKey::Background(0).id();
+                self.gpu
+                    .upload_texture(key, &procedural_texture(seed, 256))?;
+            }
+            Backdrop::Image { index } => {
+                if self.backgrounds_loaded.insert(index) {
+                    let image = read_background(&self.backgrounds, index)?;
+                    let key = TextureKey::Background(index).id();
+                    self.gpu.upload_texture(key, &image)?;
+                }
+            }
+        }
+        let mut sky = s.scene.sky;
+        if let Some(m) = &self.environment_map {
+            // The background's gradient from the map's bands; lighting from the map.
+            let pi = std::f64::consts::PI;
+            sky.zenith = m.band_mean(0.0, pi / 6.0);
+            sky.horizon = m.band_mean(pi / 2.0 - 0.1, pi / 2.0 + 0.1);
+            sky.ground = m.band_mean(pi * 5.0 / 6.0, pi);
+        }
+        let lighting = SceneLighting {
+            lights: s.scene.lights.clone(),
+            sky,
+            environment_map: self.environment_map.clone(),
+            centre: glam::DVec3::ZERO,
+            radius: s.scene.extent * 1.3,
+        };
+        self.gpu.begin_scene(&lighting, &draws.draws)?;
+        Ok(())
+    }
+}
+
+/// A user's background image.
+fn read_background(
+    backgrounds: &[PathBuf],
+    index: usize,
+) -> Result<crate::render::procedural_texture::Rgba8> {
+    read_rgba(&backgrounds[index])
+        .map_err(|e| crate::pipeline::error::PipelineError::input("background.images", e))
+}
+
+/// Uploads an object's mesh under `key`, and each view mesh of a CAD-free object under `view_key(v)`.
+fn upload_object(
+    gpu: &mut GpuRenderer,
+    key: MeshKey,
+    o: &JobObject,
+    view_key: impl Fn(usize) -> MeshKey,
+) -> Result<()> {
+    let LoadedObject { mesh, texture, .. } = o.base();
+    upload_mesh(gpu, key, mesh, texture.as_ref())?;
+    if let Some(r) = o.recon() {
+        for (v, (view, texture)) in r.object.set.views.iter().zip(&r.textures).enumerate() {
+            upload_mesh(gpu, view_key(v), &view.mesh, texture.as_ref())?;
+        }
+    }
+    Ok(())
+}
+
+fn upload_mesh(
+    gpu: &mut GpuRenderer,
+    key: MeshKey,
+    m: &crate::objects::Mesh,
+    texture: Option<&crate::render::procedural_texture::Rgba8>,
+) -> Result<()> {
+    gpu.upload_mesh(key.id(), &m.positions, &m.triangles)?;
+    gpu.upload_mesh_attributes(
+        key.id(),
+        &m.normals,
+        m.colors.as_deref(),
+        m.uvs.as_deref(),
+        texture,
+    )?;
+    Ok(())
+}

@@ -1,0 +1,159 @@
+//! The sample stage (CPU only): scene `index` of a job drawn from `(seed, index)` — objects, poses,
+//! materials, lights, views — and what lies behind it (a textured ground plane or a background image).
+//! The render stage turns a [`SceneSample`] into images; nothing here touches the GPU, so a test can
+//! sample scenes without an adapter.
+
+use crate::pipeline::spec::{JobSpec, Placement};
+use crate::scene::placement::PlacementGeometry;
+use crate::scene::rng::SceneRng;
+use crate::scene::sample::{sample_scene, PlaneTexture, SampledScene, SceneParams};
+use rayon::prelude::*;
+
+/// What a floating scene's background shows, or the ground plane's texture.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Backdrop {
+    /// Objects rest on a ground plane with this texture.
+    Plane(PlaneTexture),
+    /// Floating objects in front of the user's background image `index`.
+    Image { index: usize },
+    /// Floating objects in front of a procedural texture drawn from `seed`.
+    Procedural { seed: u64 },
+}
+
+/// One sampled scene: its index, the sample, and the order objects are drawn in (targets first, so the
+/// geometry pass annotates exactly them).
+#[derive(Debug, Clone)]
+pub struct SceneSample {
+    pub index: u64,
+    pub scene: SampledScene,
+    /// Indices into `scene.objects`: the targets, then the distractors.
+    pub order: Vec<usize>,
+    pub n_targets: usize,
+    pub backdrop: Backdrop,
+}
+
+/// Samples the scenes of one job.
+pub struct SceneSampler {
+    seed: u64,
+    params: SceneParams,
+    targets: Vec<PlacementGeometry>,
+    distractors: Vec<PlacementGeometry>,
+}
+
+impl SceneSampler {
+    /// `targets` and `distractors` are the meshes placement uses (in spec order); `backgrounds` the
+    /// number of the user's background images.
+    pub fn new(
+        spec: &JobSpec,
+        targets: Vec<std::sync::Arc<crate::objects::Mesh>>,
+        distractors: Vec<std::sync::Arc<crate::objects::Mesh>>,
+        backgrounds: usize,
+    ) -> SceneSampler {
+        let geometry = |meshes: Vec<std::sync::Arc<crate::objects::Mesh>>| {
+            meshes
+                .into_par_iter()
+                .map(PlacementGeometry::new)
+                .collect::<Vec<_>>()
+        };
+        SceneSampler {
+            seed: spec.seed,
+            params: scene_params(spec, backgrounds),
+            targets: geometry(targets),
+            distractors: geometry(distractors),
+        }
+    }
+
+    /// Scene `index`: the same for every process and every order of calls.
+    pub fn sample(&self, index: u64) -> SceneSample {
+        let mut rng = SceneRng::new(self.seed, index);
+        let tg: Vec<&PlacementGeometry> = self.targets.iter().collect();
+        let dg: Vec<&PlacementGeometry> = self.distractors.iter().collect();
+        let scene = sample_scene(&mut rng, &self.params, &tg, &dg);
+        let targets = (0..scene.objects.len()).filter(|&k| !scene.objects[k].distractor);
+        let distractors = (0..scene.objects.len()).filter(|&k| scene.objects[k].distractor);
+        let order: Vec<usize> = targets.chain(distractors).collect();
+        let n_targets = scene.objects.iter().filter(|o| !o.distractor).count();
+        let backdrop = match scene.plane {
+            Some(tex) => Backdrop::Plane(tex),
+            None => {
+                let images = self.params.background_images;
+                let which = (rng.next_u64() % images.max(1) as u64) as usize;
+                if images == 0 {
+                    Backdrop::Procedural {
+                        seed: rng.next_u64(),
+                    }
+                } else {
+                    Backdrop::Image { index: which }
+                }
+            }
+        };
+        SceneSample {
+            index,
+            scene,
+            order,
+            n_targets,
+            backdrop,
+        }
+    }
+}
+
+/// The scene sampler's parameters from the spec.
+fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
+    SceneParams {
+        objects_per_scene: spec.counts.objects_per_scene,
+        distractors_per_scene: spec.counts.distractors_per_scene,
+        views: spec.counts.views_per_scene,
+        on_plane: spec.scene.placement == Placement::Plane,
+        camera_distance: spec.scene.camera_distance,
+        elevation_deg: spec.scene.elevation_deg,
+        roll_deg: spec.scene.roll_deg,
+        spread: spec.scene.spread,
+        key_lights: spec.lights.key_lights,
+        light_intensity: spec.lights.intensity,
+        light_elevation_deg: spec.lights.elevation_deg,
+        environment: spec.lights.environment,
+        roughness: spec.materials.roughness,
+        metallic: spec.materials.metallic,
+        base_color_jitter: spec.materials.base_color_jitter,
+        background_images: backgrounds,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::objects::Builtin;
+    use std::sync::Arc;
+
+    fn spec() -> JobSpec {
+        JobSpec::from_json(
+            br#"{"objects": [{"builtin": "mug"}, {"builtin": "brick"}],
+                 "distractors": [{"builtin": "sphere"}],
+                 "counts": {"images": 8, "views_per_scene": 2, "objects_per_scene": [2, 2],
+                            "distractors_per_scene": [1, 1]},
+                 "seed": 5}"#,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_scene_is_a_function_of_seed_and_index_and_targets_come_first() {
+        let meshes = |b: &[Builtin]| b.iter().map(|b| Arc::new(b.mesh())).collect::<Vec<_>>();
+        let s = SceneSampler::new(
+            &spec(),
+            meshes(&[Builtin::Mug, Builtin::Brick]),
+            meshes(&[Builtin::Sphere]),
+            0,
+        );
+        let (a, b, other) = (s.sample(3), s.sample(3), s.sample(4));
+        assert_eq!(a.order, b.order);
+        assert_eq!(a.backdrop, b.backdrop);
+        assert_eq!(a.scene.views, b.scene.views);
+        assert_ne!(a.scene.views, other.scene.views);
+        assert_eq!(a.n_targets, 2);
+        assert_eq!(a.order.len(), 3);
+        for (k, &i) in a.order.iter().enumerate() {
+            assert_eq!(a.scene.objects[i].distractor, k >= a.n_targets);
+        }
+    }
+}
