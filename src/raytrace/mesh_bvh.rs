@@ -9,9 +9,9 @@
 //! Where the CPU has AVX2, each query runs in one function compiled for it, with the BVH traversal, the
 //! box tests and the triangle tests inlined into it.
 
-use super::simd::Simd;
 use super::triangle_packet::{TrianglePacket, LANES};
 use super::wide_bvh::{self, WideBvh, WideRay};
+use crate::util::simd::Simd;
 use glam::{DVec3, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::Boundable;

@@ -3,7 +3,6 @@
 
 pub mod mesh_bvh;
 pub mod reference_buffers;
-pub mod simd;
 pub mod triangle;
 pub mod triangle_packet;
 pub mod visibility;

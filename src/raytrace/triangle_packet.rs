@@ -2,8 +2,8 @@
 //! of [`super::triangle::intersect_triangle_edges`] lane by lane, in the same f64 operations and order, so
 //! each lane's answer equals the scalar test bit for bit (AVX2 where available).
 
-use super::simd::Simd;
 use super::triangle::intersect_triangle_edges;
+use crate::util::simd::Simd;
 use glam::DVec3;
 
 /// Triangles per packet.

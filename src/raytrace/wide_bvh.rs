@@ -15,7 +15,7 @@
 //! Leaves are tested by a closure, as in obvhs; it receives the leaf's number, and
 //! [`WideBvh::leaf_primitives`] names the primitives in it (so the caller can keep them in packets).
 
-use super::simd::Simd;
+use crate::util::simd::Simd;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::builder::build_bvh2;
 use obvhs::bvh2::Bvh2;

@@ -2,6 +2,7 @@
 //! `(i + 0.5, j + 0.5)` (DESIGN section 3). Used to make fixture datasets; no anti-aliasing, no shading.
 
 use crate::geometry::{Camera, Pose};
+use crate::render::NEAR_MM;
 use glam::{DVec2, DVec3};
 
 /// One posed mesh to draw.
@@ -20,9 +21,6 @@ pub struct RasterFrame {
     pub depth: Vec<f32>,
     pub silhouettes: Vec<Vec<u8>>,
 }
-
-/// Triangles with a vertex closer than this (mm) are not drawn (no near-plane clipping).
-pub const NEAR_MM: f64 = 1.0;
 
 /// Rasterises the instances with a Z-buffer.
 pub fn rasterise(camera: &Camera, instances: &[RasterInstance]) -> RasterFrame {

@@ -4,8 +4,62 @@
 //! Map convention (world z up): column u = azimuth `atan2(y, x) / 2pi` (wrapping), row v = polar angle
 //! from +z (`acos(z) / pi`), so the image's top row is the zenith.
 
+use crate::util::read_limits::LimitError;
 use glam::DVec3;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why bytes are not a Radiance HDR image this reader decodes.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HdrError {
+    #[error("not a Radiance HDR file (no #?RADIANCE header)")]
+    NotHdr,
+    /// The header ends before its blank line and resolution line.
+    #[error("truncated header")]
+    TruncatedHeader,
+    /// A `FORMAT=` line other than RGBE (`line`: the whole line).
+    #[error("unsupported {line} (expected 32-bit_rle_rgbe)")]
+    Format { line: String },
+    /// A `-Y H +X W` line whose H or W is not a number.
+    #[error("bad resolution line `{line}`")]
+    BadResolution { line: String },
+    /// A resolution line of another orientation.
+    #[error("unsupported resolution line `{line}` (expected -Y H +X W)")]
+    UnsupportedResolution { line: String },
+    /// The declared size is beyond the process's read limits.
+    #[error(transparent)]
+    Limit(#[from] LimitError),
+    /// More rows declared than the pixel data can hold (`bytes`: the pixel data present).
+    #[error(
+        "the header declares {width}x{height} pixels but only {bytes} bytes of pixel data follow (truncated?)"
+    )]
+    DeclaredSize {
+        width: u32,
+        height: u32,
+        bytes: usize,
+    },
+    #[error("truncated pixel data")]
+    TruncatedPixels,
+    /// A run-length scanline whose header gives another width.
+    #[error("scanline {row}: length mismatch")]
+    ScanlineLength { row: u32 },
+    #[error("scanline {row}: run past the end")]
+    RunPastEnd { row: u32 },
+    #[error("scanline {row}: bad literal run")]
+    BadLiteralRun { row: u32 },
+}
+
+/// Why a Radiance HDR file cannot be read; the message starts with the file's path.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadHdrError {
+    /// The OS error is part of the message (not a `source`), so it is printed once.
+    #[error("{path}: cannot read: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{path}: {error}")]
+    Decode { path: PathBuf, error: HdrError },
+}
 
 /// A float RGB image, row-major.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,16 +93,16 @@ fn rgb_to_rgbe(c: [f32; 3]) -> [u8; 4] {
 }
 
 /// Decodes a Radiance HDR file.
-pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
+pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, HdrError> {
     if !(bytes.starts_with(b"#?RADIANCE") || bytes.starts_with(b"#?RGBE")) {
-        return Err("not a Radiance HDR file (no #?RADIANCE header)".into());
+        return Err(HdrError::NotHdr);
     }
     let mut at = 0;
-    let mut line = || -> Result<String, String> {
+    let mut line = || -> Result<String, HdrError> {
         let end = bytes[at..]
             .iter()
             .position(|&b| b == b'\n')
-            .ok_or("truncated header")?;
+            .ok_or(HdrError::TruncatedHeader)?;
         let l = String::from_utf8_lossy(&bytes[at..at + end]).into_owned();
         at += end + 1;
         Ok(l)
@@ -56,7 +110,7 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
     loop {
         let l = line()?;
         if l.starts_with("FORMAT=") && l.trim() != "FORMAT=32-bit_rle_rgbe" {
-            return Err(format!("unsupported {l} (expected 32-bit_rle_rgbe)"));
+            return Err(HdrError::Format { line: l });
         }
         if l.trim().is_empty() {
             break;
@@ -65,17 +119,14 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
     let res = line()?;
     let parts: Vec<&str> = res.split_whitespace().collect();
     let (h, w) = match parts.as_slice() {
-        ["-Y", h, "+X", w] => (
-            h.parse::<u32>()
-                .map_err(|_| format!("bad resolution line `{res}`"))?,
-            w.parse::<u32>()
-                .map_err(|_| format!("bad resolution line `{res}`"))?,
-        ),
-        _ => {
-            return Err(format!(
-                "unsupported resolution line `{res}` (expected -Y H +X W)"
-            ))
+        ["-Y", h, "+X", w] => {
+            let bad = |_| HdrError::BadResolution { line: res.clone() };
+            (
+                h.parse::<u32>().map_err(bad)?,
+                w.parse::<u32>().map_err(bad)?,
+            )
         }
+        _ => return Err(HdrError::UnsupportedResolution { line: res }),
     };
     crate::util::read_limits::ReadPolicy::current()
         .limits
@@ -86,29 +137,30 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
     // pixels are allocated.
     let min_row = (4 + 8 * (w as u64).div_ceil(127)).min(4 * w as u64);
     if (h as u64).saturating_mul(min_row) > data.len() as u64 {
-        return Err(format!(
-            "the header declares {w}x{h} pixels but only {} bytes of pixel data follow (truncated?)",
-            data.len()
-        ));
+        return Err(HdrError::DeclaredSize {
+            width: w,
+            height: h,
+            bytes: data.len(),
+        });
     }
     let mut pos = 0;
     let mut rgb = Vec::with_capacity((w as usize) * (h as usize));
     let mut scan = vec![[0u8; 4]; w as usize];
-    let byte = |pos: &mut usize| -> Result<u8, String> {
-        let b = *data.get(*pos).ok_or("truncated pixel data")?;
+    let byte = |pos: &mut usize| -> Result<u8, HdrError> {
+        let b = *data.get(*pos).ok_or(HdrError::TruncatedPixels)?;
         *pos += 1;
         Ok(b)
     };
     for row in 0..h {
         let head = [
-            *data.get(pos).ok_or("truncated pixel data")?,
-            *data.get(pos + 1).ok_or("truncated pixel data")?,
+            *data.get(pos).ok_or(HdrError::TruncatedPixels)?,
+            *data.get(pos + 1).ok_or(HdrError::TruncatedPixels)?,
         ];
         if (8..=0x7fff).contains(&w) && head == [2, 2] {
             // New run-length encoding: 4 header bytes, then each channel separately.
             let hdr: Vec<u8> = (0..4).map(|_| byte(&mut pos)).collect::<Result<_, _>>()?;
             if ((hdr[2] as u32) << 8 | hdr[3] as u32) != w {
-                return Err(format!("scanline {row}: length mismatch"));
+                return Err(HdrError::ScanlineLength { row });
             }
             for c in 0..4 {
                 let mut x = 0usize;
@@ -118,7 +170,7 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
                         let count = (n - 128) as usize;
                         let v = byte(&mut pos)?;
                         if x + count > w as usize {
-                            return Err(format!("scanline {row}: run past the end"));
+                            return Err(HdrError::RunPastEnd { row });
                         }
                         for p in &mut scan[x..x + count] {
                             p[c] = v;
@@ -127,7 +179,7 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
                     } else {
                         let count = n as usize;
                         if count == 0 || x + count > w as usize {
-                            return Err(format!("scanline {row}: bad literal run"));
+                            return Err(HdrError::BadLiteralRun { row });
                         }
                         for p in &mut scan[x..x + count] {
                             p[c] = byte(&mut pos)?;
@@ -153,10 +205,16 @@ pub fn decode_hdr(bytes: &[u8]) -> Result<EquirectMap, String> {
 }
 
 /// Reads a Radiance HDR file.
-pub fn read_hdr(path: &Path) -> Result<EquirectMap, String> {
-    let bytes = crate::util::bounded_file::read_regular(path)
-        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    decode_hdr(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+pub fn read_hdr(path: &Path) -> Result<EquirectMap, ReadHdrError> {
+    let bytes =
+        crate::util::bounded_file::read_regular(path).map_err(|error| ReadHdrError::Io {
+            path: path.to_path_buf(),
+            error,
+        })?;
+    decode_hdr(&bytes).map_err(|error| ReadHdrError::Decode {
+        path: path.to_path_buf(),
+        error,
+    })
 }
 
 /// Encodes flat (not run-length encoded) RGBE scanlines.

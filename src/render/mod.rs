@@ -2,6 +2,10 @@
 //! returns as CPU images and the CPU planning of its silhouette canvases; [`cpu_raster`] is a small CPU
 //! rasteriser used to make test fixtures without a GPU adapter.
 
+/// Near plane (mm) of every renderer: surfaces closer than this are clipped (GPU) or not drawn (the CPU
+/// rasteriser of test fixtures).
+pub const NEAR_MM: f64 = 1.0;
+
 pub mod cpu_raster;
 pub mod environment;
 pub mod frame;

@@ -5,11 +5,14 @@
 //! ([`AppearancePass::render_view`]): every instance, then the background where nothing was drawn, 4x MSAA into an sRGB target,
 //! resolved and read back as RGB8. Pipelines, targets and buffers are created once and reused.
 
+use super::geometry_pass::FrameContext;
+use super::grow_buffer::GrowBuffer;
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
-use super::readback::{
-    copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows, StagingBuffer,
-};
+use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::texture_2d;
+use super::uniforms::{
+    mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, UNIFORM_STRIDE,
+};
 use super::GpuError;
 use crate::geometry::{Camera, Pose};
 use crate::objects::closed_surface::SurfaceOrientation;
@@ -19,18 +22,17 @@ use crate::render::environment::{
 use crate::render::hdr_image::EquirectMap;
 use crate::render::lighting::{KeyLight, Material, Sky};
 use crate::render::procedural_texture::{mip_chain, Rgba8};
+use crate::render::NEAR_MM;
 use glam::{DMat4, DVec3, DVec4, Mat4};
 use std::collections::HashMap;
-use std::time::Duration;
 
 const SAMPLES: u32 = 4;
 const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const SHADOW_SIZE: u32 = 2048;
-const FRAME_SIZE: u64 = 544;
-const DRAW_SIZE: u64 = 176;
-const STRIDE: u64 = 256;
-const NEAR_MM: f64 = 1.0;
+const FRAME_SIZE: u64 = size_of::<FrameUniform>();
+const DRAW_SIZE: u64 = size_of::<DrawUniform>();
+const SHADOW_DRAW_SIZE: u64 = size_of::<ShadowDrawUniform>();
 
 /// One instance of the appearance pass.
 #[derive(Debug, Clone, Copy)]
@@ -77,8 +79,8 @@ pub struct AppearancePass {
     sampler: wgpu::Sampler,
     textures: HashMap<u64, wgpu::BindGroup>,
     white: wgpu::BindGroup,
-    draws: Option<(u64, wgpu::Buffer, wgpu::BindGroup)>,
-    shadow_draws: Option<(u64, wgpu::Buffer, wgpu::BindGroup)>,
+    draws: UniformSlots,
+    shadow_draws: UniformSlots,
     targets: Option<(
         u32,
         u32,
@@ -86,7 +88,7 @@ pub struct AppearancePass {
         wgpu::Texture,
         wgpu::TextureView,
     )>,
-    staging: StagingBuffer,
+    staging: GrowBuffer,
     scene: Option<SceneState>,
 }
 
@@ -115,20 +117,510 @@ struct SceneState {
     sky: Sky,
 }
 
-fn f32s(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+/// A dynamic-offset uniform buffer of [`UNIFORM_STRIDE`]-byte slots and its bind group (made again
+/// whenever the buffer grows).
+struct UniformSlots {
+    buffer: GrowBuffer,
+    group: Option<wgpu::BindGroup>,
+    /// Bytes of one slot the shader reads.
+    size: u64,
+}
+
+impl UniformSlots {
+    const fn new(size: u64) -> UniformSlots {
+        UniformSlots {
+            buffer: GrowBuffer::new(
+                "per-draw uniforms",
+                wgpu::BufferUsages::UNIFORM.union(wgpu::BufferUsages::COPY_DST),
+            ),
+            group: None,
+            size,
+        }
+    }
+
+    /// Writes `bytes` (whole slots) and returns the bind group to draw with.
+    fn write(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        layout: &wgpu::BindGroupLayout,
+        bytes: &[u8],
+    ) -> wgpu::BindGroup {
+        // Room for twice as many draws, so a growing scene does not recreate the buffer every time.
+        let slots = (bytes.len() as u64 / UNIFORM_STRIDE)
+            .next_power_of_two()
+            .max(8);
+        let (buffer, grew) = self.buffer.get(device, slots * UNIFORM_STRIDE);
+        if grew || self.group.is_none() {
+            self.group = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("per-draw uniforms"),
+                layout,
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(self.size),
+                    }),
+                }],
+            }));
+        }
+        queue.write_buffer(buffer, 0, bytes);
+        self.group.clone().expect("created above")
+    }
 }
 
 impl AppearancePass {
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> AppearancePass {
-        let pbr = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("pbr.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/pbr.wgsl").into()),
+        let layouts = Layouts::new(device);
+        let pipelines = Pipelines::new(device, &layouts);
+        let r = SceneResources::new(device, &layouts.frame);
+        let white = texture_group(
+            device,
+            queue,
+            &layouts.texture,
+            &r.sampler,
+            &Rgba8 {
+                width: 1,
+                height: 1,
+                data: vec![255; 4],
+            },
+        );
+        AppearancePass {
+            main: pipelines.main,
+            background: pipelines.background,
+            shadow: pipelines.shadow,
+            draw_layout: layouts.draw,
+            texture_layout: layouts.texture,
+            shadow_layout: layouts.shadow,
+            frame_buffer: r.frame_buffer,
+            shadow_texture: r.shadow_texture,
+            env_texture: r.env_texture,
+            frame_group: r.frame_group,
+            sampler: r.sampler,
+            textures: HashMap::new(),
+            white,
+            draws: UniformSlots::new(DRAW_SIZE),
+            shadow_draws: UniformSlots::new(SHADOW_DRAW_SIZE),
+            targets: None,
+            staging: GrowBuffer::staging("rgb readback"),
+            scene: None,
+        }
+    }
+
+    fn texture_group(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        img: &Rgba8,
+    ) -> wgpu::BindGroup {
+        texture_group(device, queue, &self.texture_layout, &self.sampler, img)
+    }
+
+    /// Uploads (or replaces) the texture under `key` (sRGB RGBA8; mipmapped here).
+    pub fn upload_texture(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        key: u64,
+        img: &Rgba8,
+    ) {
+        let g = self.texture_group(device, queue, img);
+        self.textures.insert(key, g);
+    }
+
+    /// Uploads the scene's lighting and renders its shadow maps (once per scene).
+    pub fn begin_scene(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        meshes: &MeshCache,
+        lighting: &SceneLighting,
+        draws: &[AppearanceDraw],
+    ) -> Result<(), GpuError> {
+        if lighting.lights.is_empty() || lighting.lights.len() > 2 {
+            return Err(GpuError::InvalidRequest(format!(
+                "{} key lights: 1 or 2 are supported",
+                lighting.lights.len()
+            )));
+        }
+        let env = match &lighting.environment_map {
+            Some(m) => Environment::Map(m),
+            None => Environment::Sky(&lighting.sky),
+        };
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.env_texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &prefiltered_specular(env),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(8 * ENV_WIDTH),
+                rows_per_image: Some(ENV_HEIGHT),
+            },
+            wgpu::Extent3d {
+                width: ENV_WIDTH,
+                height: ENV_HEIGHT,
+                depth_or_array_layers: LEVELS as u32,
+            },
+        );
+        let rho = lighting.radius.max(1.0);
+        let mut light_clip = [Mat4::IDENTITY; 2];
+        let mut light_dir = [[0f32; 4]; 2];
+        let mut light_colour = [[0f32; 4]; 2];
+        for (k, l) in lighting.lights.iter().enumerate() {
+            let d = l.direction.normalize();
+            let eye = lighting.centre + d * (2.0 * rho);
+            let up = if d.z.abs() > 0.99 { DVec3::X } else { DVec3::Z };
+            let view = Pose::look_at(eye, lighting.centre, up).to_mat4();
+            // Orthographic: x, y in [-rho, rho] -> ndc (y up), depth = distance / (4 rho).
+            let ortho = DMat4::from_cols(
+                DVec4::new(1.0 / rho, 0.0, 0.0, 0.0),
+                DVec4::new(0.0, -1.0 / rho, 0.0, 0.0),
+                DVec4::new(0.0, 0.0, 1.0 / (4.0 * rho), 0.0),
+                DVec4::new(0.0, 0.0, 0.0, 1.0),
+            );
+            light_clip[k] = (ortho * view).as_mat4();
+            light_dir[k] = [d.x as f32, d.y as f32, d.z as f32, 1.0];
+            light_colour[k] = [
+                l.colour[0] * l.intensity,
+                l.colour[1] * l.intensity,
+                l.colour[2] * l.intensity,
+                0.0,
+            ];
+        }
+        // Shadow maps.
+        let casters: Vec<(&AppearanceDraw, &GpuMesh)> = draws
+            .iter()
+            .filter(|d| d.casts_shadow)
+            .map(|d| {
+                meshes.get(d.mesh).map(|m| (d, m)).ok_or_else(|| {
+                    GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        let uniforms: Vec<ShadowDrawUniform> = light_clip
+            .iter()
+            .take(lighting.lights.len())
+            .flat_map(|clip| {
+                casters.iter().map(|(d, _)| ShadowDrawUniform {
+                    light_clip_from_model: mat(*clip * d.model_to_world.to_mat4().as_mat4()),
+                })
+            })
+            .collect();
+        let group = self
+            .shadow_draws
+            .write(device, queue, &self.shadow_layout, &slots(&uniforms));
+        let mut encoder = device.create_command_encoder(&Default::default());
+        for k in 0..lighting.lights.len() {
+            let view = self
+                .shadow_texture
+                .create_view(&wgpu::TextureViewDescriptor {
+                    dimension: Some(wgpu::TextureViewDimension::D2),
+                    base_array_layer: k as u32,
+                    array_layer_count: Some(1),
+                    ..Default::default()
+                });
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow map"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow);
+            for (i, (_, m)) in casters.iter().enumerate() {
+                let slot = (k * casters.len() + i) as u64;
+                pass.set_bind_group(0, &group, &[(slot * UNIFORM_STRIDE) as u32]);
+                pass.set_vertex_buffer(0, m.vertices.slice(..));
+                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..m.index_count, 0, 0..1);
+            }
+        }
+        queue.submit([encoder.finish()]);
+        self.scene = Some(SceneState {
+            light_clip,
+            light_dir,
+            light_colour,
+            sh: irradiance_sh(env),
+            sky: lighting.sky,
         });
-        let shadow_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("shadow.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/shadow.wgsl").into()),
+        Ok(())
+    }
+
+    /// The frame uniform of a view of the current scene.
+    fn frame_uniform(
+        &self,
+        clip_from_world: Mat4,
+        camera_pos: DVec3,
+        background_texture: bool,
+    ) -> FrameUniform {
+        let s = self.scene.as_ref().expect("begin_scene first");
+        let rgb1 = |c: [f32; 3]| [c[0], c[1], c[2], 1.0];
+        FrameUniform {
+            clip_from_world: mat(clip_from_world),
+            world_from_clip: mat(clip_from_world.inverse()),
+            light_clip_from_world: s.light_clip.map(mat),
+            camera_pos: [
+                camera_pos.x as f32,
+                camera_pos.y as f32,
+                camera_pos.z as f32,
+                1.0,
+            ],
+            light_dir: s.light_dir,
+            light_colour: s.light_colour,
+            sh: s.sh.map(|c| [c[0], c[1], c[2], 0.0]),
+            params: [
+                s.sky.intensity,
+                1.0,
+                if background_texture { 1.0 } else { 0.0 },
+                1.0 / SHADOW_SIZE as f32,
+            ],
+            sky_zenith: rgb1(s.sky.zenith),
+            sky_horizon: rgb1(s.sky.horizon),
+            sky_ground: rgb1(s.sky.ground),
+        }
+    }
+
+    /// Renders one view of the scene begun with [`Self::begin_scene`]: RGB8, row-major.
+    pub fn render_view(
+        &mut self,
+        gpu: &FrameContext,
+        meshes: &MeshCache,
+        camera: &Camera,
+        world_to_camera: &Pose,
+        draws: &[AppearanceDraw],
+        background: Option<u64>,
+    ) -> Result<Vec<u8>, GpuError> {
+        if self.scene.is_none() {
+            return Err(GpuError::InvalidRequest(
+                "render_view before begin_scene".into(),
+            ));
+        }
+        let (device, queue) = (gpu.device, gpu.queue);
+        let (w, h) = (camera.width, camera.height);
+        let clip =
+            (camera.clip_from_camera(0, 0, w, h, NEAR_MM) * world_to_camera.to_mat4()).as_mat4();
+        let eye = world_to_camera.camera_centre_in_model();
+        let bg_group = self.texture_for(background)?.clone();
+        let (planned, uniforms) = self.plan_draws(meshes, world_to_camera, draws)?;
+        let draw_group = self
+            .draws
+            .write(device, queue, &self.draw_layout, &slots(&uniforms));
+        let frame = self.frame_uniform(clip, eye, background.is_some());
+        queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
+        self.ensure_targets(device, w, h);
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        let (_, _, _, resolve, _) = self.targets.as_ref().expect("just created");
+        let resolve = resolve.clone();
+        self.record_view(&mut encoder, &planned, &draw_group, &bg_group);
+        let pitch = padded_bytes_per_row(w, 4);
+        let size = pitch as u64 * h as u64;
+        let staging = self.staging.get(device, size).0.clone();
+        copy_texture_rows(&mut encoder, &resolve, &staging, w, h, pitch);
+        queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(GpuError::OutOfMemory {
+                adapter: gpu.adapter.into(),
+                during: format!("rendering a {w}x{h} appearance frame: {e}"),
+            });
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device {
+                adapter: gpu.adapter.into(),
+                during: "recording an appearance frame".into(),
+                message: e.to_string(),
+            });
+        }
+        let bytes = read_buffers(device, &[(&staging, size)], gpu.timeout, gpu.adapter)?;
+        let rgba = unpad_rows(&bytes[0], w as usize * 4, pitch as usize, h as usize);
+        Ok(rgba
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect())
+    }
+
+    /// The bind group of texture `key`, or of the white texture.
+    fn texture_for(&self, key: Option<u64>) -> Result<&wgpu::BindGroup, GpuError> {
+        match key {
+            None => Ok(&self.white),
+            Some(k) => self
+                .textures
+                .get(&k)
+                .ok_or_else(|| GpuError::InvalidRequest(format!("texture {k} was not uploaded"))),
+        }
+    }
+
+    /// Each draw's mesh, attributes, texture and pipeline, and its uniforms.
+    fn plan_draws<'m>(
+        &self,
+        meshes: &'m MeshCache,
+        world_to_camera: &Pose,
+        draws: &[AppearanceDraw],
+    ) -> Result<(Vec<PlannedDraw<'m>>, Vec<DrawUniform>), GpuError> {
+        let mut planned = Vec::with_capacity(draws.len());
+        let mut uniforms = Vec::with_capacity(draws.len());
+        for d in draws {
+            let m = meshes.get(d.mesh).ok_or_else(|| {
+                GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
+            })?;
+            let attrs = m.attributes.as_ref().ok_or_else(|| {
+                GpuError::InvalidRequest(format!("mesh {} has no shading attributes", d.mesh))
+            })?;
+            let tex_key = d.texture.or(if m.textured { Some(d.mesh) } else { None });
+            let group = self.texture_for(tex_key)?.clone();
+            let c = d.material.base_color;
+            uniforms.push(DrawUniform {
+                world_from_model: mat(d.model_to_world.to_mat4().as_mat4()),
+                normal_from_model: mat(Mat4::from_mat3(d.model_to_world.r.as_mat3())),
+                base_color: [c[0], c[1], c[2], 1.0],
+                material: [
+                    d.material.roughness,
+                    d.material.metallic,
+                    if tex_key.is_some() { 1.0 } else { 0.0 },
+                    if d.world_uv_tile.is_some() { 1.0 } else { 0.0 },
+                ],
+                extra: [d.world_uv_tile.unwrap_or(1.0) as f32, 0.0, 0.0, 0.0],
+            });
+            // A reflection (negative determinant) reverses the winding on screen.
+            let mirrored = d.model_to_world.r.determinant() * world_to_camera.r.determinant() < 0.0;
+            planned.push(PlannedDraw {
+                mesh: m,
+                attributes: attrs.clone(),
+                texture: group,
+                pipeline: Self::culled(m.facing, mirrored),
+            });
+        }
+        Ok((planned, uniforms))
+    }
+
+    /// The multisampled colour and depth targets and the resolve texture for `w x h` frames.
+    fn ensure_targets(&mut self, device: &wgpu::Device, w: u32, h: u32) {
+        if self.targets.as_ref().is_some_and(|t| t.0 == w && t.1 == h) {
+            return;
+        }
+        let make = |format, samples, usage| {
+            texture_2d(device, "appearance target", (w, h), format, samples, usage)
+        };
+        let ms = make(
+            COLOUR_FORMAT,
+            SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let resolve = make(
+            COLOUR_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let depth = make(
+            DEPTH_FORMAT,
+            SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        self.targets = Some((
+            w,
+            h,
+            ms.create_view(&Default::default()),
+            resolve,
+            depth.create_view(&Default::default()),
+        ));
+    }
+
+    /// Every instance, then the background where nothing was drawn, 4x MSAA resolved.
+    fn record_view(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        planned: &[PlannedDraw],
+        draw_group: &wgpu::BindGroup,
+        bg_group: &wgpu::BindGroup,
+    ) {
+        let (_, _, ms_view, resolve, depth_view) = self.targets.as_ref().expect("just created");
+        let resolve_view = resolve.create_view(&Default::default());
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("appearance"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: if SAMPLES > 1 { ms_view } else { &resolve_view },
+                depth_slice: None,
+                resolve_target: if SAMPLES > 1 {
+                    Some(&resolve_view)
+                } else {
+                    None
+                },
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: if SAMPLES > 1 {
+                        wgpu::StoreOp::Discard
+                    } else {
+                        wgpu::StoreOp::Store
+                    },
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
         });
+        pass.set_bind_group(0, &self.frame_group, &[]);
+        pass.set_bind_group(1, draw_group, &[0]);
+        for (i, d) in planned.iter().enumerate() {
+            pass.set_pipeline(&self.main[d.pipeline]);
+            pass.set_bind_group(1, draw_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
+            pass.set_bind_group(2, &d.texture, &[]);
+            pass.set_vertex_buffer(0, d.mesh.vertices.slice(..));
+            pass.set_vertex_buffer(1, d.attributes.slice(..));
+            pass.set_index_buffer(d.mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..d.mesh.index_count, 0, 0..1);
+        }
+        pass.set_bind_group(1, draw_group, &[0]);
+        pass.set_bind_group(2, bg_group, &[]);
+        pass.set_pipeline(&self.background);
+        pass.draw(0..3, 0..1);
+    }
+}
+
+/// One instance of a view: its mesh, shading attributes, texture and pipeline.
+struct PlannedDraw<'m> {
+    mesh: &'m GpuMesh,
+    attributes: wgpu::Buffer,
+    texture: wgpu::BindGroup,
+    /// Index into [`AppearancePass::main`].
+    pipeline: usize,
+}
+
+/// The bind group layouts of the appearance and shadow passes.
+struct Layouts {
+    /// Group 0 of `pbr.wgsl`: the frame uniform, shadow maps and the prefiltered environment.
+    frame: wgpu::BindGroupLayout,
+    /// Group 1: the per-draw uniform (dynamic offset).
+    draw: wgpu::BindGroupLayout,
+    /// Group 2: the material texture.
+    texture: wgpu::BindGroupLayout,
+    /// Group 0 of `shadow.wgsl`.
+    shadow: wgpu::BindGroupLayout,
+}
+
+impl Layouts {
+    fn new(device: &wgpu::Device) -> Layouts {
         let uniform = |binding, dynamic, size, vis| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: vis,
@@ -206,14 +698,45 @@ impl AppearancePass {
         });
         let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("shadow draw"),
-            entries: &[uniform(0, true, 64, wgpu::ShaderStages::VERTEX)],
+            entries: &[uniform(
+                0,
+                true,
+                SHADOW_DRAW_SIZE,
+                wgpu::ShaderStages::VERTEX,
+            )],
+        });
+        Layouts {
+            frame: frame_layout,
+            draw: draw_layout,
+            texture: texture_layout,
+            shadow: shadow_layout,
+        }
+    }
+}
+
+/// The render pipelines: PBR with three cull modes, the background, the shadow map.
+struct Pipelines {
+    main: [wgpu::RenderPipeline; 3],
+    background: wgpu::RenderPipeline,
+    shadow: wgpu::RenderPipeline,
+}
+
+impl Pipelines {
+    fn new(device: &wgpu::Device, layouts: &Layouts) -> Pipelines {
+        let pbr = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("pbr.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/pbr.wgsl").into()),
+        });
+        let shadow_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("shadow.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/shadow.wgsl").into()),
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("pbr"),
             bind_group_layouts: &[
-                Some(&frame_layout),
-                Some(&draw_layout),
-                Some(&texture_layout),
+                Some(&layouts.frame),
+                Some(&layouts.draw),
+                Some(&layouts.texture),
             ],
             immediate_size: 0,
         });
@@ -327,40 +850,70 @@ impl AppearancePass {
             multiview_mask: None,
             cache: None,
         });
-        let shadow_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("shadow"),
-            bind_group_layouts: &[Some(&shadow_layout)],
-            immediate_size: 0,
-        });
-        let shadow = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("shadow map"),
-            layout: Some(&shadow_pl),
-            vertex: wgpu::VertexState {
-                module: &shadow_shader,
-                entry_point: Some("vs_shadow"),
-                compilation_options: Default::default(),
-                buffers: &buffers[..1],
+        let shadow = shadow_pipeline(device, &layouts.shadow, &shadow_shader, &buffers[..1]);
+        Pipelines {
+            main,
+            background,
+            shadow,
+        }
+    }
+}
+
+/// The shadow-map pipeline: positions only, depth with a slope-scaled bias, no colour.
+fn shadow_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    shadow_shader: &wgpu::ShaderModule,
+    buffers: &[Option<wgpu::VertexBufferLayout>],
+) -> wgpu::RenderPipeline {
+    let shadow_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("shadow"),
+        bind_group_layouts: &[Some(layout)],
+        immediate_size: 0,
+    });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("shadow map"),
+        layout: Some(&shadow_pl),
+        vertex: wgpu::VertexState {
+            module: shadow_shader,
+            entry_point: Some("vs_shadow"),
+            compilation_options: Default::default(),
+            buffers,
+        },
+        primitive: wgpu::PrimitiveState {
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::LessEqual),
+            stencil: Default::default(),
+            bias: wgpu::DepthBiasState {
+                constant: 2,
+                slope_scale: 2.0,
+                clamp: 0.0,
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                stencil: Default::default(),
-                bias: wgpu::DepthBiasState {
-                    constant: 2,
-                    slope_scale: 2.0,
-                    clamp: 0.0,
-                },
-            }),
-            multisample: Default::default(),
-            fragment: None,
-            multiview_mask: None,
-            cache: None,
-        });
+        }),
+        multisample: Default::default(),
+        fragment: None,
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// The per-scene textures (shadow maps, prefiltered environment), the samplers and the frame's
+/// uniform buffer with its bind group.
+struct SceneResources {
+    frame_buffer: wgpu::Buffer,
+    shadow_texture: wgpu::Texture,
+    env_texture: wgpu::Texture,
+    frame_group: wgpu::BindGroup,
+    sampler: wgpu::Sampler,
+}
+
+impl SceneResources {
+    fn new(device: &wgpu::Device, frame_layout: &wgpu::BindGroupLayout) -> SceneResources {
         let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("pbr frame uniforms"),
             size: FRAME_SIZE,
@@ -429,7 +982,7 @@ impl AppearancePass {
         });
         let frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("pbr frame"),
-            layout: &frame_layout,
+            layout: frame_layout,
             entries: &[
                 wgpu::BindGroupEntry {
                     binding: 0,
@@ -453,449 +1006,13 @@ impl AppearancePass {
                 },
             ],
         });
-        let white = texture_group(
-            device,
-            queue,
-            &texture_layout,
-            &sampler,
-            &Rgba8 {
-                width: 1,
-                height: 1,
-                data: vec![255; 4],
-            },
-        );
-        AppearancePass {
-            main,
-            background,
-            shadow,
-            draw_layout,
-            texture_layout,
-            shadow_layout,
+        SceneResources {
             frame_buffer,
             shadow_texture,
             env_texture,
             frame_group,
             sampler,
-            textures: HashMap::new(),
-            white,
-            draws: None,
-            shadow_draws: None,
-            targets: None,
-            staging: StagingBuffer::new("rgb readback"),
-            scene: None,
         }
-    }
-
-    fn texture_group(
-        &self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        img: &Rgba8,
-    ) -> wgpu::BindGroup {
-        texture_group(device, queue, &self.texture_layout, &self.sampler, img)
-    }
-
-    /// Uploads (or replaces) the texture under `key` (sRGB RGBA8; mipmapped here).
-    pub fn upload_texture(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        key: u64,
-        img: &Rgba8,
-    ) {
-        let g = self.texture_group(device, queue, img);
-        self.textures.insert(key, g);
-    }
-
-    /// A dynamic-offset uniform buffer with at least `n` slots of `STRIDE` bytes.
-    fn slots(
-        device: &wgpu::Device,
-        slot: &mut Option<(u64, wgpu::Buffer, wgpu::BindGroup)>,
-        layout: &wgpu::BindGroupLayout,
-        n: u64,
-        size: u64,
-    ) -> (wgpu::Buffer, wgpu::BindGroup) {
-        if slot.as_ref().is_none_or(|s| s.0 < n) {
-            let cap = n.next_power_of_two().max(8);
-            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("per-draw uniforms"),
-                size: cap * STRIDE,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("per-draw uniforms"),
-                layout,
-                entries: &[wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: &buffer,
-                        offset: 0,
-                        size: wgpu::BufferSize::new(size),
-                    }),
-                }],
-            });
-            *slot = Some((cap, buffer, group));
-        }
-        let s = slot.as_ref().expect("just created");
-        (s.1.clone(), s.2.clone())
-    }
-
-    /// Uploads the scene's lighting and renders its shadow maps (once per scene).
-    pub fn begin_scene(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        meshes: &MeshCache,
-        lighting: &SceneLighting,
-        draws: &[AppearanceDraw],
-    ) -> Result<(), GpuError> {
-        if lighting.lights.is_empty() || lighting.lights.len() > 2 {
-            return Err(GpuError::InvalidRequest(format!(
-                "{} key lights: 1 or 2 are supported",
-                lighting.lights.len()
-            )));
-        }
-        let env = match &lighting.environment_map {
-            Some(m) => Environment::Map(m),
-            None => Environment::Sky(&lighting.sky),
-        };
-        queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.env_texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            &prefiltered_specular(env),
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(8 * ENV_WIDTH),
-                rows_per_image: Some(ENV_HEIGHT),
-            },
-            wgpu::Extent3d {
-                width: ENV_WIDTH,
-                height: ENV_HEIGHT,
-                depth_or_array_layers: LEVELS as u32,
-            },
-        );
-        let rho = lighting.radius.max(1.0);
-        let mut light_clip = [Mat4::IDENTITY; 2];
-        let mut light_dir = [[0f32; 4]; 2];
-        let mut light_colour = [[0f32; 4]; 2];
-        for (k, l) in lighting.lights.iter().enumerate() {
-            let d = l.direction.normalize();
-            let eye = lighting.centre + d * (2.0 * rho);
-            let up = if d.z.abs() > 0.99 { DVec3::X } else { DVec3::Z };
-            let view = Pose::look_at(eye, lighting.centre, up).to_mat4();
-            // Orthographic: x, y in [-rho, rho] -> ndc (y up), depth = distance / (4 rho).
-            let ortho = DMat4::from_cols(
-                DVec4::new(1.0 / rho, 0.0, 0.0, 0.0),
-                DVec4::new(0.0, -1.0 / rho, 0.0, 0.0),
-                DVec4::new(0.0, 0.0, 1.0 / (4.0 * rho), 0.0),
-                DVec4::new(0.0, 0.0, 0.0, 1.0),
-            );
-            light_clip[k] = (ortho * view).as_mat4();
-            light_dir[k] = [d.x as f32, d.y as f32, d.z as f32, 1.0];
-            light_colour[k] = [
-                l.colour[0] * l.intensity,
-                l.colour[1] * l.intensity,
-                l.colour[2] * l.intensity,
-                0.0,
-            ];
-        }
-        // Shadow maps.
-        let casters: Vec<(&AppearanceDraw, &GpuMesh)> = draws
-            .iter()
-            .filter(|d| d.casts_shadow)
-            .map(|d| {
-                meshes.get(d.mesh).map(|m| (d, m)).ok_or_else(|| {
-                    GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
-                })
-            })
-            .collect::<Result<_, _>>()?;
-        let n = (casters.len() * lighting.lights.len()).max(1) as u64;
-        let (buffer, group) =
-            Self::slots(device, &mut self.shadow_draws, &self.shadow_layout, n, 64);
-        let mut bytes = vec![0u8; (n * STRIDE) as usize];
-        for (k, clip) in light_clip.iter().take(lighting.lights.len()).enumerate() {
-            for (i, (d, _)) in casters.iter().enumerate() {
-                let m = *clip * d.model_to_world.to_mat4().as_mat4();
-                let o = (k * casters.len() + i) * STRIDE as usize;
-                bytes[o..o + 64].copy_from_slice(&f32s(&m.to_cols_array()));
-            }
-        }
-        queue.write_buffer(&buffer, 0, &bytes);
-        let mut encoder = device.create_command_encoder(&Default::default());
-        for k in 0..lighting.lights.len() {
-            let view = self
-                .shadow_texture
-                .create_view(&wgpu::TextureViewDescriptor {
-                    dimension: Some(wgpu::TextureViewDimension::D2),
-                    base_array_layer: k as u32,
-                    array_layer_count: Some(1),
-                    ..Default::default()
-                });
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shadow map"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.shadow);
-            for (i, (_, m)) in casters.iter().enumerate() {
-                let slot = (k * casters.len() + i) as u64;
-                pass.set_bind_group(0, &group, &[(slot * STRIDE) as u32]);
-                pass.set_vertex_buffer(0, m.vertices.slice(..));
-                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..m.index_count, 0, 0..1);
-            }
-        }
-        queue.submit([encoder.finish()]);
-        self.scene = Some(SceneState {
-            light_clip,
-            light_dir,
-            light_colour,
-            sh: irradiance_sh(env),
-            sky: lighting.sky,
-        });
-        Ok(())
-    }
-
-    fn frame_bytes(
-        &self,
-        clip_from_world: Mat4,
-        camera_pos: DVec3,
-        background_texture: bool,
-    ) -> Vec<u8> {
-        let s = self.scene.as_ref().expect("begin_scene first");
-        let mut v: Vec<f32> = Vec::with_capacity(FRAME_SIZE as usize / 4);
-        v.extend(clip_from_world.to_cols_array());
-        v.extend(clip_from_world.inverse().to_cols_array());
-        for m in &s.light_clip {
-            v.extend(m.to_cols_array());
-        }
-        v.extend([
-            camera_pos.x as f32,
-            camera_pos.y as f32,
-            camera_pos.z as f32,
-            1.0,
-        ]);
-        for d in &s.light_dir {
-            v.extend(d);
-        }
-        for c in &s.light_colour {
-            v.extend(c);
-        }
-        for c in &s.sh {
-            v.extend([c[0], c[1], c[2], 0.0]);
-        }
-        v.extend([
-            s.sky.intensity,
-            1.0,
-            if background_texture { 1.0 } else { 0.0 },
-            1.0 / SHADOW_SIZE as f32,
-        ]);
-        for c in [s.sky.zenith, s.sky.horizon, s.sky.ground] {
-            v.extend([c[0], c[1], c[2], 1.0]);
-        }
-        debug_assert_eq!(v.len() * 4, FRAME_SIZE as usize);
-        f32s(&v)
-    }
-
-    /// Renders one view of the scene begun with [`Self::begin_scene`]: RGB8, row-major.
-    #[allow(clippy::too_many_arguments)]
-    pub fn render_view(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        meshes: &MeshCache,
-        camera: &Camera,
-        world_to_camera: &Pose,
-        draws: &[AppearanceDraw],
-        background: Option<u64>,
-        timeout: Duration,
-        adapter: &str,
-    ) -> Result<Vec<u8>, GpuError> {
-        if self.scene.is_none() {
-            return Err(GpuError::InvalidRequest(
-                "render_view before begin_scene".into(),
-            ));
-        }
-        let (w, h) = (camera.width, camera.height);
-        let clip =
-            (camera.clip_from_camera(0, 0, w, h, NEAR_MM) * world_to_camera.to_mat4()).as_mat4();
-        let eye = world_to_camera.camera_centre_in_model();
-        let texture_group = |key: Option<u64>| -> Result<&wgpu::BindGroup, GpuError> {
-            match key {
-                None => Ok(&self.white),
-                Some(k) => self.textures.get(&k).ok_or_else(|| {
-                    GpuError::InvalidRequest(format!("texture {k} was not uploaded"))
-                }),
-            }
-        };
-        let bg_group = texture_group(background)?.clone();
-        let mut planned = Vec::with_capacity(draws.len());
-        let mut bytes = vec![0u8; (draws.len().max(1) as u64 * STRIDE) as usize];
-        for (i, d) in draws.iter().enumerate() {
-            let m = meshes.get(d.mesh).ok_or_else(|| {
-                GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
-            })?;
-            let attrs = m.attributes.as_ref().ok_or_else(|| {
-                GpuError::InvalidRequest(format!("mesh {} has no shading attributes", d.mesh))
-            })?;
-            let tex_key = d.texture.or(if m.textured { Some(d.mesh) } else { None });
-            let group = texture_group(tex_key)?.clone();
-            let world = d.model_to_world.to_mat4().as_mat4();
-            let normal = Mat4::from_mat3(d.model_to_world.r.as_mat3());
-            let mut v: Vec<f32> = Vec::with_capacity(44);
-            v.extend(world.to_cols_array());
-            v.extend(normal.to_cols_array());
-            v.extend([
-                d.material.base_color[0],
-                d.material.base_color[1],
-                d.material.base_color[2],
-                1.0,
-            ]);
-            v.extend([
-                d.material.roughness,
-                d.material.metallic,
-                if tex_key.is_some() { 1.0 } else { 0.0 },
-                if d.world_uv_tile.is_some() { 1.0 } else { 0.0 },
-            ]);
-            v.extend([d.world_uv_tile.unwrap_or(1.0) as f32, 0.0, 0.0, 0.0]);
-            let o = i * STRIDE as usize;
-            bytes[o..o + v.len() * 4].copy_from_slice(&f32s(&v));
-            // A reflection (negative determinant) reverses the winding on screen.
-            let mirrored = d.model_to_world.r.determinant() * world_to_camera.r.determinant() < 0.0;
-            planned.push((m, attrs.clone(), group, Self::culled(m.facing, mirrored)));
-        }
-        let (draw_buffer, draw_group) = Self::slots(
-            device,
-            &mut self.draws,
-            &self.draw_layout,
-            draws.len().max(1) as u64,
-            DRAW_SIZE,
-        );
-        queue.write_buffer(&draw_buffer, 0, &bytes);
-        queue.write_buffer(
-            &self.frame_buffer,
-            0,
-            &self.frame_bytes(clip, eye, background.is_some()),
-        );
-        if self.targets.as_ref().is_none_or(|t| t.0 != w || t.1 != h) {
-            let make = |format, samples, usage| {
-                texture_2d(device, "appearance target", (w, h), format, samples, usage)
-            };
-            let ms = make(
-                COLOUR_FORMAT,
-                SAMPLES,
-                wgpu::TextureUsages::RENDER_ATTACHMENT,
-            );
-            let resolve = make(
-                COLOUR_FORMAT,
-                1,
-                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            );
-            let depth = make(
-                DEPTH_FORMAT,
-                SAMPLES,
-                wgpu::TextureUsages::RENDER_ATTACHMENT,
-            );
-            self.targets = Some((
-                w,
-                h,
-                ms.create_view(&Default::default()),
-                resolve,
-                depth.create_view(&Default::default()),
-            ));
-        }
-        let (_, _, ms_view, resolve, depth_view) = self.targets.as_ref().expect("just created");
-        let resolve_view = resolve.create_view(&Default::default());
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let mut encoder = device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("appearance"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: if SAMPLES > 1 { ms_view } else { &resolve_view },
-                    depth_slice: None,
-                    resolve_target: if SAMPLES > 1 {
-                        Some(&resolve_view)
-                    } else {
-                        None
-                    },
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: if SAMPLES > 1 {
-                            wgpu::StoreOp::Discard
-                        } else {
-                            wgpu::StoreOp::Store
-                        },
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_bind_group(0, &self.frame_group, &[]);
-            pass.set_bind_group(1, &draw_group, &[0]);
-            for (i, (m, attrs, group, pipeline)) in planned.iter().enumerate() {
-                pass.set_pipeline(&self.main[*pipeline]);
-                pass.set_bind_group(1, &draw_group, &[(i as u64 * STRIDE) as u32]);
-                pass.set_bind_group(2, group, &[]);
-                pass.set_vertex_buffer(0, m.vertices.slice(..));
-                pass.set_vertex_buffer(1, attrs.slice(..));
-                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..m.index_count, 0, 0..1);
-            }
-            pass.set_bind_group(1, &draw_group, &[0]);
-            pass.set_bind_group(2, &bg_group, &[]);
-            pass.set_pipeline(&self.background);
-            pass.draw(0..3, 0..1);
-        }
-        let pitch = padded_bytes_per_row(w, 4);
-        let size = pitch as u64 * h as u64;
-        let staging = self.staging.get(device, size).clone();
-        copy_texture_rows(&mut encoder, resolve, &staging, w, h, pitch);
-        queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(oom.pop()) {
-            return Err(GpuError::OutOfMemory {
-                adapter: adapter.into(),
-                during: format!("rendering a {w}x{h} appearance frame: {e}"),
-            });
-        }
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(GpuError::Device {
-                adapter: adapter.into(),
-                during: "recording an appearance frame".into(),
-                message: e.to_string(),
-            });
-        }
-        let bytes = read_buffers(device, &[(&staging, size)], timeout, adapter)?;
-        let rgba = unpad_rows(&bytes[0], w as usize * 4, pitch as usize, h as usize);
-        Ok(rgba
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect())
     }
 }
 

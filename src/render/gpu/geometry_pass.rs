@@ -1,24 +1,21 @@
 //! The geometry passes of `shaders/geometry.wgsl`: pipelines, bind group layout, targets and buffers,
 //! created once and reused (targets and buffers are recreated only when a frame needs them larger).
 
+use super::grow_buffer::GrowBuffer;
 use super::mesh_cache::{GpuMesh, MeshCache};
-use super::readback::{
-    copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows, StagingBuffer,
-};
+use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::texture_2d;
+use super::uniforms::{mat, size_of, slots, GeometryDrawUniform, UNIFORM_STRIDE};
 use super::GpuError;
 use crate::geometry::Camera;
 use crate::render::frame::{
     silhouette_window, BitMask, DrawInstance, FullSilhouette, GeometryFrame, SilhouetteWindow,
 };
+use crate::render::NEAR_MM;
 use std::time::Duration;
 
-/// Near plane (mm) of the geometry passes; surfaces closer than this are clipped.
-pub const NEAR_MM: f64 = 1.0;
-/// Stride of the per-draw uniforms (WebGPU's largest `min_uniform_buffer_offset_alignment`).
-const DRAW_STRIDE: u64 = 256;
 /// Size of the `Draw` struct of the shader.
-const DRAW_SIZE: u64 = 80;
+const DRAW_SIZE: u64 = size_of::<GeometryDrawUniform>();
 const ID_DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg32Uint;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const CANVAS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
@@ -54,37 +51,50 @@ struct Targets {
     depth: wgpu::TextureView,
 }
 
-/// A storage buffer that grows on demand.
-struct GrowBuffer {
-    label: &'static str,
-    usage: wgpu::BufferUsages,
-    buffer: Option<wgpu::Buffer>,
-}
-
-impl GrowBuffer {
-    fn get(&mut self, device: &wgpu::Device, size: u64) -> (&wgpu::Buffer, bool) {
-        let size = size.max(16).next_multiple_of(256);
-        let grow = self.buffer.as_ref().is_none_or(|b| b.size() < size);
-        if grow {
-            self.buffer = Some(device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(self.label),
-                size,
-                usage: self.usage,
-                mapped_at_creation: false,
-            }));
-        }
-        (self.buffer.as_ref().expect("just created"), grow)
-    }
-}
-
-/// One draw of a frame: which mesh, where its uniforms and planes live.
+/// One draw of a frame: which mesh, and its uniforms (where its planes live).
 struct PlannedDraw<'a> {
     mesh: &'a GpuMesh,
-    clip_from_model: [f32; 16],
-    canvas_width: u32,
-    plane_word: u32,
-    id: u32,
-    depth_plane: u32,
+    uniform: GeometryDrawUniform,
+}
+
+/// A whole-silhouette draw of instance `k` into the window `(ox, oy, w, h)` around it.
+struct WindowDraw<'a> {
+    k: usize,
+    ox: i64,
+    oy: i64,
+    w: u32,
+    h: u32,
+    draw: PlannedDraw<'a>,
+}
+
+/// What a frame draws and reads back, planned on the CPU before anything is recorded.
+struct FramePlan<'a> {
+    width: u32,
+    height: u32,
+    /// One id/depth draw per instance.
+    draws: Vec<PlannedDraw<'a>>,
+    /// A whole-silhouette draw for each annotated instance that can leave the image.
+    windows: Vec<WindowDraw<'a>>,
+    /// Whole silhouettes known without drawing (empty windows).
+    fulls: Vec<Option<FullSilhouette>>,
+    plane_words: u32,
+    canvas_size: (u32, u32),
+    bits_bytes: u64,
+    depth_bytes: u64,
+    instance_depth: bool,
+}
+
+/// The error scopes a frame is recorded under (popped in reverse order of pushing).
+struct ErrorScopes {
+    oom: wgpu::ErrorScopeGuard,
+    validation: wgpu::ErrorScopeGuard,
+}
+
+/// The buffers and bind group a frame is recorded with.
+struct FrameBuffers {
+    bits: wgpu::Buffer,
+    instance_depth: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
 }
 
 /// The geometry pipelines and their reusable resources.
@@ -98,9 +108,9 @@ pub struct GeometryPass {
     bits: GrowBuffer,
     instance_depth: GrowBuffer,
     bind_group: Option<wgpu::BindGroup>,
-    staging_image: StagingBuffer,
-    staging_bits: StagingBuffer,
-    staging_depth: StagingBuffer,
+    staging_image: GrowBuffer,
+    staging_bits: GrowBuffer,
+    staging_depth: GrowBuffer,
     max_texture: u32,
     max_storage: u64,
 }
@@ -218,25 +228,22 @@ impl GeometryPass {
             layout,
             targets: None,
             canvas: None,
-            uniforms: GrowBuffer {
-                label: "per-draw uniforms",
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                buffer: None,
-            },
-            bits: GrowBuffer {
-                label: "silhouette bits",
-                usage: storage_usage | wgpu::BufferUsages::COPY_DST,
-                buffer: None,
-            },
-            instance_depth: GrowBuffer {
-                label: "instance depth",
-                usage: storage_usage | wgpu::BufferUsages::COPY_DST,
-                buffer: None,
-            },
+            uniforms: GrowBuffer::new(
+                "per-draw uniforms",
+                wgpu::BufferUsages::UNIFORM.union(wgpu::BufferUsages::COPY_DST),
+            ),
+            bits: GrowBuffer::new(
+                "silhouette bits",
+                storage_usage | wgpu::BufferUsages::COPY_DST,
+            ),
+            instance_depth: GrowBuffer::new(
+                "instance depth",
+                storage_usage | wgpu::BufferUsages::COPY_DST,
+            ),
             bind_group: None,
-            staging_image: StagingBuffer::new("id/depth readback"),
-            staging_bits: StagingBuffer::new("silhouette readback"),
-            staging_depth: StagingBuffer::new("instance depth readback"),
+            staging_image: GrowBuffer::staging("id/depth readback"),
+            staging_bits: GrowBuffer::staging("silhouette readback"),
+            staging_depth: GrowBuffer::staging("instance depth readback"),
             max_texture: device.limits().max_texture_dimension_2d,
             max_storage: device
                 .limits()
@@ -303,12 +310,27 @@ impl GeometryPass {
         instances: &[DrawInstance],
         options: GeometryOptions,
     ) -> Result<GeometryFrame, GpuError> {
-        let FrameContext {
-            device,
-            queue,
-            timeout,
-            adapter,
-        } = *gpu;
+        let plan = self.plan(gpu.adapter, meshes, camera, instances, options)?;
+        // Buffer creation and recording both fall under the scopes.
+        let scopes = ErrorScopes {
+            oom: gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory),
+            validation: gpu.device.push_error_scope(wgpu::ErrorFilter::Validation),
+        };
+        let buffers = self.buffers(gpu, &plan);
+        let bytes = self.record_and_read(gpu, &plan, &buffers, scopes, instances.len())?;
+        Ok(assemble_frame(plan, &bytes))
+    }
+
+    /// Plans the draws of a frame: one id/depth draw per instance, plus a whole-silhouette draw for
+    /// those that can leave the image. Bit planes: first the in-image ones, then one per window.
+    fn plan<'m>(
+        &self,
+        adapter: &str,
+        meshes: &'m MeshCache,
+        camera: &Camera,
+        instances: &[DrawInstance],
+        options: GeometryOptions,
+    ) -> Result<FramePlan<'m>, GpuError> {
         let (w, h) = (camera.width, camera.height);
         if w == 0 || h == 0 || 3 * w.max(h) > self.max_texture {
             return Err(GpuError::InvalidRequest(format!(
@@ -322,14 +344,19 @@ impl GeometryPass {
         }
         let plane_words = BitMask::word_count(w, h) as u32;
         let image_clip = camera.clip_from_camera(0, 0, w, h, NEAR_MM);
-
-        // Plan: one id/depth draw per instance, plus a whole-silhouette draw for those that can leave the
-        // image. Bit planes: first the in-image ones, then one per window.
-        let mut draws = Vec::with_capacity(instances.len());
-        let mut windows = Vec::new();
+        let mut plan = FramePlan {
+            width: w,
+            height: h,
+            draws: Vec::with_capacity(instances.len()),
+            windows: Vec::new(),
+            fulls: vec![None; instances.len()],
+            plane_words,
+            canvas_size: (1, 1),
+            bits_bytes: 0,
+            depth_bytes: 4,
+            instance_depth: options.instance_depth,
+        };
         let mut words = plane_words as u64 * instances.len() as u64;
-        let mut canvas_size = (1u32, 1u32);
-        let mut fulls = vec![None; instances.len()];
         for (k, inst) in instances.iter().enumerate() {
             let mesh = meshes.get(inst.mesh).ok_or_else(|| {
                 GpuError::InvalidRequest(format!(
@@ -338,16 +365,19 @@ impl GeometryPass {
                 ))
             })?;
             let model = inst.pose.to_mat4();
-            draws.push(PlannedDraw {
+            let depth_plane = if options.instance_depth {
+                (k as u64 * w as u64 * h as u64) as u32
+            } else {
+                u32::MAX
+            };
+            plan.draws.push(PlannedDraw {
                 mesh,
-                clip_from_model: (image_clip * model).as_mat4().to_cols_array(),
-                canvas_width: w,
-                plane_word: (plane_words as u64 * k as u64) as u32,
-                id: k as u32 + 1,
-                depth_plane: if options.instance_depth {
-                    (k as u64 * w as u64 * h as u64) as u32
-                } else {
-                    u32::MAX
+                uniform: GeometryDrawUniform {
+                    clip_from_model: mat((image_clip * model).as_mat4()),
+                    canvas_width: w,
+                    plane_word: (plane_words as u64 * k as u64) as u32,
+                    id: k as u32 + 1,
+                    depth_plane,
                 },
             });
             let window = if options.annotated.is_some_and(|n| k >= n) {
@@ -358,7 +388,7 @@ impl GeometryPass {
             match window {
                 SilhouetteWindow::InsideImage => {}
                 SilhouetteWindow::Empty => {
-                    fulls[k] = Some(FullSilhouette {
+                    plan.fulls[k] = Some(FullSilhouette {
                         px_count: 0,
                         bbox: None,
                     })
@@ -370,23 +400,23 @@ impl GeometryPass {
                     h: wh,
                 } => {
                     let clip = camera.clip_from_camera(ox, oy, ww, wh, NEAR_MM);
-                    windows.push((
+                    let uniform = GeometryDrawUniform {
+                        clip_from_model: mat((clip * model).as_mat4()),
+                        canvas_width: ww,
+                        plane_word: words as u32,
+                        id: k as u32 + 1,
+                        depth_plane: u32::MAX,
+                    };
+                    plan.windows.push(WindowDraw {
                         k,
                         ox,
                         oy,
-                        ww,
-                        wh,
-                        PlannedDraw {
-                            mesh,
-                            clip_from_model: (clip * model).as_mat4().to_cols_array(),
-                            canvas_width: ww,
-                            plane_word: words as u32,
-                            id: k as u32 + 1,
-                            depth_plane: u32::MAX,
-                        },
-                    ));
+                        w: ww,
+                        h: wh,
+                        draw: PlannedDraw { mesh, uniform },
+                    });
                     words += BitMask::word_count(ww, wh) as u64;
-                    canvas_size = (canvas_size.0.max(ww), canvas_size.1.max(wh));
+                    plan.canvas_size = (plan.canvas_size.0.max(ww), plan.canvas_size.1.max(wh));
                 }
             }
         }
@@ -396,15 +426,13 @@ impl GeometryPass {
                 instances.len()
             )));
         }
-        let bits_bytes = words * 4;
-        let depth_bytes = if options.instance_depth {
-            instances.len() as u64 * w as u64 * h as u64 * 4
-        } else {
-            4
-        };
+        plan.bits_bytes = words * 4;
+        if options.instance_depth {
+            plan.depth_bytes = instances.len() as u64 * w as u64 * h as u64 * 4;
+        }
         for (what, bytes) in [
-            ("silhouette planes", bits_bytes),
-            ("per-instance depth", depth_bytes),
+            ("silhouette planes", plan.bits_bytes),
+            ("per-instance depth", plan.depth_bytes),
         ] {
             if bytes > self.max_storage {
                 return Err(GpuError::InvalidRequest(format!(
@@ -415,32 +443,25 @@ impl GeometryPass {
                 )));
             }
         }
+        Ok(plan)
+    }
 
-        // Uniforms, one 256-byte slot per draw.
-        let n_draws = draws.len() + windows.len();
-        let mut uniform_bytes = vec![0u8; (n_draws.max(1) as u64 * DRAW_STRIDE) as usize];
-        for (slot, d) in draws.iter().chain(windows.iter().map(|w| &w.5)).enumerate() {
-            let o = slot * DRAW_STRIDE as usize;
-            for (e, v) in d.clip_from_model.iter().enumerate() {
-                uniform_bytes[o + 4 * e..o + 4 * e + 4].copy_from_slice(&v.to_le_bytes());
-            }
-            for (e, v) in [d.canvas_width, d.plane_word, d.id, d.depth_plane]
-                .iter()
-                .enumerate()
-            {
-                let at = o + 64 + 4 * e;
-                uniform_bytes[at..at + 4].copy_from_slice(&v.to_le_bytes());
-            }
-        }
-
-        let oom_scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let validation_scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    /// The frame's uniforms (one slot per draw), storage buffers and bind group, grown as needed.
+    fn buffers(&mut self, gpu: &FrameContext, plan: &FramePlan) -> FrameBuffers {
+        let device = gpu.device;
+        let uniforms: Vec<GeometryDrawUniform> = plan
+            .draws
+            .iter()
+            .chain(plan.windows.iter().map(|w| &w.draw))
+            .map(|d| d.uniform)
+            .collect();
+        let uniform_bytes = slots(&uniforms);
         let (uniforms, g1) = self.uniforms.get(device, uniform_bytes.len() as u64);
         let uniforms = uniforms.clone();
-        let (bits, g2) = self.bits.get(device, bits_bytes);
+        let (bits, g2) = self.bits.get(device, plan.bits_bytes);
         let bits = bits.clone();
-        let (inst_depth, g3) = self.instance_depth.get(device, depth_bytes);
-        let inst_depth = inst_depth.clone();
+        let (instance_depth, g3) = self.instance_depth.get(device, plan.depth_bytes);
+        let instance_depth = instance_depth.clone();
         if g1 || g2 || g3 || self.bind_group.is_none() {
             self.bind_group = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("geometry bind group"),
@@ -460,103 +481,83 @@ impl GeometryPass {
                     },
                     wgpu::BindGroupEntry {
                         binding: 2,
-                        resource: inst_depth.as_entire_binding(),
+                        resource: instance_depth.as_entire_binding(),
                     },
                 ],
             }));
         }
-        queue.write_buffer(&uniforms, 0, &uniform_bytes);
-        let canvas = if windows.is_empty() {
+        gpu.queue.write_buffer(&uniforms, 0, &uniform_bytes);
+        FrameBuffers {
+            bits,
+            instance_depth,
+            bind_group: self.bind_group.clone().expect("created above"),
+        }
+    }
+
+    /// Records the id/depth pass and the whole-silhouette passes, copies the results to staging
+    /// buffers, submits, and reads them back: the id/depth image, the bit planes and (if asked) the
+    /// per-instance depth planes.
+    fn record_and_read(
+        &mut self,
+        gpu: &FrameContext,
+        plan: &FramePlan,
+        buffers: &FrameBuffers,
+        scopes: ErrorScopes,
+        instances: usize,
+    ) -> Result<Vec<Vec<u8>>, GpuError> {
+        let FrameContext {
+            device,
+            queue,
+            timeout,
+            adapter,
+        } = *gpu;
+        let (w, h) = (plan.width, plan.height);
+        let canvas = if plan.windows.is_empty() {
             None
         } else {
-            Some(self.canvas(device, canvas_size.0, canvas_size.1).clone())
+            Some(
+                self.canvas(device, plan.canvas_size.0, plan.canvas_size.1)
+                    .clone(),
+            )
         };
         let targets = self.targets(device, w, h);
         let (id_depth_view, depth_view) = (targets.id_depth.clone(), targets.depth.clone());
         let id_depth_texture = targets.id_depth_texture.clone();
-        let bind_group = self.bind_group.clone().expect("created above");
-
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("geometry frame"),
         });
-        encoder.clear_buffer(&bits, 0, Some(bits_bytes.next_multiple_of(4)));
-        if options.instance_depth {
-            encoder.clear_buffer(&inst_depth, 0, Some(depth_bytes));
+        encoder.clear_buffer(&buffers.bits, 0, Some(plan.bits_bytes.next_multiple_of(4)));
+        if plan.instance_depth {
+            encoder.clear_buffer(&buffers.instance_depth, 0, Some(plan.depth_bytes));
         }
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("id + depth"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &id_depth_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.id_depth_pipeline);
-            for (slot, d) in draws.iter().enumerate() {
-                draw_mesh(&mut pass, &bind_group, slot, d);
-            }
-        }
+        self.id_depth_pass(&mut encoder, (&id_depth_view, &depth_view), plan, buffers);
         if let Some(canvas) = &canvas {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("whole silhouettes"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: canvas,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                        store: wgpu::StoreOp::Discard,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.silhouette_pipeline);
-            for (n, (_, _, _, ww, wh, d)) in windows.iter().enumerate() {
-                pass.set_viewport(0.0, 0.0, *ww as f32, *wh as f32, 0.0, 1.0);
-                pass.set_scissor_rect(0, 0, *ww, *wh);
-                draw_mesh(&mut pass, &bind_group, draws.len() + n, d);
-            }
+            self.silhouette_pass(&mut encoder, canvas, plan, buffers);
         }
         let pitch = padded_bytes_per_row(w, 8);
         let image_bytes = pitch as u64 * h as u64;
-        let staging_image = self.staging_image.get(device, image_bytes).clone();
-        let staging_bits = self.staging_bits.get(device, bits_bytes).clone();
-        let staging_depth = self.staging_depth.get(device, depth_bytes).clone();
+        let staging_image = self.staging_image.get(device, image_bytes).0.clone();
+        let staging_bits = self.staging_bits.get(device, plan.bits_bytes).0.clone();
+        let staging_depth = self.staging_depth.get(device, plan.depth_bytes).0.clone();
         copy_texture_rows(&mut encoder, &id_depth_texture, &staging_image, w, h, pitch);
-        let bits_copy = bits_bytes.next_multiple_of(4);
-        encoder.copy_buffer_to_buffer(&bits, 0, &staging_bits, 0, Some(bits_copy));
-        if options.instance_depth {
-            encoder.copy_buffer_to_buffer(&inst_depth, 0, &staging_depth, 0, Some(depth_bytes));
+        let bits_copy = plan.bits_bytes.next_multiple_of(4);
+        encoder.copy_buffer_to_buffer(&buffers.bits, 0, &staging_bits, 0, Some(bits_copy));
+        if plan.instance_depth {
+            encoder.copy_buffer_to_buffer(
+                &buffers.instance_depth,
+                0,
+                &staging_depth,
+                0,
+                Some(plan.depth_bytes),
+            );
         }
         queue.submit([encoder.finish()]);
-        let validation = pollster::block_on(validation_scope.pop());
-        let oom = pollster::block_on(oom_scope.pop());
+        let validation = pollster::block_on(scopes.validation.pop());
+        let oom = pollster::block_on(scopes.oom.pop());
         if let Some(e) = oom {
             return Err(GpuError::OutOfMemory {
                 adapter: adapter.to_string(),
-                during: format!(
-                    "rendering a {w}x{h} frame of {} instances: {e}",
-                    instances.len()
-                ),
+                during: format!("rendering a {w}x{h} frame of {instances} instances: {e}"),
             });
         }
         if let Some(e) = validation {
@@ -567,78 +568,158 @@ impl GeometryPass {
             });
         }
         let mut reads = vec![(&staging_image, image_bytes), (&staging_bits, bits_copy)];
-        if options.instance_depth {
-            reads.push((&staging_depth, depth_bytes));
+        if plan.instance_depth {
+            reads.push((&staging_depth, plan.depth_bytes));
         }
-        let bytes = read_buffers(device, &reads, timeout, adapter)?;
+        let mut bytes = read_buffers(device, &reads, timeout, adapter)?;
+        bytes[0] = unpad_rows(&bytes[0], w as usize * 8, pitch as usize, h as usize);
+        Ok(bytes)
+    }
 
-        // CPU assembly.
-        let image = unpad_rows(&bytes[0], w as usize * 8, pitch as usize, h as usize);
-        let n_px = w as usize * h as usize;
-        let mut ids = Vec::with_capacity(n_px);
-        let mut depth = Vec::with_capacity(n_px);
-        for px in image.chunks_exact(8) {
-            let id = u32::from_le_bytes(px[0..4].try_into().expect("4 bytes"));
-            ids.push(id);
-            depth.push(if id == 0 {
-                0.0
-            } else {
-                f32::from_bits(u32::from_le_bytes(px[4..8].try_into().expect("4 bytes")))
-            });
-        }
-        let all_words: Vec<u32> = bytes[1]
-            .chunks_exact(4)
-            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
-            .collect();
-        let plane = |start: usize, ww: u32, wh: u32| {
-            let n = BitMask::word_count(ww, wh);
-            BitMask::from_words(ww, wh, all_words[start..start + n].to_vec()).expect("sized")
-        };
-        let masks: Vec<BitMask> = (0..instances.len())
-            .map(|k| plane(k * plane_words as usize, w, h))
-            .collect();
-        for (k, ox, oy, ww, wh, d) in &windows {
-            let m = plane(d.plane_word as usize, *ww, *wh);
-            fulls[*k] = Some(FullSilhouette {
-                px_count: m.count(),
-                bbox: m.bbox(*ox, *oy),
-            });
-        }
-        let full = fulls
-            .into_iter()
-            .zip(&masks)
-            .map(|(f, m)| {
-                f.unwrap_or_else(|| FullSilhouette {
-                    px_count: m.count(),
-                    bbox: m.bbox(0, 0),
-                })
-            })
-            .collect();
-        let instance_depth = options.instance_depth.then(|| {
-            bytes[2]
-                .chunks_exact(4)
-                .map(|b| {
-                    let inv = u32::from_le_bytes(b.try_into().expect("4 bytes"));
-                    if inv == 0 {
-                        0.0
-                    } else {
-                        f32::from_bits(!inv)
-                    }
-                })
-                .collect::<Vec<f32>>()
-                .chunks_exact(n_px)
-                .map(|c| c.to_vec())
-                .collect()
+    /// Ids and depth of the nearest surface, and the in-image silhouette planes.
+    fn id_depth_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        (id_depth, depth): (&wgpu::TextureView, &wgpu::TextureView),
+        plan: &FramePlan,
+        buffers: &FrameBuffers,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("id + depth"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: id_depth,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
         });
-        Ok(GeometryFrame {
-            width: w,
-            height: h,
-            ids,
-            depth,
-            masks,
-            full,
-            instance_depth,
+        pass.set_pipeline(&self.id_depth_pipeline);
+        for (slot, d) in plan.draws.iter().enumerate() {
+            draw_mesh(&mut pass, &buffers.bind_group, slot, d);
+        }
+    }
+
+    /// Whole silhouettes of the instances that can leave the image, each in its own window.
+    fn silhouette_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        canvas: &wgpu::TextureView,
+        plan: &FramePlan,
+        buffers: &FrameBuffers,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("whole silhouettes"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: canvas,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Discard,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.silhouette_pipeline);
+        for (n, win) in plan.windows.iter().enumerate() {
+            pass.set_viewport(0.0, 0.0, win.w as f32, win.h as f32, 0.0, 1.0);
+            pass.set_scissor_rect(0, 0, win.w, win.h);
+            draw_mesh(
+                &mut pass,
+                &buffers.bind_group,
+                plan.draws.len() + n,
+                &win.draw,
+            );
+        }
+    }
+}
+
+/// The frame from the read-back bytes (the unpadded id/depth image, the bit planes, the per-instance
+/// depth planes).
+fn assemble_frame(plan: FramePlan, bytes: &[Vec<u8>]) -> GeometryFrame {
+    let (w, h) = (plan.width, plan.height);
+    let n_px = w as usize * h as usize;
+    let mut ids = Vec::with_capacity(n_px);
+    let mut depth = Vec::with_capacity(n_px);
+    for px in bytes[0].chunks_exact(8) {
+        let id = u32::from_le_bytes(px[0..4].try_into().expect("4 bytes"));
+        ids.push(id);
+        depth.push(if id == 0 {
+            0.0
+        } else {
+            f32::from_bits(u32::from_le_bytes(px[4..8].try_into().expect("4 bytes")))
+        });
+    }
+    let all_words: Vec<u32> = bytes[1]
+        .chunks_exact(4)
+        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+        .collect();
+    let plane = |start: usize, ww: u32, wh: u32| {
+        let n = BitMask::word_count(ww, wh);
+        BitMask::from_words(ww, wh, all_words[start..start + n].to_vec()).expect("sized")
+    };
+    let masks: Vec<BitMask> = (0..plan.draws.len())
+        .map(|k| plane(k * plan.plane_words as usize, w, h))
+        .collect();
+    let mut fulls = plan.fulls;
+    for win in &plan.windows {
+        let m = plane(win.draw.uniform.plane_word as usize, win.w, win.h);
+        fulls[win.k] = Some(FullSilhouette {
+            px_count: m.count(),
+            bbox: m.bbox(win.ox, win.oy),
+        });
+    }
+    let full = fulls
+        .into_iter()
+        .zip(&masks)
+        .map(|(f, m)| {
+            f.unwrap_or_else(|| FullSilhouette {
+                px_count: m.count(),
+                bbox: m.bbox(0, 0),
+            })
         })
+        .collect();
+    let instance_depth = plan.instance_depth.then(|| {
+        bytes[2]
+            .chunks_exact(4)
+            .map(|b| {
+                let inv = u32::from_le_bytes(b.try_into().expect("4 bytes"));
+                if inv == 0 {
+                    0.0
+                } else {
+                    f32::from_bits(!inv)
+                }
+            })
+            .collect::<Vec<f32>>()
+            .chunks_exact(n_px)
+            .map(|c| c.to_vec())
+            .collect()
+    });
+    GeometryFrame {
+        width: w,
+        height: h,
+        ids,
+        depth,
+        masks,
+        full,
+        instance_depth,
     }
 }
 
@@ -648,7 +729,7 @@ fn draw_mesh(
     slot: usize,
     d: &PlannedDraw,
 ) {
-    pass.set_bind_group(0, bind_group, &[(slot as u64 * DRAW_STRIDE) as u32]);
+    pass.set_bind_group(0, bind_group, &[(slot as u64 * UNIFORM_STRIDE) as u32]);
     pass.set_vertex_buffer(0, d.mesh.vertices.slice(..));
     pass.set_index_buffer(d.mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
     pass.draw_indexed(0..d.mesh.index_count, 0, 0..1);

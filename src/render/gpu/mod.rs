@@ -9,14 +9,16 @@ pub mod adapter;
 pub mod appearance_pass;
 pub mod error;
 pub mod geometry_pass;
+pub mod grow_buffer;
 pub mod mesh_cache;
 pub mod readback;
 pub mod targets;
+pub mod uniforms;
 
 pub use adapter::AdapterReport;
 pub use appearance_pass::{AppearanceDraw, SceneLighting};
 pub use error::GpuError;
-pub use geometry_pass::{GeometryOptions, NEAR_MM};
+pub use geometry_pass::GeometryOptions;
 
 use crate::geometry::Camera;
 use crate::render::frame::{DrawInstance, GeometryFrame};
@@ -253,16 +255,19 @@ impl GpuRenderer {
         let adapter = self.report.to_string();
         let timeout = self.timeout;
         let meshes = std::mem::take(&mut self.meshes);
+        let gpu = geometry_pass::FrameContext {
+            device: &device,
+            queue: &queue,
+            timeout,
+            adapter: &adapter,
+        };
         let r = self.appearance_pass().render_view(
-            &device,
-            &queue,
+            &gpu,
             &meshes,
             camera,
             world_to_camera,
             draws,
             background,
-            timeout,
-            &adapter,
         );
         self.meshes = meshes;
         self.check("rendering an appearance frame")?;

@@ -54,35 +54,6 @@ pub fn copy_texture_rows(
     );
 }
 
-/// A reusable MAP_READ staging buffer that grows when a frame needs more.
-pub struct StagingBuffer {
-    label: &'static str,
-    buffer: Option<wgpu::Buffer>,
-}
-
-impl StagingBuffer {
-    pub const fn new(label: &'static str) -> Self {
-        StagingBuffer {
-            label,
-            buffer: None,
-        }
-    }
-
-    /// A staging buffer of at least `size` bytes (created once, recreated only to grow).
-    pub fn get(&mut self, device: &wgpu::Device, size: u64) -> &wgpu::Buffer {
-        let size = size.max(4).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
-        if self.buffer.as_ref().is_none_or(|b| b.size() < size) {
-            self.buffer = Some(device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(self.label),
-                size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            }));
-        }
-        self.buffer.as_ref().expect("just created")
-    }
-}
-
 /// Maps `[0, size)` of each buffer, waits (at most `timeout`) and returns copies of their bytes.
 pub fn read_buffers(
     device: &wgpu::Device,
