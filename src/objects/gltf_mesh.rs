@@ -18,6 +18,27 @@ pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
     check_primitive_accessors(path, &bytes)?;
     let gltf = gltf::Gltf::from_slice(&bytes)
         .map_err(|e| ObjectError::malformed(path, "document", e.to_string()))?;
+    let buffers = load_buffers(path, &gltf, policy)?;
+    let mut reader = GltfReader {
+        path,
+        policy,
+        buffers: &buffers,
+        mesh: Mesh::default(),
+        colors: Vec::new(),
+        uvs: Vec::new(),
+        all_normals: true,
+        any_uv: false,
+        any_color: false,
+        vertices: 0,
+        faces: 0,
+    };
+    reader.read_scene(&gltf.document)?;
+    reader.into_mesh()
+}
+
+/// The data of every buffer, in order: the GLB binary chunk, a base64 data URI or a file beside the
+/// glTF; each must hold at least the bytes it declares.
+fn load_buffers(path: &Path, gltf: &gltf::Gltf, policy: &ReadPolicy) -> Result<Vec<Vec<u8>>> {
     let mut buffers: Vec<Vec<u8>> = Vec::new();
     for b in gltf.document.buffers() {
         let data = match b.source() {
@@ -28,29 +49,7 @@ pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
                     "refers to the GLB binary chunk, which is missing",
                 )
             })?,
-            gltf::buffer::Source::Uri(uri) => {
-                if let Some(rest) = uri.strip_prefix("data:") {
-                    let b64 = rest.split_once(";base64,").map(|x| x.1).ok_or_else(|| {
-                        ObjectError::malformed(
-                            path,
-                            format!("buffers[{}].uri", b.index()),
-                            "only base64 data URIs are supported",
-                        )
-                    })?;
-                    decode_base64(b64).ok_or_else(|| {
-                        ObjectError::malformed(
-                            path,
-                            format!("buffers[{}].uri", b.index()),
-                            "invalid base64 data",
-                        )
-                    })?
-                } else {
-                    let at = format!("buffers[{}].uri", b.index());
-                    let file = resolve_uri(path, &at, uri, policy)?;
-                    read_regular(&file)
-                        .map_err(|e| ObjectError::malformed(path, &at, format!("`{uri}` {e}")))?
-                }
-            }
+            gltf::buffer::Source::Uri(uri) => load_buffer_uri(path, b.index(), uri, policy)?,
         };
         if data.len() < b.length() {
             return Err(ObjectError::malformed(
@@ -65,179 +64,271 @@ pub fn read_gltf(path: &Path, policy: &ReadPolicy) -> Result<Mesh> {
         }
         buffers.push(data);
     }
+    Ok(buffers)
+}
 
-    let mut mesh = Mesh::default();
-    let mut colors: Vec<[f32; 4]> = Vec::new();
-    let mut uvs: Vec<[f32; 2]> = Vec::new();
-    let mut all_normals = true;
-    let mut any_uv = false;
-    let mut any_color = false;
-    let mut stack: Vec<(gltf::Node, DMat4)> = match gltf
-        .document
-        .default_scene()
-        .or_else(|| gltf.document.scenes().next())
-    {
-        Some(scene) => scene.nodes().map(|n| (n, DMat4::IDENTITY)).collect(),
-        None => gltf
-            .document
-            .nodes()
-            .map(|n| (n, DMat4::IDENTITY))
-            .collect(),
-    };
-    let node_count = gltf.document.nodes().len();
-    let mut reached = vec![false; node_count];
-    let (mut vertices, mut faces) = (0u64, 0u64);
-    while let Some((node, parent)) = stack.pop() {
-        if std::mem::replace(&mut reached[node.index()], true) {
-            return Err(ObjectError::malformed(
+/// The bytes of buffer `index` given by `uri`: a base64 data URI decoded, or the file it names read.
+fn load_buffer_uri(path: &Path, index: usize, uri: &str, policy: &ReadPolicy) -> Result<Vec<u8>> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let b64 = rest.split_once(";base64,").map(|x| x.1).ok_or_else(|| {
+            ObjectError::malformed(
                 path,
-                format!("nodes[{}]", node.index()),
-                "is reached twice: the node graph has a cycle or a node with two parents (glTF \
-                 requires a forest)",
-            ));
-        }
-        let local = Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
-        let world = parent * local;
-        for child in node.children() {
-            stack.push((child, world));
-        }
-        let Some(gm) = node.mesh() else { continue };
-        let normal_m = world.inverse().transpose();
-        for prim in gm.primitives() {
-            let loc = format!("meshes[{}].primitives[{}]", gm.index(), prim.index());
-            let reader = prim.reader(|b| buffers.get(b.index()).map(|v| v.as_slice()));
-            let positions: Vec<[f32; 3]> = reader
-                .read_positions()
-                .ok_or_else(|| ObjectError::malformed(path, &loc, "has no POSITION attribute"))?
-                .collect();
-            vertices += positions.len() as u64;
-            policy
-                .limits
-                .check_mesh(vertices, faces)
-                .map_err(|e| ObjectError::malformed(path, &loc, e))?;
-            let base = mesh.positions.len() as u32;
-            let n = positions.len() as u32;
-            for p in &positions {
-                mesh.positions.push(world.transform_point3(DVec3::new(
-                    p[0] as f64,
-                    p[1] as f64,
-                    p[2] as f64,
-                )));
-            }
-            match reader.read_normals() {
-                Some(ns) => {
-                    for nn in ns {
-                        let v = normal_m.transform_vector3(DVec3::new(
-                            nn[0] as f64,
-                            nn[1] as f64,
-                            nn[2] as f64,
-                        ));
-                        mesh.normals.push(v.normalize_or_zero());
-                    }
-                }
-                None => all_normals = false,
-            }
-            match reader.read_tex_coords(0) {
-                Some(t) => {
-                    any_uv = true;
-                    uvs.extend(t.into_f32());
-                }
-                None => uvs.extend(std::iter::repeat_n([0.0, 0.0], n as usize)),
-            }
-            let base_color = prim.material().pbr_metallic_roughness().base_color_factor();
-            match reader.read_colors(0) {
-                Some(c) => {
-                    any_color = true;
-                    colors.extend(c.into_rgba_f32().map(|c| {
-                        [
-                            c[0] * base_color[0],
-                            c[1] * base_color[1],
-                            c[2] * base_color[2],
-                            c[3] * base_color[3],
-                        ]
-                    }));
-                }
-                None => {
-                    if base_color != [1.0, 1.0, 1.0, 1.0] {
-                        any_color = true;
-                    }
-                    colors.extend(std::iter::repeat_n(base_color, n as usize));
-                }
-            }
-            if mesh.texture.is_none() {
-                if let Some(info) = prim
-                    .material()
-                    .pbr_metallic_roughness()
-                    .base_color_texture()
-                {
-                    if let gltf::image::Source::Uri { uri, .. } = info.texture().source().source() {
-                        if !uri.starts_with("data:") {
-                            let at = format!("images[{}].uri", info.texture().source().index());
-                            mesh.texture = Some(resolve_uri(path, &at, uri, policy)?);
-                        }
-                    }
-                }
-            }
-            let idx: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
-                None => (0..n).collect(),
-            };
-            faces += (idx.len() / 3) as u64;
-            policy
-                .limits
-                .check_mesh(vertices, faces)
-                .map_err(|e| ObjectError::malformed(path, &loc, e))?;
-            if let Some(bad) = idx.iter().find(|&&i| i >= n) {
+                format!("buffers[{index}].uri"),
+                "only base64 data URIs are supported",
+            )
+        })?;
+        decode_base64(b64).ok_or_else(|| {
+            ObjectError::malformed(path, format!("buffers[{index}].uri"), "invalid base64 data")
+        })
+    } else {
+        let at = format!("buffers[{index}].uri");
+        let file = resolve_uri(path, &at, uri, policy)?;
+        read_regular(&file).map_err(|e| ObjectError::malformed(path, &at, format!("`{uri}` {e}")))
+    }
+}
+
+/// Walks a glTF document's node forest and collects its triangle primitives into one mesh.
+struct GltfReader<'a> {
+    path: &'a Path,
+    policy: &'a ReadPolicy,
+    buffers: &'a [Vec<u8>],
+    mesh: Mesh,
+    colors: Vec<[f32; 4]>,
+    uvs: Vec<[f32; 2]>,
+    /// Whether every primitive so far has normals.
+    all_normals: bool,
+    any_uv: bool,
+    any_color: bool,
+    /// Vertices and faces read so far, for the limits.
+    vertices: u64,
+    faces: u64,
+}
+
+impl<'a> GltfReader<'a> {
+    /// Reads the meshes of the default scene's nodes (the first scene, or all nodes when there is no
+    /// scene) with their world transforms; a node reached twice is an error.
+    fn read_scene(&mut self, document: &gltf::Document) -> Result<()> {
+        let mut stack: Vec<(gltf::Node, DMat4)> = match document
+            .default_scene()
+            .or_else(|| document.scenes().next())
+        {
+            Some(scene) => scene.nodes().map(|n| (n, DMat4::IDENTITY)).collect(),
+            None => document.nodes().map(|n| (n, DMat4::IDENTITY)).collect(),
+        };
+        let node_count = document.nodes().len();
+        let mut reached = vec![false; node_count];
+        while let Some((node, parent)) = stack.pop() {
+            if std::mem::replace(&mut reached[node.index()], true) {
                 return Err(ObjectError::malformed(
-                    path,
-                    &loc,
-                    format!("index {bad} is out of range (the primitive has {n} vertices)"),
+                    self.path,
+                    format!("nodes[{}]", node.index()),
+                    "is reached twice: the node graph has a cycle or a node with two parents (glTF \
+                     requires a forest)",
                 ));
             }
-            use gltf::mesh::Mode;
-            match prim.mode() {
-                Mode::Triangles => {
-                    for t in idx.chunks_exact(3) {
-                        mesh.triangles.push([base + t[0], base + t[1], base + t[2]]);
-                    }
+            let local = Mat4::from_cols_array_2d(&node.transform().matrix()).as_dmat4();
+            let world = parent * local;
+            for child in node.children() {
+                stack.push((child, world));
+            }
+            let Some(gm) = node.mesh() else { continue };
+            let normal_m = world.inverse().transpose();
+            for prim in gm.primitives() {
+                self.read_primitive(&gm, &prim, world, normal_m)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Appends one primitive of mesh `gm`, transformed by `world` (normals by `normal_m`, its inverse
+    /// transpose): its vertex attributes, its base colour texture (the first one found) and its triangles.
+    fn read_primitive(
+        &mut self,
+        gm: &gltf::Mesh,
+        prim: &gltf::Primitive,
+        world: DMat4,
+        normal_m: DMat4,
+    ) -> Result<()> {
+        let path = self.path;
+        let loc = format!("meshes[{}].primitives[{}]", gm.index(), prim.index());
+        let buffers = self.buffers;
+        let reader = prim.reader(|b| buffers.get(b.index()).map(|v| v.as_slice()));
+        let positions: Vec<[f32; 3]> = reader
+            .read_positions()
+            .ok_or_else(|| ObjectError::malformed(path, &loc, "has no POSITION attribute"))?
+            .collect();
+        self.vertices += positions.len() as u64;
+        self.check_limits(&loc)?;
+        let base = self.mesh.positions.len() as u32;
+        let n = positions.len() as u32;
+        for p in &positions {
+            self.mesh.positions.push(world.transform_point3(DVec3::new(
+                p[0] as f64,
+                p[1] as f64,
+                p[2] as f64,
+            )));
+        }
+        self.push_normals(reader.read_normals(), normal_m);
+        match reader.read_tex_coords(0) {
+            Some(t) => {
+                self.any_uv = true;
+                self.uvs.extend(t.into_f32());
+            }
+            None => self.uvs.extend(std::iter::repeat_n([0.0, 0.0], n as usize)),
+        }
+        let base_color = prim.material().pbr_metallic_roughness().base_color_factor();
+        self.push_colors(
+            reader.read_colors(0).map(|c| c.into_rgba_f32()),
+            base_color,
+            n,
+        );
+        self.record_texture(prim)?;
+        let idx: Vec<u32> = match reader.read_indices() {
+            Some(i) => i.into_u32().collect(),
+            None => (0..n).collect(),
+        };
+        self.faces += (idx.len() / 3) as u64;
+        self.check_limits(&loc)?;
+        if let Some(bad) = idx.iter().find(|&&i| i >= n) {
+            return Err(ObjectError::malformed(
+                path,
+                &loc,
+                format!("index {bad} is out of range (the primitive has {n} vertices)"),
+            ));
+        }
+        push_triangles(&mut self.mesh, prim.mode(), &idx, base).map_err(|m| {
+            ObjectError::malformed(path, &loc, format!("mode {m:?} has no triangles to read"))
+        })
+    }
+
+    /// Checks the vertices and faces read so far against the limits (`loc`: the primitive).
+    fn check_limits(&self, loc: &str) -> Result<()> {
+        self.policy
+            .limits
+            .check_mesh(self.vertices, self.faces)
+            .map_err(|e| ObjectError::malformed(self.path, loc, e.to_string()))
+    }
+
+    /// Appends a primitive's normals transformed by `normal_m` (the inverse transpose of its world
+    /// transform) and renormalised; a primitive without normals drops the mesh's normals at the end.
+    fn push_normals(&mut self, normals: Option<impl Iterator<Item = [f32; 3]>>, normal_m: DMat4) {
+        match normals {
+            Some(ns) => {
+                for nn in ns {
+                    let v = normal_m.transform_vector3(DVec3::new(
+                        nn[0] as f64,
+                        nn[1] as f64,
+                        nn[2] as f64,
+                    ));
+                    self.mesh.normals.push(v.normalize_or_zero());
                 }
-                Mode::TriangleStrip => {
-                    for k in 2..idx.len() {
-                        let (a, b) = if k % 2 == 0 {
-                            (idx[k - 2], idx[k - 1])
-                        } else {
-                            (idx[k - 1], idx[k - 2])
-                        };
-                        mesh.triangles.push([base + a, base + b, base + idx[k]]);
-                    }
+            }
+            None => self.all_normals = false,
+        }
+    }
+
+    /// Appends a primitive's `n` vertex colours times its material's base colour factor, or the factor
+    /// alone where it has none (the mesh has colours once any is not white).
+    fn push_colors(
+        &mut self,
+        colors: Option<impl Iterator<Item = [f32; 4]>>,
+        base_color: [f32; 4],
+        n: u32,
+    ) {
+        match colors {
+            Some(c) => {
+                self.any_color = true;
+                self.colors.extend(c.map(|c| {
+                    [
+                        c[0] * base_color[0],
+                        c[1] * base_color[1],
+                        c[2] * base_color[2],
+                        c[3] * base_color[3],
+                    ]
+                }));
+            }
+            None => {
+                if base_color != [1.0, 1.0, 1.0, 1.0] {
+                    self.any_color = true;
                 }
-                Mode::TriangleFan => {
-                    for k in 2..idx.len() {
-                        mesh.triangles
-                            .push([base + idx[0], base + idx[k - 1], base + idx[k]]);
-                    }
-                }
-                other => {
-                    return Err(ObjectError::malformed(
-                        path,
-                        &loc,
-                        format!("mode {other:?} has no triangles to read"),
-                    ))
-                }
+                self.colors
+                    .extend(std::iter::repeat_n(base_color, n as usize));
             }
         }
     }
-    if !all_normals {
-        mesh.normals.clear();
+
+    /// Records the file of a primitive's base colour texture as the mesh texture, unless one is
+    /// recorded already or the image is embedded (a data URI or a buffer view).
+    fn record_texture(&mut self, prim: &gltf::Primitive) -> Result<()> {
+        if self.mesh.texture.is_some() {
+            return Ok(());
+        }
+        if let Some(info) = prim
+            .material()
+            .pbr_metallic_roughness()
+            .base_color_texture()
+        {
+            if let gltf::image::Source::Uri { uri, .. } = info.texture().source().source() {
+                if !uri.starts_with("data:") {
+                    let at = format!("images[{}].uri", info.texture().source().index());
+                    self.mesh.texture = Some(resolve_uri(self.path, &at, uri, self.policy)?);
+                }
+            }
+        }
+        Ok(())
     }
-    if any_uv {
-        mesh.uvs = Some(uvs);
+
+    /// The finished mesh: normals only if every primitive had them, uvs and colours if any had them.
+    fn into_mesh(self) -> Result<Mesh> {
+        let mut mesh = self.mesh;
+        if !self.all_normals {
+            mesh.normals.clear();
+        }
+        if self.any_uv {
+            mesh.uvs = Some(self.uvs);
+        }
+        if self.any_color {
+            mesh.colors = Some(self.colors);
+        }
+        mesh.finish(self.path)?;
+        Ok(mesh)
     }
-    if any_color {
-        mesh.colors = Some(colors);
+}
+
+/// Appends the triangles of a primitive's (in-range) indices `idx` in `mode`, offset by `base`; the error
+/// is a mode without triangles.
+fn push_triangles(
+    mesh: &mut Mesh,
+    mode: gltf::mesh::Mode,
+    idx: &[u32],
+    base: u32,
+) -> std::result::Result<(), gltf::mesh::Mode> {
+    use gltf::mesh::Mode;
+    match mode {
+        Mode::Triangles => {
+            for t in idx.chunks_exact(3) {
+                mesh.triangles.push([base + t[0], base + t[1], base + t[2]]);
+            }
+        }
+        Mode::TriangleStrip => {
+            for k in 2..idx.len() {
+                let (a, b) = if k % 2 == 0 {
+                    (idx[k - 2], idx[k - 1])
+                } else {
+                    (idx[k - 1], idx[k - 2])
+                };
+                mesh.triangles.push([base + a, base + b, base + idx[k]]);
+            }
+        }
+        Mode::TriangleFan => {
+            for k in 2..idx.len() {
+                mesh.triangles
+                    .push([base + idx[0], base + idx[k - 1], base + idx[k]]);
+            }
+        }
+        other => return Err(other),
     }
-    mesh.finish(path)?;
-    Ok(mesh)
+    Ok(())
 }
 
 /// Checks that every primitive's attribute, index and morph-target accessor exists, before `gltf`

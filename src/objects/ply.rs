@@ -250,6 +250,15 @@ trait Body {
     /// Ends the record (ASCII: no values may be left on the line).
     fn end(&mut self) -> Result<()>;
     fn finish(&mut self) -> Result<()>;
+
+    /// Reads past a list property's values (a negative count reads none).
+    fn skip_list(&mut self, count: Scalar, item: Scalar) -> Result<()> {
+        let k = self.read(count)?;
+        for _ in 0..(k.max(0.0) as usize) {
+            self.read(item)?;
+        }
+        Ok(())
+    }
 }
 
 struct AsciiBody<'a> {
@@ -436,7 +445,7 @@ fn check_caps(path: &Path, header: &Header, limits: &ReadLimits) -> Result<()> {
     };
     limits
         .check_mesh(count("vertex"), count("face"))
-        .map_err(|e| ObjectError::malformed(path, "header", e))
+        .map_err(|e| ObjectError::malformed(path, "header", e.to_string()))
 }
 
 /// How many records of `el` to reserve room for: the declared count, but never more than the body's
@@ -452,7 +461,34 @@ pub fn parse_ply(path: &Path, bytes: &[u8], policy: &ReadPolicy) -> Result<Mesh>
     let header = parse_header(path, bytes)?;
     let body_bytes = &bytes[header.body_start..];
     check_caps(path, &header, &policy.limits)?;
-    let mut body: Box<dyn Body> = match header.format {
+    let body = open_body(path, &header, body_bytes)?;
+    let layout = VertexLayout::of(path, &header)?;
+    let mut reader = MeshReader {
+        path,
+        body,
+        format: header.format,
+        body_len: body_bytes.len(),
+        layout,
+        mesh: Mesh::default(),
+        normals: Vec::new(),
+        colors: Vec::new(),
+        uvs: Vec::new(),
+        saw_face: false,
+    };
+    for el in &header.elements {
+        reader.read_element(el)?;
+    }
+    reader.body.finish()?;
+    reader.into_mesh(header.texture_file, policy)
+}
+
+/// The body reader for the header's format: ASCII lines (the body must be text) or binary bytes.
+fn open_body<'a>(
+    path: &'a Path,
+    header: &Header,
+    body_bytes: &'a [u8],
+) -> Result<Box<dyn Body + 'a>> {
+    Ok(match header.format {
         Format::Ascii => {
             let text = std::str::from_utf8(body_bytes).map_err(|e| {
                 ObjectError::malformed(
@@ -481,240 +517,312 @@ pub fn parse_ply(path: &Path, bytes: &[u8], policy: &ReadPolicy) -> Result<Mesh>
             big: header.format == Format::BinaryBig,
             what: String::new(),
         }),
-    };
+    })
+}
 
-    let vertex_el = header.elements.iter().find(|e| e.name == "vertex");
-    let Some(vertex_el) = vertex_el else {
-        return Err(ObjectError::malformed(
-            path,
-            "header",
-            "no `element vertex`",
-        ));
-    };
-    let has = |n: &str| vertex_el.props.iter().any(|p| p.name() == n);
-    for axis in ["x", "y", "z"] {
-        if !has(axis) {
+/// Which optional attributes the first `element vertex` declares, and the property names of its uv pair.
+struct VertexLayout {
+    normals: bool,
+    colors: bool,
+    uv: bool,
+    u_name: &'static str,
+    v_name: &'static str,
+}
+
+impl VertexLayout {
+    /// The layout of the header's first `element vertex`; an error when there is none or it lacks x, y or z.
+    fn of(path: &Path, header: &Header) -> Result<VertexLayout> {
+        let vertex_el = header.elements.iter().find(|e| e.name == "vertex");
+        let Some(vertex_el) = vertex_el else {
             return Err(ObjectError::malformed(
                 path,
                 "header",
-                format!("element vertex has no property `{axis}`"),
+                "no `element vertex`",
             ));
-        }
-    }
-    let has_normals = has("nx") && has("ny") && has("nz");
-    let has_colors = has("red") && has("green") && has("blue");
-    let (u_name, v_name) = if has("texture_u") && has("texture_v") {
-        ("texture_u", "texture_v")
-    } else if has("s") && has("t") {
-        ("s", "t")
-    } else {
-        ("u", "v")
-    };
-    let has_uv = has(u_name) && has(v_name);
-
-    let mut mesh = Mesh::default();
-    let mut normals = Vec::new();
-    let mut colors = Vec::new();
-    let mut uvs = Vec::new();
-    let mut saw_face = false;
-
-    for el in &header.elements {
-        match el.name.as_str() {
-            "vertex" => {
-                let mut slots = Vec::with_capacity(el.props.len());
-                for p in &el.props {
-                    let slot = match p {
-                        Property::List { name, .. } => {
-                            if ["x", "y", "z"].contains(&name.as_str()) {
-                                return Err(ObjectError::malformed(
-                                    path,
-                                    "header",
-                                    format!("vertex property `{name}` must be a scalar"),
-                                ));
-                            }
-                            VertexSlot::Skip
-                        }
-                        Property::Scalar { name, .. } => match name.as_str() {
-                            "x" => VertexSlot::Pos(0),
-                            "y" => VertexSlot::Pos(1),
-                            "z" => VertexSlot::Pos(2),
-                            "nx" if has_normals => VertexSlot::Normal(0),
-                            "ny" if has_normals => VertexSlot::Normal(1),
-                            "nz" if has_normals => VertexSlot::Normal(2),
-                            "red" if has_colors => VertexSlot::Color(0),
-                            "green" if has_colors => VertexSlot::Color(1),
-                            "blue" if has_colors => VertexSlot::Color(2),
-                            "alpha" if has_colors => VertexSlot::Color(3),
-                            n if has_uv && n == u_name => VertexSlot::Uv(0),
-                            n if has_uv && n == v_name => VertexSlot::Uv(1),
-                            _ => VertexSlot::Skip,
-                        },
-                    };
-                    slots.push(slot);
-                }
-                mesh.positions
-                    .reserve(reservation(el, header.format, body_bytes.len()));
-                for i in 0..el.count {
-                    body.begin("vertex", i)?;
-                    let mut p = [0.0f64; 3];
-                    let mut n = [0.0f64; 3];
-                    let mut c = [1.0f32; 4];
-                    let mut uv = [0.0f32; 2];
-                    for (prop, slot) in el.props.iter().zip(&slots) {
-                        match prop {
-                            Property::Scalar { ty, .. } => {
-                                let v = body.read(*ty)?;
-                                match *slot {
-                                    VertexSlot::Pos(a) => p[a] = v,
-                                    VertexSlot::Normal(a) => n[a] = v,
-                                    VertexSlot::Color(a) => {
-                                        c[a] = if ty.is_integer() {
-                                            (v / 255.0) as f32
-                                        } else {
-                                            v as f32
-                                        }
-                                    }
-                                    VertexSlot::Uv(a) => uv[a] = v as f32,
-                                    VertexSlot::Skip => {}
-                                }
-                            }
-                            Property::List { count, item, .. } => {
-                                let k = body.read(*count)?;
-                                for _ in 0..(k.max(0.0) as usize) {
-                                    body.read(*item)?;
-                                }
-                            }
-                        }
-                    }
-                    body.end()?;
-                    mesh.positions.push(DVec3::from_array(p));
-                    if has_normals {
-                        normals.push(DVec3::from_array(n));
-                    }
-                    if has_colors {
-                        colors.push(c);
-                    }
-                    if has_uv {
-                        uvs.push(uv);
-                    }
-                }
+        };
+        let has = |n: &str| vertex_el.props.iter().any(|p| p.name() == n);
+        for axis in ["x", "y", "z"] {
+            if !has(axis) {
+                return Err(ObjectError::malformed(
+                    path,
+                    "header",
+                    format!("element vertex has no property `{axis}`"),
+                ));
             }
-            "face" => {
-                saw_face = true;
-                let idx_prop = el
-                    .props
-                    .iter()
-                    .position(|p| {
-                        matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index")
-                    })
-                    .ok_or_else(|| {
-                        ObjectError::malformed(
-                            path,
-                            "header",
-                            "element face has no list property `vertex_indices`",
-                        )
-                    })?;
-                mesh.triangles
-                    .reserve(reservation(el, header.format, body_bytes.len()));
-                let mut poly: Vec<u32> = Vec::with_capacity(8);
-                for f in 0..el.count {
-                    body.begin("face", f)?;
-                    for (pi, prop) in el.props.iter().enumerate() {
-                        match prop {
-                            Property::Scalar { ty, .. } => {
-                                body.read(*ty)?;
-                            }
-                            Property::List { count, item, .. } => {
-                                let k = body.read(*count)?;
-                                if k < 0.0 {
-                                    return Err(ObjectError::malformed(
-                                        path,
-                                        format!("face {f}"),
-                                        format!("negative list length {k}"),
-                                    ));
-                                }
-                                let k = k as usize;
-                                if pi == idx_prop {
-                                    poly.clear();
-                                    for _ in 0..k {
-                                        let v = body.read(*item)?;
-                                        if v < 0.0 || v.fract() != 0.0 || v > u32::MAX as f64 {
-                                            return Err(ObjectError::malformed(
-                                                path,
-                                                format!("face {f}"),
-                                                format!("vertex index {v} is not a valid index"),
-                                            ));
-                                        }
-                                        poly.push(v as u32);
-                                    }
-                                } else {
-                                    for _ in 0..k {
-                                        body.read(*item)?;
-                                    }
-                                }
-                            }
-                        }
-                    }
-                    body.end()?;
-                    if poly.len() < 3 {
+        }
+        let (u_name, v_name) = if has("texture_u") && has("texture_v") {
+            ("texture_u", "texture_v")
+        } else if has("s") && has("t") {
+            ("s", "t")
+        } else {
+            ("u", "v")
+        };
+        Ok(VertexLayout {
+            normals: has("nx") && has("ny") && has("nz"),
+            colors: has("red") && has("green") && has("blue"),
+            uv: has(u_name) && has(v_name),
+            u_name,
+            v_name,
+        })
+    }
+
+    /// Where each property of vertex element `el` goes; an error when x, y or z is a list.
+    fn slots(&self, path: &Path, el: &Element) -> Result<Vec<VertexSlot>> {
+        let mut slots = Vec::with_capacity(el.props.len());
+        for p in &el.props {
+            let slot = match p {
+                Property::List { name, .. } => {
+                    if ["x", "y", "z"].contains(&name.as_str()) {
                         return Err(ObjectError::malformed(
                             path,
-                            format!("face {f}"),
-                            format!(
-                                "has {} vertices; a face needs at least 3 to be triangulated",
-                                poly.len()
-                            ),
+                            "header",
+                            format!("vertex property `{name}` must be a scalar"),
                         ));
                     }
-                    for j in 1..poly.len() - 1 {
-                        mesh.triangles.push([poly[0], poly[j], poly[j + 1]]);
-                    }
+                    VertexSlot::Skip
                 }
+                Property::Scalar { name, .. } => match name.as_str() {
+                    "x" => VertexSlot::Pos(0),
+                    "y" => VertexSlot::Pos(1),
+                    "z" => VertexSlot::Pos(2),
+                    "nx" if self.normals => VertexSlot::Normal(0),
+                    "ny" if self.normals => VertexSlot::Normal(1),
+                    "nz" if self.normals => VertexSlot::Normal(2),
+                    "red" if self.colors => VertexSlot::Color(0),
+                    "green" if self.colors => VertexSlot::Color(1),
+                    "blue" if self.colors => VertexSlot::Color(2),
+                    "alpha" if self.colors => VertexSlot::Color(3),
+                    n if self.uv && n == self.u_name => VertexSlot::Uv(0),
+                    n if self.uv && n == self.v_name => VertexSlot::Uv(1),
+                    _ => VertexSlot::Skip,
+                },
+            };
+            slots.push(slot);
+        }
+        Ok(slots)
+    }
+}
+
+/// The values of one vertex record (colour white and the rest zero where the file has none).
+struct VertexRecord {
+    position: [f64; 3],
+    normal: [f64; 3],
+    color: [f32; 4],
+    uv: [f32; 2],
+}
+
+/// Reads the body's elements in header order and collects them into a mesh.
+struct MeshReader<'a> {
+    path: &'a Path,
+    body: Box<dyn Body + 'a>,
+    format: Format,
+    body_len: usize,
+    layout: VertexLayout,
+    mesh: Mesh,
+    normals: Vec<DVec3>,
+    colors: Vec<[f32; 4]>,
+    uvs: Vec<[f32; 2]>,
+    saw_face: bool,
+}
+
+impl<'a> MeshReader<'a> {
+    /// Reads every record of `el`: vertices and faces into the mesh, other elements skipped.
+    fn read_element(&mut self, el: &Element) -> Result<()> {
+        match el.name.as_str() {
+            "vertex" => self.read_vertices(el),
+            "face" => self.read_faces(el),
+            _ => self.skip_records(el),
+        }
+    }
+
+    /// Reads the records of a vertex element: positions, and normals, colours and uvs where declared.
+    fn read_vertices(&mut self, el: &Element) -> Result<()> {
+        let slots = self.layout.slots(self.path, el)?;
+        self.mesh
+            .positions
+            .reserve(reservation(el, self.format, self.body_len));
+        for i in 0..el.count {
+            self.body.begin("vertex", i)?;
+            let v = self.read_vertex(el, &slots)?;
+            self.body.end()?;
+            self.mesh.positions.push(DVec3::from_array(v.position));
+            if self.layout.normals {
+                self.normals.push(DVec3::from_array(v.normal));
             }
-            other => {
-                for i in 0..el.count {
-                    body.begin(other, i)?;
-                    for prop in &el.props {
-                        match prop {
-                            Property::Scalar { ty, .. } => {
-                                body.read(*ty)?;
-                            }
-                            Property::List { count, item, .. } => {
-                                let k = body.read(*count)?;
-                                for _ in 0..(k.max(0.0) as usize) {
-                                    body.read(*item)?;
-                                }
+            if self.layout.colors {
+                self.colors.push(v.color);
+            }
+            if self.layout.uv {
+                self.uvs.push(v.uv);
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads the properties of one vertex record into their slots (integer colours scaled from 0..255).
+    fn read_vertex(&mut self, el: &Element, slots: &[VertexSlot]) -> Result<VertexRecord> {
+        let mut r = VertexRecord {
+            position: [0.0; 3],
+            normal: [0.0; 3],
+            color: [1.0; 4],
+            uv: [0.0; 2],
+        };
+        for (prop, slot) in el.props.iter().zip(slots) {
+            match prop {
+                Property::Scalar { ty, .. } => {
+                    let v = self.body.read(*ty)?;
+                    match *slot {
+                        VertexSlot::Pos(a) => r.position[a] = v,
+                        VertexSlot::Normal(a) => r.normal[a] = v,
+                        VertexSlot::Color(a) => {
+                            r.color[a] = if ty.is_integer() {
+                                (v / 255.0) as f32
+                            } else {
+                                v as f32
                             }
                         }
+                        VertexSlot::Uv(a) => r.uv[a] = v as f32,
+                        VertexSlot::Skip => {}
                     }
-                    body.end()?;
+                }
+                Property::List { count, item, .. } => self.body.skip_list(*count, *item)?,
+            }
+        }
+        Ok(r)
+    }
+
+    /// Reads the records of a face element, triangulating each polygon as a fan.
+    fn read_faces(&mut self, el: &Element) -> Result<()> {
+        self.saw_face = true;
+        let idx_prop = el
+            .props
+            .iter()
+            .position(|p| {
+                matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index")
+            })
+            .ok_or_else(|| {
+                ObjectError::malformed(
+                    self.path,
+                    "header",
+                    "element face has no list property `vertex_indices`",
+                )
+            })?;
+        self.mesh
+            .triangles
+            .reserve(reservation(el, self.format, self.body_len));
+        let mut poly: Vec<u32> = Vec::with_capacity(8);
+        for f in 0..el.count {
+            self.body.begin("face", f)?;
+            self.read_face(el, idx_prop, f, &mut poly)?;
+            self.body.end()?;
+            if poly.len() < 3 {
+                return Err(ObjectError::malformed(
+                    self.path,
+                    format!("face {f}"),
+                    format!(
+                        "has {} vertices; a face needs at least 3 to be triangulated",
+                        poly.len()
+                    ),
+                ));
+            }
+            for j in 1..poly.len() - 1 {
+                self.mesh.triangles.push([poly[0], poly[j], poly[j + 1]]);
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads the properties of face record `f`, its vertex indices (property `idx_prop`) into `poly`.
+    fn read_face(
+        &mut self,
+        el: &Element,
+        idx_prop: usize,
+        f: usize,
+        poly: &mut Vec<u32>,
+    ) -> Result<()> {
+        for (pi, prop) in el.props.iter().enumerate() {
+            match prop {
+                Property::Scalar { ty, .. } => {
+                    self.body.read(*ty)?;
+                }
+                Property::List { count, item, .. } => {
+                    let k = self.body.read(*count)?;
+                    if k < 0.0 {
+                        return Err(ObjectError::malformed(
+                            self.path,
+                            format!("face {f}"),
+                            format!("negative list length {k}"),
+                        ));
+                    }
+                    let k = k as usize;
+                    if pi == idx_prop {
+                        poly.clear();
+                        for _ in 0..k {
+                            let v = self.body.read(*item)?;
+                            if v < 0.0 || v.fract() != 0.0 || v > u32::MAX as f64 {
+                                return Err(ObjectError::malformed(
+                                    self.path,
+                                    format!("face {f}"),
+                                    format!("vertex index {v} is not a valid index"),
+                                ));
+                            }
+                            poly.push(v as u32);
+                        }
+                    } else {
+                        for _ in 0..k {
+                            self.body.read(*item)?;
+                        }
+                    }
                 }
             }
         }
+        Ok(())
     }
-    body.finish()?;
-    if !saw_face {
-        return Err(ObjectError::unusable(
-            path,
-            "no `element face`: a point cloud is not a mesh",
-        ));
+
+    /// Reads past every record of an element the mesh does not use.
+    fn skip_records(&mut self, el: &Element) -> Result<()> {
+        for i in 0..el.count {
+            self.body.begin(&el.name, i)?;
+            for prop in &el.props {
+                match prop {
+                    Property::Scalar { ty, .. } => {
+                        self.body.read(*ty)?;
+                    }
+                    Property::List { count, item, .. } => self.body.skip_list(*count, *item)?,
+                }
+            }
+            self.body.end()?;
+        }
+        Ok(())
     }
-    if has_normals {
-        mesh.normals = normals;
+
+    /// The finished mesh: refused without faces, optional attributes attached, the texture resolved.
+    fn into_mesh(self, texture_file: Option<String>, policy: &ReadPolicy) -> Result<Mesh> {
+        let path = self.path;
+        if !self.saw_face {
+            return Err(ObjectError::unusable(
+                path,
+                "no `element face`: a point cloud is not a mesh",
+            ));
+        }
+        let mut mesh = self.mesh;
+        if self.layout.normals {
+            mesh.normals = self.normals;
+        }
+        if self.layout.colors {
+            mesh.colors = Some(self.colors);
+        }
+        if self.layout.uv {
+            mesh.uvs = Some(self.uvs);
+        }
+        if let Some(tex) = texture_file {
+            let file = resolve_reference(path, &tex, policy.confine_references)
+                .map_err(|e| ObjectError::malformed(path, "comment TextureFile", e.to_string()))?;
+            mesh.texture = Some(file);
+        }
+        mesh.finish(path)?;
+        Ok(mesh)
     }
-    if has_colors {
-        mesh.colors = Some(colors);
-    }
-    if has_uv {
-        mesh.uvs = Some(uvs);
-    }
-    if let Some(tex) = header.texture_file {
-        let file = resolve_reference(path, &tex, policy.confine_references)
-            .map_err(|e| ObjectError::malformed(path, "comment TextureFile", e.to_string()))?;
-        mesh.texture = Some(file);
-    }
-    mesh.finish(path)?;
-    Ok(mesh)
 }
 
 /// Writes a mesh as binary little-endian PLY with BOP's property names (x y z nx ny nz red green blue alpha).
