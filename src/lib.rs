@@ -5,33 +5,51 @@
 //!
 //! ## Architecture
 //!
-//! One crate, layered; a layer uses only the layers below it:
+//! One crate, layered; a module uses only the modules below it (`util` is used by all):
 //!
 //! ```text
-//! cli (main.rs) ──> jobs (spec, render, demo, label, render-gt, preview, fixture, report: orchestration)
-//!                     ├──> dataset (BOP reader/writer, scene_gt_info, bop19 rule, label files, mask/depth files)
-//!                     ├──> scene   (convex hulls, stable poses, placement, views, lights, materials)
-//!                     ├──> render  (gpu/ = wgpu only: geometry and appearance passes; frames come back as
-//!                     │             CPU images; lighting inputs, environment maps, procedural textures)
-//!                     ├──> raytrace, report (BVH visibility, reference buffers; the accuracy report)
-//!                     ├──> labels  (visibility, symmetry, ppr, selection: pure functions)
-//!                     └──> objects (mesh I/O, normals, model info, built-ins, FPS, k-NN, PPR matrix, cards,
-//!                                reconstruction sets and their visible-part keypoints)
-//!                            └──> geometry (pose, camera, projection, sphere sampling, symmetry transforms)
-//! util (npz containers, PNG frames, image files, atomic writes, SIMD dispatch) is used by every layer.
-//! `scene` draws the plain lighting types of `render::lighting`; nothing in `render` depends on `scene`.
+//! main.rs ─> commands   one module per CLI command: its clap arguments and `run` (CommandError)
+//!            server     the HTTP layer: axum routes, status codes, OpenAPI (ApiError); no business logic
+//!             └─> service   serve's job system: validate once, queue, worker, uploads, reports (Service, Store)
+//!   commands, service ─> pipeline   a job from a ValidSpec to shard manifests (run_valid_job, PipelineError)
+//!                          └─> dataset   every output format: BOP files, ShardWriter, manifests, masks, depth
+//!                          └─> scene     scene sampling: hulls, stable poses, placement, views, lights
+//!                          └─> render    render::gpu (the only wgpu code: GpuRenderer) and CPU frames
+//!                          └─> raytrace, report   BVH visibility (MeshBvh) and the accuracy report
+//!                               └─> labels    the paper's label equations, pure functions (InstanceLabels)
+//!                               └─> objects   mesh importers and object cards (Mesh, ObjectCard)
+//!                                    └─> geometry  pose, camera, projection, symmetry (Pose, Camera)
+//! util: bounded readers, npz, image files, atomic writes, the one SIMD dispatch (Simd)
 //! ```
 //!
+//! The path of a job spec visits each module once, in layer order:
+//!
+//! 1. `POST /v1/jobs` ([`server`]) hands the body to [`service::Service::submit`], which parses and
+//!    validates it once into a [`pipeline::ValidSpec`] (camera resolved, plan made) and stores the spec's
+//!    canonical JSON next to what validation resolved; the CLI's `render` and `batch`
+//!    ([`commands::render`]) build the `ValidSpec` from a file instead.
+//! 2. The worker (or the command) calls [`pipeline::run_valid_job`]: [`pipeline::objects`] loads each
+//!    [`pipeline::objects::JobObject`] and hashes the inputs, [`pipeline::cards`] prepares the cards, and
+//!    then the stages run connected by a bounded channel — [`pipeline::sample_stage`] (scene from
+//!    `(seed, index)`), [`pipeline::render_stage`] on the GPU thread ([`pipeline::gpu_scene`] holds the
+//!    uploaded meshes under [`pipeline::gpu_scene::MeshKey`]s), [`pipeline::label_stage`] (encode + label)
+//!    on the worker pool.
+//! 3. [`dataset::shard_writer::ShardWriter`] writes each [`dataset::shard_writer::ImageRecord`], and
+//!    `finish` writes the shard's tar and its [`dataset::manifest::Manifest`] last.
+//!
 //! - [`geometry`] and [`labels`] are pure functions on plain data: no I/O, no globals. Each label equation
-//!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it implements.
+//!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it
+//!   implements.
 //! - Importers in [`objects`] produce a CPU [`objects::Mesh`] before anything else looks at it. An object's
 //!   origin is an [`objects::ObjectSource`]: one mesh ([`objects::MeshSource`], a CAD file or a built-in)
-//!   or a reconstruction set ([`objects::recon_set`], made ready by [`pipeline::recon`]: its visibility needs
-//!   the ray tracer, a layer above `objects`); layers above take an [`objects::ObjectCard`] plus the mesh
-//!   to draw for a pose.
-//! - Only [`render::gpu`] touches wgpu (shaders in `shaders/*.wgsl`); its device, pipelines and buffers are
-//!   created once, meshes are uploaded once per object, and every wait on the GPU is bounded.
-//! - Errors are `thiserror` enums that name the file and element (line, vertex, face, JSON path).
+//!   or a reconstruction set ([`objects::recon_set`], made ready by [`pipeline::recon`]: its visibility
+//!   needs the ray tracer, a layer above `objects`).
+//! - Only [`render::gpu`] touches wgpu (shaders in `shaders/*.wgsl`, uniform blocks as plain-old-data
+//!   structs in [`render::gpu::uniforms`] checked against the shaders); its device, pipelines and buffers
+//!   are created once, meshes are uploaded once per object, and every wait on the GPU is bounded.
+//! - Errors are `thiserror` enums, one per layer, that name the file and element (line, vertex, face,
+//!   JSON path, spec field, shard); the server maps them to status codes in one place
+//!   (`server::error`).
 //!
 //! Conventions (DESIGN section 3): millimetres; OpenCV camera axes; `x_c = R x_m + t`; pixel (i, j) covers
 //! `[i, i+1) x [j, j+1)` and a point's pixel is `(floor u, floor v)` — bop_toolkit's convention.

@@ -58,17 +58,28 @@ impl KeypointArgs {
     }
 }
 
+/// A `--recon` value that is not `ID=SET.json`.
+#[derive(Debug, thiserror::Error)]
+pub enum ReconArgError {
+    #[error("expected ID=SET.json, got `{0}`")]
+    NoEquals(String),
+    #[error("`{0}` is not an object id (expected ID=SET.json)")]
+    NotAnId(String),
+    #[error("expected ID=SET.json with ID >= 1, got `{0}`")]
+    Empty(String),
+}
+
 /// `--recon ID=SET.json`.
-pub fn parse_recon_arg(s: &str) -> std::result::Result<(u32, PathBuf), String> {
+pub fn parse_recon_arg(s: &str) -> std::result::Result<(u32, PathBuf), ReconArgError> {
     let (id, path) = s
         .split_once('=')
-        .ok_or_else(|| format!("expected ID=SET.json, got `{s}`"))?;
+        .ok_or_else(|| ReconArgError::NoEquals(s.to_string()))?;
     let id: u32 = id
         .trim()
         .parse()
-        .map_err(|_| format!("`{id}` is not an object id (expected ID=SET.json)"))?;
+        .map_err(|_| ReconArgError::NotAnId(id.to_string()))?;
     if id == 0 || path.is_empty() {
-        return Err(format!("expected ID=SET.json with ID >= 1, got `{s}`"));
+        return Err(ReconArgError::Empty(s.to_string()));
     }
     Ok((id, PathBuf::from(path)))
 }

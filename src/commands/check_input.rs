@@ -24,9 +24,29 @@ pub const KINDS: [&str; 12] = [
     "bundle",
 ];
 
+/// Why `check-input` refused a file: the reader's own error (each reader has its own type).
+pub type Refusal = Box<dyn std::error::Error + Send + Sync>;
+
+/// A refusal of `check-input` itself, before a reader runs.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckInputError {
+    #[error("{}: cannot read: {error}", path.display())]
+    Read {
+        path: std::path::PathBuf,
+        error: std::io::Error,
+    },
+    #[error("unknown kind `{0}` (expected one of {kinds})", kinds = KINDS.join(", "))]
+    UnknownKind(String),
+}
+
 /// Runs reader `kind` on `path` under `policy`; `Ok` holds a one-line summary, `Err` the reader's error.
-pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<String, String> {
-    let bytes = || read_regular(path).map_err(|e| format!("{}: cannot read: {e}", path.display()));
+pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<String, Refusal> {
+    let bytes = || {
+        read_regular(path).map_err(|error| CheckInputError::Read {
+            path: path.to_path_buf(),
+            error,
+        })
+    };
     match kind {
         "mesh" => crate::objects::source::load_mesh_file_with(path, policy)
             .map(|m| {
@@ -36,45 +56,49 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
                     m.triangles.len()
                 )
             })
-            .map_err(|e| e.to_string()),
+            .map_err(Refusal::from),
         "image" => crate::util::image_file::read_rgba_with(path, &policy.limits)
-            .map(|i| format!("image: {}x{}", i.width, i.height)),
+            .map(|i| format!("image: {}x{}", i.width, i.height))
+            .map_err(Refusal::from),
         "hdr" => crate::render::hdr_image::read_hdr(path)
-            .map(|m| format!("hdr: {}x{}", m.width, m.height)),
+            .map(|m| format!("hdr: {}x{}", m.width, m.height))
+            .map_err(Refusal::from),
         "exr" => crate::dataset::depth_exr::decode_depth_exr(&bytes()?)
-            .map(|(w, h, _)| format!("exr: {w}x{h}")),
+            .map(|(w, h, _)| format!("exr: {w}x{h}"))
+            .map_err(Refusal::from),
         "tar" => crate::util::upload_tar::read_bundle_tar(&bytes()?, 64)
             .map(|f| format!("tar: {} files", f.len()))
-            .map_err(|e| e.to_string()),
-        "npz" => crate::util::npz::read_npz(&bytes()?).map(|m| format!("npz: {} arrays", m.len())),
+            .map_err(Refusal::from),
+        "npz" => crate::util::npz::read_npz(&bytes()?)
+            .map(|m| format!("npz: {} arrays", m.len()))
+            .map_err(Refusal::from),
         // `from_json` validates as it reads.
         "spec" => crate::pipeline::spec::JobSpec::from_json(&bytes()?)
             .map(|spec| format!("spec: {} images", spec.counts.images))
-            .map_err(|e| e.to_string()),
+            .map_err(Refusal::from),
         "recon" => crate::objects::recon_set::load_recon_set_with(path, policy)
             .map(|s| format!("recon: {} views", s.views.len()))
-            .map_err(|e| e.to_string()),
+            .map_err(Refusal::from),
         "models-info" => crate::objects::model_info::read_models_info(path)
             .map(|m| format!("models_info: {} objects", m.len()))
-            .map_err(|e| e.to_string()),
+            .map_err(Refusal::from),
         "depth-png" => crate::dataset::depth_png::read_depth_png(path, 1.0)
-            .map(|d| format!("depth: {}x{}", d.width, d.height)),
+            .map(|d| format!("depth: {}x{}", d.width, d.height))
+            .map_err(Refusal::from),
         "mask-png" => crate::dataset::mask_png::read_mask_png(path)
-            .map(|m| format!("mask: {}x{}", m.width, m.height)),
+            .map(|m| format!("mask: {}x{}", m.width, m.height))
+            .map_err(Refusal::from),
         "bundle" => {
             // An upload as `serve` takes it: the tar's members stored and checked in a scratch folder.
-            let files = crate::util::upload_tar::read_bundle_tar(&bytes()?, 64)
-                .map_err(|e| e.to_string())?;
+            let files =
+                crate::util::upload_tar::read_bundle_tar(&bytes()?, 64).map_err(Refusal::from)?;
             let scratch = std::env::temp_dir().join(format!("vapo-check-{}", std::process::id()));
             let r = crate::objects::bundle::store_bundle(&scratch, &files, &policy.limits);
             let _ = std::fs::remove_dir_all(&scratch);
             r.map(|(id, mesh, _)| format!("bundle: {id} ({mesh})"))
-                .map_err(|e| e.to_string())
+                .map_err(Refusal::from)
         }
-        other => Err(format!(
-            "unknown kind `{other}` (expected one of {})",
-            KINDS.join(", ")
-        )),
+        other => Err(CheckInputError::UnknownKind(other.to_string()).into()),
     }
 }
 

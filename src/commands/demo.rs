@@ -10,7 +10,7 @@ use crate::report::canvas::RgbCanvas;
 use crate::report::contact_sheet::{contact_sheet, Tile};
 use crate::util::atomic::remove_path;
 use crate::util::image_file::read_rgba;
-use crate::util::npz::read_npz;
+use crate::util::npz::{read_npz, NpyError};
 use std::path::Path;
 
 /// The demo's job spec.
@@ -67,7 +67,7 @@ pub fn sheet_of(out: &Path, images: u64) -> Result<RgbCanvas> {
             kp.get(k)
                 .ok_or_else(|| CommandError::invalid(format!("{}: no `{k}`", kp_path.display())))
         };
-        let bad = |e: String| CommandError::invalid(format!("{}: {e}", kp_path.display()));
+        let bad = |e: NpyError| CommandError::invalid(format!("{}: {e}", kp_path.display()));
         let uv = arr("uv")?.to_f32().map_err(bad)?;
         let v_ex = arr("v_ex")?.to_u8().map_err(bad)?;
         let v_in = arr("v_in")?.to_u8().map_err(bad)?;

@@ -41,7 +41,7 @@ pub enum CommandError {
     },
     /// `check-input`: the reader refused the file (exit status 3).
     #[error("{0}")]
-    Refused(String),
+    Refused(crate::commands::check_input::Refusal),
     /// `label --keep-going`: this many scenes failed (each was reported).
     #[error("{0} scene(s) failed")]
     ScenesFailed(usize),

@@ -91,11 +91,21 @@ pub struct LabelSummary {
 
 /// A failure of `label` with the path it concerns.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct LabelError(pub String);
+pub enum LabelError {
+    /// A file or folder of the dataset that cannot be used: `path: what is wrong with it`.
+    #[error("{}: {message}", path.display())]
+    File { path: PathBuf, message: String },
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::bop::BopError),
+    #[error(transparent)]
+    Object(#[from] crate::objects::ObjectError),
+}
 
 fn err(path: &Path, msg: impl std::fmt::Display) -> LabelError {
-    LabelError(format!("{}: {msg}", path.display()))
+    LabelError::File {
+        path: path.to_path_buf(),
+        message: msg.to_string(),
+    }
 }
 
 /// Loads the card of `obj_id` from `ROOT/models_kp`, or prepares it when missing or stale (other N/k/c,
@@ -110,7 +120,7 @@ fn card_for(
 ) -> Result<(ObjectCard, bool), LabelError> {
     let cards = root.join("models_kp");
     if let Some(set_path) = recon {
-        return recon_card(&cards, obj_id, params, set_path).map_err(|e| LabelError(e.to_string()));
+        return recon_card(&cards, obj_id, params, set_path).map_err(LabelError::from);
     }
     let models_dir = root.join("models");
     let mesh = models.get(&obj_id).ok_or_else(|| {
@@ -155,7 +165,7 @@ fn card_for(
         params,
         &cards,
     )
-    .map_err(|e| LabelError(e.to_string()))?;
+    .map_err(LabelError::from)?;
     Ok((card, true))
 }
 
@@ -180,8 +190,8 @@ fn label_scene(
     let params = &opts.labels;
     let gt_path = scene_dir.join("scene_gt.json");
     let cam_path = scene_dir.join("scene_camera.json");
-    let gt = read_scene_gt(&gt_path).map_err(|e| LabelError(e.to_string()))?;
-    let cams = read_scene_camera(&cam_path).map_err(|e| LabelError(e.to_string()))?;
+    let gt = read_scene_gt(&gt_path).map_err(LabelError::from)?;
+    let cams = read_scene_camera(&cam_path).map_err(LabelError::from)?;
     let images: Vec<(&u32, &Vec<crate::dataset::bop::GtInstance>)> = gt.iter().collect();
     let results: Vec<Result<ImageOutput, LabelError>> = images
         .par_iter()
@@ -312,29 +322,27 @@ fn commit_scene(scene_dir: &Path, out: &SceneOutput) -> Result<(), LabelError> {
 /// Runs `label` over a split.
 pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
     let start = std::time::Instant::now();
-    opts.card
-        .validate()
-        .map_err(|e| LabelError(e.to_string()))?;
+    opts.card.validate().map_err(LabelError::from)?;
     let root = &opts.root;
-    let split_dir = split_folder(root, &opts.split).map_err(LabelError)?;
+    let split_dir = split_folder(root, &opts.split).map_err(LabelError::from)?;
     let models_dir = root.join("models");
-    let models = list_models(&models_dir).map_err(|e| LabelError(e.to_string()))?;
+    let models = list_models(&models_dir).map_err(LabelError::from)?;
     let info_path = models_dir.join("models_info.json");
     let infos = if info_path.exists() {
-        read_models_info(&info_path).map_err(|e| LabelError(e.to_string()))?
+        read_models_info(&info_path).map_err(LabelError::from)?
     } else {
         BTreeMap::new()
     };
     let dataset_camera = {
         let p = root.join("camera.json");
         if p.exists() {
-            let c = read_dataset_camera(&p).map_err(|e| LabelError(e.to_string()))?;
+            let c = read_dataset_camera(&p).map_err(LabelError::from)?;
             Some((c.width, c.height))
         } else {
             None
         }
     };
-    let scenes = list_scenes(&split_dir).map_err(|e| LabelError(e.to_string()))?;
+    let scenes = list_scenes(&split_dir).map_err(LabelError::from)?;
     if scenes.is_empty() {
         return Err(err(&split_dir, "has no scene folders (000000-style names)"));
     }
@@ -354,7 +362,7 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
                 scene_ok.push((*id, dir.clone()));
             }
             Err(e) if opts.keep_going => summary.errors.push(e.to_string()),
-            Err(e) => return Err(LabelError(e.to_string())),
+            Err(e) => return Err(e.into()),
         }
     }
     if let Some(id) = opts.recon.keys().find(|id| !used.contains(id)) {
@@ -383,7 +391,7 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
                     format!("has no obj_{id:06}.ply, needed by --visibility raytraced"),
                 )
             })?;
-            let mesh = load_mesh_file(path).map_err(|e| LabelError(e.to_string()))?;
+            let mesh = load_mesh_file(path).map_err(LabelError::from)?;
             Some(MeshBvh::new(&mesh.positions, &mesh.triangles))
         } else {
             None
@@ -410,7 +418,7 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
                 summary.instances += out.instances;
                 summary.fallbacks += out.fallbacks;
             }
-            Err(e) if opts.keep_going => summary.errors.push(e.0),
+            Err(e) if opts.keep_going => summary.errors.push(e.to_string()),
             Err(e) => {
                 bar.abandon();
                 return Err(e);

@@ -8,7 +8,7 @@ use crate::dataset::mask_png::read_mask_png;
 use crate::report::canvas::RgbCanvas;
 use crate::report::preview::{draw_preview, PreviewColour, PreviewInstance};
 use crate::util::image_file::read_rgba;
-use crate::util::npz::read_npz;
+use crate::util::npz::{read_npz, NpyError};
 use std::path::{Path, PathBuf};
 
 /// Options of `preview`.
@@ -83,7 +83,7 @@ pub fn write_preview(opts: &PreviewOptions) -> Result<usize> {
         kp.get(name)
             .ok_or_else(|| bad(format!("no array `{name}`")))
     };
-    let conv = |name: &'static str| move |e: String| bad(format!("`{name}`: {e}"));
+    let conv = |name: &'static str| move |e: NpyError| bad(format!("`{name}`: {e}"));
     let v_ex = get("v_ex")?.to_u8().map_err(conv("v_ex"))?;
     let v_in = get("v_in")?.to_u8().map_err(conv("v_in"))?;
     let uv_arr = get("uv")?;

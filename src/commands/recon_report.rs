@@ -16,8 +16,18 @@ use std::path::Path;
 
 /// A failure of `report recon`, naming the file.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct ReconReportError(pub String);
+pub enum ReconReportError {
+    /// A mesh (CAD or reconstruction) with no surface to sample: `file: what has no area`.
+    #[error("{file}: {what} has no area")]
+    NoArea { file: String, what: String },
+    #[error(transparent)]
+    Object(#[from] crate::objects::ObjectError),
+    #[error("{}: {error}", path.display())]
+    Io {
+        path: std::path::PathBuf,
+        error: std::io::Error,
+    },
+}
 
 /// The seed of the surface samples (fixed: the report is reproducible).
 pub const SAMPLE_SEED: u64 = 0x7ec0;
@@ -33,14 +43,15 @@ pub fn chamfer_report(
     let diameter = exact_diameter(&cad.positions);
     let cad_samples = area_uniform_samples(cad, CHAMFER_SAMPLES, SAMPLE_SEED);
     if cad_samples.is_empty() || diameter.is_nan() || diameter <= 0.0 {
-        return Err(ReconReportError(format!(
-            "{cad_label}: the CAD mesh has no area"
-        )));
+        return Err(ReconReportError::NoArea {
+            file: cad_label.to_string(),
+            what: "the CAD mesh".into(),
+        });
     }
     let entry = |name: String, mesh: &Mesh, file: String, seed: u64| {
         let s = area_uniform_samples(mesh, CHAMFER_SAMPLES, seed);
         if s.is_empty() {
-            return Err(ReconReportError(format!("{file}: {name} has no area")));
+            return Err(ReconReportError::NoArea { file, what: name });
         }
         let c = chamfer_distance(&s, &cad_samples);
         Ok(ChamferEntry {
@@ -106,9 +117,8 @@ pub fn recon_report(
     name: Option<&str>,
     out: &Path,
 ) -> Result<ReconReport, ReconReportError> {
-    let e = |x: crate::objects::ObjectError| ReconReportError(x.to_string());
-    let recon = ReconObject::new(load_recon_set(set).map_err(e)?).map_err(e)?;
-    let cad_mesh = load_mesh_file(cad).map_err(e)?;
+    let recon = ReconObject::new(load_recon_set(set)?)?;
+    let cad_mesh = load_mesh_file(cad)?;
     let object = name.map(str::to_string).unwrap_or_else(|| {
         set.file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -121,7 +131,10 @@ pub fn recon_report(
         &set.display().to_string(),
         &cad.display().to_string(),
     )?;
-    let io = |p: &Path, x: std::io::Error| ReconReportError(format!("{}: {x}", p.display()));
+    let io = |p: &Path, error| ReconReportError::Io {
+        path: p.to_path_buf(),
+        error,
+    };
     std::fs::create_dir_all(out).map_err(|x| io(out, x))?;
     let json = out.join("report_recon.json");
     let text = serde_json::to_string_pretty(&report).expect("plain data") + "\n";

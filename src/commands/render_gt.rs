@@ -29,6 +29,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 /// How `mask_visib` is decided when a scene has depth images.
@@ -80,11 +81,25 @@ pub struct RenderGtSummary {
 
 /// A failure of `render-gt`, naming the file or scene it concerns.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct RenderGtError(pub String);
+pub enum RenderGtError {
+    /// A file or folder of the dataset that cannot be used: `path: what is wrong with it`.
+    #[error("{}: {message}", path.display())]
+    File { path: PathBuf, message: String },
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::bop::BopError),
+    #[error(transparent)]
+    Object(#[from] crate::objects::ObjectError),
+    #[error(transparent)]
+    Gpu(#[from] crate::render::gpu::GpuError),
+    #[error(transparent)]
+    Label(#[from] crate::commands::label::LabelError),
+}
 
 fn err(path: &Path, msg: impl std::fmt::Display) -> RenderGtError {
-    RenderGtError(format!("{}: {msg}", path.display()))
+    RenderGtError::File {
+        path: path.to_path_buf(),
+        message: msg.to_string(),
+    }
 }
 
 /// The files of a scene that `render-gt` writes.
@@ -93,7 +108,7 @@ const OUTPUTS: [&str; 4] = ["mask", "mask_visib", "scene_gt_info.json", "depth_r
 /// Runs `render-gt` over a split.
 pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtError> {
     let root = &opts.root;
-    let split_dir = split_folder(root, &opts.split).map_err(RenderGtError)?;
+    let split_dir = split_folder(root, &opts.split).map_err(RenderGtError::from)?;
     let cam_path = root.join("camera.json");
     if !cam_path.exists() {
         return Err(err(
@@ -101,9 +116,8 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
             "missing: render-gt needs the dataset's camera.json for the image size",
         ));
     }
-    let dataset_camera =
-        read_dataset_camera(&cam_path).map_err(|e| RenderGtError(e.to_string()))?;
-    let scenes = list_scenes(&split_dir).map_err(|e| RenderGtError(e.to_string()))?;
+    let dataset_camera = read_dataset_camera(&cam_path).map_err(RenderGtError::from)?;
+    let scenes = list_scenes(&split_dir).map_err(RenderGtError::from)?;
     if scenes.is_empty() {
         return Err(err(&split_dir, "has no scene folders (000000-style names)"));
     }
@@ -124,10 +138,9 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
     let mut gts = Vec::new();
     let mut used = BTreeSet::new();
     for (id, dir) in &scenes {
-        let gt =
-            read_scene_gt(&dir.join("scene_gt.json")).map_err(|e| RenderGtError(e.to_string()))?;
-        let cams = read_scene_camera(&dir.join("scene_camera.json"))
-            .map_err(|e| RenderGtError(e.to_string()))?;
+        let gt = read_scene_gt(&dir.join("scene_gt.json")).map_err(RenderGtError::from)?;
+        let cams =
+            read_scene_camera(&dir.join("scene_camera.json")).map_err(RenderGtError::from)?;
         for im in gt.keys() {
             if !cams.contains_key(im) {
                 return Err(err(
@@ -140,7 +153,7 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
         gts.push((*id, dir.clone(), gt, cams));
     }
     let models_dir = root.join("models");
-    let models = list_models(&models_dir).map_err(|e| RenderGtError(e.to_string()))?;
+    let models = list_models(&models_dir).map_err(RenderGtError::from)?;
     let meshes: Vec<_> = used
         .iter()
         .collect::<Vec<_>>()
@@ -154,13 +167,13 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
             })?;
             load_mesh_file(path)
                 .map(|m| (id, m))
-                .map_err(|e| RenderGtError(e.to_string()))
+                .map_err(RenderGtError::from)
         })
         .collect::<Result<_, _>>()?;
-    let mut gpu = GpuRenderer::new().map_err(|e| RenderGtError(e.to_string()))?;
+    let mut gpu = GpuRenderer::new().map_err(RenderGtError::from)?;
     for (id, m) in &meshes {
         gpu.upload_mesh(*id as u64, &m.positions, &m.triangles)
-            .map_err(|e| RenderGtError(e.to_string()))?;
+            .map_err(RenderGtError::from)?;
     }
     drop(meshes);
 
@@ -196,7 +209,7 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
     bar.finish_and_clear();
     summary.render_seconds = t0.elapsed().as_secs_f64();
     if let Some(l) = &opts.labels {
-        summary.labels = Some(label_dataset(l).map_err(|e| RenderGtError(e.0))?);
+        summary.labels = Some(label_dataset(l)?);
     }
     Ok(summary)
 }
@@ -232,183 +245,271 @@ fn render_scene(
     opts: &RenderGtOptions,
     bar: &ProgressBar,
 ) -> Result<(usize, usize, usize, usize), RenderGtError> {
+    let tmp = make_temp_folder(dir, opts.write_depth.is_some())?;
+    let cleanup = |e: RenderGtError| {
+        let _ = std::fs::remove_dir_all(&tmp);
+        e
+    };
+    let writer = SceneWriter {
+        tmp: &tmp,
+        infos: Mutex::new(BTreeMap::new()),
+        with_depth: AtomicUsize::new(0),
+        overflow: AtomicUsize::new(0),
+        bar,
+    };
+    let workers = rayon::current_num_threads().max(1);
+    let scene = SceneInput {
+        dir,
+        gt,
+        cams,
+        dataset_camera,
+        opts,
+    };
+    let mut instances = 0;
+    let render_result = produce_consume(
+        workers,
+        2,
+        |send| render_images(gpu, &scene, send, &mut instances),
+        |job| encode_image(job, dir, opts).and_then(|e| writer.write(e)),
+    );
+    if let Err(e) = render_result {
+        return Err(cleanup(e));
+    }
+    let with_depth = writer.with_depth.load(Ordering::Relaxed);
+    let overflow = writer.overflow.load(Ordering::Relaxed);
+    let infos = writer.infos.into_inner().expect("not poisoned");
+    let info_path = tmp.join("scene_gt_info.json");
+    std::fs::write(&info_path, scene_json(&infos)).map_err(|e| cleanup(err(&info_path, e)))?;
+    move_into_place(&tmp, dir, opts.overwrite).map_err(cleanup)?;
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok((gt.len(), instances, with_depth, overflow))
+}
+
+/// Creates a scene's fresh temporary output folder `dir/.render-gt-tmp-<pid>/` with `mask/`,
+/// `mask_visib/` and, with `depth`, `depth_rendered/`.
+fn make_temp_folder(dir: &Path, depth: bool) -> Result<PathBuf, RenderGtError> {
     let tmp = dir.join(format!(".render-gt-tmp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     let mut subs = vec!["mask", "mask_visib"];
-    if opts.write_depth.is_some() {
+    if depth {
         subs.push("depth_rendered");
     }
     for sub in subs {
         std::fs::create_dir_all(tmp.join(sub)).map_err(|e| err(&tmp, e))?;
     }
-    let cleanup = |e: RenderGtError| {
-        let _ = std::fs::remove_dir_all(&tmp);
-        e
-    };
-    let infos: Mutex<BTreeMap<u32, Vec<GtInfo>>> = Mutex::new(BTreeMap::new());
-    let with_depth = std::sync::atomic::AtomicUsize::new(0);
-    let overflow = std::sync::atomic::AtomicUsize::new(0);
-    let workers = rayon::current_num_threads().max(1);
-    let encode = |job: RenderedImage| -> Result<EncodedImage, RenderGtError> {
-        let RenderedImage {
+    Ok(tmp)
+}
+
+/// One scene to render: its folder, ground truth and image cameras, and the options of the run.
+struct SceneInput<'a> {
+    dir: &'a Path,
+    gt: &'a BTreeMap<u32, Vec<crate::dataset::bop::GtInstance>>,
+    cams: &'a BTreeMap<u32, crate::dataset::bop::ImageCamera>,
+    dataset_camera: &'a DatasetCamera,
+    opts: &'a RenderGtOptions,
+}
+
+/// Renders the images of a scene in order and hands each to `send` (stopping when it refuses one),
+/// counting the instances drawn into `instances`.
+fn render_images(
+    gpu: &mut GpuRenderer,
+    scene: &SceneInput,
+    send: &mut dyn FnMut(RenderedImage) -> bool,
+    instances: &mut usize,
+) -> Result<(), RenderGtError> {
+    let dir = scene.dir;
+    for (&im_id, insts) in scene.gt {
+        let cam = &scene.cams[&im_id];
+        let camera = Camera::from_k(
+            &cam.cam_K,
+            scene.dataset_camera.width,
+            scene.dataset_camera.height,
+        );
+        let real = read_real_depth(scene, im_id, cam.depth_scale, &camera)?;
+        let draws: Vec<DrawInstance> = insts
+            .iter()
+            .map(|g| DrawInstance {
+                mesh: g.obj_id as u64,
+                pose: g.pose(),
+            })
+            .collect();
+        *instances += draws.len();
+        let frame = gpu
+            .render_geometry(
+                &camera,
+                &draws,
+                GeometryOptions {
+                    instance_depth: real.is_some(),
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;
+        let job = RenderedImage {
             im_id,
             frame,
             camera,
             real,
-            depth_scale,
-        } = job;
-        let rule = match (&real, opts.depth_rule) {
-            (Some(d), DepthRule::Bop19 { delta_mm }) => VisibilityRule::Bop19 {
-                depth_mm: d,
-                delta_mm,
-            },
-            _ => VisibilityRule::IdBuffer,
+            depth_scale: cam.depth_scale,
         };
-        let valid = |p: usize| match &real {
-            Some(d) => d[p] > 0.0,
-            None => frame.depth[p] > 0.0,
-        };
-        let g = frame_gt(&frame, &camera, rule, &valid)
-            .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;
-        Ok(EncodedImage {
-            im_id,
-            masks: g
-                .masks
-                .iter()
-                .map(|m| encode_gray_png(camera.width, camera.height, m))
-                .collect(),
-            masks_visib: g
-                .masks_visib
-                .iter()
-                .map(|m| encode_gray_png(camera.width, camera.height, m))
-                .collect(),
-            info: g.gt_info,
-            with_depth: matches!(rule, VisibilityRule::Bop19 { .. }),
-            depth: opts.write_depth.map(|kind| match kind {
-                DepthOutput::Png => {
-                    let (bytes, over) =
-                        encode_depth_png(camera.width, camera.height, &frame.depth, depth_scale);
-                    (format!("{im_id:06}.png"), bytes, over)
-                }
-                DepthOutput::Exr => (
-                    format!("{im_id:06}.exr"),
-                    encode_depth_exr(camera.width, camera.height, &frame.depth),
-                    0,
-                ),
-            }),
-        })
+        if !send(job) {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// The measured depth (mm) of image `im_id` from `depth/{im:06}.png` (scaled by `depth_scale`), unless
+/// depth is ignored or there is no such file; its size must be the camera's.
+fn read_real_depth(
+    scene: &SceneInput,
+    im_id: u32,
+    depth_scale: f64,
+    camera: &Camera,
+) -> Result<Option<Vec<f32>>, RenderGtError> {
+    let depth_path = scene.dir.join("depth").join(format!("{im_id:06}.png"));
+    if scene.opts.depth_rule == DepthRule::Ignore || !depth_path.exists() {
+        return Ok(None);
+    }
+    let d = read_depth_png(&depth_path, depth_scale).map_err(|e| err(&depth_path, e))?;
+    if (d.width, d.height) != (camera.width, camera.height) {
+        return Err(err(
+            &depth_path,
+            format!(
+                "is {}x{}, camera.json says {}x{}",
+                d.width, d.height, camera.width, camera.height
+            ),
+        ));
+    }
+    Ok(Some(d.mm))
+}
+
+/// Computes an image's masks, visible masks and gt_info (bop19 rule where it has real depth and the
+/// rule asks for it) and encodes them, with the rendered depth if `opts` asks for it.
+fn encode_image(
+    job: RenderedImage,
+    dir: &Path,
+    opts: &RenderGtOptions,
+) -> Result<EncodedImage, RenderGtError> {
+    let RenderedImage {
+        im_id,
+        frame,
+        camera,
+        real,
+        depth_scale,
+    } = job;
+    let rule = match (&real, opts.depth_rule) {
+        (Some(d), DepthRule::Bop19 { delta_mm }) => VisibilityRule::Bop19 {
+            depth_mm: d,
+            delta_mm,
+        },
+        _ => VisibilityRule::IdBuffer,
     };
-    let write = |e: EncodedImage| -> Result<(), RenderGtError> {
+    let valid = |p: usize| match &real {
+        Some(d) => d[p] > 0.0,
+        None => frame.depth[p] > 0.0,
+    };
+    let g = frame_gt(&frame, &camera, rule, &valid)
+        .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;
+    Ok(EncodedImage {
+        im_id,
+        masks: g
+            .masks
+            .iter()
+            .map(|m| encode_gray_png(camera.width, camera.height, m))
+            .collect(),
+        masks_visib: g
+            .masks_visib
+            .iter()
+            .map(|m| encode_gray_png(camera.width, camera.height, m))
+            .collect(),
+        info: g.gt_info,
+        with_depth: matches!(rule, VisibilityRule::Bop19 { .. }),
+        depth: opts
+            .write_depth
+            .map(|kind| encode_rendered_depth(kind, im_id, &camera, &frame.depth, depth_scale)),
+    })
+}
+
+/// The rendered depth file of image `im_id` as (name, bytes, values that overflowed the 16-bit PNG).
+fn encode_rendered_depth(
+    kind: DepthOutput,
+    im_id: u32,
+    camera: &Camera,
+    depth: &[f32],
+    depth_scale: f64,
+) -> (String, Vec<u8>, usize) {
+    match kind {
+        DepthOutput::Png => {
+            let (bytes, over) = encode_depth_png(camera.width, camera.height, depth, depth_scale);
+            (format!("{im_id:06}.png"), bytes, over)
+        }
+        DepthOutput::Exr => (
+            format!("{im_id:06}.exr"),
+            encode_depth_exr(camera.width, camera.height, depth),
+            0,
+        ),
+    }
+}
+
+/// Writes encoded images into a scene's temporary folder and collects their gt_info and counts.
+struct SceneWriter<'a> {
+    tmp: &'a Path,
+    infos: Mutex<BTreeMap<u32, Vec<GtInfo>>>,
+    /// Images whose `mask_visib` came from the bop19 rule.
+    with_depth: AtomicUsize,
+    /// Rendered depth values that did not fit the 16-bit PNG.
+    overflow: AtomicUsize,
+    bar: &'a ProgressBar,
+}
+
+impl SceneWriter<'_> {
+    /// Writes one image's masks and rendered depth, records its gt_info and advances the progress bar.
+    fn write(&self, e: EncodedImage) -> Result<(), RenderGtError> {
         for (kind, files) in [("mask", &e.masks), ("mask_visib", &e.masks_visib)] {
             for (gt_id, bytes) in files.iter().enumerate() {
-                let p = tmp
+                let p = self
+                    .tmp
                     .join(kind)
                     .join(format!("{:06}_{gt_id:06}.png", e.im_id));
                 std::fs::write(&p, bytes).map_err(|x| err(&p, x))?;
             }
         }
         if let Some((name, bytes, over)) = &e.depth {
-            let p = tmp.join("depth_rendered").join(name);
+            let p = self.tmp.join("depth_rendered").join(name);
             std::fs::write(&p, bytes).map_err(|x| err(&p, x))?;
-            overflow.fetch_add(*over, std::sync::atomic::Ordering::Relaxed);
+            self.overflow.fetch_add(*over, Ordering::Relaxed);
         }
         if e.with_depth {
-            with_depth.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            self.with_depth.fetch_add(1, Ordering::Relaxed);
         }
-        infos.lock().expect("not poisoned").insert(e.im_id, e.info);
-        bar.inc(1);
+        self.infos
+            .lock()
+            .expect("not poisoned")
+            .insert(e.im_id, e.info);
+        self.bar.inc(1);
         Ok(())
-    };
-    let mut instances = 0;
-    let render_result = produce_consume(
-        workers,
-        2,
-        |send| {
-            (|| {
-                for (&im_id, insts) in gt {
-                    let cam = &cams[&im_id];
-                    let camera =
-                        Camera::from_k(&cam.cam_K, dataset_camera.width, dataset_camera.height);
-                    let depth_path = dir.join("depth").join(format!("{im_id:06}.png"));
-                    let real = if opts.depth_rule != DepthRule::Ignore && depth_path.exists() {
-                        let d = read_depth_png(&depth_path, cam.depth_scale)
-                            .map_err(|e| err(&depth_path, e))?;
-                        if (d.width, d.height) != (camera.width, camera.height) {
-                            return Err(err(
-                                &depth_path,
-                                format!(
-                                    "is {}x{}, camera.json says {}x{}",
-                                    d.width, d.height, camera.width, camera.height
-                                ),
-                            ));
-                        }
-                        Some(d.mm)
-                    } else {
-                        None
-                    };
-                    let draws: Vec<DrawInstance> = insts
-                        .iter()
-                        .map(|g| DrawInstance {
-                            mesh: g.obj_id as u64,
-                            pose: g.pose(),
-                        })
-                        .collect();
-                    instances += draws.len();
-                    let frame = gpu
-                        .render_geometry(
-                            &camera,
-                            &draws,
-                            GeometryOptions {
-                                instance_depth: real.is_some(),
-                                ..Default::default()
-                            },
-                        )
-                        .map_err(|e| err(dir, format!("image {im_id}: {e}")))?;
-                    let job = RenderedImage {
-                        im_id,
-                        frame,
-                        camera,
-                        real,
-                        depth_scale: cam.depth_scale,
-                    };
-                    if !send(job) {
-                        break;
-                    }
-                }
-                Ok(())
-            })()
-        },
-        |job| encode(job).and_then(write),
-    );
-    if let Err(e) = render_result {
-        return Err(cleanup(e));
     }
-    let infos = infos.into_inner().expect("not poisoned");
-    let info_path = tmp.join("scene_gt_info.json");
-    std::fs::write(&info_path, scene_json(&infos)).map_err(|e| cleanup(err(&info_path, e)))?;
-    // Move into place (replacing old outputs only with --overwrite, checked before anything was written).
+}
+
+/// Moves a scene's finished outputs from `tmp` into `dir` (replacing old outputs only with `overwrite`,
+/// checked before anything was written).
+fn move_into_place(tmp: &Path, dir: &Path, overwrite: bool) -> Result<(), RenderGtError> {
     for name in OUTPUTS {
         let target = dir.join(name);
         if !tmp.join(name).exists() {
             continue;
         }
-        if opts.overwrite && target.exists() {
+        if overwrite && target.exists() {
             let removed = if target.is_dir() {
                 std::fs::remove_dir_all(&target)
             } else {
                 std::fs::remove_file(&target)
             };
-            removed.map_err(|e| cleanup(err(&target, e)))?;
+            removed.map_err(|e| err(&target, e))?;
         }
-        std::fs::rename(tmp.join(name), &target).map_err(|e| cleanup(err(&target, e)))?;
+        std::fs::rename(tmp.join(name), &target).map_err(|e| err(&target, e))?;
     }
-    let _ = std::fs::remove_dir_all(&tmp);
-    Ok((
-        gt.len(),
-        instances,
-        with_depth.load(std::sync::atomic::Ordering::Relaxed),
-        overflow.load(std::sync::atomic::Ordering::Relaxed),
-    ))
+    Ok(())
 }
 
 /// `--write-depth` on the command line.

@@ -6,15 +6,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The folder of split `split` under dataset `root`, or why it cannot be used.
-pub fn split_folder(root: &Path, split: &str) -> Result<PathBuf, String> {
+pub fn split_folder(root: &Path, split: &str) -> Result<PathBuf, BopError> {
     let dir = root.join(split);
     if dir.is_dir() {
         Ok(dir)
     } else {
-        Err(format!(
-            "{}: is not a folder: no split `{split}` in this dataset",
-            dir.display()
-        ))
+        Err(BopError::NoSplit {
+            path: dir,
+            split: split.to_string(),
+        })
     }
 }
 
@@ -27,6 +27,9 @@ pub enum BopError {
         path: PathBuf,
         error: std::io::Error,
     },
+    /// `path` (the split's folder under the dataset root) is not a folder.
+    #[error("{path}: is not a folder: no split `{split}` in this dataset")]
+    NoSplit { path: PathBuf, split: String },
     #[error("{path}: {location}: {message}")]
     Malformed {
         path: PathBuf,

@@ -3,7 +3,55 @@
 //! of exactly what the writer writes (for round trips); full readers (the `OpenEXR` Python package,
 //! OpenImageIO) read it as any EXR.
 
+use crate::util::read_limits::LimitError;
+
 const MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
+
+/// Why bytes are not a depth EXR of the layout [`encode_depth_exr`] writes.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ExrError {
+    #[error("not an OpenEXR file (bad magic number)")]
+    BadMagic,
+    /// An attribute name or type runs past the end of the bytes.
+    #[error("truncated header")]
+    TruncatedHeader,
+    /// A 4-byte integer at byte offset `at` lies past the end of the bytes.
+    #[error("truncated")]
+    Truncated { at: usize },
+    #[error("attribute {attribute}: negative size")]
+    NegativeSize { attribute: String },
+    /// The value of `attribute` runs past the end of the bytes.
+    #[error("truncated attribute")]
+    TruncatedAttribute { attribute: String },
+    #[error("expected one channel named Z")]
+    Channels,
+    #[error("compressed EXR not supported")]
+    Compressed,
+    #[error("dataWindow must hold four integers")]
+    DataWindowLength,
+    #[error("dataWindow is empty ({width}x{height})")]
+    EmptyDataWindow { width: i64, height: i64 },
+    /// The data window is beyond the process's read limits.
+    #[error(transparent)]
+    Limit(#[from] LimitError),
+    #[error("no dataWindow")]
+    NoDataWindow,
+    /// The data window needs more bytes than the file has after its header.
+    #[error(
+        "the dataWindow ({width}x{height}) needs {need} bytes of pixel data, the file has {have}"
+    )]
+    DeclaredSize {
+        width: u32,
+        height: u32,
+        need: u64,
+        have: u64,
+    },
+    #[error("scanline {row}: unexpected block header")]
+    BlockHeader { row: i32 },
+    /// Scanline `row`'s pixels run past the end of the bytes.
+    #[error("truncated pixels")]
+    TruncatedPixels { row: i32 },
+}
 
 fn attribute(out: &mut Vec<u8>, name: &str, kind: &str, value: &[u8]) {
     out.extend_from_slice(name.as_bytes());
@@ -60,25 +108,25 @@ pub fn encode_depth_exr(width: u32, height: u32, z_mm: &[f32]) -> Vec<u8> {
 }
 
 /// Reads back a file written by [`encode_depth_exr`]: `(width, height, z_mm)`.
-pub fn decode_depth_exr(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
+pub fn decode_depth_exr(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), ExrError> {
     if bytes.len() < 8 || bytes[..4] != MAGIC {
-        return Err("not an OpenEXR file (bad magic number)".into());
+        return Err(ExrError::BadMagic);
     }
     let mut at = 8;
-    let cstr = |at: &mut usize| -> Result<String, String> {
+    let cstr = |at: &mut usize| -> Result<String, ExrError> {
         let end = bytes[*at..]
             .iter()
             .position(|&b| b == 0)
-            .ok_or("truncated header")?;
+            .ok_or(ExrError::TruncatedHeader)?;
         let s = String::from_utf8_lossy(&bytes[*at..*at + end]).into_owned();
         *at += end + 1;
         Ok(s)
     };
-    let i32_at = |p: usize| -> Result<i32, String> {
+    let i32_at = |p: usize| -> Result<i32, ExrError> {
         bytes
             .get(p..p + 4)
             .map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")))
-            .ok_or_else(|| "truncated".to_string())
+            .ok_or(ExrError::Truncated { at: p })
     };
     let mut window = None;
     loop {
@@ -87,29 +135,35 @@ pub fn decode_depth_exr(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
             break;
         }
         let kind = cstr(&mut at)?;
-        let size =
-            usize::try_from(i32_at(at)?).map_err(|_| format!("attribute {name}: negative size"))?;
+        let size = usize::try_from(i32_at(at)?).map_err(|_| ExrError::NegativeSize {
+            attribute: name.clone(),
+        })?;
         at += 4;
         let value = at
             .checked_add(size)
             .and_then(|end| bytes.get(at..end))
-            .ok_or("truncated attribute")?;
+            .ok_or_else(|| ExrError::TruncatedAttribute {
+                attribute: name.clone(),
+            })?;
         match (name.as_str(), kind.as_str()) {
             ("channels", _) if !value.starts_with(b"Z\0") || value.len() != 19 => {
-                return Err("expected one channel named Z".into())
+                return Err(ExrError::Channels)
             }
-            ("compression", _) if value != [0] => return Err("compressed EXR not supported".into()),
+            ("compression", _) if value != [0] => return Err(ExrError::Compressed),
             ("dataWindow", "box2i") => {
                 let v: Vec<i64> = value
                     .chunks_exact(4)
                     .map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")) as i64)
                     .collect();
                 let [x0, y0, x1, y1] = v[..] else {
-                    return Err("dataWindow must hold four integers".into());
+                    return Err(ExrError::DataWindowLength);
                 };
                 let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
                 if w <= 0 || h <= 0 {
-                    return Err(format!("dataWindow is empty ({w}x{h})"));
+                    return Err(ExrError::EmptyDataWindow {
+                        width: w,
+                        height: h,
+                    });
                 }
                 crate::util::read_limits::ReadPolicy::current()
                     .limits
@@ -120,25 +174,28 @@ pub fn decode_depth_exr(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
         }
         at += size;
     }
-    let (w, h) = window.ok_or("no dataWindow")?;
+    let (w, h) = window.ok_or(ExrError::NoDataWindow)?;
     // Offsets table, then per scanline 8 header bytes and the row: refuse a window the data cannot hold.
     let need = h as u64 * 8 + h as u64 * (8 + 4 * w as u64);
     let have = bytes.len().saturating_sub(at) as u64;
     if need > have {
-        return Err(format!(
-            "the dataWindow ({w}x{h}) needs {need} bytes of pixel data, the file has {have}"
-        ));
+        return Err(ExrError::DeclaredSize {
+            width: w,
+            height: h,
+            need,
+            have,
+        });
     }
     at += h as usize * 8;
     let mut z = Vec::with_capacity(w as usize * h as usize);
     for y in 0..h as i32 {
         if i32_at(at)? != y || i32_at(at + 4)? != w as i32 * 4 {
-            return Err(format!("scanline {y}: unexpected block header"));
+            return Err(ExrError::BlockHeader { row: y });
         }
         at += 8;
         let row = bytes
             .get(at..at + w as usize * 4)
-            .ok_or("truncated pixels")?;
+            .ok_or(ExrError::TruncatedPixels { row: y })?;
         z.extend(
             row.chunks_exact(4)
                 .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes"))),

@@ -1,6 +1,21 @@
 //! BOP depth images: 16-bit grey PNGs holding `round(Z / depth_scale)` (0 = no depth).
 
+use crate::util::png_frame::PngFrameError;
 use std::path::Path;
+
+/// Why a file is not a depth PNG this reader decodes (the message names no file: the caller adds it).
+#[derive(Debug, thiserror::Error)]
+pub enum DepthPngError {
+    /// The OS error is part of the message (not a `source`), so it is printed once.
+    #[error("cannot read: {0}")]
+    Io(std::io::Error),
+    #[error(transparent)]
+    Png(#[from] PngFrameError),
+    #[error("depth must be a grey PNG, this one is {0:?}")]
+    ColourType(png::ColorType),
+    #[error("unsupported depth bit depth {0:?}")]
+    BitDepth(png::BitDepth),
+}
 
 /// A depth image in millimetres (0 = missing).
 #[derive(Debug, Clone, PartialEq)]
@@ -11,16 +26,12 @@ pub struct DepthImage {
 }
 
 /// Decodes a 16-bit (or 8-bit) grey depth PNG and scales it by `depth_scale` to millimetres.
-pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, String> {
-    let bytes =
-        crate::util::bounded_file::read_regular(path).map_err(|e| format!("cannot read: {e}"))?;
+pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, DepthPngError> {
+    let bytes = crate::util::bounded_file::read_regular(path).map_err(DepthPngError::Io)?;
     let (info, buf) =
         crate::util::png_frame::decode_png_frame(&bytes, png::Transformations::IDENTITY)?;
     if info.color_type != png::ColorType::Grayscale {
-        return Err(format!(
-            "depth must be a grey PNG, this one is {:?}",
-            info.color_type
-        ));
+        return Err(DepthPngError::ColourType(info.color_type));
     }
     let (w, h) = (info.width as usize, info.height as usize);
     let mut mm = Vec::with_capacity(w * h);
@@ -34,7 +45,7 @@ pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, Strin
             png::BitDepth::Eight => {
                 mm.extend(row.iter().take(w).map(|&b| (b as f64 * depth_scale) as f32))
             }
-            d => return Err(format!("unsupported depth bit depth {d:?}")),
+            d => return Err(DepthPngError::BitDepth(d)),
         }
     }
     Ok(DepthImage {

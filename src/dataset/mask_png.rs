@@ -1,7 +1,21 @@
 //! Mask PNGs: decode any 8/16-bit grey, grey-alpha, RGB(A) or palette PNG to a one-byte-per-pixel mask
 //! (non-zero = set; grey masks keep their values, other layouts become 0/255); encode 8-bit grey PNGs without time chunks.
 
+use crate::util::png_frame::PngFrameError;
 use std::path::Path;
+
+/// Why a file is not a mask PNG this reader decodes (the message names no file: the caller adds it).
+#[derive(Debug, thiserror::Error)]
+pub enum MaskPngError {
+    /// The OS error is part of the message (not a `source`), so it is printed once.
+    #[error("cannot read: {0}")]
+    Io(std::io::Error),
+    #[error(transparent)]
+    Png(#[from] PngFrameError),
+    /// A palette image the decoder left unexpanded.
+    #[error("palette PNG was not expanded")]
+    Palette,
+}
 
 /// A decoded mask.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -22,13 +36,12 @@ impl Mask {
 }
 
 /// Decodes a PNG mask file; errors are human-readable (the caller adds the path).
-pub fn read_mask_png(path: &Path) -> Result<Mask, String> {
-    let bytes =
-        crate::util::bounded_file::read_regular(path).map_err(|e| format!("cannot read: {e}"))?;
+pub fn read_mask_png(path: &Path) -> Result<Mask, MaskPngError> {
+    let bytes = crate::util::bounded_file::read_regular(path).map_err(MaskPngError::Io)?;
     decode_mask_png(&bytes)
 }
 
-pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
+pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, MaskPngError> {
     let (info, mut buf) = crate::util::png_frame::decode_png_frame(
         bytes,
         png::Transformations::EXPAND | png::Transformations::STRIP_16,
@@ -39,7 +52,7 @@ pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, String> {
         png::ColorType::GrayscaleAlpha => 2,
         png::ColorType::Rgb => 3,
         png::ColorType::Rgba => 4,
-        png::ColorType::Indexed => return Err("palette PNG was not expanded".into()),
+        png::ColorType::Indexed => return Err(MaskPngError::Palette),
     };
     if channels == 1 && info.line_size == w as usize {
         // 8-bit grey (BOP's masks): the decoded rows are the mask (non-zero = set).

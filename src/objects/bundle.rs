@@ -141,7 +141,7 @@ fn check_textures(tmp: &Path, meshes: &[&Mesh], limits: &ReadLimits) -> Result<(
     for m in meshes {
         if let Some(t) = &m.texture {
             let name = t.strip_prefix(&real).unwrap_or(t).display().to_string();
-            probe_image(t, limits).map_err(|e| bad(&name, as_uploaded(&e, tmp)))?;
+            probe_image(t, limits).map_err(|e| bad(&name, as_uploaded(&e.to_string(), tmp)))?;
         }
     }
     Ok(())

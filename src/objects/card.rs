@@ -8,7 +8,7 @@ use super::mesh::Mesh;
 use super::model_info::{ModelInfo, RawModelInfo};
 use super::ppr_matrix::ppr_matrix;
 use crate::geometry::sphere::fibonacci_sphere;
-use crate::util::npz::{read_npz, write_npz, Array};
+use crate::util::npz::{read_npz, write_npz, Array, NpyError};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -349,8 +349,8 @@ impl ObjectCard {
         }
         let bytes = crate::util::bounded_file::read_regular(&npz_path)
             .map_err(|e| ObjectError::io(&npz_path, e))?;
-        let arrays =
-            read_npz(&bytes).map_err(|e| ObjectError::malformed(&npz_path, "archive", e))?;
+        let arrays = read_npz(&bytes)
+            .map_err(|e| ObjectError::malformed(&npz_path, "archive", e.to_string()))?;
         let n = js.n;
         let k = js.k;
         let get = |name: &str, shape: &[usize]| -> Result<&Array> {
@@ -366,8 +366,8 @@ impl ObjectCard {
             }
             Ok(a)
         };
-        let conv = |name: &str, r: std::result::Result<Vec<f32>, String>| {
-            r.map_err(|e| ObjectError::malformed(&npz_path, name, e))
+        let conv = |name: &str, r: std::result::Result<Vec<f32>, NpyError>| {
+            r.map_err(|e| ObjectError::malformed(&npz_path, name, e.to_string()))
         };
         let vec3 = |v: Vec<f32>| -> Vec<DVec3> {
             v.chunks_exact(3)
@@ -379,10 +379,10 @@ impl ObjectCard {
         let t_ppr = conv("t_ppr", get("t_ppr", &[n, n])?.to_f32())?;
         let vertex_ids = get("vertex_ids", &[n])?
             .to_i64()
-            .map_err(|e| ObjectError::malformed(&npz_path, "vertex_ids", e))?;
+            .map_err(|e| ObjectError::malformed(&npz_path, "vertex_ids", e.to_string()))?;
         let knn_i = get("knn", &[n, k])?
             .to_i32()
-            .map_err(|e| ObjectError::malformed(&npz_path, "knn", e))?;
+            .map_err(|e| ObjectError::malformed(&npz_path, "knn", e.to_string()))?;
         if knn_i.iter().any(|&v| v < 0 || v as usize >= n) {
             return Err(ObjectError::malformed(
                 &npz_path,
@@ -394,7 +394,7 @@ impl ObjectCard {
             Some(a) => {
                 let v = a
                     .to_i32()
-                    .map_err(|e| ObjectError::malformed(&npz_path, "p_sym", e))?;
+                    .map_err(|e| ObjectError::malformed(&npz_path, "p_sym", e.to_string()))?;
                 if v.iter().any(|&x| x < 0 || x as usize >= n) {
                     return Err(ObjectError::malformed(
                         &npz_path,
@@ -411,7 +411,7 @@ impl ObjectCard {
             Some(mut r) => {
                 let v = get("source_mesh", &[n])?
                     .to_i32()
-                    .map_err(|e| ObjectError::malformed(&npz_path, "source_mesh", e))?;
+                    .map_err(|e| ObjectError::malformed(&npz_path, "source_mesh", e.to_string()))?;
                 if v.iter().any(|&x| x < 0 || x as usize >= r.views) {
                     return Err(ObjectError::malformed(
                         &npz_path,

@@ -181,7 +181,7 @@ fn check_counts(path: &Path, text: &[u8], limits: &ReadLimits) -> Result<()> {
     }
     limits
         .check_mesh(v, f)
-        .map_err(|e| ObjectError::malformed(path, "file", e))
+        .map_err(|e| ObjectError::malformed(path, "file", e.to_string()))
 }
 
 /// Finds the first line `tobj` would reject and says why (tobj's errors carry no line numbers).

@@ -223,10 +223,11 @@ fn mesh_path(set: &Path, field: &str, p: &Path) -> Result<PathBuf> {
 
 /// The mesh paths a manifest names, as written (for path checks before loading); errors name the JSON
 /// path.
-pub fn manifest_meshes(bytes: &[u8]) -> std::result::Result<Vec<PathBuf>, String> {
+pub fn manifest_meshes(
+    bytes: &[u8],
+) -> std::result::Result<Vec<PathBuf>, serde_path_to_error::Error<serde_json::Error>> {
     let de = &mut serde_json::Deserializer::from_slice(bytes);
-    let raw: RawReconSet =
-        serde_path_to_error::deserialize(de).map_err(|e| format!("{}: {}", e.path(), e.inner()))?;
+    let raw: RawReconSet = serde_path_to_error::deserialize(de)?;
     Ok(raw.views.into_iter().map(|v| v.mesh).collect())
 }
 

@@ -3,6 +3,7 @@
 
 use crate::dataset::shard_writer::ShardError;
 use crate::objects::ObjectError;
+use crate::pipeline::frame_gt::FrameGtError;
 use crate::pipeline::plan::PlanError;
 use crate::pipeline::spec::SpecError;
 use crate::render::gpu::GpuError;
@@ -37,8 +38,15 @@ pub enum PipelineError {
     #[error(transparent)]
     Shard(#[from] ShardError),
     /// A rendered frame that the label stage cannot use (sizes that do not agree).
-    #[error("labelling a frame: {message}")]
-    Frame { message: String },
+    #[error("labelling a frame: {0}")]
+    Frame(#[from] FrameGtError),
+    /// Visible mask `index` of a frame is not the camera's `width x height`.
+    #[error("labelling a frame: mask {index} is not {width}x{height}")]
+    FrameMask {
+        index: usize,
+        width: u32,
+        height: u32,
+    },
     /// Encoding an image failed.
     #[error("{format} encoding failed: {message}")]
     Encode {

@@ -26,6 +26,21 @@ pub struct FrameGt {
     pub gt_info: Vec<GtInfo>,
 }
 
+/// Why a frame's ground truth cannot be computed: inputs whose sizes or contents do not agree.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameGtError {
+    /// The measured depth image of the bop19 rule is not the camera's size.
+    #[error("depth image has {depth_pixels} pixels, the camera {width}x{height}")]
+    DepthSize {
+        depth_pixels: usize,
+        width: u32,
+        height: u32,
+    },
+    /// The bop19 rule was asked of a frame rendered without per-instance depth.
+    #[error("the bop19 rule needs each instance's own depth (GeometryOptions::instance_depth)")]
+    NoInstanceDepth,
+}
+
 /// Computes the frame's ground truth. `valid(p)` says whether pixel p has a valid depth (`px_count_valid`):
 /// a measured depth > 0 for real data; the written depth > 0 for rendered data.
 pub fn frame_gt(
@@ -33,17 +48,18 @@ pub fn frame_gt(
     camera: &Camera,
     rule: VisibilityRule,
     valid: &(dyn Fn(usize) -> bool + Sync),
-) -> Result<FrameGt, String> {
+) -> Result<FrameGt, FrameGtError> {
     let (w, h) = (frame.width, frame.height);
     let n_px = w as usize * h as usize;
     let dist_test = match rule {
         VisibilityRule::IdBuffer => None,
         VisibilityRule::Bop19 { depth_mm, .. } => {
             if depth_mm.len() != n_px {
-                return Err(format!(
-                    "depth image has {} pixels, the camera {w}x{h}",
-                    depth_mm.len()
-                ));
+                return Err(FrameGtError::DepthSize {
+                    depth_pixels: depth_mm.len(),
+                    width: w,
+                    height: h,
+                });
             }
             Some(distance_image(camera, depth_mm))
         }
@@ -60,7 +76,7 @@ pub fn frame_gt(
                 let own = frame
                     .instance_depth
                     .as_ref()
-                    .ok_or("the bop19 rule needs each instance's own depth (GeometryOptions::instance_depth)")?;
+                    .ok_or(FrameGtError::NoInstanceDepth)?;
                 let dist_model = distance_image(camera, &own[k]);
                 visible_bop19(dt, &dist_model, delta_mm)
                     .into_iter()

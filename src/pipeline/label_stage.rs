@@ -87,18 +87,18 @@ impl<'a> LabelStage<'a> {
         frame.full.truncate(v.gt.len());
         let g = frame_gt(&frame, &self.camera, VisibilityRule::IdBuffer, &|p| {
             written_depth[p]
-        })
-        .map_err(|message| PipelineError::Frame { message })?;
+        })?;
         let mut labels = Vec::with_capacity(v.gt.len());
         let mut kp_info = Vec::with_capacity(v.gt.len());
         let mut fallbacks = 0;
         for (k, gt) in v.gt.iter().enumerate() {
             let (card, tables) = &self.cards[&gt.obj_id];
             let set = KeypointSet::new(card, tables);
-            let mask =
-                MaskView::new(w, h, &g.masks_visib[k]).ok_or_else(|| PipelineError::Frame {
-                    message: format!("mask {k} is not {w}x{h}"),
-                })?;
+            let mask = MaskView::new(w, h, &g.masks_visib[k]).ok_or(PipelineError::FrameMask {
+                index: k,
+                width: w,
+                height: h,
+            })?;
             let l = label_instance_with(
                 &set,
                 &gt.pose(),

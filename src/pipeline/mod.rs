@@ -266,10 +266,7 @@ fn selected_shards(job: &ValidSpec, opts: &RunOptions<'_>) -> Result<Vec<u64>> {
     let shards = job.plan().shards();
     match &opts.shards {
         Some(s) => match s.iter().find(|&&n| n >= shards) {
-            Some(&bad) => Err(plan::PlanError(format!(
-                "shard {bad} does not exist; the job has {shards} shards"
-            ))
-            .into()),
+            Some(&bad) => Err(plan::PlanError::ShardOutOfRange { shard: bad, shards }.into()),
             None => Ok(s.clone()),
         },
         None => Ok((0..shards).collect()),

@@ -15,8 +15,25 @@ pub struct Plan {
 
 /// A shard selection or worker index that does not fit the plan.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{0}")]
-pub struct PlanError(pub String);
+pub enum PlanError {
+    #[error("--shards: '{part}' is not a shard index or a range like 5-9")]
+    NotAShard { part: String },
+    #[error("--shards: range '{part}' is descending")]
+    Descending { part: String },
+    #[error("--shards: shard {shard} does not exist; the job has {shards} shards (0-{})", shards.saturating_sub(1))]
+    NoSuchShard { shard: u64, shards: u64 },
+    /// A shard index given to the library (not through `--shards`).
+    #[error("shard {shard} does not exist; the job has {shards} shards")]
+    ShardOutOfRange { shard: u64, shards: u64 },
+    #[error("--workers: must be at least 1")]
+    NoWorkers,
+    #[error("worker index {index} is out of range for {count} workers (0-{})", count - 1)]
+    WorkerOutOfRange { index: u64, count: u64 },
+    #[error("{name}: '{value}' is not a non-negative integer")]
+    NotAnIndex { name: &'static str, value: String },
+    #[error("SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}")]
+    BelowArrayMin { id: u64, min: u64 },
+}
 
 impl Plan {
     pub fn new(images: u64, shard_size: u64, views_per_scene: u64) -> Plan {
@@ -62,10 +79,8 @@ impl Plan {
         let mut out = Vec::new();
         for part in text.split(',').map(str::trim) {
             let num = |s: &str| {
-                s.trim().parse::<u64>().map_err(|_| {
-                    PlanError(format!(
-                        "--shards: '{part}' is not a shard index or a range like 5-9"
-                    ))
+                s.trim().parse::<u64>().map_err(|_| PlanError::NotAShard {
+                    part: part.to_string(),
                 })
             };
             let (a, b) = match part.split_once('-') {
@@ -76,13 +91,15 @@ impl Plan {
                 }
             };
             if a > b {
-                return Err(PlanError(format!("--shards: range '{part}' is descending")));
+                return Err(PlanError::Descending {
+                    part: part.to_string(),
+                });
             }
             if b >= n {
-                return Err(PlanError(format!(
-                    "--shards: shard {b} does not exist; the job has {n} shards (0-{})",
-                    n.saturating_sub(1)
-                )));
+                return Err(PlanError::NoSuchShard {
+                    shard: b,
+                    shards: n,
+                });
             }
             out.extend(a..=b);
         }
@@ -94,13 +111,10 @@ impl Plan {
     /// The shards of worker `index` of `count`: every `count`-th shard starting at `index`.
     pub fn worker_shards(&self, index: u64, count: u64) -> Result<Vec<u64>, PlanError> {
         if count == 0 {
-            return Err(PlanError("--workers: must be at least 1".into()));
+            return Err(PlanError::NoWorkers);
         }
         if index >= count {
-            return Err(PlanError(format!(
-                "worker index {index} is out of range for {count} workers (0-{})",
-                count - 1
-            )));
+            return Err(PlanError::WorkerOutOfRange { index, count });
         }
         Ok((index..self.shards()).step_by(count as usize).collect())
     }
@@ -112,10 +126,10 @@ impl Plan {
 pub fn worker_index_from_env(
     env: impl Fn(&str) -> Option<String>,
 ) -> Result<Option<u64>, PlanError> {
-    let parse = |name: &str, v: String| {
+    let parse = |name: &'static str, v: String| {
         v.trim()
             .parse::<u64>()
-            .map_err(|_| PlanError(format!("{name}: '{v}' is not a non-negative integer")))
+            .map_err(|_| PlanError::NotAnIndex { name, value: v })
     };
     if let Some(v) = env("JOB_COMPLETION_INDEX") {
         return parse("JOB_COMPLETION_INDEX", v).map(Some);
@@ -126,11 +140,10 @@ pub fn worker_index_from_env(
             Some(m) => parse("SLURM_ARRAY_TASK_MIN", m)?,
             None => 0,
         };
-        return id.checked_sub(min).map(Some).ok_or_else(|| {
-            PlanError(format!(
-                "SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}"
-            ))
-        });
+        return id
+            .checked_sub(min)
+            .map(Some)
+            .ok_or(PlanError::BelowArrayMin { id, min });
     }
     Ok(None)
 }
@@ -161,7 +174,7 @@ mod tests {
         let p = Plan::new(100, 10, 1);
         assert_eq!(p.parse_shards("0,5-7, 5").unwrap(), vec![0, 5, 6, 7]);
         assert_eq!(
-            p.parse_shards("3-12").unwrap_err().0,
+            p.parse_shards("3-12").unwrap_err().to_string(),
             "--shards: shard 12 does not exist; the job has 10 shards (0-9)"
         );
         assert!(p.parse_shards("a").is_err());

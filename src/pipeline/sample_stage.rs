@@ -127,7 +127,7 @@ mod tests {
 
     fn spec() -> JobSpec {
         JobSpec::from_json(
-            br#"{"objects": [{"builtin": "mug"}, {"builtin": "brick"}],
+            br#"{"objects": [{"builtin": "mug"}, {"builtin": "brick"}], "camera": {"preset": "lm"},
                  "distractors": [{"builtin": "sphere"}],
                  "counts": {"images": 8, "views_per_scene": 2, "objects_per_scene": [2, 2],
                             "distractors_per_scene": [1, 1]},

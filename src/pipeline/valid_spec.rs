@@ -30,7 +30,18 @@ struct Resolved {
 impl ValidSpec {
     /// Validates `spec` and resolves its camera (a `camera.json` relative to `base`).
     pub fn new(spec: JobSpec, base: &Path) -> Result<ValidSpec, SpecError> {
+        ValidSpec::new_checked(spec, base, |_| Ok::<(), SpecError>(()))
+    }
+
+    /// [`ValidSpec::new`] with the caller's own checks between validation and reading any file (the
+    /// service confines paths and applies its limits there).
+    pub fn new_checked<E: From<SpecError>>(
+        spec: JobSpec,
+        base: &Path,
+        check: impl FnOnce(&JobSpec) -> Result<(), E>,
+    ) -> Result<ValidSpec, E> {
         spec.validate()?;
+        check(&spec)?;
         let camera = spec.resolve_camera(base)?;
         let plan = Plan::for_spec(&spec);
         Ok(ValidSpec { spec, camera, plan })

@@ -107,6 +107,9 @@ impl From<ServiceError> for ApiError {
                 e
             }
             ServiceError::Internal(m) => ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, m),
+            e @ ServiceError::DataLock(_) => {
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string())
+            }
         }
     }
 }

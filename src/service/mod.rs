@@ -6,9 +6,10 @@
 pub mod store;
 
 use crate::dataset::manifest::Manifest;
-use crate::pipeline::plan::Plan;
-use crate::pipeline::spec::{CameraSpec, JobSpec, ObjectEntry, MAX_KEYPOINTS, MIN_KEYPOINTS};
-use crate::pipeline::{run_job, RunOptions};
+use crate::pipeline::spec::{
+    CameraSpec, JobSpec, ObjectEntry, SpecError, MAX_KEYPOINTS, MIN_KEYPOINTS,
+};
+use crate::pipeline::{run_valid_job, PipelineError, RunOptions, ValidSpec};
 use crate::service::store::{JobRecord, JobState, ShardRecord, StartOutcome, Store};
 use crate::util::read_limits::ReadLimits;
 use std::path::{Component, Path, PathBuf};
@@ -62,6 +63,9 @@ pub enum ServiceError {
     /// Too many uploads or reports at once: 429 with `Retry-After` (seconds).
     #[error("{message}")]
     Busy { message: String, retry_after_s: u64 },
+    /// The data folder is held by another server (at start-up only).
+    #[error(transparent)]
+    DataLock(#[from] DataLockError),
     /// Anything else: logged, answered 500 without details.
     #[error("{0}")]
     Internal(String),
@@ -216,11 +220,11 @@ impl Service {
                     .map_err(|e| internal(format!("--models-root {}: {e}", r.display())))?,
             );
         }
-        let lock = DataLock::acquire(&config.data).map_err(ServiceError::Internal)?;
+        let lock = DataLock::acquire(&config.data)?;
         let (config_uploads, config_reports) =
             (config.max_concurrent_uploads, config.max_concurrent_reports);
         let store = Store::open(&config.data.join("vapo.sqlite")).map_err(internal)?;
-        Ok(Arc::new(Service {
+        let service = Arc::new(Service {
             config,
             canonical_roots,
             store: Mutex::new(store),
@@ -232,7 +236,9 @@ impl Service {
             uploads_running: Slots::new(config_uploads),
             reports_running: Slots::new(config_reports),
             reports: Mutex::new(Default::default()),
-        }))
+        });
+        service.migrate_unresolved()?;
+        Ok(service)
     }
 
     /// Whether the worker thread is running its loop.
@@ -254,7 +260,8 @@ impl Service {
 
     /// Refuses new work when the data folder has less free space than its floor (507).
     fn check_free_space(&self) -> Result<(), ServiceError> {
-        let free = free_bytes(&self.config.data).map_err(internal)?;
+        let free = free_bytes(&self.config.data)
+            .map_err(|e| internal(format!("{}: statvfs: {e}", self.config.data.display())))?;
         if free < self.config.min_free_bytes {
             return Err(ServiceError::InsufficientStorage(format!(
                 "the server's data folder has {} MiB free, below its floor of {} MiB \
@@ -376,11 +383,11 @@ impl Service {
                 let _slot = slot;
                 let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                     me.compute_report(&rid, &req, params)
-                }))
-                .unwrap_or_else(|p| Err(format!("internal error: {}", panic_text(&*p))));
+                }));
                 let state = match outcome {
-                    Ok(()) => ReportState::Done,
-                    Err(e) => ReportState::Failed(e),
+                    Ok(Ok(())) => ReportState::Done,
+                    Ok(Err(e)) => ReportState::Failed(me.client_text(&e.to_string())),
+                    Err(p) => ReportState::Failed(format!("internal error: {}", panic_text(&*p))),
                 };
                 me.reports
                     .lock()
@@ -403,7 +410,7 @@ impl Service {
         id: &str,
         req: &ReportRequest,
         params: crate::objects::card::CardParams,
-    ) -> Result<(), String> {
+    ) -> Result<(), ReportFailure> {
         let dir = self.config.data.join("reports").join(id);
         let tmp = self.config.data.join("reports").join(format!(
             ".{id}.tmp-{}-{:?}",
@@ -425,7 +432,7 @@ impl Service {
         );
         if let Err(e) = result {
             let _ = std::fs::remove_dir_all(&tmp);
-            return Err(self.client_text(&e.to_string()));
+            return Err(ReportFailure::Report(e));
         }
         match std::fs::rename(&tmp, &dir) {
             Ok(()) => {
@@ -438,7 +445,7 @@ impl Service {
             }
             Err(e) => {
                 tracing::error!(report_id = %id, path = %dir.display(), error = %e, "storing a report failed");
-                Err("internal error while storing the report".into())
+                Err(ReportFailure::Storing)
             }
         }
     }
@@ -509,13 +516,20 @@ impl Service {
 
     /// The mesh paths of a reconstruction set manifest (given relative to the first model root), relative
     /// to that root as well.
-    fn recon_set_meshes(&self, set: &Path) -> Result<Vec<PathBuf>, String> {
-        let base = self.canonical_roots.first().ok_or("no model roots")?;
+    fn recon_set_meshes(&self, set: &Path, field: &str) -> Result<Vec<PathBuf>, ServiceError> {
+        let invalid = |message: String| ServiceError::Invalid {
+            field: field.to_string(),
+            message,
+        };
+        let base = self
+            .canonical_roots
+            .first()
+            .ok_or_else(|| invalid("no model roots".into()))?;
         let full = base.join(set);
         let bytes = crate::util::bounded_file::read_regular(&full)
-            .map_err(|e| format!("{}: {e}", set.display()))?;
+            .map_err(|e| invalid(format!("{}: {e}", set.display())))?;
         let raw = crate::objects::recon_set::manifest_meshes(&bytes)
-            .map_err(|e| format!("{}: {e}", set.display()))?;
+            .map_err(|e| invalid(format!("{}: {}: {}", set.display(), e.path(), e.inner())))?;
         let dir = set.parent().unwrap_or(Path::new(""));
         Ok(raw.iter().map(|m| dir.join(m)).collect())
     }
@@ -538,12 +552,7 @@ impl Service {
                         let field = format!("{name}[{i}].recon");
                         self.check_path(&field, recon)?;
                         // The set's meshes (relative to it, without `..`) must be inside the roots too.
-                        for mesh in self.recon_set_meshes(recon).map_err(|message| {
-                            ServiceError::Invalid {
-                                field: field.clone(),
-                                message,
-                            }
-                        })? {
+                        for mesh in self.recon_set_meshes(recon, &field)? {
                             self.check_path(&field, &mesh)?;
                         }
                     }
@@ -588,32 +597,27 @@ impl Service {
         Ok(())
     }
 
-    /// Validates a submitted spec (JSON bytes) and queues it.
+    /// Validates a submitted spec (JSON bytes) once into a [`ValidSpec`] and queues it: the spec's
+    /// canonical JSON (what `job.json` and the manifests hash) and what validation resolved.
     pub fn submit(&self, body: &[u8]) -> Result<JobRecord, ServiceError> {
         self.check_free_space()?;
-        // `from_json` validates as it reads.
-        let spec = JobSpec::from_json(body).map_err(|e| ServiceError::Invalid {
-            field: e.path,
-            message: e.message,
-        })?;
-        // Over this server's limits: 422 (the OpenAPI document states both), code `too_large`.
-        if spec.counts.images > self.config.max_images {
-            return Err(ServiceError::OverLimit {
-                field: "counts.images".into(),
-                message: format!(
-                    "this server takes at most {} images per job, got {}",
-                    self.config.max_images, spec.counts.images
-                ),
-            });
-        }
-        self.check_paths(&spec)?;
+        let spec = JobSpec::parse(body)?;
         let base = self.canonical_roots.first().cloned().unwrap_or_default();
-        let camera = spec
-            .resolve_camera(&base)
-            .map_err(|e| ServiceError::Invalid {
-                field: e.path.clone(),
-                message: e.message.clone(),
-            })?;
+        // Before any file is read: the paths are confined and the server's limits apply (422 with code
+        // `too_large`; the OpenAPI document states both).
+        let job = ValidSpec::new_checked(spec, &base, |spec| {
+            if spec.counts.images > self.config.max_images {
+                return Err(ServiceError::OverLimit {
+                    field: "counts.images".into(),
+                    message: format!(
+                        "this server takes at most {} images per job, got {}",
+                        self.config.max_images, spec.counts.images
+                    ),
+                });
+            }
+            self.check_paths(spec)
+        })?;
+        let camera = job.camera();
         let pixels = camera.width as u64 * camera.height as u64;
         if pixels > self.config.max_pixels {
             return Err(ServiceError::OverLimit {
@@ -624,16 +628,41 @@ impl Service {
                 ),
             });
         }
-        let plan = Plan::for_spec(&spec);
-        let canonical = serde_json::to_string(&spec).map_err(internal)?;
-        let job = self
+        let plan = job.plan();
+        let record = self
             .store()
-            .insert_job(&canonical, plan.images, plan.shards())
+            .insert_job(
+                &job.canonical_json(),
+                &job.resolved_json(),
+                plan.images,
+                plan.shards(),
+            )
             .map_err(internal)?;
         let (lock, cv) = &self.wake;
         *lock.lock().unwrap_or_else(|p| p.into_inner()) = true;
         cv.notify_all();
-        Ok(job)
+        Ok(record)
+    }
+
+    /// Jobs queued or running under schema version 3 have no resolved value: validate them once now
+    /// (as submit would), or fail them with the reason.
+    fn migrate_unresolved(&self) -> Result<(), ServiceError> {
+        let base = self.canonical_roots.first().cloned().unwrap_or_default();
+        let store = self.store();
+        for job in store.unresolved_jobs().map_err(internal)? {
+            let valid =
+                JobSpec::parse(job.spec.as_bytes()).and_then(|spec| ValidSpec::new(spec, &base));
+            match valid {
+                Ok(v) => store.set_resolved(&job.id, &v.resolved_json()),
+                Err(e) => {
+                    let message = format!("the job no longer validates: {e}");
+                    tracing::warn!(job_id = %job.id, error = %message, "migrating a queued job");
+                    store.fail_active(&job.id, &message)
+                }
+            }
+            .map_err(internal)?;
+        }
+        Ok(())
     }
 
     pub fn job(&self, id: &str) -> Result<JobRecord, ServiceError> {
@@ -786,7 +815,7 @@ impl Service {
             self.run_spec(&job, &cancel)
         }));
         let result = match run {
-            Ok(r) => r,
+            Ok(r) => r.map_err(|e| e.to_string()),
             Err(p) => Err(format!(
                 "internal error: the job panicked: {}",
                 panic_text(&*p)
@@ -813,10 +842,11 @@ impl Service {
     }
 
     /// Runs one job's spec into its folder, recording shards as they complete.
-    fn run_spec(&self, job: &JobRecord, cancel: &Arc<AtomicBool>) -> Result<f64, String> {
+    fn run_spec(&self, job: &JobRecord, cancel: &Arc<AtomicBool>) -> Result<f64, PipelineError> {
         let id = &job.id;
-        let spec = JobSpec::from_json(job.spec.as_bytes()).map_err(|e| e.to_string())?;
-        if poison_seed().is_some_and(|s| s == spec.seed) {
+        let resolved = job.resolved.as_deref().unwrap_or_default();
+        let valid = ValidSpec::from_stored(&job.spec, resolved)?;
+        if poison_seed().is_some_and(|s| s == valid.spec().seed) {
             panic!("VAPO_TEST_PANIC_SEED: a poison job (test hook)");
         }
         let base = self.canonical_roots.first().cloned().unwrap_or_default();
@@ -851,10 +881,43 @@ impl Service {
             on_shard_cleared: Some(&on_shard_cleared),
             uploads: Some(self.objects_dir()),
         };
-        run_job(&spec, &base, &self.job_dir(id), &opts)
-            .map(|s| s.render_seconds)
-            .map_err(|e| e.to_string())
+        run_valid_job(&valid, &base, &self.job_dir(id), &opts).map(|s| s.render_seconds)
     }
+}
+
+impl From<SpecError> for ServiceError {
+    fn from(e: SpecError) -> Self {
+        ServiceError::Invalid {
+            field: e.path,
+            message: e.message,
+        }
+    }
+}
+
+/// Why a report could not be computed (the message a client sees, without server paths).
+#[derive(Debug, thiserror::Error)]
+enum ReportFailure {
+    #[error(transparent)]
+    Report(PipelineError),
+    #[error("internal error while storing the report")]
+    Storing,
+}
+
+/// Why `serve` cannot take its data folder.
+#[derive(Debug, thiserror::Error)]
+pub enum DataLockError {
+    #[error("{}: {error}", path.display())]
+    Open {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("the data folder {} is in use by another server ({holder}); stop it or give another --data", data.display())]
+    InUse { data: PathBuf, holder: String },
+    #[error("{}: cannot lock: {error}", path.display())]
+    Lock {
+        path: PathBuf,
+        error: std::io::Error,
+    },
 }
 
 /// The exclusive lock on a data folder (`DATA/serve.lock`): a second server on the same folder refuses to
@@ -864,7 +927,7 @@ pub struct DataLock {
 }
 
 impl DataLock {
-    pub fn acquire(data: &Path) -> Result<DataLock, String> {
+    pub fn acquire(data: &Path) -> Result<DataLock, DataLockError> {
         use std::io::{Read, Seek, Write};
         let path = data.join("serve.lock");
         let mut file = std::fs::OpenOptions::new()
@@ -873,20 +936,22 @@ impl DataLock {
             .create(true)
             .truncate(false)
             .open(&path)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+            .map_err(|error| DataLockError::Open {
+                path: path.clone(),
+                error,
+            })?;
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
                 let mut holder = String::new();
                 let _ = (&file).take(4096).read_to_string(&mut holder);
-                return Err(format!(
-                    "the data folder {} is in use by another server ({}); stop it or give another --data",
-                    data.display(),
-                    holder.trim()
-                ));
+                return Err(DataLockError::InUse {
+                    data: data.to_path_buf(),
+                    holder: holder.trim().to_string(),
+                });
             }
-            Err(std::fs::TryLockError::Error(e)) => {
-                return Err(format!("{}: cannot lock: {e}", path.display()))
+            Err(std::fs::TryLockError::Error(error)) => {
+                return Err(DataLockError::Lock { path, error })
             }
         }
         let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
@@ -900,17 +965,14 @@ impl DataLock {
 }
 
 /// Free bytes (for unprivileged users) of the file system holding `dir`.
-fn free_bytes(dir: &Path) -> Result<u64, String> {
+fn free_bytes(dir: &Path) -> std::io::Result<u64> {
     use std::os::unix::ffi::OsStrExt;
-    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).map_err(|e| e.to_string())?;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes())
+        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
     let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
     // SAFETY: `c` is a NUL-terminated path and `st` a valid out-pointer for the call.
     if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
-        return Err(format!(
-            "{}: statvfs: {}",
-            dir.display(),
-            std::io::Error::last_os_error()
-        ));
+        return Err(std::io::Error::last_os_error());
     }
     Ok(st.f_bavail as u64 * st.f_frsize as u64)
 }

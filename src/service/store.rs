@@ -47,6 +47,9 @@ pub const MIGRATIONS: &[&str] = &[
     "ALTER TABLE jobs ADD COLUMN attempts INTEGER NOT NULL DEFAULT 0;
      ALTER TABLE jobs ADD COLUMN shards_at_start INTEGER NOT NULL DEFAULT 0;
      ALTER TABLE shards ADD COLUMN images INTEGER NOT NULL DEFAULT 0;",
+    // 4: what validation resolved at submit (`ValidSpec::resolved_json`), so the worker runs the
+    // validated value. Jobs queued by version 3 have NULL until `Service::open` resolves them.
+    "ALTER TABLE jobs ADD COLUMN resolved TEXT;",
 ];
 
 /// Consecutive runs that ended the process without completing a shard after which a job is failed.
@@ -114,6 +117,10 @@ pub struct JobRecord {
     pub seq: i64,
     #[serde(skip)]
     pub spec: String,
+    /// What validation resolved ([`crate::pipeline::ValidSpec::resolved_json`]); `None` for a job queued
+    /// by an earlier schema and not yet migrated.
+    #[serde(skip)]
+    pub resolved: Option<String>,
     pub state: JobState,
     pub images_total: u64,
     pub images_done: u64,
@@ -135,13 +142,29 @@ pub struct ShardRecord {
     pub sha256: String,
 }
 
-/// A failure of the store (the database file and what was being done).
+/// A failure of the job store: which operation, and SQLite's error.
 #[derive(Debug, thiserror::Error)]
-#[error("job store: {0}")]
-pub struct StoreError(pub String);
+pub enum StoreError {
+    #[error("job store: {what}: {error}")]
+    Sqlite {
+        what: String,
+        error: rusqlite::Error,
+    },
+    #[error("job store: {path}: schema version {found} is newer than this binary knows ({known}); use a newer vapo-synth")]
+    NewerSchema {
+        path: String,
+        found: i64,
+        known: usize,
+    },
+    #[error("job store: inserted job vanished")]
+    InsertedJobVanished,
+}
 
 fn e(what: &str) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
-    move |x| StoreError(format!("{what}: {x}"))
+    move |error| StoreError::Sqlite {
+        what: what.to_string(),
+        error,
+    }
 }
 
 fn now_unix() -> i64 {
@@ -158,7 +181,7 @@ pub struct Store {
 
 const JOB_COLUMNS: &str =
     "id, seq, spec, state, images_total, images_done, shards_total, shards_done, \
-     adapter, error, render_seconds, created_unix, updated_unix";
+     adapter, error, render_seconds, created_unix, updated_unix, resolved";
 
 fn job_from_row(r: &rusqlite::Row) -> rusqlite::Result<JobRecord> {
     Ok(JobRecord {
@@ -175,6 +198,7 @@ fn job_from_row(r: &rusqlite::Row) -> rusqlite::Result<JobRecord> {
         render_seconds: r.get(10)?,
         created_unix: r.get(11)?,
         updated_unix: r.get(12)?,
+        resolved: r.get(13)?,
     })
 }
 
@@ -191,11 +215,11 @@ impl Store {
             .query_row("PRAGMA user_version", [], |r| r.get(0))
             .map_err(e(&shown))?;
         if version as usize > MIGRATIONS.len() {
-            return Err(StoreError(format!(
-                "{shown}: schema version {version} is newer than this binary knows ({}); use a newer \
-                 vapo-synth",
-                MIGRATIONS.len()
-            )));
+            return Err(StoreError::NewerSchema {
+                path: shown,
+                found: version,
+                known: MIGRATIONS.len(),
+            });
         }
         for (i, sql) in MIGRATIONS.iter().enumerate().skip(version as usize) {
             let tx = conn.transaction().map_err(e(&shown))?;
@@ -218,6 +242,7 @@ impl Store {
     pub fn insert_job(
         &self,
         spec_json: &str,
+        resolved_json: &str,
         images: u64,
         shards: u64,
     ) -> Result<JobRecord, StoreError> {
@@ -234,13 +259,20 @@ impl Store {
         let id = format!("j{seq:06}-{}", &digest[..8]);
         self.conn
             .execute(
-                "INSERT INTO jobs (id, seq, spec, state, images_total, shards_total, created_unix, \
-                 updated_unix) VALUES (?1, ?2, ?3, 'queued', ?4, ?5, ?6, ?6)",
-                params![id, seq, spec_json, images as i64, shards as i64, now],
+                "INSERT INTO jobs (id, seq, spec, resolved, state, images_total, shards_total, \
+                 created_unix, updated_unix) VALUES (?1, ?2, ?3, ?4, 'queued', ?5, ?6, ?7, ?7)",
+                params![
+                    id,
+                    seq,
+                    spec_json,
+                    resolved_json,
+                    images as i64,
+                    shards as i64,
+                    now
+                ],
             )
             .map_err(e("inserting a job"))?;
-        self.job(&id)?
-            .ok_or_else(|| StoreError("inserted job vanished".into()))
+        self.job(&id)?.ok_or(StoreError::InsertedJobVanished)
     }
 
     pub fn job(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
@@ -268,6 +300,45 @@ impl Store {
             .query_map(params![after, limit], job_from_row)
             .map_err(e("listing jobs"))?;
         rows.collect::<Result<_, _>>().map_err(e("listing jobs"))
+    }
+
+    /// Queued or running jobs without a resolved value (queued by schema version 3 or older).
+    pub fn unresolved_jobs(&self) -> Result<Vec<JobRecord>, StoreError> {
+        let mut st = self
+            .conn
+            .prepare(&format!(
+                "SELECT {JOB_COLUMNS} FROM jobs WHERE state IN ('queued', 'running') \
+                 AND resolved IS NULL ORDER BY seq"
+            ))
+            .map_err(e("listing jobs to migrate"))?;
+        let rows = st
+            .query_map([], job_from_row)
+            .map_err(e("listing jobs to migrate"))?;
+        rows.collect::<Result<_, _>>()
+            .map_err(e("listing jobs to migrate"))
+    }
+
+    /// Fails a queued or running job that can no longer run (it does not validate after a migration).
+    pub fn fail_active(&self, id: &str, error: &str) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET state = 'failed', error = ?2, updated_unix = ?3 \
+                 WHERE id = ?1 AND state IN ('queued', 'running')",
+                params![id, error, now_unix()],
+            )
+            .map_err(e("failing a job"))?;
+        Ok(())
+    }
+
+    /// Records what validation resolved for a job queued by an earlier schema.
+    pub fn set_resolved(&self, id: &str, resolved_json: &str) -> Result<(), StoreError> {
+        self.conn
+            .execute(
+                "UPDATE jobs SET resolved = ?2 WHERE id = ?1",
+                params![id, resolved_json],
+            )
+            .map_err(e("migrating a job"))?;
+        Ok(())
     }
 
     /// The oldest job that is queued or was running (a restart resumes it).
@@ -614,8 +685,8 @@ mod tests {
         let (a, b) = {
             let s = Store::open(&db).unwrap();
             assert_eq!(s.schema_version().unwrap(), MIGRATIONS.len() as i64);
-            let a = s.insert_job("{\"a\":1}", 10, 2).unwrap();
-            let b = s.insert_job("{\"b\":2}", 5, 1).unwrap();
+            let a = s.insert_job("{\"a\":1}", "{}", 10, 2).unwrap();
+            let b = s.insert_job("{\"b\":2}", "{}", 5, 1).unwrap();
             assert_eq!(a.state, JobState::Queued);
             assert!(a.seq < b.seq);
             s.set_state(&a.id, JobState::Running, None).unwrap();
@@ -666,7 +737,7 @@ mod tests {
             size: 10 + n,
             sha256: format!("{n:064}"),
         };
-        let a = s.insert_job("{}", 10, 5).unwrap().id;
+        let a = s.insert_job("{}", "{}", 10, 5).unwrap().id;
         assert_eq!(s.start(&a).unwrap(), StartOutcome::Started);
         // The process dies; the next start finds it running without progress: one attempt.
         assert_eq!(s.start(&a).unwrap(), StartOutcome::Started);
@@ -681,14 +752,14 @@ mod tests {
         assert_eq!(j.state, JobState::Failed);
         assert!(j.error.unwrap().contains("stopped 2 times"));
         // A graceful stop requeues without counting.
-        let b = s.insert_job("{}", 10, 5).unwrap().id;
+        let b = s.insert_job("{}", "{}", 10, 5).unwrap().id;
         s.start(&b).unwrap();
         s.requeue(&b).unwrap();
         assert_eq!(s.job(&b).unwrap().unwrap().state, JobState::Queued);
         assert_eq!(s.start(&b).unwrap(), StartOutcome::Started);
         assert_eq!(s.attempts(&b).unwrap(), 0);
         // Cancelled before the pick-up: never started.
-        let c = s.insert_job("{}", 10, 5).unwrap().id;
+        let c = s.insert_job("{}", "{}", 10, 5).unwrap().id;
         assert!(s.cancel(&c).unwrap());
         assert_eq!(s.start(&c).unwrap(), StartOutcome::NotRunnable);
         assert_eq!(s.job(&c).unwrap().unwrap().state, JobState::Cancelled);

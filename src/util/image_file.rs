@@ -3,9 +3,76 @@
 //! header that declares a huge image is refused before its pixels are allocated. Errors name the file.
 
 use crate::util::bounded_file::read_regular;
-use crate::util::read_limits::{ReadLimits, ReadPolicy};
+use crate::util::read_limits::{LimitError, ReadLimits, ReadPolicy};
 use std::io::Cursor;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why an image file cannot be read; every message starts with the file's path.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageFileError {
+    /// The file cannot be read (the OS error is part of the message, not a `source`).
+    #[error("{path}: cannot read: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// Reading the bytes to recognise the format failed.
+    #[error("{path}: {error}")]
+    Format {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The content is neither PNG nor JPEG.
+    #[error("{path}: not a PNG or JPEG image")]
+    Unsupported { path: PathBuf },
+    /// The header cannot be parsed.
+    #[error("{path}: {error}")]
+    Header {
+        path: PathBuf,
+        error: image::ImageError,
+    },
+    /// The declared size is beyond the read limits.
+    #[error("{path}: {error}")]
+    Limit { path: PathBuf, error: LimitError },
+    /// A PNG too short to hold its IHDR chunk.
+    #[error("{path}: truncated PNG header")]
+    TruncatedPngHeader { path: PathBuf },
+    /// The header declares more pixels than the bytes present can code (`what`: "compressed" for PNG,
+    /// "coded" for JPEG; `bytes`: the file's size).
+    #[error(
+        "{path}: the header declares {width}x{height} pixels, but only {bytes} {what} bytes follow: \
+         the file is truncated or its header is wrong"
+    )]
+    DeclaredSize {
+        path: PathBuf,
+        width: u32,
+        height: u32,
+        bytes: usize,
+        what: &'static str,
+    },
+    /// Decoding the pixels failed.
+    #[error("{path}: not a valid image: {error}")]
+    Decode {
+        path: PathBuf,
+        error: image::ImageError,
+    },
+}
+
+impl ImageFileError {
+    /// The file the error is about.
+    pub fn path(&self) -> &Path {
+        match self {
+            ImageFileError::Io { path, .. }
+            | ImageFileError::Format { path, .. }
+            | ImageFileError::Unsupported { path }
+            | ImageFileError::Header { path, .. }
+            | ImageFileError::Limit { path, .. }
+            | ImageFileError::TruncatedPngHeader { path }
+            | ImageFileError::DeclaredSize { path, .. }
+            | ImageFileError::Decode { path, .. } => path,
+        }
+    }
+}
 
 /// An RGBA8 image.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,17 +95,23 @@ fn decoder_limits(limits: &ReadLimits) -> image::Limits {
 /// A reader of `bytes` whose format is recognised from its content (PNG or JPEG), with the limits set
 /// (`None`: for reading the header only, so that our own message names the limit).
 fn reader<'a>(
+    path: &Path,
     bytes: &'a [u8],
     limits: Option<&ReadLimits>,
-) -> Result<image::ImageReader<Cursor<&'a [u8]>>, String> {
+) -> Result<image::ImageReader<Cursor<&'a [u8]>>, ImageFileError> {
     let mut r = image::ImageReader::new(Cursor::new(bytes))
         .with_guessed_format()
-        .map_err(|e| e.to_string())?;
+        .map_err(|error| ImageFileError::Format {
+            path: path.to_path_buf(),
+            error,
+        })?;
     if !matches!(
         r.format(),
         Some(image::ImageFormat::Png | image::ImageFormat::Jpeg)
     ) {
-        return Err("not a PNG or JPEG image".to_string());
+        return Err(ImageFileError::Unsupported {
+            path: path.to_path_buf(),
+        });
     }
     if let Some(l) = limits {
         r.limits(decoder_limits(l));
@@ -55,11 +128,12 @@ const JPEG_MAX_PIXELS_PER_BYTE: u64 = 1024;
 /// Checks that the bytes present can hold the image the header declares, before the decoder allocates
 /// its buffer: the filtered rows of a PNG against its IDAT bytes, the pixels of a JPEG against its size.
 fn check_declared_size(
+    path: &Path,
     bytes: &[u8],
     format: image::ImageFormat,
     w: u32,
     h: u32,
-) -> Result<(), String> {
+) -> Result<(), ImageFileError> {
     let (need, have, what) = match format {
         image::ImageFormat::Png => {
             // IHDR: bit depth and colour type give the bits per pixel.
@@ -73,7 +147,11 @@ fn check_declared_size(
                     };
                     d.max(1) as u64 * channels
                 }
-                _ => return Err("truncated PNG header".into()),
+                _ => {
+                    return Err(ImageFileError::TruncatedPngHeader {
+                        path: path.to_path_buf(),
+                    })
+                }
             };
             let rows = h as u64 * (1 + (w as u64 * bits).div_ceil(8));
             let mut idat = 0u64;
@@ -94,46 +172,70 @@ fn check_declared_size(
         ),
     };
     if need > have.saturating_add(1 << 16) {
-        return Err(format!(
-            "the header declares {w}x{h} pixels, but only {} {what} bytes follow: the file is \
-             truncated or its header is wrong",
-            bytes.len()
-        ));
+        return Err(ImageFileError::DeclaredSize {
+            path: path.to_path_buf(),
+            width: w,
+            height: h,
+            bytes: bytes.len(),
+            what,
+        });
     }
     Ok(())
 }
 
 /// The width and height an image's header declares, checked against the limits and against the bytes
 /// present; no pixel is decoded.
-pub fn probe_image(path: &Path, limits: &ReadLimits) -> Result<(u32, u32), String> {
-    let bytes = read_regular(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    dimensions(&bytes, limits).map_err(|e| format!("{}: {e}", path.display()))
+pub fn probe_image(path: &Path, limits: &ReadLimits) -> Result<(u32, u32), ImageFileError> {
+    let bytes = read_file(path)?;
+    dimensions(path, &bytes, limits)
 }
 
-/// The checked dimensions of an image in memory.
-fn dimensions(bytes: &[u8], limits: &ReadLimits) -> Result<(u32, u32), String> {
-    let r = reader(bytes, None)?;
+/// The bytes of the regular file `path`.
+fn read_file(path: &Path) -> Result<Vec<u8>, ImageFileError> {
+    read_regular(path).map_err(|error| ImageFileError::Io {
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+/// The checked dimensions of an image in memory (`path`: the file it was read from).
+fn dimensions(
+    path: &Path,
+    bytes: &[u8],
+    limits: &ReadLimits,
+) -> Result<(u32, u32), ImageFileError> {
+    let r = reader(path, bytes, None)?;
     let format = r.format().expect("checked by reader");
-    let (w, h) = r.into_dimensions().map_err(|e| e.to_string())?;
-    limits.check_image(w as u64, h as u64)?;
-    check_declared_size(bytes, format, w, h)?;
+    let (w, h) = r
+        .into_dimensions()
+        .map_err(|error| ImageFileError::Header {
+            path: path.to_path_buf(),
+            error,
+        })?;
+    limits
+        .check_image(w as u64, h as u64)
+        .map_err(|error| ImageFileError::Limit {
+            path: path.to_path_buf(),
+            error,
+        })?;
+    check_declared_size(path, bytes, format, w, h)?;
     Ok((w, h))
 }
 
 /// Reads a PNG or JPEG as RGBA8 under the process's read policy.
-pub fn read_rgba(path: &Path) -> Result<Rgba8, String> {
+pub fn read_rgba(path: &Path) -> Result<Rgba8, ImageFileError> {
     read_rgba_with(path, &ReadPolicy::current().limits)
 }
 
 /// Reads a PNG or JPEG (recognised by content) as RGBA8 within `limits`.
-pub fn read_rgba_with(path: &Path, limits: &ReadLimits) -> Result<Rgba8, String> {
-    let bytes = read_regular(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    let at = |e: String| format!("{}: {e}", path.display());
-    dimensions(&bytes, limits).map_err(at)?;
-    let r = reader(&bytes, Some(limits)).map_err(at)?;
-    let img = r
-        .decode()
-        .map_err(|e| at(format!("not a valid image: {e}")))?;
+pub fn read_rgba_with(path: &Path, limits: &ReadLimits) -> Result<Rgba8, ImageFileError> {
+    let bytes = read_file(path)?;
+    dimensions(path, &bytes, limits)?;
+    let r = reader(path, &bytes, Some(limits))?;
+    let img = r.decode().map_err(|error| ImageFileError::Decode {
+        path: path.to_path_buf(),
+        error,
+    })?;
     let rgba = img.into_rgba8();
     Ok(Rgba8 {
         width: rgba.width(),
@@ -187,23 +289,27 @@ mod tests {
             probe_image(&huge, &ReadLimits::DEFAULT).unwrap_err(),
             read_rgba_with(&huge, &ReadLimits::DEFAULT).unwrap_err(),
         ] {
-            assert!(e.contains("huge.png"), "{e}");
+            assert!(e.to_string().contains("huge.png"), "{e}");
         }
         let wide = dir.path().join("wide.png");
         std::fs::write(&wide, png_header(20000, 1)).unwrap();
         let e = probe_image(&wide, &ReadLimits::DEFAULT).unwrap_err();
-        assert!(e.contains("16384"), "{e}");
+        assert!(e.to_string().contains("16384"), "{e}");
         let tight = ReadLimits {
             max_image_pixels: 1,
             ..ReadLimits::DEFAULT
         };
         assert!(probe_image(&ok, &tight)
             .unwrap_err()
+            .to_string()
             .contains("--max-image-pixels"));
         // Within the limits, but more pixels than its compressed bytes can hold.
         let lying = dir.path().join("lying.png");
         std::fs::write(&lying, png_header(16384, 16384)).unwrap();
         let e = read_rgba_with(&lying, &ReadLimits::DEFAULT).unwrap_err();
-        assert!(e.contains("truncated or its header is wrong"), "{e}");
+        assert!(
+            e.to_string().contains("truncated or its header is wrong"),
+            "{e}"
+        );
     }
 }

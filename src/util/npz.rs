@@ -4,6 +4,65 @@
 
 use std::collections::BTreeMap;
 
+/// Why bytes are not an `.npy` array this module reads, or an array not of the type asked for.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NpyError {
+    #[error("not an .npy array (bad magic)")]
+    BadMagic,
+    #[error("unsupported .npy version {version}")]
+    Version { version: u8 },
+    /// The header (or its length field) extends past the end of the bytes.
+    #[error("truncated .npy header")]
+    TruncatedHeader,
+    #[error("header is not text")]
+    HeaderNotText,
+    /// The header dictionary lacks key `key`.
+    #[error("header has no '{key}'")]
+    MissingKey { key: &'static str },
+    #[error("bad descr")]
+    BadDescr,
+    #[error("unsupported dtype {descr}")]
+    UnsupportedDtype { descr: String },
+    #[error("Fortran-ordered arrays are not supported")]
+    FortranOrder,
+    #[error("bad shape")]
+    BadShape,
+    #[error("bad shape entry {entry}")]
+    BadShapeEntry { entry: String },
+    #[error("the shape's size overflows")]
+    ShapeOverflow,
+    /// Fewer data bytes follow the header than the shape needs.
+    #[error("truncated data: expected {expected} bytes")]
+    TruncatedData { expected: usize },
+    /// An accessor (`to_f32`, ...) of another element type than the array's.
+    #[error("dtype is {found:?}, expected {expected:?}")]
+    Dtype { found: Dtype, expected: Dtype },
+}
+
+/// Why bytes are not an `.npz` archive this module reads.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NpzError {
+    #[error("not a zip archive (no end of central directory)")]
+    NotZip,
+    /// A zip field at byte offset `at` lies past the end of the bytes.
+    #[error("truncated zip structure")]
+    Truncated { at: usize },
+    /// A central directory entry (at byte offset `at`) lacks its signature.
+    #[error("corrupt central directory")]
+    CorruptCentralDirectory { at: usize },
+    #[error(
+        "entry {name} is compressed (method {method}); write cards with np.savez, not savez_compressed"
+    )]
+    Compressed { name: String, method: u16 },
+    #[error("entry {name}: bad local header")]
+    BadLocalHeader { name: String },
+    #[error("entry {name} is truncated")]
+    TruncatedEntry { name: String },
+    /// Entry `name` is not a valid `.npy` array.
+    #[error("entry {name}: {error}")]
+    Array { name: String, error: NpyError },
+}
+
 /// Element type of an array.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Dtype {
@@ -72,9 +131,12 @@ macro_rules! constructors {
             }
         }
 
-        pub fn $to(&self) -> Result<Vec<$t>, String> {
+        pub fn $to(&self) -> Result<Vec<$t>, NpyError> {
             if self.dtype != $d {
-                return Err(format!("dtype is {:?}, expected {:?}", self.dtype, $d));
+                return Err(NpyError::Dtype {
+                    found: self.dtype,
+                    expected: $d,
+                });
             }
             const N: usize = std::mem::size_of::<$t>();
             Ok(self
@@ -125,64 +187,67 @@ impl Array {
     }
 
     /// Parses `.npy` bytes (format 1.x/2.x, C order, the dtypes of [`Dtype`]).
-    pub fn from_npy(bytes: &[u8]) -> Result<Array, String> {
+    pub fn from_npy(bytes: &[u8]) -> Result<Array, NpyError> {
         if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-            return Err("not an .npy array (bad magic)".into());
+            return Err(NpyError::BadMagic);
         }
         let (hlen, start) = match bytes[6] {
             1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
             2 | 3 => {
                 if bytes.len() < 12 {
-                    return Err("truncated .npy header".into());
+                    return Err(NpyError::TruncatedHeader);
                 }
                 (
                     u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
                     12,
                 )
             }
-            v => return Err(format!("unsupported .npy version {v}")),
+            version => return Err(NpyError::Version { version }),
         };
         let header = bytes
             .get(start..start + hlen)
-            .ok_or("truncated .npy header")
-            .and_then(|h| std::str::from_utf8(h).map_err(|_| "header is not text"))?;
-        let field = |key: &str| -> Result<&str, String> {
+            .ok_or(NpyError::TruncatedHeader)
+            .and_then(|h| std::str::from_utf8(h).map_err(|_| NpyError::HeaderNotText))?;
+        let field = |key: &'static str| -> Result<&str, NpyError> {
             let i = header
                 .find(&format!("'{key}':"))
-                .ok_or_else(|| format!("header has no '{key}'"))?;
+                .ok_or(NpyError::MissingKey { key })?;
             Ok(header[i + key.len() + 3..].trim_start())
         };
         let descr = field("descr")?;
         let descr = descr
             .strip_prefix('\'')
             .and_then(|d| d.split('\'').next())
-            .ok_or("bad descr")?;
-        let dtype = Dtype::from_descr(descr).ok_or_else(|| format!("unsupported dtype {descr}"))?;
+            .ok_or(NpyError::BadDescr)?;
+        let dtype = Dtype::from_descr(descr).ok_or_else(|| NpyError::UnsupportedDtype {
+            descr: descr.to_string(),
+        })?;
         if field("fortran_order")?.starts_with("True") {
-            return Err("Fortran-ordered arrays are not supported".into());
+            return Err(NpyError::FortranOrder);
         }
         let shape_s = field("shape")?;
         let shape_s = shape_s
             .strip_prefix('(')
             .and_then(|s| s.split(')').next())
-            .ok_or("bad shape")?;
+            .ok_or(NpyError::BadShape)?;
         let shape: Vec<usize> = shape_s
             .split(',')
             .map(str::trim)
             .filter(|s| !s.is_empty())
             .map(|s| {
-                s.parse::<usize>()
-                    .map_err(|_| format!("bad shape entry {s}"))
+                s.parse::<usize>().map_err(|_| NpyError::BadShapeEntry {
+                    entry: s.to_string(),
+                })
             })
             .collect::<Result<_, _>>()?;
         let n = shape
             .iter()
             .try_fold(dtype.size(), |acc, &d| acc.checked_mul(d))
-            .ok_or("the shape's size overflows")?;
+            .ok_or(NpyError::ShapeOverflow)?;
         let data = (start + hlen)
             .checked_add(n)
             .and_then(|end| bytes.get(start + hlen..end))
-            .ok_or_else(|| format!("truncated data: expected {n} bytes"))?
+            .ok_or(NpyError::TruncatedData { expected: n })?
             .to_vec();
         Ok(Array { dtype, shape, data })
     }
@@ -245,36 +310,36 @@ pub fn write_npz(entries: &[(&str, &Array)]) -> Vec<u8> {
     out
 }
 
-fn u16_at(b: &[u8], i: usize) -> Result<u16, String> {
+fn u16_at(b: &[u8], i: usize) -> Result<u16, NpzError> {
     b.get(i..i + 2)
         .map(|s| u16::from_le_bytes([s[0], s[1]]))
-        .ok_or_else(|| "truncated zip structure".to_string())
+        .ok_or(NpzError::Truncated { at: i })
 }
 
-fn u32_at(b: &[u8], i: usize) -> Result<u32, String> {
+fn u32_at(b: &[u8], i: usize) -> Result<u32, NpzError> {
     b.get(i..i + 4)
         .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
-        .ok_or_else(|| "truncated zip structure".to_string())
+        .ok_or(NpzError::Truncated { at: i })
 }
 
-fn u64_at(b: &[u8], i: usize) -> Result<u64, String> {
+fn u64_at(b: &[u8], i: usize) -> Result<u64, NpzError> {
     b.get(i..i + 8)
         .map(|s| u64::from_le_bytes(s.try_into().expect("8 bytes")))
-        .ok_or_else(|| "truncated zip structure".to_string())
+        .ok_or(NpzError::Truncated { at: i })
 }
 
 /// Reads an `.npz` archive into name (without `.npy`) → array.
-pub fn read_npz(bytes: &[u8]) -> Result<BTreeMap<String, Array>, String> {
+pub fn read_npz(bytes: &[u8]) -> Result<BTreeMap<String, Array>, NpzError> {
     let eocd = (0..bytes.len().saturating_sub(21))
         .rev()
         .find(|&i| bytes[i..i + 4] == 0x06054b50u32.to_le_bytes())
-        .ok_or("not a zip archive (no end of central directory)")?;
+        .ok_or(NpzError::NotZip)?;
     let count = u16_at(bytes, eocd + 10)? as usize;
     let mut p = u32_at(bytes, eocd + 16)? as usize;
     let mut out = BTreeMap::new();
     for _ in 0..count {
         if u32_at(bytes, p)? != 0x02014b50 {
-            return Err("corrupt central directory".into());
+            return Err(NpzError::CorruptCentralDirectory { at: p });
         }
         let method = u16_at(bytes, p + 10)?;
         let mut csize = u32_at(bytes, p + 20)? as u64;
@@ -285,7 +350,7 @@ pub fn read_npz(bytes: &[u8]) -> Result<BTreeMap<String, Array>, String> {
         let name = bytes
             .get(p + 46..p + 46 + name_len)
             .map(|n| String::from_utf8_lossy(n).into_owned())
-            .ok_or("truncated zip structure")?;
+            .ok_or(NpzError::Truncated { at: p + 46 })?;
         // zip64 extended information: the 0xFFFFFFFF fields in order (usize, csize, offset).
         let mut e = p + 46 + name_len;
         let extra_end = e + extra_len;
@@ -308,21 +373,22 @@ pub fn read_npz(bytes: &[u8]) -> Result<BTreeMap<String, Array>, String> {
             e += 4 + len;
         }
         if method != 0 {
-            return Err(format!(
-                "entry {name} is compressed (method {method}); write cards with np.savez, not savez_compressed"
-            ));
+            return Err(NpzError::Compressed { name, method });
         }
         let lo = offset as usize;
         if u32_at(bytes, lo)? != 0x04034b50 {
-            return Err(format!("entry {name}: bad local header"));
+            return Err(NpzError::BadLocalHeader { name });
         }
         let start = lo + 30 + u16_at(bytes, lo + 26)? as usize + u16_at(bytes, lo + 28)? as usize;
         let data = usize::try_from(csize)
             .ok()
             .and_then(|c| start.checked_add(c))
             .and_then(|end| bytes.get(start..end))
-            .ok_or_else(|| format!("entry {name} is truncated"))?;
-        let arr = Array::from_npy(data).map_err(|e| format!("entry {name}: {e}"))?;
+            .ok_or_else(|| NpzError::TruncatedEntry { name: name.clone() })?;
+        let arr = Array::from_npy(data).map_err(|error| NpzError::Array {
+            name: name.clone(),
+            error,
+        })?;
         out.insert(name.trim_end_matches(".npy").to_string(), arr);
         p += 46 + name_len + extra_len + comment_len;
     }

@@ -1,27 +1,45 @@
 //! PNG frames: decoding the first frame with human-readable errors (the caller adds the path), and
 //! encoding images canonically (no time or text chunks: the same pixels give the same bytes).
 
+use crate::util::read_limits::LimitError;
+
+/// Why a PNG frame could not be decoded (the message names no file: the caller adds the path).
+#[derive(Debug, thiserror::Error)]
+pub enum PngFrameError {
+    /// The signature or a header chunk is wrong.
+    #[error("not a valid PNG: {0}")]
+    Header(png::DecodingError),
+    /// The declared size is beyond the process's read limits.
+    #[error(transparent)]
+    Limit(#[from] LimitError),
+    /// The decoded frame's buffer cannot be allocated.
+    #[error("a {width}x{height} PNG does not fit in memory")]
+    OutOfMemory { width: u32, height: u32 },
+    /// The image data is corrupt or truncated.
+    #[error("corrupt PNG data: {0}")]
+    Data(png::DecodingError),
+}
+
 /// Decodes the first frame of `bytes` with `transformations`; returns the frame info and its rows.
 pub fn decode_png_frame(
     bytes: &[u8],
     transformations: png::Transformations,
-) -> Result<(png::OutputInfo, Vec<u8>), String> {
+) -> Result<(png::OutputInfo, Vec<u8>), PngFrameError> {
     let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
     dec.set_transformations(transformations);
-    let mut reader = dec
-        .read_info()
-        .map_err(|e| format!("not a valid PNG: {e}"))?;
+    let mut reader = dec.read_info().map_err(PngFrameError::Header)?;
     let (w, h) = (reader.info().width, reader.info().height);
     crate::util::read_limits::ReadPolicy::current()
         .limits
         .check_image(w as u64, h as u64)?;
     let mut buf = Vec::new();
     buf.try_reserve_exact(reader.output_buffer_size())
-        .map_err(|_| format!("a {w}x{h} PNG does not fit in memory"))?;
+        .map_err(|_| PngFrameError::OutOfMemory {
+            width: w,
+            height: h,
+        })?;
     buf.resize(reader.output_buffer_size(), 0);
-    let info = reader
-        .next_frame(&mut buf)
-        .map_err(|e| format!("corrupt PNG data: {e}"))?;
+    let info = reader.next_frame(&mut buf).map_err(PngFrameError::Data)?;
     Ok((info, buf))
 }
 

@@ -32,22 +32,23 @@ impl ReadLimits {
     };
 
     /// Checks image dimensions read from a header; the message names both limits' flags.
-    pub fn check_image(&self, width: u64, height: u64) -> Result<(), String> {
+    pub fn check_image(&self, width: u64, height: u64) -> Result<(), LimitError> {
         if width == 0 || height == 0 {
-            return Err(format!("the image is {width}x{height} pixels (empty)"));
+            return Err(LimitError::EmptyImage { width, height });
         }
         if width > self.max_image_side as u64 || height > self.max_image_side as u64 {
-            return Err(format!(
-                "the image is {width}x{height} pixels, more than {} per side (--max-image-side)",
-                self.max_image_side
-            ));
+            return Err(LimitError::ImageSide {
+                width,
+                height,
+                limit: self.max_image_side,
+            });
         }
         if width * height > self.max_image_pixels {
-            return Err(format!(
-                "the image is {width}x{height} = {} pixels, more than {} (--max-image-pixels)",
-                width * height,
-                self.max_image_pixels
-            ));
+            return Err(LimitError::ImagePixels {
+                width,
+                height,
+                limit: self.max_image_pixels,
+            });
         }
         Ok(())
     }
@@ -55,19 +56,45 @@ impl ReadLimits {
 
 impl ReadLimits {
     /// Checks a mesh's vertex and face counts (declared or read so far); the message names the flag.
-    pub fn check_mesh(&self, vertices: u64, faces: u64) -> Result<(), String> {
-        for (n, cap, what, flag) in [
-            (vertices, self.max_vertices, "vertices", "--max-vertices"),
-            (faces, self.max_faces, "faces", "--max-faces"),
-        ] {
-            if n > cap {
-                return Err(format!(
-                    "{n} {what}, more than this reader's limit of {cap} ({flag})"
-                ));
-            }
+    pub fn check_mesh(&self, vertices: u64, faces: u64) -> Result<(), LimitError> {
+        if vertices > self.max_vertices {
+            return Err(LimitError::Vertices {
+                count: vertices,
+                limit: self.max_vertices,
+            });
+        }
+        if faces > self.max_faces {
+            return Err(LimitError::Faces {
+                count: faces,
+                limit: self.max_faces,
+            });
         }
         Ok(())
     }
+}
+
+/// A size that a header declares (or a reader has counted) beyond [`ReadLimits`]; the message names
+/// the flag that raises the limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum LimitError {
+    /// An image with no pixels.
+    #[error("the image is {width}x{height} pixels (empty)")]
+    EmptyImage { width: u64, height: u64 },
+    /// A side longer than `max_image_side`.
+    #[error("the image is {width}x{height} pixels, more than {limit} per side (--max-image-side)")]
+    ImageSide { width: u64, height: u64, limit: u32 },
+    /// More than `max_image_pixels` pixels (each side within its limit, so the product fits).
+    #[error(
+        "the image is {width}x{height} = {} pixels, more than {limit} (--max-image-pixels)",
+        width * height
+    )]
+    ImagePixels { width: u64, height: u64, limit: u64 },
+    /// More vertices than `max_vertices`.
+    #[error("{count} vertices, more than this reader's limit of {limit} (--max-vertices)")]
+    Vertices { count: u64, limit: u64 },
+    /// More faces than `max_faces`.
+    #[error("{count} faces, more than this reader's limit of {limit} (--max-faces)")]
+    Faces { count: u64, limit: u64 },
 }
 
 impl Default for ReadLimits {

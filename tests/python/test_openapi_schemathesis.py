@@ -5,7 +5,7 @@ listings and job ids have something to return. The rules JSON Schema cannot stat
 generated bodies by the one hook `schemathesis_hooks.py` (beside this file).
 
 `use_after_free` is the one check left out: it assumes a 2xx DELETE removes the resource, while
-`DELETE /v1/jobs/{id}` cancels a job whose record and complete shards stay readable by design (README:
+`DELETE /v1/jobs/{id}` cancels a job whose record and complete shards stay readable by design (docs/http-api.md:
 the API table); `?purge=true` is the DELETE that removes, and a purged job answers 404.
 """
 

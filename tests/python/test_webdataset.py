@@ -1,5 +1,5 @@
 """The webdataset layout read by the real client: the `webdataset` package iterates the shard tars (with
-the 16-bit depth decoder the README documents), every member decodes (rgb with PIL, depth, json, COCO RLE
+the 16-bit depth decoder docs/file-formats.md documents), every member decodes (rgb with PIL, depth, json, COCO RLE
 masks, `.kp.npz` with numpy) and equals the BOP layout rendered from the same spec.
 """
 
@@ -24,7 +24,7 @@ SPEC = {
 
 
 def decode_depth_png(data):
-    """The README's decoder: a 16-bit depth PNG as a uint16 array (webdataset's "pil" would make it 8-bit)."""
+    """The decoder of docs/file-formats.md: a 16-bit depth PNG as a uint16 array (webdataset's "pil" would make it 8-bit)."""
     return np.array(Image.open(io.BytesIO(data)))
 
 
