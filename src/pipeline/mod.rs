@@ -37,7 +37,6 @@ pub use crate::dataset::shard_writer::SPLIT;
 pub use error::PipelineError;
 pub use valid_spec::ValidSpec;
 
-use crate::dataset::bop::DatasetCamera;
 use crate::dataset::manifest::Manifest;
 use crate::dataset::shard_writer::{ManifestBase, OutputFolder, ShardWriter};
 use crate::dataset::shards::manifest_path;
@@ -213,16 +212,7 @@ fn write_dataset_files(
     let p = models_dir.join("models_info.json");
     write_atomic(&p, models_info_json(&infos).as_bytes())
         .map_err(|e| PipelineError::io("writing", p, e))?;
-    let c = job.camera();
-    folder.write_camera(&DatasetCamera {
-        cx: c.cx,
-        cy: c.cy,
-        fx: c.fx,
-        fy: c.fy,
-        width: c.width,
-        height: c.height,
-        depth_scale: job.spec().output.depth_scale,
-    })?;
+    folder.write_camera(&job.dataset_camera())?;
     let plan = job.plan();
     folder.write_index((0..plan.shards()).map(|n| plan.shard_images(n).count() as u64))?;
     Ok(())

@@ -86,19 +86,24 @@ impl ValidSpec {
         sha256_hex(self.canonical_json().as_bytes())
     }
 
+    /// The dataset's `camera.json`: the resolved camera and the depth scale of the output.
+    pub fn dataset_camera(&self) -> DatasetCamera {
+        let c = &self.camera;
+        DatasetCamera {
+            cx: c.cx,
+            cy: c.cy,
+            fx: c.fx,
+            fy: c.fy,
+            width: c.width,
+            height: c.height,
+            depth_scale: self.spec.output.depth_scale,
+        }
+    }
+
     /// The resolved camera as JSON, for [`ValidSpec::from_stored`].
     pub fn resolved_json(&self) -> String {
-        let c = &self.camera;
         let r = Resolved {
-            camera: DatasetCamera {
-                cx: c.cx,
-                cy: c.cy,
-                fx: c.fx,
-                fy: c.fy,
-                width: c.width,
-                height: c.height,
-                depth_scale: self.spec.output.depth_scale,
-            },
+            camera: self.dataset_camera(),
         };
         serde_json::to_string(&r).expect("plain data")
     }
