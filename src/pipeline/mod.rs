@@ -49,7 +49,7 @@ use crate::pipeline::objects::{background_files, inputs_sha256, resolve_objects,
 use crate::pipeline::overlap::produce_consume;
 use crate::pipeline::progress::Progress;
 use crate::pipeline::render_stage::{RenderStage, RenderedView};
-use crate::pipeline::sample_stage::SceneSampler;
+use crate::pipeline::sample_stage::{SceneSample, SceneSampler};
 use crate::render::gpu::{AdapterReport, GpuRenderer};
 use crate::render::hdr_image::{read_hdr, EquirectMap};
 use crate::util::atomic::write_atomic;
@@ -396,23 +396,41 @@ impl Render<'_> {
         let (mut scenes, mut instances) = (0u64, 0u64);
         let start = std::time::Instant::now();
         let workers = rayon::current_num_threads().max(1);
-        let result = produce_consume(
-            workers,
-            2,
-            |send| {
+        // The sample stage runs ahead on its own thread, at most two scenes in the channel.
+        let (scenes_tx, scenes_rx) = std::sync::mpsc::sync_channel::<(u64, SceneSample)>(2);
+        let sampler = &sampler;
+        let result = std::thread::scope(|threads| {
+            threads.spawn(move || {
                 for &n in pending {
-                    let writer = self.folder.begin(n, plan.shard_images(n))?;
-                    writers
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .insert(n, Arc::new(writer));
                     for index in plan.shard_scenes(n) {
+                        // A closed channel: the render stage stopped (error or cancel).
+                        if scenes_tx.send((n, sampler.sample(index))).is_err() {
+                            return;
+                        }
+                    }
+                }
+            });
+            let result = produce_consume(
+                workers,
+                2,
+                |send| {
+                    // Owned here, so the sample stage sees the channel close when this stage returns.
+                    let scenes_rx = scenes_rx;
+                    let mut shard = None;
+                    for (n, s) in scenes_rx {
+                        if shard != Some(n) {
+                            let writer = self.folder.begin(n, plan.shard_images(n))?;
+                            writers
+                                .lock()
+                                .unwrap_or_else(|p| p.into_inner())
+                                .insert(n, Arc::new(writer));
+                            shard = Some(n);
+                        }
                         scenes += 1;
-                        let s = sampler.sample(index);
                         let draws = SceneDraws::new(&s, &inputs.targets);
                         gpu.begin(&s, &draws)?;
                         for v in 0..s.scene.views.len() {
-                            let g = index * plan.views_per_scene + v as u64;
+                            let g = s.index * plan.views_per_scene + v as u64;
                             if !plan.shard_images(n).contains(&g) {
                                 continue;
                             }
@@ -427,32 +445,33 @@ impl Render<'_> {
                             }
                         }
                     }
-                }
-                Ok(())
-            },
-            |view: RenderedView| {
-                let shard = view.shard;
-                let (record, counts) = labels.run(view)?;
-                overflow.fetch_add(counts.depth_overflow, Ordering::Relaxed);
-                fallbacks.fetch_add(counts.fallbacks, Ordering::Relaxed);
-                let writer = writers.lock().unwrap_or_else(|p| p.into_inner())[&shard].clone();
-                let complete = writer.write_image(&record)?;
-                progress.inc();
-                self.fault_hook(&progress);
-                if complete {
-                    writers
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .remove(&shard);
-                    let m = writer.finish(self.manifest_base)?;
-                    if let Some(f) = self.opts.on_shard {
-                        f(&m);
+                    Ok(())
+                },
+                |view: RenderedView| {
+                    let shard = view.shard;
+                    let (record, counts) = labels.run(view)?;
+                    overflow.fetch_add(counts.depth_overflow, Ordering::Relaxed);
+                    fallbacks.fetch_add(counts.fallbacks, Ordering::Relaxed);
+                    let writer = writers.lock().unwrap_or_else(|p| p.into_inner())[&shard].clone();
+                    let complete = writer.write_image(&record)?;
+                    progress.inc();
+                    self.fault_hook(&progress);
+                    if complete {
+                        writers
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .remove(&shard);
+                        let m = writer.finish(self.manifest_base)?;
+                        if let Some(f) = self.opts.on_shard {
+                            f(&m);
+                        }
                     }
-                }
-                Ok(())
-            },
-        );
-        progress.finish();
+                    Ok(())
+                },
+            );
+            progress.finish();
+            result
+        });
         if let Err(e) = result {
             // Nothing of an unfinished shard may stay behind looking complete: its temporaries go.
             for w in writers.lock().unwrap_or_else(|p| p.into_inner()).values() {
