@@ -94,13 +94,10 @@ pub fn parse_builtins(names: &[String]) -> Result<Vec<Builtin>> {
         .map(|n| {
             Builtin::from_name(n).ok_or_else(|| {
                 let all: Vec<&str> = Builtin::ALL.iter().map(|b| b.name()).collect();
-                CommandError::argument(
-                    "--builtin",
-                    format!(
-                        "unknown object `{n}` (expected one of {} or all)",
-                        all.join(", ")
-                    ),
-                )
+                CommandError::invalid(format!(
+                    "--builtin: unknown object `{n}` (expected one of {} or all)",
+                    all.join(", ")
+                ))
             })
         })
         .collect()

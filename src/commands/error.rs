@@ -22,7 +22,7 @@ pub enum CommandError {
         error: std::io::Error,
     },
     /// A flag (or a combination of flags) that cannot be used.
-    #[error("{flag}: {message}")]
+    #[error("{flag} {message}")]
     Argument { flag: &'static str, message: String },
     /// Unusable input; the message names the file and what is wrong in it.
     #[error("{0}")]

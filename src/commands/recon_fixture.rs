@@ -186,7 +186,7 @@ pub fn run(a: ReconFixtureArgs) -> crate::commands::error::Result<()> {
     let cad = match (&a.mesh, &a.builtin) {
         (Some(p), None) => crate::objects::source::load_mesh_file(p)?,
         (None, Some(b)) => crate::objects::Builtin::from_name(b)
-            .ok_or_else(|| CommandError::argument("--builtin", format!("unknown built-in `{b}`")))?
+            .ok_or_else(|| CommandError::invalid(format!("--builtin: unknown built-in `{b}`")))?
             .mesh(),
         _ => {
             return Err(CommandError::argument(

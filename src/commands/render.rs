@@ -66,7 +66,9 @@ pub fn run_batch(a: BatchArgs) -> Result<()> {
                 None => worker_index_from_env(|k| std::env::var(k).ok())?.ok_or_else(|| {
                     CommandError::argument(
                         "--workers",
-                        format!("--workers {n} needs --worker I, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID"),
+                        format!(
+                            "{n} needs --worker I, JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID"
+                        ),
                     )
                 })?,
             };

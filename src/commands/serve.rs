@@ -2,7 +2,7 @@
 //!
 //! Without tokens (--tokens FILE or VAPO_TOKENS=a,b) it binds loopback addresses only.
 
-use crate::commands::error::{CommandError, IoContext, Result};
+use crate::commands::error::{CommandError, Result};
 use crate::server::listen::{serve_until, ListenTimeouts};
 use crate::server::openapi;
 use crate::server::{router, AppState, HttpMetrics};
@@ -70,13 +70,10 @@ pub fn run(a: ServeArgs, limits: ReadLimits) -> Result<()> {
     let tokens = read_tokens(a.tokens_file.as_deref())?;
     let addr = a.addr;
     if tokens.is_empty() && !addr.ip().is_loopback() {
-        return Err(CommandError::argument(
-            "--addr",
-            format!(
-                "refusing to serve {addr} without authentication: give --tokens FILE or VAPO_TOKENS, \
-                 or bind a loopback address (127.0.0.1)"
-            ),
-        ));
+        return Err(CommandError::invalid(format!(
+            "refusing to serve {addr} without authentication: give --tokens FILE or VAPO_TOKENS, or bind \
+             a loopback address (127.0.0.1)"
+        )));
     }
     let service = Service::open(ServiceConfig {
         data: a.data.clone(),
@@ -130,7 +127,8 @@ fn init_logs(format: LogFormat) {
 fn read_tokens(file: Option<&Path>) -> Result<Vec<String>> {
     let mut tokens: Vec<String> = Vec::new();
     if let Some(f) = file {
-        let text = read_regular_text(f).at("reading", f)?;
+        let text = read_regular_text(f)
+            .map_err(|e| CommandError::argument("--tokens", format!("{}: {e}", f.display())))?;
         tokens.extend(
             text.lines()
                 .map(str::trim)

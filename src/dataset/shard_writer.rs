@@ -115,8 +115,8 @@ impl OutputFolder {
 
     /// Removes everything of shard n (manifest first, so nothing of it verifies meanwhile), stale
     /// temporaries of other processes included.
-    pub fn clear(&self, n: u64) -> Result<(), ShardError> {
-        let cleared = (|| {
+    pub fn clear(&self, n: u64) -> std::io::Result<()> {
+        {
             remove_path(&self.out.join(manifest_path(n)))?;
             let tar = self.out.join(self.layout.tar(SPLIT, n));
             remove_path(&tar)?;
@@ -133,8 +133,7 @@ impl OutputFolder {
                 }
                 Layout::Webdataset => remove_prefixed(&self.out, &format!(".shard-{n:06}.tmp-")),
             }
-        })();
-        at(cleared, "clearing a shard in", &self.out)
+        }
     }
 
     /// `camera.json` (the dataset's intrinsics and depth scale), keys in sorted order.
@@ -175,7 +174,14 @@ impl OutputFolder {
             Layout::Webdataset => &[""],
         };
         for sub in subs {
-            at(std::fs::create_dir_all(tmp.join(sub)), "creating", &tmp)?;
+            if let Err(error) = std::fs::create_dir_all(tmp.join(sub)) {
+                let _ = remove_path(&tmp);
+                return Err(ShardError {
+                    action: "creating",
+                    path: tmp,
+                    error,
+                });
+            }
         }
         Ok(ShardWriter {
             folder: self.clone(),
@@ -237,7 +243,21 @@ impl ShardWriter {
     }
 
     /// Turns the finished temporary folder into the shard's final files and writes its manifest (last).
+    /// On failure the temporaries go; the shard then has no manifest and is rendered again next run.
     pub fn finish(&self, base: &ManifestBase) -> Result<Manifest, ShardError> {
+        let r = self.finish_files(base);
+        if r.is_err() {
+            self.abandon();
+            let tar = self
+                .folder
+                .out
+                .join(self.folder.layout.tar(SPLIT, self.shard));
+            let _ = std::fs::remove_file(temp_path(&tar));
+        }
+        r
+    }
+
+    fn finish_files(&self, base: &ManifestBase) -> Result<Manifest, ShardError> {
         let state = std::mem::take(&mut *self.state.lock().unwrap_or_else(|p| p.into_inner()));
         let out = &self.folder.out;
         let tmp = &self.tmp;

@@ -38,8 +38,27 @@ pub enum PipelineError {
     #[error(transparent)]
     Shard(#[from] ShardError),
     /// A rendered frame that the label stage cannot use (sizes that do not agree).
-    #[error("labelling a frame: {0}")]
+    #[error(transparent)]
     Frame(#[from] FrameGtError),
+    /// A mesh, model info or card (the error names the file).
+    #[error(transparent)]
+    Objects(#[from] ObjectError),
+    /// An image the job reads (the error names the file).
+    #[error(transparent)]
+    Image(#[from] crate::util::image_file::ImageFileError),
+    /// Shard `shard` could not be cleared for rendering.
+    #[error("clearing shard {shard} in {}: {error}", out.display())]
+    ClearShard {
+        shard: u64,
+        out: PathBuf,
+        error: std::io::Error,
+    },
+    /// An option of the visibility report out of its range: `--views must be in 1..=100000, got 0`.
+    #[error("{option} {message}")]
+    ReportOption {
+        option: &'static str,
+        message: String,
+    },
     /// Visible mask `index` of a frame is not the camera's `width x height`.
     #[error("labelling a frame: mask {index} is not {width}x{height}")]
     FrameMask {

@@ -299,8 +299,7 @@ fn read_background(
     backgrounds: &[PathBuf],
     index: usize,
 ) -> Result<crate::render::procedural_texture::Rgba8> {
-    read_rgba(&backgrounds[index])
-        .map_err(|e| crate::pipeline::error::PipelineError::input("background.images", e))
+    read_rgba(&backgrounds[index]).map_err(crate::pipeline::error::PipelineError::from)
 }
 
 /// Uploads an object's mesh under `key`, and each view mesh of a CAD-free object under `view_key(v)`.

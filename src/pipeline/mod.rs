@@ -107,6 +107,10 @@ struct Inputs {
 impl Inputs {
     fn load(job: &ValidSpec, base: &Path, uploads: Option<&Path>) -> Result<Inputs> {
         let spec = job.spec();
+        // The order of the checks before the split: objects, distractors, backgrounds, the map.
+        let targets = resolve_objects(&spec.objects, "objects", base, uploads)?;
+        let distractors = resolve_objects(&spec.distractors, "distractors", base, uploads)?;
+        let backgrounds = background_files(spec.background.images.as_deref(), base)?;
         let environment_map = match &spec.lights.environment_map {
             Some(p) => {
                 Some(Arc::new(read_hdr(&base.join(p)).map_err(|e| {
@@ -116,9 +120,9 @@ impl Inputs {
             None => None,
         };
         Ok(Inputs {
-            targets: resolve_objects(&spec.objects, "objects", base, uploads)?,
-            distractors: resolve_objects(&spec.distractors, "distractors", base, uploads)?,
-            backgrounds: background_files(spec.background.images.as_deref(), base)?,
+            targets,
+            distractors,
+            backgrounds,
             environment_map,
         })
     }
@@ -243,7 +247,11 @@ fn pending_shards(
                 if let Some(f) = opts.on_shard_cleared {
                     f(n);
                 }
-                folder.clear(n)?;
+                folder.clear(n).map_err(|error| PipelineError::ClearShard {
+                    shard: n,
+                    out: out.to_path_buf(),
+                    error,
+                })?;
                 pending.push(n);
             }
         }
@@ -257,7 +265,10 @@ fn selected_shards(job: &ValidSpec, opts: &RunOptions<'_>) -> Result<Vec<u64>> {
     match &opts.shards {
         Some(s) => match s.iter().find(|&&n| n >= shards) {
             Some(&bad) => Err(plan::PlanError::ShardOutOfRange { shard: bad, shards }.into()),
-            None => Ok(s.clone()),
+            None => {
+                let mut seen = std::collections::BTreeSet::new();
+                Ok(s.iter().copied().filter(|n| seen.insert(*n)).collect())
+            }
         },
         None => Ok((0..shards).collect()),
     }

@@ -24,28 +24,24 @@ pub fn visibility_report(
     out: &Path,
 ) -> Result<VisibilityReport> {
     if opts.views == 0 || opts.views > 100_000 {
-        return Err(PipelineError::input(
-            "views",
-            format!("must be in 1..=100000, got {}", opts.views),
-        ));
+        return Err(PipelineError::ReportOption {
+            option: "--views",
+            message: format!("must be in 1..=100000, got {}", opts.views),
+        });
     }
     if !(opts.eps_fraction > 0.0 && opts.eps_fraction < 0.1) {
-        return Err(PipelineError::input(
-            "eps",
-            format!(
+        return Err(PipelineError::ReportOption {
+            option: "--eps",
+            message: format!(
                 "must be in (0, 0.1) (a fraction of the diameter), got {}",
                 opts.eps_fraction
             ),
-        ));
+        });
     }
-    let bad = |error| PipelineError::Object {
-        at: models.display().to_string(),
-        error,
-    };
-    let files = list_models(models).map_err(bad)?;
+    let files = list_models(models)?;
     let info_path = models.join("models_info.json");
     let infos: BTreeMap<u32, ModelInfo> = if info_path.exists() {
-        read_models_info(&info_path).map_err(bad)?
+        read_models_info(&info_path)?
     } else {
         BTreeMap::new()
     };
@@ -67,11 +63,7 @@ pub fn visibility_report(
                     format!("has no obj_{id:06}.ply"),
                 )
             })?;
-            let object = |error| PipelineError::Object {
-                at: format!("obj {id}"),
-                error,
-            };
-            let mesh = load_mesh_file(path).map_err(object)?;
+            let mesh = load_mesh_file(path)?;
             let info = infos
                 .get(id)
                 .cloned()
@@ -82,8 +74,7 @@ pub fn visibility_report(
                 file: path.display().to_string(),
                 sha256: sha256_hex(&bytes),
             };
-            let card =
-                ObjectCard::build(*id, &mesh, &info, params, source, path).map_err(object)?;
+            let card = ObjectCard::build(*id, &mesh, &info, params, source, path)?;
             let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
             Ok(object_stats(&card, &bvh, &opts))
         })

@@ -655,7 +655,7 @@ impl Service {
             match valid {
                 Ok(v) => store.set_resolved(&job.id, &v.resolved_json()),
                 Err(e) => {
-                    let message = format!("the job no longer validates: {e}");
+                    let message = self.client_text(&format!("the job no longer validates: {e}"));
                     tracing::warn!(job_id = %job.id, error = %message, "migrating a queued job");
                     store.fail_active(&job.id, &message)
                 }
