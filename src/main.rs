@@ -31,6 +31,15 @@ fn main() {
         vapo_synth::util::capped_alloc::set_cap(cap);
     }
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Serve(_)) {
+        // Warnings of the library (e.g. normals recomputed) on stderr; `serve` sets up its own logs.
+        tracing_subscriber::fmt()
+            .with_writer(std::io::stderr)
+            .with_target(false)
+            .with_ansi(false)
+            .with_max_level(tracing_subscriber::filter::LevelFilter::WARN)
+            .init();
+    }
     let limits = cli.limits.limits();
     set_process_policy(ReadPolicy {
         limits,

@@ -356,3 +356,46 @@ fn malformed_models_info_names_the_json_location() {
     }
     let _ = Path::new("");
 }
+
+/// YCB's google-16k OBJs carry a few `vn nan nan nan`: such a normal is recomputed from the faces, like a
+/// zero normal, and the other normals stay as given (unit length), through the real binary too.
+#[test]
+fn a_non_finite_normal_is_recomputed_like_a_zero_normal() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nan_normal.obj");
+    // Two triangles of a unit square in z = 0 (normal +z), one corner's normal NaN, one tilted.
+    std::fs::write(
+        &path,
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n\
+         vn 0 0 1\nvn nan nan nan\nvn 0 0 2\nvn 0 1 1\n\
+         f 1//1 2//2 3//3\nf 1//1 3//3 4//4\n",
+    )
+    .unwrap();
+    let m = load_mesh_file(&path).unwrap();
+    assert!(!m.normals_computed);
+    assert!(m.normals.iter().all(|n| n.is_finite()));
+    // Vertex 2 (1-based) lies only on the first triangle, whose normal is +z.
+    assert!(
+        (m.normals[1] - glam::DVec3::Z).length() < 1e-12,
+        "{:?}",
+        m.normals[1]
+    );
+    assert!((m.normals[2] - glam::DVec3::Z).length() < 1e-12);
+    let tilted = glam::DVec3::new(0.0, 1.0, 1.0).normalize();
+    assert!((m.normals[3] - tilted).length() < 1e-12);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_vapo-synth"))
+        .args(["check-input", "mesh"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("normals that are not finite") && stderr.contains("count=1"),
+        "{stderr}"
+    );
+}

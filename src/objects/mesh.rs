@@ -31,6 +31,8 @@ pub struct FinishStats {
     pub degenerate_dropped: usize,
     /// Vertices whose normal in the file was the zero vector, given a computed normal instead.
     pub zero_normals_replaced: usize,
+    /// Vertices whose normal in the file was not finite (NaN or infinite), given a computed normal.
+    pub nonfinite_normals_replaced: usize,
 }
 
 impl Mesh {
@@ -86,22 +88,29 @@ impl Mesh {
             ));
         }
         let mut zero_normals_replaced = 0;
+        let mut nonfinite_normals_replaced = 0;
         if self.normals.len() != self.positions.len() {
             self.normals = area_weighted_vertex_normals(&self.positions, &self.triangles);
             self.normals_computed = true;
         } else {
-            for (i, nrm) in self.normals.iter_mut().enumerate() {
+            for nrm in self.normals.iter_mut() {
+                // A non-finite normal (YCB's google-16k OBJs have `vn nan nan nan`) is treated as a
+                // zero one: replaced by the computed normal below.
                 if !nrm.is_finite() {
-                    return Err(ObjectError::malformed(
-                        path,
-                        format!("vertex {i}"),
-                        "normal is not finite",
-                    ));
+                    *nrm = DVec3::ZERO;
+                    nonfinite_normals_replaced += 1;
                 }
                 let l = nrm.length();
                 if l > 0.0 {
                     *nrm /= l;
                 }
+            }
+            if nonfinite_normals_replaced > 0 {
+                tracing::warn!(
+                    file = %path.display(),
+                    count = nonfinite_normals_replaced,
+                    "normals that are not finite in the file were recomputed from the faces"
+                );
             }
             // Zero normals in the file (real BOP models have a few) are replaced by computed ones.
             if self.normals.iter().any(|n| n.length_squared() == 0.0) {
@@ -116,7 +125,8 @@ impl Mesh {
         }
         Ok(FinishStats {
             degenerate_dropped: dropped,
-            zero_normals_replaced,
+            zero_normals_replaced: zero_normals_replaced - nonfinite_normals_replaced,
+            nonfinite_normals_replaced,
         })
     }
 
