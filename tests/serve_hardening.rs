@@ -723,17 +723,10 @@ fn every_error_has_a_json_body_with_a_code_and_healthz_reports_a_stopped_worker(
 
     // A service whose worker is not running: /healthz answers 503 (the server here runs in-process
     // without starting the worker thread).
-    use vapo_synth::service::{Service, ServiceConfig};
-    let service = Service::open(ServiceConfig {
-        data: tmp.path().join("data2"),
-        model_roots: vec![],
-        max_images: 10,
-        max_pixels: 1 << 20,
-        limits: vapo_synth::util::read_limits::ReadLimits::DEFAULT,
-        min_free_bytes: 0,
-        max_concurrent_uploads: 1,
-        max_concurrent_reports: 1,
-    })
+    use vapo_synth::service::Service;
+    let service = Service::open(common::server::small_service_config(
+        tmp.path().join("data2"),
+    ))
     .unwrap();
     assert!(!service.worker_alive());
     let state = vapo_synth::server::AppState {

@@ -2,10 +2,12 @@
 //! opens the database: a valid one gets its resolved value and runs from it; one that no longer
 //! validates is failed with the reason.
 
+mod common;
+
 use vapo_synth::pipeline::spec::JobSpec;
 use vapo_synth::pipeline::ValidSpec;
 use vapo_synth::service::store::{JobState, Store, MIGRATIONS};
-use vapo_synth::service::{Service, ServiceConfig};
+use vapo_synth::service::Service;
 
 fn version_3_database(path: &std::path::Path, specs: &[&str]) {
     let c = rusqlite::Connection::open(path).unwrap();
@@ -38,17 +40,7 @@ fn jobs_queued_by_schema_3_are_resolved_or_failed_at_open() {
     assert_ne!(stale, canonical);
     version_3_database(&data.join("vapo.sqlite"), &[&canonical, &stale]);
 
-    let service = Service::open(ServiceConfig {
-        data: data.clone(),
-        model_roots: vec![],
-        max_images: 10,
-        max_pixels: 1 << 20,
-        limits: vapo_synth::util::read_limits::ReadLimits::DEFAULT,
-        min_free_bytes: 0,
-        max_concurrent_uploads: 1,
-        max_concurrent_reports: 1,
-    })
-    .unwrap();
+    let service = Service::open(common::server::small_service_config(data.clone())).unwrap();
     let failed = service.job("j1").unwrap();
     assert_eq!(failed.state, JobState::Failed);
     assert!(

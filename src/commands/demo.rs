@@ -5,7 +5,7 @@
 
 use crate::commands::error::{write_file, CommandError, IoContext, Result};
 use crate::pipeline::spec::JobSpec;
-use crate::pipeline::{run_job, RenderSummary, RunOptions, SPLIT};
+use crate::pipeline::{run_valid_job, RenderSummary, RunOptions, ValidSpec, SPLIT};
 use crate::report::canvas::RgbCanvas;
 use crate::report::contact_sheet::{contact_sheet, Tile};
 use crate::util::atomic::remove_path;
@@ -41,8 +41,11 @@ pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
         progress,
         ..RunOptions::default()
     };
-    let summary = run_job(&spec, out, out, &opts)?;
-    let sheet = sheet_of(out, spec.counts.images)?;
+    let images = spec.counts.images;
+    // `from_json` validated the spec.
+    let job = ValidSpec::of_validated(spec, out)?;
+    let summary = run_valid_job(&job, out, out, &opts)?;
+    let sheet = sheet_of(out, images)?;
     write_file(&out.join("contact_sheet.png"), &sheet.to_png())?;
     Ok(summary)
 }

@@ -164,8 +164,7 @@ fn card_for(
         infos.get(&obj_id),
         params,
         &cards,
-    )
-    .map_err(LabelError::from)?;
+    )?;
     Ok((card, true))
 }
 
@@ -190,8 +189,8 @@ fn label_scene(
     let params = &opts.labels;
     let gt_path = scene_dir.join("scene_gt.json");
     let cam_path = scene_dir.join("scene_camera.json");
-    let gt = read_scene_gt(&gt_path).map_err(LabelError::from)?;
-    let cams = read_scene_camera(&cam_path).map_err(LabelError::from)?;
+    let gt = read_scene_gt(&gt_path)?;
+    let cams = read_scene_camera(&cam_path)?;
     let images: Vec<(&u32, &Vec<crate::dataset::bop::GtInstance>)> = gt.iter().collect();
     let results: Vec<Result<ImageOutput, LabelError>> = images
         .par_iter()
@@ -322,27 +321,27 @@ fn commit_scene(scene_dir: &Path, out: &SceneOutput) -> Result<(), LabelError> {
 /// Runs `label` over a split.
 pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
     let start = std::time::Instant::now();
-    opts.card.validate().map_err(LabelError::from)?;
+    opts.card.validate()?;
     let root = &opts.root;
-    let split_dir = split_folder(root, &opts.split).map_err(LabelError::from)?;
+    let split_dir = split_folder(root, &opts.split)?;
     let models_dir = root.join("models");
-    let models = list_models(&models_dir).map_err(LabelError::from)?;
+    let models = list_models(&models_dir)?;
     let info_path = models_dir.join("models_info.json");
     let infos = if info_path.exists() {
-        read_models_info(&info_path).map_err(LabelError::from)?
+        read_models_info(&info_path)?
     } else {
         BTreeMap::new()
     };
     let dataset_camera = {
         let p = root.join("camera.json");
         if p.exists() {
-            let c = read_dataset_camera(&p).map_err(LabelError::from)?;
+            let c = read_dataset_camera(&p)?;
             Some((c.width, c.height))
         } else {
             None
         }
     };
-    let scenes = list_scenes(&split_dir).map_err(LabelError::from)?;
+    let scenes = list_scenes(&split_dir)?;
     if scenes.is_empty() {
         return Err(err(&split_dir, "has no scene folders (000000-style names)"));
     }
@@ -391,7 +390,7 @@ pub fn label_dataset(opts: &LabelOptions) -> Result<LabelSummary, LabelError> {
                     format!("has no obj_{id:06}.ply, needed by --visibility raytraced"),
                 )
             })?;
-            let mesh = load_mesh_file(path).map_err(LabelError::from)?;
+            let mesh = load_mesh_file(path)?;
             Some(MeshBvh::new(&mesh.positions, &mesh.triangles))
         } else {
             None

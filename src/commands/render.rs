@@ -4,7 +4,7 @@
 use crate::commands::error::{CommandError, Result};
 use crate::pipeline::plan::{worker_index_from_env, Plan};
 use crate::pipeline::spec::JobSpec;
-use crate::pipeline::{run_job, RenderSummary, RunOptions};
+use crate::pipeline::{run_valid_job, RenderSummary, RunOptions, ValidSpec};
 use std::path::{Path, PathBuf};
 
 /// The arguments of `render`.
@@ -43,12 +43,14 @@ fn spec_base(job: &Path) -> &Path {
 
 /// Runs `render`.
 pub fn run_render(a: RenderArgs) -> Result<()> {
-    let spec = JobSpec::read(&a.job)?;
+    let base = spec_base(&a.job);
+    // `read` validates; the camera is resolved once, here.
+    let job = ValidSpec::of_validated(JobSpec::read(&a.job)?, base)?;
     let opts = RunOptions {
         progress: true,
         ..RunOptions::default()
     };
-    let s = run_job(&spec, spec_base(&a.job), &a.out, &opts)?;
+    let s = run_valid_job(&job, base, &a.out, &opts)?;
     print_summary(&s, &a.out);
     Ok(())
 }
@@ -56,7 +58,6 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
 /// Runs `batch`.
 pub fn run_batch(a: BatchArgs) -> Result<()> {
     let spec = JobSpec::read(&a.job)?;
-    spec.validate()?;
     let plan = Plan::for_spec(&spec);
     let selected = match (&a.shards, a.workers) {
         (Some(list), _) => Some(plan.parse_shards(list)?),
@@ -83,7 +84,8 @@ pub fn run_batch(a: BatchArgs) -> Result<()> {
         progress: true,
         ..RunOptions::default()
     };
-    let s = run_job(&spec, spec_base(&a.job), &a.out, &opts)?;
+    let base = spec_base(&a.job);
+    let s = run_valid_job(&ValidSpec::of_validated(spec, base)?, base, &a.out, &opts)?;
     print_summary(&s, &a.out);
     Ok(())
 }

@@ -108,7 +108,7 @@ const OUTPUTS: [&str; 4] = ["mask", "mask_visib", "scene_gt_info.json", "depth_r
 /// Runs `render-gt` over a split.
 pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtError> {
     let root = &opts.root;
-    let split_dir = split_folder(root, &opts.split).map_err(RenderGtError::from)?;
+    let split_dir = split_folder(root, &opts.split)?;
     let cam_path = root.join("camera.json");
     if !cam_path.exists() {
         return Err(err(
@@ -116,8 +116,8 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
             "missing: render-gt needs the dataset's camera.json for the image size",
         ));
     }
-    let dataset_camera = read_dataset_camera(&cam_path).map_err(RenderGtError::from)?;
-    let scenes = list_scenes(&split_dir).map_err(RenderGtError::from)?;
+    let dataset_camera = read_dataset_camera(&cam_path)?;
+    let scenes = list_scenes(&split_dir)?;
     if scenes.is_empty() {
         return Err(err(&split_dir, "has no scene folders (000000-style names)"));
     }
@@ -138,9 +138,8 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
     let mut gts = Vec::new();
     let mut used = BTreeSet::new();
     for (id, dir) in &scenes {
-        let gt = read_scene_gt(&dir.join("scene_gt.json")).map_err(RenderGtError::from)?;
-        let cams =
-            read_scene_camera(&dir.join("scene_camera.json")).map_err(RenderGtError::from)?;
+        let gt = read_scene_gt(&dir.join("scene_gt.json"))?;
+        let cams = read_scene_camera(&dir.join("scene_camera.json"))?;
         for im in gt.keys() {
             if !cams.contains_key(im) {
                 return Err(err(
@@ -153,7 +152,7 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
         gts.push((*id, dir.clone(), gt, cams));
     }
     let models_dir = root.join("models");
-    let models = list_models(&models_dir).map_err(RenderGtError::from)?;
+    let models = list_models(&models_dir)?;
     let meshes: Vec<_> = used
         .iter()
         .collect::<Vec<_>>()
@@ -170,10 +169,9 @@ pub fn render_gt(opts: &RenderGtOptions) -> Result<RenderGtSummary, RenderGtErro
                 .map_err(RenderGtError::from)
         })
         .collect::<Result<_, _>>()?;
-    let mut gpu = GpuRenderer::new().map_err(RenderGtError::from)?;
+    let mut gpu = GpuRenderer::new()?;
     for (id, m) in &meshes {
-        gpu.upload_mesh(*id as u64, &m.positions, &m.triangles)
-            .map_err(RenderGtError::from)?;
+        gpu.upload_mesh(*id as u64, &m.positions, &m.triangles)?;
     }
     drop(meshes);
 

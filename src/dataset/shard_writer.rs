@@ -17,6 +17,7 @@ use crate::dataset::rle::{encode_rle, Rle};
 use crate::dataset::shards::{chunk_dir, key_to_shard_json, manifest_path, sample_key, Layout};
 use crate::util::atomic::{remove_path, sync_dir, temp_path, write_atomic};
 use crate::util::tar::write_tar;
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -339,26 +340,32 @@ fn write_scene_files(tmp: &Path, state: &ShardState) -> Result<(), ShardError> {
     Ok(())
 }
 
+/// A member's name and bytes: the record's own (encoded images, kp) or encoded here (masks, JSON).
+type Member<'a> = (String, Cow<'a, [u8]>);
+
 /// An image's files in a BOP chunk: `rgb/`, `kp/`, `depth/`, and per instance `mask/` and
 /// `mask_visib/` PNGs.
-fn bop_members(r: &ImageRecord) -> Vec<(String, Vec<u8>)> {
+fn bop_members(r: &ImageRecord) -> Vec<Member<'_>> {
     let im = r.im_id;
     let mut m = vec![
-        (format!("rgb/{im:06}.{}", r.rgb.ext), r.rgb.bytes.clone()),
-        (format!("kp/{im:06}.npz"), r.kp_npz.clone()),
+        (
+            format!("rgb/{im:06}.{}", r.rgb.ext),
+            Cow::from(&r.rgb.bytes[..]),
+        ),
+        (format!("kp/{im:06}.npz"), Cow::from(&r.kp_npz[..])),
         (
             format!("depth/{im:06}.{}", r.depth.ext),
-            r.depth.bytes.clone(),
+            Cow::from(&r.depth.bytes[..]),
         ),
     ];
     for (k, (full, visib)) in r.masks.iter().zip(&r.masks_visib).enumerate() {
         m.push((
             format!("mask/{im:06}_{k:06}.png"),
-            encode_gray_png(r.width, r.height, full),
+            encode_gray_png(r.width, r.height, full).into(),
         ));
         m.push((
             format!("mask_visib/{im:06}_{k:06}.png"),
-            encode_gray_png(r.width, r.height, visib),
+            encode_gray_png(r.width, r.height, visib).into(),
         ));
     }
     m
@@ -366,7 +373,7 @@ fn bop_members(r: &ImageRecord) -> Vec<(String, Vec<u8>)> {
 
 /// An image's members in a webdataset tar: `{key}.rgb.*`, `.depth.*`, the JSON members (one line each),
 /// masks as RLE JSON and `.kp.npz`.
-fn webdataset_members(shard: u64, r: &ImageRecord) -> Vec<(String, Vec<u8>)> {
+fn webdataset_members(shard: u64, r: &ImageRecord) -> Vec<Member<'_>> {
     let key = sample_key(shard, r.im_id);
     let rles = |ms: &[Vec<u8>]| {
         let map: BTreeMap<usize, Rle> = ms
@@ -374,24 +381,27 @@ fn webdataset_members(shard: u64, r: &ImageRecord) -> Vec<(String, Vec<u8>)> {
             .enumerate()
             .map(|(k, m)| (k, encode_rle(r.width, r.height, m)))
             .collect();
-        json_line(&map)
+        Cow::from(json_line(&map))
     };
-    let mut m = vec![
-        (format!("{key}.rgb.{}", r.rgb.ext), r.rgb.bytes.clone()),
+    let mut m: Vec<Member> = vec![
+        (
+            format!("{key}.rgb.{}", r.rgb.ext),
+            Cow::from(&r.rgb.bytes[..]),
+        ),
         (
             format!("{key}.depth.{}", r.depth.ext),
-            r.depth.bytes.clone(),
+            Cow::from(&r.depth.bytes[..]),
         ),
-        (format!("{key}.camera.json"), json_line(&r.camera)),
-        (format!("{key}.gt.json"), json_line(&r.gt)),
-        (format!("{key}.gt_info.json"), json_line(&r.gt_info)),
-        (format!("{key}.kp_info.json"), json_line(&r.kp_info)),
+        (format!("{key}.camera.json"), json_line(&r.camera).into()),
+        (format!("{key}.gt.json"), json_line(&r.gt).into()),
+        (format!("{key}.gt_info.json"), json_line(&r.gt_info).into()),
+        (format!("{key}.kp_info.json"), json_line(&r.kp_info).into()),
         (format!("{key}.mask.json"), rles(&r.masks)),
         (format!("{key}.mask_visib.json"), rles(&r.masks_visib)),
-        (format!("{key}.kp.npz"), r.kp_npz.clone()),
+        (format!("{key}.kp.npz"), Cow::from(&r.kp_npz[..])),
     ];
     if let Some(v) = &r.recon_views {
-        m.push((format!("{key}.recon_view.json"), json_line(v)));
+        m.push((format!("{key}.recon_view.json"), json_line(v).into()));
     }
     m
 }

@@ -3,7 +3,7 @@
 //! the plan and the last run's summary) and each shard in the layout the spec names
 //! ([`crate::dataset::shard_writer`]).
 //!
-//! [`run_job`] is the orchestration; the work is in stages, each a type that a test can run alone:
+//! [`run_valid_job`] is the orchestration; the work is in stages, each a type that a test can run alone:
 //!
 //! ```text
 //! objects ──> cards (before rendering, so images are labelled from their masks in memory)
@@ -272,17 +272,6 @@ fn selected_shards(job: &ValidSpec, opts: &RunOptions<'_>) -> Result<Vec<u64>> {
         },
         None => Ok((0..shards).collect()),
     }
-}
-
-/// Runs a job from its spec (`render`, `batch`): validates it ([`ValidSpec::new`], a `camera.json`
-/// relative to `base`) and runs [`run_valid_job`].
-pub fn run_job(
-    spec: &spec::JobSpec,
-    base: &Path,
-    out: &Path,
-    opts: &RunOptions<'_>,
-) -> Result<RenderSummary> {
-    run_valid_job(&ValidSpec::new(spec.clone(), base)?, base, out, opts)
 }
 
 /// Runs the selected shards of a job into `out`. `base` resolves relative paths. Shards whose manifest

@@ -42,6 +42,12 @@ impl ValidSpec {
     ) -> Result<ValidSpec, E> {
         spec.validate()?;
         check(&spec)?;
+        Ok(ValidSpec::of_validated(spec, base)?)
+    }
+
+    /// A spec that already passed [`JobSpec::validate`] (as [`JobSpec::read`] and
+    /// [`JobSpec::from_json`] do), with its camera resolved and its plan made; it is not validated again.
+    pub fn of_validated(spec: JobSpec, base: &Path) -> Result<ValidSpec, SpecError> {
         let camera = spec.resolve_camera(base)?;
         let plan = Plan::for_spec(&spec);
         Ok(ValidSpec { spec, camera, plan })

@@ -104,3 +104,18 @@ pub fn wait_done(s: &Server, id: &str) -> serde_json::Value {
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
 }
+
+/// A small in-process service's configuration on `data` (no model roots, small limits), for tests that
+/// open `Service` without the binary.
+pub fn small_service_config(data: std::path::PathBuf) -> vapo_synth::service::ServiceConfig {
+    vapo_synth::service::ServiceConfig {
+        data,
+        model_roots: vec![],
+        max_images: 10,
+        max_pixels: 1 << 20,
+        limits: vapo_synth::util::read_limits::ReadLimits::DEFAULT,
+        min_free_bytes: 0,
+        max_concurrent_uploads: 1,
+        max_concurrent_reports: 1,
+    }
+}

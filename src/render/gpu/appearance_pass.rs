@@ -9,7 +9,7 @@ use super::geometry_pass::FrameContext;
 use super::grow_buffer::GrowBuffer;
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
-use super::targets::texture_2d;
+use super::targets::{reversed_z_depth, texture_2d};
 use super::uniforms::{
     mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, UNIFORM_STRIDE,
 };
@@ -568,14 +568,7 @@ impl AppearancePass {
                     },
                 },
             })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: depth_view,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(0.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
+            depth_stencil_attachment: Some(reversed_z_depth(depth_view)),
             timestamp_writes: None,
             occlusion_query_set: None,
             multiview_mask: None,

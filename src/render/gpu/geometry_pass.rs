@@ -4,7 +4,7 @@
 use super::grow_buffer::GrowBuffer;
 use super::mesh_cache::{GpuMesh, MeshCache};
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
-use super::targets::texture_2d;
+use super::targets::{reversed_z_depth, texture_2d};
 use super::uniforms::{mat, size_of, slots, GeometryDrawUniform, UNIFORM_STRIDE};
 use super::GpuError;
 use crate::geometry::Camera;
@@ -595,14 +595,7 @@ impl GeometryPass {
                     store: wgpu::StoreOp::Store,
                 },
             })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(0.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
+            depth_stencil_attachment: Some(reversed_z_depth(depth)),
             timestamp_writes: None,
             occlusion_query_set: None,
             multiview_mask: None,

@@ -24,3 +24,16 @@ pub fn texture_2d(
         view_formats: &[],
     })
 }
+
+/// The depth attachment of the reversed-Z passes: cleared to 0 (infinitely far), read by the depth test
+/// only, never stored.
+pub fn reversed_z_depth(view: &wgpu::TextureView) -> wgpu::RenderPassDepthStencilAttachment<'_> {
+    wgpu::RenderPassDepthStencilAttachment {
+        view,
+        depth_ops: Some(wgpu::Operations {
+            load: wgpu::LoadOp::Clear(0.0),
+            store: wgpu::StoreOp::Discard,
+        }),
+        stencil_ops: None,
+    }
+}
