@@ -1,28 +1,34 @@
 // Appearance pass of vapo-synth: metallic-roughness GGX / Smith (height-correlated) / Schlick shading with
 // vertex colours and textures, image-based lighting from the procedural sky (spherical-harmonics diffuse,
 // a GGX-prefiltered equirectangular map for specular with the split-sum approximation of the BRDF
-// integral), one or two shadow-casting key lights (shadow maps, PCF over 3x3 texels), ACES tone mapping; the target
-// is sRGB and multisampled (anti-aliasing). World frame: z up.
+// integral) or from an HDR environment map (turned by a yaw about z, and seen as the background), up to
+// LIGHTS shadow-casting directional lights (a map's extracted light and key lights; shadow maps, PCF over
+// 3x3 texels), ACES tone mapping; the target is sRGB and multisampled (anti-aliasing). World frame: z up.
 
 const PI: f32 = 3.14159265;
 // Above this roughness the specular environment term uses the SH irradiance (see fs_main).
 const ROUGH_ENV: f32 = 0.8;
+// Directional lights (FrameUniform's LIGHTS in src/render/gpu/uniforms.rs).
+const LIGHTS: i32 = 3;
 
 struct Frame {
     clip_from_world: mat4x4<f32>,
     world_from_clip: mat4x4<f32>,
-    light_clip_from_world: array<mat4x4<f32>, 2>,
+    light_clip_from_world: array<mat4x4<f32>, 3>,
     camera_pos: vec4<f32>,
     // xyz: unit direction towards the light; w: 1 when the light is on.
-    light_dir: array<vec4<f32>, 2>,
+    light_dir: array<vec4<f32>, 3>,
     // rgb: colour x intensity.
-    light_colour: array<vec4<f32>, 2>,
+    light_colour: array<vec4<f32>, 3>,
     sh: array<vec4<f32>, 9>,
     // x: sky intensity, y: exposure, z: 1 = background texture instead of the sky, w: shadow texel size.
     params: vec4<f32>,
     sky_zenith: vec4<f32>,
     sky_horizon: vec4<f32>,
     sky_ground: vec4<f32>,
+    // x, y: cos and sin of the environment's yaw about z; z: 1 = env_background is the background;
+    // w: its mip levels.
+    environment: vec4<f32>,
 }
 
 struct Draw {
@@ -40,6 +46,7 @@ struct Draw {
 @group(0) @binding(2) var shadow_sampler: sampler_comparison;
 @group(0) @binding(3) var env_map: texture_2d_array<f32>;
 @group(0) @binding(4) var env_sampler: sampler;
+@group(0) @binding(5) var env_background: texture_2d<f32>;
 @group(1) @binding(0) var<uniform> draw: Draw;
 @group(2) @binding(0) var base_texture: texture_2d<f32>;
 @group(2) @binding(1) var base_sampler: sampler;
@@ -79,7 +86,15 @@ fn sky(d: vec3<f32>) -> vec3<f32> {
     return mix(frame.sky_horizon.rgb, frame.sky_ground.rgb, min(-z * 4.0, 1.0));
 }
 
-fn sh_irradiance(n: vec3<f32>) -> vec3<f32> {
+// A world direction in the environment map's frame: turned by -yaw about z.
+fn env_dir(d: vec3<f32>) -> vec3<f32> {
+    let c = frame.environment.x;
+    let s = frame.environment.y;
+    return vec3<f32>(c * d.x + s * d.y, c * d.y - s * d.x, d.z);
+}
+
+fn sh_irradiance(world_n: vec3<f32>) -> vec3<f32> {
+    let n = env_dir(world_n);
     let x = n.x;
     let y = n.y;
     let z = n.z;
@@ -95,7 +110,8 @@ fn sh_irradiance(n: vec3<f32>) -> vec3<f32> {
     return max(e, vec3<f32>(0.0));
 }
 
-fn prefiltered(r: vec3<f32>, roughness: f32) -> vec3<f32> {
+fn prefiltered(world_r: vec3<f32>, roughness: f32) -> vec3<f32> {
+    let r = env_dir(world_r);
     let u = fract(atan2(r.y, r.x) / (2.0 * PI) + 1.0);
     let v = acos(clamp(r.z, -1.0, 1.0)) / PI;
     let level = roughness * 5.0;
@@ -169,7 +185,7 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
     let f0 = mix(vec3<f32>(0.04), albedo, metallic);
     let nv = max(dot(n, view), 1e-4);
     var colour = vec3<f32>(0.0);
-    for (var k = 0; k < 2; k++) {
+    for (var k = 0; k < LIGHTS; k++) {
         if frame.light_dir[k].w < 0.5 {
             continue;
         }
@@ -236,5 +252,16 @@ fn fs_background(b: BgOut) -> @location(0) vec4<f32> {
     }
     let p = frame.world_from_clip * vec4<f32>(b.ndc, 1e-6, 1.0);
     let d = normalize(p.xyz / p.w - frame.camera_pos.xyz);
+    if frame.environment.z > 0.5 {
+        // The map as the camera sees it: level from the angle a pixel spans (continuous across the
+        // map's seam, where the texture coordinates' derivatives are not).
+        let m = env_dir(d);
+        let uv = vec2<f32>(fract(atan2(m.y, m.x) / (2.0 * PI) + 1.0), acos(clamp(m.z, -1.0, 1.0)) / PI);
+        let size = vec2<f32>(textureDimensions(env_background, 0));
+        let span = max(length(dpdx(d)), length(dpdy(d))) * size.x / (2.0 * PI);
+        let level = clamp(log2(max(span, 1e-6)), 0.0, frame.environment.w - 1.0);
+        let c = textureSampleLevel(env_background, env_sampler, uv, level).rgb;
+        return vec4<f32>(aces(c * frame.params.x * frame.params.y), 1.0);
+    }
     return vec4<f32>(aces(sky(d) * frame.params.x * 1.6 * frame.params.y), 1.0);
 }

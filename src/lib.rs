@@ -54,6 +54,7 @@
 //! Conventions (DESIGN section 3): millimetres; OpenCV camera axes; `x_c = R x_m + t`; pixel (i, j) covers
 //! `[i, i+1) x [j, j+1)` and a point's pixel is `(floor u, floor v)` — bop_toolkit's convention.
 
+pub mod assets;
 pub mod commands;
 pub mod dataset;
 pub mod geometry;

@@ -34,6 +34,8 @@ fn params() -> SceneParams {
         metallic: [0.0, 0.1],
         base_color_jitter: 0.05,
         background_images: 0,
+        environment_maps: 0,
+        environment_yaw_deg: [0.0, 360.0],
     }
 }
 
@@ -58,7 +60,8 @@ fn scene_lighting(scene: &SampledScene) -> SceneLighting {
     SceneLighting {
         lights: scene.lights.clone(),
         sky: scene.sky,
-        environment_map: None,
+        environment: None,
+        environment_yaw: 0.0,
         centre: glam::DVec3::ZERO,
         radius: scene.extent * 1.5,
     }
@@ -225,7 +228,8 @@ fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
             ground: [0.5; 3],
             intensity: 0.5,
         },
-        environment_map: None,
+        environment: None,
+        environment_yaw: 0.0,
         centre: glam::DVec3::ZERO,
         radius: 100.0,
     };

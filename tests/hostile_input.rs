@@ -247,17 +247,25 @@ fn seeds() -> Vec<(Case, usize)> {
     let mtl = b"newmtl red\nKd 1 0 0\nmap_Kd tex.png\n".to_vec();
     let buf = gltf_buffer();
     let gltf = gltf_json("tri.bin", "[1]");
-    let hdr =
-        vapo_synth::render::hdr_image::encode_hdr(&vapo_synth::render::hdr_image::EquirectMap {
+    let hdr = vapo_synth::render::environment_map::encode_hdr(
+        &vapo_synth::render::environment_map::EquirectMap {
             width: 16,
             height: 8,
             rgb: (0..128).map(|i| [i as f32 / 64.0, 0.5, 1.0]).collect(),
-        });
-    let exr = vapo_synth::dataset::depth_exr::encode_depth_exr(
-        6,
-        4,
-        &(0..24).map(|i| i as f32).collect::<Vec<_>>(),
+        },
     );
+    // An RGB environment map as Poly Haven's: half floats, ZIP compression.
+    let exr = {
+        use exr::prelude::*;
+        let channels = SpecificChannels::rgb(|p: Vec2<usize>| {
+            let v = (p.x() + 16 * p.y()) as f32 / 64.0;
+            (f16::from_f32(v), f16::from_f32(0.5), f16::from_f32(2.0))
+        });
+        let image = Image::from_encoded_channels((16, 8), Encoding::SMALL_LOSSLESS, channels);
+        let mut out = std::io::Cursor::new(Vec::new());
+        image.write().to_buffered(&mut out).unwrap();
+        out.into_inner()
+    };
     let npz = {
         use vapo_synth::util::npz::{write_npz, Array};
         let a = Array::from_f32(&[3, 2], &[1., 2., 3., 4., 5., 6.]);
@@ -393,7 +401,7 @@ fn seeds() -> Vec<(Case, usize)> {
         (case("png", "image", vec![f("t.png", png(9, 7))]), 24),
         (case("jpeg", "image", vec![f("t.jpg", jpeg(9, 7))]), 24),
         (case("hdr", "hdr", vec![f("e.hdr", hdr.clone())]), 24),
-        (case("exr", "exr", vec![f("d.exr", exr.clone())]), 24),
+        (case("exr", "exr", vec![f("e.exr", exr.clone())]), 24),
         (case("tar", "tar", vec![f("b.tar", bundle.clone())]), 24),
         (
             case("bundle", "bundle", vec![f("b.tar", bundle.clone())]),
@@ -463,12 +471,13 @@ fn targeted() -> Vec<Case> {
     let nf = format!("element face {}", brick.triangles.len());
     let spec = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/demo.json")).unwrap();
     let deep = format!("{}{}", "[".repeat(200_000), "]".repeat(200_000));
-    let hdr =
-        vapo_synth::render::hdr_image::encode_hdr(&vapo_synth::render::hdr_image::EquirectMap {
+    let hdr = vapo_synth::render::environment_map::encode_hdr(
+        &vapo_synth::render::environment_map::EquirectMap {
             width: 16,
             height: 8,
             rgb: vec![[1.0, 1.0, 1.0]; 128],
-        });
+        },
+    );
     let npz = {
         use vapo_synth::util::npz::{write_npz, Array};
         write_npz(&[("kp", &Array::from_f32(&[3, 2], &[1., 2., 3., 4., 5., 6.]))])

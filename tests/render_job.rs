@@ -226,7 +226,7 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
 
 #[test]
 fn an_hdr_environment_map_lights_the_scene() {
-    use vapo_synth::render::hdr_image::{encode_hdr, EquirectMap};
+    use vapo_synth::render::environment_map::{encode_hdr, EquirectMap};
     let tmp = tempfile::tempdir().unwrap();
     let mean_rgb = |colour: [f32; 3], name: &str| -> [f64; 3] {
         let map = EquirectMap {

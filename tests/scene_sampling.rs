@@ -29,6 +29,8 @@ fn params(on_plane: bool) -> SceneParams {
         metallic: [0.0, 0.3],
         base_color_jitter: 0.1,
         background_images: 0,
+        environment_maps: 0,
+        environment_yaw_deg: [0.0, 360.0],
     }
 }
 

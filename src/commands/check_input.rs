@@ -60,11 +60,9 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
         "image" => crate::util::image_file::read_rgba_with(path, &policy.limits)
             .map(|i| format!("image: {}x{}", i.width, i.height))
             .map_err(Refusal::from),
-        "hdr" => crate::render::hdr_image::read_hdr(path)
-            .map(|m| format!("hdr: {}x{}", m.width, m.height))
-            .map_err(Refusal::from),
-        "exr" => crate::dataset::depth_exr::decode_depth_exr(&bytes()?)
-            .map(|(w, h, _)| format!("exr: {w}x{h}"))
+        // Environment maps (`lights.environment_map`): OpenEXR or Radiance HDR, by their magic bytes.
+        "hdr" | "exr" => crate::render::environment_map::read_environment_map(path)
+            .map(|m| format!("{kind}: {}x{}", m.width, m.height))
             .map_err(Refusal::from),
         "tar" => crate::util::upload_tar::read_bundle_tar(&bytes()?, 64)
             .map(|f| format!("tar: {} files", f.len()))

@@ -1,6 +1,7 @@
 //! The error of the commands: what failed and on which file or flag. OS errors are part of the message (not a
 //! `source`), so a chain printer shows them once.
 
+use crate::assets::fetch::FetchError;
 use crate::commands::label::LabelError;
 use crate::commands::recon_report::ReconReportError;
 use crate::commands::render_gt::RenderGtError;
@@ -63,6 +64,8 @@ pub enum CommandError {
     ReconReport(#[from] ReconReportError),
     #[error(transparent)]
     Service(#[from] ServiceError),
+    #[error(transparent)]
+    Fetch(#[from] FetchError),
 }
 
 impl CommandError {

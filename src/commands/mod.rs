@@ -2,6 +2,7 @@
 //! them and [`dispatch`] runs one. `main.rs` only parses the command line and calls [`dispatch`].
 
 pub mod args;
+pub mod assets;
 pub mod bench;
 pub mod check_input;
 pub mod demo;
@@ -56,6 +57,10 @@ pub enum Command {
     /// Reports (visibility: back-face rule vs ray tracing).
     #[command(subcommand)]
     Report(report::ReportCommand),
+    /// CC0 assets for machines with internet: `assets fetch` downloads HDRIs (Poly Haven) and material
+    /// sets (ambientCG) into the folders the renderer reads, verified and resumable.
+    #[command(subcommand)]
+    Assets(assets::AssetsCommand),
     /// Benchmarks (see bench/run.sh, which runs the peers on the same input).
     #[command(subcommand, hide = true)]
     Bench(bench::BenchCommand),
@@ -84,6 +89,7 @@ pub fn dispatch(command: Command, limits: ReadLimits) -> error::Result<()> {
         Command::CheckInput(a) => check_input::run(a, limits),
         Command::Demo(a) => demo::run(a),
         Command::Report(c) => report::run(c),
+        Command::Assets(c) => assets::run(c),
         Command::Bench(c) => bench::run(c),
     }
 }

@@ -5,13 +5,13 @@
 
 use crate::dataset::recon_view::ReconViewEntry;
 use crate::geometry::Pose;
+use crate::pipeline::environment_maps::PreparedMap;
 use crate::pipeline::error::Result;
 use crate::pipeline::objects::{JobObject, LoadedObject};
 use crate::pipeline::sample_stage::{Backdrop, SceneSample};
 use crate::render::frame::DrawInstance;
 use crate::render::gpu::appearance_pass::plane_mesh;
 use crate::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
-use crate::render::hdr_image::EquirectMap;
 use crate::render::lighting::Material;
 use crate::render::procedural_texture::procedural_texture;
 use crate::scene::sample::PlaneTexture;
@@ -136,6 +136,7 @@ impl SceneDraws {
             }),
             Backdrop::Image { index } => background = Some(TextureKey::Background(index)),
             Backdrop::Procedural { .. } => background = Some(TextureKey::Background(0)),
+            Backdrop::Environment => background = None,
         }
         SceneDraws {
             draws,
@@ -214,7 +215,7 @@ pub struct GpuScene {
     pub gpu: GpuRenderer,
     backgrounds: Vec<PathBuf>,
     backgrounds_loaded: BTreeSet<usize>,
-    environment_map: Option<Arc<EquirectMap>>,
+    environment_maps: Vec<Arc<PreparedMap>>,
 }
 
 impl GpuScene {
@@ -224,7 +225,7 @@ impl GpuScene {
         targets: &[JobObject],
         distractors: &[JobObject],
         backgrounds: Vec<PathBuf>,
-        environment_map: Option<Arc<EquirectMap>>,
+        environment_maps: Vec<Arc<PreparedMap>>,
     ) -> Result<GpuScene> {
         for o in targets {
             upload_object(&mut gpu, MeshKey::Target(o.obj_id()), o, |view| {
@@ -247,7 +248,7 @@ impl GpuScene {
             gpu,
             backgrounds,
             backgrounds_loaded: BTreeSet::new(),
-            environment_map,
+            environment_maps,
         })
     }
 
@@ -273,19 +274,17 @@ impl GpuScene {
                     self.gpu.upload_texture(key, &image)?;
                 }
             }
+            Backdrop::Environment => {}
         }
-        let mut sky = s.scene.sky;
-        if let Some(m) = &self.environment_map {
-            // The background's gradient from the map's bands; lighting from the map.
-            let pi = std::f64::consts::PI;
-            sky.zenith = m.band_mean(0.0, pi / 6.0);
-            sky.horizon = m.band_mean(pi / 2.0 - 0.1, pi / 2.0 + 0.1);
-            sky.ground = m.band_mean(pi * 5.0 / 6.0, pi);
-        }
+        let (environment, environment_yaw) = match s.scene.environment {
+            Some(env) => (Some(self.environment_maps[env.index].lighting()), env.yaw),
+            None => (None, 0.0),
+        };
         let lighting = SceneLighting {
             lights: s.scene.lights.clone(),
-            sky,
-            environment_map: self.environment_map.clone(),
+            sky: s.scene.sky,
+            environment,
+            environment_yaw,
             centre: glam::DVec3::ZERO,
             radius: s.scene.extent * 1.3,
         };

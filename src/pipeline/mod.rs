@@ -18,6 +18,7 @@
 //! `g / views`, written as image `g % chunk_size` of shard `g / chunk_size`.
 
 pub mod cards;
+pub mod environment_maps;
 pub mod error;
 pub mod frame_gt;
 pub mod gpu_scene;
@@ -51,7 +52,7 @@ use crate::pipeline::progress::Progress;
 use crate::pipeline::render_stage::{RenderStage, RenderedView};
 use crate::pipeline::sample_stage::{SceneSample, SceneSampler};
 use crate::render::gpu::{AdapterReport, GpuRenderer};
-use crate::render::hdr_image::{read_hdr, EquirectMap};
+use crate::pipeline::environment_maps::{load_environment_maps, PreparedMap};
 use crate::util::atomic::write_atomic;
 use crate::util::peak_memory::peak_rss_bytes;
 use std::collections::BTreeMap;
@@ -101,7 +102,7 @@ struct Inputs {
     targets: Vec<JobObject>,
     distractors: Vec<JobObject>,
     backgrounds: Vec<PathBuf>,
-    environment_map: Option<Arc<EquirectMap>>,
+    environment_maps: Vec<Arc<PreparedMap>>,
 }
 
 impl Inputs {
@@ -111,19 +112,15 @@ impl Inputs {
         let targets = resolve_objects(&spec.objects, "objects", base, uploads)?;
         let distractors = resolve_objects(&spec.distractors, "distractors", base, uploads)?;
         let backgrounds = background_files(spec.background.images.as_deref(), base)?;
-        let environment_map = match &spec.lights.environment_map {
-            Some(p) => {
-                Some(Arc::new(read_hdr(&base.join(p)).map_err(|e| {
-                    PipelineError::input("lights.environment_map", e)
-                })?))
-            }
-            None => None,
+        let environment_maps = match &spec.lights.environment_map {
+            Some(p) => load_environment_maps(p, base)?,
+            None => Vec::new(),
         };
         Ok(Inputs {
             targets,
             distractors,
             backgrounds,
-            environment_map,
+            environment_maps,
         })
     }
 
@@ -131,7 +128,7 @@ impl Inputs {
         inputs_sha256(
             &self.targets,
             &self.distractors,
-            self.environment_map.as_deref(),
+            &self.environment_maps,
             &self.backgrounds,
         )
     }
@@ -374,13 +371,14 @@ impl Render<'_> {
                 .map(|o| o.base().mesh.clone())
                 .collect(),
             inputs.backgrounds.len(),
-        );
+        )
+        .with_environment_maps(inputs.environment_maps.iter().map(|m| m.light()).collect());
         let mut gpu = GpuScene::new(
             gpu,
             &inputs.targets,
             &inputs.distractors,
             inputs.backgrounds.clone(),
-            inputs.environment_map.clone(),
+            inputs.environment_maps.clone(),
         )?;
         let stage = RenderStage {
             camera: job.camera(),

@@ -11,7 +11,7 @@ use crate::objects::{Builtin, Mesh, MeshSource, ObjectSource};
 use crate::pipeline::error::{PipelineError, Result};
 use crate::pipeline::recon::ReconObject;
 use crate::pipeline::spec::ObjectEntry;
-use crate::render::hdr_image::EquirectMap;
+use crate::pipeline::environment_maps::PreparedMap;
 use crate::render::procedural_texture::Rgba8;
 use crate::util::image_file::read_rgba;
 use std::collections::BTreeMap;
@@ -372,13 +372,13 @@ pub fn background_files(folder: Option<&Path>, base: &Path) -> Result<Vec<PathBu
 }
 
 /// sha256 over the job's inputs as loaded: each object's mesh (canonical PLY bytes; for a set, all its
-/// view meshes), its reconstruction set's identity and its texture's pixels, the environment map's
-/// pixels and the background images' bytes. Manifests record it, so a resume after an input file changed
+/// view meshes), its reconstruction set's identity and its texture's pixels, each environment map's
+/// name and file sha256 and the background images' bytes. Manifests record it, so a resume after an input file changed
 /// renders again instead of mixing old and new shards.
 pub fn inputs_sha256(
     targets: &[JobObject],
     distractors: &[JobObject],
-    environment_map: Option<&EquirectMap>,
+    environment_maps: &[std::sync::Arc<PreparedMap>],
     backgrounds: &[PathBuf],
 ) -> Result<String> {
     let mut text = String::new();
@@ -399,14 +399,8 @@ pub fn inputs_sha256(
             ));
         }
     }
-    if let Some(m) = environment_map {
-        let bytes: Vec<u8> = m
-            .rgb
-            .iter()
-            .flatten()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        text.push_str(&format!("environment {}\n", sha256_hex(&bytes)));
+    for m in environment_maps {
+        text.push_str(&format!("environment {} {}\n", m.name, m.sha256));
     }
     for b in backgrounds {
         let (_, sha) = crate::dataset::manifest::hash_file(b).map_err(|e| {

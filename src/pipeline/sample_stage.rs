@@ -4,6 +4,8 @@
 //! sample scenes without an adapter.
 
 use crate::pipeline::spec::{JobSpec, Placement};
+use crate::render::lighting::KeyLight;
+use crate::render::sun_extraction::ExtractedLight;
 use crate::scene::placement::PlacementGeometry;
 use crate::scene::rng::SceneRng;
 use crate::scene::sample::{sample_scene, PlaneTexture, SampledScene, SceneParams};
@@ -18,6 +20,8 @@ pub enum Backdrop {
     Image { index: usize },
     /// Floating objects in front of a procedural texture drawn from `seed`.
     Procedural { seed: u64 },
+    /// Floating objects in front of the scene's environment map (no user background images).
+    Environment,
 }
 
 /// One sampled scene: its index, the sample, and the order objects are drawn in (targets first, so the
@@ -38,6 +42,8 @@ pub struct SceneSampler {
     params: SceneParams,
     targets: Vec<PlacementGeometry>,
     distractors: Vec<PlacementGeometry>,
+    /// Each environment map's extracted light (map frame), in the job's map order.
+    map_lights: Vec<Option<ExtractedLight>>,
 }
 
 impl SceneSampler {
@@ -60,7 +66,16 @@ impl SceneSampler {
             params: scene_params(spec, backgrounds),
             targets: geometry(targets),
             distractors: geometry(distractors),
+            map_lights: Vec::new(),
         }
+    }
+
+    /// Scenes are lit by environment maps with these extracted lights (one per map, in the job's
+    /// order): each scene draws a map and a yaw, and the map's light, turned by the yaw, shines first.
+    pub fn with_environment_maps(mut self, lights: Vec<Option<ExtractedLight>>) -> SceneSampler {
+        self.params.environment_maps = lights.len();
+        self.map_lights = lights;
+        self
     }
 
     /// Scene `index`: the same for every process and every order of calls.
@@ -68,7 +83,14 @@ impl SceneSampler {
         let mut rng = SceneRng::new(self.seed, index);
         let tg: Vec<&PlacementGeometry> = self.targets.iter().collect();
         let dg: Vec<&PlacementGeometry> = self.distractors.iter().collect();
-        let scene = sample_scene(&mut rng, &self.params, &tg, &dg);
+        let mut scene = sample_scene(&mut rng, &self.params, &tg, &dg);
+        if let Some(env) = scene.environment {
+            if let Some(l) = self.map_lights[env.index] {
+                scene
+                    .lights
+                    .insert(0, map_light(&l, env.yaw, scene.sky.intensity));
+            }
+        }
         let targets = (0..scene.objects.len()).filter(|&k| !scene.objects[k].distractor);
         let distractors = (0..scene.objects.len()).filter(|&k| scene.objects[k].distractor);
         let order: Vec<usize> = targets.chain(distractors).collect();
@@ -87,6 +109,12 @@ impl SceneSampler {
                 }
             }
         };
+        // The map is the background where the user gave no images (the texture's draw is kept, so
+        // that the scene's stream is the same with and without maps).
+        let backdrop = match backdrop {
+            Backdrop::Procedural { .. } if scene.environment.is_some() => Backdrop::Environment,
+            b => b,
+        };
         SceneSample {
             index,
             scene,
@@ -94,6 +122,18 @@ impl SceneSampler {
             n_targets,
             backdrop,
         }
+    }
+}
+
+/// A map's extracted light in the world: its direction turned by the scene's yaw, its irradiance
+/// scaled by the scene's environment intensity (as the map's image-based lighting is).
+fn map_light(l: &ExtractedLight, yaw: f64, intensity: f32) -> KeyLight {
+    let d = glam::DQuat::from_rotation_z(yaw) * l.direction;
+    let lum = crate::render::environment_map::luminance(l.irradiance).max(1e-12) as f32;
+    KeyLight {
+        direction: d,
+        colour: l.irradiance.map(|c| c / lum),
+        intensity: lum * intensity,
     }
 }
 
@@ -116,6 +156,8 @@ fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
         metallic: spec.materials.metallic,
         base_color_jitter: spec.materials.base_color_jitter,
         background_images: backgrounds,
+        environment_maps: 0,
+        environment_yaw_deg: spec.lights.environment_yaw_deg,
     }
 }
 
@@ -155,5 +197,53 @@ mod tests {
         for (k, &i) in a.order.iter().enumerate() {
             assert_eq!(a.scene.objects[i].distractor, k >= a.n_targets);
         }
+    }
+
+    #[test]
+    fn a_maps_light_shines_first_turned_by_the_scenes_yaw_and_the_map_is_the_background() {
+        let meshes = |b: &[Builtin]| b.iter().map(|b| Arc::new(b.mesh())).collect::<Vec<_>>();
+        let mut spec = spec();
+        spec.scene.placement = Placement::Floating;
+        let plain = SceneSampler::new(
+            &spec,
+            meshes(&[Builtin::Mug, Builtin::Brick]),
+            meshes(&[Builtin::Sphere]),
+            0,
+        );
+        let sun = ExtractedLight {
+            direction: glam::DVec3::new(1.0, 0.0, 1.0).normalize(),
+            irradiance: [3.0, 3.0, 3.0],
+            solid_angle: 0.001,
+            share: 0.5,
+        };
+        let lit = SceneSampler::new(
+            &spec,
+            meshes(&[Builtin::Mug, Builtin::Brick]),
+            meshes(&[Builtin::Sphere]),
+            0,
+        )
+        .with_environment_maps(vec![None, Some(sun)]);
+        let mut seen = [false; 2];
+        for index in 0..16 {
+            let (a, b) = (plain.sample(index), lit.sample(index));
+            // The map's draws come last: the rest of the scene is the same.
+            assert_eq!(a.scene.views, b.scene.views);
+            assert!(a.scene.environment.is_none());
+            let env = b.scene.environment.expect("a map");
+            assert_eq!(b.backdrop, Backdrop::Environment);
+            seen[env.index] = true;
+            let key = a.scene.lights.len();
+            match env.index {
+                0 => assert_eq!(b.scene.lights.len(), key),
+                _ => {
+                    assert_eq!(b.scene.lights.len(), key + 1);
+                    let l = b.scene.lights[0];
+                    let want = glam::DQuat::from_rotation_z(env.yaw) * sun.direction;
+                    assert!(l.direction.angle_between(want) < 1e-9);
+                    assert!((l.intensity - 3.0 * b.scene.sky.intensity).abs() < 1e-4);
+                }
+            }
+        }
+        assert_eq!(seen, [true, true]);
     }
 }

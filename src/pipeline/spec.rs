@@ -197,31 +197,94 @@ impl Default for SceneSpec {
 }
 
 /// Key lights and the environment.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, from = "LightSpecInput")]
 pub struct LightSpec {
-    /// Shadow-casting key lights, `[min, max]`, each 1 or 2.
-    #[serde(default = "default_lights")]
-    #[schemars(inner(range(min = 1, max = 2)))]
+    /// Shadow-casting key lights, `[min, max]`: each 1 or 2 with the procedural sky; with an
+    /// environment map, the lights added beside the map's extracted one, each 0 to 2.
     pub key_lights: [u32; 2],
+    /// Key light intensity range.
+    pub intensity: [f64; 2],
+    /// Key light elevation (degrees above the plane).
+    pub elevation_deg: [f64; 2],
+    /// Scale of the environment's image-based lighting (and of a map's extracted light).
+    pub environment: [f64; 2],
+    /// Environment maps for image-based lighting, the background and the shadows of their dominant
+    /// light, instead of the procedural sky: `"bundled"` (the maps built into the binary), a folder of
+    /// `.exr`/`.hdr` maps or one map (equirectangular, top row = zenith, world z up).
+    pub environment_map: Option<PathBuf>,
+    /// The range of each scene's environment yaw about world z (degrees, in [0, 360]).
+    #[serde(skip_serializing_if = "is_default_yaw")]
+    pub environment_yaw_deg: [f64; 2],
+}
+
+/// [`LightSpec`] as a spec writes it: `key_lights` may be left out, and its default depends on
+/// whether an environment map is given.
+#[derive(Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+struct LightSpecInput {
+    /// Shadow-casting key lights, `[min, max]`: each 1 or 2 with the procedural sky (default
+    /// `[1, 2]`); with an environment map, the lights added beside the map's extracted one, each 0
+    /// to 2 (default `[0, 0]`).
+    #[serde(default)]
+    #[schemars(inner(range(min = 0, max = 2)))]
+    key_lights: Option<[u32; 2]>,
     /// Key light intensity range.
     #[serde(default = "default_intensity")]
     #[schemars(inner(range(min = 0.0, max = 100.0)))]
-    pub intensity: [f64; 2],
+    intensity: [f64; 2],
     /// Key light elevation (degrees above the plane).
     #[serde(default = "default_light_elevation")]
     #[schemars(inner(range(min = 5.0, max = 90.0)))]
-    pub elevation_deg: [f64; 2],
-    /// Scale of the environment's image-based lighting.
+    elevation_deg: [f64; 2],
+    /// Scale of the environment's image-based lighting (and of a map's extracted light). Maps are
+    /// first normalised to one mean luminance (0.5).
     #[serde(default = "default_env")]
     #[schemars(inner(range(min = 0.0, max = 10.0)))]
-    pub environment: [f64; 2],
-    /// A Radiance HDR (`.hdr`) equirectangular environment map (top row = zenith, world z up) for
-    /// image-based lighting instead of the procedural sky.
+    environment: [f64; 2],
+    /// `"bundled"` (the environment maps built into the binary), a folder of `.exr`/`.hdr` maps, or
+    /// one map (equirectangular, top row = zenith, world z up); the procedural sky when absent.
     #[serde(default)]
-    pub environment_map: Option<PathBuf>,
+    environment_map: Option<PathBuf>,
+    /// The range of each scene's environment yaw about world z (degrees).
+    #[serde(default = "default_yaw")]
+    #[schemars(inner(range(min = 0.0, max = 360.0)))]
+    environment_yaw_deg: [f64; 2],
 }
 
+impl From<LightSpecInput> for LightSpec {
+    fn from(i: LightSpecInput) -> Self {
+        let key_lights = i.key_lights.unwrap_or(match i.environment_map {
+            Some(_) => [0, 0],
+            None => default_lights(),
+        });
+        LightSpec {
+            key_lights,
+            intensity: i.intensity,
+            elevation_deg: i.elevation_deg,
+            environment: i.environment,
+            environment_map: i.environment_map,
+            environment_yaw_deg: i.environment_yaw_deg,
+        }
+    }
+}
+
+impl schemars::JsonSchema for LightSpec {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "LightSpec".into()
+    }
+
+    fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        LightSpecInput::json_schema(generator)
+    }
+}
+
+fn default_yaw() -> [f64; 2] {
+    [0.0, 360.0]
+}
+fn is_default_yaw(v: &[f64; 2]) -> bool {
+    *v == default_yaw()
+}
 fn default_lights() -> [u32; 2] {
     [1, 2]
 }
@@ -243,6 +306,7 @@ impl Default for LightSpec {
             elevation_deg: default_light_elevation(),
             environment: default_env(),
             environment_map: None,
+            environment_yaw_deg: default_yaw(),
         }
     }
 }
@@ -667,7 +731,16 @@ fn check_scene(s: &SceneSpec) -> Result<(), SpecError> {
 
 /// Checks the `lights` ranges.
 fn check_lights(l: &LightSpec) -> Result<(), SpecError> {
-    range_u("lights.key_lights", l.key_lights, 1, 2)?;
+    match l.environment_map {
+        None => range_u("lights.key_lights", l.key_lights, 1, 2)?,
+        Some(_) => range_u("lights.key_lights", l.key_lights, 0, 2)?,
+    }
+    range_f(
+        "lights.environment_yaw_deg",
+        l.environment_yaw_deg,
+        0.0,
+        360.0,
+    )?;
     range_f("lights.intensity", l.intensity, 0.0, 100.0)?;
     range_f("lights.elevation_deg", l.elevation_deg, 5.0, 90.0)?;
     range_f("lights.environment", l.environment, 0.0, 10.0)

@@ -3,9 +3,90 @@
 //! equirectangular map prefiltered with the GGX lobe at several roughness levels (specular, split sum),
 //! stored as RGBA16F. World frame: z up.
 
-use crate::render::hdr_image::EquirectMap;
+use crate::render::environment_map::EquirectMap;
 use crate::render::lighting::Sky;
 use glam::DVec3;
+
+/// What the appearance pass takes from the environment: irradiance SH (diffuse), the prefiltered map
+/// (specular) and, for a map, the map itself as the background. Computed once per map, or per scene for
+/// the procedural sky (whose colours are drawn per scene).
+#[derive(Debug, Clone)]
+pub struct EnvironmentLighting {
+    pub sh: [[f32; 3]; 9],
+    /// [`prefiltered_specular`]'s layers.
+    pub prefiltered: Vec<u8>,
+    /// The map seen behind the scene as an RGBA16F mip chain (level 0 first, linear 2x2 box filter);
+    /// `None`: the procedural sky's gradient.
+    pub background: Option<Vec<HalfImage>>,
+}
+
+/// An RGBA16F image (little-endian half floats, row-major).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HalfImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+impl EnvironmentLighting {
+    /// The procedural sky's lighting.
+    pub fn from_sky(sky: &Sky) -> EnvironmentLighting {
+        let env = Environment::Sky(sky);
+        EnvironmentLighting {
+            sh: irradiance_sh(env),
+            prefiltered: prefiltered_specular(env),
+            background: None,
+        }
+    }
+
+    /// A map's lighting: `lighting` for the SH and prefiltered terms (the map with its extracted light
+    /// removed, [`crate::render::sun_extraction`]), `background` (the whole map) for what the camera sees.
+    pub fn from_map(lighting: &EquirectMap, background: &EquirectMap) -> EnvironmentLighting {
+        let env = Environment::Map(lighting);
+        EnvironmentLighting {
+            sh: irradiance_sh(env),
+            prefiltered: prefiltered_specular(env),
+            background: Some(float_mip_chain(background)),
+        }
+    }
+}
+
+/// The mip chain of a float map (level 0 first), each level a 2x2 box filter of the previous one in
+/// linear radiance, stored as RGBA16F.
+pub fn float_mip_chain(map: &EquirectMap) -> Vec<HalfImage> {
+    let (mut w, mut h, mut px) = (map.width, map.height, map.rgb.clone());
+    let mut out = Vec::new();
+    loop {
+        let data = px
+            .iter()
+            .flat_map(|c| [c[0], c[1], c[2], 1.0])
+            .flat_map(|v| f32_to_f16(v).to_le_bytes())
+            .collect();
+        out.push(HalfImage {
+            width: w,
+            height: h,
+            data,
+        });
+        if w == 1 && h == 1 {
+            return out;
+        }
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let mut next = Vec::with_capacity((nw * nh) as usize);
+        for y in 0..nh {
+            for x in 0..nw {
+                let mut acc = [0f32; 3];
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let c = px[((2 * y + dy).min(h - 1) * w + (2 * x + dx).min(w - 1)) as usize];
+                    for k in 0..3 {
+                        acc[k] += 0.25 * c[k];
+                    }
+                }
+                next.push(acc);
+            }
+        }
+        (w, h, px) = (nw, nh, next);
+    }
+}
 
 /// Where the environment's radiance comes from.
 #[derive(Clone, Copy)]

@@ -8,8 +8,10 @@ pub const NEAR_MM: f64 = 1.0;
 
 pub mod cpu_raster;
 pub mod environment;
+pub mod environment_map;
 pub mod frame;
 pub mod gpu;
-pub mod hdr_image;
 pub mod lighting;
+pub mod material_set;
 pub mod procedural_texture;
+pub mod sun_extraction;

@@ -28,6 +28,19 @@ pub struct SceneParams {
     pub base_color_jitter: f64,
     /// Number of user background images (0: procedural plane textures).
     pub background_images: usize,
+    /// Number of environment maps (0: the procedural sky).
+    pub environment_maps: usize,
+    /// The range of the environment's yaw about world z (degrees).
+    pub environment_yaw_deg: [f64; 2],
+}
+
+/// The environment map a scene is lit by, and its yaw about world z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvironmentChoice {
+    /// Index into the job's maps.
+    pub index: usize,
+    /// Radians: world direction `d` sees the map at `Rz(-yaw) d`.
+    pub yaw: f64,
 }
 
 /// The plane's look: a procedural texture (kind and colours from `seed`) or a user image.
@@ -58,6 +71,8 @@ pub struct SampledScene {
     pub plane: Option<PlaneTexture>,
     /// The radius (mm) around the origin that contains every object (for shadow maps).
     pub extent: f64,
+    /// `None`: the procedural sky.
+    pub environment: Option<EnvironmentChoice>,
 }
 
 fn jitter(rng: &mut SceneRng, base: [f32; 3], amount: f64) -> [f32; 3] {
@@ -149,6 +164,11 @@ pub fn sample_scene(
             }
         }
     });
+    // Drawn last, so that scenes lit by the procedural sky draw what they drew before maps existed.
+    let environment = (p.environment_maps > 0).then(|| EnvironmentChoice {
+        index: (rng.next_u64() % p.environment_maps as u64) as usize,
+        yaw: rng.range(p.environment_yaw_deg).to_radians(),
+    });
     SampledScene {
         objects,
         views,
@@ -156,5 +176,6 @@ pub fn sample_scene(
         sky,
         plane,
         extent: extent.max(1.0),
+        environment,
     }
 }

@@ -571,7 +571,9 @@ impl Service {
             self.check_path("camera.file", file)?;
         }
         if let Some(p) = &spec.lights.environment_map {
-            self.check_path("lights.environment_map", p)?;
+            if !crate::pipeline::environment_maps::is_bundled(p) {
+                self.check_path("lights.environment_map", p)?;
+            }
         }
         if let Some(p) = &spec.background.images {
             self.check_path("background.images", p)?;

@@ -11,20 +11,18 @@ use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::{reversed_z_depth, texture_2d};
 use super::uniforms::{
-    mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, UNIFORM_STRIDE,
+    mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, LIGHTS, UNIFORM_STRIDE,
 };
 use super::GpuError;
 use crate::geometry::{Camera, Pose};
 use crate::objects::closed_surface::SurfaceOrientation;
-use crate::render::environment::{
-    irradiance_sh, prefiltered_specular, Environment, ENV_HEIGHT, ENV_WIDTH, LEVELS,
-};
-use crate::render::hdr_image::EquirectMap;
+use crate::render::environment::{EnvironmentLighting, HalfImage, ENV_HEIGHT, ENV_WIDTH, LEVELS};
 use crate::render::lighting::{KeyLight, Material, Sky};
 use crate::render::procedural_texture::{mip_chain, Rgba8};
 use crate::render::NEAR_MM;
 use glam::{DMat4, DVec3, DVec4, Mat4};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 const SAMPLES: u32 = 4;
 const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
@@ -51,12 +49,15 @@ pub struct AppearanceDraw {
 /// What a scene is lit with.
 #[derive(Debug, Clone)]
 pub struct SceneLighting {
+    /// Shadow-casting directional lights, at most [`LIGHTS`].
     pub lights: Vec<KeyLight>,
-    /// The procedural sky: image-based lighting unless `environment_map` is given, and the background's
-    /// colours in any case.
+    /// The procedural sky: image-based lighting and the background unless `environment` is given;
+    /// `sky.intensity` scales the image-based lighting in either case.
     pub sky: Sky,
-    /// An HDR equirectangular environment for image-based lighting (scaled by `sky.intensity`).
-    pub environment_map: Option<std::sync::Arc<EquirectMap>>,
+    /// An environment map's lighting (computed once per map), and the map as the background.
+    pub environment: Option<Arc<EnvironmentLighting>>,
+    /// The environment's yaw about world z (radians): world direction `d` sees the map at `Rz(-yaw) d`.
+    pub environment_yaw: f64,
     /// Centre and radius (mm, world) of what the shadow maps must cover.
     pub centre: DVec3,
     pub radius: f64,
@@ -75,7 +76,11 @@ pub struct AppearancePass {
     frame_buffer: wgpu::Buffer,
     shadow_texture: wgpu::Texture,
     env_texture: wgpu::Texture,
+    frame_layout: wgpu::BindGroupLayout,
     frame_group: wgpu::BindGroup,
+    /// The environment map seen as the background (a 1x1 black texture until a map is used), the
+    /// lighting it was uploaded from, and its mip levels.
+    env_background: (wgpu::Texture, Option<Arc<EnvironmentLighting>>, u32),
     sampler: wgpu::Sampler,
     textures: HashMap<u64, wgpu::BindGroup>,
     white: wgpu::BindGroup,
@@ -110,11 +115,12 @@ impl AppearancePass {
 
 /// The per-scene values of the frame uniform.
 struct SceneState {
-    light_clip: [Mat4; 2],
-    light_dir: [[f32; 4]; 2],
-    light_colour: [[f32; 4]; 2],
+    light_clip: [Mat4; LIGHTS],
+    light_dir: [[f32; 4]; LIGHTS],
+    light_colour: [[f32; 4]; LIGHTS],
     sh: [[f32; 3]; 9],
     sky: Sky,
+    environment: [f32; 4],
 }
 
 /// A dynamic-offset uniform buffer of [`UNIFORM_STRIDE`]-byte slots and its bind group (made again
@@ -174,7 +180,16 @@ impl AppearancePass {
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> AppearancePass {
         let layouts = Layouts::new(device);
         let pipelines = Pipelines::new(device, &layouts);
-        let r = SceneResources::new(device, &layouts.frame);
+        let env_background = half_texture(
+            device,
+            queue,
+            &[HalfImage {
+                width: 1,
+                height: 1,
+                data: vec![0; 8],
+            }],
+        );
+        let r = SceneResources::new(device, &layouts.frame, &env_background);
         let white = texture_group(
             device,
             queue,
@@ -191,12 +206,14 @@ impl AppearancePass {
             background: pipelines.background,
             shadow: pipelines.shadow,
             draw_layout: layouts.draw,
+            frame_layout: layouts.frame,
             texture_layout: layouts.texture,
             shadow_layout: layouts.shadow,
             frame_buffer: r.frame_buffer,
             shadow_texture: r.shadow_texture,
             env_texture: r.env_texture,
             frame_group: r.frame_group,
+            env_background: (env_background, None, 1),
             sampler: r.sampler,
             textures: HashMap::new(),
             white,
@@ -238,15 +255,22 @@ impl AppearancePass {
         lighting: &SceneLighting,
         draws: &[AppearanceDraw],
     ) -> Result<(), GpuError> {
-        if lighting.lights.is_empty() || lighting.lights.len() > 2 {
+        if lighting.lights.len() > LIGHTS {
             return Err(GpuError::InvalidRequest(format!(
-                "{} key lights: 1 or 2 are supported",
+                "{} directional lights: at most {LIGHTS} are supported",
                 lighting.lights.len()
             )));
         }
-        let env = match &lighting.environment_map {
-            Some(m) => Environment::Map(m),
-            None => Environment::Sky(&lighting.sky),
+        let sky_lighting;
+        let env = match &lighting.environment {
+            Some(e) => {
+                self.use_env_background(device, queue, e);
+                e.as_ref()
+            }
+            None => {
+                sky_lighting = EnvironmentLighting::from_sky(&lighting.sky);
+                &sky_lighting
+            }
         };
         queue.write_texture(
             wgpu::TexelCopyTextureInfo {
@@ -255,7 +279,7 @@ impl AppearancePass {
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
             },
-            &prefiltered_specular(env),
+            &env.prefiltered,
             wgpu::TexelCopyBufferLayout {
                 offset: 0,
                 bytes_per_row: Some(8 * ENV_WIDTH),
@@ -268,9 +292,9 @@ impl AppearancePass {
             },
         );
         let rho = lighting.radius.max(1.0);
-        let mut light_clip = [Mat4::IDENTITY; 2];
-        let mut light_dir = [[0f32; 4]; 2];
-        let mut light_colour = [[0f32; 4]; 2];
+        let mut light_clip = [Mat4::IDENTITY; LIGHTS];
+        let mut light_dir = [[0f32; 4]; LIGHTS];
+        let mut light_colour = [[0f32; 4]; LIGHTS];
         for (k, l) in lighting.lights.iter().enumerate() {
             let d = l.direction.normalize();
             let eye = lighting.centre + d * (2.0 * rho);
@@ -349,14 +373,50 @@ impl AppearancePass {
             }
         }
         queue.submit([encoder.finish()]);
+        let (sin, cos) = lighting.environment_yaw.sin_cos();
+        let environment = match &lighting.environment {
+            Some(_) => [cos as f32, sin as f32, 1.0, self.env_background.2 as f32],
+            None => [1.0, 0.0, 0.0, 1.0],
+        };
         self.scene = Some(SceneState {
             light_clip,
             light_dir,
             light_colour,
-            sh: irradiance_sh(env),
+            sh: env.sh,
             sky: lighting.sky,
+            environment,
         });
         Ok(())
+    }
+
+    /// Uploads `env`'s background (when it is not the one uploaded last) and binds it.
+    fn use_env_background(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        env: &Arc<EnvironmentLighting>,
+    ) {
+        if self
+            .env_background
+            .1
+            .as_ref()
+            .is_some_and(|e| Arc::ptr_eq(e, env))
+        {
+            return;
+        }
+        let Some(mips) = &env.background else {
+            return;
+        };
+        let texture = half_texture(device, queue, mips);
+        self.frame_group = SceneResources::frame_group(
+            device,
+            &self.frame_layout,
+            &self.frame_buffer,
+            &self.shadow_texture,
+            &self.env_texture,
+            &texture,
+        );
+        self.env_background = (texture, Some(env.clone()), mips.len() as u32);
     }
 
     /// The frame uniform of a view of the current scene.
@@ -390,6 +450,7 @@ impl AppearancePass {
             sky_zenith: rgb1(s.sky.zenith),
             sky_horizon: rgb1(s.sky.horizon),
             sky_ground: rgb1(s.sky.ground),
+            environment: s.environment,
         }
     }
 
@@ -662,6 +723,16 @@ impl Layouts {
                     ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
                     count: None,
                 },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 5,
+                    visibility: frag,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
             ],
         });
         let draw_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -906,7 +977,11 @@ struct SceneResources {
 }
 
 impl SceneResources {
-    fn new(device: &wgpu::Device, frame_layout: &wgpu::BindGroupLayout) -> SceneResources {
+    fn new(
+        device: &wgpu::Device,
+        frame_layout: &wgpu::BindGroupLayout,
+        env_background: &wgpu::Texture,
+    ) -> SceneResources {
         let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("pbr frame uniforms"),
             size: FRAME_SIZE,
@@ -918,7 +993,7 @@ impl SceneResources {
             size: wgpu::Extent3d {
                 width: SHADOW_SIZE,
                 height: SHADOW_SIZE,
-                depth_or_array_layers: 2,
+                depth_or_array_layers: LIGHTS as u32,
             },
             mip_level_count: 1,
             sample_count: 1,
@@ -941,6 +1016,45 @@ impl SceneResources {
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("material"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            anisotropy_clamp: 8,
+            ..Default::default()
+        });
+        let frame_group = Self::frame_group(
+            device,
+            frame_layout,
+            &frame_buffer,
+            &shadow_texture,
+            &env_texture,
+            env_background,
+        );
+        SceneResources {
+            frame_buffer,
+            shadow_texture,
+            env_texture,
+            frame_group,
+            sampler,
+        }
+    }
+}
+
+impl SceneResources {
+    /// Group 0 of `pbr.wgsl`: the frame uniform, shadow maps, prefiltered environment and the
+    /// environment's background, with their samplers.
+    fn frame_group(
+        device: &wgpu::Device,
+        layout: &wgpu::BindGroupLayout,
+        frame_buffer: &wgpu::Buffer,
+        shadow_texture: &wgpu::Texture,
+        env_texture: &wgpu::Texture,
+        env_background: &wgpu::Texture,
+    ) -> wgpu::BindGroup {
         let compare = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shadow compare"),
             mag_filter: wgpu::FilterMode::Linear,
@@ -953,60 +1067,89 @@ impl SceneResources {
             address_mode_u: wgpu::AddressMode::Repeat,
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
-            ..Default::default()
-        });
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("material"),
-            address_mode_u: wgpu::AddressMode::Repeat,
-            address_mode_v: wgpu::AddressMode::Repeat,
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
-            anisotropy_clamp: 8,
             ..Default::default()
         });
-        let shadow_view = shadow_texture.create_view(&wgpu::TextureViewDescriptor {
-            dimension: Some(wgpu::TextureViewDimension::D2Array),
-            ..Default::default()
-        });
-        let env_view = env_texture.create_view(&wgpu::TextureViewDescriptor {
-            dimension: Some(wgpu::TextureViewDimension::D2Array),
-            ..Default::default()
-        });
-        let frame_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        let array = |t: &wgpu::Texture| {
+            t.create_view(&wgpu::TextureViewDescriptor {
+                dimension: Some(wgpu::TextureViewDimension::D2Array),
+                ..Default::default()
+            })
+        };
+        let (shadow_view, env_view) = (array(shadow_texture), array(env_texture));
+        let background_view = env_background.create_view(&Default::default());
+        let entries = [
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: frame_buffer.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(&shadow_view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: wgpu::BindingResource::Sampler(&compare),
+            },
+            wgpu::BindGroupEntry {
+                binding: 3,
+                resource: wgpu::BindingResource::TextureView(&env_view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 4,
+                resource: wgpu::BindingResource::Sampler(&env_sampler),
+            },
+            wgpu::BindGroupEntry {
+                binding: 5,
+                resource: wgpu::BindingResource::TextureView(&background_view),
+            },
+        ];
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("pbr frame"),
-            layout: frame_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: frame_buffer.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&shadow_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::Sampler(&compare),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: wgpu::BindingResource::TextureView(&env_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: wgpu::BindingResource::Sampler(&env_sampler),
-                },
-            ],
-        });
-        SceneResources {
-            frame_buffer,
-            shadow_texture,
-            env_texture,
-            frame_group,
-            sampler,
-        }
+            layout,
+            entries: &entries,
+        })
     }
+}
+
+/// An RGBA16F texture with the mip chain `mips` (level 0 first).
+fn half_texture(device: &wgpu::Device, queue: &wgpu::Queue, mips: &[HalfImage]) -> wgpu::Texture {
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("environment background"),
+        size: wgpu::Extent3d {
+            width: mips[0].width,
+            height: mips[0].height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: mips.len() as u32,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba16Float,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    for (level, m) in mips.iter().enumerate() {
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: level as u32,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &m.data,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(8 * m.width),
+                rows_per_image: Some(m.height),
+            },
+            wgpu::Extent3d {
+                width: m.width,
+                height: m.height,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+    texture
 }
 
 /// A mipmapped sRGB texture and its bind group.

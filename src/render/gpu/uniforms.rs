@@ -10,18 +10,22 @@ use glam::Mat4;
 /// Stride of per-draw uniform slots: WebGPU's largest `min_uniform_buffer_offset_alignment`.
 pub const UNIFORM_STRIDE: u64 = 256;
 
+/// Shadow-casting directional lights of the appearance pass (`LIGHTS` of `shaders/pbr.wgsl`): an
+/// environment map's extracted light and up to two key lights.
+pub const LIGHTS: usize = 3;
+
 /// `Frame` of `shaders/pbr.wgsl`: the camera, the key lights, the sky's SH and the background.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct FrameUniform {
     pub clip_from_world: [f32; 16],
     pub world_from_clip: [f32; 16],
-    pub light_clip_from_world: [[f32; 16]; 2],
+    pub light_clip_from_world: [[f32; 16]; LIGHTS],
     pub camera_pos: [f32; 4],
     /// xyz: unit direction towards the light; w: 1 when the light is on.
-    pub light_dir: [[f32; 4]; 2],
+    pub light_dir: [[f32; 4]; LIGHTS],
     /// rgb: colour x intensity.
-    pub light_colour: [[f32; 4]; 2],
+    pub light_colour: [[f32; 4]; LIGHTS],
     pub sh: [[f32; 4]; 9],
     /// x: sky intensity, y: exposure, z: 1 = background texture instead of the sky, w: shadow texel
     /// size.
@@ -29,6 +33,9 @@ pub struct FrameUniform {
     pub sky_zenith: [f32; 4],
     pub sky_horizon: [f32; 4],
     pub sky_ground: [f32; 4],
+    /// x, y: cosine and sine of the environment's yaw about world z; z: 1 = the environment map is
+    /// the background; w: the number of its mip levels.
+    pub environment: [f32; 4],
 }
 
 /// `Draw` of `shaders/pbr.wgsl`: one instance's transforms and material.
@@ -136,6 +143,7 @@ mod tests {
             sky_zenith,
             sky_horizon,
             sky_ground,
+            environment,
         });
         assert_eq!(rust, reflect(PBR, "Frame"));
     }
