@@ -7,14 +7,16 @@ use super::knn::knn_graph;
 use super::mesh::Mesh;
 use super::model_info::{ModelInfo, RawModelInfo};
 use super::ppr_matrix::ppr_matrix;
+use super::surface_samples::area_uniform_samples_on_faces;
 use crate::geometry::sphere::fibonacci_sphere;
 use crate::util::npz::{read_npz, write_npz, Array, NpyError};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Version of the card files; bumped when their meaning changes.
-pub const CARD_FORMAT_VERSION: u32 = 1;
+/// Version of the card files; bumped when their meaning changes. Version 2 added surface-sample keypoints
+/// (`vertex_ids` -1) and the JSON's `keypoints_from_samples`.
+pub const CARD_FORMAT_VERSION: u32 = 2;
 /// Camera centres searched for `p_sym`.
 pub const P_SYM_VIEWS: usize = 2562;
 
@@ -123,10 +125,20 @@ pub struct CardJson {
     pub computed_diameter: f64,
     pub model_info: RawModelInfo,
     pub normals_computed: bool,
+    /// Keypoints that are area-uniform surface samples rather than mesh vertices (`vertex_ids` -1); 0 for
+    /// a mesh with at least N surface vertices.
+    pub keypoints_from_samples: usize,
     pub p_sym_view: Option<usize>,
     pub p_sym_count: Option<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recon: Option<ReconCard>,
+}
+
+/// Only the version of a card's JSON, read first so that a card of another version gets the version
+/// error even when its fields differ from this binary's [`CardJson`].
+#[derive(Deserialize)]
+struct CardVersion {
+    card_format_version: u32,
 }
 
 fn f32_round(v: DVec3) -> DVec3 {
@@ -174,8 +186,124 @@ pub fn surface_vertices(mesh: &Mesh) -> Vec<usize> {
     (0..on_face.len()).filter(|&i| on_face[i]).collect()
 }
 
+/// Seed of the area-uniform surface samples added to the keypoint candidates of a mesh with fewer
+/// surface vertices than N (ChaCha8, [`area_uniform_samples_on_faces`]); fixed, so a card depends only on
+/// the mesh and N.
+pub const KEYPOINT_SAMPLE_SEED: u64 = 0x6b70_5f73_616d_706c; // "kp_sampl"
+/// Keypoint candidates (surface vertices plus samples) of a mesh with fewer surface vertices than N are
+/// `max(KEYPOINT_CANDIDATES_PER_KEYPOINT * N, KEYPOINT_CANDIDATES_MIN)`.
+pub const KEYPOINT_CANDIDATES_PER_KEYPOINT: usize = 4;
+/// See [`KEYPOINT_CANDIDATES_PER_KEYPOINT`].
+pub const KEYPOINT_CANDIDATES_MIN: usize = 10_000;
+
+/// How many area-uniform surface samples join the `surface` vertices as keypoint candidates for `n`
+/// keypoints: none when `surface >= n` (FPS over the vertices alone, as CheckerPose), otherwise
+/// `max(4 n, 10000) - surface`, so that the candidates number `max(4 n, 10000)`. The spacing of the
+/// candidates is then at most half that of the keypoints (`sqrt(A / 4N)` against `sqrt(A / N)` on a
+/// surface of area `A`), so FPS over them spreads like FPS over the surface itself, and FPS costs at most
+/// `4 N^2` distance evaluations (about 1e9 at the largest N, 16384; the `t_ppr` inverse costs more).
+pub fn keypoint_sample_count(n: usize, surface: usize) -> usize {
+    if surface >= n {
+        0
+    } else {
+        (KEYPOINT_CANDIDATES_PER_KEYPOINT * n).max(KEYPOINT_CANDIDATES_MIN) - surface
+    }
+}
+
+/// The unit geometric normal of triangle `f` of `mesh`, `(b - a) x (c - a)` normalised, flipped when it
+/// points against the sum of the triangle's three vertex normals: a surface sample's normal then agrees
+/// with the vertex normals around it (the keypoints' other normals) even in a file whose winding
+/// disagrees with its normals. A zero-area triangle gives the normalised sum of its vertex normals (zero
+/// when that sum is zero too).
+pub fn face_normal(mesh: &Mesh, f: usize) -> DVec3 {
+    let t = mesh.triangles[f];
+    let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+    let around: DVec3 = t.iter().map(|&v| mesh.normals[v as usize]).sum();
+    let g = (b - a).cross(c - a);
+    let l = g.length();
+    if !l.is_finite() || l <= 0.0 {
+        return around.normalize_or_zero();
+    }
+    let g = g / l;
+    if g.dot(around) < 0.0 {
+        -g
+    } else {
+        g
+    }
+}
+
+/// A mesh's keypoints (DESIGN section 4) in FPS order, with their normals and vertex ids.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshKeypoints {
+    pub points: Vec<DVec3>,
+    /// The vertex normal of a vertex keypoint, [`face_normal`] of a sample's triangle.
+    pub normals: Vec<DVec3>,
+    /// Index of each keypoint's vertex in the mesh; -1 for a surface sample.
+    pub vertex_ids: Vec<i64>,
+    /// Keypoints that are surface samples (`vertex_ids` -1).
+    pub from_samples: usize,
+}
+
+/// The `n` keypoints of `mesh` (DESIGN section 4): [`farthest_point_sampling`] over the surface vertices
+/// (those on a face, ascending), exactly as CheckerPose over the vertices of a clean mesh. A mesh with
+/// fewer than `n` surface vertices (Blender's Suzanne has 507, N = 512) gets [`keypoint_sample_count`]
+/// area-uniform surface samples (seed [`KEYPOINT_SAMPLE_SEED`]) appended after the vertices, and FPS runs
+/// over that union with the same rule (bbox centre of the union, lowest index on ties, so a vertex wins a
+/// tie with a sample). A sample keypoint has vertex id -1 and the [`face_normal`] of its triangle.
+/// `mesh_path` names the file in the error for a mesh that needs samples but has no area.
+pub fn mesh_keypoints(mesh: &Mesh, n: usize, mesh_path: &Path) -> Result<MeshKeypoints> {
+    // Stray vertices (BOP's phone has 2842, all with zero normals) are not on the surface.
+    let surface = surface_vertices(mesh);
+    let count = keypoint_sample_count(n, surface.len());
+    let samples = match count {
+        0 => Vec::new(),
+        _ => {
+            let s = area_uniform_samples_on_faces(mesh, count, KEYPOINT_SAMPLE_SEED);
+            if s.is_empty() {
+                return Err(ObjectError::unusable(
+                    mesh_path,
+                    format!(
+                        "has no surface area to sample, and only {} vertices on faces, fewer than the \
+                         {n} keypoints requested",
+                        surface.len()
+                    ),
+                ));
+            }
+            s
+        }
+    };
+    let mut candidates: Vec<DVec3> = surface.iter().map(|&i| mesh.positions[i]).collect();
+    candidates.extend(samples.iter().map(|(p, _)| *p));
+    let fps = farthest_point_sampling(&candidates, n);
+    debug_assert_eq!(fps.ids.len(), n, "max(4n, 10000) >= n candidates");
+    let mut out = MeshKeypoints {
+        points: Vec::with_capacity(n),
+        normals: Vec::with_capacity(n),
+        vertex_ids: Vec::with_capacity(n),
+        from_samples: 0,
+    };
+    for &k in &fps.ids {
+        match surface.get(k) {
+            Some(&v) => {
+                out.points.push(mesh.positions[v]);
+                out.normals.push(mesh.normals[v]);
+                out.vertex_ids.push(v as i64);
+            }
+            None => {
+                let (p, f) = samples[k - surface.len()];
+                out.points.push(p);
+                out.normals.push(face_normal(mesh, f));
+                out.vertex_ids.push(-1);
+                out.from_samples += 1;
+            }
+        }
+    }
+    Ok(out)
+}
+
 impl ObjectCard {
-    /// Builds a card: FPS keypoints, their vertex normals, k-NN graph, `t_ppr`, and `p_sym` when the object
+    /// Builds a card: keypoints of [`mesh_keypoints`] (FPS over the surface vertices, plus surface samples
+    /// when the mesh has fewer than N), their normals, k-NN graph, `t_ppr`, and `p_sym` when the object
     /// has discrete symmetries.
     pub fn build(
         obj_id: u32,
@@ -186,37 +314,15 @@ impl ObjectCard {
         mesh_path: &Path,
     ) -> Result<ObjectCard> {
         params.validate()?;
-        if mesh.positions.len() < params.n {
-            return Err(ObjectError::unusable(
-                mesh_path,
-                format!(
-                    "has {} vertices, fewer than the {} keypoints requested (lower --n)",
-                    mesh.positions.len(),
-                    params.n
-                ),
-            ));
-        }
-        // FPS runs over the surface vertices (those on a face), as CheckerPose does over all vertices of
-        // a clean mesh; stray vertices (BOP's phone has 2842, all with zero normals) are not on the surface.
-        let surface = surface_vertices(mesh);
-        if surface.len() < params.n {
-            return Err(ObjectError::unusable(
-                mesh_path,
-                format!(
-                    "has {} vertices on faces, fewer than the {} keypoints requested (lower --n)",
-                    surface.len(),
-                    params.n
-                ),
-            ));
-        }
-        let candidates: Vec<DVec3> = surface.iter().map(|&i| mesh.positions[i]).collect();
-        let fps = farthest_point_sampling(&candidates, params.n);
-        let ids: Vec<usize> = fps.ids.iter().map(|&k| surface[k]).collect();
-        let keypoints: Vec<DVec3> = ids.iter().map(|&i| mesh.positions[i]).collect();
-        let normals: Vec<DVec3> = ids.iter().map(|&i| mesh.normals[i]).collect();
-        let vertex_ids = ids.iter().map(|&i| i as i64).collect();
+        let kp = mesh_keypoints(mesh, params.n, mesh_path)?;
         Ok(Self::from_keypoints(
-            obj_id, keypoints, normals, vertex_ids, info, params, source,
+            obj_id,
+            kp.points,
+            kp.normals,
+            kp.vertex_ids,
+            info,
+            params,
+            source,
         ))
     }
 
@@ -261,6 +367,11 @@ impl ObjectCard {
 
     pub fn n(&self) -> usize {
         self.params.n
+    }
+
+    /// Keypoints that are surface samples, not mesh vertices (`vertex_ids` -1).
+    pub fn keypoints_from_samples(&self) -> usize {
+        self.vertex_ids.iter().filter(|&&v| v == -1).count()
     }
 
     /// The card's npz bytes (canonical).
@@ -312,6 +423,7 @@ impl ObjectCard {
             computed_diameter,
             model_info: RawModelInfo::from_info(&self.info),
             normals_computed,
+            keypoints_from_samples: self.keypoints_from_samples(),
             p_sym_view: self.p_sym_view,
             p_sym_count: self.p_sym.as_ref().map(|p| p.len()),
             recon: self.recon.clone(),
@@ -331,6 +443,17 @@ impl ObjectCard {
         let (npz_path, json_path) = Self::paths(dir, obj_id);
         let text = crate::util::bounded_file::read_regular_text(&json_path)
             .map_err(|e| ObjectError::io(&json_path, e))?;
+        if let Ok(v) = serde_json::from_str::<CardVersion>(&text) {
+            if v.card_format_version != CARD_FORMAT_VERSION {
+                return Err(ObjectError::unusable(
+                    &json_path,
+                    format!(
+                        "card format version {} (this binary reads {CARD_FORMAT_VERSION}): run `prepare` again",
+                        v.card_format_version
+                    ),
+                ));
+            }
+        }
         let js: CardJson = serde_json::from_str(&text).map_err(|e| {
             ObjectError::malformed(
                 &json_path,
@@ -338,15 +461,6 @@ impl ObjectCard {
                 e.to_string(),
             )
         })?;
-        if js.card_format_version != CARD_FORMAT_VERSION {
-            return Err(ObjectError::unusable(
-                &json_path,
-                format!(
-                    "card format version {} (this binary reads {CARD_FORMAT_VERSION}): run `prepare` again",
-                    js.card_format_version
-                ),
-            ));
-        }
         let bytes = crate::util::bounded_file::read_regular(&npz_path)
             .map_err(|e| ObjectError::io(&npz_path, e))?;
         let arrays = read_npz(&bytes)
@@ -380,6 +494,27 @@ impl ObjectCard {
         let vertex_ids = get("vertex_ids", &[n])?
             .to_i64()
             .map_err(|e| ObjectError::malformed(&npz_path, "vertex_ids", e.to_string()))?;
+        // -1 marks a surface sample, which only a mesh card has (a set's keypoints are vertices).
+        let lowest = if js.recon.is_some() { 0 } else { -1 };
+        if vertex_ids.iter().any(|&v| v < lowest) {
+            return Err(ObjectError::malformed(
+                &npz_path,
+                "vertex_ids",
+                format!("an entry is below {lowest}"),
+            ));
+        }
+        let from_samples = vertex_ids.iter().filter(|&&v| v == -1).count();
+        if from_samples != js.keypoints_from_samples {
+            return Err(ObjectError::malformed(
+                &json_path,
+                "keypoints_from_samples",
+                format!(
+                    "is {}, but {} has {from_samples} vertex_ids of -1",
+                    js.keypoints_from_samples,
+                    npz_path.display()
+                ),
+            ));
+        }
         let knn_i = get("knn", &[n, k])?
             .to_i32()
             .map_err(|e| ObjectError::malformed(&npz_path, "knn", e.to_string()))?;
@@ -438,5 +573,144 @@ impl ObjectCard {
             p_sym_view: js.p_sym_view,
             recon,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::objects::builtin::Builtin;
+
+    fn source() -> CardSource {
+        CardSource {
+            file: "test".into(),
+            sha256: String::new(),
+        }
+    }
+
+    /// A mesh with at least N surface vertices: keypoints, normals and vertex ids are exactly those of FPS
+    /// over the surface vertices alone (the version-1 rule), and no keypoint is a sample.
+    #[test]
+    fn a_mesh_with_enough_vertices_keeps_fps_over_its_vertices() {
+        let mut mesh = Builtin::Rock.mesh();
+        // A stray vertex off every face, far out: never a candidate.
+        mesh.positions.push(DVec3::splat(1e4));
+        mesh.normals.push(DVec3::ZERO);
+        let info = ModelInfo::compute(&mesh.positions);
+        let surface = surface_vertices(&mesh);
+        assert_eq!(surface.len(), mesh.positions.len() - 1);
+        for n in [64, 256, surface.len()] {
+            let params = CardParams {
+                n,
+                ..CardParams::default()
+            };
+            let card = ObjectCard::build(1, &mesh, &info, params, source(), Path::new("rock"))
+                .expect("builds");
+            let pts: Vec<DVec3> = surface.iter().map(|&i| mesh.positions[i]).collect();
+            let ids: Vec<i64> = farthest_point_sampling(&pts, n)
+                .ids
+                .iter()
+                .map(|&k| surface[k] as i64)
+                .collect();
+            assert_eq!(card.vertex_ids, ids, "n = {n}");
+            for (j, &v) in ids.iter().enumerate() {
+                assert_eq!(card.keypoints[j], f32_round(mesh.positions[v as usize]));
+                assert_eq!(card.normals[j], f32_round(mesh.normals[v as usize]));
+            }
+            assert_eq!(card.keypoints_from_samples(), 0);
+            assert_eq!(card.to_json(false, 0.0).keypoints_from_samples, 0);
+        }
+    }
+
+    #[test]
+    fn sample_counts_give_max_4n_10000_candidates() {
+        assert_eq!(keypoint_sample_count(512, 512), 0);
+        assert_eq!(keypoint_sample_count(512, 600), 0);
+        assert_eq!(keypoint_sample_count(512, 507), 10_000 - 507);
+        assert_eq!(keypoint_sample_count(4096, 100), 4 * 4096 - 100);
+    }
+
+    /// A tetrahedron (4 vertices) with N = 16: vertices and samples, each sample on its face with the
+    /// face's outward normal, even when the file winds its faces inward (normals from the file).
+    #[test]
+    fn a_tetrahedron_gets_sample_keypoints_with_face_normals() {
+        let p = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(30.0, 0.0, 0.0),
+            DVec3::new(0.0, 30.0, 0.0),
+            DVec3::new(0.0, 0.0, 30.0),
+        ];
+        // Inward winding: the geometric normals point in; the vertex normals (read) point out.
+        let mut mesh = Mesh {
+            positions: p.to_vec(),
+            triangles: vec![[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]],
+            ..Mesh::default()
+        };
+        let centre = p.iter().sum::<DVec3>() / 4.0;
+        mesh.normals = p.iter().map(|v| (*v - centre).normalize()).collect();
+        mesh.finish(Path::new("tetra")).unwrap();
+        let info = ModelInfo::compute(&mesh.positions);
+        let params = CardParams {
+            n: 16,
+            k: 4,
+            c: 0.85,
+        };
+        let kp = mesh_keypoints(&mesh, 16, Path::new("tetra")).unwrap();
+        assert_eq!(kp.points.len(), 16);
+        assert_eq!(
+            kp.from_samples,
+            kp.vertex_ids.iter().filter(|&&v| v == -1).count()
+        );
+        assert!(kp.from_samples >= 12);
+        for j in 0..16 {
+            let (q, nrm) = (kp.points[j], kp.normals[j]);
+            assert!((nrm.length() - 1.0).abs() < 1e-12);
+            if kp.vertex_ids[j] >= 0 {
+                assert_eq!(q, mesh.positions[kp.vertex_ids[j] as usize]);
+                continue;
+            }
+            // On some face, with that face's outward unit normal.
+            let on = mesh.triangles.iter().position(|t| {
+                let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+                let g = (b - a).cross(c - a).normalize();
+                (q - a).dot(g).abs() < 1e-9 && (nrm - (-g)).length() < 1e-12
+            });
+            assert!(on.is_some(), "keypoint {j} {q} {nrm}");
+            assert!((q - centre).dot(nrm) > 0.0);
+        }
+        let card =
+            ObjectCard::build(1, &mesh, &info, params, source(), Path::new("tetra")).unwrap();
+        assert_eq!(card.vertex_ids, kp.vertex_ids);
+        assert_eq!(
+            card.to_json(false, 0.0).keypoints_from_samples,
+            kp.from_samples
+        );
+        // Reproducible: the seed is fixed.
+        assert_eq!(mesh_keypoints(&mesh, 16, Path::new("tetra")).unwrap(), kp);
+    }
+
+    #[test]
+    fn a_mesh_without_area_is_refused_naming_the_file() {
+        // Three collinear vertices on one (degenerate, unfinished) face.
+        let mesh = Mesh {
+            positions: vec![DVec3::ZERO, DVec3::X, 2.0 * DVec3::X],
+            normals: vec![DVec3::Z; 3],
+            triangles: vec![[0, 1, 2]],
+            ..Mesh::default()
+        };
+        let info = ModelInfo::compute(&mesh.positions);
+        let params = CardParams {
+            n: 8,
+            k: 2,
+            c: 0.85,
+        };
+        let e = ObjectCard::build(1, &mesh, &info, params, source(), Path::new("flat.ply"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("flat.ply: has no surface area"), "{e}");
+        assert!(
+            e.contains("3 vertices on faces, fewer than the 8 keypoints"),
+            "{e}"
+        );
     }
 }

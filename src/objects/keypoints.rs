@@ -1,4 +1,5 @@
-//! Farthest point sampling over mesh vertices, exactly as CheckerPose (DESIGN section 4).
+//! Farthest point sampling over keypoint candidates, exactly as CheckerPose (DESIGN section 4): the surface
+//! vertices of a mesh, followed by surface samples when it has fewer than N (see `card::mesh_keypoints`).
 
 use glam::DVec3;
 

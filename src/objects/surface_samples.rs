@@ -17,6 +17,16 @@ fn uniform(rng: &mut ChaCha8Rng) -> f64 {
 /// proportional to its area (inverse CDF), then a uniform point in it (`sqrt` barycentric warp).
 /// Empty when the mesh has no area.
 pub fn area_uniform_samples(mesh: &Mesh, n: usize, seed: u64) -> Vec<DVec3> {
+    area_uniform_samples_on_faces(mesh, n, seed)
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect()
+}
+
+/// [`area_uniform_samples`] with the index (into `mesh.triangles`) of the triangle each point lies in:
+/// the same points from the same seed, so the two functions agree point for point. A zero-area triangle
+/// is never chosen unless it ends the list and the uniform draw rounds up to the total area.
+pub fn area_uniform_samples_on_faces(mesh: &Mesh, n: usize, seed: u64) -> Vec<(DVec3, usize)> {
     let tri = |t: &[u32; 3]| t.map(|v| mesh.positions[v as usize]);
     let mut cdf = Vec::with_capacity(mesh.triangles.len());
     let mut total = 0.0;
@@ -35,7 +45,7 @@ pub fn area_uniform_samples(mesh: &Mesh, n: usize, seed: u64) -> Vec<DVec3> {
             let k = cdf.partition_point(|&c| c <= x).min(cdf.len() - 1);
             let [a, b, c] = tri(&mesh.triangles[k]);
             let (r1, r2) = (uniform(&mut rng).sqrt(), uniform(&mut rng));
-            (1.0 - r1) * a + r1 * (1.0 - r2) * b + r1 * r2 * c
+            ((1.0 - r1) * a + r1 * (1.0 - r2) * b + r1 * r2 * c, k)
         })
         .collect()
 }
@@ -71,5 +81,25 @@ mod tests {
         let mean = low.iter().fold(DVec3::ZERO, |a, p| a + **p) / low.len() as f64;
         assert!((mean - DVec3::new(0.5, 0.5, 0.0)).length() < 0.02, "{mean}");
         assert_eq!(s, area_uniform_samples(&m, 20_000, 7));
+        // The variant with faces gives the same points, each in the triangle it names.
+        let f = area_uniform_samples_on_faces(&m, 20_000, 7);
+        assert_eq!(f.iter().map(|(p, _)| *p).collect::<Vec<_>>(), s);
+        for (p, k) in &f {
+            // Barycentric coordinates in the face's plane: all three >= 0 and in the plane.
+            let [a, b, c] = m.triangles[*k].map(|v| m.positions[v as usize]);
+            let nrm = (b - a).cross(c - a);
+            let w = [
+                (c - b).cross(*p - b),
+                (a - c).cross(*p - c),
+                (b - a).cross(*p - a),
+            ]
+            .map(|e| e.dot(nrm) / nrm.length_squared());
+            assert!(w.iter().all(|&x| x > -1e-12), "{p} not in face {k}: {w:?}");
+            assert!(
+                (*p - a).dot(nrm).abs() < 1e-9,
+                "{p} not in the plane of face {k}"
+            );
+        }
+        assert!(f.iter().any(|(_, k)| *k < 2) && f.iter().any(|(_, k)| *k >= 2));
     }
 }
