@@ -37,7 +37,8 @@ struct Draw {
     base_color: vec4<f32>,
     // x: roughness, y: metallic, z: 1 = sample the texture, w: 1 = uv from world xy / uv_scale (planes).
     material: vec4<f32>,
-    // x: uv scale (mm per texture tile) for planes.
+    // x: uv scale (mm per texture tile) for planes; y: 1 = normal_texture is a normal map; z, w: 1 =
+    // orm_texture's G is the roughness, B the metallic (its R, the ambient occlusion, always applies).
     extra: vec4<f32>,
 }
 
@@ -50,6 +51,10 @@ struct Draw {
 @group(1) @binding(0) var<uniform> draw: Draw;
 @group(2) @binding(0) var base_texture: texture_2d<f32>;
 @group(2) @binding(1) var base_sampler: sampler;
+// Tangent-space normals, OpenGL convention (green = towards the image's top), linear.
+@group(2) @binding(2) var normal_texture: texture_2d<f32>;
+// R = ambient occlusion, G = roughness, B = metallic, linear.
+@group(2) @binding(3) var orm_texture: texture_2d<f32>;
 
 struct VsIn {
     @location(0) position: vec3<f32>,
@@ -151,6 +156,24 @@ fn shadow(k: i32, world: vec3<f32>, n: vec3<f32>) -> f32 {
     return lit * 0.25;
 }
 
+// Tangent-space normal mapping with the tangent frame from the derivatives of position and texture
+// coordinates (Schueler's cotangent frame: no per-vertex tangents). `t`: the map's normal in [-1, 1].
+fn perturb(n: vec3<f32>, dpx: vec3<f32>, dpy: vec3<f32>, duvx: vec2<f32>, duvy: vec2<f32>, t: vec3<f32>) -> vec3<f32> {
+    let dp2perp = cross(dpy, n);
+    let dp1perp = cross(n, dpx);
+    let tangent = dp2perp * duvx.x + dp1perp * duvy.x;
+    let bitangent = dp2perp * duvx.y + dp1perp * duvy.y;
+    let m = max(dot(tangent, tangent), dot(bitangent, bitangent));
+    if m <= 0.0 {
+        return n;
+    }
+    let s = inverseSqrt(m);
+    // Schueler wrote the frame for GLSL, whose dFdy grows up the framebuffer; WGSL's dpdy grows down,
+    // which turns (tangent, bitangent) into (-dP/du, -dP/dv). Texture v grows down the image, so
+    // OpenGL's green (up the image) is -v: the normal is dP/du x - dP/dv y + n z.
+    return normalize(-tangent * (t.x * s) + bitangent * (t.y * s) + n * t.z);
+}
+
 fn aces(x: vec3<f32>) -> vec3<f32> {
     let a = 2.51;
     let b = 0.03;
@@ -169,18 +192,36 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
         n = -n;
     }
     var albedo = draw.base_color.rgb * v.colour.rgb;
+    var roughness = clamp(draw.material.x, 0.02, 1.0);
+    var metallic = draw.material.y;
+    var occlusion = 1.0;
+    var uv = v.uv;
+    if draw.material.w > 0.5 {
+        uv = v.world.xy / draw.extra.x;
+    }
+    let duvx = dpdx(uv);
+    let duvy = dpdy(uv);
+    let dpx = dpdx(v.world);
+    let dpy = dpdy(v.world);
     if draw.material.z > 0.5 {
-        var uv = v.uv;
-        if draw.material.w > 0.5 {
-            uv = v.world.xy / draw.extra.x;
-        }
         // Wrapped by hand (the sampler repeats anyway), with the unwrapped derivatives so the mip level
         // and seams are unchanged: llvmpipe's sampler takes seconds per frame on the far floor's large
         // repeat coordinates otherwise.
-        albedo *= textureSampleGrad(base_texture, base_sampler, fract(uv), dpdx(uv), dpdy(uv)).rgb;
+        let tuv = fract(uv);
+        albedo *= textureSampleGrad(base_texture, base_sampler, tuv, duvx, duvy).rgb;
+        let orm = textureSampleGrad(orm_texture, base_sampler, tuv, duvx, duvy).rgb;
+        occlusion = orm.r;
+        if draw.extra.z > 0.5 {
+            roughness = clamp(orm.g, 0.02, 1.0);
+        }
+        if draw.extra.w > 0.5 {
+            metallic = orm.b;
+        }
+        if draw.extra.y > 0.5 {
+            let t = textureSampleGrad(normal_texture, base_sampler, tuv, duvx, duvy).rgb * 2.0 - 1.0;
+            n = perturb(n, dpx, dpy, duvx, duvy, t);
+        }
     }
-    let roughness = clamp(draw.material.x, 0.02, 1.0);
-    let metallic = draw.material.y;
     let a = roughness * roughness;
     let f0 = mix(vec3<f32>(0.04), albedo, metallic);
     let nv = max(dot(n, view), 1e-4);
@@ -223,7 +264,7 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
     }
     let ambient_spec = env * env_brdf(f0, roughness, nv);
     let ambient_diff = (1.0 - metallic) * albedo * irradiance / PI;
-    colour += (ambient_diff + ambient_spec) * sky_scale;
+    colour += (ambient_diff + ambient_spec) * sky_scale * occlusion;
     return vec4<f32>(aces(colour * frame.params.y), 1.0);
 }
 
@@ -247,7 +288,8 @@ fn vs_background(@builtin(vertex_index) i: u32) -> BgOut {
 fn fs_background(b: BgOut) -> @location(0) vec4<f32> {
     if frame.params.z > 0.5 {
         let uv = vec2<f32>(b.ndc.x * 0.5 + 0.5, 0.5 - b.ndc.y * 0.5);
-        let c = textureSampleLevel(base_texture, base_sampler, uv, 0.0).rgb;
+        // Mipmapped and anisotropic like every texture (a background image larger than the frame).
+        let c = textureSample(base_texture, base_sampler, uv).rgb;
         return vec4<f32>(c, 1.0);
     }
     let p = frame.world_from_clip * vec4<f32>(b.ndc, 1e-6, 1.0);

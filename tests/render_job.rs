@@ -342,3 +342,62 @@ fn a_folder_of_background_images_textures_the_plane() {
         "{msg}"
     );
 }
+
+/// A job with `materials.textures` (sets the test generates in both naming schemes) and the bundled
+/// environment maps: the plane shows the sets, and the manifests' inputs hash covers their files and
+/// the maps.
+#[test]
+fn material_sets_and_bundled_maps_render_and_are_hashed_into_the_manifest() {
+    use vapo_synth::render::material_set::test_sets::write_test_material_set;
+    use vapo_synth::render::material_set::NamingScheme;
+    let tmp = tempfile::tempdir().unwrap();
+    let sets = tmp.path().join("sets");
+    write_test_material_set(&sets, NamingScheme::AmbientCg, "Tiles001", 64, 1).unwrap();
+    write_test_material_set(&sets, NamingScheme::PolyHaven, "stone_floor", 64, 2).unwrap();
+    let spec = |materials: &str| {
+        format!(
+            r#"{{"objects": [{{"builtin": "brick"}}], "counts": {{"images": 2, "views_per_scene": 1}},
+               "camera": {{"fx": 300, "fy": 300, "cx": 80, "cy": 60, "width": 160, "height": 120}},
+               "lights": {{"environment_map": "bundled"}}, {materials}
+               "keypoints": {{"n": 16, "k": 4}}, "output": {{"rgb": "png"}}, "seed": 3}}"#
+        )
+    };
+    let run = |name: &str, text: String| {
+        let path = tmp.path().join(format!("{name}.json"));
+        std::fs::write(&path, text).unwrap();
+        let out = tmp.path().join(name);
+        render(&path, &out, "2");
+        let manifest: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(out.join("manifests/shard-000000.json")).unwrap(),
+        )
+        .unwrap();
+        let img = |i: u32| {
+            vapo_synth::util::image_file::read_rgba(
+                &out.join(format!("train_pbr/000000/rgb/{i:06}.png")),
+            )
+            .unwrap()
+        };
+        (
+            manifest["inputs_sha256"].as_str().unwrap().to_string(),
+            img(0),
+            img(1),
+        )
+    };
+    let with = run("with", spec(r#""materials": {"textures": "sets"},"#));
+    let without = run("without", spec(""));
+    assert_ne!(with.0, without.0, "the sets' files are inputs");
+    // Same scenes (the sets draw in place of the procedural texture's seed), different plane.
+    assert_ne!(with.1.data, without.1.data);
+    // A changed map file changes the inputs hash.
+    let rough = std::fs::read_dir(sets.join("Tiles001"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().contains("_Roughness"))
+        .expect("a roughness map");
+    let mut bytes = std::fs::read(&rough).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    std::fs::write(&rough, bytes).unwrap();
+    let changed = run("changed", spec(r#""materials": {"textures": "sets"},"#));
+    assert_ne!(changed.0, with.0);
+}

@@ -31,6 +31,7 @@ fn params(on_plane: bool) -> SceneParams {
         background_images: 0,
         environment_maps: 0,
         environment_yaw_deg: [0.0, 360.0],
+        material_sets: 0,
     }
 }
 

@@ -11,8 +11,10 @@ use crate::pipeline::objects::{JobObject, LoadedObject};
 use crate::pipeline::sample_stage::{Backdrop, SceneSample};
 use crate::render::frame::DrawInstance;
 use crate::render::gpu::appearance_pass::plane_mesh;
+use crate::render::gpu::material_textures::{MaterialImages, MaterialMaps};
 use crate::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
 use crate::render::lighting::Material;
+use crate::render::material_set::MaterialSetFiles;
 use crate::render::procedural_texture::procedural_texture;
 use crate::scene::sample::PlaneTexture;
 use crate::util::image_file::read_rgba;
@@ -65,6 +67,8 @@ pub enum TextureKey {
     Plane,
     /// Background image `index` (the user's), or 0 for the current scene's procedural one.
     Background(usize),
+    /// The job's PBR material set `index`.
+    Material(usize),
 }
 
 impl TextureKey {
@@ -72,6 +76,7 @@ impl TextureKey {
         match self {
             TextureKey::Plane => u64::MAX - 1,
             TextureKey::Background(i) => (1 << 40) + i as u64,
+            TextureKey::Material(i) => (1 << 41) + i as u64,
         }
     }
 }
@@ -122,7 +127,7 @@ impl SceneDraws {
         match s.backdrop {
             // Not in the geometry pass: objects rest on the plane and the camera is above it, so it
             // occludes nothing; its depth is filled in on the CPU.
-            Backdrop::Plane(_) => draws.push(AppearanceDraw {
+            Backdrop::Plane(tex) => draws.push(AppearanceDraw {
                 mesh: MeshKey::Plane.id(),
                 model_to_world: Pose::IDENTITY,
                 material: Material {
@@ -130,7 +135,10 @@ impl SceneDraws {
                     roughness: 0.85,
                     metallic: 0.0,
                 },
-                texture: Some(TextureKey::Plane.id()),
+                texture: Some(match tex {
+                    PlaneTexture::Material { index } => TextureKey::Material(index).id(),
+                    _ => TextureKey::Plane.id(),
+                }),
                 world_uv_tile: Some(PLANE_TILE_MM),
                 casts_shadow: false,
             }),
@@ -216,6 +224,8 @@ pub struct GpuScene {
     backgrounds: Vec<PathBuf>,
     backgrounds_loaded: BTreeSet<usize>,
     environment_maps: Vec<Arc<PreparedMap>>,
+    material_sets: Vec<MaterialSetFiles>,
+    materials_loaded: BTreeSet<usize>,
 }
 
 impl GpuScene {
@@ -226,6 +236,7 @@ impl GpuScene {
         distractors: &[JobObject],
         backgrounds: Vec<PathBuf>,
         environment_maps: Vec<Arc<PreparedMap>>,
+        material_sets: Vec<MaterialSetFiles>,
     ) -> Result<GpuScene> {
         for o in targets {
             upload_object(&mut gpu, MeshKey::Target(o.obj_id()), o, |view| {
@@ -249,6 +260,8 @@ impl GpuScene {
             backgrounds,
             backgrounds_loaded: BTreeSet::new(),
             environment_maps,
+            material_sets,
+            materials_loaded: BTreeSet::new(),
         })
     }
 
@@ -257,10 +270,18 @@ impl GpuScene {
         match s.backdrop {
             Backdrop::Plane(tex) => {
                 let image = match tex {
-                    PlaneTexture::Procedural { seed } => procedural_texture(seed, 256),
-                    PlaneTexture::Image { index } => read_background(&self.backgrounds, index)?,
+                    PlaneTexture::Procedural { seed } => Some(procedural_texture(seed, 256)),
+                    PlaneTexture::Image { index } => {
+                        Some(read_background(&self.backgrounds, index)?)
+                    }
+                    PlaneTexture::Material { index } => {
+                        self.use_material_set(index)?;
+                        None
+                    }
                 };
-                self.gpu.upload_texture(TextureKey::Plane.id(), &image)?;
+                if let Some(image) = image {
+                    self.gpu.upload_texture(TextureKey::Plane.id(), &image)?;
+                }
             }
             Backdrop::Procedural { seed } => {
                 let key = TextureKey::Background(0).id();
@@ -289,6 +310,32 @@ impl GpuScene {
             radius: s.scene.extent * 1.3,
         };
         self.gpu.begin_scene(&lighting, &draws.draws)?;
+        Ok(())
+    }
+}
+
+impl GpuScene {
+    /// Loads and uploads material set `index` the first time a scene uses it.
+    fn use_material_set(&mut self, index: usize) -> Result<()> {
+        if !self.materials_loaded.insert(index) {
+            return Ok(());
+        }
+        let set = self.material_sets[index]
+            .load(&crate::util::read_limits::ReadPolicy::current().limits)
+            .map_err(|e| crate::pipeline::PipelineError::input("materials.textures", e))?;
+        let maps = MaterialMaps {
+            normal: false,
+            roughness: set.orm_channels.roughness,
+            metallic: set.orm_channels.metallic,
+        };
+        self.gpu.upload_material(
+            TextureKey::Material(index).id(),
+            &MaterialImages {
+                colour: &set.colour,
+                normal: set.normal.as_ref(),
+                orm: set.orm.as_ref().map(|o| (o, maps)),
+            },
+        )?;
         Ok(())
     }
 }

@@ -43,6 +43,7 @@ use crate::dataset::shard_writer::{ManifestBase, OutputFolder, ShardWriter};
 use crate::dataset::shards::manifest_path;
 use crate::objects::model_info::models_info_json;
 use crate::pipeline::cards::prepare_cards;
+use crate::pipeline::environment_maps::{load_environment_maps, PreparedMap};
 use crate::pipeline::error::Result;
 use crate::pipeline::gpu_scene::{GpuScene, SceneDraws};
 use crate::pipeline::label_stage::{ImageCounts, LabelStage};
@@ -52,7 +53,7 @@ use crate::pipeline::progress::Progress;
 use crate::pipeline::render_stage::{RenderStage, RenderedView};
 use crate::pipeline::sample_stage::{SceneSample, SceneSampler};
 use crate::render::gpu::{AdapterReport, GpuRenderer};
-use crate::pipeline::environment_maps::{load_environment_maps, PreparedMap};
+use crate::render::material_set::{list_material_sets, MaterialSetFiles};
 use crate::util::atomic::write_atomic;
 use crate::util::peak_memory::peak_rss_bytes;
 use std::collections::BTreeMap;
@@ -103,6 +104,7 @@ struct Inputs {
     distractors: Vec<JobObject>,
     backgrounds: Vec<PathBuf>,
     environment_maps: Vec<Arc<PreparedMap>>,
+    material_sets: Vec<MaterialSetFiles>,
 }
 
 impl Inputs {
@@ -116,11 +118,17 @@ impl Inputs {
             Some(p) => load_environment_maps(p, base)?,
             None => Vec::new(),
         };
+        let material_sets = match &spec.materials.textures {
+            Some(p) => list_material_sets(&base.join(p))
+                .map_err(|e| PipelineError::input("materials.textures", e))?,
+            None => Vec::new(),
+        };
         Ok(Inputs {
             targets,
             distractors,
             backgrounds,
             environment_maps,
+            material_sets,
         })
     }
 
@@ -129,6 +137,7 @@ impl Inputs {
             &self.targets,
             &self.distractors,
             &self.environment_maps,
+            &self.material_sets,
             &self.backgrounds,
         )
     }
@@ -358,7 +367,7 @@ impl Render<'_> {
             .iter()
             .map(|&n| plan.shard_images(n).count() as u64)
             .sum();
-        let sampler = SceneSampler::new(
+        let sampler = SceneSampler::with_materials(
             job.spec(),
             inputs
                 .targets
@@ -371,6 +380,7 @@ impl Render<'_> {
                 .map(|o| o.base().mesh.clone())
                 .collect(),
             inputs.backgrounds.len(),
+            inputs.material_sets.len(),
         )
         .with_environment_maps(inputs.environment_maps.iter().map(|m| m.light()).collect());
         let mut gpu = GpuScene::new(
@@ -379,6 +389,7 @@ impl Render<'_> {
             &inputs.distractors,
             inputs.backgrounds.clone(),
             inputs.environment_maps.clone(),
+            inputs.material_sets.clone(),
         )?;
         let stage = RenderStage {
             camera: job.camera(),

@@ -8,10 +8,10 @@ use crate::objects::recon_keypoints::merge_meshes;
 use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::sha256_hex;
 use crate::objects::{Builtin, Mesh, MeshSource, ObjectSource};
+use crate::pipeline::environment_maps::PreparedMap;
 use crate::pipeline::error::{PipelineError, Result};
 use crate::pipeline::recon::ReconObject;
 use crate::pipeline::spec::ObjectEntry;
-use crate::pipeline::environment_maps::PreparedMap;
 use crate::render::procedural_texture::Rgba8;
 use crate::util::image_file::read_rgba;
 use std::collections::BTreeMap;
@@ -379,6 +379,7 @@ pub fn inputs_sha256(
     targets: &[JobObject],
     distractors: &[JobObject],
     environment_maps: &[std::sync::Arc<PreparedMap>],
+    material_sets: &[crate::render::material_set::MaterialSetFiles],
     backgrounds: &[PathBuf],
 ) -> Result<String> {
     let mut text = String::new();
@@ -401,6 +402,14 @@ pub fn inputs_sha256(
     }
     for m in environment_maps {
         text.push_str(&format!("environment {} {}\n", m.name, m.sha256));
+    }
+    for set in material_sets {
+        for f in set.files() {
+            let (_, sha) = crate::dataset::manifest::hash_file(f).map_err(|e| {
+                PipelineError::input("materials.textures", format!("{}: {e}", f.display()))
+            })?;
+            text.push_str(&format!("material {} {sha}\n", set.name));
+        }
     }
     for b in backgrounds {
         let (_, sha) = crate::dataset::manifest::hash_file(b).map_err(|e| {

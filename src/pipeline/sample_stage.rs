@@ -55,6 +55,17 @@ impl SceneSampler {
         distractors: Vec<std::sync::Arc<crate::objects::Mesh>>,
         backgrounds: usize,
     ) -> SceneSampler {
+        Self::with_materials(spec, targets, distractors, backgrounds, 0)
+    }
+
+    /// [`SceneSampler::new`] with `material_sets` PBR material sets for the plane.
+    pub fn with_materials(
+        spec: &JobSpec,
+        targets: Vec<std::sync::Arc<crate::objects::Mesh>>,
+        distractors: Vec<std::sync::Arc<crate::objects::Mesh>>,
+        backgrounds: usize,
+        material_sets: usize,
+    ) -> SceneSampler {
         let geometry = |meshes: Vec<std::sync::Arc<crate::objects::Mesh>>| {
             meshes
                 .into_par_iter()
@@ -63,7 +74,10 @@ impl SceneSampler {
         };
         SceneSampler {
             seed: spec.seed,
-            params: scene_params(spec, backgrounds),
+            params: SceneParams {
+                material_sets,
+                ..scene_params(spec, backgrounds)
+            },
             targets: geometry(targets),
             distractors: geometry(distractors),
             map_lights: Vec::new(),
@@ -158,6 +172,7 @@ fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
         background_images: backgrounds,
         environment_maps: 0,
         environment_yaw_deg: spec.lights.environment_yaw_deg,
+        material_sets: 0,
     }
 }
 

@@ -325,6 +325,11 @@ pub struct MaterialSpec {
     #[serde(default = "default_jitter")]
     #[schemars(range(min = 0.0, max = 0.5))]
     pub base_color_jitter: f64,
+    /// A folder of PBR material sets (one per subfolder, Poly Haven or ambientCG file names: colour,
+    /// OpenGL or DirectX normal, roughness, AO or ARM) for the ground plane, one drawn per scene;
+    /// procedural textures (or `background.images`) when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub textures: Option<PathBuf>,
 }
 
 fn default_roughness() -> [f64; 2] {
@@ -343,6 +348,7 @@ impl Default for MaterialSpec {
             roughness: default_roughness(),
             metallic: default_metallic(),
             base_color_jitter: default_jitter(),
+            textures: None,
         }
     }
 }

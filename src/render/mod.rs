@@ -13,5 +13,6 @@ pub mod frame;
 pub mod gpu;
 pub mod lighting;
 pub mod material_set;
+pub mod mip_chain;
 pub mod procedural_texture;
 pub mod sun_extraction;

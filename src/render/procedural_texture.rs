@@ -1,5 +1,5 @@
 //! Procedural plane and background textures (RGBA8, tileable): checkers, stripes and smooth value
-//! noise, with colours drawn from a seed; and box-filtered mip chains for any RGBA8 image.
+//! noise, with colours drawn from a seed.
 
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -53,51 +53,14 @@ pub fn procedural_texture(seed: u64, size: u32) -> Rgba8 {
     }
 }
 
-/// The mip chain of an image (level 0 first), each level a 2x2 box filter of the previous one.
-pub fn mip_chain(img: &Rgba8) -> Vec<Rgba8> {
-    let mut levels = vec![img.clone()];
-    while let Some(last) = levels.last() {
-        if last.width == 1 && last.height == 1 {
-            break;
-        }
-        let (w, h) = ((last.width / 2).max(1), (last.height / 2).max(1));
-        let mut data = Vec::with_capacity((w * h * 4) as usize);
-        for y in 0..h {
-            for x in 0..w {
-                for k in 0..4 {
-                    let mut s = 0u32;
-                    for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                        let sx = (2 * x + dx).min(last.width - 1);
-                        let sy = (2 * y + dy).min(last.height - 1);
-                        s += last.data[((sy * last.width + sx) * 4 + k) as usize] as u32;
-                    }
-                    data.push(((s + 2) / 4) as u8);
-                }
-            }
-        }
-        levels.push(Rgba8 {
-            width: w,
-            height: h,
-            data,
-        });
-    }
-    levels
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn textures_are_deterministic_and_mips_average() {
+    fn textures_are_deterministic() {
         let a = procedural_texture(5, 64);
         assert_eq!(a, procedural_texture(5, 64));
         assert_ne!(a, procedural_texture(6, 64));
-        let mips = mip_chain(&a);
-        assert_eq!(mips.len(), 7);
-        let mean = |m: &Rgba8| {
-            m.data.iter().step_by(4).map(|&v| v as f64).sum::<f64>() / (m.data.len() / 4) as f64
-        };
-        assert!((mean(&mips[0]) - mean(&mips[6])).abs() < 2.0);
     }
 }

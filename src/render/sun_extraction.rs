@@ -19,9 +19,9 @@ pub const REGION_OVER_MEAN: f64 = 30.0;
 /// then scaled back to unit luminance. Lossy-compressed maps have clipped suns with one channel far out
 /// of proportion (the bundled park's sun is blue); real suns, lamps and softboxes are near white.
 pub const COLOUR_RANGE: [f32; 2] = [0.6, 1.4];
-/// The least share of the map's energy (solid-angle weighted luminance) the region must carry. The
-/// bundled maps, downsized from Poly Haven's, keep 10-15% of the energy in a clear sun (park) and
-/// 60-70% in a sun on bright stone (esplanade) or a studio softbox.
+/// The least share of the map's energy (solid-angle weighted luminance) the region must carry. Of the
+/// bundled maps (downsized from Poly Haven's), the studio's softbox carries 0.67, esplanade's sun 0.32,
+/// park's sun 0.13 and warehouse's lamp 0.12; the others' brightest regions 0.03 or less.
 pub const MIN_SHARE: f64 = 0.1;
 /// The largest solid angle (sr) of a region that is a light (a cone of about 23 degrees half-angle).
 pub const MAX_SOLID_ANGLE: f64 = 0.5;

@@ -30,6 +30,8 @@ pub struct SceneParams {
     pub background_images: usize,
     /// Number of environment maps (0: the procedural sky).
     pub environment_maps: usize,
+    /// Number of PBR material sets for the plane (0: background images or procedural textures).
+    pub material_sets: usize,
     /// The range of the environment's yaw about world z (degrees).
     pub environment_yaw_deg: [f64; 2],
 }
@@ -46,8 +48,16 @@ pub struct EnvironmentChoice {
 /// The plane's look: a procedural texture (kind and colours from `seed`) or a user image.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PlaneTexture {
-    Procedural { seed: u64 },
-    Image { index: usize },
+    Procedural {
+        seed: u64,
+    },
+    Image {
+        index: usize,
+    },
+    /// The job's material set `index`.
+    Material {
+        index: usize,
+    },
 }
 
 /// One placed object: index into the job's target (or distractor) list, and its pose in the world.
@@ -154,7 +164,11 @@ pub fn sample_scene(
         intensity: rng.range(p.environment) as f32,
     };
     let plane = p.on_plane.then(|| {
-        if p.background_images > 0 {
+        if p.material_sets > 0 {
+            PlaneTexture::Material {
+                index: (rng.next_u64() % p.material_sets as u64) as usize,
+            }
+        } else if p.background_images > 0 {
             PlaneTexture::Image {
                 index: (rng.next_u64() % p.background_images as u64) as usize,
             }

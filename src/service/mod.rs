@@ -578,6 +578,9 @@ impl Service {
         if let Some(p) = &spec.background.images {
             self.check_path("background.images", p)?;
         }
+        if let Some(p) = &spec.materials.textures {
+            self.check_path("materials.textures", p)?;
+        }
         Ok(())
     }
 

@@ -7,6 +7,7 @@
 
 use super::geometry_pass::FrameContext;
 use super::grow_buffer::GrowBuffer;
+use super::material_textures::{MaterialImages, MaterialTextures};
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::{reversed_z_depth, texture_2d};
@@ -18,10 +19,10 @@ use crate::geometry::{Camera, Pose};
 use crate::objects::closed_surface::SurfaceOrientation;
 use crate::render::environment::{EnvironmentLighting, HalfImage, ENV_HEIGHT, ENV_WIDTH, LEVELS};
 use crate::render::lighting::{KeyLight, Material, Sky};
-use crate::render::procedural_texture::{mip_chain, Rgba8};
+use crate::render::mip_chain::TextureFiltering;
+use crate::render::procedural_texture::Rgba8;
 use crate::render::NEAR_MM;
 use glam::{DMat4, DVec3, DVec4, Mat4};
-use std::collections::HashMap;
 use std::sync::Arc;
 
 const SAMPLES: u32 = 4;
@@ -71,7 +72,6 @@ pub struct AppearancePass {
     background: wgpu::RenderPipeline,
     shadow: wgpu::RenderPipeline,
     draw_layout: wgpu::BindGroupLayout,
-    texture_layout: wgpu::BindGroupLayout,
     shadow_layout: wgpu::BindGroupLayout,
     frame_buffer: wgpu::Buffer,
     shadow_texture: wgpu::Texture,
@@ -81,9 +81,7 @@ pub struct AppearancePass {
     /// The environment map seen as the background (a 1x1 black texture until a map is used), the
     /// lighting it was uploaded from, and its mip levels.
     env_background: (wgpu::Texture, Option<Arc<EnvironmentLighting>>, u32),
-    sampler: wgpu::Sampler,
-    textures: HashMap<u64, wgpu::BindGroup>,
-    white: wgpu::BindGroup,
+    materials: MaterialTextures,
     draws: UniformSlots,
     shadow_draws: UniformSlots,
     targets: Option<(
@@ -177,8 +175,13 @@ impl UniformSlots {
 }
 
 impl AppearancePass {
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> AppearancePass {
-        let layouts = Layouts::new(device);
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        filtering: TextureFiltering,
+    ) -> AppearancePass {
+        let materials = MaterialTextures::new(device, queue, filtering);
+        let layouts = Layouts::new(device, &materials.layout);
         let pipelines = Pipelines::new(device, &layouts);
         let env_background = half_texture(
             device,
@@ -190,48 +193,25 @@ impl AppearancePass {
             }],
         );
         let r = SceneResources::new(device, &layouts.frame, &env_background);
-        let white = texture_group(
-            device,
-            queue,
-            &layouts.texture,
-            &r.sampler,
-            &Rgba8 {
-                width: 1,
-                height: 1,
-                data: vec![255; 4],
-            },
-        );
         AppearancePass {
             main: pipelines.main,
             background: pipelines.background,
             shadow: pipelines.shadow,
             draw_layout: layouts.draw,
             frame_layout: layouts.frame,
-            texture_layout: layouts.texture,
             shadow_layout: layouts.shadow,
             frame_buffer: r.frame_buffer,
             shadow_texture: r.shadow_texture,
             env_texture: r.env_texture,
             frame_group: r.frame_group,
             env_background: (env_background, None, 1),
-            sampler: r.sampler,
-            textures: HashMap::new(),
-            white,
+            materials,
             draws: UniformSlots::new(DRAW_SIZE),
             shadow_draws: UniformSlots::new(SHADOW_DRAW_SIZE),
             targets: None,
             staging: GrowBuffer::staging("rgb readback"),
             scene: None,
         }
-    }
-
-    fn texture_group(
-        &self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        img: &Rgba8,
-    ) -> wgpu::BindGroup {
-        texture_group(device, queue, &self.texture_layout, &self.sampler, img)
     }
 
     /// Uploads (or replaces) the texture under `key` (sRGB RGBA8; mipmapped here).
@@ -242,8 +222,27 @@ impl AppearancePass {
         key: u64,
         img: &Rgba8,
     ) {
-        let g = self.texture_group(device, queue, img);
-        self.textures.insert(key, g);
+        self.upload_material(
+            device,
+            queue,
+            key,
+            &MaterialImages {
+                colour: img,
+                normal: None,
+                orm: None,
+            },
+        );
+    }
+
+    /// Uploads (or replaces) the material under `key`: colour, and optionally normal and ORM maps.
+    pub fn upload_material(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        key: u64,
+        material: &MaterialImages,
+    ) {
+        self.materials.upload(device, queue, key, material);
     }
 
     /// Uploads the scene's lighting and renders its shadow maps (once per scene).
@@ -474,7 +473,7 @@ impl AppearancePass {
         let clip =
             (camera.clip_from_camera(0, 0, w, h, NEAR_MM) * world_to_camera.to_mat4()).as_mat4();
         let eye = world_to_camera.camera_centre_in_model();
-        let bg_group = self.texture_for(background)?.clone();
+        let bg_group = self.texture_for(background)?.0.clone();
         let (planned, uniforms) = self.plan_draws(meshes, world_to_camera, draws)?;
         let draw_group = self
             .draws
@@ -514,15 +513,14 @@ impl AppearancePass {
             .collect())
     }
 
-    /// The bind group of texture `key`, or of the white texture.
-    fn texture_for(&self, key: Option<u64>) -> Result<&wgpu::BindGroup, GpuError> {
-        match key {
-            None => Ok(&self.white),
-            Some(k) => self
-                .textures
-                .get(&k)
-                .ok_or_else(|| GpuError::InvalidRequest(format!("texture {k} was not uploaded"))),
-        }
+    /// The bind group and maps of texture `key`, or of the white texture.
+    fn texture_for(
+        &self,
+        key: Option<u64>,
+    ) -> Result<(&wgpu::BindGroup, super::material_textures::MaterialMaps), GpuError> {
+        self.materials.get(key).ok_or_else(|| {
+            GpuError::InvalidRequest(format!("texture {} was not uploaded", key.unwrap_or(0)))
+        })
     }
 
     /// Each draw's mesh, attributes, texture and pipeline, and its uniforms.
@@ -542,7 +540,9 @@ impl AppearancePass {
                 GpuError::InvalidRequest(format!("mesh {} has no shading attributes", d.mesh))
             })?;
             let tex_key = d.texture.or(if m.textured { Some(d.mesh) } else { None });
-            let group = self.texture_for(tex_key)?.clone();
+            let (group, maps) = self.texture_for(tex_key)?;
+            let group = group.clone();
+            let [normal_map, rough_map, metal_map] = maps.uniform();
             let c = d.material.base_color;
             uniforms.push(DrawUniform {
                 world_from_model: mat(d.model_to_world.to_mat4().as_mat4()),
@@ -554,7 +554,12 @@ impl AppearancePass {
                     if tex_key.is_some() { 1.0 } else { 0.0 },
                     if d.world_uv_tile.is_some() { 1.0 } else { 0.0 },
                 ],
-                extra: [d.world_uv_tile.unwrap_or(1.0) as f32, 0.0, 0.0, 0.0],
+                extra: [
+                    d.world_uv_tile.unwrap_or(1.0) as f32,
+                    normal_map,
+                    rough_map,
+                    metal_map,
+                ],
             });
             // A reflection (negative determinant) reverses the winding on screen.
             let mirrored = d.model_to_world.r.determinant() * world_to_camera.r.determinant() < 0.0;
@@ -667,14 +672,14 @@ struct Layouts {
     frame: wgpu::BindGroupLayout,
     /// Group 1: the per-draw uniform (dynamic offset).
     draw: wgpu::BindGroupLayout,
-    /// Group 2: the material texture.
+    /// Group 2: the material textures ([`MaterialTextures::layout`]).
     texture: wgpu::BindGroupLayout,
     /// Group 0 of `shadow.wgsl`.
     shadow: wgpu::BindGroupLayout,
 }
 
 impl Layouts {
-    fn new(device: &wgpu::Device) -> Layouts {
+    fn new(device: &wgpu::Device, texture: &wgpu::BindGroupLayout) -> Layouts {
         let uniform = |binding, dynamic, size, vis| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: vis,
@@ -739,27 +744,6 @@ impl Layouts {
             label: Some("pbr draw"),
             entries: &[uniform(0, true, DRAW_SIZE, vf)],
         });
-        let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("pbr texture"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: frag,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: frag,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
         let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("shadow draw"),
             entries: &[uniform(
@@ -772,7 +756,7 @@ impl Layouts {
         Layouts {
             frame: frame_layout,
             draw: draw_layout,
-            texture: texture_layout,
+            texture: texture.clone(),
             shadow: shadow_layout,
         }
     }
@@ -973,7 +957,6 @@ struct SceneResources {
     shadow_texture: wgpu::Texture,
     env_texture: wgpu::Texture,
     frame_group: wgpu::BindGroup,
-    sampler: wgpu::Sampler,
 }
 
 impl SceneResources {
@@ -1016,16 +999,6 @@ impl SceneResources {
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("material"),
-            address_mode_u: wgpu::AddressMode::Repeat,
-            address_mode_v: wgpu::AddressMode::Repeat,
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            mipmap_filter: wgpu::MipmapFilterMode::Linear,
-            anisotropy_clamp: 8,
-            ..Default::default()
-        });
         let frame_group = Self::frame_group(
             device,
             frame_layout,
@@ -1039,7 +1012,6 @@ impl SceneResources {
             shadow_texture,
             env_texture,
             frame_group,
-            sampler,
         }
     }
 }
@@ -1150,67 +1122,6 @@ fn half_texture(device: &wgpu::Device, queue: &wgpu::Queue, mips: &[HalfImage]) 
         );
     }
     texture
-}
-
-/// A mipmapped sRGB texture and its bind group.
-fn texture_group(
-    device: &wgpu::Device,
-    queue: &wgpu::Queue,
-    layout: &wgpu::BindGroupLayout,
-    sampler: &wgpu::Sampler,
-    img: &Rgba8,
-) -> wgpu::BindGroup {
-    let mips = mip_chain(img);
-    let texture = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("material texture"),
-        size: wgpu::Extent3d {
-            width: img.width,
-            height: img.height,
-            depth_or_array_layers: 1,
-        },
-        mip_level_count: mips.len() as u32,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba8UnormSrgb,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
-    for (level, m) in mips.iter().enumerate() {
-        queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &texture,
-                mip_level: level as u32,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            &m.data,
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(4 * m.width),
-                rows_per_image: Some(m.height),
-            },
-            wgpu::Extent3d {
-                width: m.width,
-                height: m.height,
-                depth_or_array_layers: 1,
-            },
-        );
-    }
-    let view = texture.create_view(&Default::default());
-    device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("material texture"),
-        layout,
-        entries: &[
-            wgpu::BindGroupEntry {
-                binding: 0,
-                resource: wgpu::BindingResource::TextureView(&view),
-            },
-            wgpu::BindGroupEntry {
-                binding: 1,
-                resource: wgpu::BindingResource::Sampler(sampler),
-            },
-        ],
-    })
 }
 
 /// The ground plane: a square of half-size `half` mm at z = 0, normal +z.

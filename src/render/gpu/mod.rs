@@ -10,6 +10,7 @@ pub mod appearance_pass;
 pub mod error;
 pub mod geometry_pass;
 pub mod grow_buffer;
+pub mod material_textures;
 pub mod mesh_cache;
 pub mod readback;
 pub mod targets;
@@ -22,6 +23,7 @@ pub use geometry_pass::GeometryOptions;
 
 use crate::geometry::Camera;
 use crate::render::frame::{DrawInstance, GeometryFrame};
+pub use crate::render::mip_chain::{MipFilter, TextureFiltering};
 use glam::DVec3;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -40,6 +42,7 @@ pub struct GpuRenderer {
     lost: Arc<Mutex<Option<String>>>,
     uncaptured: Arc<Mutex<Option<String>>>,
     timeout: Duration,
+    filtering: TextureFiltering,
 }
 
 impl GpuRenderer {
@@ -103,6 +106,7 @@ impl GpuRenderer {
             lost,
             uncaptured,
             timeout: DEFAULT_TIMEOUT,
+            filtering: TextureFiltering::FULL,
         };
         renderer.check("creating the pipelines")?;
         Ok(renderer)
@@ -111,6 +115,20 @@ impl GpuRenderer {
     /// The adapter in use.
     pub fn adapter(&self) -> &AdapterReport {
         &self.report
+    }
+
+    /// The texture filtering of the appearance pass.
+    pub fn texture_filtering(&self) -> TextureFiltering {
+        self.filtering
+    }
+
+    /// Sets the texture filtering of the appearance pass ([`TextureFiltering::FULL`] by default).
+    /// Textures uploaded before are dropped: call it before uploading any.
+    pub fn set_texture_filtering(&mut self, filtering: TextureFiltering) {
+        if filtering != self.filtering {
+            self.filtering = filtering;
+            self.appearance = None;
+        }
     }
 
     /// Sets the bound on every wait for the GPU.
@@ -167,9 +185,9 @@ impl GpuRenderer {
     }
 
     fn appearance_pass(&mut self) -> &mut appearance_pass::AppearancePass {
-        let (device, queue) = (&self.device, &self.queue);
+        let (device, queue, filtering) = (&self.device, &self.queue, self.filtering);
         self.appearance
-            .get_or_insert_with(|| appearance_pass::AppearancePass::new(device, queue))
+            .get_or_insert_with(|| appearance_pass::AppearancePass::new(device, queue, filtering))
     }
 
     /// Adds the shading attributes of the mesh under `key` (uploaded with [`Self::upload_mesh`]), and its
@@ -223,6 +241,42 @@ impl GpuRenderer {
             });
         }
         self.check("uploading a texture")
+    }
+
+    /// Uploads a material under `key`: an sRGB colour texture with optional normal (OpenGL convention)
+    /// and occlusion/roughness/metallic maps, all mipmapped on upload.
+    pub fn upload_material(
+        &mut self,
+        key: u64,
+        material: &material_textures::MaterialImages,
+    ) -> Result<(), GpuError> {
+        let maps = [
+            Some(material.colour),
+            material.normal,
+            material.orm.map(|o| o.0),
+        ];
+        for img in maps.into_iter().flatten() {
+            if img.width == 0
+                || img.height == 0
+                || img.data.len() != (img.width * img.height * 4) as usize
+            {
+                return Err(GpuError::InvalidRequest(format!(
+                    "material {key}: size and data disagree"
+                )));
+            }
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let (device, queue) = (self.device.clone(), self.queue.clone());
+        self.appearance_pass()
+            .upload_material(&device, &queue, key, material);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device {
+                adapter: self.report.to_string(),
+                during: format!("uploading material {key}"),
+                message: e.to_string(),
+            });
+        }
+        self.check("uploading a material")
     }
 
     /// Uploads a scene's lighting and renders its shadow maps, once per scene.

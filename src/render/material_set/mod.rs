@@ -35,7 +35,7 @@
 //! (+G points to the top of the image; a DirectX map has its green channel flipped, `G' = 255 - G`, when
 //! it is loaded), and one linear ORM map packed like glTF's (R = occlusion, G = roughness, B = metallic)
 //! built from the ARM map or from the separate maps (their R channel: they are grey). Without a map the
-//! renderer uses the defaults: a flat normal (128, 128, 255), the spec material's roughness and
+//! renderer uses the defaults: a flat normal (128, 128, 255), the draw's own roughness and
 //! metallic, occlusion 1. [`OrmChannels`] tells which ORM channels came from files; the others hold
 //! 255 (occlusion, roughness) or 0 (metallic).
 //!
@@ -186,7 +186,7 @@ pub struct MaterialSetFiles {
 }
 
 /// Which channels of [`MaterialSet::orm`] come from files (the others hold 255 for occlusion and
-/// roughness and 0 for metallic; the renderer uses the spec material's roughness and metallic there).
+/// roughness and 0 for metallic; the renderer uses the draw's own roughness and metallic there: 0.85 and 0 for the ground plane).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct OrmChannels {
     pub occlusion: bool,
