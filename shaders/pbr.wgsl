@@ -10,6 +10,8 @@ const PI: f32 = 3.14159265;
 const ROUGH_ENV: f32 = 0.8;
 // Directional lights (FrameUniform's LIGHTS in src/render/gpu/uniforms.rs).
 const LIGHTS: i32 = 3;
+// Point lights with cube shadow maps (POINT_LIGHTS in src/render/gpu/uniforms.rs).
+const POINT_LIGHTS: i32 = 2;
 
 struct Frame {
     clip_from_world: mat4x4<f32>,
@@ -29,6 +31,12 @@ struct Frame {
     // x, y: cos and sin of the environment's yaw about z; z: 1 = env_background is the background;
     // w: its mip levels.
     environment: vec4<f32>,
+    // xyz: position (mm); w: 1 = on.
+    point_pos: array<vec4<f32>, 2>,
+    // rgb: colour x intensity per mm^2; w: 1 = emits downwards only, Lambertian.
+    point_colour: array<vec4<f32>, 2>,
+    // Each point light's shadow range (mm).
+    point_far: vec4<f32>,
 }
 
 struct Draw {
@@ -40,6 +48,8 @@ struct Draw {
     // x: uv scale (mm per texture tile) for planes; y: 1 = normal_texture is a normal map; z, w: 1 =
     // orm_texture's G is the roughness, B the metallic (its R, the ambient occlusion, always applies).
     extra: vec4<f32>,
+    // rgb: emitted radiance; w: 1 = emissive, drawn unlit.
+    emission: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -48,6 +58,8 @@ struct Draw {
 @group(0) @binding(3) var env_map: texture_2d_array<f32>;
 @group(0) @binding(4) var env_sampler: sampler;
 @group(0) @binding(5) var env_background: texture_2d<f32>;
+@group(0) @binding(6) var point_shadow_0: texture_depth_cube;
+@group(0) @binding(7) var point_shadow_1: texture_depth_cube;
 @group(1) @binding(0) var<uniform> draw: Draw;
 @group(2) @binding(0) var base_texture: texture_2d<f32>;
 @group(2) @binding(1) var base_sampler: sampler;
@@ -174,6 +186,18 @@ fn perturb(n: vec3<f32>, dpx: vec3<f32>, dpy: vec3<f32>, duvx: vec2<f32>, duvy: 
     return normalize(-tangent * (t.x * s) + bitangent * (t.y * s) + n * t.z);
 }
 
+// The fraction of point light k's light that reaches `world` (normal `n`): its cube map holds the
+// distance to the nearest caster over the light's range, compared with this point's.
+fn point_shadow(k: i32, world: vec3<f32>, n: vec3<f32>) -> f32 {
+    let v = world + n * 1.5 - frame.point_pos[k].xyz;
+    // Receivers beyond the range (walls) compare as at its end: lit unless a caster is in between.
+    let reference = min(length(v) / frame.point_far[k], 0.9995) - 0.0005;
+    if k == 0 {
+        return textureSampleCompareLevel(point_shadow_0, shadow_sampler, v, reference);
+    }
+    return textureSampleCompareLevel(point_shadow_1, shadow_sampler, v, reference);
+}
+
 fn aces(x: vec3<f32>) -> vec3<f32> {
     let a = 2.51;
     let b = 0.03;
@@ -183,8 +207,33 @@ fn aces(x: vec3<f32>) -> vec3<f32> {
     return clamp((x * (a * x + b)) / (x * (c * x + d) + e), vec3<f32>(0.0), vec3<f32>(1.0));
 }
 
+// GGX / Smith / Schlick reflectance times n.l for light direction `l`.
+fn brdf_nl(n: vec3<f32>, view: vec3<f32>, l: vec3<f32>, albedo: vec3<f32>, f0: vec3<f32>, a: f32, metallic: f32, nv: f32) -> vec3<f32> {
+    let nl = dot(n, l);
+    if nl <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    let h = normalize(l + view);
+    let nh = max(dot(n, h), 0.0);
+    let vh = max(dot(view, h), 0.0);
+    let a2 = a * a;
+    let dd = nh * nh * (a2 - 1.0) + 1.0;
+    let d_ggx = a2 / (PI * dd * dd);
+    // Height-correlated Smith visibility V = G / (4 nl nv).
+    let gv = nl * sqrt(nv * nv * (1.0 - a2) + a2);
+    let gl = nv * sqrt(nl * nl * (1.0 - a2) + a2);
+    let vis = 0.5 / max(gv + gl, 1e-6);
+    let f = f0 + (vec3<f32>(1.0) - f0) * pow(1.0 - vh, 5.0);
+    let specular = d_ggx * vis * f;
+    let diffuse = (vec3<f32>(1.0) - f) * (1.0 - metallic) * albedo / PI;
+    return (diffuse + specular) * nl;
+}
+
 @fragment
 fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    if draw.emission.w > 0.5 {
+        return vec4<f32>(aces(draw.emission.rgb * frame.params.y), 1.0);
+    }
     var n = normalize(v.normal);
     let view = normalize(frame.camera_pos.xyz - v.world);
     // Two-sided: shade the side the camera sees.
@@ -231,24 +280,27 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
             continue;
         }
         let l = frame.light_dir[k].xyz;
-        let nl = dot(n, l);
-        if nl <= 0.0 {
+        if dot(n, l) <= 0.0 {
             continue;
         }
-        let h = normalize(l + view);
-        let nh = max(dot(n, h), 0.0);
-        let vh = max(dot(view, h), 0.0);
-        let a2 = a * a;
-        let dd = nh * nh * (a2 - 1.0) + 1.0;
-        let d_ggx = a2 / (PI * dd * dd);
-        // Height-correlated Smith visibility V = G / (4 nl nv).
-        let gv = nl * sqrt(nv * nv * (1.0 - a2) + a2);
-        let gl = nv * sqrt(nl * nl * (1.0 - a2) + a2);
-        let vis = 0.5 / max(gv + gl, 1e-6);
-        let f = f0 + (vec3<f32>(1.0) - f0) * pow(1.0 - vh, 5.0);
-        let specular = d_ggx * vis * f;
-        let diffuse = (vec3<f32>(1.0) - f) * (1.0 - metallic) * albedo / PI;
-        colour += (diffuse + specular) * frame.light_colour[k].rgb * nl * shadow(k, v.world, n);
+        colour += brdf_nl(n, view, l, albedo, f0, a, metallic, nv) * frame.light_colour[k].rgb * shadow(k, v.world, n);
+    }
+    for (var k = 0; k < POINT_LIGHTS; k++) {
+        if frame.point_pos[k].w < 0.5 {
+            continue;
+        }
+        let to_light = frame.point_pos[k].xyz - v.world;
+        let d2 = max(dot(to_light, to_light), 1.0);
+        let l = to_light * inverseSqrt(d2);
+        if dot(n, l) <= 0.0 {
+            continue;
+        }
+        var emitted = frame.point_colour[k].rgb / d2;
+        if frame.point_colour[k].w > 0.5 {
+            // A downward Lambertian emitter: I(theta) = I0 cos(theta) from its normal (-z).
+            emitted *= max(l.z, 0.0);
+        }
+        colour += brdf_nl(n, view, l, albedo, f0, a, metallic, nv) * emitted * point_shadow(k, v.world, n);
     }
     let sky_scale = frame.params.x;
     let irradiance = sh_irradiance(n);

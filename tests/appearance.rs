@@ -22,6 +22,7 @@ fn params() -> SceneParams {
         distractors_per_scene: [0, 0],
         views: 2,
         on_plane: true,
+        room: false,
         camera_distance: [450.0, 550.0],
         elevation_deg: [35.0, 50.0],
         roll_deg: [-5.0, 5.0],
@@ -52,6 +53,7 @@ fn object_draws(scene: &SampledScene, offset: u64) -> Vec<AppearanceDraw> {
             texture: None,
             world_uv_tile: None,
             casts_shadow: true,
+            emission: None,
         })
         .collect()
 }
@@ -63,6 +65,7 @@ fn scene_lighting(scene: &SampledScene) -> SceneLighting {
         sky: scene.sky,
         environment: None,
         environment_yaw: 0.0,
+        point_lights: Vec::new(),
         centre: glam::DVec3::ZERO,
         radius: scene.extent * 1.5,
     }
@@ -118,6 +121,7 @@ fn a_sampled_scene_renders_shaded_with_shadows_and_matches_the_geometry_pass() {
         texture: Some(PLANE_TEXTURE),
         world_uv_tile: Some(200.0),
         casts_shadow: false,
+        emission: None,
     });
     gpu.begin_scene(&scene_lighting(&scene), &draws).unwrap();
     let cam = Camera::LINEMOD;
@@ -216,6 +220,7 @@ fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
         texture: None,
         world_uv_tile: None,
         casts_shadow: true,
+        emission: None,
     }];
     let lighting = SceneLighting {
         lights: vec![vapo_synth::render::lighting::KeyLight {
@@ -231,6 +236,7 @@ fn an_obj_with_a_diffuse_texture_is_rendered_with_it() {
         },
         environment: None,
         environment_yaw: 0.0,
+        point_lights: Vec::new(),
         centre: glam::DVec3::ZERO,
         radius: 100.0,
     };

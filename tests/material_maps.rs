@@ -33,6 +33,7 @@ fn render(gpu: &mut GpuRenderer, lights: Vec<KeyLight>, sky: f32) -> f64 {
         texture: Some(MATERIAL),
         world_uv_tile: Some(100.0),
         casts_shadow: false,
+        emission: None,
     }];
     let lighting = SceneLighting {
         lights,
@@ -44,6 +45,7 @@ fn render(gpu: &mut GpuRenderer, lights: Vec<KeyLight>, sky: f32) -> f64 {
         },
         environment: None,
         environment_yaw: 0.0,
+        point_lights: Vec::new(),
         centre: glam::DVec3::ZERO,
         radius: 100.0,
     };

@@ -118,6 +118,7 @@ fn the_label_stage_labels_a_cpu_frame_as_the_label_functions_do() {
             cam_t_w2c: None,
         },
         plane_view: None,
+        room: None,
         recon_views: None,
     };
     let mut cards = Cards::new();

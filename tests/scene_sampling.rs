@@ -17,6 +17,7 @@ fn params(on_plane: bool) -> SceneParams {
         distractors_per_scene: [0, 0],
         views: 2,
         on_plane,
+        room: false,
         camera_distance: [500.0, 900.0],
         elevation_deg: [20.0, 70.0],
         roll_deg: [-15.0, 15.0],

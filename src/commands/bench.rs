@@ -344,6 +344,8 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 0.85)]
         c: f64,
     },
+    /// Texture filtering on a ground plane at grazing angles against a supersampled reference (issue 18).
+    Filtering(crate::commands::bench_filtering::FilteringArgs),
 }
 
 /// Runs a benchmark.
@@ -364,5 +366,6 @@ pub fn run(command: BenchCommand) -> Result<()> {
             out,
         } => bench_raycast(mesh.as_deref(), rays, repeat, portable, &out),
         BenchCommand::Prepare { mesh, n, k, c } => bench_prepare(mesh.as_deref(), &n, k, c),
+        BenchCommand::Filtering(a) => crate::commands::bench_filtering::run(a),
     }
 }

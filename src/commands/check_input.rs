@@ -39,6 +39,27 @@ pub enum CheckInputError {
     UnknownKind(String),
 }
 
+/// What a decoded environment map holds, for comparison with another decoder: per-channel mean and
+/// maximum, and the pixels at four fixed places (x, y, r, g, b), as JSON.
+fn map_stats(m: &crate::render::environment_map::EquirectMap) -> String {
+    let n = m.rgb.len().max(1) as f64;
+    let mean = [0, 1, 2].map(|k| m.rgb.iter().map(|c| c[k] as f64).sum::<f64>() / n);
+    let max = [0, 1, 2].map(|k| m.rgb.iter().map(|c| c[k]).fold(0f32, f32::max));
+    let probe: Vec<[f64; 5]> = [
+        (0, 0),
+        (m.width / 3, m.height / 2),
+        (m.width - 1, m.height / 4),
+        (m.width / 2, m.height - 1),
+    ]
+    .iter()
+    .map(|&(x, y)| {
+        let c = m.rgb[(y * m.width + x) as usize];
+        [x as f64, y as f64, c[0] as f64, c[1] as f64, c[2] as f64]
+    })
+    .collect();
+    serde_json::json!({"mean": mean, "max": max, "probe": probe}).to_string()
+}
+
 /// Runs reader `kind` on `path` under `policy`; `Ok` holds a one-line summary, `Err` the reader's error.
 pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<String, Refusal> {
     let bytes = || {
@@ -62,7 +83,7 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
             .map_err(Refusal::from),
         // Environment maps (`lights.environment_map`): OpenEXR or Radiance HDR, by their magic bytes.
         "hdr" | "exr" => crate::render::environment_map::read_environment_map(path)
-            .map(|m| format!("{kind}: {}x{}", m.width, m.height))
+            .map(|m| format!("{kind}: {}x{} {}", m.width, m.height, map_stats(&m)))
             .map_err(Refusal::from),
         "tar" => crate::util::upload_tar::read_bundle_tar(&bytes()?, 64)
             .map(|f| format!("tar: {} files", f.len()))

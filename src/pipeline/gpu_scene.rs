@@ -16,6 +16,7 @@ use crate::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
 use crate::render::lighting::Material;
 use crate::render::material_set::MaterialSetFiles;
 use crate::render::procedural_texture::procedural_texture;
+use crate::scene::room::Room;
 use crate::scene::sample::PlaneTexture;
 use crate::util::image_file::read_rgba;
 use std::collections::BTreeSet;
@@ -39,6 +40,10 @@ pub enum MeshKey {
     DistractorView { index: usize, view: usize },
     /// The ground plane.
     Plane,
+    /// Wall `k` of the current scene's room (+x, -x, +y, -y).
+    Wall(usize),
+    /// The current scene's ceiling panel.
+    Panel,
 }
 
 impl MeshKey {
@@ -56,6 +61,8 @@ impl MeshKey {
                 VIEWS + VIEW_OF_DISTRACTOR + ((view as u64) << 32) + index as u64
             }
             MeshKey::Plane => u64::MAX,
+            MeshKey::Wall(k) => u64::MAX - 8 + k as u64,
+            MeshKey::Panel => u64::MAX - 9,
         }
     }
 }
@@ -69,6 +76,8 @@ pub enum TextureKey {
     Background(usize),
     /// The job's PBR material set `index`.
     Material(usize),
+    /// Wall `k`'s procedural texture in the current scene.
+    Wall(usize),
 }
 
 impl TextureKey {
@@ -77,6 +86,7 @@ impl TextureKey {
             TextureKey::Plane => u64::MAX - 1,
             TextureKey::Background(i) => (1 << 40) + i as u64,
             TextureKey::Material(i) => (1 << 41) + i as u64,
+            TextureKey::Wall(k) => (1 << 42) + k as u64,
         }
     }
 }
@@ -120,6 +130,7 @@ impl SceneDraws {
                 texture: None,
                 world_uv_tile: None,
                 casts_shadow: true,
+                emission: None,
             });
             geometry.push((key, o.model_to_world));
         }
@@ -141,10 +152,43 @@ impl SceneDraws {
                 }),
                 world_uv_tile: Some(PLANE_TILE_MM),
                 casts_shadow: false,
+                emission: None,
             }),
             Backdrop::Image { index } => background = Some(TextureKey::Background(index)),
             Backdrop::Procedural { .. } => background = Some(TextureKey::Background(0)),
             Backdrop::Environment => background = None,
+        }
+        if let Some(room) = &s.scene.room {
+            for (k, tex) in room.walls.iter().enumerate() {
+                draws.push(AppearanceDraw {
+                    mesh: MeshKey::Wall(k).id(),
+                    model_to_world: Pose::IDENTITY,
+                    material: Material {
+                        base_color: [1.0; 3],
+                        roughness: 0.8,
+                        metallic: 0.0,
+                    },
+                    texture: Some(wall_texture(k, tex)),
+                    world_uv_tile: None,
+                    // Not a caster: the room is open at the top and a low sun would put the floor
+                    // in the walls' shadow (docs/rendering-and-labels.md).
+                    casts_shadow: false,
+                    emission: None,
+                });
+            }
+            draws.push(AppearanceDraw {
+                mesh: MeshKey::Panel.id(),
+                model_to_world: Pose::IDENTITY,
+                material: Material {
+                    base_color: [1.0; 3],
+                    roughness: 1.0,
+                    metallic: 0.0,
+                },
+                texture: None,
+                world_uv_tile: None,
+                casts_shadow: false,
+                emission: Some(room.panel_radiance),
+            });
         }
         SceneDraws {
             draws,
@@ -301,7 +345,15 @@ impl GpuScene {
             Some(env) => (Some(self.environment_maps[env.index].lighting()), env.yaw),
             None => (None, 0.0),
         };
+        if let Some(room) = &s.scene.room {
+            self.upload_room(room)?;
+        }
         let lighting = SceneLighting {
+            point_lights: s
+                .scene
+                .room
+                .as_ref()
+                .map_or(Vec::new(), |r| r.lights.to_vec()),
             lights: s.scene.lights.clone(),
             sky: s.scene.sky,
             environment,
@@ -314,7 +366,42 @@ impl GpuScene {
     }
 }
 
+/// The texture key of a room's wall `k` drawn with `tex`.
+fn wall_texture(k: usize, tex: &PlaneTexture) -> u64 {
+    match tex {
+        PlaneTexture::Material { index } => TextureKey::Material(*index).id(),
+        _ => TextureKey::Wall(k).id(),
+    }
+}
+
 impl GpuScene {
+    /// Uploads the walls and panel of the scene's room, and the walls' textures.
+    fn upload_room(&mut self, room: &Room) -> Result<()> {
+        for k in 0..4 {
+            let m = room.wall(k);
+            let key = MeshKey::Wall(k).id();
+            self.gpu.upload_mesh(key, &m.positions, &m.triangles)?;
+            self.gpu
+                .upload_mesh_attributes(key, &m.normals, None, Some(&m.uvs), None)?;
+            match room.walls[k] {
+                PlaneTexture::Material { index } => self.use_material_set(index)?,
+                PlaneTexture::Procedural { seed } => self
+                    .gpu
+                    .upload_texture(TextureKey::Wall(k).id(), &procedural_texture(seed, 256))?,
+                PlaneTexture::Image { index } => {
+                    let image = read_background(&self.backgrounds, index)?;
+                    self.gpu.upload_texture(TextureKey::Wall(k).id(), &image)?;
+                }
+            }
+        }
+        let p = room.panel();
+        let key = MeshKey::Panel.id();
+        self.gpu.upload_mesh(key, &p.positions, &p.triangles)?;
+        self.gpu
+            .upload_mesh_attributes(key, &p.normals, None, Some(&p.uvs), None)?;
+        Ok(())
+    }
+
     /// Loads and uploads material set `index` the first time a scene uses it.
     fn use_material_set(&mut self, index: usize) -> Result<()> {
         if !self.materials_loaded.insert(index) {

@@ -58,7 +58,10 @@ impl<'a> LabelStage<'a> {
     /// Encodes and labels one view.
     pub fn run(&self, mut v: RenderedView) -> Result<(ImageRecord, ImageCounts)> {
         if let Some(view) = &v.plane_view {
-            let plane = self.camera.ground_plane_depth(view, PLANE_HALF_MM);
+            let plane = match &v.room {
+                Some(room) => room.depth(&self.camera, view),
+                None => self.camera.ground_plane_depth(view, PLANE_HALF_MM),
+            };
             for ((d, &id), p) in v.frame.depth.iter_mut().zip(&v.frame.ids).zip(plane) {
                 if id == 0 {
                     *d = p;

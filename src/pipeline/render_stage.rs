@@ -26,6 +26,8 @@ pub struct RenderedView {
     pub camera: ImageCamera,
     /// With a ground plane: the view's world-to-camera pose, to fill the plane's depth on the CPU.
     pub plane_view: Option<Pose>,
+    /// The scene's room, whose floor and walls fill the depth image where no object is.
+    pub room: Option<crate::scene::room::Room>,
     /// With CAD-free targets: the reconstruction drawn for each instance of `gt`.
     pub recon_views: Option<Vec<ReconViewEntry>>,
 }
@@ -86,6 +88,7 @@ impl RenderStage<'_> {
                 cam_t_w2c: Some(view.t.to_array()),
             },
             plane_view: draws.on_plane.then_some(*view),
+            room: s.scene.room.clone(),
             recon_views: lists.recon_views,
         })
     }

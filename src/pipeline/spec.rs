@@ -145,6 +145,9 @@ pub enum Placement {
     Plane,
     /// Random rotations floating in the camera frustum.
     Floating,
+    /// On the floor of a room (four textured walls, open at the top, an emissive ceiling panel and a
+    /// point light), cameras inside, as BlenderProc's BOP challenge scripts build theirs.
+    Room,
 }
 
 /// Sampling ranges of scenes and views.

@@ -33,6 +33,14 @@ impl TextureFiltering {
         mips: MipFilter::Linear,
         anisotropy: 16,
     };
+    /// Full mip chains in linear light, isotropic (trilinear) filtering: the default on software
+    /// adapters, where Mesa's anisotropic path samples one mip level from the coordinates' (not the
+    /// gradients') footprint, speckles, and costs 3x the frame time (BENCHMARKS.md, "Texture
+    /// filtering").
+    pub const SOFTWARE: TextureFiltering = TextureFiltering {
+        mips: MipFilter::Linear,
+        anisotropy: 1,
+    };
     /// What the renderer did before issue 18: byte-averaged mips, 8x anisotropy.
     pub const BEFORE: TextureFiltering = TextureFiltering {
         mips: MipFilter::SrgbBytes,

@@ -7,6 +7,7 @@
 pub mod hull;
 pub mod placement;
 pub mod rng;
+pub mod room;
 pub mod sample;
 pub mod stable_poses;
 pub mod views;

@@ -3,6 +3,7 @@
 
 use super::placement::{place_floating, place_on_plane, PlacementGeometry};
 use super::rng::SceneRng;
+use super::room::{sample_room, Room};
 use super::views::sample_view;
 use crate::geometry::Pose;
 pub use crate::render::lighting::{KeyLight, Material, Sky};
@@ -15,6 +16,8 @@ pub struct SceneParams {
     pub distractors_per_scene: [u32; 2],
     pub views: u32,
     pub on_plane: bool,
+    /// Objects on the floor of a room (`on_plane` too): walls, a ceiling panel and a point light.
+    pub room: bool,
     pub camera_distance: [f64; 2],
     pub elevation_deg: [f64; 2],
     pub roll_deg: [f64; 2],
@@ -83,6 +86,8 @@ pub struct SampledScene {
     pub extent: f64,
     /// `None`: the procedural sky.
     pub environment: Option<EnvironmentChoice>,
+    /// `scene.placement: "room"`.
+    pub room: Option<Room>,
 }
 
 fn jitter(rng: &mut SceneRng, base: [f32; 3], amount: f64) -> [f32; 3] {
@@ -142,7 +147,7 @@ pub fn sample_scene(
     if !objects.is_empty() {
         centre /= objects.len() as f64;
     }
-    let views = (0..p.views)
+    let views: Vec<Pose> = (0..p.views)
         .map(|_| sample_view(rng, centre, p.camera_distance, p.elevation_deg, p.roll_deg))
         .collect();
     let n_lights = rng.int(p.key_lights);
@@ -183,13 +188,30 @@ pub fn sample_scene(
         index: (rng.next_u64() % p.environment_maps as u64) as usize,
         yaw: rng.range(p.environment_yaw_deg).to_radians(),
     });
+    let extent = extent.max(1.0);
+    let room = p.room.then(|| {
+        let eyes: Vec<DVec3> = views
+            .iter()
+            .map(|v: &Pose| v.camera_centre_in_model())
+            .collect();
+        let sets = p.material_sets;
+        sample_room(rng, &eyes, extent, p.light_intensity, |rng| match sets {
+            0 => PlaneTexture::Procedural {
+                seed: rng.next_u64(),
+            },
+            n => PlaneTexture::Material {
+                index: (rng.next_u64() % n as u64) as usize,
+            },
+        })
+    });
     SampledScene {
         objects,
         views,
         lights,
         sky,
         plane,
-        extent: extent.max(1.0),
+        extent,
         environment,
+        room,
     }
 }

@@ -9,16 +9,18 @@ use super::geometry_pass::FrameContext;
 use super::grow_buffer::GrowBuffer;
 use super::material_textures::{MaterialImages, MaterialTextures};
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
+use super::point_shadow::PointShadows;
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::{reversed_z_depth, texture_2d};
 use super::uniforms::{
-    mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, LIGHTS, UNIFORM_STRIDE,
+    mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, LIGHTS, POINT_LIGHTS,
+    UNIFORM_STRIDE,
 };
 use super::GpuError;
 use crate::geometry::{Camera, Pose};
 use crate::objects::closed_surface::SurfaceOrientation;
 use crate::render::environment::{EnvironmentLighting, HalfImage, ENV_HEIGHT, ENV_WIDTH, LEVELS};
-use crate::render::lighting::{KeyLight, Material, Sky};
+use crate::render::lighting::{KeyLight, Material, PointLight, Sky};
 use crate::render::mip_chain::TextureFiltering;
 use crate::render::procedural_texture::Rgba8;
 use crate::render::NEAR_MM;
@@ -45,6 +47,8 @@ pub struct AppearanceDraw {
     pub world_uv_tile: Option<f64>,
     /// Whether it casts shadows.
     pub casts_shadow: bool,
+    /// Emitted radiance: drawn unlit as this (a room's ceiling panel); `None` for lit surfaces.
+    pub emission: Option<[f32; 3]>,
 }
 
 /// What a scene is lit with.
@@ -59,6 +63,8 @@ pub struct SceneLighting {
     pub environment: Option<Arc<EnvironmentLighting>>,
     /// The environment's yaw about world z (radians): world direction `d` sees the map at `Rz(-yaw) d`.
     pub environment_yaw: f64,
+    /// Point lights with cube shadow maps, at most [`POINT_LIGHTS`].
+    pub point_lights: Vec<PointLight>,
     /// Centre and radius (mm, world) of what the shadow maps must cover.
     pub centre: DVec3,
     pub radius: f64,
@@ -93,6 +99,7 @@ pub struct AppearancePass {
     )>,
     staging: GrowBuffer,
     scene: Option<SceneState>,
+    point_shadows: PointShadows,
 }
 
 impl AppearancePass {
@@ -119,11 +126,14 @@ struct SceneState {
     sh: [[f32; 3]; 9],
     sky: Sky,
     environment: [f32; 4],
+    point_pos: [[f32; 4]; POINT_LIGHTS],
+    point_colour: [[f32; 4]; POINT_LIGHTS],
+    point_far: [f32; 4],
 }
 
 /// A dynamic-offset uniform buffer of [`UNIFORM_STRIDE`]-byte slots and its bind group (made again
 /// whenever the buffer grows).
-struct UniformSlots {
+pub(super) struct UniformSlots {
     buffer: GrowBuffer,
     group: Option<wgpu::BindGroup>,
     /// Bytes of one slot the shader reads.
@@ -131,7 +141,7 @@ struct UniformSlots {
 }
 
 impl UniformSlots {
-    const fn new(size: u64) -> UniformSlots {
+    pub(super) const fn new(size: u64) -> UniformSlots {
         UniformSlots {
             buffer: GrowBuffer::new(
                 "per-draw uniforms",
@@ -143,7 +153,7 @@ impl UniformSlots {
     }
 
     /// Writes `bytes` (whole slots) and returns the bind group to draw with.
-    fn write(
+    pub(super) fn write(
         &mut self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -192,7 +202,13 @@ impl AppearancePass {
                 data: vec![0; 8],
             }],
         );
-        let r = SceneResources::new(device, &layouts.frame, &env_background);
+        let point_shadows = PointShadows::new(device, &pipelines.shadow_shader);
+        let r = SceneResources::new(
+            device,
+            &layouts.frame,
+            &env_background,
+            &point_shadows.views,
+        );
         AppearancePass {
             main: pipelines.main,
             background: pipelines.background,
@@ -211,6 +227,7 @@ impl AppearancePass {
             targets: None,
             staging: GrowBuffer::staging("rgb readback"),
             scene: None,
+            point_shadows,
         }
     }
 
@@ -254,6 +271,12 @@ impl AppearancePass {
         lighting: &SceneLighting,
         draws: &[AppearanceDraw],
     ) -> Result<(), GpuError> {
+        if lighting.point_lights.len() > POINT_LIGHTS {
+            return Err(GpuError::InvalidRequest(format!(
+                "{} point lights: at most {POINT_LIGHTS} are supported",
+                lighting.point_lights.len()
+            )));
+        }
         if lighting.lights.len() > LIGHTS {
             return Err(GpuError::InvalidRequest(format!(
                 "{} directional lights: at most {LIGHTS} are supported",
@@ -372,6 +395,28 @@ impl AppearancePass {
             }
         }
         queue.submit([encoder.finish()]);
+        let mut point_pos = [[0f32; 4]; POINT_LIGHTS];
+        let mut point_colour = [[0f32; 4]; POINT_LIGHTS];
+        let mut point_far = [1f32; 4];
+        let mut ranges = Vec::new();
+        for (k, l) in lighting.point_lights.iter().enumerate() {
+            let p = l.position;
+            // Far enough for every caster: they lie within the scene's radius of its centre.
+            let far = (p - lighting.centre).length() + 2.0 * rho + 1000.0;
+            ranges.push((p, far));
+            point_pos[k] = [p.x as f32, p.y as f32, p.z as f32, 1.0];
+            // Radiant intensity per m^2 to per mm^2.
+            let c = l.colour.map(|c| c * l.intensity * 1e6);
+            point_colour[k] = [c[0], c[1], c[2], if l.downward { 1.0 } else { 0.0 }];
+            point_far[k] = far as f32;
+        }
+        if !ranges.is_empty() {
+            let world: Vec<(Mat4, &GpuMesh)> = casters
+                .iter()
+                .map(|(d, m)| (d.model_to_world.to_mat4().as_mat4(), *m))
+                .collect();
+            self.point_shadows.render(device, queue, &ranges, &world);
+        }
         let (sin, cos) = lighting.environment_yaw.sin_cos();
         let environment = match &lighting.environment {
             Some(_) => [cos as f32, sin as f32, 1.0, self.env_background.2 as f32],
@@ -384,6 +429,9 @@ impl AppearancePass {
             sh: env.sh,
             sky: lighting.sky,
             environment,
+            point_pos,
+            point_colour,
+            point_far,
         });
         Ok(())
     }
@@ -414,6 +462,7 @@ impl AppearancePass {
             &self.shadow_texture,
             &self.env_texture,
             &texture,
+            &self.point_shadows.views,
         );
         self.env_background = (texture, Some(env.clone()), mips.len() as u32);
     }
@@ -450,6 +499,9 @@ impl AppearancePass {
             sky_horizon: rgb1(s.sky.horizon),
             sky_ground: rgb1(s.sky.ground),
             environment: s.environment,
+            point_pos: s.point_pos,
+            point_colour: s.point_colour,
+            point_far: s.point_far,
         }
     }
 
@@ -560,6 +612,10 @@ impl AppearancePass {
                     rough_map,
                     metal_map,
                 ],
+                emission: match d.emission {
+                    Some(e) => [e[0], e[1], e[2], 1.0],
+                    None => [0.0; 4],
+                },
             });
             // A reflection (negative determinant) reverses the winding on screen.
             let mirrored = d.model_to_world.r.determinant() * world_to_camera.r.determinant() < 0.0;
@@ -692,6 +748,16 @@ impl Layouts {
         };
         let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
         let frag = wgpu::ShaderStages::FRAGMENT;
+        let cube = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: frag,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Depth,
+                view_dimension: wgpu::TextureViewDimension::Cube,
+                multisampled: false,
+            },
+            count: None,
+        };
         let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("pbr frame"),
             entries: &[
@@ -738,6 +804,8 @@ impl Layouts {
                     },
                     count: None,
                 },
+                cube(6),
+                cube(7),
             ],
         });
         let draw_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -767,6 +835,8 @@ struct Pipelines {
     main: [wgpu::RenderPipeline; 3],
     background: wgpu::RenderPipeline,
     shadow: wgpu::RenderPipeline,
+    /// `shadow.wgsl`, for the point lights' cube maps too.
+    shadow_shader: wgpu::ShaderModule,
 }
 
 impl Pipelines {
@@ -903,6 +973,7 @@ impl Pipelines {
             main,
             background,
             shadow,
+            shadow_shader,
         }
     }
 }
@@ -964,6 +1035,7 @@ impl SceneResources {
         device: &wgpu::Device,
         frame_layout: &wgpu::BindGroupLayout,
         env_background: &wgpu::Texture,
+        point_views: &[wgpu::TextureView],
     ) -> SceneResources {
         let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("pbr frame uniforms"),
@@ -1006,6 +1078,7 @@ impl SceneResources {
             &shadow_texture,
             &env_texture,
             env_background,
+            point_views,
         );
         SceneResources {
             frame_buffer,
@@ -1026,6 +1099,7 @@ impl SceneResources {
         shadow_texture: &wgpu::Texture,
         env_texture: &wgpu::Texture,
         env_background: &wgpu::Texture,
+        point_views: &[wgpu::TextureView],
     ) -> wgpu::BindGroup {
         let compare = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shadow compare"),
@@ -1074,6 +1148,14 @@ impl SceneResources {
             wgpu::BindGroupEntry {
                 binding: 5,
                 resource: wgpu::BindingResource::TextureView(&background_view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 6,
+                resource: wgpu::BindingResource::TextureView(&point_views[0]),
+            },
+            wgpu::BindGroupEntry {
+                binding: 7,
+                resource: wgpu::BindingResource::TextureView(&point_views[1]),
             },
         ];
         device.create_bind_group(&wgpu::BindGroupDescriptor {

@@ -12,6 +12,7 @@ pub mod geometry_pass;
 pub mod grow_buffer;
 pub mod material_textures;
 pub mod mesh_cache;
+pub mod point_shadow;
 pub mod readback;
 pub mod targets;
 pub mod uniforms;
@@ -30,6 +31,15 @@ use std::time::Duration;
 
 /// How long a frame may take before the renderer reports the device as hung.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
+
+/// [`TextureFiltering::FULL`] on GPUs, [`TextureFiltering::SOFTWARE`] on software rasterisers.
+pub fn default_filtering(adapter: &AdapterReport) -> TextureFiltering {
+    if adapter.is_software() {
+        TextureFiltering::SOFTWARE
+    } else {
+        TextureFiltering::FULL
+    }
+}
 
 /// A headless renderer on one adapter.
 pub struct GpuRenderer {
@@ -96,6 +106,7 @@ impl GpuRenderer {
             }
         }));
         let geometry = geometry_pass::GeometryPass::new(&device);
+        let report_copy = report.clone();
         let renderer = GpuRenderer {
             device,
             queue,
@@ -106,7 +117,7 @@ impl GpuRenderer {
             lost,
             uncaptured,
             timeout: DEFAULT_TIMEOUT,
-            filtering: TextureFiltering::FULL,
+            filtering: default_filtering(&report_copy),
         };
         renderer.check("creating the pipelines")?;
         Ok(renderer)
@@ -122,7 +133,7 @@ impl GpuRenderer {
         self.filtering
     }
 
-    /// Sets the texture filtering of the appearance pass ([`TextureFiltering::FULL`] by default).
+    /// Sets the texture filtering of the appearance pass ([`default_filtering`] by default).
     /// Textures uploaded before are dropped: call it before uploading any.
     pub fn set_texture_filtering(&mut self, filtering: TextureFiltering) {
         if filtering != self.filtering {

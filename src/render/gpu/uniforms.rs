@@ -14,6 +14,10 @@ pub const UNIFORM_STRIDE: u64 = 256;
 /// environment map's extracted light and up to two key lights.
 pub const LIGHTS: usize = 3;
 
+/// Point lights with cube shadow maps (`POINT_LIGHTS` of `shaders/pbr.wgsl`): a room's ceiling panel
+/// and its random point light.
+pub const POINT_LIGHTS: usize = 2;
+
 /// `Frame` of `shaders/pbr.wgsl`: the camera, the key lights, the sky's SH and the background.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
@@ -36,6 +40,13 @@ pub struct FrameUniform {
     /// x, y: cosine and sine of the environment's yaw about world z; z: 1 = the environment map is
     /// the background; w: the number of its mip levels.
     pub environment: [f32; 4],
+    /// xyz: position (world, mm); w: 1 when the light is on.
+    pub point_pos: [[f32; 4]; POINT_LIGHTS],
+    /// rgb: colour x radiant intensity per mm^2 (irradiance = rgb / d^2, d in mm); w: 1 = emits only
+    /// downwards with a Lambertian falloff.
+    pub point_colour: [[f32; 4]; POINT_LIGHTS],
+    /// Each point light's shadow range (mm): its cube map stores distance / range.
+    pub point_far: [f32; 4],
 }
 
 /// `Draw` of `shaders/pbr.wgsl`: one instance's transforms and material.
@@ -47,8 +58,11 @@ pub struct DrawUniform {
     pub base_color: [f32; 4],
     /// x: roughness, y: metallic, z: 1 = sample the texture, w: 1 = uv from world xy / uv scale.
     pub material: [f32; 4],
-    /// x: uv scale (mm per texture tile) for planes.
+    /// x: uv scale (mm per texture tile) for planes; y: 1 = normal map; z, w: 1 = roughness and
+    /// metallic from the ORM map.
     pub extra: [f32; 4],
+    /// rgb: emitted radiance; w: 1 = emissive (drawn unlit, as its radiance).
+    pub emission: [f32; 4],
 }
 
 /// `ShadowDraw` of `shaders/shadow.wgsl`.
@@ -56,6 +70,16 @@ pub struct DrawUniform {
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct ShadowDrawUniform {
     pub light_clip_from_model: [f32; 16],
+}
+
+/// `PointShadowDraw` of `shaders/shadow.wgsl`: one cube face of one point light's shadow map.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct PointShadowDrawUniform {
+    pub face_clip_from_model: [f32; 16],
+    pub world_from_model: [f32; 16],
+    /// xyz: the light's position (world, mm); w: its shadow range (mm).
+    pub light: [f32; 4],
 }
 
 /// `Draw` of `shaders/geometry.wgsl`: one id/depth or whole-silhouette draw.
@@ -144,6 +168,9 @@ mod tests {
             sky_horizon,
             sky_ground,
             environment,
+            point_pos,
+            point_colour,
+            point_far,
         });
         assert_eq!(rust, reflect(PBR, "Frame"));
     }
@@ -156,6 +183,7 @@ mod tests {
             base_color,
             material,
             extra,
+            emission,
         });
         assert_eq!(rust, reflect(PBR, "Draw"));
     }
@@ -166,6 +194,16 @@ mod tests {
             light_clip_from_model
         });
         assert_eq!(rust, reflect(SHADOW, "ShadowDraw"));
+    }
+
+    #[test]
+    fn point_shadow_draw_matches_shadow_wgsl() {
+        let rust = layout!(PointShadowDrawUniform {
+            face_clip_from_model,
+            world_from_model,
+            light,
+        });
+        assert_eq!(rust, reflect(SHADOW, "PointShadowDraw"));
     }
 
     #[test]
@@ -186,6 +224,7 @@ mod tests {
         for size in [
             size_of::<DrawUniform>(),
             size_of::<ShadowDrawUniform>(),
+            size_of::<PointShadowDrawUniform>(),
             size_of::<GeometryDrawUniform>(),
         ] {
             assert!(size <= UNIFORM_STRIDE && size % 16 == 0, "{size}");
