@@ -15,7 +15,8 @@
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
-# for render-gt also pyrender (`.venv/bin/pip install pyrender`).
+# for render-gt also pyrender (`.venv/bin/pip install pyrender`). `render` with BEFORE_BIN=path also times
+# that binary (built before issue 18) on the example with the procedural sky.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what=${1:-all}
@@ -54,7 +55,10 @@ if models.is_dir():
 else:
     spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
 spec["counts"]["images"] = images
-if len(sys.argv) > 4:
+if len(sys.argv) > 4 and sys.argv[4] == "sky":
+    # The example's lights before issue 18: the procedural sky and 1-2 key lights.
+    spec["lights"] = {"key_lights": [1, 2], "intensity": [2.0, 4.0], "environment": [0.4, 1.0]}
+elif len(sys.argv) > 4:
     spec["output"]["layout"] = sys.argv[4]
     spec["output"]["chunk_size"] = int(sys.argv[5])
 Path(out).write_text(json.dumps(spec))
@@ -138,11 +142,20 @@ if [[ $what == all || $what == render ]]; then
   spec=$OUT/render_spec.json
   d=$OUT/render_ds
   rm -rf "$d" "$OUT/render_peer"
-  lm_pbr_spec "$images" "$spec"
-  t0=$(date +%s.%N)
-  $B render "$spec" --out "$d" 2>/dev/null
-  t1=$(date +%s.%N)
-  emit "$("$PY" -c "import json,sys; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth render', 'adapter': s['adapter']['name'] + ' (' + s['adapter']['backend'] + ')', 'images': s['images'], 'wall_seconds': round($t1 - $t0, 3), 'frames_per_s_wall': round(s['images'] / ($t1 - $t0), 3), 'frames_per_s_loop': round(s['images'] / s['render_seconds'], 3)}))")"
+  # The example as shipped (bundled environment maps) and with the procedural sky it had before issue 18;
+  # with BEFORE_BIN=path, also a binary built before issue 18 on the sky spec ("before").
+  runs="sky bundled"
+  [[ -n ${BEFORE_BIN:-} ]] && runs="before sky bundled"
+  for lights in $runs; do
+    rm -rf "$d"
+    if [[ $lights == bundled ]]; then lm_pbr_spec "$images" "$spec"; else lm_pbr_spec "$images" "$spec" sky; fi
+    bin=$B
+    [[ $lights == before ]] && bin=$BEFORE_BIN
+    t0=$(date +%s.%N)
+    $bin render "$spec" --out "$d" 2>/dev/null
+    t1=$(date +%s.%N)
+    emit "$("$PY" -c "import json,sys; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth render', 'lights': '$lights', 'adapter': s['adapter']['name'] + ' (' + s['adapter']['backend'] + ')', 'images': s['images'], 'wall_seconds': round($t1 - $t0, 3), 'frames_per_s_wall': round(s['images'] / ($t1 - $t0), 3), 'frames_per_s_loop': round(s['images'] / s['render_seconds'], 3)}))")"
+  done
   emit "$(PYOPENGL_PLATFORM=egl "$PY" bench/peers/render_pbr_pyrender.py "$d" "$OUT/render_peer")"
 fi
 

@@ -45,8 +45,9 @@ struct Draw {
     base_color: vec4<f32>,
     // x: roughness, y: metallic, z: 1 = sample the texture, w: 1 = uv from world xy / uv_scale (planes).
     material: vec4<f32>,
-    // x: uv scale (mm per texture tile) for planes; y: 1 = normal_texture is a normal map; z, w: 1 =
-    // orm_texture's G is the roughness, B the metallic (its R, the ambient occlusion, always applies).
+    // x: uv scale (mm per texture tile) for planes; y: 1 (normal_texture is a normal map) + 2
+    // (orm_texture is an ORM map: its R, the ambient occlusion, applies); z, w: 1 = its G is the
+    // roughness, its B the metallic.
     extra: vec4<f32>,
     // rgb: emitted radiance; w: 1 = emissive, drawn unlit.
     emission: vec4<f32>,
@@ -258,15 +259,19 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
         // repeat coordinates otherwise.
         let tuv = fract(uv);
         albedo *= textureSampleGrad(base_texture, base_sampler, tuv, duvx, duvy).rgb;
-        let orm = textureSampleGrad(orm_texture, base_sampler, tuv, duvx, duvy).rgb;
-        occlusion = orm.r;
-        if draw.extra.z > 0.5 {
-            roughness = clamp(orm.g, 0.02, 1.0);
+        let maps = u32(draw.extra.y + 0.5);
+        // Sampled only when bound: on software rasterisers every texture sample of the plane counts.
+        if (maps & 2u) != 0u {
+            let orm = textureSampleGrad(orm_texture, base_sampler, tuv, duvx, duvy).rgb;
+            occlusion = orm.r;
+            if draw.extra.z > 0.5 {
+                roughness = clamp(orm.g, 0.02, 1.0);
+            }
+            if draw.extra.w > 0.5 {
+                metallic = orm.b;
+            }
         }
-        if draw.extra.w > 0.5 {
-            metallic = orm.b;
-        }
-        if draw.extra.y > 0.5 {
+        if (maps & 1u) != 0u {
             let t = textureSampleGrad(normal_texture, base_sampler, tuv, duvx, duvy).rgb * 2.0 - 1.0;
             n = perturb(n, dpx, dpy, duvx, duvy, t);
         }

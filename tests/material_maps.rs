@@ -88,7 +88,10 @@ fn a_normal_map_tilts_the_shading_towards_its_green_and_occlusion_darkens_ambien
         .unwrap();
     let grey = flat([180, 180, 180, 255]);
     let upload = |gpu: &mut GpuRenderer, normal: Option<&Rgba8>, orm: Option<&Rgba8>| {
-        let maps = MaterialMaps::default();
+        let maps = MaterialMaps {
+            orm: true,
+            ..MaterialMaps::default()
+        };
         gpu.upload_material(
             MATERIAL,
             &MaterialImages {

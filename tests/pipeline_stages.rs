@@ -251,6 +251,7 @@ fn base() -> ManifestBase {
     ManifestBase {
         spec_sha256: "spec".into(),
         inputs_sha256: "inputs".into(),
+        inputs: Vec::new(),
         adapter: serde_json::json!({"name": "none"}),
     }
 }

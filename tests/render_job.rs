@@ -384,6 +384,31 @@ fn material_sets_and_bundled_maps_render_and_are_hashed_into_the_manifest() {
         )
     };
     let with = run("with", spec(r#""materials": {"textures": "sets"},"#));
+    // Every manifest lists the maps and the sets' files with their sha256.
+    let listed: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(tmp.path().join("with/manifests/shard-000000.json")).unwrap(),
+    )
+    .unwrap();
+    let inputs = listed["inputs"].as_array().unwrap();
+    let bundled = vapo_synth::assets::bundled::BUNDLED_HDRIS;
+    assert_eq!(
+        inputs
+            .iter()
+            .filter(|i| i["kind"] == "environment_map")
+            .count(),
+        bundled.len()
+    );
+    let first = inputs
+        .iter()
+        .find(|i| i["name"] == bundled[0].name)
+        .unwrap();
+    assert_eq!(
+        first["sha256"].as_str().unwrap(),
+        vapo_synth::objects::source::sha256_hex(bundled[0].bytes)
+    );
+    assert!(inputs
+        .iter()
+        .any(|i| i["kind"] == "material" && i["name"].as_str().unwrap().starts_with("Tiles001/")));
     let without = run("without", spec(""));
     assert_ne!(with.0, without.0, "the sets' files are inputs");
     // Same scenes (the sets draw in place of the procedural texture's seed), different plane.
@@ -400,4 +425,38 @@ fn material_sets_and_bundled_maps_render_and_are_hashed_into_the_manifest() {
     std::fs::write(&rough, bytes).unwrap();
     let changed = run("changed", spec(r#""materials": {"textures": "sets"},"#));
     assert_ne!(changed.0, with.0);
+}
+
+/// `scene.placement: "room"`: the job renders, the room's floor and walls fill the depth image wherever
+/// no object is (every camera is inside the walls, so every pixel's ray meets the floor or a wall, or
+/// leaves through the open top), and the walls show in the image.
+#[test]
+fn a_room_job_fills_the_depth_image_with_its_floor_and_walls() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("room.json");
+    std::fs::write(
+        &spec,
+        r#"{"objects": [{"builtin": "brick"}, {"builtin": "mug"}], "counts": {"images": 3, "views_per_scene": 3},
+            "camera": {"fx": 300, "fy": 300, "cx": 80, "cy": 60, "width": 160, "height": 120},
+            "scene": {"placement": "room", "elevation_deg": [10, 30]},
+            "lights": {"environment_map": "bundled"},
+            "keypoints": {"n": 16, "k": 4}, "output": {"rgb": "png", "depth_scale": 1.0}, "seed": 5}"#,
+    )
+    .unwrap();
+    let out = tmp.path().join("out");
+    render(&spec, &out, "2");
+    for i in 0..3 {
+        let d = vapo_synth::dataset::depth_png::read_depth_png(
+            &out.join(format!("train_pbr/000000/depth/{i:06}.png")),
+            1.0,
+        )
+        .unwrap();
+        let filled = d.mm.iter().filter(|&&v| v > 0.0).count();
+        // Low cameras (10-30 degrees) look at the walls: most pixels hold the floor or a wall.
+        assert!(
+            filled as f64 > 0.9 * d.mm.len() as f64,
+            "image {i}: {filled} of {} pixels have depth",
+            d.mm.len()
+        );
+    }
 }

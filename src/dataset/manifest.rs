@@ -16,6 +16,17 @@ pub struct ManifestFile {
     pub sha256: String,
 }
 
+/// One asset file a job read (an environment map, a material set's map), by name and sha256.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputFile {
+    /// `environment_map` or `material`.
+    pub kind: String,
+    /// The map's file name; a material map's set and file name (`set/file`).
+    pub name: String,
+    pub sha256: String,
+}
+
 /// The manifest of shard `shard`: images `first_image .. first_image + images` of the job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -30,6 +41,9 @@ pub struct Manifest {
     /// background images): a manifest written from other input files never verifies either.
     #[serde(default)]
     pub inputs_sha256: String,
+    /// The asset files among the inputs (environment maps, material sets), each with its sha256.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inputs: Vec<InputFile>,
     pub binary_version: String,
     pub adapter: serde_json::Value,
     /// The shard's canonical tar (relative path), also listed in `files`.
@@ -168,6 +182,7 @@ mod tests {
             first_image: 0,
             images: 1,
             spec_sha256: "s".into(),
+            inputs: Vec::new(),
             inputs_sha256: "i".into(),
             binary_version: "0".into(),
             adapter: serde_json::Value::Null,

@@ -78,6 +78,8 @@ pub struct ImageRecord {
 pub struct ManifestBase {
     pub spec_sha256: String,
     pub inputs_sha256: String,
+    /// The asset files among the inputs, listed in every manifest.
+    pub inputs: Vec<crate::dataset::manifest::InputFile>,
     pub adapter: serde_json::Value,
 }
 
@@ -302,6 +304,7 @@ impl ShardWriter {
             images: self.images.end - self.images.start,
             spec_sha256: base.spec_sha256.clone(),
             inputs_sha256: base.inputs_sha256.clone(),
+            inputs: base.inputs.clone(),
             binary_version: env!("CARGO_PKG_VERSION").to_string(),
             adapter: base.adapter.clone(),
             tar: tar_rel,

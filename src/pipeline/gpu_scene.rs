@@ -412,6 +412,7 @@ impl GpuScene {
             .map_err(|e| crate::pipeline::PipelineError::input("materials.textures", e))?;
         let maps = MaterialMaps {
             normal: false,
+            orm: true,
             roughness: set.orm_channels.roughness,
             metallic: set.orm_channels.metallic,
         };

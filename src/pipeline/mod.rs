@@ -38,7 +38,7 @@ pub use crate::dataset::shard_writer::SPLIT;
 pub use error::PipelineError;
 pub use valid_spec::ValidSpec;
 
-use crate::dataset::manifest::Manifest;
+use crate::dataset::manifest::{InputFile, Manifest};
 use crate::dataset::shard_writer::{ManifestBase, OutputFolder, ShardWriter};
 use crate::dataset::shards::manifest_path;
 use crate::objects::model_info::models_info_json;
@@ -132,14 +132,37 @@ impl Inputs {
         })
     }
 
-    fn sha256(&self) -> Result<String> {
-        inputs_sha256(
-            &self.targets,
-            &self.distractors,
-            &self.environment_maps,
-            &self.material_sets,
-            &self.backgrounds,
-        )
+    fn sha256(&self, assets: &[InputFile]) -> Result<String> {
+        inputs_sha256(&self.targets, &self.distractors, assets, &self.backgrounds)
+    }
+
+    /// The environment maps and material-set files the job reads, each with its sha256.
+    fn asset_files(&self) -> Result<Vec<InputFile>> {
+        let mut files: Vec<InputFile> = self
+            .environment_maps
+            .iter()
+            .map(|m| InputFile {
+                kind: "environment_map".into(),
+                name: m.name.clone(),
+                sha256: m.sha256.clone(),
+            })
+            .collect();
+        for set in &self.material_sets {
+            for f in set.files() {
+                let (_, sha256) = crate::dataset::manifest::hash_file(f).map_err(|e| {
+                    PipelineError::input("materials.textures", format!("{}: {e}", f.display()))
+                })?;
+                let file = f
+                    .file_name()
+                    .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+                files.push(InputFile {
+                    kind: "material".into(),
+                    name: format!("{}/{file}", set.name),
+                    sha256,
+                });
+            }
+        }
+        Ok(files)
     }
 }
 
@@ -297,9 +320,11 @@ pub fn run_valid_job(
     // The adapter first: without one nothing is written.
     let gpu = GpuRenderer::new()?;
     let adapter = gpu.adapter().clone();
+    let assets = inputs.asset_files()?;
     let manifest_base = ManifestBase {
         spec_sha256,
-        inputs_sha256: inputs.sha256()?,
+        inputs_sha256: inputs.sha256(&assets)?,
+        inputs: assets,
         adapter: serde_json::to_value(&adapter).expect("plain data"),
     };
     write_job_json(out, job, &manifest_base, None)?;

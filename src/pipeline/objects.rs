@@ -8,7 +8,6 @@ use crate::objects::recon_keypoints::merge_meshes;
 use crate::objects::recon_set::load_recon_set;
 use crate::objects::source::sha256_hex;
 use crate::objects::{Builtin, Mesh, MeshSource, ObjectSource};
-use crate::pipeline::environment_maps::PreparedMap;
 use crate::pipeline::error::{PipelineError, Result};
 use crate::pipeline::recon::ReconObject;
 use crate::pipeline::spec::ObjectEntry;
@@ -372,14 +371,13 @@ pub fn background_files(folder: Option<&Path>, base: &Path) -> Result<Vec<PathBu
 }
 
 /// sha256 over the job's inputs as loaded: each object's mesh (canonical PLY bytes; for a set, all its
-/// view meshes), its reconstruction set's identity and its texture's pixels, each environment map's
-/// name and file sha256 and the background images' bytes. Manifests record it, so a resume after an input file changed
+/// view meshes), its reconstruction set's identity and its texture's pixels, each asset file
+/// (environment maps, material sets: kind, name, sha256) and the background images' bytes. Manifests record it, so a resume after an input file changed
 /// renders again instead of mixing old and new shards.
 pub fn inputs_sha256(
     targets: &[JobObject],
     distractors: &[JobObject],
-    environment_maps: &[std::sync::Arc<PreparedMap>],
-    material_sets: &[crate::render::material_set::MaterialSetFiles],
+    assets: &[crate::dataset::manifest::InputFile],
     backgrounds: &[PathBuf],
 ) -> Result<String> {
     let mut text = String::new();
@@ -400,16 +398,8 @@ pub fn inputs_sha256(
             ));
         }
     }
-    for m in environment_maps {
-        text.push_str(&format!("environment {} {}\n", m.name, m.sha256));
-    }
-    for set in material_sets {
-        for f in set.files() {
-            let (_, sha) = crate::dataset::manifest::hash_file(f).map_err(|e| {
-                PipelineError::input("materials.textures", format!("{}: {e}", f.display()))
-            })?;
-            text.push_str(&format!("material {} {sha}\n", set.name));
-        }
+    for f in assets {
+        text.push_str(&format!("{} {} {}\n", f.kind, f.name, f.sha256));
     }
     for b in backgrounds {
         let (_, sha) = crate::dataset::manifest::hash_file(b).map_err(|e| {

@@ -117,7 +117,7 @@ mod tests {
     fn checker(size: u32) -> Rgba8 {
         let data = (0..size * size)
             .flat_map(|p| {
-                let v = if (p % size + p / size) % 2 == 0 {
+                let v = if (p % size + p / size).is_multiple_of(2) {
                     255
                 } else {
                     0
@@ -179,9 +179,9 @@ mod tests {
         let mips = mip_chain(&img, MipFilter::Linear, true);
         assert_eq!((mips[1].width, mips[1].height), (2, 1));
         for (x, block) in [[0usize, 1, 4, 5], [2, 3, 6, 7]].iter().enumerate() {
-            for k in 0..3 {
+            for (k, got) in mips[1].data[x * 4..x * 4 + 3].iter().enumerate() {
                 let mean: f32 = block.iter().map(|&i| srgb_to_linear(px[i][k])).sum::<f32>() / 4.0;
-                assert_eq!(mips[1].data[x * 4 + k], linear_to_srgb(mean));
+                assert_eq!(*got, linear_to_srgb(mean));
             }
         }
         assert_eq!((mips[2].width, mips[2].height), (1, 1));

@@ -104,8 +104,8 @@ pub fn extract_dominant_light(map: &EquirectMap) -> SplitMap {
             if !in_region[q] && !seen[q] {
                 seen[q] = true;
                 ring += 1;
-                for k in 0..3 {
-                    fill[k] += map.rgb[q][k] as f64;
+                for (f, c) in fill.iter_mut().zip(map.rgb[q]) {
+                    *f += c as f64;
                 }
             }
         }

@@ -11,7 +11,7 @@ use super::material_textures::{MaterialImages, MaterialTextures};
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
 use super::point_shadow::PointShadows;
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
-use super::targets::{reversed_z_depth, texture_2d};
+use super::targets::{depth_only_pass, layer_view, reversed_z_depth, texture_2d, write_mip_levels};
 use super::uniforms::{
     mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, LIGHTS, POINT_LIGHTS,
     UNIFORM_STRIDE,
@@ -283,6 +283,85 @@ impl AppearancePass {
                 lighting.lights.len()
             )));
         }
+        let sh = self.upload_environment(device, queue, lighting);
+        let rho = lighting.radius.max(1.0);
+        let (light_clip, light_dir, light_colour) = directional_lights(lighting, rho);
+        // Shadow maps.
+        let casters: Vec<(&AppearanceDraw, &GpuMesh)> = draws
+            .iter()
+            .filter(|d| d.casts_shadow)
+            .map(|d| {
+                meshes.get(d.mesh).map(|m| (d, m)).ok_or_else(|| {
+                    GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        let uniforms: Vec<ShadowDrawUniform> = light_clip
+            .iter()
+            .take(lighting.lights.len())
+            .flat_map(|clip| {
+                casters.iter().map(|(d, _)| ShadowDrawUniform {
+                    light_clip_from_model: mat(*clip * d.model_to_world.to_mat4().as_mat4()),
+                })
+            })
+            .collect();
+        let group = self
+            .shadow_draws
+            .write(device, queue, &self.shadow_layout, &slots(&uniforms));
+        let mut encoder = device.create_command_encoder(&Default::default());
+        for k in 0..lighting.lights.len() {
+            let view = layer_view(&self.shadow_texture, k as u32);
+            let mut pass = depth_only_pass(&mut encoder, "shadow map", &view);
+            pass.set_pipeline(&self.shadow);
+            for (i, (_, m)) in casters.iter().enumerate() {
+                let slot = (k * casters.len() + i) as u64;
+                pass.set_bind_group(0, &group, &[(slot * UNIFORM_STRIDE) as u32]);
+                pass.set_vertex_buffer(0, m.vertices.slice(..));
+                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..m.index_count, 0, 0..1);
+            }
+        }
+        queue.submit([encoder.finish()]);
+        let PointLightSet {
+            pos: point_pos,
+            colour: point_colour,
+            far: point_far,
+            ranges,
+        } = point_lights(lighting, rho);
+        if !ranges.is_empty() {
+            let world: Vec<(Mat4, &GpuMesh)> = casters
+                .iter()
+                .map(|(d, m)| (d.model_to_world.to_mat4().as_mat4(), *m))
+                .collect();
+            self.point_shadows.render(device, queue, &ranges, &world);
+        }
+        let (sin, cos) = lighting.environment_yaw.sin_cos();
+        let environment = match &lighting.environment {
+            Some(_) => [cos as f32, sin as f32, 1.0, self.env_background.2 as f32],
+            None => [1.0, 0.0, 0.0, 1.0],
+        };
+        self.scene = Some(SceneState {
+            light_clip,
+            light_dir,
+            light_colour,
+            sh,
+            sky: lighting.sky,
+            environment,
+            point_pos,
+            point_colour,
+            point_far,
+        });
+        Ok(())
+    }
+
+    /// Uploads the prefiltered environment (the map's, or the procedural sky's computed now) and binds
+    /// a map's background; returns the irradiance SH.
+    fn upload_environment(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        lighting: &SceneLighting,
+    ) -> [[f32; 3]; 9] {
         let sky_lighting;
         let env = match &lighting.environment {
             Some(e) => {
@@ -313,127 +392,7 @@ impl AppearancePass {
                 depth_or_array_layers: LEVELS as u32,
             },
         );
-        let rho = lighting.radius.max(1.0);
-        let mut light_clip = [Mat4::IDENTITY; LIGHTS];
-        let mut light_dir = [[0f32; 4]; LIGHTS];
-        let mut light_colour = [[0f32; 4]; LIGHTS];
-        for (k, l) in lighting.lights.iter().enumerate() {
-            let d = l.direction.normalize();
-            let eye = lighting.centre + d * (2.0 * rho);
-            let up = if d.z.abs() > 0.99 { DVec3::X } else { DVec3::Z };
-            let view = Pose::look_at(eye, lighting.centre, up).to_mat4();
-            // Orthographic: x, y in [-rho, rho] -> ndc (y up), depth = distance / (4 rho).
-            let ortho = DMat4::from_cols(
-                DVec4::new(1.0 / rho, 0.0, 0.0, 0.0),
-                DVec4::new(0.0, -1.0 / rho, 0.0, 0.0),
-                DVec4::new(0.0, 0.0, 1.0 / (4.0 * rho), 0.0),
-                DVec4::new(0.0, 0.0, 0.0, 1.0),
-            );
-            light_clip[k] = (ortho * view).as_mat4();
-            light_dir[k] = [d.x as f32, d.y as f32, d.z as f32, 1.0];
-            light_colour[k] = [
-                l.colour[0] * l.intensity,
-                l.colour[1] * l.intensity,
-                l.colour[2] * l.intensity,
-                0.0,
-            ];
-        }
-        // Shadow maps.
-        let casters: Vec<(&AppearanceDraw, &GpuMesh)> = draws
-            .iter()
-            .filter(|d| d.casts_shadow)
-            .map(|d| {
-                meshes.get(d.mesh).map(|m| (d, m)).ok_or_else(|| {
-                    GpuError::InvalidRequest(format!("mesh {} was not uploaded", d.mesh))
-                })
-            })
-            .collect::<Result<_, _>>()?;
-        let uniforms: Vec<ShadowDrawUniform> = light_clip
-            .iter()
-            .take(lighting.lights.len())
-            .flat_map(|clip| {
-                casters.iter().map(|(d, _)| ShadowDrawUniform {
-                    light_clip_from_model: mat(*clip * d.model_to_world.to_mat4().as_mat4()),
-                })
-            })
-            .collect();
-        let group = self
-            .shadow_draws
-            .write(device, queue, &self.shadow_layout, &slots(&uniforms));
-        let mut encoder = device.create_command_encoder(&Default::default());
-        for k in 0..lighting.lights.len() {
-            let view = self
-                .shadow_texture
-                .create_view(&wgpu::TextureViewDescriptor {
-                    dimension: Some(wgpu::TextureViewDimension::D2),
-                    base_array_layer: k as u32,
-                    array_layer_count: Some(1),
-                    ..Default::default()
-                });
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shadow map"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.shadow);
-            for (i, (_, m)) in casters.iter().enumerate() {
-                let slot = (k * casters.len() + i) as u64;
-                pass.set_bind_group(0, &group, &[(slot * UNIFORM_STRIDE) as u32]);
-                pass.set_vertex_buffer(0, m.vertices.slice(..));
-                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..m.index_count, 0, 0..1);
-            }
-        }
-        queue.submit([encoder.finish()]);
-        let mut point_pos = [[0f32; 4]; POINT_LIGHTS];
-        let mut point_colour = [[0f32; 4]; POINT_LIGHTS];
-        let mut point_far = [1f32; 4];
-        let mut ranges = Vec::new();
-        for (k, l) in lighting.point_lights.iter().enumerate() {
-            let p = l.position;
-            // Far enough for every caster: they lie within the scene's radius of its centre.
-            let far = (p - lighting.centre).length() + 2.0 * rho + 1000.0;
-            ranges.push((p, far));
-            point_pos[k] = [p.x as f32, p.y as f32, p.z as f32, 1.0];
-            // Radiant intensity per m^2 to per mm^2.
-            let c = l.colour.map(|c| c * l.intensity * 1e6);
-            point_colour[k] = [c[0], c[1], c[2], if l.downward { 1.0 } else { 0.0 }];
-            point_far[k] = far as f32;
-        }
-        if !ranges.is_empty() {
-            let world: Vec<(Mat4, &GpuMesh)> = casters
-                .iter()
-                .map(|(d, m)| (d.model_to_world.to_mat4().as_mat4(), *m))
-                .collect();
-            self.point_shadows.render(device, queue, &ranges, &world);
-        }
-        let (sin, cos) = lighting.environment_yaw.sin_cos();
-        let environment = match &lighting.environment {
-            Some(_) => [cos as f32, sin as f32, 1.0, self.env_background.2 as f32],
-            None => [1.0, 0.0, 0.0, 1.0],
-        };
-        self.scene = Some(SceneState {
-            light_clip,
-            light_dir,
-            light_colour,
-            sh: env.sh,
-            sky: lighting.sky,
-            environment,
-            point_pos,
-            point_colour,
-            point_far,
-        });
-        Ok(())
+        env.sh
     }
 
     /// Uploads `env`'s background (when it is not the one uploaded last) and binds it.
@@ -710,6 +669,74 @@ impl AppearancePass {
         pass.set_bind_group(2, bg_group, &[]);
         pass.set_pipeline(&self.background);
         pass.draw(0..3, 0..1);
+    }
+}
+
+/// The directional lights' shadow projections (orthographic over `rho` mm around the scene's centre),
+/// directions and colours, as the frame uniform holds them.
+fn directional_lights(
+    lighting: &SceneLighting,
+    rho: f64,
+) -> ([Mat4; LIGHTS], [[f32; 4]; LIGHTS], [[f32; 4]; LIGHTS]) {
+    let mut light_clip = [Mat4::IDENTITY; LIGHTS];
+    let mut light_dir = [[0f32; 4]; LIGHTS];
+    let mut light_colour = [[0f32; 4]; LIGHTS];
+    for (k, l) in lighting.lights.iter().enumerate() {
+        let d = l.direction.normalize();
+        let eye = lighting.centre + d * (2.0 * rho);
+        let up = if d.z.abs() > 0.99 { DVec3::X } else { DVec3::Z };
+        let view = Pose::look_at(eye, lighting.centre, up).to_mat4();
+        // Orthographic: x, y in [-rho, rho] -> ndc (y up), depth = distance / (4 rho).
+        let ortho = DMat4::from_cols(
+            DVec4::new(1.0 / rho, 0.0, 0.0, 0.0),
+            DVec4::new(0.0, -1.0 / rho, 0.0, 0.0),
+            DVec4::new(0.0, 0.0, 1.0 / (4.0 * rho), 0.0),
+            DVec4::new(0.0, 0.0, 0.0, 1.0),
+        );
+        light_clip[k] = (ortho * view).as_mat4();
+        light_dir[k] = [d.x as f32, d.y as f32, d.z as f32, 1.0];
+        light_colour[k] = [
+            l.colour[0] * l.intensity,
+            l.colour[1] * l.intensity,
+            l.colour[2] * l.intensity,
+            0.0,
+        ];
+    }
+    (light_clip, light_dir, light_colour)
+}
+
+/// The point lights as the frame uniform holds them, and each light's (position, range) for its cube map.
+struct PointLightSet {
+    pos: [[f32; 4]; POINT_LIGHTS],
+    /// Colour x intensity per mm^2; w: 1 = downward.
+    colour: [[f32; 4]; POINT_LIGHTS],
+    far: [f32; 4],
+    ranges: Vec<(DVec3, f64)>,
+}
+
+/// The point lights of `lighting`, with shadow ranges that reach every caster within `rho` mm of the
+/// scene's centre.
+fn point_lights(lighting: &SceneLighting, rho: f64) -> PointLightSet {
+    let mut point_pos = [[0f32; 4]; POINT_LIGHTS];
+    let mut point_colour = [[0f32; 4]; POINT_LIGHTS];
+    let mut point_far = [1f32; 4];
+    let mut ranges = Vec::new();
+    for (k, l) in lighting.point_lights.iter().enumerate() {
+        let p = l.position;
+        // Far enough for every caster: they lie within the scene's radius of its centre.
+        let far = (p - lighting.centre).length() + 2.0 * rho + 1000.0;
+        ranges.push((p, far));
+        point_pos[k] = [p.x as f32, p.y as f32, p.z as f32, 1.0];
+        // Radiant intensity per m^2 to per mm^2.
+        let c = l.colour.map(|c| c * l.intensity * 1e6);
+        point_colour[k] = [c[0], c[1], c[2], if l.downward { 1.0 } else { 0.0 }];
+        point_far[k] = far as f32;
+    }
+    PointLightSet {
+        pos: point_pos,
+        colour: point_colour,
+        far: point_far,
+        ranges,
     }
 }
 
@@ -1182,27 +1209,12 @@ fn half_texture(device: &wgpu::Device, queue: &wgpu::Queue, mips: &[HalfImage]) 
         usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
     });
-    for (level, m) in mips.iter().enumerate() {
-        queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &texture,
-                mip_level: level as u32,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            &m.data,
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(8 * m.width),
-                rows_per_image: Some(m.height),
-            },
-            wgpu::Extent3d {
-                width: m.width,
-                height: m.height,
-                depth_or_array_layers: 1,
-            },
-        );
-    }
+    write_mip_levels(
+        queue,
+        &texture,
+        8,
+        mips.iter().map(|m| (m.width, m.height, m.data.as_slice())),
+    );
     texture
 }
 

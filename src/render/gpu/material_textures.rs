@@ -4,6 +4,7 @@
 //! chain and anisotropy of the renderer's [`TextureFiltering`]. Uploaded once per key and reused; a
 //! texture without a normal or ORM map binds a flat normal and a white ORM texel.
 
+use super::targets::write_mip_levels;
 use crate::render::mip_chain::{mip_chain, TextureFiltering};
 use crate::util::image_file::Rgba8;
 use std::collections::HashMap;
@@ -13,6 +14,8 @@ use std::collections::HashMap;
 pub struct MaterialMaps {
     /// A normal map is bound.
     pub normal: bool,
+    /// An ORM map is bound (its R, the occlusion, applies).
+    pub orm: bool,
     /// The ORM map's G channel replaces the draw's roughness.
     pub roughness: bool,
     /// The ORM map's B channel replaces the draw's metallic.
@@ -20,9 +23,15 @@ pub struct MaterialMaps {
 }
 
 impl MaterialMaps {
-    /// The flags as the shader reads them.
+    /// The flags as the shader reads them: `extra.y` = 1 (normal map) + 2 (ORM map), `extra.z`,
+    /// `extra.w` = 1 where the ORM map's roughness and metallic apply.
     pub fn uniform(&self) -> [f32; 3] {
-        [self.normal, self.roughness, self.metallic].map(|b| if b { 1.0 } else { 0.0 })
+        let maps = (self.normal as u32 + 2 * self.orm as u32) as f32;
+        [
+            maps,
+            self.roughness as u32 as f32,
+            self.metallic as u32 as f32,
+        ]
     }
 }
 
@@ -139,6 +148,7 @@ impl MaterialTextures {
             .map(|(o, _)| upload(device, queue, o, self.filtering, false));
         let maps = MaterialMaps {
             normal: m.normal.is_some(),
+            orm: m.orm.is_some(),
             ..m.orm.map(|(_, f)| f).unwrap_or_default()
         };
         let g = group(
@@ -190,27 +200,12 @@ fn upload(
         usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
     });
-    for (level, m) in mips.iter().enumerate() {
-        queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &texture,
-                mip_level: level as u32,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            &m.data,
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(4 * m.width),
-                rows_per_image: Some(m.height),
-            },
-            wgpu::Extent3d {
-                width: m.width,
-                height: m.height,
-                depth_or_array_layers: 1,
-            },
-        );
-    }
+    write_mip_levels(
+        queue,
+        &texture,
+        4,
+        mips.iter().map(|m| (m.width, m.height, m.data.as_slice())),
+    );
     texture.create_view(&Default::default())
 }
 

@@ -8,6 +8,7 @@
 
 use super::appearance_pass::UniformSlots;
 use super::mesh_cache::GpuMesh;
+use super::targets::{depth_only_pass, layer_view};
 use super::uniforms::{mat, size_of, slots, PointShadowDrawUniform, POINT_LIGHTS, UNIFORM_STRIDE};
 use glam::{DMat4, DVec3, DVec4, Mat4};
 
@@ -179,27 +180,8 @@ impl PointShadows {
         let mut encoder = device.create_command_encoder(&Default::default());
         for (k, _) in lights.iter().take(POINT_LIGHTS).enumerate() {
             for face in 0..6 {
-                let view = self.cubes[k].create_view(&wgpu::TextureViewDescriptor {
-                    dimension: Some(wgpu::TextureViewDimension::D2),
-                    base_array_layer: face as u32,
-                    array_layer_count: Some(1),
-                    ..Default::default()
-                });
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("point shadow face"),
-                    color_attachments: &[],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &view,
-                        depth_ops: Some(wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(1.0),
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                });
+                let view = layer_view(&self.cubes[k], face as u32);
+                let mut pass = depth_only_pass(&mut encoder, "point shadow face", &view);
                 pass.set_pipeline(&self.pipeline);
                 for (i, (_, m)) in casters.iter().enumerate() {
                     let slot = ((k * 6 + face) * casters.len() + i) as u64;
