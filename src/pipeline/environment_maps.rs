@@ -78,18 +78,18 @@ pub fn is_bundled(p: &Path) -> bool {
     p.as_os_str() == BUNDLED
 }
 
-/// The regular files (not symbolic links) of `dir` whose extension is `.exr` or `.hdr`, sorted.
+/// The `.exr` and `.hdr` files of `dir`, sorted (under `serve`, not those that resolve outside it:
+/// [`crate::util::folder_entries`]).
 pub fn map_files(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
-    let mut files = Vec::new();
-    for entry in std::fs::read_dir(dir)? {
-        let entry = entry?;
-        let name = entry.file_name().to_string_lossy().to_lowercase();
-        if entry.file_type()?.is_file() && (name.ends_with(".exr") || name.ends_with(".hdr")) {
-            files.push(entry.path());
-        }
-    }
-    files.sort();
-    Ok(files)
+    let confine = crate::util::read_limits::ReadPolicy::current().confine_references;
+    let (files, _) = crate::util::folder_entries::folder_entries(dir, confine)?;
+    Ok(files
+        .into_iter()
+        .filter(|p| {
+            let name = p.to_string_lossy().to_lowercase();
+            name.ends_with(".exr") || name.ends_with(".hdr")
+        })
+        .collect())
 }
 
 /// Loads the maps `value` names (relative paths from `base`).

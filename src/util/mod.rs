@@ -5,6 +5,7 @@ pub mod atomic;
 pub mod bounded_file;
 pub mod capped_alloc;
 pub mod file_reference;
+pub mod folder_entries;
 pub mod image_file;
 pub mod json_request;
 pub mod npz;

@@ -261,29 +261,16 @@ impl MaterialSetError {
     }
 }
 
-/// The regular files and the subfolders of `folder`, each sorted by name (hidden entries left out).
+/// The regular files and the subfolders of `folder`, each sorted by name (hidden entries left out;
+/// under `serve`, links that resolve outside the folder too: [`crate::util::folder_entries`]).
 fn folder_entries(folder: &Path) -> Result<(Vec<PathBuf>, Vec<PathBuf>), MaterialSetError> {
-    let err = |error| MaterialSetError::ReadFolder {
-        folder: folder.to_path_buf(),
-        error,
-    };
-    let (mut files, mut dirs) = (Vec::new(), Vec::new());
-    for entry in std::fs::read_dir(folder).map_err(err)? {
-        let entry = entry.map_err(err)?;
-        if entry.file_name().to_string_lossy().starts_with('.') {
-            continue;
+    let confine = crate::util::read_limits::ReadPolicy::current().confine_references;
+    crate::util::folder_entries::folder_entries(folder, confine).map_err(|error| {
+        MaterialSetError::ReadFolder {
+            folder: folder.to_path_buf(),
+            error,
         }
-        let path = entry.path();
-        // Follows symbolic links; an entry that vanished or is unreadable is skipped.
-        match std::fs::metadata(&path) {
-            Ok(m) if m.is_dir() => dirs.push(path),
-            Ok(m) if m.is_file() => files.push(path),
-            _ => {}
-        }
-    }
-    files.sort();
-    dirs.sort();
-    Ok((files, dirs))
+    })
 }
 
 /// The recognised maps among `files` (displacement left out).
