@@ -68,8 +68,8 @@ fn render(
         .collect()
 }
 
-#[test]
-fn a_point_lights_cube_map_shadows_the_floor_behind_a_caster_on_every_side() {
+/// A renderer with the floor (6 m square) and the built-in sphere uploaded.
+fn plane_and_sphere() -> GpuRenderer {
     let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
     let (p, t) = plane_mesh(3000.0);
     gpu.upload_mesh(PLANE, &p, &t).unwrap();
@@ -80,6 +80,12 @@ fn a_point_lights_cube_map_shadows_the_floor_behind_a_caster_on_every_side() {
         .unwrap();
     gpu.upload_mesh_attributes(SPHERE, &sphere.normals, None, None, None)
         .unwrap();
+    gpu
+}
+
+#[test]
+fn a_point_lights_cube_map_shadows_the_floor_behind_a_caster_on_every_side() {
+    let mut gpu = plane_and_sphere();
     let light = |at: glam::DVec3| PointLight {
         position: at,
         colour: [1.0; 3],
@@ -129,16 +135,7 @@ fn a_point_lights_cube_map_shadows_the_floor_behind_a_caster_on_every_side() {
 
 #[test]
 fn a_downward_panel_lights_the_floor_below_it_and_nothing_above() {
-    let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
-    let (p, t) = plane_mesh(3000.0);
-    gpu.upload_mesh(PLANE, &p, &t).unwrap();
-    gpu.upload_mesh_attributes(PLANE, &[glam::DVec3::Z; 4], None, None, None)
-        .unwrap();
-    let sphere = Builtin::Sphere.mesh();
-    gpu.upload_mesh(SPHERE, &sphere.positions, &sphere.triangles)
-        .unwrap();
-    gpu.upload_mesh_attributes(SPHERE, &sphere.normals, None, None, None)
-        .unwrap();
+    let mut gpu = plane_and_sphere();
     let panel = |z: f64| PointLight {
         position: glam::DVec3::new(0.0, 0.0, z),
         colour: [1.0; 3],

@@ -96,25 +96,32 @@ impl Camera {
         world_to_camera: &crate::geometry::Pose,
         half: f64,
     ) -> Vec<f32> {
+        self.ray_depth(world_to_camera, |centre, d| {
+            if d.z < 0.0 && centre.z > 0.0 {
+                let t = -centre.z / d.z;
+                let x = centre + t * d;
+                (x.x.abs() <= half && x.y.abs() <= half).then_some(t)
+            } else {
+                None
+            }
+        })
+    }
+
+    /// The camera Z (mm) at which each pixel centre's ray meets a surface, row-major, 0 where it meets
+    /// none: `hit(centre, d)` gives the parameter t of the ray `centre + t d` (world frame; `d` has camera
+    /// z = 1, so t is the hit's camera Z).
+    pub fn ray_depth(
+        &self,
+        world_to_camera: &crate::geometry::Pose,
+        hit: impl Fn(DVec3, DVec3) -> Option<f64>,
+    ) -> Vec<f32> {
         let rt = world_to_camera.r.transpose();
         let centre = -(rt * world_to_camera.t);
         let mut out = Vec::with_capacity(self.width as usize * self.height as usize);
         for j in 0..self.height {
             for i in 0..self.width {
-                // Camera-frame direction with z = 1: the hit's parameter is its Z.
                 let d = rt * self.pixel_centre_ray(i, j);
-                let z = if d.z < 0.0 && centre.z > 0.0 {
-                    let t = -centre.z / d.z;
-                    let x = centre + t * d;
-                    if x.x.abs() <= half && x.y.abs() <= half {
-                        t as f32
-                    } else {
-                        0.0
-                    }
-                } else {
-                    0.0
-                };
-                out.push(z);
+                out.push(hit(centre, d).map_or(0.0, |t| t as f32));
             }
         }
         out

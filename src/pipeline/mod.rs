@@ -166,6 +166,30 @@ impl Inputs {
     }
 }
 
+/// The sample stage's thread: every scene of the `pending` shards, in order, into `tx`, until the
+/// render stage hangs up. A map's lighting (prefiltered map, SH, background mips) is computed the first
+/// time a scene uses it: here, ahead of the GPU thread that uploads it.
+fn sample_scenes(
+    sampler: &SceneSampler,
+    maps: &[Arc<PreparedMap>],
+    pending: &[u64],
+    plan: &crate::pipeline::plan::Plan,
+    tx: std::sync::mpsc::SyncSender<(u64, SceneSample)>,
+) {
+    for &n in pending {
+        for index in plan.shard_scenes(n) {
+            let scene = sampler.sample(index);
+            if let Some(env) = scene.scene.environment {
+                maps[env.index].lighting();
+            }
+            // A closed channel: the render stage stopped (error or cancel).
+            if tx.send((n, scene)).is_err() {
+                return;
+            }
+        }
+    }
+}
+
 /// `VAPO_FAULT_AFTER_IMAGES=k`: abort the process after k images are written (tests of resume).
 fn fault_after_images() -> Result<Option<u64>> {
     const NAME: &str = "VAPO_FAULT_AFTER_IMAGES";
@@ -433,17 +457,9 @@ impl Render<'_> {
         // The sample stage runs ahead on its own thread, at most two scenes in the channel.
         let (scenes_tx, scenes_rx) = std::sync::mpsc::sync_channel::<(u64, SceneSample)>(2);
         let sampler = &sampler;
+        let maps = &inputs.environment_maps;
         let result = std::thread::scope(|threads| {
-            threads.spawn(move || {
-                for &n in pending {
-                    for index in plan.shard_scenes(n) {
-                        // A closed channel: the render stage stopped (error or cancel).
-                        if scenes_tx.send((n, sampler.sample(index))).is_err() {
-                            return;
-                        }
-                    }
-                }
-            });
+            threads.spawn(move || sample_scenes(sampler, maps, pending, plan, scenes_tx));
             let result = produce_consume(
                 workers,
                 2,

@@ -286,26 +286,6 @@ impl EquirectMap {
         }
         out
     }
-
-    /// The mean radiance of the rows whose polar angle lies in `[a, b]` radians (for background colours).
-    pub fn band_mean(&self, a: f64, b: f64) -> [f32; 3] {
-        let mut acc = [0f64; 3];
-        let mut n = 0usize;
-        for y in 0..self.height {
-            let theta = (y as f64 + 0.5) / self.height as f64 * std::f64::consts::PI;
-            if theta < a || theta > b {
-                continue;
-            }
-            for x in 0..self.width {
-                let c = self.rgb[(y * self.width + x) as usize];
-                for k in 0..3 {
-                    acc[k] += c[k] as f64;
-                }
-                n += 1;
-            }
-        }
-        acc.map(|v| (v / n.max(1) as f64) as f32)
-    }
 }
 
 #[cfg(test)]

@@ -149,17 +149,7 @@ impl Room {
         camera: &crate::geometry::Camera,
         world_to_camera: &crate::geometry::Pose,
     ) -> Vec<f32> {
-        let rt = world_to_camera.r.transpose();
-        let eye = -(rt * world_to_camera.t);
-        let mut out = Vec::with_capacity(camera.width as usize * camera.height as usize);
-        for j in 0..camera.height {
-            for i in 0..camera.width {
-                // Camera-frame direction with z = 1: a hit's parameter is its Z.
-                let d = rt * camera.pixel_centre_ray(i, j);
-                out.push(self.exit(eye, d).map_or(0.0, |t| t as f32));
-            }
-        }
-        out
+        camera.ray_depth(world_to_camera, |eye, d| self.exit(eye, d))
     }
 
     /// The parameter at which the ray `eye + t d` (from inside) meets the floor or a wall below the

@@ -11,7 +11,9 @@ use super::material_textures::{MaterialImages, MaterialTextures};
 use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
 use super::point_shadow::PointShadows;
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
-use super::targets::{depth_only_pass, layer_view, reversed_z_depth, texture_2d, write_mip_levels};
+use super::targets::{
+    depth_only_pass, layer_view, mipmapped_texture, reversed_z_depth, texture_2d,
+};
 use super::uniforms::{
     mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, LIGHTS, POINT_LIGHTS,
     UNIFORM_STRIDE,
@@ -1195,27 +1197,17 @@ impl SceneResources {
 
 /// An RGBA16F texture with the mip chain `mips` (level 0 first).
 fn half_texture(device: &wgpu::Device, queue: &wgpu::Queue, mips: &[HalfImage]) -> wgpu::Texture {
-    let texture = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("environment background"),
-        size: wgpu::Extent3d {
-            width: mips[0].width,
-            height: mips[0].height,
-            depth_or_array_layers: 1,
-        },
-        mip_level_count: mips.len() as u32,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba16Float,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
-    write_mip_levels(
+    let levels: Vec<(u32, u32, &[u8])> = mips
+        .iter()
+        .map(|m| (m.width, m.height, m.data.as_slice()))
+        .collect();
+    mipmapped_texture(
+        device,
         queue,
-        &texture,
-        8,
-        mips.iter().map(|m| (m.width, m.height, m.data.as_slice())),
-    );
-    texture
+        "environment background",
+        wgpu::TextureFormat::Rgba16Float,
+        &levels,
+    )
 }
 
 /// The ground plane: a square of half-size `half` mm at z = 0, normal +z.

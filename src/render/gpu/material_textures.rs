@@ -4,7 +4,7 @@
 //! chain and anisotropy of the renderer's [`TextureFiltering`]. Uploaded once per key and reused; a
 //! texture without a normal or ORM map binds a flat normal and a white ORM texel.
 
-use super::targets::write_mip_levels;
+use super::targets::mipmapped_texture;
 use crate::render::mip_chain::{mip_chain, TextureFiltering};
 use crate::util::image_file::Rgba8;
 use std::collections::HashMap;
@@ -182,30 +182,16 @@ fn upload(
     srgb: bool,
 ) -> wgpu::TextureView {
     let mips = mip_chain(img, filtering.mips, srgb);
-    let texture = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("material texture"),
-        size: wgpu::Extent3d {
-            width: img.width,
-            height: img.height,
-            depth_or_array_layers: 1,
-        },
-        mip_level_count: mips.len() as u32,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: if srgb {
-            wgpu::TextureFormat::Rgba8UnormSrgb
-        } else {
-            wgpu::TextureFormat::Rgba8Unorm
-        },
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
-    write_mip_levels(
-        queue,
-        &texture,
-        4,
-        mips.iter().map(|m| (m.width, m.height, m.data.as_slice())),
-    );
+    let format = if srgb {
+        wgpu::TextureFormat::Rgba8UnormSrgb
+    } else {
+        wgpu::TextureFormat::Rgba8Unorm
+    };
+    let levels: Vec<(u32, u32, &[u8])> = mips
+        .iter()
+        .map(|m| (m.width, m.height, m.data.as_slice()))
+        .collect();
+    let texture = mipmapped_texture(device, queue, "material texture", format, &levels);
     texture.create_view(&Default::default())
 }
 

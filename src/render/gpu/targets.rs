@@ -71,17 +71,36 @@ pub fn layer_view(texture: &wgpu::Texture, layer: u32) -> wgpu::TextureView {
     })
 }
 
-/// Writes mip levels `(width, height, bytes)` (level 0 first, `texel` bytes per texel) into `texture`.
-pub fn write_mip_levels<'a>(
+/// A sampled 2D texture of `format` with the mip chain `levels` (`(width, height, bytes)`, level 0
+/// first), uploaded.
+pub fn mipmapped_texture(
+    device: &wgpu::Device,
     queue: &wgpu::Queue,
-    texture: &wgpu::Texture,
-    texel: u32,
-    levels: impl Iterator<Item = (u32, u32, &'a [u8])>,
-) {
-    for (level, (width, height, data)) in levels.enumerate() {
+    label: &str,
+    format: wgpu::TextureFormat,
+    levels: &[(u32, u32, &[u8])],
+) -> wgpu::Texture {
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: levels[0].0,
+            height: levels[0].1,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: levels.len() as u32,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    let texel = format
+        .block_copy_size(None)
+        .expect("an uncompressed colour format");
+    for (level, &(width, height, data)) in levels.iter().enumerate() {
         queue.write_texture(
             wgpu::TexelCopyTextureInfo {
-                texture,
+                texture: &texture,
                 mip_level: level as u32,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
@@ -99,4 +118,5 @@ pub fn write_mip_levels<'a>(
             },
         );
     }
+    texture
 }
