@@ -65,6 +65,65 @@ fn batch_reference(dir: &Path) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
+/// `GET /v1/jobs/{id}/files`: the shared files, each downloaded with its listed sha256 and equal to the
+/// `batch` run's file (`job.json` aside: it records its own run); a Range slice; nothing outside them.
+fn check_job_files(s: &Server, id: &str, reference: &Path, data: &Path) {
+    let list = get(s, &format!("/v1/jobs/{id}/files")).json();
+    let files = list["files"].as_array().unwrap();
+    let paths: Vec<&str> = files.iter().map(|f| f["path"].as_str().unwrap()).collect();
+    for want in [
+        "camera.json",
+        "job.json",
+        "key_to_shard.json",
+        "manifests/shard-000003.json",
+        "models_kp/obj_000001.npz",
+        "models_kp/obj_000003.json",
+    ] {
+        assert!(paths.contains(&want), "{want} not in {paths:?}");
+    }
+    for f in files {
+        let (path, url) = (f["path"].as_str().unwrap(), f["url"].as_str().unwrap());
+        assert_eq!(url, format!("/v1/jobs/{id}/files/{path}"));
+        let r = get(s, url);
+        assert_eq!(r.status, 200, "{path}");
+        assert_eq!(r.body.len() as u64, f["size"].as_u64().unwrap(), "{path}");
+        assert_eq!(
+            format!("{:x}", Sha256::digest(&r.body)),
+            f["sha256"].as_str().unwrap(),
+            "{path}"
+        );
+        if path != "job.json" {
+            assert_eq!(
+                r.body,
+                std::fs::read(reference.join(path)).unwrap(),
+                "{path}"
+            );
+        }
+    }
+    let card = format!("/v1/jobs/{id}/files/models_kp/obj_000001.npz");
+    let whole = get(s, &card).body;
+    let mut h = auth().to_vec();
+    h.push(("Range", "bytes=100-"));
+    let r = request(&s.addr, "GET", &card, &h, b"");
+    assert_eq!((r.status, &r.body[..]), (206, &whole[100..]));
+    // Confined: the database, a chunk of the job, traversal (raw and encoded), another job's id.
+    std::fs::write(data.join("jobs").join(id).join("secret.txt"), b"s").unwrap();
+    for bad in [
+        "../../vapo.sqlite",
+        "..%2F..%2Fvapo.sqlite",
+        "secret.txt",
+        "models_kp/..%2F..%2F..%2Fvapo.sqlite",
+        "%2Fetc%2Fpasswd",
+        "manifests/.shard-000000.json.tmp-1",
+    ] {
+        let r = get(s, &format!("/v1/jobs/{id}/files/{bad}"));
+        assert_eq!(r.status, 404, "{bad}");
+        assert_eq!(r.json()["code"], "not_found", "{bad}");
+    }
+    assert_eq!(get(s, "/v1/jobs/j-none/files").status, 404);
+    assert_eq!(get(s, "/v1/jobs/j-none/files/job.json").status, 404);
+}
+
 #[test]
 fn a_posted_job_downloads_as_the_batch_bytes_and_survives_sigkill() {
     let tmp = tempfile::tempdir().unwrap();
@@ -114,8 +173,10 @@ fn a_posted_job_downloads_as_the_batch_bytes_and_survives_sigkill() {
     assert!(m.contains("vapo_images_rendered_total 7"), "{m}");
     let list = get(&s, "/v1/jobs?limit=10").json();
     assert_eq!(list["jobs"].as_array().unwrap().len(), 1);
+    check_job_files(&s, &id, &tmp.path().join("ref"), &data);
     let doc = get(&s, "/openapi.json").json();
     assert_eq!(doc["openapi"], "3.1.0");
+    assert!(doc["paths"]["/v1/jobs/{id}/files/{path}"]["get"].is_object());
     assert_eq!(
         doc["info"]["x-limits"]["max_images"], 1000,
         "this server's --max-images"

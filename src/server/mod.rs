@@ -60,6 +60,8 @@ pub fn router(state: AppState, body_limit: usize, upload_limit: usize) -> Router
         .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
         .route("/v1/jobs/{id}/shards", get(list_shards))
         .route("/v1/jobs/{id}/shards/{n}", get(download_shard))
+        .route("/v1/jobs/{id}/files", get(list_job_files))
+        .route("/v1/jobs/{id}/files/{*path}", get(download_job_file))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
         .route("/openapi.json", get(openapi_document))
@@ -330,6 +332,7 @@ fn job_view(j: &JobRecord) -> serde_json::Value {
         "links": {
             "self": format!("/v1/jobs/{}", j.id),
             "shards": format!("/v1/jobs/{}/shards", j.id),
+            "files": format!("/v1/jobs/{}/files", j.id),
         },
     })
 }
@@ -596,14 +599,71 @@ async fn download_shard(
         )
     })?;
     let (shard, path) = state.service.shard_file(&id, n)?;
+    let etag = format!("\"{}\"", shard.sha256);
+    stream_file(
+        &path,
+        Some(shard.size),
+        "application/x-tar",
+        Some(&etag),
+        &headers,
+    )
+    .await
+}
+
+/// `GET /v1/jobs/{id}/files`: the job's shared files (`service::job_files`), with sizes and sha256.
+async fn list_job_files(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let service = state.service.clone();
+    let rid = id.clone();
+    let files = blocking(move || service.job_files(&rid)).await?;
+    Ok(Json(serde_json::json!({
+        "files": files.iter().map(|f| serde_json::json!({
+            "path": f.path,
+            "size": f.size,
+            "sha256": f.sha256,
+            "url": format!("/v1/jobs/{id}/files/{}", f.path),
+        })).collect::<Vec<_>>(),
+    })))
+}
+
+/// `GET /v1/jobs/{id}/files/{path}`: one shared file, streamed, with `Range`.
+async fn download_job_file(
+    State(state): State<AppState>,
+    Path((id, rel)): Path<(String, String)>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let (path, _) = state.service.job_file(&id, &rel)?;
+    let content_type = if rel.ends_with(".json") {
+        "application/json"
+    } else {
+        "application/octet-stream"
+    };
+    stream_file(&path, None, content_type, None, &headers).await
+}
+
+/// Streams the file at `path` (`len` bytes, or as long as the opened file is: a job's `job.json` is
+/// replaced when a run ends), or the part a `Range` header asks for (206; 416 when it cannot be
+/// satisfied).
+async fn stream_file(
+    path: &std::path::Path,
+    len: Option<u64>,
+    content_type: &'static str,
+    etag: Option<&str>,
+    headers: &HeaderMap,
+) -> Result<Response, ApiError> {
     let internal = |e: std::io::Error| {
         ApiError::new(
             StatusCode::INTERNAL_SERVER_ERROR,
             format!("{}: {e}", path.display()),
         )
     };
-    let mut file = tokio::fs::File::open(&path).await.map_err(internal)?;
-    let len = shard.size;
+    let mut file = tokio::fs::File::open(path).await.map_err(internal)?;
+    let len = match len {
+        Some(len) => len,
+        None => file.metadata().await.map_err(internal)?.len(),
+    };
     let range = parse_range(
         headers.get(header::RANGE).and_then(|v| v.to_str().ok()),
         len,
@@ -616,7 +676,7 @@ async fn download_shard(
             let mut r = ApiError::field(
                 StatusCode::RANGE_NOT_SATISFIABLE,
                 "Range",
-                format!("the shard has {len} bytes"),
+                format!("the file has {len} bytes"),
             )
             .into_response();
             if let Ok(v) = HeaderValue::from_str(&format!("bytes */{len}")) {
@@ -632,13 +692,10 @@ async fn download_shard(
     let mut r = Response::new(body);
     *r.status_mut() = status;
     let h = r.headers_mut();
-    h.insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static("application/x-tar"),
-    );
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
     h.insert(header::ACCEPT_RANGES, HeaderValue::from_static("bytes"));
     h.insert(header::CONTENT_LENGTH, HeaderValue::from(count));
-    if let Ok(v) = HeaderValue::from_str(&format!("\"{}\"", shard.sha256)) {
+    if let Some(v) = etag.and_then(|e| HeaderValue::from_str(e).ok()) {
         h.insert(header::ETAG, v);
     }
     if status == StatusCode::PARTIAL_CONTENT {

@@ -3,6 +3,7 @@
 //! resumes queued and running jobs after a restart (the shards already complete verify and are skipped, so
 //! the bytes equal an uninterrupted run). The HTTP layer only translates requests into these calls.
 
+pub mod job_files;
 pub mod store;
 
 use crate::dataset::manifest::Manifest;
@@ -736,6 +737,29 @@ impl Service {
             .ok_or_else(|| ServiceError::NotFound(format!("job {id} has no complete shard {n}")))?;
         let path = self.job_dir(id).join(&s.name);
         Ok((s, path))
+    }
+
+    /// The shared files of job `id` ([`job_files`]): what exists now, with sizes and sha256.
+    pub fn job_files(&self, id: &str) -> Result<Vec<job_files::JobFile>, ServiceError> {
+        self.job(id)?;
+        let dir = self.job_dir(id);
+        if !dir.is_dir() {
+            return Ok(Vec::new());
+        }
+        job_files::list(&dir).map_err(|e| internal(format!("{}: {e}", dir.display())))
+    }
+
+    /// The real path and size of the shared file `path` of job `id`; 404 naming `path` for anything
+    /// else.
+    pub fn job_file(&self, id: &str, path: &str) -> Result<(PathBuf, u64), ServiceError> {
+        self.job(id)?;
+        job_files::resolve(&self.job_dir(id), path).map_err(|e| match e {
+            job_files::JobFileError::Io(e) => internal(e.to_string()),
+            other => ServiceError::NotFoundField {
+                field: "path".into(),
+                message: other.to_string(),
+            },
+        })
     }
 
     /// Jobs per state, images rendered and render seconds, for `/metrics`.
