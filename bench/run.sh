@@ -12,6 +12,7 @@
 #   bash bench/run.sh batch      # batch images/s on 1 core vs 2 (taskset), peak RSS 1,000 vs 10,000 images
 #   bash bench/run.sh serve      # the HTTP service under 200 polling clients and 20 submitted jobs
 #   bash bench/run.sh recon      # `report recon` (Chamfer per view + combined) vs trimesh + scipy, per model
+#   bash bench/run.sh pipeline   # CPU ms per labelled image (replayed render outputs) vs PIL + numpy + hashlib
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -196,6 +197,28 @@ EOF
     emit "$("$PY" -c "import json; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth batch (memory)', 'images': s['images'], 'seconds': round(s['seconds'], 1), 'peak_rss_mib': round(s['peak_rss_bytes'] / 2**20, 1)}))")"
     rm -rf "$d"
   done
+fi
+
+if [[ $what == all || $what == pipeline ]]; then
+  # The CPU side of a labelled image (issue 20): the Linemod PBR example with 5 objects per scene, 20
+  # views rendered once and replayed through the encode, label and write stages into real BOP shards
+  # (fsync, tars, manifests) on 1 and 2 threads; then the Python peer on the same dumped buffers with 1
+  # and 2 processes; then the replay's peak RSS at 1,000 and 10,000 images (2 threads).
+  w=$OUT/pipeline
+  rm -rf "$w" "$OUT/pipeline_dump" "$OUT/pipeline_py"
+  images=${PIPELINE_IMAGES:-400}
+  $B bench pipeline --record 20 --images "$images" --threads 1,2 --out "$w" --dump "$OUT/pipeline_dump" 2>/dev/null |
+    while read -r line; do emit "$line"; done
+  for p in 1 2; do
+    rm -rf "$OUT/pipeline_py"
+    emit "$("$PY" bench/peers/pipeline_python.py --dump "$OUT/pipeline_dump" --cards "$w/recorded/models_kp" \
+      --out "$OUT/pipeline_py" --images "$images" --processes $p)"
+  done
+  [[ ${PIPELINE_MEM:-1} == 1 ]] && for n in 1000 ${PIPELINE_BIG:-10000}; do
+    $B bench pipeline --record 20 --images "$n" --threads 2 --out "$w" 2>/dev/null | tail -1 |
+      while read -r line; do emit "$line"; done
+  done
+  rm -rf "$w" "$OUT/pipeline_py"
 fi
 
 if [[ $what == all || $what == recon ]]; then

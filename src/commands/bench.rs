@@ -346,6 +346,9 @@ pub enum BenchCommand {
     },
     /// Texture filtering on a ground plane at grazing angles against a supersampled reference (issue 18).
     Filtering(crate::commands::bench_filtering::FilteringArgs),
+    /// The CPU side of a labelled image: a job's render outputs recorded once, then replayed through
+    /// the real encode, label and write stages on N threads into real shards (issue 20).
+    Pipeline(crate::commands::bench_pipeline::PipelineArgs),
 }
 
 /// Runs a benchmark.
@@ -367,5 +370,6 @@ pub fn run(command: BenchCommand) -> Result<()> {
         } => bench_raycast(mesh.as_deref(), rays, repeat, portable, &out),
         BenchCommand::Prepare { mesh, n, k, c } => bench_prepare(mesh.as_deref(), &n, k, c),
         BenchCommand::Filtering(a) => crate::commands::bench_filtering::run(a),
+        BenchCommand::Pipeline(a) => crate::commands::bench_pipeline::run(a),
     }
 }

@@ -5,6 +5,7 @@ pub mod args;
 pub mod assets;
 pub mod bench;
 pub mod bench_filtering;
+pub mod bench_pipeline;
 pub mod check_input;
 pub mod demo;
 pub mod error;

@@ -55,6 +55,21 @@ pub fn read_depth_png(path: &Path, depth_scale: f64) -> Result<DepthImage, Depth
     })
 }
 
+/// `round(q)` (halves away from zero) when it lies in [0, 65535], else `None` (NaN included). The
+/// same value as `f64::round` without its library call: the integer part by truncation (exact below
+/// 2^53), plus one when the fraction, also exact, is at least a half.
+#[inline]
+pub fn depth_units(q: f64) -> Option<u16> {
+    if (0.0..65535.5).contains(&q) {
+        let t = q as u32;
+        Some((t + (q - t as f64 >= 0.5) as u32) as u16)
+    } else if q > -0.5 && q < 0.0 {
+        Some(0) // rounds to -0
+    } else {
+        None
+    }
+}
+
 /// Encodes `round(Z / depth_scale)` as a 16-bit grey PNG; values that do not fit are written 0 and
 /// counted (the second value).
 pub fn encode_depth_png(
@@ -63,17 +78,17 @@ pub fn encode_depth_png(
     z_mm: &[f32],
     depth_scale: f64,
 ) -> (Vec<u8>, usize) {
-    let mut data = Vec::with_capacity(z_mm.len() * 2);
+    let mut data = vec![0u8; z_mm.len() * 2];
     let mut overflow = 0;
-    for &z in z_mm {
-        let q = (z as f64 / depth_scale).round();
-        let v = if (0.0..=65535.0).contains(&q) {
-            q as u16
-        } else {
-            overflow += 1;
-            0
+    for (&z, out) in z_mm.iter().zip(data.chunks_exact_mut(2)) {
+        let v = match depth_units(z as f64 / depth_scale) {
+            Some(v) => v,
+            None => {
+                overflow += 1;
+                0
+            }
         };
-        data.extend_from_slice(&v.to_be_bytes());
+        out.copy_from_slice(&v.to_be_bytes());
     }
     let out = crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data);
     (out, overflow)
@@ -82,6 +97,45 @@ pub fn encode_depth_png(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn depth_units_round_as_f64_round_does() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let reference = |q: f64| {
+            let r = q.round();
+            (0.0..=65535.0).contains(&r).then_some(r as u16)
+        };
+        let mut edges = vec![
+            f64::NAN,
+            f64::INFINITY,
+            -f64::INFINITY,
+            -0.0,
+            0.0,
+            65535.5,
+            65536.0,
+        ];
+        for k in [0.0, 1.0, 2.0, 65534.0, 65535.0] {
+            for d in [
+                -0.5,
+                0.5,
+                0.49999999999999994,
+                -0.49999999999999994,
+                0.5000000000000001,
+            ] {
+                edges.push(k + d);
+            }
+            edges.push(f64::from_bits((k + 0.5).to_bits() - 1));
+            edges.push(f64::from_bits((k + 0.5).to_bits() + 1));
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let random = (0..200_000).map(|_| {
+            let z = (rng.next_u32() as f64 / u32::MAX as f64) * 7000.0 - 5.0;
+            (z as f32) as f64 / 0.1
+        });
+        for q in edges.into_iter().chain(random) {
+            assert_eq!(depth_units(q), reference(q), "{q:?}");
+        }
+    }
 
     #[test]
     fn depth_round_trip_and_overflow() {

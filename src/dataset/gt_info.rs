@@ -52,11 +52,22 @@ pub fn gt_info(
             y1 = y1.max(y);
         }
     }
+    let bbox_visib = (px_count_visib > 0).then_some([x0, y0, x1 - x0, y1 - y0]);
+    gt_info_from_counts(whole, px_count_valid, px_count_visib, bbox_visib)
+}
+
+/// The entry from its counts: `px_count_valid`, `px_count_visib` and the visible mask's box
+/// `[x, y, w, h]` (`None` when nothing is visible).
+pub fn gt_info_from_counts(
+    whole: WholeSilhouette,
+    px_count_valid: u64,
+    px_count_visib: u64,
+    bbox_visib: Option<[i64; 4]>,
+) -> GtInfo {
     let none = [-1; 4];
-    let (bbox_obj, bbox_visib) = if px_count_visib > 0 {
-        (whole.bbox.unwrap_or(none), [x0, y0, x1 - x0, y1 - y0])
-    } else {
-        (none, none)
+    let (bbox_obj, bbox_visib) = match bbox_visib {
+        Some(b) if px_count_visib > 0 => (whole.bbox.unwrap_or(none), b),
+        _ => (none, none),
     };
     GtInfo {
         bbox_obj,

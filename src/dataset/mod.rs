@@ -9,6 +9,7 @@ pub mod kp_files;
 pub mod manifest;
 pub mod mask_png;
 pub mod recon_view;
+pub mod rgb_jpeg;
 pub mod rle;
 pub mod shard_writer;
 pub mod shards;

@@ -16,6 +16,7 @@ use crate::dataset::recon_view::ReconViewEntry;
 use crate::dataset::rle::{encode_rle, Rle};
 use crate::dataset::shards::{chunk_dir, key_to_shard_json, manifest_path, sample_key, Layout};
 use crate::util::atomic::{remove_path, sync_dir, temp_path, write_atomic};
+use crate::util::stage_clock::{exclude, thread_cpu_nanos, time, Stage};
 use crate::util::tar::write_tar;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -224,14 +225,17 @@ impl ShardWriter {
     /// Writes one image's members into the shard's temporary folder (any thread, any order). Returns
     /// whether the shard now holds all its images (then [`ShardWriter::finish`] it).
     pub fn write_image(&self, r: &ImageRecord) -> Result<bool, ShardError> {
-        let members = match self.folder.layout {
+        let members = time(Stage::MaskEncode, || match self.folder.layout {
             Layout::Bop => bop_members(r),
             Layout::Webdataset => webdataset_members(self.shard, r),
-        };
-        for (name, bytes) in &members {
-            let p = self.tmp.join(name);
-            at(std::fs::write(&p, bytes), "writing", &p)?;
-        }
+        });
+        time(Stage::WriteFiles, || {
+            for (name, bytes) in &members {
+                let p = self.tmp.join(name);
+                at(std::fs::write(&p, bytes), "writing", &p)?;
+            }
+            Ok::<(), ShardError>(())
+        })?;
         let mut s = self.state.lock().unwrap_or_else(|p| p.into_inner());
         let im = r.im_id;
         s.gt.insert(im, r.gt.clone());
@@ -248,7 +252,7 @@ impl ShardWriter {
     /// Turns the finished temporary folder into the shard's final files and writes its manifest (last).
     /// On failure the temporaries go; the shard then has no manifest and is rendered again next run.
     pub fn finish(&self, base: &ManifestBase) -> Result<Manifest, ShardError> {
-        let r = self.finish_files(base);
+        let r = time(Stage::ShardFinish, || self.finish_files(base));
         if r.is_err() {
             self.abandon();
             let tar = self
@@ -293,10 +297,13 @@ impl ShardWriter {
             }
         }
         listed.push(tar_rel.clone());
+        let hashing = thread_cpu_nanos();
         let files = listed
             .iter()
             .map(|r| at(file_entry(out, r), "hashing", &out.join(r)))
             .collect::<Result<Vec<_>, _>>()?;
+        // Hashing is its own stage: taken out of the finish stage's time again.
+        exclude(Stage::ShardFinish, Stage::Sha256, hashing);
         let manifest = Manifest {
             shard: n,
             layout: self.folder.layout.name().to_string(),

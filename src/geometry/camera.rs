@@ -90,13 +90,14 @@ impl Camera {
     /// The camera Z (mm) of the ground plane z = 0 of the world (a square of half-size `half` mm around the
     /// origin) through every pixel centre, row-major, 0 where the ray misses it; `world_to_camera` is the
     /// camera's pose. (Exact ray-plane intersections; the renderer's plane rasterised gives the same
-    /// values to f32 precision.)
+    /// values to f32 precision.) Only pixels `p` with `want(p)` are computed; the others are 0.
     pub fn ground_plane_depth(
         &self,
         world_to_camera: &crate::geometry::Pose,
         half: f64,
+        want: impl Fn(usize) -> bool,
     ) -> Vec<f32> {
-        self.ray_depth(world_to_camera, |centre, d| {
+        self.ray_depth(world_to_camera, want, |centre, d| {
             if d.z < 0.0 && centre.z > 0.0 {
                 let t = -centre.z / d.z;
                 let x = centre + t * d;
@@ -108,20 +109,30 @@ impl Camera {
     }
 
     /// The camera Z (mm) at which each pixel centre's ray meets a surface, row-major, 0 where it meets
-    /// none: `hit(centre, d)` gives the parameter t of the ray `centre + t d` (world frame; `d` has camera
-    /// z = 1, so t is the hit's camera Z).
+    /// none or where `want(p)` is false: `hit(centre, d)` gives the parameter t of the ray `centre + t d`
+    /// (world frame; `d` has camera z = 1, so t is the hit's camera Z).
     pub fn ray_depth(
         &self,
         world_to_camera: &crate::geometry::Pose,
+        want: impl Fn(usize) -> bool,
         hit: impl Fn(DVec3, DVec3) -> Option<f64>,
     ) -> Vec<f32> {
         let rt = world_to_camera.r.transpose();
         let centre = -(rt * world_to_camera.t);
-        let mut out = Vec::with_capacity(self.width as usize * self.height as usize);
-        for j in 0..self.height {
-            for i in 0..self.width {
-                let d = rt * self.pixel_centre_ray(i, j);
-                out.push(hit(centre, d).map_or(0.0, |t| t as f32));
+        let (w, h) = (self.width as usize, self.height as usize);
+        // The rays' camera x depends on the column only and y on the row only: each computed once,
+        // with the same arithmetic as `pixel_centre_ray`.
+        let xs: Vec<f64> = (0..self.width)
+            .map(|i| (i as f64 + 0.5 - self.cx) / self.fx)
+            .collect();
+        let mut out = vec![0.0f32; w * h];
+        for (j, row) in out.chunks_exact_mut(w).enumerate() {
+            let y = (j as f64 + 0.5 - self.cy) / self.fy;
+            for (i, o) in row.iter_mut().enumerate() {
+                if want(j * w + i) {
+                    let d = rt * DVec3::new(xs[i], y, 1.0);
+                    *o = hit(centre, d).map_or(0.0, |t| t as f32);
+                }
             }
         }
         out

@@ -4,7 +4,7 @@
 //! `mask_visib` is exclusive, from the id buffer, for rendered scenes; with a real depth image it follows
 //! bop_toolkit's `bop19` rule on distance images instead (and may then overlap, as BOP's masks do).
 
-use crate::dataset::gt_info::{gt_info, GtInfo, WholeSilhouette};
+use crate::dataset::gt_info::{gt_info, gt_info_from_counts, GtInfo, WholeSilhouette};
 use crate::dataset::visib_bop19::{distance_image, visible_bop19};
 use crate::geometry::Camera;
 use crate::render::frame::GeometryFrame;
@@ -41,6 +41,34 @@ pub enum FrameGtError {
     NoInstanceDepth,
 }
 
+/// The id-buffer rule for every instance at once: one pass over the id buffer for the visible masks,
+/// counts and boxes; `px_count_valid` from the silhouette's set pixels only.
+fn id_buffer_gt(frame: &GeometryFrame, valid: &(dyn Fn(usize) -> bool + Sync)) -> FrameGt {
+    let visible = frame.visible_masks(frame.masks.len());
+    let gt_info = frame
+        .masks
+        .iter()
+        .enumerate()
+        .map(|(k, mask)| {
+            let full = frame.full[k];
+            gt_info_from_counts(
+                WholeSilhouette {
+                    px_count: full.px_count,
+                    bbox: full.bbox.map(|b| b.bop()),
+                },
+                mask.ones().filter(|&p| valid(p)).count() as u64,
+                visible.counts[k],
+                visible.boxes[k].map(|b| b.bop()),
+            )
+        })
+        .collect();
+    FrameGt {
+        masks: frame.masks.iter().map(|m| m.to_bytes()).collect(),
+        masks_visib: visible.masks,
+        gt_info,
+    }
+}
+
 /// Computes the frame's ground truth. `valid(p)` says whether pixel p has a valid depth (`px_count_valid`):
 /// a measured depth > 0 for real data; the written depth > 0 for rendered data.
 pub fn frame_gt(
@@ -64,6 +92,9 @@ pub fn frame_gt(
             Some(distance_image(camera, depth_mm))
         }
     };
+    if dist_test.is_none() {
+        return Ok(id_buffer_gt(frame, valid));
+    }
     let mut out = FrameGt {
         masks: Vec::with_capacity(frame.masks.len()),
         masks_visib: Vec::with_capacity(frame.masks.len()),

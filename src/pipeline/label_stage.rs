@@ -5,8 +5,9 @@
 //! feed it a frame made on the CPU.
 
 use crate::dataset::depth_exr::encode_depth_exr;
-use crate::dataset::depth_png::encode_depth_png;
+use crate::dataset::depth_png::{depth_units, encode_depth_png};
 use crate::dataset::kp_files::{image_kp_npz, KpInfo};
+use crate::dataset::rgb_jpeg::encode_rgb_jpeg;
 use crate::dataset::shard_writer::{EncodedImage, ImageRecord};
 use crate::geometry::Camera;
 use crate::labels::instance::{label_instance_with, KeypointSet, VisibilitySources};
@@ -17,6 +18,25 @@ use crate::pipeline::frame_gt::{frame_gt, VisibilityRule};
 use crate::pipeline::gpu_scene::PLANE_HALF_MM;
 use crate::pipeline::render_stage::RenderedView;
 use crate::pipeline::spec::{DepthFormat, JobSpec, RgbFormat};
+use crate::util::stage_clock::{add, thread_cpu_nanos, time, Stage};
+
+/// The view's depth with the ground plane's or the room's depth where no object was drawn (the
+/// rasteriser draws only objects into the depth target).
+pub fn fill_background_depth(camera: &Camera, v: &mut RenderedView) {
+    if let Some(view) = &v.plane_view {
+        let ids = &v.frame.ids;
+        let background = |p: usize| ids[p] == 0;
+        let plane = match &v.room {
+            Some(room) => room.depth(camera, view, background),
+            None => camera.ground_plane_depth(view, PLANE_HALF_MM, background),
+        };
+        for ((d, &id), p) in v.frame.depth.iter_mut().zip(&v.frame.ids).zip(plane) {
+            if id == 0 {
+                *d = p;
+            }
+        }
+    }
+}
 
 /// How images are encoded and labelled.
 pub struct LabelStage<'a> {
@@ -57,20 +77,14 @@ impl<'a> LabelStage<'a> {
 
     /// Encodes and labels one view.
     pub fn run(&self, mut v: RenderedView) -> Result<(ImageRecord, ImageCounts)> {
-        if let Some(view) = &v.plane_view {
-            let plane = match &v.room {
-                Some(room) => room.depth(&self.camera, view),
-                None => self.camera.ground_plane_depth(view, PLANE_HALF_MM),
-            };
-            for ((d, &id), p) in v.frame.depth.iter_mut().zip(&v.frame.ids).zip(plane) {
-                if id == 0 {
-                    *d = p;
-                }
-            }
+        if v.plane_view.is_some() {
+            time(Stage::BackgroundDepth, || {
+                fill_background_depth(&self.camera, &mut v)
+            });
         }
         let (w, h) = (self.camera.width, self.camera.height);
-        let rgb = self.encode_rgb(&v.rgb)?;
-        let (depth, overflow) = match self.depth {
+        let rgb = time(Stage::RgbEncode, || self.encode_rgb(&v.rgb))?;
+        let (depth, overflow) = time(Stage::DepthEncode, || match self.depth {
             DepthFormat::Png => {
                 let (bytes, over) = encode_depth_png(w, h, &v.frame.depth, self.depth_scale);
                 (EncodedImage { bytes, ext: "png" }, over as u64)
@@ -82,15 +96,18 @@ impl<'a> LabelStage<'a> {
                 },
                 0,
             ),
-        };
+        });
         // Targets only: the frame's first instances (distractors and the plane occlude them).
-        let written_depth = self.written_depth(&v.frame.depth);
-        let mut frame = v.frame;
-        frame.masks.truncate(v.gt.len());
-        frame.full.truncate(v.gt.len());
-        let g = frame_gt(&frame, &self.camera, VisibilityRule::IdBuffer, &|p| {
-            written_depth[p]
+        let g = time(Stage::MasksGtInfo, || {
+            let frame = &mut v.frame;
+            frame.masks.truncate(v.gt.len());
+            frame.full.truncate(v.gt.len());
+            let depth = &frame.depth;
+            frame_gt(frame, &self.camera, VisibilityRule::IdBuffer, &|p| {
+                self.depth_written_valid(depth[p])
+            })
         })?;
+        let labels_started = thread_cpu_nanos();
         let mut labels = Vec::with_capacity(v.gt.len());
         let mut kp_info = Vec::with_capacity(v.gt.len());
         let mut fallbacks = 0;
@@ -114,15 +131,19 @@ impl<'a> LabelStage<'a> {
             kp_info.push(KpInfo::new(k, gt.obj_id, &l));
             labels.push(l);
         }
+        add(Stage::Labels, labels_started);
         let refs: Vec<_> = labels.iter().collect();
         let gt_ids: Vec<i32> = (0..labels.len() as i32).collect();
+        let kp_npz = time(Stage::KpNpz, || {
+            image_kp_npz(&refs, &gt_ids, self.keypoints)
+        });
         let record = ImageRecord {
             im_id: v.im_id,
             width: w,
             height: h,
             rgb,
             depth,
-            kp_npz: image_kp_npz(&refs, &gt_ids, self.keypoints),
+            kp_npz,
             masks: g.masks,
             masks_visib: g.masks_visib,
             gt: v.gt,
@@ -138,18 +159,12 @@ impl<'a> LabelStage<'a> {
         Ok((record, counts))
     }
 
-    /// Whether each pixel's depth is valid as written (`px_count_valid`): in the PNG's range, or > 0.
-    fn written_depth(&self, depth: &[f32]) -> Vec<bool> {
-        depth
-            .iter()
-            .map(|&z| {
-                let q = (z as f64 / self.depth_scale).round();
-                match self.depth {
-                    DepthFormat::Png => q > 0.0 && q <= 65535.0,
-                    DepthFormat::Exr => z > 0.0,
-                }
-            })
-            .collect()
+    /// Whether a depth is valid as written (`px_count_valid`): in the PNG's range and not 0, or > 0.
+    fn depth_written_valid(&self, z: f32) -> bool {
+        match self.depth {
+            DepthFormat::Png => depth_units(z as f64 / self.depth_scale).is_some_and(|q| q > 0),
+            DepthFormat::Exr => z > 0.0,
+        }
     }
 
     fn encode_rgb(&self, rgb: &[u8]) -> Result<EncodedImage> {
@@ -166,13 +181,12 @@ impl<'a> LabelStage<'a> {
                 ext: "png",
             }),
             RgbFormat::Jpg => {
-                let mut bytes = Vec::new();
-                let enc = jpeg_encoder::Encoder::new(&mut bytes, self.jpeg_quality);
-                enc.encode(rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
-                    .map_err(|e| PipelineError::Encode {
+                let bytes = encode_rgb_jpeg(w, h, rgb, self.jpeg_quality).map_err(|e| {
+                    PipelineError::Encode {
                         format: "JPEG",
                         message: e.to_string(),
-                    })?;
+                    }
+                })?;
                 Ok(EncodedImage { bytes, ext: "jpg" })
             }
         }

@@ -29,17 +29,19 @@ pub mod plan;
 pub mod progress;
 pub mod recon;
 pub mod render_stage;
+pub mod replay;
 pub mod sample_stage;
 pub mod spec;
 pub mod valid_spec;
 pub mod visibility_report;
+pub mod write_stage;
 
 pub use crate::dataset::shard_writer::SPLIT;
 pub use error::PipelineError;
 pub use valid_spec::ValidSpec;
 
 use crate::dataset::manifest::{InputFile, Manifest};
-use crate::dataset::shard_writer::{ManifestBase, OutputFolder, ShardWriter};
+use crate::dataset::shard_writer::{ManifestBase, OutputFolder};
 use crate::dataset::shards::manifest_path;
 use crate::objects::model_info::models_info_json;
 use crate::pipeline::cards::prepare_cards;
@@ -48,18 +50,19 @@ use crate::pipeline::error::Result;
 use crate::pipeline::gpu_scene::{GpuScene, SceneDraws};
 use crate::pipeline::label_stage::{ImageCounts, LabelStage};
 use crate::pipeline::objects::{background_files, inputs_sha256, resolve_objects, JobObject};
-use crate::pipeline::overlap::produce_consume;
+use crate::pipeline::overlap::{produce_consume_timed, QueueWaits};
 use crate::pipeline::progress::Progress;
 use crate::pipeline::render_stage::{RenderStage, RenderedView};
 use crate::pipeline::sample_stage::{SceneSample, SceneSampler};
+use crate::pipeline::write_stage::WriteStage;
 use crate::render::gpu::{AdapterReport, GpuRenderer};
 use crate::render::material_set::{list_material_sets, MaterialSetFiles};
 use crate::util::atomic::write_atomic;
 use crate::util::peak_memory::peak_rss_bytes;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// What a `render`/`batch` run did.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -79,6 +82,10 @@ pub struct RenderSummary {
     pub fallbacks: u64,
     /// Peak resident memory of the process (Linux).
     pub peak_rss_bytes: Option<u64>,
+    /// Seconds the GPU thread waited on a full queue (the CPU stages are the limit) and the CPU
+    /// workers, summed, waited on an empty one (rendering is).
+    pub gpu_blocked_seconds: f64,
+    pub workers_idle_seconds: f64,
 }
 
 /// Which shards a run renders, and the service's hooks.
@@ -96,6 +103,9 @@ pub struct RunOptions<'a> {
     pub on_shard_cleared: Option<&'a (dyn Fn(u64) + Sync)>,
     /// The service's store of uploaded objects (`ObjectEntry::Uploaded`).
     pub uploads: Option<PathBuf>,
+    /// Called on the GPU thread with every rendered view before it is labelled (`bench pipeline`
+    /// records them).
+    pub on_view: Option<&'a (dyn Fn(&RenderedView) + Sync)>,
 }
 
 /// Everything a job reads, loaded.
@@ -377,6 +387,8 @@ pub fn run_valid_job(
         render_seconds: counts.seconds,
         fallbacks: counts.image.fallbacks,
         peak_rss_bytes: peak_rss_bytes(),
+        gpu_blocked_seconds: counts.waits.producer_blocked_seconds(),
+        workers_idle_seconds: counts.waits.consumers_idle_seconds(),
     };
     write_job_json(out, job, &manifest_base, Some(&summary))?;
     Ok(summary)
@@ -399,6 +411,7 @@ struct RenderCounts {
     instances: u64,
     image: ImageCounts,
     seconds: f64,
+    waits: QueueWaits,
 }
 
 impl Render<'_> {
@@ -446,11 +459,15 @@ impl Render<'_> {
             targets: &inputs.targets,
             distractors: &inputs.distractors,
         };
-        let labels = LabelStage::new(job.spec(), *job.camera(), cards);
-        let writers: Mutex<BTreeMap<u64, Arc<ShardWriter>>> = Mutex::new(BTreeMap::new());
+        let write = WriteStage::new(
+            LabelStage::new(job.spec(), *job.camera(), cards),
+            self.folder,
+            plan,
+            self.manifest_base,
+            self.opts.on_shard,
+        );
         let progress = Progress::new(images, self.opts.progress);
-        let overflow = AtomicU64::new(0);
-        let fallbacks = AtomicU64::new(0);
+        let waits = QueueWaits::default();
         let (mut scenes, mut instances) = (0u64, 0u64);
         let start = std::time::Instant::now();
         let workers = rayon::current_num_threads().max(1);
@@ -460,20 +477,17 @@ impl Render<'_> {
         let maps = &inputs.environment_maps;
         let result = std::thread::scope(|threads| {
             threads.spawn(move || sample_scenes(sampler, maps, pending, plan, scenes_tx));
-            let result = produce_consume(
+            let result = produce_consume_timed(
                 workers,
                 2,
+                &waits,
                 |send| {
                     // Owned here, so the sample stage sees the channel close when this stage returns.
                     let scenes_rx = scenes_rx;
                     let mut shard = None;
                     for (n, s) in scenes_rx {
                         if shard != Some(n) {
-                            let writer = self.folder.begin(n, plan.shard_images(n))?;
-                            writers
-                                .lock()
-                                .unwrap_or_else(|p| p.into_inner())
-                                .insert(n, Arc::new(writer));
+                            write.begin(n)?;
                             shard = Some(n);
                         }
                         scenes += 1;
@@ -490,6 +504,9 @@ impl Render<'_> {
                             let im_id = (g - n * plan.shard_size) as u32;
                             let view = stage.render_view(&mut gpu, &s, &draws, v, (n, im_id))?;
                             instances += view.gt.len() as u64;
+                            if let Some(f) = self.opts.on_view {
+                                f(&view);
+                            }
                             if !send(view) {
                                 return Ok(());
                             }
@@ -498,24 +515,9 @@ impl Render<'_> {
                     Ok(())
                 },
                 |view: RenderedView| {
-                    let shard = view.shard;
-                    let (record, counts) = labels.run(view)?;
-                    overflow.fetch_add(counts.depth_overflow, Ordering::Relaxed);
-                    fallbacks.fetch_add(counts.fallbacks, Ordering::Relaxed);
-                    let writer = writers.lock().unwrap_or_else(|p| p.into_inner())[&shard].clone();
-                    let complete = writer.write_image(&record)?;
+                    write.consume(view)?;
                     progress.inc();
                     self.fault_hook(&progress);
-                    if complete {
-                        writers
-                            .lock()
-                            .unwrap_or_else(|p| p.into_inner())
-                            .remove(&shard);
-                        let m = writer.finish(self.manifest_base)?;
-                        if let Some(f) = self.opts.on_shard {
-                            f(&m);
-                        }
-                    }
                     Ok(())
                 },
             );
@@ -523,21 +525,16 @@ impl Render<'_> {
             result
         });
         if let Err(e) = result {
-            // Nothing of an unfinished shard may stay behind looking complete: its temporaries go.
-            for w in writers.lock().unwrap_or_else(|p| p.into_inner()).values() {
-                w.abandon();
-            }
+            write.abandon_unfinished();
             return Err(e);
         }
         Ok(RenderCounts {
             images,
             scenes,
             instances,
-            image: ImageCounts {
-                depth_overflow: overflow.load(Ordering::Relaxed),
-                fallbacks: fallbacks.load(Ordering::Relaxed),
-            },
+            image: write.counts(),
             seconds: start.elapsed().as_secs_f64(),
+            waits,
         })
     }
 

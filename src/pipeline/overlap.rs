@@ -1,7 +1,38 @@
 //! Rendering overlapped with encoding: the producer (the GPU thread) hands items to a pool of consumer
 //! threads through a bounded queue, so at most a few rendered frames wait in memory.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Mutex};
+use std::time::Instant;
+
+/// How long each side of a [`produce_consume_timed`] queue waited on the other: the producer blocked
+/// on a full queue (the consumers are the limit), the consumers idle on an empty one (the producer is).
+#[derive(Debug, Default)]
+pub struct QueueWaits {
+    pub producer_blocked_nanos: AtomicU64,
+    pub consumers_idle_nanos: AtomicU64,
+}
+
+impl QueueWaits {
+    pub fn producer_blocked_seconds(&self) -> f64 {
+        self.producer_blocked_nanos.load(Ordering::Relaxed) as f64 / 1e9
+    }
+
+    /// Summed over the consumer threads.
+    pub fn consumers_idle_seconds(&self) -> f64 {
+        self.consumers_idle_nanos.load(Ordering::Relaxed) as f64 / 1e9
+    }
+}
+
+impl Clone for QueueWaits {
+    fn clone(&self) -> QueueWaits {
+        let copy = |a: &AtomicU64| AtomicU64::new(a.load(Ordering::Relaxed));
+        QueueWaits {
+            producer_blocked_nanos: copy(&self.producer_blocked_nanos),
+            consumers_idle_nanos: copy(&self.consumers_idle_nanos),
+        }
+    }
+}
 
 /// Runs `produce` on this thread and `consume` on `workers` threads, with at most `depth` items queued.
 /// `produce` gets a `send` that returns false once a consumer has failed (the producer should stop).
@@ -12,21 +43,46 @@ pub fn produce_consume<T: Send, E: Send>(
     produce: impl FnOnce(&mut dyn FnMut(T) -> bool) -> Result<(), E>,
     consume: impl Fn(T) -> Result<(), E> + Sync,
 ) -> Result<(), E> {
+    produce_consume_timed(workers, depth, &QueueWaits::default(), produce, consume)
+}
+
+/// [`produce_consume`], adding each side's waiting time to `waits`.
+pub fn produce_consume_timed<T: Send, E: Send>(
+    workers: usize,
+    depth: usize,
+    waits: &QueueWaits,
+    produce: impl FnOnce(&mut dyn FnMut(T) -> bool) -> Result<(), E>,
+    consume: impl Fn(T) -> Result<(), E> + Sync,
+) -> Result<(), E> {
     let (tx, rx) = mpsc::sync_channel::<T>(depth);
     let rx = Mutex::new(rx);
     let failure: Mutex<Option<E>> = Mutex::new(None);
+    let nanos = |t0: Instant| t0.elapsed().as_nanos() as u64;
     let produced = std::thread::scope(|s| {
         for _ in 0..workers.max(1) {
             s.spawn(|| loop {
+                let t0 = Instant::now();
                 let item = rx.lock().expect("not poisoned").recv();
+                waits
+                    .consumers_idle_nanos
+                    .fetch_add(nanos(t0), Ordering::Relaxed);
                 let Ok(item) = item else { break };
                 if let Err(e) = consume(item) {
                     failure.lock().expect("not poisoned").get_or_insert(e);
                 }
             });
         }
-        let mut send =
-            |item: T| failure.lock().expect("not poisoned").is_none() && tx.send(item).is_ok();
+        let mut send = |item: T| {
+            if failure.lock().expect("not poisoned").is_some() {
+                return false;
+            }
+            let t0 = Instant::now();
+            let sent = tx.send(item).is_ok();
+            waits
+                .producer_blocked_nanos
+                .fetch_add(nanos(t0), Ordering::Relaxed);
+            sent
+        };
         let r = produce(&mut send);
         drop(tx);
         r

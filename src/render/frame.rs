@@ -105,15 +105,25 @@ impl BitMask {
     /// One byte per pixel, 255 where set (the BOP mask PNG values).
     pub fn to_bytes(&self) -> Vec<u8> {
         let n = self.width as usize * self.height as usize;
-        (0..n)
-            .map(|p| {
-                if self.words[p / 32] >> (p % 32) & 1 == 1 {
-                    255
-                } else {
-                    0
-                }
+        let mut out = vec![0u8; n];
+        for p in self.ones() {
+            out[p] = 255;
+        }
+        out
+    }
+
+    /// The set pixels' row-major indices, in order (words without a set bit are skipped whole).
+    pub fn ones(&self) -> impl Iterator<Item = usize> + '_ {
+        self.words.iter().enumerate().flat_map(|(k, &word)| {
+            let mut bits = word;
+            std::iter::from_fn(move || {
+                (bits != 0).then(|| {
+                    let p = k * 32 + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    p
+                })
             })
-            .collect()
+        })
     }
 
     /// The bounding box of the set pixels, shifted by `(ox, oy)` (the mask's origin in image pixels).
@@ -159,6 +169,17 @@ pub struct GeometryFrame {
     pub instance_depth: Option<Vec<Vec<f32>>>,
 }
 
+/// The exclusive visible masks of a frame's first instances, from one pass over the id buffer.
+#[derive(Debug, Clone)]
+pub struct VisibleMasks {
+    /// 0/255 per pixel, one per instance.
+    pub masks: Vec<Vec<u8>>,
+    /// Set pixels per instance.
+    pub counts: Vec<u64>,
+    /// Bounding box of the set pixels per instance.
+    pub boxes: Vec<Option<PixelBox>>,
+}
+
 impl GeometryFrame {
     /// The exclusive visible mask of instance `k` (0/255 per pixel): pixels where it is the nearest surface.
     pub fn visible_mask(&self, k: usize) -> Vec<u8> {
@@ -167,6 +188,31 @@ impl GeometryFrame {
             .iter()
             .map(|&v| if v == id { 255 } else { 0 })
             .collect()
+    }
+
+    /// [`GeometryFrame::visible_mask`] of instances `0..n` with their pixel counts and boxes, in one
+    /// pass over the id buffer.
+    pub fn visible_masks(&self, n: usize) -> VisibleMasks {
+        let w = self.width as usize;
+        let mut masks: Vec<Vec<u8>> = (0..n).map(|_| vec![0u8; self.ids.len()]).collect();
+        let mut counts = vec![0u64; n];
+        let mut boxes: Vec<Option<PixelBox>> = vec![None; n];
+        for (j, row) in self.ids.chunks_exact(w.max(1)).enumerate() {
+            for (i, &id) in row.iter().enumerate() {
+                let k = id as usize;
+                if k == 0 || k > n {
+                    continue;
+                }
+                masks[k - 1][j * w + i] = 255;
+                counts[k - 1] += 1;
+                boxes[k - 1] = Some(PixelBox::include(boxes[k - 1], i as i64, j as i64));
+            }
+        }
+        VisibleMasks {
+            masks,
+            counts,
+            boxes,
+        }
     }
 }
 

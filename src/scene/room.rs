@@ -143,13 +143,15 @@ impl Room {
     }
 
     /// The camera-frame Z (mm) of the floor or a wall through each pixel's centre (0 where the ray
-    /// leaves through the open top): the room's part of the depth image, row-major.
+    /// leaves through the open top): the room's part of the depth image, row-major. Only pixels `p`
+    /// with `want(p)` are computed; the others are 0.
     pub fn depth(
         &self,
         camera: &crate::geometry::Camera,
         world_to_camera: &crate::geometry::Pose,
+        want: impl Fn(usize) -> bool,
     ) -> Vec<f32> {
-        camera.ray_depth(world_to_camera, |eye, d| self.exit(eye, d))
+        camera.ray_depth(world_to_camera, want, |eye, d| self.exit(eye, d))
     }
 
     /// The parameter at which the ray `eye + t d` (from inside) meets the floor or a wall below the
@@ -244,7 +246,7 @@ mod tests {
         };
         let eye = DVec3::new(0.0, 0.0, r.height * 0.5);
         let view = Pose::look_at(eye, eye + DVec3::X, DVec3::Z);
-        let depth = r.depth(&cam, &view);
+        let depth = r.depth(&cam, &view, |_| true);
         assert!((depth[50 * 100 + 50] as f64 - r.half_size).abs() < 1e-3 * r.half_size);
         // The bottom row meets the floor or the wall, never nothing.
         assert!(depth[99 * 100..].iter().all(|&z| z > 0.0));

@@ -909,6 +909,7 @@ impl Service {
             on_shard: Some(&on_shard),
             on_shard_cleared: Some(&on_shard_cleared),
             uploads: Some(self.objects_dir()),
+            on_view: None,
         };
         run_valid_job(&valid, &base, &self.job_dir(id), &opts).map(|s| s.render_seconds)
     }

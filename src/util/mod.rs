@@ -13,5 +13,6 @@ pub mod peak_memory;
 pub mod png_frame;
 pub mod read_limits;
 pub mod simd;
+pub mod stage_clock;
 pub mod tar;
 pub mod upload_tar;

@@ -8,6 +8,12 @@ pub fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// Resets the peak RSS to the current RSS (Linux: `5` written to `/proc/self/clear_refs`), so a later
+/// [`peak_rss_bytes`] measures from now; does nothing where that is not possible.
+pub fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -1,0 +1,94 @@
+//! The CPU side of a run after readback: each [`RenderedView`] is encoded and labelled
+//! ([`LabelStage`]) and written into its shard; the view that completes a shard finishes it (scene
+//! files, canonical tar, manifest last). Any number of threads may call [`WriteStage::consume`] at
+//! once. A normal run feeds it from the GPU thread; `bench pipeline` feeds it recorded views
+//! ([`crate::pipeline::replay`]), so both measure and write through the same code.
+
+use crate::dataset::manifest::Manifest;
+use crate::dataset::shard_writer::{ManifestBase, OutputFolder, ShardWriter};
+use crate::pipeline::error::Result;
+use crate::pipeline::label_stage::{ImageCounts, LabelStage};
+use crate::pipeline::plan::Plan;
+use crate::pipeline::render_stage::RenderedView;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// Labels and writes views into the shards of one output folder.
+pub struct WriteStage<'a> {
+    labels: LabelStage<'a>,
+    folder: &'a OutputFolder,
+    plan: &'a Plan,
+    manifest_base: &'a ManifestBase,
+    on_shard: Option<&'a (dyn Fn(&Manifest) + Sync)>,
+    writers: Mutex<BTreeMap<u64, Arc<ShardWriter>>>,
+    overflow: AtomicU64,
+    fallbacks: AtomicU64,
+}
+
+impl<'a> WriteStage<'a> {
+    pub fn new(
+        labels: LabelStage<'a>,
+        folder: &'a OutputFolder,
+        plan: &'a Plan,
+        manifest_base: &'a ManifestBase,
+        on_shard: Option<&'a (dyn Fn(&Manifest) + Sync)>,
+    ) -> WriteStage<'a> {
+        WriteStage {
+            labels,
+            folder,
+            plan,
+            manifest_base,
+            on_shard,
+            writers: Mutex::new(BTreeMap::new()),
+            overflow: AtomicU64::new(0),
+            fallbacks: AtomicU64::new(0),
+        }
+    }
+
+    fn writers(&self) -> std::sync::MutexGuard<'_, BTreeMap<u64, Arc<ShardWriter>>> {
+        self.writers.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Opens shard `n` for writing (before its first view is consumed).
+    pub fn begin(&self, n: u64) -> Result<()> {
+        let writer = self.folder.begin(n, self.plan.shard_images(n))?;
+        self.writers().insert(n, Arc::new(writer));
+        Ok(())
+    }
+
+    /// Encodes, labels and writes one view; finishes its shard when it is the shard's last.
+    pub fn consume(&self, view: RenderedView) -> Result<()> {
+        let shard = view.shard;
+        let (record, counts) = self.labels.run(view)?;
+        self.overflow
+            .fetch_add(counts.depth_overflow, Ordering::Relaxed);
+        self.fallbacks
+            .fetch_add(counts.fallbacks, Ordering::Relaxed);
+        let writer = self.writers()[&shard].clone();
+        if writer.write_image(&record)? {
+            self.writers().remove(&shard);
+            let m = writer.finish(self.manifest_base)?;
+            if let Some(f) = self.on_shard {
+                f(&m);
+            }
+        }
+        Ok(())
+    }
+
+    /// Removes the temporaries of every shard not finished (a run that failed or was cancelled), so
+    /// nothing of it stays behind looking complete.
+    pub fn abandon_unfinished(&self) {
+        for w in self.writers().values() {
+            w.abandon();
+        }
+    }
+
+    /// What the consumed views added to the run's counters.
+    pub fn counts(&self) -> ImageCounts {
+        ImageCounts {
+            depth_overflow: self.overflow.load(Ordering::Relaxed),
+            fallbacks: self.fallbacks.load(Ordering::Relaxed),
+        }
+    }
+}
