@@ -16,6 +16,12 @@ import pytest
 # tests/python/conftest.py -> the repository root is two directories above this file's folder.
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
+
+def pytest_configure(config):
+    """Registers the markers the tests use (so that `-m "not slow"` works without an unknown-mark warning)."""
+    config.addinivalue_line("markers", "slow: a long-running test (e.g. a package install); deselect with -m 'not slow'")
+
+
 # Generous: a debug build prepares object cards (FPS, k-NN, a dense N x N inverse) unoptimised.
 COMMAND_TIMEOUT_S = 600
 
