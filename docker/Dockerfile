@@ -10,6 +10,10 @@
 #
 # Build stage: the same release build the README gives (`cargo build --release --locked`).
 FROM rust:1.89-bookworm AS build
+# cmake builds libjpeg-turbo (the turbojpeg crate's bundled source); nasm gives it its x86 SIMD code.
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends cmake nasm \
+ && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked

@@ -8,14 +8,16 @@ if ! command -v cargo >/dev/null; then
   echo "cargo not found: install Rust (https://rustup.rs) first" >&2
   exit 1
 fi
-# The renderer's tests need a graphics adapter: Mesa's lavapipe (Vulkan) where there is no GPU.
-if ! dpkg -s mesa-vulkan-drivers libvulkan1 >/dev/null 2>&1; then
+# The renderer's tests need a graphics adapter: Mesa's lavapipe (Vulkan) where there is no GPU. The JPEG
+# encoder (libjpeg-turbo, built from source by the turbojpeg crate) needs cmake, and nasm for x86 SIMD.
+packages=(mesa-vulkan-drivers libvulkan1 cmake nasm)
+if ! dpkg -s "${packages[@]}" >/dev/null 2>&1; then
   if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
     export DEBIAN_FRONTEND=noninteractive
-    apt-get install -y -q mesa-vulkan-drivers libvulkan1 ||
-      { apt-get update -q && apt-get install -y -q mesa-vulkan-drivers libvulkan1; }
+    apt-get install -y -q "${packages[@]}" ||
+      { apt-get update -q && apt-get install -y -q "${packages[@]}"; }
   else
-    echo "note: mesa-vulkan-drivers/libvulkan1 not installed and not root: the GPU tests need an adapter" >&2
+    echo "note: not root: install ${packages[*]} (GPU tests need an adapter, the build needs cmake)" >&2
   fi
 fi
 if [[ ! -x .venv/bin/python ]]; then

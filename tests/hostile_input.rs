@@ -231,11 +231,7 @@ fn jpeg(w: u16, h: u16) -> Vec<u8> {
     let px: Vec<u8> = (0..w as u32 * h as u32 * 3)
         .map(|i| (i % 253) as u8)
         .collect();
-    let mut out = Vec::new();
-    jpeg_encoder::Encoder::new(&mut out, 90)
-        .encode(&px, w, h, jpeg_encoder::ColorType::Rgb)
-        .unwrap();
-    out
+    vapo_synth::dataset::rgb_jpeg::encode_rgb_jpeg(w as u32, h as u32, &px, 90).unwrap()
 }
 
 fn seeds() -> Vec<(Case, usize)> {

@@ -274,13 +274,7 @@ fn dump_views(rec: &Recording, camera: &Camera, dir: &Path) -> Result<()> {
             .iter()
             .flat_map(|f| {
                 let b = f.bbox.map(|b| b.bop()).unwrap_or([-1, -1, -1, -1]);
-                [
-                    f.px_count as i64,
-                    b[0] as i64,
-                    b[1] as i64,
-                    b[2] as i64,
-                    b[3] as i64,
-                ]
+                [f.px_count as i64, b[0], b[1], b[2], b[3]]
             })
             .collect();
         let r: Vec<f64> = v.gt.iter().flat_map(|g| g.cam_R_m2c).collect();

@@ -108,6 +108,17 @@ pub fn print_summary(s: &RenderSummary, out: &Path) {
         s.adapter,
         out.display()
     );
+    eprintln!(
+        "queue waits: the render thread waited {:.1} s for the CPU workers, the workers {:.1} s (summed) \
+         for frames: {} is the limit",
+        s.gpu_blocked_seconds,
+        s.workers_idle_seconds,
+        if s.gpu_blocked_seconds > s.workers_idle_seconds {
+            "the CPU side"
+        } else {
+            "rendering"
+        }
+    );
     if s.depth_overflow > 0 {
         eprintln!(
             "warning: {} depth values did not fit the 16-bit PNG and were written 0",

@@ -70,6 +70,33 @@ pub fn depth_units(q: f64) -> Option<u16> {
     }
 }
 
+/// `depth_units_branchless(z / scale)`, mostly without the division: `z * inv_scale` (`inv_scale =
+/// 1 / scale`) is within a few ulps of `z / scale`, so it rounds the same way unless it lies within
+/// 1e-6 of a half-integer or outside [0, 65535); only those values are divided exactly.
+#[inline]
+fn depth_units_of(z: f32, scale: f64, inv_scale: f64) -> (u16, bool) {
+    let q = z as f64 * inv_scale;
+    let t = q as u32;
+    let frac = q - t as f64;
+    if (0.0..65535.0).contains(&q) && (frac - 0.5).abs() > 1e-6 {
+        ((t + (frac > 0.5) as u32) as u16, false)
+    } else {
+        depth_units_branchless(z as f64 / scale)
+    }
+}
+
+/// [`depth_units`] without branches (the loop over an image vectorises): the value written (0 where
+/// it does not fit) and whether it did not fit.
+#[inline]
+fn depth_units_branchless(q: f64) -> (u16, bool) {
+    let in_range = (0.0..65535.5).contains(&q);
+    let t = q as u32; // saturating: NaN gives 0
+    let rounded = t.wrapping_add(((q - t as f64) >= 0.5) as u32);
+    let v = if in_range { rounded as u16 } else { 0 };
+    let rounds_to_zero = q > -0.5 && q < 0.0;
+    (v, !in_range && !rounds_to_zero)
+}
+
 /// Encodes `round(Z / depth_scale)` as a 16-bit grey PNG; values that do not fit are written 0 and
 /// counted (the second value).
 pub fn encode_depth_png(
@@ -79,15 +106,11 @@ pub fn encode_depth_png(
     depth_scale: f64,
 ) -> (Vec<u8>, usize) {
     let mut data = vec![0u8; z_mm.len() * 2];
-    let mut overflow = 0;
+    let mut overflow = 0usize;
+    let inv_scale = 1.0 / depth_scale;
     for (&z, out) in z_mm.iter().zip(data.chunks_exact_mut(2)) {
-        let v = match depth_units(z as f64 / depth_scale) {
-            Some(v) => v,
-            None => {
-                overflow += 1;
-                0
-            }
-        };
+        let (v, over) = depth_units_of(z, depth_scale, inv_scale);
+        overflow += over as usize;
         out.copy_from_slice(&v.to_be_bytes());
     }
     let out = crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data);
@@ -134,6 +157,40 @@ mod tests {
         });
         for q in edges.into_iter().chain(random) {
             assert_eq!(depth_units(q), reference(q), "{q:?}");
+            let (v, over) = depth_units_branchless(q);
+            assert_eq!(
+                (v, over),
+                (reference(q).unwrap_or(0), reference(q).is_none()),
+                "{q:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_multiplied_depth_rounds_as_the_divided_one() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for scale in [0.1, 1.0, 0.05, 0.25, 1.0 / 3.0] {
+            let inv = 1.0 / scale;
+            let mut zs: Vec<f32> = vec![0.0, -0.0, f32::NAN, f32::INFINITY, -1.0, 1e9];
+            for _ in 0..100_000 {
+                zs.push((rng.next_u32() as f64 / u32::MAX as f64 * 7000.0) as f32);
+                // Depths whose quotient lies at or next to a half-integer.
+                let k = (rng.next_u32() % 65600) as f64 + 0.5;
+                let z = (k * scale) as f32;
+                zs.extend([
+                    z,
+                    f32::from_bits(z.to_bits() + 1),
+                    f32::from_bits(z.to_bits() - 1),
+                ]);
+            }
+            for z in zs {
+                assert_eq!(
+                    depth_units_of(z, scale, inv),
+                    depth_units_branchless(z as f64 / scale),
+                    "z {z:?} scale {scale}"
+                );
+            }
         }
     }
 

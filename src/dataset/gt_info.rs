@@ -52,7 +52,7 @@ pub fn gt_info(
             y1 = y1.max(y);
         }
     }
-    let bbox_visib = (px_count_visib > 0).then_some([x0, y0, x1 - x0, y1 - y0]);
+    let bbox_visib = (px_count_visib > 0).then(|| [x0, y0, x1 - x0, y1 - y0]);
     gt_info_from_counts(whole, px_count_valid, px_count_visib, bbox_visib)
 }
 

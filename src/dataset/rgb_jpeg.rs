@@ -1,57 +1,77 @@
-//! RGB images as baseline JPEG (`jpeg-encoder`: chroma 4:4:4 at quality 90 and above, 4:2:0 below).
+//! RGB images as baseline JPEG, encoded by libjpeg-turbo (the `turbojpeg` crate, built from its bundled
+//! source): the accurate integer DCT, standard Huffman tables, chroma 4:4:4 at quality 90 and above and
+//! 4:2:0 below (the convention of `jpeg-encoder`, which wrote this project's JPEGs before issue 20).
 //!
-//! The crate is built without its `simd` feature, so the bytes are those of its scalar integer code on
-//! every CPU and architecture. The feature's AVX2 path (chosen at run time where the CPU has AVX2) was
-//! measured for issue 20: it is 27% faster on 640 x 480 frames but writes other bytes for rendered
-//! frames (pixels off by up to 5 levels on 4% of them), so a dataset's JPEGs would depend on the CPU
-//! that wrote them. The test below pins the scalar path's bytes for a few images.
+//! libjpeg-turbo picks SIMD code (SSE2/AVX2 on x86, Neon on Arm) at run time and guarantees that it
+//! writes the same bytes as its C code; `JSIMD_FORCENONE=1` forces the C code. The test below encodes
+//! the same images in this process and in a child process with `JSIMD_FORCENONE=1` and compares the
+//! bytes, so a dataset's JPEGs do not depend on the CPU that wrote them (tests/pipeline_replay.rs does
+//! the same for a rendered job). `jpeg-encoder`'s AVX2 path, which was tried first, does not have that
+//! property: it changes pixels of rendered frames by up to 5 levels.
 
-/// Encodes `rgb` (row-major RGB8, `width x height`) as JPEG at `quality` (1-100). The colour conversion
-/// is done here, in one vectorisable pass with the crate's own integer formula ([`rgb_to_ycbcr`]), and
-/// the crate is given YCbCr: the same bytes as the crate converting pixel by pixel, in less time.
+use std::cell::RefCell;
+
+thread_local! {
+    /// One compressor per thread, made on first use and reused (it holds libjpeg's work buffers).
+    static COMPRESSOR: RefCell<Option<turbojpeg::Compressor>> = const { RefCell::new(None) };
+}
+
+/// Why an image could not be encoded.
+#[derive(Debug, thiserror::Error)]
+pub enum JpegError {
+    #[error("the image has {length} bytes, {width}x{height} RGB needs {required}")]
+    Size {
+        length: usize,
+        required: usize,
+        width: u32,
+        height: u32,
+    },
+    #[error("quality must be in [1, 100], got {0}")]
+    Quality(u8),
+    #[error("libjpeg-turbo: {0}")]
+    Turbo(#[from] turbojpeg::Error),
+}
+
+/// Encodes `rgb` (row-major RGB8, `width x height`) as JPEG at `quality` (1-100).
 pub fn encode_rgb_jpeg(
     width: u32,
     height: u32,
     rgb: &[u8],
     quality: u8,
-) -> Result<Vec<u8>, jpeg_encoder::EncodingError> {
-    let n = width as usize * height as usize;
-    if rgb.len() < n * 3 {
-        return Err(jpeg_encoder::EncodingError::BadImageData {
+) -> Result<Vec<u8>, JpegError> {
+    let (w, h) = (width as usize, height as usize);
+    if rgb.len() < w * h * 3 {
+        return Err(JpegError::Size {
             length: rgb.len(),
-            required: n * 3,
+            required: w * h * 3,
+            width,
+            height,
         });
     }
-    let mut ycbcr = vec![0u8; n * 3];
-    for (out, px) in ycbcr.chunks_exact_mut(3).zip(rgb.chunks_exact(3)) {
-        out.copy_from_slice(&rgb_to_ycbcr([px[0], px[1], px[2]]));
+    if !(1..=100).contains(&quality) {
+        return Err(JpegError::Quality(quality));
     }
-    let mut bytes = Vec::with_capacity(n / 2);
-    let enc = jpeg_encoder::Encoder::new(&mut bytes, quality);
-    enc.encode(
-        &ycbcr,
-        width as u16,
-        height as u16,
-        jpeg_encoder::ColorType::Ycbcr,
-    )?;
-    Ok(bytes)
-}
-
-/// JFIF's RGB to YCbCr in 16-bit fixed point, exactly as `jpeg-encoder` 0.6 computes it
-/// (`image_buffer::rgb_to_ycbcr`): `Y = 0.299 R + 0.587 G + 0.114 B`, `Cb = -0.16874 R - 0.33126 G +
-/// 0.5 B + 128`, `Cr = 0.5 R - 0.41869 G - 0.08131 B + 128`, each rounded by adding 0x7FFF and
-/// shifting.
-#[inline]
-fn rgb_to_ycbcr([r, g, b]: [u8; 3]) -> [u8; 3] {
-    let (r, g, b) = (r as i32, g as i32, b as i32);
-    let y = 19595 * r + 38470 * g + 7471 * b;
-    let cb = -11059 * r - 21709 * g + 32768 * b + (128 << 16);
-    let cr = 32768 * r - 27439 * g - 5329 * b + (128 << 16);
-    [
-        ((y + 0x7FFF) >> 16) as u8,
-        ((cb + 0x7FFF) >> 16) as u8,
-        ((cr + 0x7FFF) >> 16) as u8,
-    ]
+    let image = turbojpeg::Image {
+        pixels: &rgb[..w * h * 3],
+        width: w,
+        pitch: w * 3,
+        height: h,
+        format: turbojpeg::PixelFormat::RGB,
+    };
+    COMPRESSOR.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        let compressor = match slot.as_mut() {
+            Some(c) => c,
+            None => slot.insert(turbojpeg::Compressor::new()?),
+        };
+        compressor.set_quality(quality as i32)?;
+        compressor.set_subsamp(if quality >= 90 {
+            turbojpeg::Subsamp::None
+        } else {
+            turbojpeg::Subsamp::Sub2x2
+        })?;
+        Ok(compressor.compress_to_vec(image)?)
+    })
 }
 
 #[cfg(test)]
@@ -60,7 +80,7 @@ mod tests {
     use rand_chacha::rand_core::{RngCore, SeedableRng};
     use sha2::{Digest, Sha256};
 
-    /// A test image: smooth gradients, hard edges and noise (every DCT coefficient range is used).
+    /// A test image: smooth gradients, hard edges and noise.
     fn image(w: u32, h: u32, seed: u64) -> Vec<u8> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut out = Vec::with_capacity((w * h * 3) as usize);
@@ -77,54 +97,72 @@ mod tests {
         out
     }
 
-    #[test]
-    fn converting_here_gives_the_crates_own_rgb_bytes() {
-        let (w, h) = (97, 61);
-        let rgb = image(w, h, 9);
-        let mut direct = Vec::new();
-        jpeg_encoder::Encoder::new(&mut direct, 95)
-            .encode(&rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
-            .unwrap();
-        assert_eq!(encode_rgb_jpeg(w, h, &rgb, 95).unwrap(), direct);
-        // Every colour through both conversions: the crate's, via a 1-pixel-high image per colour run.
-        let all: Vec<u8> = (0..=255u8)
-            .flat_map(|r| {
-                (0..=255u8)
-                    .step_by(5)
-                    .flat_map(move |g| [r, g, 255 - r, r, r, g])
-            })
-            .collect();
-        let w = (all.len() / 3) as u32;
-        let mut direct = Vec::new();
-        jpeg_encoder::Encoder::new(&mut direct, 100)
-            .encode(&all, w as u16, 1, jpeg_encoder::ColorType::Rgb)
-            .unwrap();
-        assert_eq!(encode_rgb_jpeg(w, 1, &all, 100).unwrap(), direct);
-    }
-
-    #[test]
-    fn the_bytes_equal_the_scalar_paths() {
-        let cases: [(u32, u32, u8, u64); 4] = [
+    /// The digests of a few images' JPEGs, one line each.
+    fn digests() -> String {
+        [
             (640, 480, 95, 1),
             (37, 23, 95, 2),
             (161, 99, 75, 3),
             (8, 8, 100, 4),
-        ];
-        let got: Vec<String> = cases
-            .iter()
-            .map(|&(w, h, q, seed)| {
-                let bytes = encode_rgb_jpeg(w, h, &image(w, h, seed), q).unwrap();
-                format!("{:x}", Sha256::digest(&bytes))
-            })
-            .collect();
-        assert_eq!(got, SCALAR_DIGESTS);
+            (641, 479, 50, 5),
+        ]
+        .iter()
+        .map(|&(w, h, q, seed)| {
+            let bytes = encode_rgb_jpeg(w, h, &image(w, h, seed), q).unwrap();
+            format!("{:x}\n", Sha256::digest(&bytes))
+        })
+        .collect()
     }
 
-    /// Recorded from `jpeg-encoder` 0.6.1's scalar path.
-    const SCALAR_DIGESTS: [&str; 4] = [
-        "5cc9e7fd8168a83f7982952f9d91228ae0b66b0566e136bf234f3e32f01a121f",
-        "c49484c8bcd82c1317b2b405937718b03a87d7ddc0f53c2158eb0b276d895269",
-        "a0e65447f2a1ac36baa4395bdceae6660effb3e967d38f70460d68e88bcc6dff",
-        "70fa0405ed29f772dbe5d8b54acaa8a088e1440d1d839a7d3e0ffccf0df89a39",
-    ];
+    /// Run by [`simd_and_scalar_code_write_the_same_bytes`] in a child process.
+    #[test]
+    #[ignore = "a helper of simd_and_scalar_code_write_the_same_bytes"]
+    fn print_digests() {
+        println!("DIGESTS\n{}END", digests());
+    }
+
+    #[test]
+    fn simd_and_scalar_code_write_the_same_bytes() {
+        let exe = std::env::current_exe().unwrap();
+        let out = std::process::Command::new(exe)
+            .args(["--exact", "dataset::rgb_jpeg::tests::print_digests"])
+            .args(["--ignored", "--nocapture", "--test-threads", "1"])
+            .env("JSIMD_FORCENONE", "1")
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        let scalar = text
+            .split("DIGESTS\n")
+            .nth(1)
+            .and_then(|t| t.split("END").next())
+            .unwrap_or_else(|| panic!("no digests from the child: {text}"));
+        assert_eq!(digests(), scalar);
+    }
+
+    #[test]
+    fn the_jpeg_decodes_close_to_the_image_and_bad_input_is_refused() {
+        let (w, h) = (64, 48);
+        let rgb = image(w, h, 7);
+        let jpeg = encode_rgb_jpeg(w, h, &rgb, 95).unwrap();
+        let decoded = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg)
+            .unwrap()
+            .to_rgb8();
+        assert_eq!(decoded.dimensions(), (w, h));
+        let err: f64 = decoded
+            .as_raw()
+            .iter()
+            .zip(&rgb)
+            .map(|(&a, &b)| (a as f64 - b as f64).abs())
+            .sum::<f64>()
+            / rgb.len() as f64;
+        assert!(err < 6.0, "mean error {err}");
+        assert!(matches!(
+            encode_rgb_jpeg(w, h, &rgb[1..], 95),
+            Err(JpegError::Size { .. })
+        ));
+        assert!(matches!(
+            encode_rgb_jpeg(w, h, &rgb, 0),
+            Err(JpegError::Quality(0))
+        ));
+    }
 }

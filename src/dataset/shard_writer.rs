@@ -10,7 +10,7 @@
 use crate::dataset::bop::{scene_json, DatasetCamera, GtInstance, ImageCamera};
 use crate::dataset::gt_info::GtInfo;
 use crate::dataset::kp_files::KpInfo;
-use crate::dataset::manifest::{file_entry, Manifest};
+use crate::dataset::manifest::{file_entry, Manifest, ManifestFile};
 use crate::dataset::mask_png::encode_gray_png;
 use crate::dataset::recon_view::ReconViewEntry;
 use crate::dataset::rle::{encode_rle, Rle};
@@ -206,6 +206,9 @@ struct ShardState {
     kp: BTreeMap<u32, Vec<KpInfo>>,
     recon_view: BTreeMap<u32, Vec<ReconViewEntry>>,
     written: u64,
+    /// BOP layout: each file's size and sha256 (path relative to the chunk), hashed from the bytes as
+    /// they were written, so finishing the shard hashes only its tar.
+    digests: BTreeMap<String, FileDigest>,
 }
 
 /// One shard being written; see the module documentation.
@@ -236,7 +239,17 @@ impl ShardWriter {
             }
             Ok::<(), ShardError>(())
         })?;
+        let digests: Vec<(String, FileDigest)> = match self.folder.layout {
+            Layout::Bop => time(Stage::Sha256, || {
+                members
+                    .iter()
+                    .map(|(name, bytes)| (name.clone(), digest(bytes)))
+                    .collect()
+            }),
+            Layout::Webdataset => Vec::new(),
+        };
         let mut s = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        s.digests.extend(digests);
         let im = r.im_id;
         s.gt.insert(im, r.gt.clone());
         s.camera.insert(im, r.camera.clone());
@@ -265,23 +278,29 @@ impl ShardWriter {
     }
 
     fn finish_files(&self, base: &ManifestBase) -> Result<Manifest, ShardError> {
-        let state = std::mem::take(&mut *self.state.lock().unwrap_or_else(|p| p.into_inner()));
+        let mut state = std::mem::take(&mut *self.state.lock().unwrap_or_else(|p| p.into_inner()));
         let out = &self.folder.out;
         let tmp = &self.tmp;
         let n = self.shard;
         let tar_rel = self.folder.layout.tar(SPLIT, n);
         let tar_path = out.join(&tar_rel);
         let mut listed: Vec<String> = Vec::new();
+        let tar_digest: Option<FileDigest>;
         match self.folder.layout {
             Layout::Bop => {
-                write_scene_files(tmp, &state)?;
+                let scene_files = write_scene_files(tmp, &state)?;
+                state.digests.extend(scene_files);
                 let chunk = chunk_dir(SPLIT, n);
                 let rels = at(files_under(tmp), "listing", tmp)?;
                 let members: Vec<(String, PathBuf)> = rels
                     .iter()
                     .map(|r| (format!("{chunk}/{r}"), tmp.join(r)))
                     .collect();
-                at(write_tar_atomic(&tar_path, &members), "writing", &tar_path)?;
+                tar_digest = Some(at(
+                    write_tar_atomic(&tar_path, &members),
+                    "writing",
+                    &tar_path,
+                )?);
                 at(std::fs::rename(tmp, out.join(&chunk)), "renaming", tmp)?;
                 let chunk_path = out.join(&chunk);
                 let parent = chunk_path.parent().expect("chunk parent");
@@ -292,15 +311,37 @@ impl ShardWriter {
                 let rels = at(files_under(tmp), "listing", tmp)?;
                 let members: Vec<(String, PathBuf)> =
                     rels.iter().map(|r| (r.clone(), tmp.join(r))).collect();
-                at(write_tar_atomic(&tar_path, &members), "writing", &tar_path)?;
+                tar_digest = Some(at(
+                    write_tar_atomic(&tar_path, &members),
+                    "writing",
+                    &tar_path,
+                )?);
                 at(std::fs::remove_dir_all(tmp), "removing", tmp)?;
             }
         }
         listed.push(tar_rel.clone());
         let hashing = thread_cpu_nanos();
+        // Every file's digest as written (the tar's computed while it was written); a file the shard
+        // did not write itself (none are expected) is hashed from the disk.
+        let chunk_prefix = format!("{}/", chunk_dir(SPLIT, n));
         let files = listed
             .iter()
-            .map(|r| at(file_entry(out, r), "hashing", &out.join(r)))
+            .map(|r| {
+                let known = if *r == tar_rel {
+                    tar_digest.clone()
+                } else {
+                    r.strip_prefix(&chunk_prefix)
+                        .and_then(|rel| state.digests.get(rel).cloned())
+                };
+                match known {
+                    Some((size, sha256)) => Ok(ManifestFile {
+                        path: r.clone(),
+                        size,
+                        sha256,
+                    }),
+                    None => at(file_entry(out, r), "hashing", &out.join(r)),
+                }
+            })
             .collect::<Result<Vec<_>, _>>()?;
         // Hashing is its own stage: taken out of the finish stage's time again.
         exclude(Stage::ShardFinish, Stage::Sha256, hashing);
@@ -332,8 +373,20 @@ impl ShardWriter {
     }
 }
 
-/// The BOP scene files of a chunk, from its images' entries.
-fn write_scene_files(tmp: &Path, state: &ShardState) -> Result<(), ShardError> {
+/// A file's size and sha256 (hex).
+type FileDigest = (u64, String);
+
+/// Size and sha256 (hex) of bytes.
+fn digest(bytes: &[u8]) -> FileDigest {
+    use sha2::{Digest, Sha256};
+    (bytes.len() as u64, format!("{:x}", Sha256::digest(bytes)))
+}
+
+/// The BOP scene files of a chunk, from its images' entries; returns each one's name and digest.
+fn write_scene_files(
+    tmp: &Path,
+    state: &ShardState,
+) -> Result<Vec<(String, FileDigest)>, ShardError> {
     let mut files = vec![
         ("scene_gt.json", scene_json(&state.gt)),
         ("scene_camera.json", scene_json(&state.camera)),
@@ -343,11 +396,13 @@ fn write_scene_files(tmp: &Path, state: &ShardState) -> Result<(), ShardError> {
     if !state.recon_view.is_empty() {
         files.push(("scene_recon_view.json", scene_json(&state.recon_view)));
     }
+    let mut digests = Vec::with_capacity(files.len());
     for (name, text) in files {
         let p = tmp.join(name);
-        at(std::fs::write(&p, text), "writing", &p)?;
+        at(std::fs::write(&p, &text), "writing", &p)?;
+        digests.push((name.to_string(), digest(text.as_bytes())));
     }
-    Ok(())
+    Ok(digests)
 }
 
 /// A member's name and bytes: the record's own (encoded images, kp) or encoded here (masks, JSON).
@@ -460,22 +515,54 @@ fn files_under(dir: &Path) -> std::io::Result<Vec<String>> {
     Ok(out)
 }
 
-/// Writes a canonical tar of `members` to `dest` under a temporary name, fsync'd, then renamed.
-fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Result<()> {
+/// A writer that hashes (sha256) and counts what passes through it.
+struct HashingWriter<W> {
+    inner: W,
+    hasher: sha2::Sha256,
+    size: u64,
+}
+
+impl<W: std::io::Write> std::io::Write for HashingWriter<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        use sha2::Digest;
+        let n = self.inner.write(buf)?;
+        // Charged to the sha256 stage, out of the shard-finishing stage this runs inside.
+        let t0 = thread_cpu_nanos();
+        self.hasher.update(&buf[..n]);
+        exclude(Stage::ShardFinish, Stage::Sha256, t0);
+        self.size += n as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Writes a canonical tar of `members` to `dest` under a temporary name, fsync'd, then renamed; returns
+/// its size and sha256, computed while writing.
+fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Result<FileDigest> {
+    use sha2::Digest;
     std::fs::create_dir_all(dest.parent().expect("parent"))?;
     let tmp = temp_path(dest);
     let result = (|| {
         let f = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+        let mut w = HashingWriter {
+            inner: std::io::BufWriter::with_capacity(1 << 20, f),
+            hasher: sha2::Sha256::new(),
+            size: 0,
+        };
         let refs: Vec<(String, &Path)> = members
             .iter()
             .map(|(n, p)| (n.clone(), p.as_path()))
             .collect();
         write_tar(&mut w, &refs)?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
+        let digest = (w.size, format!("{:x}", w.hasher.finalize()));
+        let f = w.inner.into_inner().map_err(|e| e.into_error())?;
         f.sync_all()?;
         std::fs::rename(&tmp, dest)?;
-        sync_dir(dest.parent().expect("parent"))
+        sync_dir(dest.parent().expect("parent"))?;
+        Ok(digest)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);

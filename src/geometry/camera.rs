@@ -125,12 +125,17 @@ impl Camera {
         let xs: Vec<f64> = (0..self.width)
             .map(|i| (i as f64 + 0.5 - self.cx) / self.fx)
             .collect();
+        // `rt * (x, y, 1)` is glam's `(x_axis x + y_axis y) + z_axis 1`: the first term per column and
+        // the second per row are computed once, and `z_axis 1 = z_axis` exactly, so every ray is the
+        // same f64 vector as the full product gives.
+        let col_terms: Vec<DVec3> = xs.iter().map(|&x| rt.x_axis * x).collect();
         let mut out = vec![0.0f32; w * h];
         for (j, row) in out.chunks_exact_mut(w).enumerate() {
             let y = (j as f64 + 0.5 - self.cy) / self.fy;
+            let row_term = rt.y_axis * y;
             for (i, o) in row.iter_mut().enumerate() {
                 if want(j * w + i) {
-                    let d = rt * DVec3::new(xs[i], y, 1.0);
+                    let d = (col_terms[i] + row_term) + rt.z_axis;
                     *o = hit(centre, d).map_or(0.0, |t| t as f32);
                 }
             }
@@ -151,6 +156,39 @@ impl Camera {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ray_depth_rays_equal_the_full_matrix_product() {
+        let cam = Camera {
+            width: 37,
+            height: 23,
+            ..Camera::LINEMOD
+        };
+        let r = glam::DMat3::from_euler(glam::EulerRot::XYZ, 0.7, -1.9, 2.3);
+        let pose = crate::geometry::Pose::new(r, DVec3::new(40.0, -25.0, 900.0));
+        let rt = pose.r.transpose();
+        let seen = std::cell::RefCell::new(Vec::new());
+        cam.ray_depth(
+            &pose,
+            |_| true,
+            |_, d| {
+                seen.borrow_mut().push(d);
+                None
+            },
+        );
+        let want: Vec<DVec3> = (0..cam.height)
+            .flat_map(|j| (0..cam.width).map(move |i| (i, j)))
+            .map(|(i, j)| rt * cam.pixel_centre_ray(i, j))
+            .collect();
+        let seen = seen.into_inner();
+        assert_eq!(seen.len(), want.len());
+        for (a, b) in seen.iter().zip(&want) {
+            assert_eq!(
+                a.to_array().map(f64::to_bits),
+                b.to_array().map(f64::to_bits)
+            );
+        }
+    }
 
     #[test]
     fn pixel_centres_follow_bop() {

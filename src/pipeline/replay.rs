@@ -110,6 +110,8 @@ pub fn replay_job(
     stage_clock::enable();
     let (cpu0, t0) = (process_cpu_nanos(), std::time::Instant::now());
     let n_views = rec.views.len() as u64;
+    // The producer hands out (view, shard, image) indices; each worker makes its own owned copy of the
+    // recorded frame (the replay's stand-in for readback), so the copies run in parallel.
     let result = produce_consume_timed(
         workers,
         2 * workers,
@@ -118,20 +120,20 @@ pub fn replay_job(
             for &n in &pending {
                 write.begin(n)?;
                 for g in plan.shard_images(n) {
-                    // The replay's stand-in for readback: an owned copy of the frame.
-                    let mut v = time(Stage::ReplayCopy, || {
-                        rec.views[(g % n_views) as usize].clone()
-                    });
-                    v.shard = n;
-                    v.im_id = (g - n * plan.shard_size) as u32;
-                    if !send(v) {
+                    let im_id = (g - n * plan.shard_size) as u32;
+                    if !send(((g % n_views) as usize, n, im_id)) {
                         return Ok(());
                     }
                 }
             }
             Ok(())
         },
-        |v| write.consume(v),
+        |(view, shard, im_id): (usize, u64, u32)| {
+            let mut v = time(Stage::ReplayCopy, || rec.views[view].clone());
+            v.shard = shard;
+            v.im_id = im_id;
+            write.consume(v)
+        },
     );
     let (wall, cpu) = (t0.elapsed().as_secs_f64(), process_cpu_nanos() - cpu0);
     let stage_nanos = stage_clock::totals();
