@@ -515,26 +515,23 @@ class Job:
         """``GET /v1/jobs/{id}/shards``: every complete shard as a dict ``n``, ``name``
         (``shard-000000.tar``, or ``tars/train_pbr_000000.tar`` in the BOP layout), ``size``, ``sha256``
         and ``url`` (absolute), ordered by ``n``."""
-        _, listing = self.client.request_json("GET", self._path + "/shards")
-        out = []
-        for s in listing.get("shards", []):
-            s = dict(s)
-            s["url"] = self.client.absolute(s["url"])
-            out.append(s)
-        out.sort(key=lambda s: s["n"])
-        return out
+        return self._listing("shards", "n")
 
     def files(self) -> list:
         """``GET /v1/jobs/{id}/files``: the job's shared files (``job.json``, ``camera.json``,
         ``key_to_shard.json``, ``models/...``, ``models_kp/...``, ``manifests/...``) as dicts ``path``,
         ``size``, ``sha256``, ``url`` (absolute), sorted by path; only complete files."""
-        _, listing = self.client.request_json("GET", self._path + "/files")
+        return self._listing("files", "path")
+
+    def _listing(self, what: str, order: str) -> list:
+        """``GET /v1/jobs/{id}/{what}``: the entries with absolute URLs, sorted by ``order``."""
+        _, listing = self.client.request_json("GET", f"{self._path}/{what}")
         out = []
-        for f in listing.get("files", []):
-            f = dict(f)
-            f["url"] = self.client.absolute(f["url"])
-            out.append(f)
-        out.sort(key=lambda f: f["path"])
+        for entry in listing.get(what, []):
+            entry = dict(entry)
+            entry["url"] = self.client.absolute(entry["url"])
+            out.append(entry)
+        out.sort(key=lambda e: e[order])
         return out
 
     def read_file(self, path: str) -> bytes:

@@ -635,12 +635,8 @@ async fn download_job_file(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let (path, _) = state.service.job_file(&id, &rel)?;
-    let content_type = if rel.ends_with(".json") {
-        "application/json"
-    } else {
-        "application/octet-stream"
-    };
-    stream_file(&path, None, content_type, None, &headers).await
+    // One media type for every file (JSON ones included): a download, byte for byte.
+    stream_file(&path, None, "application/octet-stream", None, &headers).await
 }
 
 /// Streams the file at `path` (`len` bytes, or as long as the opened file is: a job's `job.json` is

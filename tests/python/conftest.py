@@ -85,3 +85,15 @@ def vapo(vapo_bin):
         return run_vapo(vapo_bin, *args, timeout=timeout)
 
     return run
+
+
+def render_once(vapo, tmp_path_factory, name, spec):
+    """Renders `spec` (a dict) with `vapo-synth render` into a fresh temporary folder; returns the output."""
+    import json
+
+    d = tmp_path_factory.mktemp(name)
+    path = d / "spec.json"
+    path.write_text(json.dumps(spec))
+    out = d / "out"
+    vapo("render", path, "--out", out)
+    return out

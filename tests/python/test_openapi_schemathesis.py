@@ -64,10 +64,13 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
         while call(base, "GET", f"/v1/jobs/{job['id']}")[1]["state"] != "done":
             assert time.time() < deadline, "the job did not finish"
             time.sleep(0.2)
+        # The token reaches schemathesis through its config file and the environment, never its argv.
+        (tmp_path / "schemathesis.toml").write_text(
+            'headers = { Authorization = "Bearer ${VAPO_TEST_TOKEN}" }\n'
+        )
         run = subprocess.run(
             [
                 str(cli), "run", base + "/openapi.json",
-                "-H", "Authorization: Bearer tok",
                 "--checks", "all",
                 "--exclude-checks", "use_after_free",
                 "-n", "40",
@@ -77,11 +80,12 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
             capture_output=True,
             text=True,
             timeout=600,
-            cwd=tmp_path,  # schemathesis keeps a cache folder in its working directory
+            cwd=tmp_path,  # schemathesis keeps a cache folder (and reads its config) here
             env=dict(
                 os.environ,
                 PYTHONPATH=str(Path(__file__).parent),
                 SCHEMATHESIS_HOOKS="schemathesis_hooks",
+                VAPO_TEST_TOKEN="tok",
             ),
         )
         assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-2000:]

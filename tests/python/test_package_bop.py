@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import render_once
 from PIL import Image
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -39,12 +41,7 @@ LABELS = ("v_ex", "v_in", "v", "importance", "uv", "selected", "fallback", "gt_i
 
 @pytest.fixture(scope="module")
 def rendered(vapo, tmp_path_factory):
-    d = tmp_path_factory.mktemp("bop")
-    spec = d / "spec.json"
-    spec.write_text(json.dumps(SPEC))
-    out = d / "out"
-    vapo("render", spec, "--out", out)
-    return out
+    return render_once(vapo, tmp_path_factory, "bop", SPEC)
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import render_once
 from PIL import Image
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -45,12 +47,7 @@ SPEC = {
 
 @pytest.fixture(scope="module")
 def rendered(vapo, tmp_path_factory):
-    d = tmp_path_factory.mktemp("readers")
-    spec = d / "spec.json"
-    spec.write_text(json.dumps(SPEC))
-    out = d / "out"
-    vapo("render", spec, "--out", out)
-    return out
+    return render_once(vapo, tmp_path_factory, "readers", SPEC)
 
 
 def test_read_card_equals_numpy_load_of_the_files(rendered):
