@@ -1,7 +1,8 @@
 //! `bench pipeline`'s record and replay (issue 20): a run's views replayed with its own spec write the
 //! same shard files byte for byte; replayed into a larger job, image g is recorded view g % views
 //! (its RGB bytes equal that view's in the recorded run) and every shard's manifest verifies; the
-//! command prints the check and one JSON line per run with the stage times.
+//! command prints the check and one JSON line per run with the stage times; a rendered job's JPEGs are
+//! the same with libjpeg-turbo's SIMD code off.
 
 mod common;
 
@@ -143,4 +144,33 @@ fn the_command_checks_the_replay_and_prints_stage_times() {
         .path()
         .join("work/replay/tars/train_pbr_000000.tar")
         .exists());
+}
+
+#[test]
+fn rendered_jpegs_do_not_depend_on_libjpeg_turbos_simd_code() {
+    // The same job rendered twice, the second time with libjpeg-turbo's SIMD code off (its C code):
+    // every file of the shards equal, the JPEGs included.
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("spec.json");
+    std::fs::write(&spec, spec_json(3)).unwrap();
+    let render = |name: &str, scalar: bool| {
+        let out = tmp.path().join(name);
+        let mut c = std::process::Command::new(common::bin());
+        c.arg("render").arg(&spec).arg("--out").arg(&out);
+        if scalar {
+            c.env("JSIMD_FORCENONE", "1");
+        } else {
+            c.env_remove("JSIMD_FORCENONE");
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        shard_files(&out)
+    };
+    let (simd, scalar) = (render("simd", false), render("scalar", true));
+    let jpegs = simd
+        .iter()
+        .filter(|(p, _)| p.extension().is_some_and(|e| e == "jpg"))
+        .count();
+    assert!(jpegs >= 3, "{jpegs} JPEGs");
+    assert_eq!(simd, scalar);
 }
