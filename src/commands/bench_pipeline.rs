@@ -15,6 +15,7 @@
 //! `--dump DIR` writes the recorded views as `.npz` files for the Python peer (bench/peers/).
 
 use crate::commands::error::{CommandError, IoContext, Result};
+use crate::dataset::shard_writer::files_under;
 use crate::geometry::Camera;
 use crate::pipeline::label_stage::fill_background_depth;
 use crate::pipeline::replay::{record_job, replay_job, Recording, ReplayRun};
@@ -162,24 +163,13 @@ fn remove_shard(root: &Path, m: &crate::dataset::manifest::Manifest) {
 fn shard_files(dir: &Path) -> Result<Vec<(String, Vec<u8>)>> {
     let mut out = Vec::new();
     for sub in [crate::pipeline::SPLIT, "tars", "manifests"] {
-        let mut stack = vec![dir.join(sub)];
-        while let Some(d) = stack.pop() {
-            let Ok(rd) = std::fs::read_dir(&d) else {
-                continue;
-            };
-            for e in rd {
-                let p = e.at("reading", &d)?.path();
-                if p.is_dir() {
-                    stack.push(p);
-                } else {
-                    let rel = p
-                        .strip_prefix(dir)
-                        .expect("under dir")
-                        .display()
-                        .to_string();
-                    out.push((rel, std::fs::read(&p).at("reading", &p)?));
-                }
-            }
+        let d = dir.join(sub);
+        if !d.is_dir() {
+            continue;
+        }
+        for rel in files_under(&d).at("reading", &d)? {
+            let p = d.join(&rel);
+            out.push((format!("{sub}/{rel}"), std::fs::read(&p).at("reading", &p)?));
         }
     }
     out.sort();

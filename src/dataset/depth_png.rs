@@ -70,31 +70,19 @@ pub fn depth_units(q: f64) -> Option<u16> {
     }
 }
 
-/// `depth_units_branchless(z / scale)`, mostly without the division: `z * inv_scale` (`inv_scale =
-/// 1 / scale`) is within a few ulps of `z / scale`, so it rounds the same way unless it lies within
-/// 1e-6 of a half-integer or outside [0, 65535); only those values are divided exactly.
+/// `depth_units(z / scale)`, mostly without the division: `z * inv_scale` (`inv_scale = 1 / scale`) is
+/// within a few ulps of `z / scale`, so it rounds the same way unless it lies within 1e-6 of a
+/// half-integer or outside [0, 65535); only those values are divided exactly.
 #[inline]
-fn depth_units_of(z: f32, scale: f64, inv_scale: f64) -> (u16, bool) {
+fn depth_units_of(z: f32, scale: f64, inv_scale: f64) -> Option<u16> {
     let q = z as f64 * inv_scale;
     let t = q as u32;
     let frac = q - t as f64;
     if (0.0..65535.0).contains(&q) && (frac - 0.5).abs() > 1e-6 {
-        ((t + (frac > 0.5) as u32) as u16, false)
+        Some((t + (frac > 0.5) as u32) as u16)
     } else {
-        depth_units_branchless(z as f64 / scale)
+        depth_units(z as f64 / scale)
     }
-}
-
-/// [`depth_units`] without branches (the loop over an image vectorises): the value written (0 where
-/// it does not fit) and whether it did not fit.
-#[inline]
-fn depth_units_branchless(q: f64) -> (u16, bool) {
-    let in_range = (0.0..65535.5).contains(&q);
-    let t = q as u32; // saturating: NaN gives 0
-    let rounded = t.wrapping_add(((q - t as f64) >= 0.5) as u32);
-    let v = if in_range { rounded as u16 } else { 0 };
-    let rounds_to_zero = q > -0.5 && q < 0.0;
-    (v, !in_range && !rounds_to_zero)
 }
 
 /// Encodes `round(Z / depth_scale)` as a 16-bit grey PNG; values that do not fit are written 0 and
@@ -106,11 +94,13 @@ pub fn encode_depth_png(
     depth_scale: f64,
 ) -> (Vec<u8>, usize) {
     let mut data = vec![0u8; z_mm.len() * 2];
-    let mut overflow = 0usize;
+    let mut overflow = 0;
     let inv_scale = 1.0 / depth_scale;
     for (&z, out) in z_mm.iter().zip(data.chunks_exact_mut(2)) {
-        let (v, over) = depth_units_of(z, depth_scale, inv_scale);
-        overflow += over as usize;
+        let v = depth_units_of(z, depth_scale, inv_scale).unwrap_or_else(|| {
+            overflow += 1;
+            0
+        });
         out.copy_from_slice(&v.to_be_bytes());
     }
     let out = crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data);
@@ -157,12 +147,6 @@ mod tests {
         });
         for q in edges.into_iter().chain(random) {
             assert_eq!(depth_units(q), reference(q), "{q:?}");
-            let (v, over) = depth_units_branchless(q);
-            assert_eq!(
-                (v, over),
-                (reference(q).unwrap_or(0), reference(q).is_none()),
-                "{q:?}"
-            );
         }
     }
 
@@ -187,7 +171,7 @@ mod tests {
             for z in zs {
                 assert_eq!(
                     depth_units_of(z, scale, inv),
-                    depth_units_branchless(z as f64 / scale),
+                    depth_units(z as f64 / scale),
                     "z {z:?} scale {scale}"
                 );
             }

@@ -492,7 +492,7 @@ fn remove_prefixed(dir: &Path, prefix: &str) -> std::io::Result<()> {
 }
 
 /// The sorted relative paths ('/'-separated) of the files under `dir`.
-fn files_under(dir: &Path) -> std::io::Result<Vec<String>> {
+pub fn files_under(dir: &Path) -> std::io::Result<Vec<String>> {
     let mut out = Vec::new();
     let mut stack = vec![(dir.to_path_buf(), String::new())];
     while let Some((d, rel)) = stack.pop() {

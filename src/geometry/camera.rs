@@ -120,15 +120,12 @@ impl Camera {
         let rt = world_to_camera.r.transpose();
         let centre = -(rt * world_to_camera.t);
         let (w, h) = (self.width as usize, self.height as usize);
-        // The rays' camera x depends on the column only and y on the row only: each computed once,
-        // with the same arithmetic as `pixel_centre_ray`.
-        let xs: Vec<f64> = (0..self.width)
-            .map(|i| (i as f64 + 0.5 - self.cx) / self.fx)
-            .collect();
         // `rt * (x, y, 1)` is glam's `(x_axis x + y_axis y) + z_axis 1`: the first term per column and
-        // the second per row are computed once, and `z_axis 1 = z_axis` exactly, so every ray is the
-        // same f64 vector as the full product gives.
-        let col_terms: Vec<DVec3> = xs.iter().map(|&x| rt.x_axis * x).collect();
+        // the second per row are computed once (x and y with `pixel_centre_ray`'s arithmetic), and
+        // `z_axis 1 = z_axis` exactly, so every ray is the same f64 vector as the full product gives.
+        let col_terms: Vec<DVec3> = (0..self.width)
+            .map(|i| rt.x_axis * ((i as f64 + 0.5 - self.cx) / self.fx))
+            .collect();
         let mut out = vec![0.0f32; w * h];
         for (j, row) in out.chunks_exact_mut(w).enumerate() {
             let y = (j as f64 + 0.5 - self.cy) / self.fy;

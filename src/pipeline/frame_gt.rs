@@ -78,23 +78,18 @@ pub fn frame_gt(
     valid: &(dyn Fn(usize) -> bool + Sync),
 ) -> Result<FrameGt, FrameGtError> {
     let (w, h) = (frame.width, frame.height);
-    let n_px = w as usize * h as usize;
-    let dist_test = match rule {
-        VisibilityRule::IdBuffer => None,
-        VisibilityRule::Bop19 { depth_mm, .. } => {
-            if depth_mm.len() != n_px {
-                return Err(FrameGtError::DepthSize {
-                    depth_pixels: depth_mm.len(),
-                    width: w,
-                    height: h,
-                });
-            }
-            Some(distance_image(camera, depth_mm))
-        }
+    let (depth_mm, delta_mm) = match rule {
+        VisibilityRule::IdBuffer => return Ok(id_buffer_gt(frame, valid)),
+        VisibilityRule::Bop19 { depth_mm, delta_mm } => (depth_mm, delta_mm),
     };
-    if dist_test.is_none() {
-        return Ok(id_buffer_gt(frame, valid));
+    if depth_mm.len() != w as usize * h as usize {
+        return Err(FrameGtError::DepthSize {
+            depth_pixels: depth_mm.len(),
+            width: w,
+            height: h,
+        });
     }
+    let dist_test = distance_image(camera, depth_mm);
     let mut out = FrameGt {
         masks: Vec::with_capacity(frame.masks.len()),
         masks_visib: Vec::with_capacity(frame.masks.len()),
@@ -102,20 +97,15 @@ pub fn frame_gt(
     };
     for (k, mask) in frame.masks.iter().enumerate() {
         let mask_bytes = mask.to_bytes();
-        let visib: Vec<u8> = match (rule, &dist_test) {
-            (VisibilityRule::Bop19 { delta_mm, .. }, Some(dt)) => {
-                let own = frame
-                    .instance_depth
-                    .as_ref()
-                    .ok_or(FrameGtError::NoInstanceDepth)?;
-                let dist_model = distance_image(camera, &own[k]);
-                visible_bop19(dt, &dist_model, delta_mm)
-                    .into_iter()
-                    .map(|v| if v { 255 } else { 0 })
-                    .collect()
-            }
-            _ => frame.visible_mask(k),
-        };
+        let own = frame
+            .instance_depth
+            .as_ref()
+            .ok_or(FrameGtError::NoInstanceDepth)?;
+        let dist_model = distance_image(camera, &own[k]);
+        let visib: Vec<u8> = visible_bop19(&dist_test, &dist_model, delta_mm)
+            .into_iter()
+            .map(|v| if v { 255 } else { 0 })
+            .collect();
         let full = frame.full[k];
         let info = gt_info(
             WholeSilhouette {

@@ -4,6 +4,7 @@
 //! section 5, the paper's Eq. visib_ex, visib_inner and the PPR selection). It needs no GPU: a test can
 //! feed it a frame made on the CPU.
 
+use crate::dataset::bop::GtInstance;
 use crate::dataset::depth_exr::encode_depth_exr;
 use crate::dataset::depth_png::{depth_units, encode_depth_png};
 use crate::dataset::kp_files::{image_kp_npz, KpInfo};
@@ -11,14 +12,14 @@ use crate::dataset::rgb_jpeg::encode_rgb_jpeg;
 use crate::dataset::shard_writer::{EncodedImage, ImageRecord};
 use crate::geometry::Camera;
 use crate::labels::instance::{label_instance_with, KeypointSet, VisibilitySources};
-use crate::labels::{LabelParams, MaskView};
+use crate::labels::{InstanceLabels, LabelParams, MaskView};
 use crate::pipeline::cards::Cards;
 use crate::pipeline::error::{PipelineError, Result};
 use crate::pipeline::frame_gt::{frame_gt, VisibilityRule};
 use crate::pipeline::gpu_scene::PLANE_HALF_MM;
 use crate::pipeline::render_stage::RenderedView;
 use crate::pipeline::spec::{DepthFormat, JobSpec, RgbFormat};
-use crate::util::stage_clock::{add, thread_cpu_nanos, time, Stage};
+use crate::util::stage_clock::{time, Stage};
 
 /// The view's depth with the ground plane's or the room's depth where no object was drawn (the
 /// rasteriser draws only objects into the depth target).
@@ -107,31 +108,9 @@ impl<'a> LabelStage<'a> {
                 self.depth_written_valid(depth[p])
             })
         })?;
-        let labels_started = thread_cpu_nanos();
-        let mut labels = Vec::with_capacity(v.gt.len());
-        let mut kp_info = Vec::with_capacity(v.gt.len());
-        let mut fallbacks = 0;
-        for (k, gt) in v.gt.iter().enumerate() {
-            let (card, tables) = &self.cards[&gt.obj_id];
-            let set = KeypointSet::new(card, tables);
-            let mask = MaskView::new(w, h, &g.masks_visib[k]).ok_or(PipelineError::FrameMask {
-                index: k,
-                width: w,
-                height: h,
-            })?;
-            let l = label_instance_with(
-                &set,
-                &gt.pose(),
-                &self.camera,
-                &mask,
-                &self.params,
-                &VisibilitySources::default(),
-            );
-            fallbacks += l.fallback as u64;
-            kp_info.push(KpInfo::new(k, gt.obj_id, &l));
-            labels.push(l);
-        }
-        add(Stage::Labels, labels_started);
+        let (labels, kp_info, fallbacks) = time(Stage::Labels, || {
+            self.label_instances(&v.gt, &g.masks_visib)
+        })?;
         let refs: Vec<_> = labels.iter().collect();
         let gt_ids: Vec<i32> = (0..labels.len() as i32).collect();
         let kp_npz = time(Stage::KpNpz, || {
@@ -157,6 +136,40 @@ impl<'a> LabelStage<'a> {
             fallbacks,
         };
         Ok((record, counts))
+    }
+
+    /// The keypoint labels of every target from its visible mask (DESIGN section 5), their
+    /// `scene_kp_info` entries, and how many fell back to the first N/2 FPS keypoints.
+    fn label_instances(
+        &self,
+        gt: &[GtInstance],
+        masks_visib: &[Vec<u8>],
+    ) -> Result<(Vec<InstanceLabels>, Vec<KpInfo>, u64)> {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let mut labels = Vec::with_capacity(gt.len());
+        let mut kp_info = Vec::with_capacity(gt.len());
+        let mut fallbacks = 0;
+        for (k, gt) in gt.iter().enumerate() {
+            let (card, tables) = &self.cards[&gt.obj_id];
+            let set = KeypointSet::new(card, tables);
+            let mask = MaskView::new(w, h, &masks_visib[k]).ok_or(PipelineError::FrameMask {
+                index: k,
+                width: w,
+                height: h,
+            })?;
+            let l = label_instance_with(
+                &set,
+                &gt.pose(),
+                &self.camera,
+                &mask,
+                &self.params,
+                &VisibilitySources::default(),
+            );
+            fallbacks += l.fallback as u64;
+            kp_info.push(KpInfo::new(k, gt.obj_id, &l));
+            labels.push(l);
+        }
+        Ok((labels, kp_info, fallbacks))
     }
 
     /// Whether a depth is valid as written (`px_count_valid`): in the PNG's range and not 0, or > 0.

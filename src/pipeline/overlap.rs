@@ -24,16 +24,6 @@ impl QueueWaits {
     }
 }
 
-impl Clone for QueueWaits {
-    fn clone(&self) -> QueueWaits {
-        let copy = |a: &AtomicU64| AtomicU64::new(a.load(Ordering::Relaxed));
-        QueueWaits {
-            producer_blocked_nanos: copy(&self.producer_blocked_nanos),
-            consumers_idle_nanos: copy(&self.consumers_idle_nanos),
-        }
-    }
-}
-
 /// Runs `produce` on this thread and `consume` on `workers` threads, with at most `depth` items queued.
 /// `produce` gets a `send` that returns false once a consumer has failed (the producer should stop).
 /// Returns the producer's error, else the first consumer error.

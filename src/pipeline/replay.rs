@@ -54,7 +54,7 @@ pub fn record_job(job: &ValidSpec, base: &Path, out: &Path) -> Result<(RenderSum
 }
 
 /// What one replay measured.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct ReplayRun {
     pub images: u64,
     pub workers: usize,

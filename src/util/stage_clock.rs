@@ -116,16 +116,6 @@ pub fn time<T>(stage: Stage, f: impl FnOnce() -> T) -> T {
     r
 }
 
-/// Adds the thread CPU time since `started` (a [`thread_cpu_nanos`] reading) to `stage`, when the clock
-/// is on (for a stage that is not one closure).
-#[inline]
-pub fn add(stage: Stage, started: u64) {
-    if ENABLED.load(Ordering::Relaxed) {
-        let dt = thread_cpu_nanos().saturating_sub(started);
-        NANOS[stage as usize].fetch_add(dt, Ordering::Relaxed);
-    }
-}
-
 /// Moves the thread CPU time since `started` from `outer` (a [`time`]d stage running around this code)
 /// to `inner`, when the clock is on.
 #[inline]
