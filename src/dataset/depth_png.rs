@@ -85,6 +85,69 @@ fn depth_units_of(z: f32, scale: f64, inv_scale: f64) -> Option<u16> {
     }
 }
 
+/// Pixels per block of [`depth_units_image`]: a block is converted with the multiplication in vector
+/// registers, and again exactly, pixel by pixel, when one of its values needs the division.
+const UNITS_BLOCK: usize = 16;
+
+/// `depth_units(z / depth_scale)` of every pixel, 0 where it does not fit the 16-bit range (NaN
+/// included), and how many did not fit. The same values as [`depth_units_of`] pixel by pixel, computed
+/// in blocks: each block's multiplied quotients are rounded without branches, and a block where one of
+/// them lies outside [0, 65535) or within 1e-6 of a half-integer is redone with [`depth_units_of`].
+pub fn depth_units_image(z_mm: &[f32], depth_scale: f64) -> (Vec<u16>, usize) {
+    let inv_scale = 1.0 / depth_scale;
+    let mut units = vec![0u16; z_mm.len()];
+    let mut overflow = 0;
+    let exact = |z: &[f32], out: &mut [u16], overflow: &mut usize| {
+        for (&z, o) in z.iter().zip(out) {
+            *o = depth_units_of(z, depth_scale, inv_scale).unwrap_or_else(|| {
+                *overflow += 1;
+                0
+            });
+        }
+    };
+    let mut blocks = z_mm.chunks_exact(UNITS_BLOCK);
+    let mut outs = units.chunks_exact_mut(UNITS_BLOCK);
+    for (z, out) in (&mut blocks).zip(&mut outs) {
+        if units_block(z, inv_scale, out) {
+            exact(z, out, &mut overflow);
+        }
+    }
+    exact(blocks.remainder(), outs.into_remainder(), &mut overflow);
+    (units, overflow)
+}
+
+/// One block of [`depth_units_image`] by the multiplication, without branches; true when a value is
+/// doubtful (outside [0, 65535) or within 1e-6 of a half-integer) and the block must be redone exactly.
+#[inline(always)]
+fn units_block_body(z: &[f32], inv_scale: f64, out: &mut [u16]) -> bool {
+    let mut doubtful = false;
+    for (&z, o) in z.iter().zip(out.iter_mut()) {
+        let q = z as f64 * inv_scale;
+        // Clamped first (`max` turns NaN into 0), so the conversion is exact and needs no saturation.
+        let c = q.max(0.0).min(65535.0);
+        // SAFETY: `c` is finite and in [0, 65535], which i32 holds.
+        let t = unsafe { c.to_int_unchecked::<i32>() };
+        let frac = c - t as f64;
+        doubtful |= !((q >= 0.0) & (q < 65535.0)) | ((frac - 0.5).abs() <= 1e-6);
+        *o = (t + (frac > 0.5) as i32) as u16;
+    }
+    doubtful
+}
+
+crate::avx2_kernel!(
+    /// [`units_block_body`], vectorised as wide as the CPU allows (the same roundings on every CPU).
+    fn units_block(z: &[f32], inv_scale: f64, out: &mut [u16]) -> bool => units_block_body
+);
+
+/// A 16-bit grey PNG of depth units (`round(Z / depth_scale)`, 0 = no depth).
+pub fn encode_depth_units_png(width: u32, height: u32, units: &[u16]) -> Vec<u8> {
+    let mut data = vec![0u8; units.len() * 2];
+    for (o, u) in data.chunks_exact_mut(2).zip(units) {
+        o.copy_from_slice(&u.to_be_bytes());
+    }
+    crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data)
+}
+
 /// Encodes `round(Z / depth_scale)` as a 16-bit grey PNG; values that do not fit are written 0 and
 /// counted (the second value).
 pub fn encode_depth_png(
@@ -93,18 +156,8 @@ pub fn encode_depth_png(
     z_mm: &[f32],
     depth_scale: f64,
 ) -> (Vec<u8>, usize) {
-    let mut data = vec![0u8; z_mm.len() * 2];
-    let mut overflow = 0;
-    let inv_scale = 1.0 / depth_scale;
-    for (&z, out) in z_mm.iter().zip(data.chunks_exact_mut(2)) {
-        let v = depth_units_of(z, depth_scale, inv_scale).unwrap_or_else(|| {
-            overflow += 1;
-            0
-        });
-        out.copy_from_slice(&v.to_be_bytes());
-    }
-    let out = crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data);
-    (out, overflow)
+    let (units, overflow) = depth_units_image(z_mm, depth_scale);
+    (encode_depth_units_png(width, height, &units), overflow)
 }
 
 #[cfg(test)]
@@ -175,6 +228,42 @@ mod tests {
                     "z {z:?} scale {scale}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn the_image_conversion_equals_the_pixel_one() {
+        use rand_chacha::rand_core::{RngCore, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for scale in [0.1, 1.0, 1.0 / 3.0] {
+            // Smooth depths (whole blocks on the fast path), with special and half-integer values
+            // scattered through them (their blocks on the exact one), and a length that leaves a
+            // remainder.
+            let mut zs: Vec<f32> = (0..40_003)
+                .map(|i| 400.0 + (i as f32) * 0.037 + (rng.next_u32() % 7) as f32)
+                .collect();
+            for _ in 0..300 {
+                let i = rng.next_u32() as usize % zs.len();
+                let k = (rng.next_u32() % 65600) as f64 + 0.5;
+                zs[i] = match rng.next_u32() % 5 {
+                    0 => f32::NAN,
+                    1 => -3.0,
+                    2 => 1e9,
+                    3 => f32::INFINITY,
+                    _ => (k * scale) as f32,
+                };
+            }
+            let (units, overflow) = depth_units_image(&zs, scale);
+            let mut want_overflow = 0;
+            for (z, u) in zs.iter().zip(&units) {
+                let want = depth_units(*z as f64 / scale).unwrap_or_else(|| {
+                    want_overflow += 1;
+                    0
+                });
+                assert_eq!(*u, want, "z {z:?} scale {scale}");
+            }
+            assert_eq!(overflow, want_overflow);
+            assert!(overflow > 0);
         }
     }
 

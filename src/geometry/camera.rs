@@ -88,56 +88,63 @@ impl Camera {
     }
 
     /// The camera Z (mm) of the ground plane z = 0 of the world (a square of half-size `half` mm around the
-    /// origin) through every pixel centre, row-major, 0 where the ray misses it; `world_to_camera` is the
-    /// camera's pose. (Exact ray-plane intersections; the renderer's plane rasterised gives the same
-    /// values to f32 precision.) Only pixels `p` with `want(p)` are computed; the others are 0.
-    pub fn ground_plane_depth(
+    /// origin) through every pixel centre whose `ids` entry is 0, written into `depth` (row-major), 0 where
+    /// the ray misses it; the other pixels are left as they are. `world_to_camera` is the camera's pose.
+    /// (Exact ray-plane intersections; the renderer's plane rasterised gives the same values to f32
+    /// precision.)
+    pub fn ground_plane_depth_where(
         &self,
         world_to_camera: &crate::geometry::Pose,
         half: f64,
-        want: impl Fn(usize) -> bool,
-    ) -> Vec<f32> {
-        self.ray_depth(world_to_camera, want, |centre, d| {
-            if d.z < 0.0 && centre.z > 0.0 {
-                let t = -centre.z / d.z;
-                let x = centre + t * d;
-                (x.x.abs() <= half && x.y.abs() <= half).then_some(t)
-            } else {
-                None
-            }
+        ids: &[u32],
+        depth: &mut [f32],
+    ) {
+        self.ray_depth_where(world_to_camera, ids, depth, |rays, ids, out| {
+            ground_plane_row(rays, half, ids, out)
         })
     }
 
-    /// The camera Z (mm) at which each pixel centre's ray meets a surface, row-major, 0 where it meets
-    /// none or where `want(p)` is false: `hit(centre, d)` gives the parameter t of the ray `centre + t d`
-    /// (world frame; `d` has camera z = 1, so t is the hit's camera Z).
-    pub fn ray_depth(
+    /// Runs `row(rays, ids_row, depth_row)` on every image row: the row's viewing rays (world frame, camera
+    /// z = 1, so a hit's ray parameter t is its camera Z) and that row of `ids` and `depth`. A row kernel
+    /// writes the camera Z of the surface each ray meets where the id is 0 (0 where it meets none) and
+    /// leaves the other pixels as they are.
+    ///
+    /// Panics if `ids` or `depth` is not `width x height` long (a caller's bug).
+    pub fn ray_depth_where(
         &self,
         world_to_camera: &crate::geometry::Pose,
-        want: impl Fn(usize) -> bool,
-        hit: impl Fn(DVec3, DVec3) -> Option<f64>,
-    ) -> Vec<f32> {
+        ids: &[u32],
+        depth: &mut [f32],
+        row: impl Fn(RayRow<'_>, &[u32], &mut [f32]),
+    ) {
         let rt = world_to_camera.r.transpose();
         let centre = -(rt * world_to_camera.t);
         let (w, h) = (self.width as usize, self.height as usize);
+        assert!(ids.len() == w * h && depth.len() == w * h);
         // `rt * (x, y, 1)` is glam's `(x_axis x + y_axis y) + z_axis 1`: the first term per column and
         // the second per row are computed once (x and y with `pixel_centre_ray`'s arithmetic), and
         // `z_axis 1 = z_axis` exactly, so every ray is the same f64 vector as the full product gives.
-        let col_terms: Vec<DVec3> = (0..self.width)
-            .map(|i| rt.x_axis * ((i as f64 + 0.5 - self.cx) / self.fx))
-            .collect();
-        let mut out = vec![0.0f32; w * h];
-        for (j, row) in out.chunks_exact_mut(w).enumerate() {
-            let y = (j as f64 + 0.5 - self.cy) / self.fy;
-            let row_term = rt.y_axis * y;
-            for (i, o) in row.iter_mut().enumerate() {
-                if want(j * w + i) {
-                    let d = (col_terms[i] + row_term) + rt.z_axis;
-                    *o = hit(centre, d).map_or(0.0, |t| t as f32);
-                }
-            }
+        // The column terms are kept one array per coordinate so the row kernels load them as vectors.
+        let mut col = [vec![0.0; w], vec![0.0; w], vec![0.0; w]];
+        for i in 0..w {
+            let c = rt.x_axis * ((i as f64 + 0.5 - self.cx) / self.fx);
+            (col[0][i], col[1][i], col[2][i]) = (c.x, c.y, c.z);
         }
-        out
+        let w1 = w.max(1);
+        for (j, (out, ids)) in depth
+            .chunks_exact_mut(w1)
+            .zip(ids.chunks_exact(w1))
+            .enumerate()
+        {
+            let y = (j as f64 + 0.5 - self.cy) / self.fy;
+            let rays = RayRow {
+                col: [&col[0], &col[1], &col[2]],
+                row: (rt.y_axis * y).to_array(),
+                z: rt.z_axis.to_array(),
+                centre: centre.to_array(),
+            };
+            row(rays, ids, out);
+        }
     }
 
     /// The viewing ray direction (camera frame, not normalised, z = 1) through the centre of pixel (i, j).
@@ -149,6 +156,59 @@ impl Camera {
         )
     }
 }
+
+/// The viewing rays of one image row in the world frame: ray i is
+/// `((col[0][i] + row[0]) + z[0], (col[1][i] + row[1]) + z[1], (col[2][i] + row[2]) + z[2])` from
+/// `centre`, each coordinate rounded as glam's `rt * (x, y, 1)` rounds it.
+#[derive(Debug, Clone, Copy)]
+pub struct RayRow<'a> {
+    /// Per column i, `rt.x_axis * x_i`, one slice per coordinate.
+    pub col: [&'a [f64]; 3],
+    /// `rt.y_axis * y_j` of this row.
+    pub row: [f64; 3],
+    /// `rt.z_axis`.
+    pub z: [f64; 3],
+    /// The camera centre.
+    pub centre: [f64; 3],
+}
+
+impl RayRow<'_> {
+    /// The direction of ray `i` (camera z = 1).
+    #[inline(always)]
+    pub fn ray(&self, i: usize) -> [f64; 3] {
+        [
+            (self.col[0][i] + self.row[0]) + self.z[0],
+            (self.col[1][i] + self.row[1]) + self.z[1],
+            (self.col[2][i] + self.row[2]) + self.z[2],
+        ]
+    }
+}
+
+/// [`Camera::ground_plane_depth_where`]'s row kernel: `t = -centre.z / d.z` where the ray descends
+/// from above the plane and meets it inside the square, with glam's roundings (`centre + t d`).
+/// Branch-free, so the loop vectorises.
+#[inline(always)]
+fn ground_plane_row_body(rays: RayRow<'_>, half: f64, ids: &[u32], out: &mut [f32]) {
+    let n = out.len();
+    let ids = &ids[..n];
+    let (c0, c1, c2) = (&rays.col[0][..n], &rays.col[1][..n], &rays.col[2][..n]);
+    let [ox, oy, oz] = rays.centre;
+    for i in 0..n {
+        let dx = (c0[i] + rays.row[0]) + rays.z[0];
+        let dy = (c1[i] + rays.row[1]) + rays.z[1];
+        let dz = (c2[i] + rays.row[2]) + rays.z[2];
+        let t = -oz / dz;
+        let (hx, hy) = (ox + t * dx, oy + t * dy);
+        let hit = (dz < 0.0) & (oz > 0.0) & (hx.abs() <= half) & (hy.abs() <= half);
+        let v = if hit { t as f32 } else { 0.0 };
+        out[i] = if ids[i] == 0 { v } else { out[i] };
+    }
+}
+
+crate::avx2_kernel!(
+    /// [`ground_plane_row_body`], vectorised as wide as the CPU allows (the same roundings on every CPU).
+    fn ground_plane_row(rays: RayRow<'_>, half: f64, ids: &[u32], out: &mut [f32]) => ground_plane_row_body
+);
 
 #[cfg(test)]
 mod tests {
@@ -165,14 +225,12 @@ mod tests {
         let pose = crate::geometry::Pose::new(r, DVec3::new(40.0, -25.0, 900.0));
         let rt = pose.r.transpose();
         let seen = std::cell::RefCell::new(Vec::new());
-        cam.ray_depth(
-            &pose,
-            |_| true,
-            |_, d| {
-                seen.borrow_mut().push(d);
-                None
-            },
-        );
+        let n = (cam.width * cam.height) as usize;
+        cam.ray_depth_where(&pose, &vec![0; n], &mut vec![1.0; n], |rays, ids, _| {
+            for i in 0..ids.len() {
+                seen.borrow_mut().push(DVec3::from_array(rays.ray(i)));
+            }
+        });
         let want: Vec<DVec3> = (0..cam.height)
             .flat_map(|j| (0..cam.width).map(move |i| (i, j)))
             .map(|(i, j)| rt * cam.pixel_centre_ray(i, j))

@@ -6,9 +6,9 @@
 
 use crate::dataset::bop::GtInstance;
 use crate::dataset::depth_exr::encode_depth_exr;
-use crate::dataset::depth_png::{depth_units, encode_depth_png};
+use crate::dataset::depth_png::{depth_units_image, encode_depth_units_png};
 use crate::dataset::kp_files::{image_kp_npz, KpInfo};
-use crate::dataset::rgb_jpeg::encode_rgb_jpeg;
+use crate::dataset::rgb_jpeg::{encode_rgb_jpeg, JpegChroma};
 use crate::dataset::shard_writer::{EncodedImage, ImageRecord};
 use crate::geometry::Camera;
 use crate::labels::instance::{label_instance_with, KeypointSet, VisibilitySources};
@@ -25,15 +25,11 @@ use crate::util::stage_clock::{time, Stage};
 /// rasteriser draws only objects into the depth target).
 pub fn fill_background_depth(camera: &Camera, v: &mut RenderedView) {
     if let Some(view) = &v.plane_view {
-        let ids = &v.frame.ids;
-        let background = |p: usize| ids[p] == 0;
-        let plane = match &v.room {
-            Some(room) => room.depth(camera, view, background),
-            None => camera.ground_plane_depth(view, PLANE_HALF_MM, background),
-        };
-        for ((d, &id), p) in v.frame.depth.iter_mut().zip(&v.frame.ids).zip(plane) {
-            if id == 0 {
-                *d = p;
+        let frame = &mut v.frame;
+        match &v.room {
+            Some(room) => room.depth_where(camera, view, &frame.ids, &mut frame.depth),
+            None => {
+                camera.ground_plane_depth_where(view, PLANE_HALF_MM, &frame.ids, &mut frame.depth)
             }
         }
     }
@@ -46,6 +42,7 @@ pub struct LabelStage<'a> {
     pub params: LabelParams,
     pub rgb: RgbFormat,
     pub jpeg_quality: u8,
+    pub jpeg_chroma: JpegChroma,
     pub depth: DepthFormat,
     /// Millimetres per unit of a 16-bit depth PNG.
     pub depth_scale: f64,
@@ -70,6 +67,7 @@ impl<'a> LabelStage<'a> {
             params: spec.label_params(),
             rgb: spec.output.rgb,
             jpeg_quality: spec.output.jpeg_quality,
+            jpeg_chroma: spec.output.jpeg_chroma,
             depth: spec.output.depth,
             depth_scale: spec.output.depth_scale,
             keypoints: spec.keypoints.n,
@@ -85,16 +83,19 @@ impl<'a> LabelStage<'a> {
         }
         let (w, h) = (self.camera.width, self.camera.height);
         let rgb = time(Stage::RgbEncode, || self.encode_rgb(&v.rgb))?;
-        let (depth, overflow) = time(Stage::DepthEncode, || match self.depth {
+        // The PNG's depth units are kept: `px_count_valid` counts the pixels whose written value is > 0.
+        let (depth, units, overflow) = time(Stage::DepthEncode, || match self.depth {
             DepthFormat::Png => {
-                let (bytes, over) = encode_depth_png(w, h, &v.frame.depth, self.depth_scale);
-                (EncodedImage { bytes, ext: "png" }, over as u64)
+                let (units, over) = depth_units_image(&v.frame.depth, self.depth_scale);
+                let bytes = encode_depth_units_png(w, h, &units);
+                (EncodedImage { bytes, ext: "png" }, Some(units), over as u64)
             }
             DepthFormat::Exr => (
                 EncodedImage {
                     bytes: encode_depth_exr(w, h, &v.frame.depth),
                     ext: "exr",
                 },
+                None,
                 0,
             ),
         });
@@ -104,9 +105,12 @@ impl<'a> LabelStage<'a> {
             frame.masks.truncate(v.gt.len());
             frame.full.truncate(v.gt.len());
             let depth = &frame.depth;
-            frame_gt(frame, &self.camera, VisibilityRule::IdBuffer, &|p| {
-                self.depth_written_valid(depth[p])
-            })
+            // Whether a depth is valid as written (`px_count_valid`): a PNG value > 0, an EXR value > 0.
+            let valid = |p: usize| match &units {
+                Some(units) => units[p] > 0,
+                None => depth[p] > 0.0,
+            };
+            frame_gt(frame, &self.camera, VisibilityRule::IdBuffer, &valid)
         })?;
         let (labels, kp_info, fallbacks) = time(Stage::Labels, || {
             self.label_instances(&v.gt, &g.masks_visib)
@@ -172,14 +176,6 @@ impl<'a> LabelStage<'a> {
         Ok((labels, kp_info, fallbacks))
     }
 
-    /// Whether a depth is valid as written (`px_count_valid`): in the PNG's range and not 0, or > 0.
-    fn depth_written_valid(&self, z: f32) -> bool {
-        match self.depth {
-            DepthFormat::Png => depth_units(z as f64 / self.depth_scale).is_some_and(|q| q > 0),
-            DepthFormat::Exr => z > 0.0,
-        }
-    }
-
     fn encode_rgb(&self, rgb: &[u8]) -> Result<EncodedImage> {
         let (w, h) = (self.camera.width, self.camera.height);
         match self.rgb {
@@ -194,12 +190,11 @@ impl<'a> LabelStage<'a> {
                 ext: "png",
             }),
             RgbFormat::Jpg => {
-                let bytes = encode_rgb_jpeg(w, h, rgb, self.jpeg_quality).map_err(|e| {
-                    PipelineError::Encode {
+                let bytes = encode_rgb_jpeg(w, h, rgb, self.jpeg_quality, self.jpeg_chroma)
+                    .map_err(|e| PipelineError::Encode {
                         format: "JPEG",
                         message: e.to_string(),
-                    }
-                })?;
+                    })?;
                 Ok(EncodedImage { bytes, ext: "jpg" })
             }
         }

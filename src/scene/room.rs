@@ -6,6 +6,7 @@
 
 use super::rng::SceneRng;
 use super::sample::PlaneTexture;
+use crate::geometry::camera::RayRow;
 pub use crate::render::lighting::PointLight;
 use glam::DVec3;
 
@@ -142,42 +143,58 @@ impl Room {
         }
     }
 
-    /// The camera-frame Z (mm) of the floor or a wall through each pixel's centre (0 where the ray
-    /// leaves through the open top): the room's part of the depth image, row-major. Only pixels `p`
-    /// with `want(p)` are computed; the others are 0.
-    pub fn depth(
+    /// The camera-frame Z (mm) of the floor or a wall through the centre of each pixel whose `ids`
+    /// entry is 0 (0 where the ray leaves through the open top), written into `depth` (row-major): the
+    /// room's part of the depth image. Pixels with a non-zero id keep their value.
+    pub fn depth_where(
         &self,
         camera: &crate::geometry::Camera,
         world_to_camera: &crate::geometry::Pose,
-        want: impl Fn(usize) -> bool,
-    ) -> Vec<f32> {
-        camera.ray_depth(world_to_camera, want, |eye, d| self.exit(eye, d))
-    }
-
-    /// The parameter at which the ray `eye + t d` (from inside) meets the floor or a wall below the
-    /// top.
-    fn exit(&self, eye: DVec3, d: DVec3) -> Option<f64> {
-        let mut best = f64::INFINITY;
-        for (axis, bound) in [
-            (0, self.half_size),
-            (0, -self.half_size),
-            (1, self.half_size),
-            (1, -self.half_size),
-            (2, 0.0),
-        ] {
-            let (o, v) = (eye[axis], d[axis]);
-            if v == 0.0 {
-                continue;
-            }
-            let t = (bound - o) / v;
-            if t > 0.0 && t < best {
-                best = t;
-            }
-        }
-        let hit = eye + best * d;
-        (best.is_finite() && hit.z <= self.height).then_some(best)
+        ids: &[u32],
+        depth: &mut [f32],
+    ) {
+        camera.ray_depth_where(world_to_camera, ids, depth, |rays, ids, out| {
+            room_exit_row(rays, self.half_size, self.height, ids, out)
+        })
     }
 }
+
+/// [`Room::depth_where`]'s row kernel: the parameter at which each ray (from inside) meets the floor or
+/// a wall below the top (`height`). Branch-free, so the loop vectorises: a zero direction component
+/// gives an infinite or NaN `t`, which the comparisons reject, as skipping that plane would.
+#[inline(always)]
+fn room_exit_row_body(rays: RayRow<'_>, half_size: f64, height: f64, ids: &[u32], out: &mut [f32]) {
+    let n = out.len();
+    let ids = &ids[..n];
+    let (c0, c1, c2) = (&rays.col[0][..n], &rays.col[1][..n], &rays.col[2][..n]);
+    let e = rays.centre;
+    for i in 0..n {
+        let d = [
+            (c0[i] + rays.row[0]) + rays.z[0],
+            (c1[i] + rays.row[1]) + rays.z[1],
+            (c2[i] + rays.row[2]) + rays.z[2],
+        ];
+        let mut best = f64::INFINITY;
+        for (axis, bound) in [
+            (0, half_size),
+            (0, -half_size),
+            (1, half_size),
+            (1, -half_size),
+            (2, 0.0),
+        ] {
+            let t = (bound - e[axis]) / d[axis];
+            best = if (t > 0.0) & (t < best) { t } else { best };
+        }
+        let hit = best.is_finite() & (e[2] + best * d[2] <= height);
+        let v = if hit { best as f32 } else { 0.0 };
+        out[i] = if ids[i] == 0 { v } else { out[i] };
+    }
+}
+
+crate::avx2_kernel!(
+    /// [`room_exit_row_body`], vectorised as wide as the CPU allows (the same roundings on every CPU).
+    fn room_exit_row(rays: RayRow<'_>, half_size: f64, height: f64, ids: &[u32], out: &mut [f32]) => room_exit_row_body
+);
 
 #[cfg(test)]
 mod tests {
@@ -246,9 +263,51 @@ mod tests {
         };
         let eye = DVec3::new(0.0, 0.0, r.height * 0.5);
         let view = Pose::look_at(eye, eye + DVec3::X, DVec3::Z);
-        let depth = r.depth(&cam, &view, |_| true);
-        assert!((depth[50 * 100 + 50] as f64 - r.half_size).abs() < 1e-3 * r.half_size);
+        // Pixels with an object id keep their value.
+        let ids: Vec<u32> = (0..100 * 100).map(|p| (p % 7 == 0) as u32).collect();
+        let mut depth = vec![-1.0f32; 100 * 100];
+        r.depth_where(&cam, &view, &ids, &mut depth);
+        assert!((depth[50 * 100 + 50 + 1] as f64 - r.half_size).abs() < 1e-3 * r.half_size);
         // The bottom row meets the floor or the wall, never nothing.
-        assert!(depth[99 * 100..].iter().all(|&z| z > 0.0));
+        assert!(depth[99 * 100 + 1..].iter().step_by(7).all(|&z| z > 0.0));
+        // Every pixel as an independent ray-box exit (world-frame ray, nearest plane ahead, hit below
+        // the top): the same Z to f32 precision; 0 only where the ray leaves through the top.
+        let rt = view.r.transpose();
+        let centre = -(rt * view.t);
+        let mut open = 0;
+        for p in 0..100 * 100 {
+            if ids[p] != 0 {
+                assert_eq!(depth[p], -1.0);
+                continue;
+            }
+            let d = rt * cam.pixel_centre_ray((p % 100) as u32, (p / 100) as u32);
+            let mut t_min = f64::INFINITY;
+            for (axis, bound) in [
+                (0, r.half_size),
+                (0, -r.half_size),
+                (1, r.half_size),
+                (1, -r.half_size),
+                (2, 0.0),
+            ] {
+                if d[axis] != 0.0 {
+                    let t = (bound - centre[axis]) / d[axis];
+                    if t > 0.0 {
+                        t_min = t_min.min(t);
+                    }
+                }
+            }
+            let want = if (centre + t_min * d).z <= r.height {
+                t_min
+            } else {
+                0.0
+            };
+            open += (want == 0.0) as u32;
+            assert!(
+                (depth[p] as f64 - want).abs() <= 1e-6 * want.max(1.0),
+                "pixel {p}: {} vs {want}",
+                depth[p]
+            );
+        }
+        assert!(open < 5000, "{open}");
     }
 }

@@ -55,23 +55,26 @@ impl Simd {
     }
 }
 
-/// `avx2_kernel!(fn name(a: A, b: B) => body)` defines `fn name` that calls the `#[inline(always)]`
+/// `avx2_kernel!(fn name(a: A, b: B) [-> R] => body)` defines `fn name` that calls the `#[inline(always)]`
 /// function `body` from a copy compiled with AVX-512F or AVX2 when [`Simd::detect`] reports it, and
 /// directly otherwise. No FMA is enabled, so every variant performs the same roundings.
 /// (A closure is not reliably inlined into a `#[target_feature]` function; a named body is.)
 #[macro_export]
 macro_rules! avx2_kernel {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:path) => {
+        $crate::avx2_kernel!($(#[$m])* $vis fn $name($($arg: $ty),*) -> () => $body);
+    };
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty => $body:path) => {
         $(#[$m])*
-        $vis fn $name($($arg: $ty),*) {
+        $vis fn $name($($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f")]
-                unsafe fn widest($($arg: $ty),*) {
+                unsafe fn widest($($arg: $ty),*) -> $ret {
                     $body($($arg),*)
                 }
                 #[target_feature(enable = "avx2")]
-                unsafe fn wide($($arg: $ty),*) {
+                unsafe fn wide($($arg: $ty),*) -> $ret {
                     $body($($arg),*)
                 }
                 let simd = $crate::util::simd::Simd::detect();
