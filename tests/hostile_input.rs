@@ -231,7 +231,14 @@ fn jpeg(w: u16, h: u16) -> Vec<u8> {
     let px: Vec<u8> = (0..w as u32 * h as u32 * 3)
         .map(|i| (i % 253) as u8)
         .collect();
-    vapo_synth::dataset::rgb_jpeg::encode_rgb_jpeg(w as u32, h as u32, &px, 90).unwrap()
+    vapo_synth::dataset::rgb_jpeg::encode_rgb_jpeg(
+        w as u32,
+        h as u32,
+        &px,
+        90,
+        vapo_synth::dataset::rgb_jpeg::JpegChroma::Auto,
+    )
+    .unwrap()
 }
 
 fn seeds() -> Vec<(Case, usize)> {

@@ -134,6 +134,7 @@ fn the_label_stage_labels_a_cpu_frame_as_the_label_functions_do() {
         params,
         rgb: RgbFormat::Png,
         jpeg_quality: 95,
+        jpeg_chroma: Default::default(),
         depth: DepthFormat::Png,
         depth_scale: 0.1,
         keypoints: N,

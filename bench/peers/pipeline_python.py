@@ -21,8 +21,8 @@ are forked after that and read them in place (the Rust replay likewise holds its
 
 Work per image g (view g % views, so the views are cycled as the Rust replay cycles them), in its chunk c
 with im_id = g - c * chunk_size, each step timed with time.process_time() as the stage named in brackets:
-  [rgb_encode]    JPEG, quality 95, PIL, with the chroma sampling vapo-synth's jpeg-encoder uses (4:4:4 at
-                  quality >= 90, so subsampling=0; PIL's default would be 4:2:0).
+  [rgb_encode]    JPEG, quality 95, PIL, with the spec's chroma sampling (--jpeg-chroma: 420, the example's
+                  and PIL's default, subsampling=2; 444 is subsampling=0; auto is 444 at quality >= 90).
   [depth_encode]  q = round(depth / depth_scale) in float64 (half up, which is Rust's f64::round for these
                   non-negative values), values outside 1..65535 written 0; 16-bit grey PNG with PIL at
                   compress_level=1.
@@ -184,11 +184,11 @@ def load_cards(cards_dir, obj_ids):
 
 # --------------------------------------------------------------------------------------------- the stages
 
-def encode_rgb(rgb, quality):
+def encode_rgb(rgb, quality, chroma):
     buf = io.BytesIO()
-    # The chroma sampling vapo-synth's encoder picks (jpeg-encoder's default: 4:4:4 at quality >= 90, 4:2:0
-    # below). PIL's own default would be 4:2:0 at every quality: less work, and other pixels at q95.
-    subsampling = 0 if quality >= 90 else 2
+    # The spec's `output.jpeg_chroma`: "420" (PIL's default), "444", or "auto" (4:4:4 at quality >= 90).
+    full = chroma == "444" or (chroma == "auto" and quality >= 90)
+    subsampling = 0 if full else 2
     Image.fromarray(rgb).save(buf, format="JPEG", quality=quality, subsampling=subsampling)
     return buf.getvalue()
 
@@ -356,7 +356,7 @@ def process_chunk(c):
         view = VIEWS[g % len(VIEWS)]
         im = g - first
         t0 = clock()
-        rgb = encode_rgb(view["rgb"], cfg["jpeg_quality"])
+        rgb = encode_rgb(view["rgb"], cfg["jpeg_quality"], cfg["jpeg_chroma"])
         t1 = clock()
         units, valid = depth_units(view["depth"], depth_scale)
         depth_png = encode_png(units, level)
@@ -473,6 +473,8 @@ def main(argv=None):
     ap.add_argument("--keep", action="store_true", help="keep the chunks (default: removed when complete)")
     ap.add_argument("--depth-scale", type=float, default=0.1, help="mm per depth PNG unit (0.1)")
     ap.add_argument("--jpeg-quality", type=int, default=95)
+    ap.add_argument("--jpeg-chroma", choices=["auto", "444", "420"], default="420",
+                    help="output.jpeg_chroma of the replayed spec (examples/lm_pbr.json: 420)")
     ap.add_argument("--png-level", type=int, default=1, help="PIL compress_level of mask and depth PNGs (1)")
     ap.add_argument("--min-visible-fraction", type=float, default=0.1)
     a = ap.parse_args(argv)
@@ -489,7 +491,7 @@ def main(argv=None):
     chunks = -(-a.images // chunk_size)
     CONFIG = {
         "out": str(out), "images": a.images, "chunk_size": chunk_size, "keep": a.keep,
-        "depth_scale": a.depth_scale, "jpeg_quality": a.jpeg_quality, "png_level": a.png_level,
+        "depth_scale": a.depth_scale, "jpeg_quality": a.jpeg_quality, "jpeg_chroma": a.jpeg_chroma, "png_level": a.png_level,
         "min_visible_fraction": a.min_visible_fraction,
     }
 

@@ -1,6 +1,8 @@
 //! RGB images as baseline JPEG, encoded by libjpeg-turbo (the `turbojpeg` crate, built from its bundled
-//! source): the accurate integer DCT, standard Huffman tables, chroma 4:4:4 at quality 90 and above and
-//! 4:2:0 below (the convention of `jpeg-encoder`, which wrote this project's JPEGs before issue 20).
+//! source): the accurate integer DCT, standard Huffman tables, and the chroma sampling [`JpegChroma`]
+//! names: by default 4:4:4 at quality 90 and above and 4:2:0 below (the convention of `jpeg-encoder`,
+//! which wrote this project's JPEGs before issue 20), or 4:2:0 at every quality, as PIL and OpenCV
+//! write by default (and so bop_toolkit's `save_im` and BlenderProc's BOP writer).
 //!
 //! libjpeg-turbo picks SIMD code (SSE2/AVX2 on x86, Neon on Arm) at run time and guarantees that it
 //! writes the same bytes as its C code; `JSIMD_FORCENONE=1` forces the C code. The test below encodes
@@ -14,6 +16,48 @@ use std::cell::RefCell;
 thread_local! {
     /// One compressor per thread, made on first use and reused (it holds libjpeg's work buffers).
     static COMPRESSOR: RefCell<Option<turbojpeg::Compressor>> = const { RefCell::new(None) };
+}
+
+/// The chroma sampling of JPEG images (`output.jpeg_chroma`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+pub enum JpegChroma {
+    /// 4:4:4 at quality 90 and above, 4:2:0 below.
+    #[default]
+    #[serde(rename = "auto")]
+    Auto,
+    /// Chroma at full resolution (4:4:4).
+    #[serde(rename = "444")]
+    Full,
+    /// Chroma at half resolution in both directions (4:2:0): PIL's and OpenCV's default, half the
+    /// chroma blocks to transform and code.
+    #[serde(rename = "420")]
+    Half,
+}
+
+impl JpegChroma {
+    /// Whether the default is meant (the spec then omits the field, so its bytes stay as they were).
+    pub fn is_auto(&self) -> bool {
+        *self == JpegChroma::Auto
+    }
+
+    /// Whether chroma is subsampled 2x2 at `quality`.
+    pub fn subsampled(self, quality: u8) -> bool {
+        match self {
+            JpegChroma::Auto => quality < 90,
+            JpegChroma::Full => false,
+            JpegChroma::Half => true,
+        }
+    }
 }
 
 /// Why an image could not be encoded.
@@ -32,12 +76,14 @@ pub enum JpegError {
     Turbo(#[from] turbojpeg::Error),
 }
 
-/// Encodes `rgb` (row-major RGB8, `width x height`) as JPEG at `quality` (1-100).
+/// Encodes `rgb` (row-major RGB8, `width x height`) as JPEG at `quality` (1-100) with `chroma`'s
+/// sampling.
 pub fn encode_rgb_jpeg(
     width: u32,
     height: u32,
     rgb: &[u8],
     quality: u8,
+    chroma: JpegChroma,
 ) -> Result<Vec<u8>, JpegError> {
     let (w, h) = (width as usize, height as usize);
     if rgb.len() < w * h * 3 {
@@ -65,10 +111,10 @@ pub fn encode_rgb_jpeg(
             None => slot.insert(turbojpeg::Compressor::new()?),
         };
         compressor.set_quality(quality as i32)?;
-        compressor.set_subsamp(if quality >= 90 {
-            turbojpeg::Subsamp::None
-        } else {
+        compressor.set_subsamp(if chroma.subsampled(quality) {
             turbojpeg::Subsamp::Sub2x2
+        } else {
+            turbojpeg::Subsamp::None
         })?;
         Ok(compressor.compress_to_vec(image)?)
     })
@@ -100,15 +146,16 @@ mod tests {
     /// The digests of a few images' JPEGs, one line each.
     fn digests() -> String {
         [
-            (640, 480, 95, 1),
-            (37, 23, 95, 2),
-            (161, 99, 75, 3),
-            (8, 8, 100, 4),
-            (641, 479, 50, 5),
+            (640, 480, 95, 1, JpegChroma::Auto),
+            (640, 480, 95, 1, JpegChroma::Half),
+            (37, 23, 95, 2, JpegChroma::Half),
+            (161, 99, 75, 3, JpegChroma::Auto),
+            (8, 8, 100, 4, JpegChroma::Full),
+            (641, 479, 50, 5, JpegChroma::Auto),
         ]
         .iter()
-        .map(|&(w, h, q, seed)| {
-            let bytes = encode_rgb_jpeg(w, h, &image(w, h, seed), q).unwrap();
+        .map(|&(w, h, q, seed, chroma)| {
+            let bytes = encode_rgb_jpeg(w, h, &image(w, h, seed), q, chroma).unwrap();
             format!("{:x}\n", Sha256::digest(&bytes))
         })
         .collect()
@@ -143,7 +190,7 @@ mod tests {
     fn the_jpeg_decodes_close_to_the_image_and_bad_input_is_refused() {
         let (w, h) = (64, 48);
         let rgb = image(w, h, 7);
-        let jpeg = encode_rgb_jpeg(w, h, &rgb, 95).unwrap();
+        let jpeg = encode_rgb_jpeg(w, h, &rgb, 95, JpegChroma::Auto).unwrap();
         let decoded = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg)
             .unwrap()
             .to_rgb8();
@@ -157,11 +204,11 @@ mod tests {
             / rgb.len() as f64;
         assert!(err < 6.0, "mean error {err}");
         assert!(matches!(
-            encode_rgb_jpeg(w, h, &rgb[1..], 95),
+            encode_rgb_jpeg(w, h, &rgb[1..], 95, JpegChroma::Auto),
             Err(JpegError::Size { .. })
         ));
         assert!(matches!(
-            encode_rgb_jpeg(w, h, &rgb, 0),
+            encode_rgb_jpeg(w, h, &rgb, 0, JpegChroma::Auto),
             Err(JpegError::Quality(0))
         ));
     }

@@ -6,6 +6,7 @@
 //! [`MAX_OBJECTS_PER_SCENE`] objects and distractors per scene, image sides of at most [`MAX_IMAGE_SIDE`]
 //! pixels, `n` keypoints in [8, 4096].
 
+use crate::dataset::rgb_jpeg::JpegChroma;
 pub use crate::dataset::shards::Layout;
 use crate::geometry::Camera;
 use crate::labels::LabelParams;
@@ -487,6 +488,10 @@ pub struct OutputSpec {
     #[serde(default = "default_quality")]
     #[schemars(range(min = 1, max = 100))]
     pub jpeg_quality: u8,
+    /// JPEG chroma sampling: `"auto"` (4:4:4 at quality >= 90, 4:2:0 below), `"444"` or `"420"`.
+    /// Omitted when `"auto"`, so specs written before the field keep their bytes.
+    #[serde(default, skip_serializing_if = "JpegChroma::is_auto")]
+    pub jpeg_chroma: JpegChroma,
     #[serde(default)]
     pub depth: DepthFormat,
     /// PNG depth stores `round(Z / depth_scale)`.
@@ -517,6 +522,7 @@ impl Default for OutputSpec {
         OutputSpec {
             rgb: RgbFormat::Jpg,
             jpeg_quality: default_quality(),
+            jpeg_chroma: JpegChroma::Auto,
             depth: DepthFormat::Png,
             depth_scale: default_depth_scale(),
             chunk_size: default_chunk(),
