@@ -1,6 +1,6 @@
 //! BOP depth images: 16-bit grey PNGs holding `round(Z / depth_scale)` (0 = no depth).
 
-use crate::util::png_frame::PngFrameError;
+use crate::util::png_frame::{PngDeflate, PngFrameError};
 use std::path::Path;
 
 /// Why a file is not a depth PNG this reader decodes (the message names no file: the caller adds it).
@@ -89,20 +89,44 @@ fn depth_units_of(z: f32, scale: f64, inv_scale: f64) -> Option<u16> {
 /// registers, and again exactly, pixel by pixel, when one of its values needs the division.
 const UNITS_BLOCK: usize = 16;
 
+/// A depth image in PNG depth units, `round(Z / depth_scale)` (0 = no depth), each held in the byte
+/// order of a 16-bit PNG's samples (big-endian), so the PNG encoder reads them in place.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DepthUnits(Vec<u16>);
+
+impl DepthUnits {
+    /// Pixel p's value.
+    pub fn get(&self, p: usize) -> u16 {
+        u16::from_be(self.0[p])
+    }
+
+    /// Whether pixel p holds a depth (a value > 0).
+    #[inline]
+    pub fn is_set(&self, p: usize) -> bool {
+        self.0[p] != 0
+    }
+
+    /// The image's rows of big-endian samples.
+    pub fn png_samples(&self) -> &[u8] {
+        bytemuck::cast_slice(&self.0)
+    }
+}
+
 /// `depth_units(z / depth_scale)` of every pixel, 0 where it does not fit the 16-bit range (NaN
 /// included), and how many did not fit. The same values as [`depth_units_of`] pixel by pixel, computed
 /// in blocks: each block's multiplied quotients are rounded without branches, and a block where one of
 /// them lies outside [0, 65535) or within 1e-6 of a half-integer is redone with [`depth_units_of`].
-pub fn depth_units_image(z_mm: &[f32], depth_scale: f64) -> (Vec<u16>, usize) {
+pub fn depth_units_image(z_mm: &[f32], depth_scale: f64) -> (DepthUnits, usize) {
     let inv_scale = 1.0 / depth_scale;
     let mut units = vec![0u16; z_mm.len()];
     let mut overflow = 0;
     let exact = |z: &[f32], out: &mut [u16], overflow: &mut usize| {
         for (&z, o) in z.iter().zip(out) {
-            *o = depth_units_of(z, depth_scale, inv_scale).unwrap_or_else(|| {
+            let v = depth_units_of(z, depth_scale, inv_scale).unwrap_or_else(|| {
                 *overflow += 1;
                 0
             });
+            *o = v.to_be();
         }
     };
     let mut blocks = z_mm.chunks_exact(UNITS_BLOCK);
@@ -113,7 +137,7 @@ pub fn depth_units_image(z_mm: &[f32], depth_scale: f64) -> (Vec<u16>, usize) {
         }
     }
     exact(blocks.remainder(), outs.into_remainder(), &mut overflow);
-    (units, overflow)
+    (DepthUnits(units), overflow)
 }
 
 /// One block of [`depth_units_image`] by the multiplication, without branches; true when a value is
@@ -129,7 +153,7 @@ fn units_block_body(z: &[f32], inv_scale: f64, out: &mut [u16]) -> bool {
         let t = unsafe { c.to_int_unchecked::<i32>() };
         let frac = c - t as f64;
         doubtful |= !((q >= 0.0) & (q < 65535.0)) | ((frac - 0.5).abs() <= 1e-6);
-        *o = (t + (frac > 0.5) as i32) as u16;
+        *o = ((t + (frac > 0.5) as i32) as u16).to_be();
     }
     doubtful
 }
@@ -139,13 +163,16 @@ crate::avx2_kernel!(
     fn units_block(z: &[f32], inv_scale: f64, out: &mut [u16]) -> bool => units_block_body
 );
 
-/// A 16-bit grey PNG of depth units (`round(Z / depth_scale)`, 0 = no depth).
-pub fn encode_depth_units_png(width: u32, height: u32, units: &[u16]) -> Vec<u8> {
-    let mut data = vec![0u8; units.len() * 2];
-    for (o, u) in data.chunks_exact_mut(2).zip(units) {
-        o.copy_from_slice(&u.to_be_bytes());
-    }
-    crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Sixteen, &data)
+/// A 16-bit grey PNG of depth units, compressed with zlib at level 1 ([`PngDeflate::ZlibLevel1`]).
+pub fn encode_depth_units_png(width: u32, height: u32, units: &DepthUnits) -> Vec<u8> {
+    crate::util::png_frame::encode_png_with(
+        width,
+        height,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        units.png_samples(),
+        PngDeflate::ZlibLevel1,
+    )
 }
 
 /// Encodes `round(Z / depth_scale)` as a 16-bit grey PNG; values that do not fit are written 0 and
@@ -255,12 +282,14 @@ mod tests {
             }
             let (units, overflow) = depth_units_image(&zs, scale);
             let mut want_overflow = 0;
-            for (z, u) in zs.iter().zip(&units) {
+            for (p, z) in zs.iter().enumerate() {
                 let want = depth_units(*z as f64 / scale).unwrap_or_else(|| {
                     want_overflow += 1;
                     0
                 });
-                assert_eq!(*u, want, "z {z:?} scale {scale}");
+                assert_eq!(units.get(p), want, "z {z:?} scale {scale}");
+                assert_eq!(units.is_set(p), want > 0);
+                assert_eq!(units.png_samples()[2 * p..2 * p + 2], want.to_be_bytes());
             }
             assert_eq!(overflow, want_overflow);
             assert!(overflow > 0);

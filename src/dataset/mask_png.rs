@@ -81,9 +81,10 @@ pub fn decode_mask_png(bytes: &[u8]) -> Result<Mask, MaskPngError> {
     })
 }
 
-/// Encodes an 8-bit grey PNG (no time or text chunks: the same pixels give the same bytes).
+/// Encodes an 8-bit grey PNG (no time or text chunks: the same pixels give the same bytes), run by
+/// run ([`crate::dataset::mask_deflate`]).
 pub fn encode_gray_png(width: u32, height: u32, data: &[u8]) -> Vec<u8> {
-    crate::util::png_frame::encode_gray_png(width, height, png::BitDepth::Eight, data)
+    crate::dataset::mask_deflate::encode_mask_png(width, height, data)
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@ pub mod depth_png;
 pub mod gt_info;
 pub mod kp_files;
 pub mod manifest;
+pub mod mask_deflate;
 pub mod mask_png;
 pub mod recon_view;
 pub mod rgb_jpeg;

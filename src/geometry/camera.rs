@@ -87,36 +87,37 @@ impl Camera {
         )
     }
 
-    /// The camera Z (mm) of the ground plane z = 0 of the world (a square of half-size `half` mm around the
-    /// origin) through every pixel centre whose `ids` entry is 0, written into `depth` (row-major), 0 where
-    /// the ray misses it; the other pixels are left as they are. `world_to_camera` is the camera's pose.
-    /// (Exact ray-plane intersections; the renderer's plane rasterised gives the same values to f32
-    /// precision.)
+    /// `depth` (row-major) with every pixel whose `ids` entry is 0 replaced by the camera Z (mm) of the
+    /// ground plane z = 0 of the world (a square of half-size `half` mm around the origin) through its
+    /// centre, 0 where the ray misses it. `world_to_camera` is the camera's pose. (Exact ray-plane
+    /// intersections; the renderer's plane rasterised gives the same values to f32 precision.)
     pub fn ground_plane_depth_where(
         &self,
         world_to_camera: &crate::geometry::Pose,
         half: f64,
         ids: &[u32],
-        depth: &mut [f32],
-    ) {
-        self.ray_depth_where(world_to_camera, ids, depth, |rays, ids, out| {
-            ground_plane_row(rays, half, ids, out)
+        depth: &[f32],
+    ) -> Vec<f32> {
+        self.ray_depth_where(world_to_camera, ids, depth, |rays, ids, depth, out| {
+            ground_plane_row(rays, half, ids, depth, out)
         })
     }
 
-    /// Runs `row(rays, ids_row, depth_row)` on every image row: the row's viewing rays (world frame, camera
-    /// z = 1, so a hit's ray parameter t is its camera Z) and that row of `ids` and `depth`. A row kernel
-    /// writes the camera Z of the surface each ray meets where the id is 0 (0 where it meets none) and
-    /// leaves the other pixels as they are.
+    /// A new depth image made row by row by `row(rays, ids_row, depth_row, out_row)`: the row's viewing
+    /// rays (world frame, camera z = 1, so a hit's ray parameter t is its camera Z), that row of `ids` and
+    /// `depth`, and the output row. A row kernel writes the camera Z of the surface each ray meets where
+    /// the id is 0 (0 where it meets none) and copies `depth` elsewhere. (Writing into a second image
+    /// keeps the kernel's stores plain: a store of either a new or the old value vectorises to a masked
+    /// store, which is slow on AMD's cores.)
     ///
     /// Panics if `ids` or `depth` is not `width x height` long (a caller's bug).
     pub fn ray_depth_where(
         &self,
         world_to_camera: &crate::geometry::Pose,
         ids: &[u32],
-        depth: &mut [f32],
-        row: impl Fn(RayRow<'_>, &[u32], &mut [f32]),
-    ) {
+        depth: &[f32],
+        row: impl Fn(RayRow<'_>, &[u32], &[f32], &mut [f32]),
+    ) -> Vec<f32> {
         let rt = world_to_camera.r.transpose();
         let centre = -(rt * world_to_camera.t);
         let (w, h) = (self.width as usize, self.height as usize);
@@ -131,11 +132,9 @@ impl Camera {
             (col[0][i], col[1][i], col[2][i]) = (c.x, c.y, c.z);
         }
         let w1 = w.max(1);
-        for (j, (out, ids)) in depth
-            .chunks_exact_mut(w1)
-            .zip(ids.chunks_exact(w1))
-            .enumerate()
-        {
+        let mut merged = vec![0.0f32; w * h];
+        let rows = merged.chunks_exact_mut(w1).zip(ids.chunks_exact(w1));
+        for (j, ((out, ids), depth)) in rows.zip(depth.chunks_exact(w1)).enumerate() {
             let y = (j as f64 + 0.5 - self.cy) / self.fy;
             let rays = RayRow {
                 col: [&col[0], &col[1], &col[2]],
@@ -143,8 +142,9 @@ impl Camera {
                 z: rt.z_axis.to_array(),
                 centre: centre.to_array(),
             };
-            row(rays, ids, out);
+            row(rays, ids, depth, out);
         }
+        merged
     }
 
     /// The viewing ray direction (camera frame, not normalised, z = 1) through the centre of pixel (i, j).
@@ -188,9 +188,9 @@ impl RayRow<'_> {
 /// from above the plane and meets it inside the square, with glam's roundings (`centre + t d`).
 /// Branch-free, so the loop vectorises.
 #[inline(always)]
-fn ground_plane_row_body(rays: RayRow<'_>, half: f64, ids: &[u32], out: &mut [f32]) {
+fn ground_plane_row_body(rays: RayRow<'_>, half: f64, ids: &[u32], depth: &[f32], out: &mut [f32]) {
     let n = out.len();
-    let ids = &ids[..n];
+    let (ids, depth) = (&ids[..n], &depth[..n]);
     let (c0, c1, c2) = (&rays.col[0][..n], &rays.col[1][..n], &rays.col[2][..n]);
     let [ox, oy, oz] = rays.centre;
     for i in 0..n {
@@ -201,13 +201,13 @@ fn ground_plane_row_body(rays: RayRow<'_>, half: f64, ids: &[u32], out: &mut [f3
         let (hx, hy) = (ox + t * dx, oy + t * dy);
         let hit = (dz < 0.0) & (oz > 0.0) & (hx.abs() <= half) & (hy.abs() <= half);
         let v = if hit { t as f32 } else { 0.0 };
-        out[i] = if ids[i] == 0 { v } else { out[i] };
+        out[i] = if ids[i] == 0 { v } else { depth[i] };
     }
 }
 
 crate::avx2_kernel!(
     /// [`ground_plane_row_body`], vectorised as wide as the CPU allows (the same roundings on every CPU).
-    fn ground_plane_row(rays: RayRow<'_>, half: f64, ids: &[u32], out: &mut [f32]) => ground_plane_row_body
+    fn ground_plane_row(rays: RayRow<'_>, half: f64, ids: &[u32], depth: &[f32], out: &mut [f32]) => ground_plane_row_body
 );
 
 #[cfg(test)]
@@ -226,7 +226,7 @@ mod tests {
         let rt = pose.r.transpose();
         let seen = std::cell::RefCell::new(Vec::new());
         let n = (cam.width * cam.height) as usize;
-        cam.ray_depth_where(&pose, &vec![0; n], &mut vec![1.0; n], |rays, ids, _| {
+        cam.ray_depth_where(&pose, &vec![0; n], &vec![1.0; n], |rays, ids, _, _| {
             for i in 0..ids.len() {
                 seen.borrow_mut().push(DVec3::from_array(rays.ray(i)));
             }

@@ -26,12 +26,10 @@ use crate::util::stage_clock::{time, Stage};
 pub fn fill_background_depth(camera: &Camera, v: &mut RenderedView) {
     if let Some(view) = &v.plane_view {
         let frame = &mut v.frame;
-        match &v.room {
-            Some(room) => room.depth_where(camera, view, &frame.ids, &mut frame.depth),
-            None => {
-                camera.ground_plane_depth_where(view, PLANE_HALF_MM, &frame.ids, &mut frame.depth)
-            }
-        }
+        frame.depth = match &v.room {
+            Some(room) => room.depth_where(camera, view, &frame.ids, &frame.depth),
+            None => camera.ground_plane_depth_where(view, PLANE_HALF_MM, &frame.ids, &frame.depth),
+        };
     }
 }
 
@@ -107,7 +105,7 @@ impl<'a> LabelStage<'a> {
             let depth = &frame.depth;
             // Whether a depth is valid as written (`px_count_valid`): a PNG value > 0, an EXR value > 0.
             let valid = |p: usize| match &units {
-                Some(units) => units[p] > 0,
+                Some(units) => units.is_set(p),
                 None => depth[p] > 0.0,
             };
             frame_gt(frame, &self.camera, VisibilityRule::IdBuffer, &valid)

@@ -191,21 +191,31 @@ impl GeometryFrame {
     }
 
     /// [`GeometryFrame::visible_mask`] of instances `0..n` with their pixel counts and boxes, in one
-    /// pass over the id buffer.
+    /// pass over the id buffer, run by run: each row is cut into runs of one id, and a run of instance k
+    /// is filled, counted and added to k's box at once.
     pub fn visible_masks(&self, n: usize) -> VisibleMasks {
         let w = self.width as usize;
         let mut masks: Vec<Vec<u8>> = (0..n).map(|_| vec![0u8; self.ids.len()]).collect();
         let mut counts = vec![0u64; n];
         let mut boxes: Vec<Option<PixelBox>> = vec![None; n];
         for (j, row) in self.ids.chunks_exact(w.max(1)).enumerate() {
-            for (i, &id) in row.iter().enumerate() {
+            let mut start = 0;
+            while start < row.len() {
+                let id = row[start];
+                let len = row[start..].iter().take_while(|&&x| x == id).count();
                 let k = id as usize;
-                if k == 0 || k > n {
-                    continue;
+                if k != 0 && k <= n {
+                    let first = j * w + start;
+                    masks[k - 1][first..first + len].fill(255);
+                    counts[k - 1] += len as u64;
+                    let b = PixelBox::include(boxes[k - 1], start as i64, j as i64);
+                    boxes[k - 1] = Some(PixelBox::include(
+                        Some(b),
+                        (start + len - 1) as i64,
+                        j as i64,
+                    ));
                 }
-                masks[k - 1][j * w + i] = 255;
-                counts[k - 1] += 1;
-                boxes[k - 1] = Some(PixelBox::include(boxes[k - 1], i as i64, j as i64));
+                start += len;
             }
         }
         VisibleMasks {
@@ -310,6 +320,47 @@ mod tests {
         assert_eq!(b.y_max, set.iter().map(|p| p.1).max().unwrap() + 10);
         assert_eq!(b.bop()[2], b.x_max - b.x_min);
         assert!(BitMask::from_words(w, h, vec![0; 3]).is_none());
+    }
+
+    #[test]
+    fn visible_masks_equal_one_instance_at_a_time() {
+        // Runs of ids 0..=4 (4 is beyond n = 3: a distractor) of random lengths across rows.
+        let (w, h) = (53u32, 17u32);
+        let mut ids = Vec::new();
+        let mut state = 7u64;
+        while ids.len() < (w * h) as usize {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let (id, len) = ((state >> 33) % 5, 1 + (state >> 40) % 23);
+            ids.extend(std::iter::repeat_n(id as u32, len as usize));
+        }
+        ids.truncate((w * h) as usize);
+        let frame = GeometryFrame {
+            width: w,
+            height: h,
+            ids,
+            depth: vec![0.0; (w * h) as usize],
+            masks: Vec::new(),
+            full: Vec::new(),
+            instance_depth: None,
+        };
+        let v = frame.visible_masks(3);
+        for k in 0..3 {
+            let one = frame.visible_mask(k);
+            assert_eq!(v.masks[k], one, "instance {k}");
+            let set: Vec<(i64, i64)> = (0..w * h)
+                .filter(|&p| one[p as usize] != 0)
+                .map(|p| ((p % w) as i64, (p / w) as i64))
+                .collect();
+            assert_eq!(v.counts[k], set.len() as u64);
+            let b = v.boxes[k].unwrap();
+            assert_eq!(b.x_min, set.iter().map(|p| p.0).min().unwrap());
+            assert_eq!(b.x_max, set.iter().map(|p| p.0).max().unwrap());
+            assert_eq!(b.y_min, set.iter().map(|p| p.1).min().unwrap());
+            assert_eq!(b.y_max, set.iter().map(|p| p.1).max().unwrap());
+        }
+        assert!(frame.visible_masks(0).masks.is_empty());
     }
 
     #[test]

@@ -143,18 +143,18 @@ impl Room {
         }
     }
 
-    /// The camera-frame Z (mm) of the floor or a wall through the centre of each pixel whose `ids`
-    /// entry is 0 (0 where the ray leaves through the open top), written into `depth` (row-major): the
-    /// room's part of the depth image. Pixels with a non-zero id keep their value.
+    /// `depth` (row-major) with every pixel whose `ids` entry is 0 replaced by the camera-frame Z (mm) of
+    /// the floor or a wall through its centre (0 where the ray leaves through the open top): the room's
+    /// part of the depth image.
     pub fn depth_where(
         &self,
         camera: &crate::geometry::Camera,
         world_to_camera: &crate::geometry::Pose,
         ids: &[u32],
-        depth: &mut [f32],
-    ) {
-        camera.ray_depth_where(world_to_camera, ids, depth, |rays, ids, out| {
-            room_exit_row(rays, self.half_size, self.height, ids, out)
+        depth: &[f32],
+    ) -> Vec<f32> {
+        camera.ray_depth_where(world_to_camera, ids, depth, |rays, ids, depth, out| {
+            room_exit_row(rays, self.half_size, self.height, ids, depth, out)
         })
     }
 }
@@ -163,9 +163,16 @@ impl Room {
 /// a wall below the top (`height`). Branch-free, so the loop vectorises: a zero direction component
 /// gives an infinite or NaN `t`, which the comparisons reject, as skipping that plane would.
 #[inline(always)]
-fn room_exit_row_body(rays: RayRow<'_>, half_size: f64, height: f64, ids: &[u32], out: &mut [f32]) {
+fn room_exit_row_body(
+    rays: RayRow<'_>,
+    half_size: f64,
+    height: f64,
+    ids: &[u32],
+    depth: &[f32],
+    out: &mut [f32],
+) {
     let n = out.len();
-    let ids = &ids[..n];
+    let (ids, depth) = (&ids[..n], &depth[..n]);
     let (c0, c1, c2) = (&rays.col[0][..n], &rays.col[1][..n], &rays.col[2][..n]);
     let e = rays.centre;
     for i in 0..n {
@@ -187,13 +194,13 @@ fn room_exit_row_body(rays: RayRow<'_>, half_size: f64, height: f64, ids: &[u32]
         }
         let hit = best.is_finite() & (e[2] + best * d[2] <= height);
         let v = if hit { best as f32 } else { 0.0 };
-        out[i] = if ids[i] == 0 { v } else { out[i] };
+        out[i] = if ids[i] == 0 { v } else { depth[i] };
     }
 }
 
 crate::avx2_kernel!(
     /// [`room_exit_row_body`], vectorised as wide as the CPU allows (the same roundings on every CPU).
-    fn room_exit_row(rays: RayRow<'_>, half_size: f64, height: f64, ids: &[u32], out: &mut [f32]) => room_exit_row_body
+    fn room_exit_row(rays: RayRow<'_>, half_size: f64, height: f64, ids: &[u32], depth: &[f32], out: &mut [f32]) => room_exit_row_body
 );
 
 #[cfg(test)]
@@ -265,8 +272,7 @@ mod tests {
         let view = Pose::look_at(eye, eye + DVec3::X, DVec3::Z);
         // Pixels with an object id keep their value.
         let ids: Vec<u32> = (0..100 * 100).map(|p| (p % 7 == 0) as u32).collect();
-        let mut depth = vec![-1.0f32; 100 * 100];
-        r.depth_where(&cam, &view, &ids, &mut depth);
+        let depth = r.depth_where(&cam, &view, &ids, &vec![-1.0f32; 100 * 100]);
         assert!((depth[50 * 100 + 50 + 1] as f64 - r.half_size).abs() < 1e-3 * r.half_size);
         // The bottom row meets the floor or the wall, never nothing.
         assert!(depth[99 * 100 + 1..].iter().step_by(7).all(|&z| z > 0.0));
