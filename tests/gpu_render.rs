@@ -422,7 +422,8 @@ fn the_ground_plane_depth_computed_on_the_cpu_equals_the_rendered_plane() {
         )
         .unwrap();
     let n = (cam.width * cam.height) as usize;
-    let cpu = cam.ground_plane_depth_where(&view, 2000.0, &vec![0; n], &vec![0.0; n]);
+    let mut cpu = vec![0.0f32; n];
+    cam.ground_plane_depth_where(&view, 2000.0, &vec![0; n], &vec![0.0; n], &mut cpu);
     let (mut both, mut differ) = (0, 0);
     for (g, c) in f.depth.iter().zip(&cpu) {
         if (*g > 0.0) != (*c > 0.0) {

@@ -87,41 +87,44 @@ impl Camera {
         )
     }
 
-    /// `depth` (row-major) with every pixel whose `ids` entry is 0 replaced by the camera Z (mm) of the
-    /// ground plane z = 0 of the world (a square of half-size `half` mm around the origin) through its
-    /// centre, 0 where the ray misses it. `world_to_camera` is the camera's pose. (Exact ray-plane
-    /// intersections; the renderer's plane rasterised gives the same values to f32 precision.)
+    /// Writes into `out` (row-major) `depth` with every pixel whose `ids` entry is 0 replaced by the
+    /// camera Z (mm) of the ground plane z = 0 of the world (a square of half-size `half` mm around the
+    /// origin) through its centre, 0 where the ray misses it. `world_to_camera` is the camera's pose.
+    /// (Exact ray-plane intersections; the renderer's plane rasterised gives the same values to f32
+    /// precision.)
     pub fn ground_plane_depth_where(
         &self,
         world_to_camera: &crate::geometry::Pose,
         half: f64,
         ids: &[u32],
         depth: &[f32],
-    ) -> Vec<f32> {
-        self.ray_depth_where(world_to_camera, ids, depth, |rays, ids, depth, out| {
+        out: &mut [f32],
+    ) {
+        self.ray_depth_where(world_to_camera, ids, depth, out, |rays, ids, depth, out| {
             ground_plane_row(rays, half, ids, depth, out)
         })
     }
 
-    /// A new depth image made row by row by `row(rays, ids_row, depth_row, out_row)`: the row's viewing
+    /// Fills the image `out` row by row by `row(rays, ids_row, depth_row, out_row)`: the row's viewing
     /// rays (world frame, camera z = 1, so a hit's ray parameter t is its camera Z), that row of `ids` and
     /// `depth`, and the output row. A row kernel writes the camera Z of the surface each ray meets where
     /// the id is 0 (0 where it meets none) and copies `depth` elsewhere. (Writing into a second image
     /// keeps the kernel's stores plain: a store of either a new or the old value vectorises to a masked
     /// store, which is slow on AMD's cores.)
     ///
-    /// Panics if `ids` or `depth` is not `width x height` long (a caller's bug).
+    /// Panics if `ids`, `depth` or `out` is not `width x height` long (a caller's bug).
     pub fn ray_depth_where(
         &self,
         world_to_camera: &crate::geometry::Pose,
         ids: &[u32],
         depth: &[f32],
+        out: &mut [f32],
         row: impl Fn(RayRow<'_>, &[u32], &[f32], &mut [f32]),
-    ) -> Vec<f32> {
+    ) {
         let rt = world_to_camera.r.transpose();
         let centre = -(rt * world_to_camera.t);
         let (w, h) = (self.width as usize, self.height as usize);
-        assert!(ids.len() == w * h && depth.len() == w * h);
+        assert!(ids.len() == w * h && depth.len() == w * h && out.len() == w * h);
         // `rt * (x, y, 1)` is glam's `(x_axis x + y_axis y) + z_axis 1`: the first term per column and
         // the second per row are computed once (x and y with `pixel_centre_ray`'s arithmetic), and
         // `z_axis 1 = z_axis` exactly, so every ray is the same f64 vector as the full product gives.
@@ -132,8 +135,7 @@ impl Camera {
             (col[0][i], col[1][i], col[2][i]) = (c.x, c.y, c.z);
         }
         let w1 = w.max(1);
-        let mut merged = vec![0.0f32; w * h];
-        let rows = merged.chunks_exact_mut(w1).zip(ids.chunks_exact(w1));
+        let rows = out.chunks_exact_mut(w1).zip(ids.chunks_exact(w1));
         for (j, ((out, ids), depth)) in rows.zip(depth.chunks_exact(w1)).enumerate() {
             let y = (j as f64 + 0.5 - self.cy) / self.fy;
             let rays = RayRow {
@@ -144,7 +146,6 @@ impl Camera {
             };
             row(rays, ids, depth, out);
         }
-        merged
     }
 
     /// The viewing ray direction (camera frame, not normalised, z = 1) through the centre of pixel (i, j).
@@ -226,11 +227,18 @@ mod tests {
         let rt = pose.r.transpose();
         let seen = std::cell::RefCell::new(Vec::new());
         let n = (cam.width * cam.height) as usize;
-        cam.ray_depth_where(&pose, &vec![0; n], &vec![1.0; n], |rays, ids, _, _| {
-            for i in 0..ids.len() {
-                seen.borrow_mut().push(DVec3::from_array(rays.ray(i)));
-            }
-        });
+        let mut out = vec![0.0; n];
+        cam.ray_depth_where(
+            &pose,
+            &vec![0; n],
+            &vec![1.0; n],
+            &mut out,
+            |rays, ids, _, _| {
+                for i in 0..ids.len() {
+                    seen.borrow_mut().push(DVec3::from_array(rays.ray(i)));
+                }
+            },
+        );
         let want: Vec<DVec3> = (0..cam.height)
             .flat_map(|j| (0..cam.width).map(move |i| (i, j)))
             .map(|(i, j)| rt * cam.pixel_centre_ray(i, j))

@@ -21,15 +21,32 @@ use crate::pipeline::render_stage::RenderedView;
 use crate::pipeline::spec::{DepthFormat, JobSpec, RgbFormat};
 use crate::util::stage_clock::{time, Stage};
 
+thread_local! {
+    /// The image the next view's merged depth is written into: the previous view's rasterised depth,
+    /// kept, so a thread reuses two buffers instead of allocating and zeroing one per view.
+    static SPARE_DEPTH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// The view's depth with the ground plane's or the room's depth where no object was drawn (the
 /// rasteriser draws only objects into the depth target).
 pub fn fill_background_depth(camera: &Camera, v: &mut RenderedView) {
     if let Some(view) = &v.plane_view {
         let frame = &mut v.frame;
-        frame.depth = match &v.room {
-            Some(room) => room.depth_where(camera, view, &frame.ids, &frame.depth),
-            None => camera.ground_plane_depth_where(view, PLANE_HALF_MM, &frame.ids, &frame.depth),
-        };
+        SPARE_DEPTH.with_borrow_mut(|out| {
+            // Only a buffer of another size is resized (and zeroed): every pixel is written below.
+            out.resize(frame.depth.len(), 0.0);
+            match &v.room {
+                Some(room) => room.depth_where(camera, view, &frame.ids, &frame.depth, out),
+                None => camera.ground_plane_depth_where(
+                    view,
+                    PLANE_HALF_MM,
+                    &frame.ids,
+                    &frame.depth,
+                    out,
+                ),
+            }
+            std::mem::swap(&mut frame.depth, out);
+        });
     }
 }
 

@@ -143,17 +143,18 @@ impl Room {
         }
     }
 
-    /// `depth` (row-major) with every pixel whose `ids` entry is 0 replaced by the camera-frame Z (mm) of
-    /// the floor or a wall through its centre (0 where the ray leaves through the open top): the room's
-    /// part of the depth image.
+    /// Writes into `out` (row-major) `depth` with every pixel whose `ids` entry is 0 replaced by the
+    /// camera-frame Z (mm) of the floor or a wall through its centre (0 where the ray leaves through the
+    /// open top): the room's part of the depth image.
     pub fn depth_where(
         &self,
         camera: &crate::geometry::Camera,
         world_to_camera: &crate::geometry::Pose,
         ids: &[u32],
         depth: &[f32],
-    ) -> Vec<f32> {
-        camera.ray_depth_where(world_to_camera, ids, depth, |rays, ids, depth, out| {
+        out: &mut [f32],
+    ) {
+        camera.ray_depth_where(world_to_camera, ids, depth, out, |rays, ids, depth, out| {
             room_exit_row(rays, self.half_size, self.height, ids, depth, out)
         })
     }
@@ -272,7 +273,8 @@ mod tests {
         let view = Pose::look_at(eye, eye + DVec3::X, DVec3::Z);
         // Pixels with an object id keep their value.
         let ids: Vec<u32> = (0..100 * 100).map(|p| (p % 7 == 0) as u32).collect();
-        let depth = r.depth_where(&cam, &view, &ids, &vec![-1.0f32; 100 * 100]);
+        let mut depth = vec![0.0f32; 100 * 100];
+        r.depth_where(&cam, &view, &ids, &vec![-1.0f32; 100 * 100], &mut depth);
         assert!((depth[50 * 100 + 50 + 1] as f64 - r.half_size).abs() < 1e-3 * r.half_size);
         // The bottom row meets the floor or the wall, never nothing.
         assert!(depth[99 * 100 + 1..].iter().step_by(7).all(|&z| z > 0.0));
