@@ -65,8 +65,12 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
             assert time.time() < deadline, "the job did not finish"
             time.sleep(0.2)
         # The token reaches schemathesis through its config file and the environment, never its argv.
+        # A `Range` header is schema-valid whatever the file's size; past its end the server answers 416
+        # Range Not Satisfiable (RFC 9110), which positive_data_acceptance must accept as well.
         (tmp_path / "schemathesis.toml").write_text(
             'headers = { Authorization = "Bearer ${VAPO_TEST_TOKEN}" }\n'
+            "[checks.positive_data_acceptance]\n"
+            'expected-statuses = ["2xx", "3xx", "401", "403", "404", "409", "416", "429", "5xx"]\n'
         )
         run = subprocess.run(
             [
