@@ -57,8 +57,10 @@ else:
     spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
 spec["counts"]["images"] = images
 if len(sys.argv) > 4 and sys.argv[4] == "sky":
-    # The example's lights before issue 18: the procedural sky and 1-2 key lights.
+    # The example before issue 18: the procedural sky and 1-2 key lights, and no `output.jpeg_chroma`
+    # (issue 20's field, which that binary does not know: its rule, 4:4:4 at q95).
     spec["lights"] = {"key_lights": [1, 2], "intensity": [2.0, 4.0], "environment": [0.4, 1.0]}
+    spec["output"].pop("jpeg_chroma", None)
 elif len(sys.argv) > 4:
     spec["output"]["layout"] = sys.argv[4]
     spec["output"]["chunk_size"] = int(sys.argv[5])
@@ -212,7 +214,7 @@ if [[ $what == all || $what == pipeline ]]; then
   for p in 1 2; do
     rm -rf "$OUT/pipeline_py"
     emit "$("$PY" bench/peers/pipeline_python.py --dump "$OUT/pipeline_dump" --cards "$w/recorded/models_kp" \
-      --out "$OUT/pipeline_py" --images "$images" --processes $p)"
+      --out "$OUT/pipeline_py" --images "$images" --processes $p --jpeg-chroma 420)"
   done
   [[ ${PIPELINE_MEM:-1} == 1 ]] && for n in 1000 ${PIPELINE_BIG:-10000}; do
     $B bench pipeline --record 20 --images "$n" --threads 2 --out "$w" 2>/dev/null | tail -1 |

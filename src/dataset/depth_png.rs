@@ -147,12 +147,14 @@ fn units_block_body(z: &[f32], inv_scale: f64, out: &mut [u16]) -> bool {
     let mut doubtful = false;
     for (&z, o) in z.iter().zip(out.iter_mut()) {
         let q = z as f64 * inv_scale;
-        // Clamped first (`max` turns NaN into 0), so the conversion is exact and needs no saturation.
+        // Clamped first (`max` turns NaN into 0, which `clamp` would keep), so the conversion is exact
+        // and needs no saturation.
+        #[allow(clippy::manual_clamp)]
         let c = q.max(0.0).min(65535.0);
         // SAFETY: `c` is finite and in [0, 65535], which i32 holds.
         let t = unsafe { c.to_int_unchecked::<i32>() };
         let frac = c - t as f64;
-        doubtful |= !((q >= 0.0) & (q < 65535.0)) | ((frac - 0.5).abs() <= 1e-6);
+        doubtful |= !(0.0..65535.0).contains(&q) | ((frac - 0.5).abs() <= 1e-6);
         *o = ((t + (frac > 0.5) as i32) as u16).to_be();
     }
     doubtful

@@ -129,11 +129,10 @@ impl Camera {
         // the second per row are computed once (x and y with `pixel_centre_ray`'s arithmetic), and
         // `z_axis 1 = z_axis` exactly, so every ray is the same f64 vector as the full product gives.
         // The column terms are kept one array per coordinate so the row kernels load them as vectors.
-        let mut col = [vec![0.0; w], vec![0.0; w], vec![0.0; w]];
-        for i in 0..w {
-            let c = rt.x_axis * ((i as f64 + 0.5 - self.cx) / self.fx);
-            (col[0][i], col[1][i], col[2][i]) = (c.x, c.y, c.z);
-        }
+        let terms: Vec<DVec3> = (0..w)
+            .map(|i| rt.x_axis * ((i as f64 + 0.5 - self.cx) / self.fx))
+            .collect();
+        let col: [Vec<f64>; 3] = [0, 1, 2].map(|k| terms.iter().map(|c| c[k]).collect());
         let w1 = w.max(1);
         let rows = out.chunks_exact_mut(w1).zip(ids.chunks_exact(w1));
         for (j, ((out, ids), depth)) in rows.zip(depth.chunks_exact(w1)).enumerate() {

@@ -221,12 +221,29 @@ fn equirect_dir(u: f64, v: f64) -> DVec3 {
     )
 }
 
-/// One texel of the prefiltered specular map: the environment around the direction of texel `(i, j)`
-/// convolved with the GGX lobe of roughness `level / (LEVELS - 1)` (N = V = R), by 256 Hammersley samples.
-fn prefiltered_texel(env: Environment, level: usize, i: u32, j: u32) -> [f64; 3] {
-    const SAMPLES: u32 = 256;
+/// The GGX samples of one roughness level in the texel's frame (tangent, bitangent, normal
+/// components of the half vector): the same for every texel, so computed once per level.
+fn ggx_samples(level: usize) -> Vec<[f64; 3]> {
     let rough = (level as f64 / (LEVELS - 1) as f64).max(0.02);
     let a = rough * rough;
+    (0..PREFILTER_SAMPLES)
+        .map(|s| {
+            let e1 = (s as f64 + 0.5) / PREFILTER_SAMPLES as f64;
+            let e2 = (s.reverse_bits() as f64) / 4294967296.0;
+            let phi = std::f64::consts::TAU * e2;
+            let cos_t = ((1.0 - e1) / (1.0 + (a * a - 1.0) * e1)).sqrt();
+            let sin_t = (1.0 - cos_t * cos_t).sqrt();
+            [sin_t * phi.cos(), sin_t * phi.sin(), cos_t]
+        })
+        .collect()
+}
+
+/// Samples per texel of the prefiltered specular map (Hammersley points).
+const PREFILTER_SAMPLES: u32 = 256;
+
+/// One texel of the prefiltered specular map: the environment around the direction of texel `(i, j)`
+/// convolved with the GGX lobe of its level's roughness (N = V = R), by [`ggx_samples`] of that level.
+fn prefiltered_texel(env: Environment, samples: &[[f64; 3]], i: u32, j: u32) -> [f64; 3] {
     let n = equirect_dir(
         (i as f64 + 0.5) / ENV_WIDTH as f64,
         (j as f64 + 0.5) / ENV_HEIGHT as f64,
@@ -239,13 +256,8 @@ fn prefiltered_texel(env: Environment, level: usize, i: u32, j: u32) -> [f64; 3]
     let tx = up.cross(n).normalize();
     let ty = n.cross(tx);
     let (mut acc, mut wsum) = ([0f64; 3], 0f64);
-    for s in 0..SAMPLES {
-        let e1 = (s as f64 + 0.5) / SAMPLES as f64;
-        let e2 = (s.reverse_bits() as f64) / 4294967296.0;
-        let phi = std::f64::consts::TAU * e2;
-        let cos_t = ((1.0 - e1) / (1.0 + (a * a - 1.0) * e1)).sqrt();
-        let sin_t = (1.0 - cos_t * cos_t).sqrt();
-        let h = tx * (sin_t * phi.cos()) + ty * (sin_t * phi.sin()) + n * cos_t;
+    for &[hx, hy, hz] in samples {
+        let h = tx * hx + ty * hy + n * hz;
         let l = 2.0 * n.dot(h) * h - n;
         let nl = n.dot(l);
         if nl > 0.0 {
@@ -267,16 +279,18 @@ pub fn prefiltered_specular(env: Environment) -> Vec<u8> {
     let rows: Vec<(usize, u32)> = (0..LEVELS)
         .flat_map(|l| (0..ENV_HEIGHT).map(move |j| (l, j)))
         .collect();
+    let samples: Vec<Vec<[f64; 3]>> = (0..LEVELS).map(ggx_samples).collect();
     let rows: Vec<Vec<u8>> = rows
         .par_iter()
         .map(|&(level, j)| {
             let mut out = Vec::with_capacity((ENV_WIDTH * 8) as usize);
+            let samples = &samples[level];
             let row_value = match env {
-                Environment::Sky(_) => Some(prefiltered_texel(env, level, 0, j)),
+                Environment::Sky(_) => Some(prefiltered_texel(env, samples, 0, j)),
                 Environment::Map(_) => None,
             };
             for i in 0..ENV_WIDTH {
-                let c = row_value.unwrap_or_else(|| prefiltered_texel(env, level, i, j));
+                let c = row_value.unwrap_or_else(|| prefiltered_texel(env, samples, i, j));
                 for v in c {
                     out.extend_from_slice(&f32_to_f16(v as f32).to_le_bytes());
                 }
@@ -403,9 +417,10 @@ mod tests {
         let sky = sky();
         let env = Environment::Sky(&sky);
         for (level, j) in [(0, 3), (2, 15), (5, 30)] {
-            let row = prefiltered_texel(env, level, 0, j);
+            let samples = ggx_samples(level);
+            let row = prefiltered_texel(env, &samples, 0, j);
             for i in [1, 17, 40, 63] {
-                let full = prefiltered_texel(env, level, i, j);
+                let full = prefiltered_texel(env, &samples, i, j);
                 for k in 0..3 {
                     assert!((full[k] - row[k]).abs() <= 1e-9 * row[k].abs().max(1.0));
                 }
@@ -424,8 +439,8 @@ mod tests {
         let mut worst = 0.0f64;
         for j in 0..ENV_HEIGHT {
             let (l4, l5) = (
-                prefiltered_texel(env, 4, 0, j),
-                prefiltered_texel(env, 5, 0, j),
+                prefiltered_texel(env, &ggx_samples(4), 0, j),
+                prefiltered_texel(env, &ggx_samples(5), 0, j),
             );
             let d = equirect_dir(0.5 / ENV_WIDTH as f64, (j as f64 + 0.5) / ENV_HEIGHT as f64);
             let e = eval_sh(&c, d);

@@ -267,13 +267,23 @@ impl EquirectMap {
 
     /// Bilinear radiance in direction `d` (unit, world z up).
     pub fn sample(&self, d: DVec3) -> [f64; 3] {
-        let u = (d.y.atan2(d.x) / std::f64::consts::TAU).rem_euclid(1.0) * self.width as f64 - 0.5;
+        // `atan2 / TAU` lies in [-0.5, 0.5], so `rem_euclid(1.0)` is this one addition (the same value).
+        let turn = d.y.atan2(d.x) / std::f64::consts::TAU;
+        let turn = if turn < 0.0 { turn + 1.0 } else { turn };
+        let u = turn * self.width as f64 - 0.5;
         let v = (d.z.clamp(-1.0, 1.0).acos() / std::f64::consts::PI) * self.height as f64 - 0.5;
         let (x0, y0) = (u.floor(), v.floor());
         let (fx, fy) = (u - x0, v - y0);
         let w = self.width as i64;
+        // Columns x0 and x0 + 1 lie in [-1, w]: one wrap instead of `rem_euclid`'s division.
         let at = |x: i64, y: i64| {
-            let x = x.rem_euclid(w);
+            let x = if x < 0 {
+                x + w
+            } else if x >= w {
+                x - w
+            } else {
+                x
+            };
             let y = y.clamp(0, self.height as i64 - 1);
             self.rgb[(y * w + x) as usize]
         };
