@@ -73,15 +73,14 @@ pub fn depth_units(q: f64) -> Option<u16> {
 /// `depth_units(z / scale)`, mostly without the division: `z * inv_scale` (`inv_scale = 1 / scale`) is
 /// within a few ulps of `z / scale`, so it rounds the same way unless it lies within 1e-6 of a
 /// half-integer or outside [0, 65535); only those values are divided exactly.
+/// (The multiplied rounding and its doubt test are [`units_block_body`]'s, on one value.)
 #[inline]
 fn depth_units_of(z: f32, scale: f64, inv_scale: f64) -> Option<u16> {
-    let q = z as f64 * inv_scale;
-    let t = q as u32;
-    let frac = q - t as f64;
-    if (0.0..65535.0).contains(&q) && (frac - 0.5).abs() > 1e-6 {
-        Some((t + (frac > 0.5) as u32) as u16)
-    } else {
+    let mut unit = [0u16];
+    if units_block_body(&[z], inv_scale, &mut unit) {
         depth_units(z as f64 / scale)
+    } else {
+        Some(u16::from_be(unit[0]))
     }
 }
 

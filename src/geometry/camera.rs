@@ -172,7 +172,16 @@ pub struct RayRow<'a> {
     pub centre: [f64; 3],
 }
 
-impl RayRow<'_> {
+impl<'a> RayRow<'a> {
+    /// The first `n` rays (so a kernel's loop over `0..n` needs no bounds checks).
+    #[inline(always)]
+    pub fn first(self, n: usize) -> RayRow<'a> {
+        RayRow {
+            col: self.col.map(|c| &c[..n]),
+            ..self
+        }
+    }
+
     /// The direction of ray `i` (camera z = 1).
     #[inline(always)]
     pub fn ray(&self, i: usize) -> [f64; 3] {
@@ -190,13 +199,10 @@ impl RayRow<'_> {
 #[inline(always)]
 fn ground_plane_row_body(rays: RayRow<'_>, half: f64, ids: &[u32], depth: &[f32], out: &mut [f32]) {
     let n = out.len();
-    let (ids, depth) = (&ids[..n], &depth[..n]);
-    let (c0, c1, c2) = (&rays.col[0][..n], &rays.col[1][..n], &rays.col[2][..n]);
+    let (ids, depth, rays) = (&ids[..n], &depth[..n], rays.first(n));
     let [ox, oy, oz] = rays.centre;
     for i in 0..n {
-        let dx = (c0[i] + rays.row[0]) + rays.z[0];
-        let dy = (c1[i] + rays.row[1]) + rays.z[1];
-        let dz = (c2[i] + rays.row[2]) + rays.z[2];
+        let [dx, dy, dz] = rays.ray(i);
         let t = -oz / dz;
         let (hx, hy) = (ox + t * dx, oy + t * dy);
         let hit = (dz < 0.0) & (oz > 0.0) & (hx.abs() <= half) & (hy.abs() <= half);

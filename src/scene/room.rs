@@ -173,15 +173,10 @@ fn room_exit_row_body(
     out: &mut [f32],
 ) {
     let n = out.len();
-    let (ids, depth) = (&ids[..n], &depth[..n]);
-    let (c0, c1, c2) = (&rays.col[0][..n], &rays.col[1][..n], &rays.col[2][..n]);
+    let (ids, depth, rays) = (&ids[..n], &depth[..n], rays.first(n));
     let e = rays.centre;
     for i in 0..n {
-        let d = [
-            (c0[i] + rays.row[0]) + rays.z[0],
-            (c1[i] + rays.row[1]) + rays.z[1],
-            (c2[i] + rays.row[2]) + rays.z[2],
-        ];
+        let d = rays.ray(i);
         let mut best = f64::INFINITY;
         for (axis, bound) in [
             (0, half_size),
