@@ -437,3 +437,149 @@ fn the_ground_plane_depth_computed_on_the_cpu_equals_the_rendered_plane() {
     // Only pixel centres on the plane's far edge may fall on different sides.
     assert!(differ * 200 <= both, "{differ} of {both}");
 }
+
+/// The geometry pass culls the back faces of closed meshes seen from outside; that must leave every
+/// buffer of the frame bit for bit as drawing both sides gives it. Each closed built-in object is
+/// uploaded as is (outward: back faces culled) and inside out (its triangles' vertex order reversed:
+/// front faces culled), and each of those again with a degenerate triangle appended (no longer a closed
+/// surface, so drawn two-sided; the triangle covers nothing) as the reference. The scenes have
+/// overlaps, instances leaving the image (their whole silhouettes on the larger canvas), a reflected pose
+/// (which swaps front and back on screen) and, in a frame of its own, a camera inside an object (its
+/// box crosses the near plane, so it is drawn two-sided: culled, its inside would vanish).
+#[test]
+fn culling_back_faces_of_closed_meshes_leaves_the_geometry_frame_unchanged() {
+    use vapo_synth::objects::closed_surface::{closed_orientation, SurfaceOrientation};
+    let mut gpu = renderer();
+    let objects = [Builtin::Rock, Builtin::Brick, Builtin::Can, Builtin::Spool].map(|b| b.mesh());
+    // Mesh keys: object + OUTWARD or INSIDE_OUT, + TWO_SIDED for the reference.
+    const OUTWARD: u64 = 0;
+    const INSIDE_OUT: u64 = 100;
+    const TWO_SIDED: u64 = 1000;
+    for (k, m) in objects.iter().enumerate() {
+        let flipped: Vec<[u32; 3]> = m.triangles.iter().map(|&[a, b, c]| [a, c, b]).collect();
+        for (winding, tris, facing) in [
+            (OUTWARD, m.triangles.clone(), SurfaceOrientation::Outward),
+            (INSIDE_OUT, flipped, SurfaceOrientation::Inward),
+        ] {
+            let mut open = tris.clone();
+            open.push([0, 0, 1]);
+            assert_eq!(closed_orientation(&m.positions, &tris), Some(facing));
+            assert_eq!(closed_orientation(&m.positions, &open), None);
+            let key = k as u64 + winding;
+            gpu.upload_mesh(key, &m.positions, &tris).unwrap();
+            gpu.upload_mesh(key + TWO_SIDED, &m.positions, &open)
+                .unwrap();
+        }
+    }
+    let cam = Camera::LINEMOD;
+    let options = GeometryOptions {
+        instance_depth: true,
+        annotated: None,
+    };
+    let mut r = rng(17);
+    let (mut covered, mut leaving, mut reflected) = (0, 0, 0);
+    let (mut depth_differs, mut depth_compared) = (0, 0);
+    for scene in 0..6 {
+        let instances: Vec<DrawInstance> = if scene == 5 {
+            // The camera at the centre of a rock.
+            let (lo, hi) = objects[0].bbox();
+            vec![DrawInstance {
+                mesh: 0,
+                pose: Pose::new(DMat3::IDENTITY, -0.5 * (lo + hi)),
+            }]
+        } else {
+            (0..6)
+                .map(|n| {
+                    let k = (n + scene) % objects.len();
+                    let (lo, hi) = objects[k].bbox();
+                    let mut pose = random_pose(&mut r, 0.5 * (lo + hi), 400.0);
+                    if n == 4 {
+                        pose.t.x += 0.45 * pose.t.z;
+                        leaving += 1;
+                    }
+                    if n == 5 {
+                        pose.r *= DMat3::from_diagonal(DVec3::new(1.0, 1.0, -1.0));
+                        reflected += 1;
+                    }
+                    DrawInstance {
+                        mesh: k as u64,
+                        pose,
+                    }
+                })
+                .collect()
+        };
+        let mut with = |offset: u64| {
+            let shifted: Vec<DrawInstance> = instances
+                .iter()
+                .map(|d| DrawInstance {
+                    mesh: d.mesh + offset,
+                    pose: d.pose,
+                })
+                .collect();
+            gpu.render_geometry(&cam, &shifted, options).unwrap()
+        };
+        // Pixels whose values differ (bit for bit), and the largest difference.
+        let differ = |a: &[f32], b: &[f32]| {
+            let n = a
+                .iter()
+                .zip(b)
+                .filter(|(x, y)| x.to_bits() != y.to_bits())
+                .count();
+            let worst = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            (n, worst)
+        };
+        for (what, winding) in [("outward", OUTWARD), ("inside out", INSIDE_OUT)] {
+            let (both, culled) = (with(winding + TWO_SIDED), with(winding));
+            let ids = both
+                .ids
+                .iter()
+                .zip(&culled.ids)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert_eq!(ids, 0, "scene {scene}, {what}: ids of {ids} pixels differ");
+            assert!(
+                both.masks == culled.masks,
+                "scene {scene}, {what}: silhouettes differ"
+            );
+            assert_eq!(
+                both.full, culled.full,
+                "scene {scene}, {what}: whole silhouettes"
+            );
+            // Depth: where a back face lies within the rasteriser's depth precision of the front face
+            // in front of it (at the fold of a silhouette), the two-sided frame may keep the back
+            // face's Z; the culled frame has the front face's, the surface the ray enters. Rare, and
+            // hundredths of a millimetre.
+            let mut planes = vec![(&both.depth, &culled.depth)];
+            let (a, b) = (both.instance_depth.as_ref(), culled.instance_depth.as_ref());
+            planes.extend(a.unwrap().iter().zip(b.unwrap()));
+            for (a, b) in planes {
+                let (n, worst) = differ(a, b);
+                depth_differs += n;
+                depth_compared += a.iter().filter(|&&z| z != 0.0).count();
+                assert!(
+                    worst < 0.05,
+                    "scene {scene}, {what}: depth differs at {n} pixels, by up to {worst} mm"
+                );
+            }
+            if scene < 5 {
+                covered += both.ids.iter().filter(|&&i| i != 0).count();
+            } else {
+                assert!(
+                    both.ids.iter().all(|&i| i == 1),
+                    "from inside the rock its inside covers the image"
+                );
+            }
+        }
+    }
+    assert!(covered > 20_000, "objects cover {covered} pixels");
+    assert!(leaving > 0 && reflected > 0);
+    assert!(
+        depth_differs * 10_000 <= depth_compared,
+        "depth differs at {depth_differs} of {depth_compared} compared pixels"
+    );
+    eprintln!("depth differs at {depth_differs} of {depth_compared} compared pixels");
+}

@@ -8,7 +8,7 @@
 use super::geometry_pass::FrameContext;
 use super::grow_buffer::GrowBuffer;
 use super::material_textures::{MaterialImages, MaterialTextures};
-use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE};
+use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE, CULL_MODES};
 use super::point_shadow::PointShadows;
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::{
@@ -20,7 +20,6 @@ use super::uniforms::{
 };
 use super::GpuError;
 use crate::geometry::{Camera, Pose};
-use crate::objects::closed_surface::SurfaceOrientation;
 use crate::render::environment::{EnvironmentLighting, HalfImage, ENV_HEIGHT, ENV_WIDTH, LEVELS};
 use crate::render::lighting::{KeyLight, Material, PointLight, Sky};
 use crate::render::mip_chain::TextureFiltering;
@@ -74,8 +73,8 @@ pub struct SceneLighting {
 
 /// The reusable resources of the appearance and shadow passes.
 pub struct AppearancePass {
-    /// The PBR pipeline drawing both sides, culling back faces, and culling front faces (for meshes that
-    /// are closed surfaces facing inward): [`Self::culled`] picks one per mesh.
+    /// The PBR pipeline for each of [`CULL_MODES`]: [`GpuMesh::cull_index`] picks one per mesh (the
+    /// sampled scenes' cameras are far outside every object).
     main: [wgpu::RenderPipeline; 3],
     background: wgpu::RenderPipeline,
     shadow: wgpu::RenderPipeline,
@@ -102,22 +101,6 @@ pub struct AppearancePass {
     staging: GrowBuffer,
     scene: Option<SceneState>,
     point_shadows: PointShadows,
-}
-
-impl AppearancePass {
-    /// The index into [`AppearancePass::main`] for a mesh: back faces of a closed surface are never
-    /// visible from outside it, so they are culled (half the triangles the rasteriser sets up; a software
-    /// rasteriser's main per-frame cost); open meshes are drawn two-sided. `mirrored`: the mesh is drawn
-    /// through a reflection, which swaps its front and back.
-    fn culled(facing: Option<SurfaceOrientation>, mirrored: bool) -> usize {
-        match (facing, mirrored) {
-            (None, _) => 0,
-            (Some(SurfaceOrientation::Outward), false)
-            | (Some(SurfaceOrientation::Inward), true) => 1,
-            (Some(SurfaceOrientation::Inward), false)
-            | (Some(SurfaceOrientation::Outward), true) => 2,
-        }
-    }
 }
 
 /// The per-scene values of the frame uniform.
@@ -584,7 +567,7 @@ impl AppearancePass {
                 mesh: m,
                 attributes: attrs.clone(),
                 texture: group,
-                pipeline: Self::culled(m.facing, mirrored),
+                pipeline: m.cull_index(mirrored, true),
             });
         }
         Ok((planned, uniforms))
@@ -963,11 +946,7 @@ impl Pipelines {
                 cache: None,
             })
         };
-        let main = [
-            main_with(None),
-            main_with(Some(wgpu::Face::Back)),
-            main_with(Some(wgpu::Face::Front)),
-        ];
+        let main = CULL_MODES.map(main_with);
         let background = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("background"),
             layout: Some(&layout),

@@ -2,7 +2,7 @@
 //! created once and reused (targets and buffers are recreated only when a frame needs them larger).
 
 use super::grow_buffer::GrowBuffer;
-use super::mesh_cache::{GpuMesh, MeshCache};
+use super::mesh_cache::{GpuMesh, MeshCache, CULL_MODES};
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::{reversed_z_depth, texture_2d};
 use super::uniforms::{mat, size_of, slots, GeometryDrawUniform, UNIFORM_STRIDE};
@@ -51,10 +51,12 @@ struct Targets {
     depth: wgpu::TextureView,
 }
 
-/// One draw of a frame: which mesh, and its uniforms (where its planes live).
+/// One draw of a frame: which mesh, its uniforms (where its planes live) and its cull mode (an index
+/// into [`CULL_MODES`]).
 struct PlannedDraw<'a> {
     mesh: &'a GpuMesh,
     uniform: GeometryDrawUniform,
+    cull: usize,
 }
 
 /// A whole-silhouette draw of instance `k` into the window `(ox, oy, w, h)` around it.
@@ -99,8 +101,9 @@ struct FrameBuffers {
 
 /// The geometry pipelines and their reusable resources.
 pub struct GeometryPass {
-    id_depth_pipeline: wgpu::RenderPipeline,
-    silhouette_pipeline: wgpu::RenderPipeline,
+    /// One pipeline of each kind per entry of [`CULL_MODES`].
+    id_depth_pipeline: [wgpu::RenderPipeline; 3],
+    silhouette_pipeline: [wgpu::RenderPipeline; 3],
     layout: wgpu::BindGroupLayout,
     targets: Option<Targets>,
     canvas: Option<(u32, u32, wgpu::TextureView)>,
@@ -162,10 +165,12 @@ impl GeometryPass {
                 shader_location: 0,
             }],
         })];
-        let primitive = wgpu::PrimitiveState {
+        // Both faces for open meshes (inconsistent winding still gives closed silhouettes); closed
+        // surfaces seen from outside lose only faces that no pixel's first hit and no silhouette needs:
+        // every point a back face covers on screen a front face covers too.
+        let primitive = |cull_mode| wgpu::PrimitiveState {
             topology: wgpu::PrimitiveTopology::TriangleList,
-            // Both faces: meshes with inconsistent winding still give closed silhouettes.
-            cull_mode: None,
+            cull_mode,
             ..Default::default()
         };
         let vertex = wgpu::VertexState {
@@ -174,57 +179,61 @@ impl GeometryPass {
             compilation_options: Default::default(),
             buffers: &vertex_layout,
         };
-        let id_depth_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("id + depth + silhouettes"),
-            layout: Some(&pipeline_layout),
-            vertex: vertex.clone(),
-            primitive,
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                // Reversed Z: larger is nearer; strict, so the earlier (lower) instance wins exact ties.
-                depth_compare: Some(wgpu::CompareFunction::Greater),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_id_depth"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: ID_DEPTH_FORMAT,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let silhouette_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("whole silhouettes"),
-            layout: Some(&pipeline_layout),
-            vertex,
-            primitive,
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_silhouette"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: CANVAS_FORMAT,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::empty(),
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let id_depth_pipeline = |cull| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("id + depth + silhouettes"),
+                layout: Some(&pipeline_layout),
+                vertex: vertex.clone(),
+                primitive: primitive(cull),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    // Reversed Z: larger is nearer; strict, so the earlier (lower) instance wins exact ties.
+                    depth_compare: Some(wgpu::CompareFunction::Greater),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_id_depth"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: ID_DEPTH_FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let silhouette_pipeline = |cull| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("whole silhouettes"),
+                layout: Some(&pipeline_layout),
+                vertex: vertex.clone(),
+                primitive: primitive(cull),
+                depth_stencil: None,
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_silhouette"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: CANVAS_FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::empty(),
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
         let storage_usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
         GeometryPass {
-            id_depth_pipeline,
-            silhouette_pipeline,
+            id_depth_pipeline: CULL_MODES.map(id_depth_pipeline),
+            silhouette_pipeline: CULL_MODES.map(silhouette_pipeline),
             layout,
             targets: None,
             canvas: None,
@@ -365,6 +374,10 @@ impl GeometryPass {
                 ))
             })?;
             let model = inst.pose.to_mat4();
+            let cull = mesh.cull_index(
+                inst.pose.r.determinant() < 0.0,
+                in_front_of_near_plane(&inst.pose, mesh.bbox),
+            );
             let depth_plane = if options.instance_depth {
                 (k as u64 * w as u64 * h as u64) as u32
             } else {
@@ -379,6 +392,7 @@ impl GeometryPass {
                     id: k as u32 + 1,
                     depth_plane,
                 },
+                cull,
             });
             let window = if options.annotated.is_some_and(|n| k >= n) {
                 SilhouetteWindow::InsideImage
@@ -413,7 +427,11 @@ impl GeometryPass {
                         oy,
                         w: ww,
                         h: wh,
-                        draw: PlannedDraw { mesh, uniform },
+                        draw: PlannedDraw {
+                            mesh,
+                            uniform,
+                            cull,
+                        },
                     });
                     words += BitMask::word_count(ww, wh) as u64;
                     plan.canvas_size = (plan.canvas_size.0.max(ww), plan.canvas_size.1.max(wh));
@@ -600,8 +618,8 @@ impl GeometryPass {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&self.id_depth_pipeline);
         for (slot, d) in plan.draws.iter().enumerate() {
+            pass.set_pipeline(&self.id_depth_pipeline[d.cull]);
             draw_mesh(&mut pass, &buffers.bind_group, slot, d);
         }
     }
@@ -630,8 +648,8 @@ impl GeometryPass {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&self.silhouette_pipeline);
         for (n, win) in plan.windows.iter().enumerate() {
+            pass.set_pipeline(&self.silhouette_pipeline[win.draw.cull]);
             pass.set_viewport(0.0, 0.0, win.w as f32, win.h as f32, 0.0, 1.0);
             pass.set_scissor_rect(0, 0, win.w, win.h);
             draw_mesh(
@@ -714,6 +732,23 @@ fn assemble_frame(plan: FramePlan, bytes: &[Vec<u8>]) -> GeometryFrame {
         full,
         instance_depth,
     }
+}
+
+/// Whether every corner of the model-frame box `bbox`, posed by `pose` (model to camera), lies beyond
+/// the near plane: then the near plane clips nothing of the mesh and the camera is outside it, as
+/// [`GpuMesh::cull_index`] requires for culling.
+fn in_front_of_near_plane(
+    pose: &crate::geometry::Pose,
+    (lo, hi): (glam::DVec3, glam::DVec3),
+) -> bool {
+    (0..8).all(|c| {
+        let corner = glam::DVec3::new(
+            if c & 1 == 0 { lo.x } else { hi.x },
+            if c & 2 == 0 { lo.y } else { hi.y },
+            if c & 4 == 0 { lo.z } else { hi.z },
+        );
+        pose.apply(corner).z > NEAR_MM
+    })
 }
 
 fn draw_mesh(

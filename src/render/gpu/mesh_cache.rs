@@ -24,6 +24,31 @@ pub struct GpuMesh {
 /// Bytes per vertex of the attribute buffer.
 pub const ATTRIBUTE_STRIDE: u64 = 36;
 
+/// The cull modes a pass makes one pipeline each for, in the order of [`GpuMesh::cull_index`]: both
+/// sides, back faces culled, front faces culled.
+pub const CULL_MODES: [Option<wgpu::Face>; 3] =
+    [None, Some(wgpu::Face::Back), Some(wgpu::Face::Front)];
+
+impl GpuMesh {
+    /// The index into [`CULL_MODES`] to draw this mesh with: the back faces of a closed surface are
+    /// never the first surface a ray from outside it meets, so culling them leaves coverage, the
+    /// nearest depth and the shading unchanged and halves the triangles a rasteriser sets up (a
+    /// software rasteriser's main per-frame cost); open meshes are drawn two-sided. `mirrored`: the
+    /// mesh is drawn through a reflection, which swaps its front and back on screen. `outside`: the
+    /// caller knows the camera and the near plane are outside the solid (see
+    /// [`closed_orientation`]); otherwise both sides are drawn.
+    pub fn cull_index(&self, mirrored: bool, outside: bool) -> usize {
+        match (self.facing, mirrored) {
+            _ if !outside => 0,
+            (None, _) => 0,
+            (Some(SurfaceOrientation::Outward), false)
+            | (Some(SurfaceOrientation::Inward), true) => 1,
+            (Some(SurfaceOrientation::Inward), false)
+            | (Some(SurfaceOrientation::Outward), true) => 2,
+        }
+    }
+}
+
 /// The uploaded meshes by caller-chosen key (an object id, say).
 #[derive(Default)]
 pub struct MeshCache {
