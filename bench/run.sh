@@ -204,16 +204,22 @@ fi
 if [[ $what == all || $what == pipeline ]]; then
   # The CPU side of a labelled image (issue 20): the Linemod PBR example with 5 objects per scene, 20
   # views rendered once and replayed through the encode, label and write stages into real BOP shards
-  # (fsync, tars, manifests) on 1 and 2 threads; then the Python peer on the same dumped buffers with 1
-  # and 2 processes; then the replay's peak RSS at 1,000 and 10,000 images (2 threads).
+  # (fsync, tars, manifests) on 1 thread pinned to core 0 and on 2 threads on cores 0 and 1 (1 vs 2
+  # cores: unpinned, the 1-thread run's producer, main thread and file-system work would use the idle
+  # second core); then the Python peer on the same dumped buffers with 1 process on core 0 and 2 on both;
+  # then the replay's peak RSS at 1,000 and 10,000 images (2 threads).
   w=$OUT/pipeline
   rm -rf "$w" "$OUT/pipeline_dump" "$OUT/pipeline_py"
   images=${PIPELINE_IMAGES:-400}
-  $B bench pipeline --record 20 --images "$images" --threads 1,2 --out "$w" --dump "$OUT/pipeline_dump" 2>/dev/null |
+  taskset -c 0 $B bench pipeline --record 20 --images "$images" --threads 1 --out "$w" --dump "$OUT/pipeline_dump" 2>/dev/null |
+    while read -r line; do emit "$line"; done
+  taskset -c 0,1 $B bench pipeline --record 20 --images "$images" --threads 2 --out "$w" 2>/dev/null | tail -1 |
     while read -r line; do emit "$line"; done
   for p in 1 2; do
     rm -rf "$OUT/pipeline_py"
-    emit "$("$PY" bench/peers/pipeline_python.py --dump "$OUT/pipeline_dump" --cards "$w/recorded/models_kp" \
+    cpus=0
+    [[ $p == 2 ]] && cpus=0,1
+    emit "$(taskset -c $cpus "$PY" bench/peers/pipeline_python.py --dump "$OUT/pipeline_dump" --cards "$w/recorded/models_kp" \
       --out "$OUT/pipeline_py" --images "$images" --processes $p --jpeg-chroma 420)"
   done
   [[ ${PIPELINE_MEM:-1} == 1 ]] && for n in 1000 ${PIPELINE_BIG:-10000}; do

@@ -18,6 +18,7 @@ use crate::dataset::shards::{chunk_dir, key_to_shard_json, manifest_path, sample
 use crate::util::atomic::{remove_path, sync_dir, temp_path, write_atomic};
 use crate::util::stage_clock::{exclude, thread_cpu_nanos, time, Stage};
 use crate::util::tar::write_tar;
+use crate::util::write_behind::WriteBehind;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -540,13 +541,14 @@ impl<W: std::io::Write> std::io::Write for HashingWriter<W> {
 }
 
 /// Writes a canonical tar of `members` to `dest` under a temporary name, fsync'd, then renamed; returns
-/// its size and sha256, computed while writing.
+/// its size and sha256, computed while writing. Its writeback starts while it is written
+/// ([`WriteBehind`]), so the fsync waits for the last few megabytes only.
 fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Result<FileDigest> {
     use sha2::Digest;
     std::fs::create_dir_all(dest.parent().expect("parent"))?;
     let tmp = temp_path(dest);
     let result = (|| {
-        let f = std::fs::File::create(&tmp)?;
+        let f = WriteBehind::new(std::fs::File::create(&tmp)?);
         let mut w = HashingWriter {
             inner: std::io::BufWriter::with_capacity(1 << 20, f),
             hasher: sha2::Sha256::new(),
@@ -558,7 +560,11 @@ fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Resu
             .collect();
         write_tar(&mut w, &refs)?;
         let digest = (w.size, format!("{:x}", w.hasher.finalize()));
-        let f = w.inner.into_inner().map_err(|e| e.into_error())?;
+        let f = w
+            .inner
+            .into_inner()
+            .map_err(|e| e.into_error())?
+            .into_inner();
         f.sync_all()?;
         std::fs::rename(&tmp, dest)?;
         sync_dir(dest.parent().expect("parent"))?;

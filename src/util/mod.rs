@@ -16,3 +16,4 @@ pub mod simd;
 pub mod stage_clock;
 pub mod tar;
 pub mod upload_tar;
+pub mod write_behind;

@@ -12,7 +12,7 @@ use super::mesh_cache::{GpuMesh, MeshCache, ATTRIBUTE_STRIDE, CULL_MODES};
 use super::point_shadow::PointShadows;
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
 use super::targets::{
-    depth_only_pass, layer_view, mipmapped_texture, reversed_z_depth, texture_2d,
+    depth_only_pass, layer_view, mipmapped_texture, reversed_z_depth, reversed_z_test, texture_2d,
 };
 use super::uniforms::{
     mat, size_of, slots, DrawUniform, FrameUniform, ShadowDrawUniform, LIGHTS, POINT_LIGHTS,
@@ -928,13 +928,7 @@ impl Pipelines {
                     cull_mode,
                     ..Default::default()
                 },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Greater),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
+                depth_stencil: Some(reversed_z_test(DEPTH_FORMAT)),
                 multisample: ms,
                 fragment: Some(wgpu::FragmentState {
                     module: &pbr,

@@ -4,7 +4,7 @@
 use super::grow_buffer::GrowBuffer;
 use super::mesh_cache::{GpuMesh, MeshCache, CULL_MODES};
 use super::readback::{copy_texture_rows, padded_bytes_per_row, read_buffers, unpad_rows};
-use super::targets::{reversed_z_depth, texture_2d};
+use super::targets::{reversed_z_depth, reversed_z_test, texture_2d};
 use super::uniforms::{mat, size_of, slots, GeometryDrawUniform, UNIFORM_STRIDE};
 use super::GpuError;
 use crate::geometry::Camera;
@@ -179,56 +179,48 @@ impl GeometryPass {
             compilation_options: Default::default(),
             buffers: &vertex_layout,
         };
-        let id_depth_pipeline = |cull| {
+        // The id/depth pass (reversed-Z test, earlier instance wins exact ties) and the silhouette-only
+        // pass (no depth, no colour writes: only the fragment shader's bits).
+        let pipeline = |label, entry, target: wgpu::ColorTargetState, depth, cull| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("id + depth + silhouettes"),
+                label: Some(label),
                 layout: Some(&pipeline_layout),
                 vertex: vertex.clone(),
                 primitive: primitive(cull),
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    // Reversed Z: larger is nearer; strict, so the earlier (lower) instance wins exact ties.
-                    depth_compare: Some(wgpu::CompareFunction::Greater),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
+                depth_stencil: depth,
                 multisample: Default::default(),
                 fragment: Some(wgpu::FragmentState {
                     module: &shader,
-                    entry_point: Some("fs_id_depth"),
+                    entry_point: Some(entry),
                     compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: ID_DEPTH_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
+                    targets: &[Some(target)],
                 }),
                 multiview_mask: None,
                 cache: None,
             })
         };
+        let target = |format, write_mask| wgpu::ColorTargetState {
+            format,
+            blend: None,
+            write_mask,
+        };
+        let id_depth_pipeline = |cull| {
+            pipeline(
+                "id + depth + silhouettes",
+                "fs_id_depth",
+                target(ID_DEPTH_FORMAT, wgpu::ColorWrites::ALL),
+                Some(reversed_z_test(DEPTH_FORMAT)),
+                cull,
+            )
+        };
         let silhouette_pipeline = |cull| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("whole silhouettes"),
-                layout: Some(&pipeline_layout),
-                vertex: vertex.clone(),
-                primitive: primitive(cull),
-                depth_stencil: None,
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some("fs_silhouette"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: CANVAS_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::empty(),
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            pipeline(
+                "whole silhouettes",
+                "fs_silhouette",
+                target(CANVAS_FORMAT, wgpu::ColorWrites::empty()),
+                None,
+                cull,
+            )
         };
         let storage_usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
         GeometryPass {

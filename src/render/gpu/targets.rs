@@ -38,6 +38,18 @@ pub fn reversed_z_depth(view: &wgpu::TextureView) -> wgpu::RenderPassDepthStenci
     }
 }
 
+/// The depth test of the reversed-Z passes (larger is nearer), writing depth: strict, so of two
+/// surfaces at exactly the same depth the one drawn first is kept.
+pub fn reversed_z_test(format: wgpu::TextureFormat) -> wgpu::DepthStencilState {
+    wgpu::DepthStencilState {
+        format,
+        depth_write_enabled: Some(true),
+        depth_compare: Some(wgpu::CompareFunction::Greater),
+        stencil: Default::default(),
+        bias: Default::default(),
+    }
+}
+
 /// A render pass that only writes depth into `view`, cleared to 1 (shadow maps).
 pub fn depth_only_pass<'e>(
     encoder: &'e mut wgpu::CommandEncoder,
