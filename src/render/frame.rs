@@ -237,6 +237,24 @@ pub enum SilhouetteWindow {
     Empty,
 }
 
+/// The 8 corners of the box `[lo, hi]`.
+fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
+    std::array::from_fn(|c| {
+        DVec3::new(
+            if c & 1 == 0 { lo.x } else { hi.x },
+            if c & 2 == 0 { lo.y } else { hi.y },
+            if c & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
+}
+
+/// Whether every corner of the model-frame box `[lo, hi]`, posed by `pose` (model to camera), lies
+/// beyond the near plane at Z = `near`: then the near plane clips nothing of what the box holds and the
+/// camera is outside it.
+pub fn beyond_near_plane(pose: &Pose, lo: DVec3, hi: DVec3, near: f64) -> bool {
+    box_corners(lo, hi).iter().all(|&p| pose.apply(p).z > near)
+}
+
 /// Plans the silhouette canvas of an object whose model-frame bounding box is `[lo, hi]`: the projected
 /// corners decide whether the silhouette can leave the image; if it can, the window is the corners'
 /// pixel range (rounded outwards) clipped to the 3x canvas, or the whole 3x canvas when a corner lies
@@ -255,18 +273,12 @@ pub fn silhouette_window(
         w: 3 * camera.width,
         h: 3 * camera.height,
     };
+    if !beyond_near_plane(pose, lo, hi, near) {
+        return whole;
+    }
     let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for c in 0..8 {
-        let p = DVec3::new(
-            if c & 1 == 0 { lo.x } else { hi.x },
-            if c & 2 == 0 { lo.y } else { hi.y },
-            if c & 4 == 0 { lo.z } else { hi.z },
-        );
-        let x = pose.apply(p);
-        if x.z <= near {
-            return whole;
-        }
-        let uv = camera.project(x);
+    for p in box_corners(lo, hi) {
+        let uv = camera.project(pose.apply(p));
         u0 = u0.min(uv.x);
         v0 = v0.min(uv.y);
         u1 = u1.max(uv.x);

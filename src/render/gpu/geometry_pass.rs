@@ -9,7 +9,8 @@ use super::uniforms::{mat, size_of, slots, GeometryDrawUniform, UNIFORM_STRIDE};
 use super::GpuError;
 use crate::geometry::Camera;
 use crate::render::frame::{
-    silhouette_window, BitMask, DrawInstance, FullSilhouette, GeometryFrame, SilhouetteWindow,
+    beyond_near_plane, silhouette_window, BitMask, DrawInstance, FullSilhouette, GeometryFrame,
+    SilhouetteWindow,
 };
 use crate::render::NEAR_MM;
 use std::time::Duration;
@@ -368,7 +369,7 @@ impl GeometryPass {
             let model = inst.pose.to_mat4();
             let cull = mesh.cull_index(
                 inst.pose.r.determinant() < 0.0,
-                in_front_of_near_plane(&inst.pose, mesh.bbox),
+                beyond_near_plane(&inst.pose, mesh.bbox.0, mesh.bbox.1, NEAR_MM),
             );
             let depth_plane = if options.instance_depth {
                 (k as u64 * w as u64 * h as u64) as u32
@@ -724,23 +725,6 @@ fn assemble_frame(plan: FramePlan, bytes: &[Vec<u8>]) -> GeometryFrame {
         full,
         instance_depth,
     }
-}
-
-/// Whether every corner of the model-frame box `bbox`, posed by `pose` (model to camera), lies beyond
-/// the near plane: then the near plane clips nothing of the mesh and the camera is outside it, as
-/// [`GpuMesh::cull_index`] requires for culling.
-fn in_front_of_near_plane(
-    pose: &crate::geometry::Pose,
-    (lo, hi): (glam::DVec3, glam::DVec3),
-) -> bool {
-    (0..8).all(|c| {
-        let corner = glam::DVec3::new(
-            if c & 1 == 0 { lo.x } else { hi.x },
-            if c & 2 == 0 { lo.y } else { hi.y },
-            if c & 4 == 0 { lo.z } else { hi.z },
-        );
-        pose.apply(corner).z > NEAR_MM
-    })
 }
 
 fn draw_mesh(

@@ -38,8 +38,10 @@ impl GpuMesh {
     /// caller knows the camera and the near plane are outside the solid (see
     /// [`closed_orientation`]); otherwise both sides are drawn.
     pub fn cull_index(&self, mirrored: bool, outside: bool) -> usize {
+        if !outside {
+            return 0;
+        }
         match (self.facing, mirrored) {
-            _ if !outside => 0,
             (None, _) => 0,
             (Some(SurfaceOrientation::Outward), false)
             | (Some(SurfaceOrientation::Inward), true) => 1,
