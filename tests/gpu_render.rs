@@ -549,10 +549,10 @@ fn culling_back_faces_of_closed_meshes_leaves_the_geometry_frame_unchanged() {
                 both.full, culled.full,
                 "scene {scene}, {what}: whole silhouettes"
             );
-            // Depth: where a back face lies within the rasteriser's depth precision of the front face
-            // in front of it (at the fold of a silhouette), the two-sided frame may keep the back
-            // face's Z; the culled frame has the front face's, the surface the ray enters. Rare, and
-            // hundredths of a millimetre.
+            // Depth: at a silhouette's fold the two-sided depth test can keep a back face (the grazed
+            // fold edge) where the culled frame has the front face the ray enters. Rare; in these
+            // scenes hundredths of a millimetre (on the Linemod example one pixel in ten million
+            // moved by 4 mm, where the front face entered lies behind the grazed edge).
             let mut planes = vec![(&both.depth, &culled.depth)];
             let (a, b) = (both.instance_depth.as_ref(), culled.instance_depth.as_ref());
             planes.extend(a.unwrap().iter().zip(b.unwrap()));
