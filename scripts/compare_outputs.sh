@@ -4,8 +4,9 @@
 #
 #   bash scripts/compare_outputs.sh BASE_COMMIT [WORK_DIR]
 #
-# Jobs: `demo`, examples/lm_pbr.json (skipped without ../shared/data) and examples/webdataset.json
-# (shards 0 and 7 of 8, via `batch`). The base binary is cached under target/compare-bin/<sha>/.
+# Jobs: `demo`, examples/lm_pbr.json (skipped without ../shared/data), examples/webdataset.json
+# (shards 0 and 7 of 8, via `batch`), and `label` (back-face and ray-traced) on a `fixture` dataset. The
+# base binary is cached under target/compare-bin/<sha>/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 base=${1:?usage: compare_outputs.sh BASE_COMMIT [WORK_DIR]}
@@ -15,12 +16,12 @@ cache="target/compare-bin/$sha"
 if [[ ! -x $cache/vapo-synth ]]; then
   tree=$(mktemp -d /tmp/vapo-base.XXXXXX)
   git worktree add --detach "$tree" "$sha" >/dev/null
-  # Share the dependency builds; only the crate itself is rebuilt for the other source tree.
-  (cd "$tree" && CARGO_TARGET_DIR="$PWD/../$(basename "$tree")-target" cargo build --quiet --bin vapo-synth)
+  # Share the dependency builds (this target folder); only the crate itself is rebuilt for the other
+  # source tree. Its binary is copied out at once, before this tree's build replaces it.
+  (cd "$tree" && CARGO_TARGET_DIR="$OLDPWD/target" cargo build --quiet --bin vapo-synth)
   mkdir -p "$cache"
-  cp "$tree-target/debug/vapo-synth" "$cache/"
+  cp target/debug/vapo-synth "$cache/"
   git worktree remove --force "$tree"
-  rm -rf "$tree-target"
 fi
 cargo build --quiet --bin vapo-synth
 mkdir -p "$work/bin-new"
@@ -35,7 +36,17 @@ run_jobs() { # $1 binary, $2 output root
     echo "note: ../shared/data absent, examples/lm_pbr.json skipped" >&2
   fi
   "$bin" batch examples/webdataset.json --out "$out/webdataset" --shards 0,7 >"$out/webdataset.log" 2>&1
+  # `label` on a fixture dataset written by the NEW binary (the same input for both), once with the
+  # back-face rule and once ray-traced into a second copy.
+  cp -r "$fixture" "$out/label" && cp -r "$fixture" "$out/label_raytraced"
+  "$bin" label --dataset "$out/label" --split train >"$out/label.log" 2>&1
+  "$bin" label --dataset "$out/label_raytraced" --split train --visibility raytraced \
+    >"$out/label_raytraced.log" 2>&1
 }
+fixture="$work/fixture"
+rm -rf "$fixture"
+"$work/bin-new/vapo-synth" fixture --out "$fixture" --scenes 2 --images 4 --objects 3 --seed 1 \
+  >"$work/fixture.log" 2>&1
 run_jobs "$PWD/$cache/vapo-synth" "$work/base"
 run_jobs "$work/bin-new/vapo-synth" "$work/new"
 py=python3

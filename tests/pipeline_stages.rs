@@ -253,7 +253,10 @@ fn base() -> ManifestBase {
         spec_sha256: "spec".into(),
         inputs_sha256: "inputs".into(),
         inputs: Vec::new(),
-        adapter: serde_json::json!({"name": "none"}),
+        adapter: vapo_synth::render::gpu::AdapterReport {
+            name: "none".into(),
+            ..Default::default()
+        },
     }
 }
 

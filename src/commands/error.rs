@@ -2,26 +2,22 @@
 //! `source`), so a chain printer shows them once.
 
 use crate::assets::fetch::FetchError;
-use crate::commands::label::LabelError;
 use crate::commands::recon_report::ReconReportError;
-use crate::commands::render_gt::RenderGtError;
 use crate::dataset::bop::BopError;
 use crate::objects::ObjectError;
+use crate::pipeline::existing_dataset::DatasetError;
 use crate::pipeline::plan::PlanError;
 use crate::pipeline::spec::SpecError;
 use crate::pipeline::PipelineError;
 use crate::service::ServiceError;
-use std::path::{Path, PathBuf};
+use crate::util::io_at::IoAt;
+use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CommandError {
     /// A file operation failed: `creating out/models: Permission denied (os error 13)`.
-    #[error("{action} {}: {error}", path.display())]
-    Io {
-        action: &'static str,
-        path: PathBuf,
-        error: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] IoAt),
     /// A flag (or a combination of flags) that cannot be used.
     #[error("{flag} {message}")]
     Argument { flag: &'static str, message: String },
@@ -46,20 +42,15 @@ pub enum CommandError {
     /// `label --keep-going`: this many scenes failed (each was reported).
     #[error("{0} scene(s) failed")]
     ScenesFailed(usize),
-    #[error(transparent)]
-    Objects(#[from] ObjectError),
+    /// A render job, its spec, its plan or one of its objects (meshes, model info, cards).
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
+    /// A BOP dataset file that cannot be read.
     #[error(transparent)]
-    Dataset(#[from] BopError),
+    Bop(#[from] BopError),
+    /// `label` or `render-gt` over an existing dataset.
     #[error(transparent)]
-    Spec(#[from] SpecError),
-    #[error(transparent)]
-    Plan(#[from] PlanError),
-    #[error(transparent)]
-    Label(#[from] LabelError),
-    #[error(transparent)]
-    RenderGt(#[from] RenderGtError),
+    Dataset(#[from] DatasetError),
     #[error(transparent)]
     ReconReport(#[from] ReconReportError),
     #[error(transparent)]
@@ -107,6 +98,18 @@ impl CommandError {
     }
 }
 
+/// The spec, plan and object errors are the pipeline's: one variant, one message.
+macro_rules! via_pipeline {
+    ($($t:ty),*) => {$(
+        impl From<$t> for CommandError {
+            fn from(e: $t) -> Self {
+                CommandError::Pipeline(PipelineError::from(e))
+            }
+        }
+    )*};
+}
+via_pipeline!(SpecError, PlanError, ObjectError);
+
 pub type Result<T> = std::result::Result<T, CommandError>;
 
 /// Names the operation and the path of an I/O result's error.
@@ -116,11 +119,7 @@ pub trait IoContext<T> {
 
 impl<T> IoContext<T> for std::io::Result<T> {
     fn at(self, action: &'static str, path: &Path) -> Result<T> {
-        self.map_err(|error| CommandError::Io {
-            action,
-            path: path.to_path_buf(),
-            error,
-        })
+        self.map_err(|source| CommandError::Io(IoAt::new(action, path, source)))
     }
 }
 

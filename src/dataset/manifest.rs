@@ -3,6 +3,7 @@
 //! manifest exists and every file it lists has that size and hash; the manifest is written last, so an
 //! interrupted shard never has one that verifies.
 
+use crate::render::gpu::AdapterReport;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::io::Read;
@@ -45,7 +46,8 @@ pub struct Manifest {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub inputs: Vec<InputFile>,
     pub binary_version: String,
-    pub adapter: serde_json::Value,
+    /// The adapter that rendered the shard.
+    pub adapter: AdapterReport,
     /// The shard's canonical tar (relative path), also listed in `files`.
     pub tar: String,
     pub files: Vec<ManifestFile>,
@@ -185,7 +187,7 @@ mod tests {
             inputs: Vec::new(),
             inputs_sha256: "i".into(),
             binary_version: "0".into(),
-            adapter: serde_json::Value::Null,
+            adapter: AdapterReport::default(),
             tar: "a.bin".into(),
             files: vec![e],
         };

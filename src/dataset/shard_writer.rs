@@ -15,7 +15,9 @@ use crate::dataset::mask_png::encode_gray_png;
 use crate::dataset::recon_view::ReconViewEntry;
 use crate::dataset::rle::{encode_rle, Rle};
 use crate::dataset::shards::{chunk_dir, key_to_shard_json, manifest_path, sample_key, Layout};
+use crate::render::gpu::AdapterReport;
 use crate::util::atomic::{remove_path, sync_dir, temp_path, write_atomic};
+use crate::util::io_at::{IoAt, IoResultAt};
 use crate::util::stage_clock::{exclude, thread_cpu_nanos, time, Stage};
 use crate::util::tar::write_tar;
 use crate::util::write_behind::WriteBehind;
@@ -28,22 +30,9 @@ use std::sync::Mutex;
 /// The split folder of rendered data (BOP layout).
 pub const SPLIT: &str = "train_pbr";
 
-/// A file operation on a shard that failed.
-#[derive(Debug, thiserror::Error)]
-#[error("{action} {}: {error}", path.display())]
-pub struct ShardError {
-    pub action: &'static str,
-    pub path: PathBuf,
-    pub error: std::io::Error,
-}
-
 /// Names the action and the path of an I/O error.
-fn at<T>(r: std::io::Result<T>, action: &'static str, path: &Path) -> Result<T, ShardError> {
-    r.map_err(|error| ShardError {
-        action,
-        path: path.to_path_buf(),
-        error,
-    })
+fn at<T>(r: std::io::Result<T>, action: &'static str, path: &Path) -> Result<T, IoAt> {
+    r.io_at(action, path)
 }
 
 /// An encoded image and its file extension (`png`, `jpg`, `exr`).
@@ -82,7 +71,7 @@ pub struct ManifestBase {
     pub inputs_sha256: String,
     /// The asset files among the inputs, listed in every manifest.
     pub inputs: Vec<crate::dataset::manifest::InputFile>,
-    pub adapter: serde_json::Value,
+    pub adapter: AdapterReport,
 }
 
 /// A job's output folder in one layout.
@@ -142,7 +131,7 @@ impl OutputFolder {
     }
 
     /// `camera.json` (the dataset's intrinsics and depth scale), keys in sorted order.
-    pub fn write_camera(&self, camera: &DatasetCamera) -> Result<(), ShardError> {
+    pub fn write_camera(&self, camera: &DatasetCamera) -> Result<(), IoAt> {
         let value = serde_json::to_value(camera).expect("plain data");
         let text = serde_json::to_string_pretty(&value).expect("json");
         let p = self.out.join("camera.json");
@@ -151,7 +140,7 @@ impl OutputFolder {
 
     /// The job-level index of the layout: `key_to_shard.json` (webdataset) from every shard's image
     /// count; nothing for BOP, whose split folder is created instead.
-    pub fn write_index(&self, shard_sizes: impl Iterator<Item = u64>) -> Result<(), ShardError> {
+    pub fn write_index(&self, shard_sizes: impl Iterator<Item = u64>) -> Result<(), IoAt> {
         match self.layout {
             Layout::Bop => {
                 let split = self.out.join(SPLIT);
@@ -172,7 +161,7 @@ impl OutputFolder {
     }
 
     /// Opens shard n, which holds the job's images `images`, on a fresh temporary folder.
-    pub fn begin(&self, n: u64, images: Range<u64>) -> Result<ShardWriter, ShardError> {
+    pub fn begin(&self, n: u64, images: Range<u64>) -> Result<ShardWriter, IoAt> {
         let tmp = self.tmp_dir(n);
         let subs: &[&str] = match self.layout {
             Layout::Bop => &["rgb", "depth", "mask", "mask_visib", "kp"],
@@ -181,11 +170,7 @@ impl OutputFolder {
         for sub in subs {
             if let Err(error) = std::fs::create_dir_all(tmp.join(sub)) {
                 let _ = remove_path(&tmp);
-                return Err(ShardError {
-                    action: "creating",
-                    path: tmp,
-                    error,
-                });
+                return Err(IoAt::new("creating", tmp, error));
             }
         }
         Ok(ShardWriter {
@@ -228,7 +213,7 @@ impl ShardWriter {
 
     /// Writes one image's members into the shard's temporary folder (any thread, any order). Returns
     /// whether the shard now holds all its images (then [`ShardWriter::finish`] it).
-    pub fn write_image(&self, r: &ImageRecord) -> Result<bool, ShardError> {
+    pub fn write_image(&self, r: &ImageRecord) -> Result<bool, IoAt> {
         let members = time(Stage::MaskEncode, || match self.folder.layout {
             Layout::Bop => bop_members(r),
             Layout::Webdataset => webdataset_members(self.shard, r),
@@ -238,7 +223,7 @@ impl ShardWriter {
                 let p = self.tmp.join(name);
                 at(std::fs::write(&p, bytes), "writing", &p)?;
             }
-            Ok::<(), ShardError>(())
+            Ok::<(), IoAt>(())
         })?;
         let digests: Vec<(String, FileDigest)> = match self.folder.layout {
             Layout::Bop => time(Stage::Sha256, || {
@@ -265,7 +250,7 @@ impl ShardWriter {
 
     /// Turns the finished temporary folder into the shard's final files and writes its manifest (last).
     /// On failure the temporaries go; the shard then has no manifest and is rendered again next run.
-    pub fn finish(&self, base: &ManifestBase) -> Result<Manifest, ShardError> {
+    pub fn finish(&self, base: &ManifestBase) -> Result<Manifest, IoAt> {
         let r = time(Stage::ShardFinish, || self.finish_files(base));
         if r.is_err() {
             self.abandon();
@@ -278,7 +263,7 @@ impl ShardWriter {
         r
     }
 
-    fn finish_files(&self, base: &ManifestBase) -> Result<Manifest, ShardError> {
+    fn finish_files(&self, base: &ManifestBase) -> Result<Manifest, IoAt> {
         let mut state = std::mem::take(&mut *self.state.lock().unwrap_or_else(|p| p.into_inner()));
         let out = &self.folder.out;
         let tmp = &self.tmp;
@@ -384,10 +369,7 @@ fn digest(bytes: &[u8]) -> FileDigest {
 }
 
 /// The BOP scene files of a chunk, from its images' entries; returns each one's name and digest.
-fn write_scene_files(
-    tmp: &Path,
-    state: &ShardState,
-) -> Result<Vec<(String, FileDigest)>, ShardError> {
+fn write_scene_files(tmp: &Path, state: &ShardState) -> Result<Vec<(String, FileDigest)>, IoAt> {
     let mut files = vec![
         ("scene_gt.json", scene_json(&state.gt)),
         ("scene_camera.json", scene_json(&state.camera)),

@@ -49,7 +49,7 @@ pub fn prepare_cards(targets: &[JobObject], params: CardParams, out: &Path) -> R
                 (id, (card, tables))
             })
             .map_err(|error| PipelineError::Object {
-                at: format!("objects: obj {id}"),
+                at: Some(format!("objects: obj {id}")),
                 error,
             })
         })

@@ -36,14 +36,21 @@ pub struct PreparedMap {
     lighting: OnceLock<Arc<EnvironmentLighting>>,
 }
 
+/// Why a map's bytes cannot light a scene.
+#[derive(Debug, thiserror::Error)]
+pub enum UnusableMap {
+    #[error(transparent)]
+    Decode(#[from] crate::render::environment_map::MapDecodeError),
+    #[error("the map is black (no positive radiance)")]
+    Black,
+}
+
 impl PreparedMap {
     /// Decodes, normalises and splits a map's bytes.
-    pub fn new(name: &str, bytes: &[u8]) -> std::result::Result<PreparedMap, String> {
-        let map = decode_environment_map(bytes)
-            .map_err(|e| e.to_string())?
-            .normalised(MEAN_LUMINANCE);
+    pub fn new(name: &str, bytes: &[u8]) -> std::result::Result<PreparedMap, UnusableMap> {
+        let map = decode_environment_map(bytes)?.normalised(MEAN_LUMINANCE);
         if map.mean_luminance() <= 0.0 {
-            return Err("the map is black (no positive radiance)".into());
+            return Err(UnusableMap::Black);
         }
         let split = extract_dominant_light(&map);
         Ok(PreparedMap {

@@ -1,12 +1,12 @@
 //! The error of a render job and of the visibility report: what failed, naming the spec field, the
 //! object, the file or the shard.
 
-use crate::dataset::shard_writer::ShardError;
 use crate::objects::ObjectError;
 use crate::pipeline::frame_gt::FrameGtError;
 use crate::pipeline::plan::PlanError;
 use crate::pipeline::spec::SpecError;
 use crate::render::gpu::GpuError;
+use crate::util::io_at::IoAt;
 use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
@@ -17,32 +17,27 @@ pub enum PipelineError {
     /// A shard selection that does not fit the plan.
     #[error(transparent)]
     Plan(#[from] PlanError),
-    /// An object of the spec could not be loaded: `at` is its spec path (`objects[2].mesh`).
-    #[error("{at}: {error}")]
-    Object { at: String, error: ObjectError },
+    /// A mesh, model info or card that cannot be used (the error names the file); `at` is the spec path
+    /// of the object when one is known (`objects[2].mesh: ...`).
+    #[error("{}{error}", at.as_deref().map(|a| format!("{a}: ")).unwrap_or_default())]
+    Object {
+        at: Option<String>,
+        error: ObjectError,
+    },
     /// A spec field whose input cannot be used: `objects[0].ids[1]: no obj_000007.ply in models`.
     #[error("{field}: {message}")]
     Input { field: String, message: String },
-    /// A file operation failed.
-    #[error("{action} {}: {error}", path.display())]
-    Io {
-        action: &'static str,
-        path: PathBuf,
-        error: std::io::Error,
-    },
+    /// A file operation failed (a shard's files among them).
+    #[error(transparent)]
+    Io(#[from] IoAt),
     /// The output folder holds something this job must not overwrite.
     #[error("{}: {reason}; render into a new folder (or remove it)", path.display())]
     OutputFolder { path: PathBuf, reason: &'static str },
     #[error(transparent)]
     Gpu(#[from] GpuError),
-    #[error(transparent)]
-    Shard(#[from] ShardError),
     /// A rendered frame that the label stage cannot use (sizes that do not agree).
     #[error(transparent)]
     Frame(#[from] FrameGtError),
-    /// A mesh, model info or card (the error names the file).
-    #[error(transparent)]
-    Objects(#[from] ObjectError),
     /// An image the job reads (the error names the file).
     #[error(transparent)]
     Image(#[from] crate::util::image_file::ImageFileError),
@@ -58,13 +53,6 @@ pub enum PipelineError {
     ReportOption {
         option: &'static str,
         message: String,
-    },
-    /// Visible mask `index` of a frame is not the camera's `width x height`.
-    #[error("labelling a frame: mask {index} is not {width}x{height}")]
-    FrameMask {
-        index: usize,
-        width: u32,
-        height: u32,
     },
     /// Encoding an image failed.
     #[error("{format} encoding failed: {message}")]
@@ -90,11 +78,13 @@ impl PipelineError {
     }
 
     pub fn io(action: &'static str, path: impl Into<PathBuf>, error: std::io::Error) -> Self {
-        PipelineError::Io {
-            action,
-            path: path.into(),
-            error,
-        }
+        PipelineError::Io(IoAt::new(action, path, error))
+    }
+}
+
+impl From<ObjectError> for PipelineError {
+    fn from(error: ObjectError) -> Self {
+        PipelineError::Object { at: None, error }
     }
 }
 

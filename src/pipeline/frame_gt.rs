@@ -39,6 +39,13 @@ pub enum FrameGtError {
     /// The bop19 rule was asked of a frame rendered without per-instance depth.
     #[error("the bop19 rule needs each instance's own depth (GeometryOptions::instance_depth)")]
     NoInstanceDepth,
+    /// Visible mask `index` of a frame is not the camera's `width x height`.
+    #[error("labelling a frame: mask {index} is not {width}x{height}")]
+    MaskSize {
+        index: usize,
+        width: u32,
+        height: u32,
+    },
 }
 
 /// The id-buffer rule for every instance at once: one pass over the id buffer for the visible masks,

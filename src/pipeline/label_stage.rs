@@ -15,7 +15,7 @@ use crate::labels::instance::{label_instance_with, KeypointSet, VisibilitySource
 use crate::labels::{InstanceLabels, LabelParams, MaskView};
 use crate::pipeline::cards::Cards;
 use crate::pipeline::error::{PipelineError, Result};
-use crate::pipeline::frame_gt::{frame_gt, VisibilityRule};
+use crate::pipeline::frame_gt::{frame_gt, FrameGtError, VisibilityRule};
 use crate::pipeline::gpu_scene::PLANE_HALF_MM;
 use crate::pipeline::render_stage::RenderedView;
 use crate::pipeline::spec::{DepthFormat, JobSpec, RgbFormat};
@@ -171,7 +171,7 @@ impl<'a> LabelStage<'a> {
         for (k, gt) in gt.iter().enumerate() {
             let (card, tables) = &self.cards[&gt.obj_id];
             let set = KeypointSet::new(card, tables);
-            let mask = MaskView::new(w, h, &masks_visib[k]).ok_or(PipelineError::FrameMask {
+            let mask = MaskView::new(w, h, &masks_visib[k]).ok_or(FrameGtError::MaskSize {
                 index: k,
                 width: w,
                 height: h,

@@ -20,8 +20,10 @@
 pub mod cards;
 pub mod environment_maps;
 pub mod error;
+pub mod existing_dataset;
 pub mod frame_gt;
 pub mod gpu_scene;
+pub mod job_json;
 pub mod label_stage;
 pub mod objects;
 pub mod overlap;
@@ -48,6 +50,7 @@ use crate::pipeline::cards::prepare_cards;
 use crate::pipeline::environment_maps::{load_environment_maps, PreparedMap};
 use crate::pipeline::error::Result;
 use crate::pipeline::gpu_scene::{GpuScene, SceneDraws};
+use crate::pipeline::job_json::{JobJson, JobPlan, JOB_JSON};
 use crate::pipeline::label_stage::{ImageCounts, LabelStage};
 use crate::pipeline::objects::{background_files, inputs_sha256, resolve_objects, JobObject};
 use crate::pipeline::overlap::{produce_consume_timed, QueueWaits};
@@ -64,8 +67,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// What a `render`/`batch` run did.
-#[derive(Debug, Clone, serde::Serialize)]
+/// What a `render`/`batch` run did (`job.json`'s `last_run`; fields a record lacks read as 0).
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct RenderSummary {
     /// Images rendered by this run (skipped shards not counted).
     pub images: u64,
@@ -218,22 +222,23 @@ fn fault_after_images() -> Result<Option<u64>> {
 
 /// An output folder holds one job: refuses another spec's output, and rendered data without `job.json`.
 fn check_output_folder(out: &Path, spec_sha256: &str) -> Result<()> {
-    let job_path = out.join("job.json");
-    if let Ok(bytes) = std::fs::read(&job_path) {
-        let other = serde_json::from_slice::<serde_json::Value>(&bytes)
-            .ok()
-            .and_then(|v| v["spec_sha256"].as_str().map(str::to_string));
-        if other.as_deref() != Some(spec_sha256) {
+    match JobJson::read(out) {
+        Some(record)
+            if record.as_ref().ok().map(|j| j.spec_sha256.as_str()) != Some(spec_sha256) =>
+        {
             return Err(PipelineError::OutputFolder {
-                path: job_path,
+                path: out.join(JOB_JSON),
                 reason: "the folder holds the output of another job spec",
             });
         }
-    } else if out.join(SPLIT).exists() || out.join("manifests").exists() {
-        return Err(PipelineError::OutputFolder {
-            path: out.to_path_buf(),
-            reason: "holds rendered data but no job.json",
-        });
+        Some(_) => {}
+        None if out.join(SPLIT).exists() || out.join("manifests").exists() => {
+            return Err(PipelineError::OutputFolder {
+                path: out.to_path_buf(),
+                reason: "holds rendered data but no job.json",
+            });
+        }
+        None => {}
     }
     Ok(())
 }
@@ -246,19 +251,21 @@ fn write_job_json(
     summary: Option<&RenderSummary>,
 ) -> Result<()> {
     let plan = job.plan();
-    let v = serde_json::json!({
-        "spec": job.spec(),
-        "spec_sha256": base.spec_sha256,
-        "inputs_sha256": base.inputs_sha256,
-        "binary_version": env!("CARGO_PKG_VERSION"),
-        "adapter": base.adapter,
-        "layout": job.spec().output.layout,
-        "plan": { "images": plan.images, "shard_size": plan.shard_size, "shards": plan.shards() },
-        "last_run": summary,
-    });
-    let path = out.join("job.json");
-    let text = serde_json::to_string_pretty(&v).expect("json") + "\n";
-    write_atomic(&path, text.as_bytes()).map_err(|e| PipelineError::io("writing", path, e))
+    JobJson {
+        spec: job.spec().clone(),
+        spec_sha256: base.spec_sha256.clone(),
+        inputs_sha256: base.inputs_sha256.clone(),
+        binary_version: env!("CARGO_PKG_VERSION").to_string(),
+        adapter: base.adapter.clone(),
+        layout: job.spec().output.layout,
+        plan: JobPlan {
+            images: plan.images,
+            shard_size: plan.shard_size,
+            shards: plan.shards(),
+        },
+        last_run: summary.cloned(),
+    }
+    .write(out)
 }
 
 /// `models/` (each target's model and `models_info.json`), `camera.json` and the layout's index.
@@ -359,7 +366,7 @@ pub fn run_valid_job(
         spec_sha256,
         inputs_sha256: inputs.sha256(&assets)?,
         inputs: assets,
-        adapter: serde_json::to_value(&adapter).expect("plain data"),
+        adapter: adapter.clone(),
     };
     write_job_json(out, job, &manifest_base, None)?;
     let folder = OutputFolder::new(out, job.spec().output.layout);

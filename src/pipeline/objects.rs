@@ -88,7 +88,7 @@ fn all_views_mesh(object: &ReconObject) -> Mesh {
 /// is recorded in the card; `at.field` names the spec field in errors.
 fn load_recon_source(path: &Path, label: &str, at: &str, field: &str) -> Result<ReconSource> {
     let bad = |error| PipelineError::Object {
-        at: format!("{at}.{field}"),
+        at: Some(format!("{at}.{field}")),
         error,
     };
     let object = ReconObject::new(load_recon_set(path).map_err(bad)?).map_err(bad)?;
@@ -140,7 +140,7 @@ impl Loader {
         let (mesh, info, recon) = match c.source {
             ObjectSource::Mesh(m) => {
                 let mesh = m.mesh().map_err(|error| PipelineError::Object {
-                    at: format!("{at}{}", c.field),
+                    at: Some(format!("{at}{}", c.field)),
                     error,
                 })?;
                 let info = c.info.unwrap_or_else(|| m.model_info(&mesh));
@@ -259,7 +259,7 @@ pub fn resolve_objects(
 /// The objects of a BOP models folder entry: all of them, or `ids`.
 fn add_models(loader: &mut Loader, at: &str, dir: &Path, ids: Option<&[u32]>) -> Result<()> {
     let bad = |error| PipelineError::Object {
-        at: format!("{at}.models"),
+        at: Some(format!("{at}.models")),
         error,
     };
     let files = list_models(dir).map_err(bad)?;

@@ -86,7 +86,7 @@ pub fn replay_job(
         spec_sha256,
         inputs_sha256: inputs.sha256(&assets)?,
         inputs: assets,
-        adapter: serde_json::to_value(&rec.adapter).expect("plain data"),
+        adapter: rec.adapter.clone(),
     };
     write_job_json(out, job, &manifest_base, None)?;
     let folder = OutputFolder::new(out, job.spec().output.layout);

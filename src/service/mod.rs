@@ -890,9 +890,7 @@ impl Service {
                 sha256: tar.sha256.clone(),
             };
             let s = self.store();
-            if let Some(name) = m.adapter.get("name").and_then(|v| v.as_str()) {
-                let _ = s.set_adapter(id, name);
-            }
+            let _ = s.set_adapter(id, &m.adapter.name);
             if let Err(e) = s.add_shard(id, &record, m.images) {
                 tracing::error!(job_id = %id, error = %e, "job store");
             }

@@ -7,6 +7,7 @@ pub mod capped_alloc;
 pub mod file_reference;
 pub mod folder_entries;
 pub mod image_file;
+pub mod io_at;
 pub mod json_request;
 pub mod npz;
 pub mod peak_memory;

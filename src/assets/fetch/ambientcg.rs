@@ -7,7 +7,7 @@
 //! with ambientCG's file names.
 
 use crate::assets::fetch::download::{download_checked, remove_part, Download};
-use crate::assets::fetch::error::{IoAt, Result};
+use crate::assets::fetch::error::{IoContext, Result};
 use crate::assets::fetch::http::{is_http_url, Client};
 use crate::assets::fetch::manifest::{FileEntry, LICENSE};
 use crate::assets::fetch::unpack::{unpack, UnpackLimits, UnpackedFile};

@@ -3,8 +3,9 @@
 //! on the complete part, and a part that fails it is removed (and fetched once more from the start when
 //! it had been resumed, since the old prefix may be what is wrong).
 
-use crate::assets::fetch::error::{FetchError, IoAt, Result};
+use crate::assets::fetch::error::{FetchError, IoContext, Result};
 use crate::assets::fetch::http::{expect_success, Client, Response};
+use crate::util::io_at::IoAt;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fs::{File, OpenOptions};
 use std::io::{IsTerminal, Read, Write};
@@ -244,28 +245,22 @@ fn content_length(response: &Response) -> Option<u64> {
 fn part_len(part: &Path) -> Result<u64> {
     match std::fs::metadata(part) {
         Ok(m) if m.is_file() => Ok(m.len()),
-        Ok(_) => Err(FetchError::Io {
-            action: "using",
-            path: part.to_path_buf(),
-            error: std::io::Error::other("not a regular file"),
-        }),
+        Ok(_) => Err(FetchError::Io(IoAt::new(
+            "using",
+            part.to_path_buf(),
+            std::io::Error::other("not a regular file"),
+        ))),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(0),
-        Err(e) => Err(FetchError::Io {
-            action: "reading",
-            path: part.to_path_buf(),
-            error: e,
-        }),
+        Err(e) => Err(FetchError::Io(IoAt::new("reading", part.to_path_buf(), e))),
     }
 }
 
 /// Removes a part file; absent is fine.
 pub fn remove_part(part: &Path) -> Result<()> {
     match std::fs::remove_file(part) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(FetchError::Io {
-            action: "removing",
-            path: part.to_path_buf(),
-            error: e,
-        }),
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(FetchError::Io(IoAt::new("removing", part.to_path_buf(), e)))
+        }
         _ => Ok(()),
     }
 }

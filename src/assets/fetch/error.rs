@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+use crate::util::io_at::IoAt;
+
 #[derive(Debug, thiserror::Error)]
 pub enum FetchError {
     /// The request could not be sent or its response could not be read (DNS, TLS, connection, timeout).
@@ -69,12 +71,8 @@ pub enum FetchError {
         message: String,
     },
     /// A file operation failed.
-    #[error("{action} {}: {error}", path.display())]
-    Io {
-        action: &'static str,
-        path: PathBuf,
-        error: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] IoAt),
     /// A flag value that cannot be used.
     #[error("{flag} {message}")]
     Argument { flag: &'static str, message: String },
@@ -86,16 +84,12 @@ pub enum FetchError {
 pub type Result<T> = std::result::Result<T, FetchError>;
 
 /// Names the operation and the path of an I/O result's error.
-pub(crate) trait IoAt<T> {
+pub(crate) trait IoContext<T> {
     fn at(self, action: &'static str, path: &std::path::Path) -> Result<T>;
 }
 
-impl<T> IoAt<T> for std::io::Result<T> {
+impl<T> IoContext<T> for std::io::Result<T> {
     fn at(self, action: &'static str, path: &std::path::Path) -> Result<T> {
-        self.map_err(|error| FetchError::Io {
-            action,
-            path: path.to_path_buf(),
-            error,
-        })
+        self.map_err(|source| FetchError::Io(IoAt::new(action, path, source)))
     }
 }

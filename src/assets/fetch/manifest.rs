@@ -2,8 +2,9 @@
 //! belongs to; and `DIR/SHA256SUMS`, the same digests in the format `sha256sum -c` reads. Both are
 //! rewritten (atomically) after each asset completes, so an interrupted run keeps what it finished.
 
-use crate::assets::fetch::error::{FetchError, IoAt, Result};
+use crate::assets::fetch::error::{FetchError, IoContext, Result};
 use crate::util::atomic::write_atomic;
+use crate::util::io_at::IoAt;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -132,10 +133,12 @@ impl Manifest {
 
     /// Writes `dir/manifest.json` and `dir/SHA256SUMS`.
     pub fn write(&self, dir: &Path) -> Result<()> {
-        let mut json = serde_json::to_vec_pretty(self).map_err(|e| FetchError::Io {
-            action: "encoding",
-            path: dir.join(MANIFEST),
-            error: std::io::Error::other(e),
+        let mut json = serde_json::to_vec_pretty(self).map_err(|e| {
+            FetchError::Io(IoAt::new(
+                "encoding",
+                dir.join(MANIFEST),
+                std::io::Error::other(e),
+            ))
         })?;
         json.push(b'\n');
         let path = dir.join(MANIFEST);

@@ -25,7 +25,7 @@ pub mod verify;
 pub use error::{FetchError, Result};
 
 use crate::assets::fetch::download::Transferred;
-use crate::assets::fetch::error::IoAt;
+use crate::assets::fetch::error::IoContext;
 use crate::assets::fetch::http::Client;
 use crate::assets::fetch::manifest::{FileEntry, Manifest};
 use std::path::{Path, PathBuf};
@@ -63,15 +63,19 @@ impl Resolution {
     }
 }
 
+/// A `--resolution` that is not `1k` .. `64k`.
+#[derive(Debug, thiserror::Error)]
+#[error("{0:?} is not a resolution like 1k, 2k or 4k")]
+pub struct BadResolution(String);
+
 impl std::str::FromStr for Resolution {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        let digits = s
-            .strip_suffix(['k', 'K'])
-            .ok_or_else(|| format!("{s:?} is not a resolution like 1k, 2k or 4k"))?;
+    type Err = BadResolution;
+    fn from_str(s: &str) -> std::result::Result<Self, BadResolution> {
+        let bad = || BadResolution(s.to_string());
+        let digits = s.strip_suffix(['k', 'K']).ok_or_else(bad)?;
         match digits.parse::<u32>() {
             Ok(n) if (1..=64).contains(&n) && !digits.starts_with('0') => Ok(Resolution(n)),
-            _ => Err(format!("{s:?} is not a resolution like 1k, 2k or 4k")),
+            _ => Err(bad()),
         }
     }
 }

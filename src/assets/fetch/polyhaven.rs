@@ -5,7 +5,7 @@
 //! as `.hdr`, and is verified against the published md5 and size.
 
 use crate::assets::fetch::download::{download_checked, Download};
-use crate::assets::fetch::error::{FetchError, IoAt, Result};
+use crate::assets::fetch::error::{FetchError, IoContext, Result};
 use crate::assets::fetch::http::{is_http_url, Client};
 use crate::assets::fetch::manifest::{FileEntry, LICENSE};
 use crate::assets::fetch::verify::{digests, is_hex};

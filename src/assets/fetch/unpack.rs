@@ -3,7 +3,7 @@
 //! count and the unpacked bytes are capped, and each entry's CRC-32 is checked as it is read. Names are
 //! checked before anything is written.
 
-use crate::assets::fetch::error::{FetchError, IoAt, Result};
+use crate::assets::fetch::error::{FetchError, IoContext, Result};
 use std::io::{BufReader, Read, Write};
 use std::path::{Component, Path, PathBuf};
 
@@ -90,8 +90,7 @@ pub fn unpack(
         if let Some(parent) = target.parent() {
             std::fs::create_dir_all(parent).at("creating", parent)?;
         }
-        write_entry(&mut entry, size, &target)
-            .map_err(|e| e.unwrap_or_else(|m| zip_error(Some(&name), m)))?;
+        write_entry(&mut entry, size, &target, |m| zip_error(Some(&name), m))?;
         files.push(UnpackedFile { name, size });
     }
     files.sort_by(|a, b| a.name.cmp(&b.name));
@@ -99,16 +98,15 @@ pub fn unpack(
 }
 
 /// Writes one entry (at most `size` bytes, exactly `size` expected) into the new file `target`. A read
-/// error (a bad CRC-32, a broken stream, a wrong size) is `Err(Err(message))`; a file error is
-/// `Err(Ok(error))`.
+/// error (a bad CRC-32, a broken stream, a wrong size) is `zip_error(message)`; a file error is
+/// [`FetchError::Io`].
 fn write_entry(
     entry: &mut impl Read,
     size: u64,
     target: &Path,
-) -> std::result::Result<(), std::result::Result<FetchError, String>> {
-    let mut out = std::fs::File::create_new(target)
-        .at("creating", target)
-        .map_err(Ok)?;
+    zip_error: impl Fn(String) -> FetchError,
+) -> Result<()> {
+    let mut out = std::fs::File::create_new(target).at("creating", target)?;
     let mut limited = entry.take(size + 1);
     let mut buf = vec![0u8; 64 * 1024];
     let mut copied = 0u64;
@@ -117,15 +115,17 @@ fn write_entry(
             Ok(0) => break,
             Ok(n) => n,
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-            Err(e) => return Err(Err(e.to_string())),
+            Err(e) => return Err(zip_error(e.to_string())),
         };
-        out.write_all(&buf[..n]).at("writing", target).map_err(Ok)?;
+        out.write_all(&buf[..n]).at("writing", target)?;
         copied += n as u64;
     }
     if copied != size {
-        return Err(Err(format!("{copied} bytes, the zip declares {size}")));
+        return Err(zip_error(format!(
+            "{copied} bytes, the zip declares {size}"
+        )));
     }
-    out.sync_data().at("writing", target).map_err(Ok)
+    out.sync_data().at("writing", target)
 }
 
 /// The entry's enclosed name as a relative `/` path of normal parts only; `None` for anything else.

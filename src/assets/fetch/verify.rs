@@ -1,6 +1,6 @@
 //! Digests of downloaded files: md5 (what Poly Haven publishes) and sha256 (what the manifest records).
 
-use crate::assets::fetch::error::{IoAt, Result};
+use crate::assets::fetch::error::{IoContext, Result};
 use md5::Md5;
 use sha2::{Digest, Sha256};
 use std::io::Read;

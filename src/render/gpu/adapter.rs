@@ -4,14 +4,15 @@
 
 use super::error::GpuError;
 
-/// What the renderer runs on, as logged and recorded in job metadata.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+/// What the renderer runs on, as logged and recorded in job metadata (`job.json`, manifests). The
+/// fields are in alphabetical order, the order in which those files have always listed them.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct AdapterReport {
-    pub name: String,
     pub backend: String,
     pub device_type: String,
     pub driver: String,
     pub driver_info: String,
+    pub name: String,
 }
 
 impl AdapterReport {

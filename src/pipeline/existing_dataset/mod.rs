@@ -1,0 +1,14 @@
+//! Workflows over an existing BOP dataset (real LM/LM-O/YCB-V images or official PBR images), which
+//! write into its scene folders without touching its own files:
+//!
+//! - [`label`]: keypoint labels (`kp/`, `scene_kp_info.json`) from `scene_gt.json` and `mask_visib/`;
+//! - [`render_gt`]: the ground truth rendered from `scene_gt.json` (`mask/`, `mask_visib/`,
+//!   `scene_gt_info.json`, optionally `depth_rendered/`), then the labels.
+//!
+//! The CLI commands of the same names parse flags into these options and print the summaries.
+
+pub mod error;
+pub mod label;
+pub mod render_gt;
+
+pub use error::DatasetError;
