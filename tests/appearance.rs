@@ -3,9 +3,9 @@
 
 use std::sync::Arc;
 use vapo_synth::geometry::Camera;
+use vapo_synth::objects::builtin::plane_mesh;
 use vapo_synth::objects::Builtin;
 use vapo_synth::render::frame::DrawInstance;
-use vapo_synth::render::gpu::appearance_pass::plane_mesh;
 use vapo_synth::render::gpu::{AppearanceDraw, GeometryOptions, GpuRenderer, SceneLighting};
 use vapo_synth::render::lighting::Material;
 use vapo_synth::render::procedural_texture::procedural_texture;

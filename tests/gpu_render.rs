@@ -399,7 +399,7 @@ fn bad_requests_are_errors_not_panics() {
 #[test]
 fn the_ground_plane_depth_computed_on_the_cpu_equals_the_rendered_plane() {
     let mut gpu = renderer();
-    let (pos, tris) = vapo_synth::render::gpu::appearance_pass::plane_mesh(2000.0);
+    let (pos, tris) = vapo_synth::objects::builtin::plane_mesh(2000.0);
     gpu.upload_mesh(1, &pos, &tris).unwrap();
     let cam = Camera {
         fx: 200.0,

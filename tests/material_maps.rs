@@ -3,7 +3,7 @@
 //! job with `materials.textures` (generated sets in both naming schemes) renders its plane with them.
 
 use vapo_synth::geometry::{Camera, Pose};
-use vapo_synth::render::gpu::appearance_pass::plane_mesh;
+use vapo_synth::objects::builtin::plane_mesh;
 use vapo_synth::render::gpu::material_textures::{MaterialImages, MaterialMaps};
 use vapo_synth::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
 use vapo_synth::render::lighting::{KeyLight, Material, Sky};

@@ -3,8 +3,8 @@
 //! it and not what is above; a room-mode job fills the depth image with its floor and walls.
 
 use vapo_synth::geometry::{Camera, Pose};
+use vapo_synth::objects::builtin::plane_mesh;
 use vapo_synth::objects::Builtin;
-use vapo_synth::render::gpu::appearance_pass::plane_mesh;
 use vapo_synth::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
 use vapo_synth::render::lighting::{Material, PointLight, Sky};
 

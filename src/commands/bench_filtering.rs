@@ -32,7 +32,7 @@
 
 use crate::commands::error::{write_file, CommandError, IoContext, Result};
 use crate::geometry::{Camera, Pose};
-use crate::render::gpu::appearance_pass::plane_mesh;
+use crate::objects::builtin::plane_mesh;
 use crate::render::gpu::{
     AppearanceDraw, GpuError, GpuRenderer, MipFilter, SceneLighting, TextureFiltering,
 };

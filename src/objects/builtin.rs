@@ -1,4 +1,5 @@
-//! Built-in procedural objects with exact symmetries: the embedded default for the demo and the core tests.
+//! Built-in procedural objects with exact symmetries: the embedded default for the demo and the core tests;
+//! and the ground plane's geometry ([`plane_mesh`]).
 //!
 //! | id | name   | shape                                   | symmetry                                   |
 //! |----|--------|-----------------------------------------|--------------------------------------------|
@@ -382,6 +383,19 @@ fn mug() -> Mesh {
         }
     }
     m
+}
+
+/// The ground plane: a square of half-size `half` mm at z = 0, normal +z.
+pub fn plane_mesh(half: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    (
+        vec![
+            DVec3::new(-half, -half, 0.0),
+            DVec3::new(half, -half, 0.0),
+            DVec3::new(half, half, 0.0),
+            DVec3::new(-half, half, 0.0),
+        ],
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
 }
 
 #[cfg(test)]

@@ -5,12 +5,12 @@
 
 use crate::dataset::recon_view::ReconViewEntry;
 use crate::geometry::Pose;
+use crate::objects::builtin::plane_mesh;
 use crate::pipeline::environment_maps::PreparedMap;
 use crate::pipeline::error::Result;
 use crate::pipeline::objects::{JobObject, LoadedObject};
 use crate::pipeline::sample_stage::{Backdrop, SceneSample};
 use crate::render::frame::DrawInstance;
-use crate::render::gpu::appearance_pass::plane_mesh;
 use crate::render::gpu::material_textures::{MaterialImages, MaterialMaps};
 use crate::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
 use crate::render::lighting::Material;

@@ -1,7 +1,10 @@
 //! What the appearance pass is lit and shaded with: per-instance materials, shadow-casting key lights,
-//! point lights and the procedural sky. Plain data; scene sampling draws it, the renderer consumes it.
+//! point lights, the procedural sky, and a whole scene's lighting ([`SceneLighting`]). Plain data;
+//! scene sampling draws it, the renderer consumes it (`render::gpu` packs it for its shaders).
 
+use crate::render::environment::EnvironmentLighting;
 use glam::DVec3;
+use std::sync::Arc;
 
 /// Per-instance material: multipliers of the mesh's own colours, roughness and metallic.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,4 +40,24 @@ pub struct Sky {
     pub horizon: [f32; 3],
     pub ground: [f32; 3],
     pub intensity: f32,
+}
+
+/// What a scene is lit with.
+#[derive(Debug, Clone)]
+pub struct SceneLighting {
+    /// Shadow-casting directional lights, at most [`crate::render::gpu::uniforms::LIGHTS`].
+    pub lights: Vec<KeyLight>,
+    /// The procedural sky: image-based lighting and the background unless `environment` is given;
+    /// `sky.intensity` scales the image-based lighting in either case.
+    pub sky: Sky,
+    /// An environment map's lighting (computed once per map), and the map as the background.
+    pub environment: Option<Arc<EnvironmentLighting>>,
+    /// The environment's yaw about world z (radians): world direction `d` sees the map at `Rz(-yaw) d`.
+    pub environment_yaw: f64,
+    /// Point lights with cube shadow maps, at most
+    /// [`crate::render::gpu::uniforms::POINT_LIGHTS`].
+    pub point_lights: Vec<PointLight>,
+    /// Centre and radius (mm, world) of what the shadow maps must cover.
+    pub centre: DVec3,
+    pub radius: f64,
 }

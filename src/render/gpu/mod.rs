@@ -6,19 +6,29 @@
 //! ([`crate::render::frame::GeometryFrame`]) through [`readback`]; every wait on the GPU is bounded.
 
 pub mod adapter;
+mod appearance_layouts;
 pub mod appearance_pass;
+mod appearance_pipelines;
 pub mod error;
+pub mod frame_context;
 pub mod geometry_pass;
+mod geometry_pipelines;
+mod geometry_plan;
 pub mod grow_buffer;
+mod light_packing;
 pub mod material_textures;
 pub mod mesh_cache;
 pub mod point_shadow;
 pub mod readback;
+mod scene_resources;
+mod shadow_pass;
 pub mod targets;
+mod uniform_slots;
 pub mod uniforms;
 
+pub use crate::render::lighting::SceneLighting;
 pub use adapter::AdapterReport;
-pub use appearance_pass::{AppearanceDraw, SceneLighting};
+pub use appearance_pass::AppearanceDraw;
 pub use error::GpuError;
 pub use geometry_pass::GeometryOptions;
 
@@ -320,7 +330,7 @@ impl GpuRenderer {
         let adapter = self.report.to_string();
         let timeout = self.timeout;
         let meshes = std::mem::take(&mut self.meshes);
-        let gpu = geometry_pass::FrameContext {
+        let gpu = frame_context::FrameContext {
             device: &device,
             queue: &queue,
             timeout,
@@ -348,7 +358,7 @@ impl GpuRenderer {
     ) -> Result<GeometryFrame, GpuError> {
         self.check("before a frame")?;
         let adapter = self.report.to_string();
-        let gpu = geometry_pass::FrameContext {
+        let gpu = frame_context::FrameContext {
             device: &self.device,
             queue: &self.queue,
             timeout: self.timeout,

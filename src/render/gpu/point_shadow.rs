@@ -6,9 +6,9 @@
 //! WebGPU's (Vulkan's) cube sampling reads for it: for +X, s = -z / |x| and t = -y / |x|, and so on
 //! ([`face_axes`]).
 
-use super::appearance_pass::UniformSlots;
 use super::mesh_cache::GpuMesh;
 use super::targets::{depth_only_pass, layer_view};
+use super::uniform_slots::UniformSlots;
 use super::uniforms::{mat, size_of, slots, PointShadowDrawUniform, POINT_LIGHTS, UNIFORM_STRIDE};
 use glam::{DMat4, DVec3, DVec4, Mat4};
 
