@@ -23,6 +23,8 @@ static ALLOCATOR: vapo_synth::util::capped_alloc::CappedAllocator =
     vapo_synth::util::capped_alloc::CappedAllocator;
 
 fn main() {
+    // First, while no other thread exists: it may set a variable of the process's environment.
+    vapo_synth::render::gpu::adapter::quiet_headless_device_select();
     // Test hook of the hostile-input suite: cap live heap bytes.
     if let Some(cap) = std::env::var("VAPO_MAX_LIVE_BYTES")
         .ok()
