@@ -35,7 +35,7 @@ mod reference;
 mod scene;
 
 use crate::commands::error::{write_file, CommandError, IoContext, Result};
-use crate::render::gpu::appearance_pass::plane_mesh;
+use crate::objects::builtin::plane_mesh;
 use crate::render::gpu::{GpuError, GpuRenderer, MipFilter, TextureFiltering};
 use glam::DVec3;
 use metrics::*;
