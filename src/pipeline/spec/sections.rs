@@ -1,0 +1,224 @@
+//! The plain sections of a spec and their defaults: `counts`, `scene`, `materials`, `background` and
+//! `output`.
+
+use super::{MAX_CHUNK_SIZE, MAX_IMAGES, MAX_OBJECTS_PER_SCENE, MAX_VIEWS};
+use crate::dataset::rgb_jpeg::JpegChroma;
+use crate::dataset::shards::Layout;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Image counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Counts {
+    #[schemars(range(min = 1, max = MAX_IMAGES))]
+    pub images: u64,
+    /// Camera views per sampled scene (they share poses, lights and shadow maps).
+    #[serde(default = "default_views")]
+    #[schemars(range(min = 1, max = MAX_VIEWS))]
+    pub views_per_scene: u32,
+    /// Target objects per scene, `[min, max]` inclusive.
+    #[serde(default = "default_objects")]
+    #[schemars(inner(range(min = 1, max = MAX_OBJECTS_PER_SCENE)))]
+    pub objects_per_scene: [u32; 2],
+    #[serde(default)]
+    #[schemars(inner(range(max = MAX_OBJECTS_PER_SCENE)))]
+    pub distractors_per_scene: [u32; 2],
+}
+
+fn default_views() -> u32 {
+    4
+}
+fn default_objects() -> [u32; 2] {
+    [2, 4]
+}
+
+/// How objects are placed.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Placement {
+    /// Resting on a textured plane in stable poses (from the convex hull), no interpenetration.
+    #[default]
+    Plane,
+    /// Random rotations floating in the camera frustum.
+    Floating,
+    /// On the floor of a room (four textured walls, open at the top, an emissive ceiling panel and a
+    /// point light), cameras inside, as BlenderProc's BOP challenge scripts build theirs.
+    Room,
+}
+
+/// Sampling ranges of scenes and views.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    #[serde(default)]
+    pub placement: Placement,
+    /// Camera distance to the scene centre (mm).
+    #[serde(default = "default_distance")]
+    #[schemars(inner(range(min = 10.0, max = 100_000.0)))]
+    pub camera_distance: [f64; 2],
+    /// Camera elevation above the plane (degrees).
+    #[serde(default = "default_elevation")]
+    #[schemars(inner(range(min = 1.0, max = 90.0)))]
+    pub elevation_deg: [f64; 2],
+    /// In-plane roll of the camera (degrees).
+    #[serde(default = "default_roll")]
+    #[schemars(inner(range(min = -180.0, max = 180.0)))]
+    pub roll_deg: [f64; 2],
+    /// Radius (mm) of the disc objects are dropped in, as a multiple of the largest diameter.
+    #[serde(default = "default_spread")]
+    #[schemars(range(min = 0.1, max = 100.0))]
+    pub spread: f64,
+}
+
+fn default_distance() -> [f64; 2] {
+    [500.0, 900.0]
+}
+fn default_elevation() -> [f64; 2] {
+    [20.0, 70.0]
+}
+fn default_roll() -> [f64; 2] {
+    [-15.0, 15.0]
+}
+fn default_spread() -> f64 {
+    1.2
+}
+
+impl Default for SceneSpec {
+    fn default() -> Self {
+        SceneSpec {
+            placement: Placement::Plane,
+            camera_distance: default_distance(),
+            elevation_deg: default_elevation(),
+            roll_deg: default_roll(),
+            spread: default_spread(),
+        }
+    }
+}
+
+/// Material jitter around each mesh's own colours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    #[serde(default = "default_roughness")]
+    #[schemars(inner(range(min = 0.02, max = 1.0)))]
+    pub roughness: [f64; 2],
+    #[serde(default = "default_metallic")]
+    #[schemars(inner(range(min = 0.0, max = 1.0)))]
+    pub metallic: [f64; 2],
+    /// Multiplicative jitter of the base colour, each channel in `1 ± jitter`.
+    #[serde(default = "default_jitter")]
+    #[schemars(range(min = 0.0, max = 0.5))]
+    pub base_color_jitter: f64,
+    /// A folder of PBR material sets (one per subfolder, Poly Haven or ambientCG file names: colour,
+    /// OpenGL or DirectX normal, roughness, AO or ARM) for the ground plane, one drawn per scene;
+    /// procedural textures (or `background.images`) when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub textures: Option<PathBuf>,
+}
+
+fn default_roughness() -> [f64; 2] {
+    [0.3, 0.8]
+}
+fn default_metallic() -> [f64; 2] {
+    [0.0, 0.3]
+}
+fn default_jitter() -> f64 {
+    0.1
+}
+
+impl Default for MaterialSpec {
+    fn default() -> Self {
+        MaterialSpec {
+            roughness: default_roughness(),
+            metallic: default_metallic(),
+            base_color_jitter: default_jitter(),
+            textures: None,
+        }
+    }
+}
+
+/// The background behind and under the objects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundSpec {
+    /// A folder of PNG/JPEG images used as plane textures; procedural textures when absent.
+    #[serde(default)]
+    pub images: Option<PathBuf>,
+}
+
+/// RGB encoding.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum RgbFormat {
+    #[default]
+    Jpg,
+    Png,
+}
+
+/// Depth encoding.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthFormat {
+    #[default]
+    Png,
+    Exr,
+}
+
+/// Output encodings and layout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    #[serde(default)]
+    pub rgb: RgbFormat,
+    #[serde(default = "default_quality")]
+    #[schemars(range(min = 1, max = 100))]
+    pub jpeg_quality: u8,
+    /// JPEG chroma sampling: `"auto"` (4:4:4 at quality >= 90, 4:2:0 below), `"444"` or `"420"`.
+    /// Omitted when `"auto"`, so specs written before the field keep their bytes.
+    #[serde(default, skip_serializing_if = "JpegChroma::is_auto")]
+    pub jpeg_chroma: JpegChroma,
+    #[serde(default)]
+    pub depth: DepthFormat,
+    /// PNG depth stores `round(Z / depth_scale)`.
+    #[serde(default = "default_depth_scale")]
+    #[schemars(range(max = 100.0), extend("exclusiveMinimum" = 0.0))]
+    pub depth_scale: f64,
+    /// Images per shard: a chunk folder `train_pbr/{chunk:06d}` or a webdataset tar.
+    #[serde(default = "default_chunk")]
+    #[schemars(range(min = 1, max = MAX_CHUNK_SIZE))]
+    pub chunk_size: u32,
+    /// `bop` (chunk folders plus a tar per chunk) or `webdataset` (`shard-{n:06d}.tar`).
+    #[serde(default)]
+    pub layout: Layout,
+}
+
+fn default_quality() -> u8 {
+    95
+}
+fn default_depth_scale() -> f64 {
+    0.1
+}
+fn default_chunk() -> u32 {
+    1000
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            rgb: RgbFormat::Jpg,
+            jpeg_quality: default_quality(),
+            jpeg_chroma: JpegChroma::Auto,
+            depth: DepthFormat::Png,
+            depth_scale: default_depth_scale(),
+            chunk_size: default_chunk(),
+            layout: Layout::Bop,
+        }
+    }
+}
