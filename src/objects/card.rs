@@ -20,6 +20,12 @@ pub const CARD_FORMAT_VERSION: u32 = 2;
 /// Camera centres searched for `p_sym`.
 pub const P_SYM_VIEWS: usize = 2562;
 
+/// The fewest keypoints (N) a card may have: one bound for job specs, `prepare`, `label` and the
+/// visibility reports ([`CardParams::validate`]).
+pub const MIN_N: usize = 8;
+/// The most keypoints (N) a card may have.
+pub const MAX_N: usize = 4096;
+
 /// Keypoint parameters (N, k, c).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CardParams {
@@ -39,21 +45,21 @@ impl Default for CardParams {
 }
 
 impl CardParams {
-    /// Checks the ranges: `N >= 2`, `1 <= k < N`, `0 < c < 1`, `N <= 16384`.
+    /// Checks the ranges: N in [[`MIN_N`], [`MAX_N`]] = [8, 4096], k in [1, N - 1], c in (0, 1).
     pub fn validate(&self) -> Result<()> {
-        if self.n < 2 || self.n > 16384 {
+        if !(MIN_N..=MAX_N).contains(&self.n) {
             return Err(ObjectError::parameter(
                 "n",
-                format!("must be in 2..=16384, got {}", self.n),
+                format!("must be in [{MIN_N}, {MAX_N}], got {}", self.n),
             ));
         }
         if self.k == 0 || self.k >= self.n {
             return Err(ObjectError::parameter(
                 "k",
-                format!("must be in 1..{} (below n), got {}", self.n, self.k),
+                format!("must be in [1, n - 1], got {}", self.k),
             ));
         }
-        if !(self.c > 0.0 && self.c < 1.0) {
+        if !(self.c.is_finite() && self.c > 0.0 && self.c < 1.0) {
             return Err(ObjectError::parameter(
                 "c",
                 format!("must be in (0, 1), got {}", self.c),

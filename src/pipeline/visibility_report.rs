@@ -38,6 +38,8 @@ pub fn visibility_report(
             ),
         });
     }
+    // The card bounds before any file is read (one set: N in [8, 4096]).
+    params.validate()?;
     let files = list_models(models)?;
     let info_path = models.join("models_info.json");
     let infos: BTreeMap<u32, ModelInfo> = if info_path.exists() {
