@@ -29,7 +29,7 @@ fn spec_json(images: u64) -> String {
 
 fn job(images: u64) -> ValidSpec {
     let spec = JobSpec::from_json(spec_json(images).as_bytes()).unwrap();
-    ValidSpec::of_validated(spec, Path::new(".")).unwrap()
+    ValidSpec::new(spec, Path::new(".")).unwrap()
 }
 
 /// Every file of the shards (chunk folders, tars, manifests) under `dir`, relative and sorted.

@@ -85,7 +85,7 @@ fn with_images(spec: &Value, images: u64, base: &Path) -> Result<ValidSpec> {
     let mut s = spec.clone();
     s["counts"]["images"] = json!(images);
     let bytes = serde_json::to_vec(&s).expect("JSON");
-    Ok(ValidSpec::of_validated(JobSpec::from_json(&bytes)?, base)?)
+    Ok(ValidSpec::new(JobSpec::parse(&bytes)?, base)?)
 }
 
 /// Runs `bench pipeline`.

@@ -18,7 +18,9 @@ pub const DEMO_SPEC: &str = include_str!("../../examples/demo.json");
 
 /// Runs the demo into `out`.
 pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
-    let spec = JobSpec::from_json(DEMO_SPEC.as_bytes())
+    // The one checked entry point: validated, the camera resolved once.
+    let job = JobSpec::parse(DEMO_SPEC.as_bytes())
+        .and_then(|spec| ValidSpec::new(spec, out))
         .map_err(|e| CommandError::invalid(format!("the built-in demo spec: {e}")))?;
     std::fs::create_dir_all(out).at("creating", out)?;
     // Rerunning the demo into its own earlier output replaces it (only when that output is a demo's).
@@ -41,9 +43,7 @@ pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
         progress,
         ..RunOptions::default()
     };
-    let images = spec.counts.images;
-    // `from_json` validated the spec.
-    let job = ValidSpec::of_validated(spec, out)?;
+    let images = job.spec().counts.images;
     let summary = run_valid_job(&job, out, out, &opts)?;
     let sheet = sheet_of(out, images)?;
     write_file(&out.join("contact_sheet.png"), &sheet.to_png())?;

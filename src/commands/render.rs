@@ -2,8 +2,7 @@
 //! Kubernetes Indexed Jobs or Slurm arrays).
 
 use crate::commands::error::{CommandError, Result};
-use crate::pipeline::plan::{worker_index_from_env, Plan};
-use crate::pipeline::spec::JobSpec;
+use crate::pipeline::plan::worker_index_from_env;
 use crate::pipeline::{run_valid_job, RenderSummary, RunOptions, ValidSpec};
 use std::path::{Path, PathBuf};
 
@@ -44,8 +43,8 @@ fn spec_base(job: &Path) -> &Path {
 /// Runs `render`.
 pub fn run_render(a: RenderArgs) -> Result<()> {
     let base = spec_base(&a.job);
-    // `read` validates; the camera is resolved once, here.
-    let job = ValidSpec::of_validated(JobSpec::read(&a.job)?, base)?;
+    // The one checked entry point: validated, the camera resolved once.
+    let job = ValidSpec::read(&a.job)?;
     let opts = RunOptions {
         progress: true,
         ..RunOptions::default()
@@ -57,8 +56,8 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
 
 /// Runs `batch`.
 pub fn run_batch(a: BatchArgs) -> Result<()> {
-    let spec = JobSpec::read(&a.job)?;
-    let plan = Plan::for_spec(&spec);
+    let job = ValidSpec::read(&a.job)?;
+    let plan = job.plan();
     let selected = match (&a.shards, a.workers) {
         (Some(list), _) => Some(plan.parse_shards(list)?),
         (None, Some(n)) => {
@@ -85,7 +84,7 @@ pub fn run_batch(a: BatchArgs) -> Result<()> {
         ..RunOptions::default()
     };
     let base = spec_base(&a.job);
-    let s = run_valid_job(&ValidSpec::of_validated(spec, base)?, base, &a.out, &opts)?;
+    let s = run_valid_job(&job, base, &a.out, &opts)?;
     print_summary(&s, &a.out);
     Ok(())
 }

@@ -243,10 +243,21 @@ pub fn load_recon_set_with(
     path: &Path,
     policy: &crate::util::read_limits::ReadPolicy,
 ) -> Result<ReconSet> {
+    load_recon_set_checked(path, policy, |_| Ok(()))
+}
+
+/// [`load_recon_set_with`], calling `check` with each mesh's path (the manifest's folder joined with its
+/// entry) before it is opened: a checked job spec compares it with the file recorded at its check.
+pub fn load_recon_set_checked(
+    path: &Path,
+    policy: &crate::util::read_limits::ReadPolicy,
+    check: impl Fn(&Path) -> Result<()>,
+) -> Result<ReconSet> {
     use crate::util::bounded_file::read_regular;
     let bytes = read_regular(path).map_err(|e| ObjectError::io(path, e))?;
     let dir = path.parent().unwrap_or(Path::new("."));
     parse_recon_set(path, &bytes, |p| {
+        check(p)?;
         let file = if policy.confine_references {
             let rel = p.strip_prefix(dir).unwrap_or(p).to_string_lossy();
             crate::util::file_reference::resolve_reference(path, &rel, true)

@@ -38,7 +38,7 @@ pub mod write_stage;
 
 pub use crate::dataset::shard_writer::SPLIT;
 pub use error::PipelineError;
-pub use valid_spec::ValidSpec;
+pub use valid_spec::{CheckError, SpecRules, ValidSpec};
 
 use crate::dataset::manifest::{InputFile, Manifest};
 use crate::dataset::shard_writer::{ManifestBase, OutputFolder};
@@ -121,8 +121,8 @@ impl Inputs {
     fn load(job: &ValidSpec, base: &Path, uploads: Option<&Path>) -> Result<Inputs> {
         let spec = job.spec();
         // The order of the checks before the split: objects, distractors, backgrounds, the map.
-        let targets = resolve_objects(&spec.objects, "objects", base, uploads)?;
-        let distractors = resolve_objects(&spec.distractors, "distractors", base, uploads)?;
+        let targets = resolve_objects(job, "objects", base, uploads)?;
+        let distractors = resolve_objects(job, "distractors", base, uploads)?;
         let backgrounds = background_files(spec.background.images.as_deref(), base)?;
         let environment_maps = match &spec.lights.environment_map {
             Some(p) => load_environment_maps(p, base)?,

@@ -5,12 +5,13 @@ use crate::objects::bundle::{stored_mesh, stored_models_info, stored_recon_set};
 use crate::objects::model_info::{read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
 use crate::objects::recon_keypoints::merge_meshes;
-use crate::objects::recon_set::load_recon_set;
+use crate::objects::recon_set::{load_recon_set, load_recon_set_checked};
 use crate::objects::source::sha256_hex;
 use crate::objects::{Builtin, Mesh, MeshSource, ObjectSource};
 use crate::pipeline::error::{PipelineError, Result};
 use crate::pipeline::recon::ReconObject;
 use crate::pipeline::spec::ObjectEntry;
+use crate::pipeline::valid_spec::{ReconFiles, ValidSpec};
 use crate::render::procedural_texture::Rgba8;
 use crate::util::image_file::read_rgba;
 use std::collections::BTreeMap;
@@ -85,13 +86,38 @@ fn all_views_mesh(object: &ReconObject) -> Mesh {
 }
 
 /// Loads a reconstruction set for a job: visibility, combined parts and each view's texture. `label`
-/// is recorded in the card; `at.field` names the spec field in errors.
-fn load_recon_source(path: &Path, label: &str, at: &str, field: &str) -> Result<ReconSource> {
+/// is recorded in the card; `at.field` names the spec field in errors. With the files its check
+/// recorded (`checked`: the recorded files and the base they are relative to), the manifest and each
+/// mesh must still be those files when they are opened.
+fn load_recon_source(
+    path: &Path,
+    label: &str,
+    at: &str,
+    field: &str,
+    checked: Option<(&ReconFiles, &Path)>,
+) -> Result<ReconSource> {
     let bad = |error| PipelineError::Object {
         at: format!("{at}.{field}"),
         error,
     };
-    let object = ReconObject::new(load_recon_set(path).map_err(bad)?).map_err(bad)?;
+    let set = match checked {
+        None => load_recon_set(path),
+        Some((files, base)) => {
+            let changed = |p: &Path, m: String| crate::objects::ObjectError::unusable(p, m);
+            files
+                .manifest
+                .check_unchanged(path)
+                .map_err(|m| changed(path, m))
+                .and_then(|()| {
+                    load_recon_set_checked(
+                        path,
+                        &crate::util::read_limits::ReadPolicy::current(),
+                        |p| files.check_mesh(base, p).map_err(|m| changed(p, m)),
+                    )
+                })
+        }
+    };
+    let object = ReconObject::new(set.map_err(bad)?).map_err(bad)?;
     let textures = object
         .set
         .views
@@ -122,6 +148,8 @@ struct Candidate<'a> {
     label: String,
     /// The name a reconstruction set's card records.
     card_label: String,
+    /// A spec set's files as its check recorded them, and the base they are relative to.
+    checked: Option<(&'a ReconFiles, &'a Path)>,
 }
 
 /// The objects of one spec list, loaded in order; an id may appear once.
@@ -148,7 +176,7 @@ impl Loader {
             }
             ObjectSource::ReconSet { manifest } => {
                 let field = c.field.trim_start_matches('.');
-                let source = load_recon_source(&manifest, &c.card_label, at, field)?;
+                let source = load_recon_source(&manifest, &c.card_label, at, field, c.checked)?;
                 let info = source.object.info.clone();
                 (all_views_mesh(&source.object), info, Some(source))
             }
@@ -174,14 +202,18 @@ impl Loader {
     }
 }
 
-/// Loads the objects of a spec list (`objects` or `distractors`), paths relative to `base`, uploaded
-/// objects from `uploads` (the service's object store; `None` outside the service).
+/// Loads the objects of a spec list (`objects` or `distractors` of `job`), paths relative to `base`,
+/// uploaded objects from `uploads` (the service's object store; `None` outside the service).
 pub fn resolve_objects(
-    entries: &[ObjectEntry],
+    job: &ValidSpec,
     list: &str,
     base: &Path,
     uploads: Option<&Path>,
 ) -> Result<Vec<JobObject>> {
+    let entries = match list {
+        "objects" => &job.spec().objects,
+        _ => &job.spec().distractors,
+    };
     let mut loader = Loader { out: Vec::new() };
     for (i, e) in entries.iter().enumerate() {
         let at = format!("{list}[{i}]");
@@ -200,6 +232,7 @@ pub fn resolve_objects(
                     info: None,
                     label: format!("builtin:{}", b.name()),
                     card_label: String::new(),
+                    checked: None,
                 };
                 loader.add(&at, c)?;
             }
@@ -222,6 +255,7 @@ pub fn resolve_objects(
                     field: ".mesh",
                     info: None,
                     card_label: String::new(),
+                    checked: None,
                 };
                 loader.add(&at, c)?;
             }
@@ -234,6 +268,9 @@ pub fn resolve_objects(
                     field: ".recon",
                     info: None,
                     card_label: recon.display().to_string(),
+                    checked: job
+                        .recon_files(&format!("{at}.recon"))
+                        .map(|files| (files, base)),
                 };
                 loader.add(&at, c)?;
             }
@@ -290,6 +327,7 @@ fn add_models(loader: &mut Loader, at: &str, dir: &Path, ids: Option<&[u32]>) ->
             field: "",
             info: infos.get(id).cloned(),
             card_label: String::new(),
+            checked: None,
         };
         loader.add(at, c)?;
     }
@@ -321,6 +359,7 @@ fn uploaded_candidate<'a>(
             info: None,
             card_label: label.clone(),
             label,
+            checked: None,
         });
     }
     let field = format!("{at}.object");
@@ -341,6 +380,7 @@ fn uploaded_candidate<'a>(
         info: given,
         label,
         card_label: String::new(),
+        checked: None,
     })
 }
 
