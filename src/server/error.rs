@@ -106,7 +106,9 @@ impl From<ServiceError> for ApiError {
                 e.retry_after_s = Some(retry_after_s);
                 e
             }
-            ServiceError::Internal(m) => ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, m),
+            ServiceError::Internal(m) => {
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, m.to_string())
+            }
             e @ ServiceError::DataLock(_) => {
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string())
             }

@@ -6,161 +6,15 @@
 use rusqlite::{params, Connection, OptionalExtension};
 use std::path::Path;
 
-/// Schema migrations; entry i takes the database from version i to i + 1.
-pub const MIGRATIONS: &[&str] = &[
-    // 1: jobs and their complete shards.
-    "CREATE TABLE jobs (
-        id TEXT PRIMARY KEY,
-        seq INTEGER NOT NULL UNIQUE,
-        spec TEXT NOT NULL,
-        state TEXT NOT NULL,
-        images_total INTEGER NOT NULL,
-        images_done INTEGER NOT NULL DEFAULT 0,
-        shards_total INTEGER NOT NULL,
-        shards_done INTEGER NOT NULL DEFAULT 0,
-        adapter TEXT,
-        error TEXT,
-        render_seconds REAL NOT NULL DEFAULT 0,
-        created_unix INTEGER NOT NULL,
-        updated_unix INTEGER NOT NULL
-    );
-    CREATE INDEX jobs_by_state ON jobs (state, seq);
-    CREATE TABLE shards (
-        job_id TEXT NOT NULL REFERENCES jobs (id),
-        n INTEGER NOT NULL,
-        name TEXT NOT NULL,
-        size INTEGER NOT NULL,
-        sha256 TEXT NOT NULL,
-        PRIMARY KEY (job_id, n)
-    );",
-    // 2: uploaded objects (content-addressed; files under DATA/objects/{id}/).
-    "CREATE TABLE objects (
-        id TEXT PRIMARY KEY,
-        mesh TEXT NOT NULL,
-        files INTEGER NOT NULL,
-        size INTEGER NOT NULL,
-        created_unix INTEGER NOT NULL
-    );",
-    // 3: crash accounting and each shard's image count. `attempts` counts consecutive runs that ended the
-    // process without completing a new shard; `shards_at_start` is `shards_done` when the current run
-    // started; `shards.images` undoes a shard's count when it is rendered again.
-    "ALTER TABLE jobs ADD COLUMN attempts INTEGER NOT NULL DEFAULT 0;
-     ALTER TABLE jobs ADD COLUMN shards_at_start INTEGER NOT NULL DEFAULT 0;
-     ALTER TABLE shards ADD COLUMN images INTEGER NOT NULL DEFAULT 0;",
-    // 4: what validation resolved at submit (`ValidSpec::resolved_json`), so the worker runs the
-    // validated value. Jobs queued by version 3 have NULL until `Service::open` resolves them.
-    "ALTER TABLE jobs ADD COLUMN resolved TEXT;",
-];
+mod error;
+mod migrations;
+mod records;
 
-/// Consecutive runs that ended the process without completing a shard after which a job is failed.
-pub const MAX_CRASHED_ATTEMPTS: i64 = 2;
+pub use error::StoreError;
+pub use migrations::MIGRATIONS;
+pub use records::{JobRecord, JobState, ShardRecord, StartOutcome, MAX_CRASHED_ATTEMPTS};
 
-/// What [`Store::start`] decided for a job picked up by the worker.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum StartOutcome {
-    /// The job is now running.
-    Started,
-    /// The job was cancelled meanwhile (or is no longer runnable): do not run it.
-    NotRunnable,
-    /// Its last runs ended the process without progress [`MAX_CRASHED_ATTEMPTS`] times: now failed.
-    FailedAfterCrashes,
-}
-
-/// A job's state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum JobState {
-    Queued,
-    Running,
-    Done,
-    Failed,
-    Cancelled,
-}
-
-impl JobState {
-    pub const ALL: [JobState; 5] = [
-        JobState::Queued,
-        JobState::Running,
-        JobState::Done,
-        JobState::Failed,
-        JobState::Cancelled,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            JobState::Queued => "queued",
-            JobState::Running => "running",
-            JobState::Done => "done",
-            JobState::Failed => "failed",
-            JobState::Cancelled => "cancelled",
-        }
-    }
-
-    fn parse(s: &str) -> JobState {
-        JobState::ALL
-            .into_iter()
-            .find(|x| x.name() == s)
-            .unwrap_or(JobState::Failed)
-    }
-
-    /// Whether the job can still change.
-    pub fn is_active(self) -> bool {
-        matches!(self, JobState::Queued | JobState::Running)
-    }
-}
-
-/// One job as stored.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct JobRecord {
-    pub id: String,
-    #[serde(skip)]
-    pub seq: i64,
-    #[serde(skip)]
-    pub spec: String,
-    /// What validation resolved ([`crate::pipeline::ValidSpec::resolved_json`]); `None` for a job queued
-    /// by an earlier schema and not yet migrated.
-    #[serde(skip)]
-    pub resolved: Option<String>,
-    pub state: JobState,
-    pub images_total: u64,
-    pub images_done: u64,
-    pub shards_total: u64,
-    pub shards_done: u64,
-    pub adapter: Option<String>,
-    pub error: Option<String>,
-    pub render_seconds: f64,
-    pub created_unix: i64,
-    pub updated_unix: i64,
-}
-
-/// One complete shard as stored.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
-pub struct ShardRecord {
-    pub n: u64,
-    pub name: String,
-    pub size: u64,
-    pub sha256: String,
-}
-
-/// A failure of the job store: which operation, and SQLite's error.
-#[derive(Debug, thiserror::Error)]
-pub enum StoreError {
-    #[error("job store: {what}: {error}")]
-    Sqlite {
-        what: String,
-        error: rusqlite::Error,
-    },
-    #[error("job store: {path}: schema version {found} is newer than this binary knows ({known}); use a newer vapo-synth")]
-    NewerSchema {
-        path: String,
-        found: i64,
-        known: usize,
-    },
-    #[error("job store: inserted job vanished")]
-    InsertedJobVanished,
-}
-
-fn e(what: &str) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
+pub(super) fn e(what: &str) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
     move |error| StoreError::Sqlite {
         what: what.to_string(),
         error,
@@ -211,23 +65,7 @@ impl Store {
             .map_err(e(&shown))?;
         conn.pragma_update(None, "journal_mode", "WAL")
             .map_err(e(&shown))?;
-        let version: i64 = conn
-            .query_row("PRAGMA user_version", [], |r| r.get(0))
-            .map_err(e(&shown))?;
-        if version as usize > MIGRATIONS.len() {
-            return Err(StoreError::NewerSchema {
-                path: shown,
-                found: version,
-                known: MIGRATIONS.len(),
-            });
-        }
-        for (i, sql) in MIGRATIONS.iter().enumerate().skip(version as usize) {
-            let tx = conn.transaction().map_err(e(&shown))?;
-            tx.execute_batch(sql).map_err(e(&shown))?;
-            tx.pragma_update(None, "user_version", (i + 1) as i64)
-                .map_err(e(&shown))?;
-            tx.commit().map_err(e(&shown))?;
-        }
+        migrations::migrate(&mut conn, &shown)?;
         Ok(Store { conn })
     }
 

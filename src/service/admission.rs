@@ -1,0 +1,81 @@
+//! Admission of a spec into the service: the one checked entry point ([`ValidSpec::check`]) under the
+//! service's roots and limits, at submit and for jobs stored before validation was recorded.
+
+use super::error::internal;
+use super::store::JobRecord;
+use super::{Service, ServiceError};
+use crate::pipeline::spec::JobSpec;
+use crate::pipeline::{SpecRules, ValidSpec};
+
+impl Service {
+    /// Checks a parsed spec under this service's rules: its limits, its paths confined to the model
+    /// roots (relative ones against the first), its uploads in the store.
+    pub(super) fn check_spec(&self, spec: JobSpec) -> Result<ValidSpec, ServiceError> {
+        let base = self.base();
+        let has_upload = |id: &str| -> Result<bool, Box<dyn std::error::Error + Send + Sync>> {
+            Ok(self.store().has_object(id)?)
+        };
+        let rules = SpecRules {
+            has_upload: Some(&has_upload),
+            ..self.rules(&base)
+        };
+        Ok(ValidSpec::check(spec, &rules)?)
+    }
+
+    /// The rules a spec is confined by (without the upload look-up, which only submit needs).
+    pub(super) fn rules<'a>(&'a self, base: &'a std::path::Path) -> SpecRules<'a> {
+        SpecRules {
+            base,
+            roots: Some(&self.canonical_roots),
+            max_images: self.config.max_images,
+            max_pixels: self.config.max_pixels,
+            has_upload: None,
+        }
+    }
+
+    /// Validates a submitted spec (JSON bytes) once into a [`ValidSpec`] and queues it: the spec's
+    /// canonical JSON (what `job.json` and the manifests hash) and what validation resolved.
+    pub fn submit(&self, body: &[u8]) -> Result<JobRecord, ServiceError> {
+        self.check_free_space()?;
+        let spec = JobSpec::parse(body)?;
+        // Before any file is read: the paths are confined and the server's limits apply (422 with code
+        // `too_large`; the OpenAPI document states both).
+        let job = self.check_spec(spec)?;
+        let plan = job.plan();
+        let record = self
+            .store()
+            .insert_job(
+                job.canonical_json(),
+                &job.resolved_json(),
+                plan.images,
+                plan.shards(),
+            )
+            .map_err(internal)?;
+        let (lock, cv) = &self.wake;
+        *lock.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        cv.notify_all();
+        Ok(record)
+    }
+
+    /// Jobs queued or running under schema version 3 have no resolved value: check them once now, as
+    /// submit does (limits, confined paths, uploads), or fail them with the reason.
+    pub(super) fn migrate_unresolved(&self) -> Result<(), ServiceError> {
+        let jobs = self.store().unresolved_jobs().map_err(internal)?;
+        for job in jobs {
+            // The store's lock is not held here: the check looks up uploads in it.
+            let valid = JobSpec::parse(job.spec.as_bytes())
+                .map_err(ServiceError::from)
+                .and_then(|spec| self.check_spec(spec));
+            match valid {
+                Ok(v) => self.store().set_resolved(&job.id, &v.resolved_json()),
+                Err(e) => {
+                    let message = self.client_text(&format!("the job no longer validates: {e}"));
+                    tracing::warn!(job_id = %job.id, error = %message, "migrating a queued job");
+                    self.store().fail_active(&job.id, &message)
+                }
+            }
+            .map_err(internal)?;
+        }
+        Ok(())
+    }
+}
