@@ -1,11 +1,14 @@
-//! The one error type of the HTTP layer: a status and a JSON body `{"code": ..., "error": ..., "field":
-//! ...}`; `code` is stable and machine-readable (see [`ApiError::code`]), `error` is for people.
+//! The one error type of the HTTP layer: a status and a JSON body ([`ErrorBody`]: `{"code": ..., "error":
+//! ..., "field": ...}`); `code` is stable and machine-readable (see [`ApiError::code`]), `error` is for
+//! people.
 //! Internal errors are answered `{"error": "internal error", "request_id": ...}`; their details travel in
 //! a response extension to the request middleware, which logs them with the request id.
 
 use crate::service::ServiceError;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// An error answered to a client.
 #[derive(Debug)]
@@ -17,6 +20,24 @@ pub struct ApiError {
     pub code: Option<&'static str>,
     /// `Retry-After` seconds (429).
     pub retry_after_s: Option<u64>,
+}
+
+/// The body of every error answer.
+// Fields in the alphabetical order of their names: the bytes the API has always answered.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[schemars(rename = "Error")]
+pub struct ErrorBody {
+    /// stable, machine-readable
+    pub code: String,
+    pub error: String,
+    /// the JSON path or parameter at fault
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "String")]
+    pub field: Option<String>,
+    /// Added by the request middleware to every error answer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "String")]
+    pub request_id: Option<String>,
 }
 
 /// The details of an internal error, for the log only.
@@ -121,18 +142,22 @@ impl IntoResponse for ApiError {
             && self.status != StatusCode::INSUFFICIENT_STORAGE
             && self.status != StatusCode::SERVICE_UNAVAILABLE
         {
-            let mut r = (
-                self.status,
-                axum::Json(serde_json::json!({ "code": code, "error": "internal error" })),
-            )
-                .into_response();
+            let body = ErrorBody {
+                code: code.to_string(),
+                error: "internal error".to_string(),
+                field: None,
+                request_id: None,
+            };
+            let mut r = (self.status, axum::Json(body)).into_response();
             r.extensions_mut().insert(InternalDetail(self.message));
             return r;
         }
-        let mut body = serde_json::json!({ "code": code, "error": self.message });
-        if let Some(f) = self.field {
-            body["field"] = serde_json::Value::String(f);
-        }
+        let body = ErrorBody {
+            code: code.to_string(),
+            error: self.message,
+            field: self.field,
+            request_id: None,
+        };
         let mut r = (self.status, axum::Json(body)).into_response();
         if let Some(s) = self.retry_after_s {
             r.headers_mut().insert(
@@ -141,5 +166,44 @@ impl IntoResponse for ApiError {
             );
         }
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn body(e: ApiError) -> (Response, String) {
+        let (parts, body) = e.into_response().into_parts();
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        let bytes = rt.block_on(axum::body::to_bytes(body, 1 << 16)).unwrap();
+        let text = String::from_utf8(bytes.to_vec()).unwrap();
+        (Response::from_parts(parts, axum::body::Body::empty()), text)
+    }
+
+    #[test]
+    fn error_bodies_keep_their_bytes_and_internal_details_stay_in_the_log() {
+        let (_, text) = body(ApiError::field(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "limit",
+            "too big",
+        ));
+        assert_eq!(
+            text,
+            r#"{"code":"invalid","error":"too big","field":"limit"}"#
+        );
+        let (_, text) = body(ApiError::new(StatusCode::NOT_FOUND, "no job j1"));
+        assert_eq!(text, r#"{"code":"not_found","error":"no job j1"}"#);
+        let (mut r, text) = body(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "/data/x: EIO",
+        ));
+        assert_eq!(text, r#"{"code":"internal","error":"internal error"}"#);
+        let detail = r.extensions_mut().remove::<InternalDetail>().unwrap();
+        assert_eq!(detail.0, "/data/x: EIO");
+        let read: ErrorBody = serde_json::from_str(&text).unwrap();
+        assert_eq!((read.field, read.request_id), (None, None));
     }
 }

@@ -279,6 +279,20 @@ impl Service {
         self.store.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// Test hook: holds the store's and the reports' locks on the calling thread for `d`, after sending
+    /// on `locked` (the server's test that no handler waits for them on an async thread).
+    #[cfg(test)]
+    pub(crate) fn hold_locks_for(
+        &self,
+        d: std::time::Duration,
+        locked: std::sync::mpsc::Sender<()>,
+    ) {
+        let _store = self.store();
+        let _reports = self.reports.lock().unwrap_or_else(|p| p.into_inner());
+        let _ = locked.send(());
+        std::thread::sleep(d);
+    }
+
     /// A message for a client: paths relative to the data folder and model roots, not the server's.
     fn client_text(&self, message: &str) -> String {
         let mut m = message.replace(&format!("{}/", self.config.data.display()), "");
