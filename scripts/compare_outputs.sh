@@ -16,12 +16,19 @@ cache="target/compare-bin/$sha"
 if [[ ! -x $cache/vapo-synth ]]; then
   tree=$(mktemp -d /tmp/vapo-base.XXXXXX)
   git worktree add --detach "$tree" "$sha" >/dev/null
-  # Share the dependency builds (this target folder); only the crate itself is rebuilt for the other
-  # source tree. Its binary is copied out at once, before this tree's build replaces it.
-  (cd "$tree" && CARGO_TARGET_DIR="$OLDPWD/target" cargo build --quiet --bin vapo-synth)
+  # A target folder of its own, seeded with this one's dependency builds: only the crate itself is
+  # rebuilt (its freshly checked-out sources are newer than every copied artifact). Sharing this
+  # target folder would not do: both trees' crate artifacts have the same name, and cargo judges
+  # them by file times.
+  mkdir -p "$tree-target/debug"
+  for d in deps build .fingerprint; do
+    [[ -d target/debug/$d ]] && cp -a "target/debug/$d" "$tree-target/debug/"
+  done
+  (cd "$tree" && CARGO_TARGET_DIR="$tree-target" cargo build --quiet --bin vapo-synth)
   mkdir -p "$cache"
-  cp target/debug/vapo-synth "$cache/"
+  cp "$tree-target/debug/vapo-synth" "$cache/"
   git worktree remove --force "$tree"
+  rm -rf "$tree-target"
 fi
 cargo build --quiet --bin vapo-synth
 mkdir -p "$work/bin-new"

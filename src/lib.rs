@@ -24,15 +24,16 @@
 //!
 //! The path of a job spec visits each module once, in layer order:
 //!
-//! 1. `POST /v1/jobs` ([`server`]) hands the body to [`service::Service::submit`], which parses and
-//!    validates it once into a [`pipeline::ValidSpec`] (camera resolved, plan made) and stores the spec's
-//!    canonical JSON next to what validation resolved; the CLI's `render` and `batch`
-//!    ([`commands::render`]) build the `ValidSpec` from a file instead.
-//! 2. The worker (or the command) calls [`pipeline::run_valid_job`]: [`pipeline::objects`] loads each
-//!    [`pipeline::objects::JobObject`] and hashes the inputs, [`pipeline::cards`] prepares the cards, and
-//!    then the stages run connected by a bounded channel — [`pipeline::sample_stage`] (scene from
-//!    `(seed, index)`), [`pipeline::render_stage`] on the GPU thread ([`pipeline::gpu_scene`] holds the
-//!    uploaded meshes under [`pipeline::gpu_scene::MeshKey`]s), [`pipeline::label_stage`] (encode + label)
+//! 1. `POST /v1/jobs` ([`server`]) hands the body to [`service::Service::submit`], which checks it once
+//!    ([`ValidSpec::check`] under the service's rules) into a [`ValidSpec`]: camera resolved, plan made,
+//!    every path confined to the configured roots and each reconstruction set's files recorded with
+//!    their identity; the spec's canonical JSON is stored as it was hashed. The CLI's `render` and
+//!    `batch` (`commands::render`) build the `ValidSpec` from a file through the same check.
+//! 2. The worker (or the command) calls [`pipeline::run_valid_job`]: `pipeline::objects` loads each
+//!    `pipeline::objects::JobObject` and hashes the inputs, [`pipeline::cards`] prepares the cards, and
+//!    then the stages run connected by a bounded channel — `pipeline::sample_stage` (scene from
+//!    `(seed, index)`), [`pipeline::render_stage`] on the GPU thread (`pipeline::gpu_scene` holds the
+//!    uploaded meshes under `pipeline::gpu_scene::MeshKey`s), [`pipeline::label_stage`] (encode + label)
 //!    on the worker pool.
 //! 3. [`dataset::shard_writer::ShardWriter`] writes each [`dataset::shard_writer::ImageRecord`], and
 //!    `finish` writes the shard's tar and its [`dataset::manifest::Manifest`] last.
@@ -45,7 +46,7 @@
 //!   or a reconstruction set ([`objects::recon_set`], made ready by [`pipeline::recon`]: its visibility
 //!   needs the ray tracer, a layer above `objects`).
 //! - Only [`render::gpu`] touches wgpu (shaders in `shaders/*.wgsl`, uniform blocks as plain-old-data
-//!   structs in [`render::gpu::uniforms`] checked against the shaders); its device, pipelines and buffers
+//!   structs in `render::gpu::uniforms` checked against the shaders); its device, pipelines and buffers
 //!   are created once, meshes are uploaded once per object, and every wait on the GPU is bounded.
 //! - Errors are `thiserror` enums, one per layer, that name the file and element (line, vertex, face,
 //!   JSON path, spec field, shard); the server maps them to status codes in one place
@@ -68,3 +69,15 @@ pub mod scene;
 pub mod server;
 pub mod service;
 pub mod util;
+
+// The types a user of the library reaches first.
+pub use dataset::bop::{
+    list_scenes, read_dataset_camera, read_scene_camera, read_scene_gt, DatasetCamera, GtInstance,
+    ImageCamera,
+};
+pub use dataset::depth_png::read_depth_png;
+pub use dataset::manifest::Manifest;
+pub use dataset::mask_png::read_mask_png;
+pub use objects::card::{CardParams, ObjectCard};
+pub use pipeline::spec::JobSpec;
+pub use pipeline::{run_valid_job, PipelineError, RenderSummary, RunOptions, ValidSpec};

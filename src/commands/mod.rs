@@ -2,23 +2,23 @@
 //! them and [`dispatch`] runs one. `main.rs` only parses the command line and calls [`dispatch`].
 
 pub mod args;
-pub mod assets;
-pub mod bench;
-pub mod bench_filtering;
-pub mod bench_pipeline;
-pub mod check_input;
+pub(crate) mod assets;
+pub(crate) mod bench;
+pub(crate) mod bench_filtering;
+pub(crate) mod bench_pipeline;
+pub(crate) mod check_input;
 pub mod demo;
-pub mod error;
-pub mod fixture;
-pub mod label;
-pub mod prepare;
-pub mod preview;
+pub(crate) mod error;
+pub(crate) mod fixture;
+pub(crate) mod label;
+pub(crate) mod prepare;
+pub(crate) mod preview;
 pub mod recon_fixture;
-pub mod recon_report;
-pub mod render;
-pub mod render_gt;
-pub mod report;
-pub mod serve;
+pub(crate) mod recon_report;
+pub(crate) mod render;
+pub(crate) mod render_gt;
+pub(crate) mod report;
+pub(crate) mod serve;
 
 use crate::util::read_limits::ReadLimits;
 

@@ -28,7 +28,7 @@ pub struct RenderGtArgs {
     #[arg(long)]
     overwrite: bool,
     /// With depth images: bop_toolkit's bop19 tolerance (mm).
-    #[arg(long, default_value_t = 15.0)]
+    #[arg(long, default_value_t = crate::dataset::visib_bop19::DEFAULT_DELTA_MM)]
     delta: f64,
     /// Ignore depth images (exclusive masks from the id buffer).
     #[arg(long)]

@@ -2,10 +2,10 @@
 //!
 //! No I/O, no GPU, no globals. All math is f64 (DESIGN section 3).
 
-pub mod camera;
-pub mod chamfer;
+pub(crate) mod camera;
+pub(crate) mod chamfer;
 pub mod nearest_view;
-pub mod pose;
+pub(crate) mod pose;
 pub mod so3;
 pub mod sphere;
 pub mod symmetry;

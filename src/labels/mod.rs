@@ -4,10 +4,10 @@
 
 pub mod batch_visibility;
 pub mod instance;
-pub mod mask;
+pub(crate) mod mask;
 pub mod ppr;
-pub mod ppr_groups;
-pub mod selection;
+pub(crate) mod ppr_groups;
+pub(crate) mod selection;
 pub mod symmetry;
 pub mod visibility;
 

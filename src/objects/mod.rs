@@ -1,21 +1,21 @@
 //! Objects: mesh I/O, normals, model info, built-in shapes, keypoints (FPS), k-NN, PPR matrix and cards.
 
 pub mod builtin;
-pub mod bundle;
+pub(crate) mod bundle;
 pub mod card;
 pub mod closed_surface;
-pub mod error;
-pub mod gltf_mesh;
+pub(crate) mod error;
+pub(crate) mod gltf_mesh;
 pub mod keypoints;
-pub mod knn;
+pub(crate) mod knn;
 pub mod mesh;
 pub mod model_info;
-pub mod normals;
-pub mod obj;
+pub(crate) mod normals;
+pub(crate) mod obj;
 pub mod ply;
-pub mod ppr_matrix;
+pub(crate) mod ppr_matrix;
 pub mod prepare;
-pub mod recon_keypoints;
+pub(crate) mod recon_keypoints;
 pub mod recon_set;
 pub mod source;
 pub mod surface_samples;

@@ -18,25 +18,25 @@
 //! `g / views`, written as image `g % chunk_size` of shard `g / chunk_size`.
 
 pub mod cards;
-pub mod environment_maps;
-pub mod error;
+pub(crate) mod environment_maps;
+pub(crate) mod error;
 pub mod existing_dataset;
 pub mod frame_gt;
-pub mod gpu_scene;
-pub mod job_json;
+pub(crate) mod gpu_scene;
+pub(crate) mod job_json;
 pub mod label_stage;
-pub mod objects;
-pub mod overlap;
-pub mod plan;
-pub mod progress;
+pub(crate) mod objects;
+pub(crate) mod overlap;
+pub(crate) mod plan;
+pub(crate) mod progress;
 pub mod recon;
 pub mod render_stage;
 pub mod replay;
-pub mod sample_stage;
+pub(crate) mod sample_stage;
 pub mod spec;
-pub mod valid_spec;
-pub mod visibility_report;
-pub mod write_stage;
+pub(crate) mod valid_spec;
+pub(crate) mod visibility_report;
+pub(crate) mod write_stage;
 
 pub use crate::dataset::shard_writer::SPLIT;
 pub use error::PipelineError;

@@ -11,7 +11,7 @@ use crate::objects::{Builtin, Mesh, MeshSource, ObjectSource};
 use crate::pipeline::error::{PipelineError, Result};
 use crate::pipeline::recon::ReconObject;
 use crate::pipeline::spec::ObjectEntry;
-use crate::pipeline::valid_spec::{ReconFiles, ValidSpec};
+use crate::pipeline::valid_spec::{FileChanged, ReconFiles, ValidSpec};
 use crate::render::procedural_texture::Rgba8;
 use crate::util::image_file::read_rgba;
 use std::collections::BTreeMap;
@@ -103,7 +103,7 @@ fn load_recon_source(
     let set = match checked {
         None => load_recon_set(path),
         Some((files, base)) => {
-            let changed = |p: &Path, m: String| crate::objects::ObjectError::unusable(p, m);
+            let changed = |p: &Path, m: FileChanged| crate::objects::ObjectError::unusable(p, m.0);
             files
                 .manifest
                 .check_unchanged(path)

@@ -49,6 +49,7 @@ pub struct SceneSampler {
 impl SceneSampler {
     /// `targets` and `distractors` are the meshes placement uses (in spec order); `backgrounds` the
     /// number of the user's background images.
+    #[cfg(test)]
     pub fn new(
         spec: &JobSpec,
         targets: Vec<std::sync::Arc<crate::objects::Mesh>>,

@@ -1,11 +1,11 @@
 //! Ray tracing on the CPU (obvhs-built BVH, eight wide; f64 triangle tests): exact self-occlusion of keypoints, and
 //! reference instance-id / depth buffers that the renderer is checked against.
 
-pub mod mesh_bvh;
+pub(crate) mod mesh_bvh;
 pub mod reference_buffers;
 pub mod triangle;
-pub mod triangle_packet;
+pub(crate) mod triangle_packet;
 pub mod visibility;
-pub mod wide_bvh;
+pub(crate) mod wide_bvh;
 
 pub use mesh_bvh::MeshBvh;

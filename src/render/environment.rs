@@ -204,7 +204,8 @@ pub fn irradiance_sh(env: Environment) -> [[f32; 3]; 9] {
     out
 }
 
-/// Evaluates irradiance SH at `n` (for tests and CPU checks).
+/// Evaluates irradiance SH at `n` (the tests' CPU check of the shader's SH).
+#[cfg(test)]
 pub fn eval_sh(c: &[[f32; 3]; 9], n: DVec3) -> [f64; 3] {
     let y = sh_basis(n);
     [0, 1, 2].map(|k| (0..9).map(|i| c[i][k] as f64 * y[i]).sum())

@@ -7,12 +7,12 @@
 pub const NEAR_MM: f64 = 1.0;
 
 pub mod cpu_raster;
-pub mod environment;
+pub(crate) mod environment;
 pub mod environment_map;
 pub mod frame;
 pub mod gpu;
 pub mod lighting;
 pub mod material_set;
-pub mod mip_chain;
+pub(crate) mod mip_chain;
 pub mod procedural_texture;
-pub mod sun_extraction;
+pub(crate) mod sun_extraction;

@@ -1,10 +1,10 @@
 //! Reports: the accuracy of the back-face visibility rule against ray tracing (DESIGN section 9), as
 //! JSON, Markdown and a bar chart (SVG and PNG).
 
-pub mod canvas;
-pub mod chart;
-pub mod contact_sheet;
-pub mod font;
-pub mod preview;
-pub mod recon;
-pub mod visibility;
+pub(crate) mod canvas;
+pub(crate) mod chart;
+pub(crate) mod contact_sheet;
+pub(crate) mod font;
+pub(crate) mod preview;
+pub(crate) mod recon;
+pub(crate) mod visibility;

@@ -4,10 +4,10 @@
 //!
 //! World frame: z up, the plane is z = 0.
 
-pub mod hull;
+pub(crate) mod hull;
 pub mod placement;
 pub mod rng;
-pub mod room;
+pub(crate) mod room;
 pub mod sample;
-pub mod stable_poses;
+pub(crate) mod stable_poses;
 pub mod views;

@@ -5,14 +5,14 @@
 //! "internal error").
 
 mod auth;
-pub mod error;
+pub(crate) mod error;
 mod extract;
 mod handlers;
-pub mod listen;
+pub(crate) mod listen;
 mod metrics;
 mod middleware;
-pub mod openapi;
-pub mod range;
+pub(crate) mod openapi;
+pub(crate) mod range;
 mod stream;
 pub mod views;
 

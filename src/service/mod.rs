@@ -7,7 +7,7 @@ mod admission;
 mod data_lock;
 mod error;
 mod free_space;
-pub mod job_files;
+pub(crate) mod job_files;
 mod jobs;
 mod objects;
 mod reports;

@@ -13,14 +13,14 @@
 //!   for them.
 //! - One asset that fails is reported and the others go on; the listings failing stops the run.
 
-pub mod ambientcg;
-pub mod download;
-pub mod error;
-pub mod http;
-pub mod manifest;
-pub mod polyhaven;
-pub mod unpack;
-pub mod verify;
+pub(crate) mod ambientcg;
+pub(crate) mod download;
+pub(crate) mod error;
+pub(crate) mod http;
+pub(crate) mod manifest;
+pub(crate) mod polyhaven;
+pub(crate) mod unpack;
+pub(crate) mod verify;
 
 pub use error::{FetchError, Result};
 

@@ -7,8 +7,8 @@
 //!
 //! The CLI commands of the same names parse flags into these options and print the summaries.
 
-pub mod error;
-pub mod label;
-pub mod render_gt;
+pub(crate) mod error;
+pub(crate) mod label;
+pub(crate) mod render_gt;
 
 pub use error::DatasetError;

@@ -83,30 +83,40 @@ impl Fields {
     fn optional<T: serde::de::DeserializeOwned>(
         &mut self,
         name: &str,
-    ) -> Result<Option<T>, String> {
+    ) -> Result<Option<T>, EntryError> {
         match self.map.remove(name) {
             None => Ok(None),
             Some(v) => T::deserialize(v)
                 .map(Some)
-                .map_err(|e| format!("`{name}` of a `{}` entry: {e}", self.form)),
+                .map_err(|e| EntryError(format!("`{name}` of a `{}` entry: {e}", self.form))),
         }
     }
 
-    fn required<T: serde::de::DeserializeOwned>(&mut self, name: &str) -> Result<T, String> {
+    fn required<T: serde::de::DeserializeOwned>(&mut self, name: &str) -> Result<T, EntryError> {
         self.optional(name)?.ok_or_else(|| {
-            format!(
+            EntryError(format!(
                 "a `{}` entry needs the field `{name}`; an object entry is one of {FORMS}",
                 self.form
-            )
+            ))
         })
+    }
+}
+
+/// Why a JSON value is not an object entry, in words that name the field and the allowed forms.
+#[derive(Debug)]
+struct EntryError(String);
+
+impl std::fmt::Display for EntryError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
     }
 }
 
 /// Reads an entry from its JSON value: the one form key it has picks the form, and every other field
 /// must belong to that form.
-fn entry_from_value(value: Value) -> Result<ObjectEntry, String> {
+fn entry_from_value(value: Value) -> Result<ObjectEntry, EntryError> {
     let Value::Object(map) = value else {
-        return Err(format!("must be an object entry, one of {FORMS}"));
+        return Err(EntryError(format!("must be an object entry, one of {FORMS}")));
     };
     let keys: Vec<&(&str, &[&str])> = FIELDS.iter().filter(|f| map.contains_key(f.0)).collect();
     let (form, allowed) = match keys.as_slice() {
@@ -117,24 +127,24 @@ fn entry_from_value(value: Value) -> Result<ObjectEntry, String> {
                 true => "no field".to_string(),
                 false => format!("the fields {}", given.join(", ")),
             };
-            return Err(format!(
+            return Err(EntryError(format!(
                 "has {given} but none of `builtin`, `models`, `mesh`, `recon` or `object`; an \
                  object entry is one of {FORMS}"
-            ));
+            )));
         }
         [a, b, ..] => {
-            return Err(format!(
+            return Err(EntryError(format!(
                 "gives both `{}` and `{}`; an object entry is one of {FORMS}",
                 a.0, b.0
-            ))
+            )))
         }
     };
     if let Some(bad) = map.keys().find(|k| !allowed.contains(&k.as_str())) {
-        return Err(format!(
+        return Err(EntryError(format!(
             "unknown field `{bad}` in a `{form}` entry (its fields: {}); an object entry is one of \
              {FORMS}",
             allowed.join(", ")
-        ));
+        )));
     }
     let mut f = Fields { map, form };
     Ok(match form {

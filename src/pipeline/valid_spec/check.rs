@@ -145,10 +145,10 @@ impl ValidSpec {
         let now = confine_paths(&self.spec, rules, true)?;
         for recorded in &self.recon {
             if let Some(fresh) = now.iter().find(|f| f.field == recorded.field) {
-                recorded.compare(fresh).map_err(|message| {
+                recorded.compare(fresh).map_err(|changed| {
                     CheckError::Invalid(SpecError {
                         path: recorded.field.clone(),
-                        message,
+                        message: changed.0,
                     })
                 })?;
             }

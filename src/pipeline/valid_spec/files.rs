@@ -59,26 +59,31 @@ impl FileRecord {
 
     /// Whether `opened` (the path a run opens for this file) still resolves to the recorded file with
     /// the recorded identity; the error says what changed.
-    pub fn check_unchanged(&self, opened: &Path) -> Result<(), String> {
+    pub fn check_unchanged(&self, opened: &Path) -> Result<(), FileChanged> {
         let real = opened
             .canonicalize()
-            .map_err(|e| format!("{}: {e}", self.path.display()))?;
+            .map_err(|e| FileChanged(format!("{}: {e}", self.path.display())))?;
         if real != self.real {
-            return Err(format!(
+            return Err(FileChanged(format!(
                 "{} resolves to another file than when the job was checked (a link changed)",
                 self.path.display()
-            ));
+            )));
         }
         match FileIdentity::of(&real) {
             Ok(id) if id == self.identity => Ok(()),
-            Ok(_) => Err(format!(
+            Ok(_) => Err(FileChanged(format!(
                 "{} changed since the job was checked (another file, size or modification time)",
                 self.path.display()
-            )),
-            Err(e) => Err(format!("{}: {e}", self.path.display())),
+            ))),
+            Err(e) => Err(FileChanged(format!("{}: {e}", self.path.display()))),
         }
     }
 }
+
+/// A recorded file that is not what the check found: what changed, naming the file.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct FileChanged(pub String);
 
 /// A reconstruction set's manifest and the meshes it lists, as the check found them.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -94,34 +99,34 @@ pub struct ReconFiles {
 impl ReconFiles {
     /// Checks the mesh a run opens at `opened` (the manifest's folder joined with its entry, under
     /// `base`): it must be one the check recorded, unchanged.
-    pub fn check_mesh(&self, base: &Path, opened: &Path) -> Result<(), String> {
+    pub fn check_mesh(&self, base: &Path, opened: &Path) -> Result<(), FileChanged> {
         let rec = self
             .meshes
             .iter()
             .find(|m| base.join(&m.path) == opened)
             .ok_or_else(|| {
-                format!(
+                FileChanged(format!(
                     "{} is not among the meshes the job was checked with (the manifest changed)",
                     opened.display()
-                )
+                ))
             })?;
         rec.check_unchanged(opened)
     }
 
     /// Whether `now` (the same set checked again) found the same files; the error says which changed.
-    pub(super) fn compare(&self, now: &ReconFiles) -> Result<(), String> {
+    pub(super) fn compare(&self, now: &ReconFiles) -> Result<(), FileChanged> {
         let same = |a: &FileRecord, b: &FileRecord| a.real == b.real && a.identity == b.identity;
         if !same(&self.manifest, &now.manifest) {
-            return Err(format!(
+            return Err(FileChanged(format!(
                 "{} changed since the job was checked",
                 self.manifest.path.display()
-            ));
+            )));
         }
         if self.meshes.len() != now.meshes.len() {
-            return Err(format!(
+            return Err(FileChanged(format!(
                 "{} lists other meshes than when the job was checked",
                 self.manifest.path.display()
-            ));
+            )));
         }
         match self
             .meshes
@@ -129,10 +134,10 @@ impl ReconFiles {
             .zip(&now.meshes)
             .find(|(a, b)| !same(a, b))
         {
-            Some((a, _)) => Err(format!(
+            Some((a, _)) => Err(FileChanged(format!(
                 "{} changed since the job was checked (another file, size or modification time)",
                 a.path.display()
-            )),
+            ))),
             None => Ok(()),
         }
     }

@@ -10,7 +10,7 @@ mod check;
 mod files;
 
 pub use check::{CheckError, SpecRules};
-pub use files::{FileIdentity, FileRecord, ReconFiles};
+pub use files::{FileChanged, ReconFiles};
 
 use crate::dataset::bop::DatasetCamera;
 use crate::geometry::Camera;

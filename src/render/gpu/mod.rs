@@ -7,24 +7,24 @@
 
 pub mod adapter;
 mod appearance_layouts;
-pub mod appearance_pass;
+pub(crate) mod appearance_pass;
 mod appearance_pipelines;
-pub mod error;
-pub mod frame_context;
-pub mod geometry_pass;
+pub(crate) mod error;
+pub(crate) mod frame_context;
+pub(crate) mod geometry_pass;
 mod geometry_pipelines;
 mod geometry_plan;
-pub mod grow_buffer;
+pub(crate) mod grow_buffer;
 mod light_packing;
 pub mod material_textures;
-pub mod mesh_cache;
-pub mod point_shadow;
-pub mod readback;
+pub(crate) mod mesh_cache;
+pub(crate) mod point_shadow;
+pub(crate) mod readback;
 mod scene_resources;
 mod shadow_pass;
-pub mod targets;
+pub(crate) mod targets;
 mod uniform_slots;
-pub mod uniforms;
+pub(crate) mod uniforms;
 
 pub use crate::render::lighting::SceneLighting;
 pub use adapter::AdapterReport;
