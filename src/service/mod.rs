@@ -80,11 +80,9 @@ impl Service {
             .map_err(|e| internal(InternalIo::new(config.data.display(), e)))?;
         let mut canonical_roots = Vec::new();
         for r in &config.model_roots {
-            canonical_roots.push(
-                r.canonicalize().map_err(|e| {
-                    internal(InternalIo::new(format!("--models-root {}", r.display()), e))
-                })?,
-            );
+            canonical_roots.push(r.canonicalize().map_err(|e| {
+                internal(InternalIo::new(format!("--models-root {}", r.display()), e))
+            })?);
         }
         let lock = DataLock::acquire(&config.data)?;
         let (config_uploads, config_reports) =

@@ -116,7 +116,9 @@ impl std::fmt::Display for EntryError {
 /// must belong to that form.
 fn entry_from_value(value: Value) -> Result<ObjectEntry, EntryError> {
     let Value::Object(map) = value else {
-        return Err(EntryError(format!("must be an object entry, one of {FORMS}")));
+        return Err(EntryError(format!(
+            "must be an object entry, one of {FORMS}"
+        )));
     };
     let keys: Vec<&(&str, &[&str])> = FIELDS.iter().filter(|f| map.contains_key(f.0)).collect();
     let (form, allowed) = match keys.as_slice() {
