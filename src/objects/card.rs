@@ -56,7 +56,7 @@ impl CardParams {
         if self.k == 0 || self.k >= self.n {
             return Err(ObjectError::parameter(
                 "k",
-                format!("must be in [1, n - 1], got {}", self.k),
+                format!("must be in 1..{} (below n), got {}", self.n, self.k),
             ));
         }
         if !(self.c.is_finite() && self.c > 0.0 && self.c < 1.0) {
