@@ -1,6 +1,6 @@
 //! The service's persistent state (DESIGN section 10): jobs and their complete shards in SQLite
 //! (`DATA/vapo.sqlite`, rusqlite with the bundled library), outputs on disk under `DATA/jobs/{id}/`.
-//! The schema is versioned with `PRAGMA user_version`; [`MIGRATIONS`] are applied in order at open, each
+//! The schema is versioned with `PRAGMA user_version`; [`migrations::MIGRATIONS`] are applied in order at open, each
 //! in its own transaction, so a database of any earlier version is brought up to date.
 
 use rusqlite::{params, Connection, OptionalExtension};
@@ -11,7 +11,8 @@ mod migrations;
 mod records;
 
 pub use error::StoreError;
-pub use migrations::MIGRATIONS;
+#[cfg(test)]
+pub(crate) use migrations::MIGRATIONS;
 pub use records::{JobRecord, JobState, ShardRecord, StartOutcome, MAX_CRASHED_ATTEMPTS};
 
 pub(super) fn e(what: &str) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
