@@ -7,6 +7,7 @@
 //! pixels, `n` keypoints in [8, 4096].
 
 mod camera;
+mod form_reader;
 mod input_shim;
 mod keypoints;
 mod lights;

@@ -1,8 +1,9 @@
 //! One entry of `objects` or `distractors`: its forms, and a reader whose errors name the entry's
 //! forms and the field at fault (the entry's JSON path comes from the caller).
 
+use super::form_reader::{Form, FormError, Forms};
 use serde::{Deserialize, Serialize};
-use serde_json::{Map, Value};
+use serde_json::Value;
 use std::path::PathBuf;
 
 /// Where the objects of a job come from (each entry one of these forms).
@@ -56,14 +57,39 @@ fn one() -> f64 {
 /// The forms of an entry, as error messages list them.
 const FORMS: &str = r#"{"builtin": NAME}, {"models": FOLDER, "ids"?: [ID, ...]}, {"mesh": FILE, "obj_id": ID, "scale"?: NUMBER}, {"recon": MANIFEST, "obj_id": ID} or {"object": UPLOAD_ID, "obj_id": ID, "scale"?: NUMBER}"#;
 
-/// Each form's key (the field that names it) and every field it may have.
-const FIELDS: [(&str, &[&str]); 5] = [
-    ("builtin", &["builtin"]),
-    ("models", &["models", "ids"]),
-    ("mesh", &["mesh", "obj_id", "scale"]),
-    ("recon", &["recon", "obj_id"]),
-    ("object", &["object", "obj_id", "scale"]),
-];
+/// The forms: each picked by its key, with every field it may have.
+static ENTRY_FORMS: Forms = Forms {
+    a_kind: "an object entry",
+    noun: "entry",
+    listed: FORMS,
+    forms: &[
+        Form {
+            name: "builtin",
+            keys: &["builtin"],
+            fields: &["builtin"],
+        },
+        Form {
+            name: "models",
+            keys: &["models"],
+            fields: &["models", "ids"],
+        },
+        Form {
+            name: "mesh",
+            keys: &["mesh"],
+            fields: &["mesh", "obj_id", "scale"],
+        },
+        Form {
+            name: "recon",
+            keys: &["recon"],
+            fields: &["recon", "obj_id"],
+        },
+        Form {
+            name: "object",
+            keys: &["object"],
+            fields: &["object", "obj_id", "scale"],
+        },
+    ],
+};
 
 impl<'de> Deserialize<'de> for ObjectEntry {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -72,84 +98,10 @@ impl<'de> Deserialize<'de> for ObjectEntry {
     }
 }
 
-/// The fields of an entry, taken one at a time; errors name the field and the entry's form.
-struct Fields {
-    map: Map<String, Value>,
-    form: &'static str,
-}
-
-impl Fields {
-    /// An optional field (absent or `null` for `ids`: `None`).
-    fn optional<T: serde::de::DeserializeOwned>(
-        &mut self,
-        name: &str,
-    ) -> Result<Option<T>, EntryError> {
-        match self.map.remove(name) {
-            None => Ok(None),
-            Some(v) => T::deserialize(v)
-                .map(Some)
-                .map_err(|e| EntryError(format!("`{name}` of a `{}` entry: {e}", self.form))),
-        }
-    }
-
-    fn required<T: serde::de::DeserializeOwned>(&mut self, name: &str) -> Result<T, EntryError> {
-        self.optional(name)?.ok_or_else(|| {
-            EntryError(format!(
-                "a `{}` entry needs the field `{name}`; an object entry is one of {FORMS}",
-                self.form
-            ))
-        })
-    }
-}
-
-/// Why a JSON value is not an object entry, in words that name the field and the allowed forms.
-#[derive(Debug)]
-struct EntryError(String);
-
-impl std::fmt::Display for EntryError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-/// Reads an entry from its JSON value: the one form key it has picks the form, and every other field
-/// must belong to that form.
-fn entry_from_value(value: Value) -> Result<ObjectEntry, EntryError> {
-    let Value::Object(map) = value else {
-        return Err(EntryError(format!(
-            "must be an object entry, one of {FORMS}"
-        )));
-    };
-    let keys: Vec<&(&str, &[&str])> = FIELDS.iter().filter(|f| map.contains_key(f.0)).collect();
-    let (form, allowed) = match keys.as_slice() {
-        [one] => **one,
-        [] => {
-            let given: Vec<String> = map.keys().map(|k| format!("`{k}`")).collect();
-            let given = match given.is_empty() {
-                true => "no field".to_string(),
-                false => format!("the fields {}", given.join(", ")),
-            };
-            return Err(EntryError(format!(
-                "has {given} but none of `builtin`, `models`, `mesh`, `recon` or `object`; an \
-                 object entry is one of {FORMS}"
-            )));
-        }
-        [a, b, ..] => {
-            return Err(EntryError(format!(
-                "gives both `{}` and `{}`; an object entry is one of {FORMS}",
-                a.0, b.0
-            )))
-        }
-    };
-    if let Some(bad) = map.keys().find(|k| !allowed.contains(&k.as_str())) {
-        return Err(EntryError(format!(
-            "unknown field `{bad}` in a `{form}` entry (its fields: {}); an object entry is one of \
-             {FORMS}",
-            allowed.join(", ")
-        )));
-    }
-    let mut f = Fields { map, form };
-    Ok(match form {
+/// Reads an entry from its JSON value ([`Forms::read`] picks the form).
+fn entry_from_value(value: Value) -> Result<ObjectEntry, FormError> {
+    let mut f = ENTRY_FORMS.read(value)?;
+    Ok(match f.form() {
         "builtin" => ObjectEntry::Builtin {
             builtin: f.required("builtin")?,
         },
