@@ -5,6 +5,7 @@
 //! World frame: z up, the plane is z = 0.
 
 pub(crate) mod hull;
+pub mod physics;
 pub mod placement;
 pub mod rng;
 pub(crate) mod room;
