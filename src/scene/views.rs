@@ -1,7 +1,9 @@
 //! Camera views on a shell around the scene centre, looking at it with in-plane roll.
 
 use super::rng::SceneRng;
+use crate::geometry::Camera;
 use crate::geometry::Pose;
+use crate::raytrace::MeshBvh;
 use glam::{DMat3, DVec3};
 
 /// The world-to-camera pose (OpenCV axes) of a camera at `distance` from `target`, at `elevation` and
@@ -33,6 +35,54 @@ pub fn sample_view(
     shell_view(target, d, el, az, roll)
 }
 
+/// The rays of the obstacle-in-view check: a `grid x grid` lattice over the image, its outer rays
+/// through the image's corners and edges (BlenderProc spaces its `sqrt_number_of_rays` so), as unit
+/// directions in the camera frame.
+pub fn check_rays(camera: &Camera, grid: u32) -> Vec<DVec3> {
+    let n = grid.max(2);
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    let mut rays = Vec::with_capacity((n * n) as usize);
+    for row in 0..n {
+        for col in 0..n {
+            let u = w * col as f64 / (n - 1) as f64;
+            let v = h * row as f64 / (n - 1) as f64;
+            rays.push(
+                DVec3::new(
+                    (u - camera.cx) / camera.fx,
+                    (v - camera.cy) / camera.fy,
+                    1.0,
+                )
+                .normalize(),
+            );
+        }
+    }
+    rays
+}
+
+/// BlenderProc's obstacle-in-view check (`perform_obstacle_in_view_check` with `{"min": d}`): whether no
+/// object lies closer than `min_distance_mm` to the camera of `view` (world to camera) along any ray of
+/// [`check_rays`]. `objects` are the scene's objects (targets and distractors, not the floor or walls):
+/// each its mesh's BVH and its model-to-world pose. Distances are along the ray, from the camera centre.
+pub fn view_is_clear(
+    view: &Pose,
+    camera: &Camera,
+    objects: &[(&MeshBvh, Pose)],
+    min_distance_mm: f64,
+    grid: u32,
+) -> bool {
+    let eye = view.camera_centre_in_model();
+    let to_world = view.r.transpose();
+    check_rays(camera, grid).iter().all(|d| {
+        let dir = to_world * *d;
+        objects.iter().all(|(bvh, m)| {
+            let to_model = m.r.transpose();
+            let (o, dm) = (to_model * (eye - m.t), to_model * dir);
+            bvh.closest(o, dm, 0.0)
+                .is_none_or(|(t, _)| t >= min_distance_mm)
+        })
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -49,5 +99,88 @@ mod tests {
         let t = rolled.apply(target);
         assert!(t.x.abs() < 1e-9 && t.y.abs() < 1e-9);
         assert!((rolled.r.determinant() - 1.0).abs() < 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod obstacle_in_view_tests {
+    use super::*;
+    use crate::objects::Builtin;
+    use crate::raytrace::triangle::occluded_brute_force;
+
+    fn camera() -> Camera {
+        Camera {
+            fx: 572.4,
+            fy: 573.6,
+            cx: 325.3,
+            cy: 242.0,
+            width: 640,
+            height: 480,
+        }
+    }
+
+    #[test]
+    fn the_check_rays_span_the_image_corner_to_corner() {
+        let c = camera();
+        let rays = check_rays(&c, 10);
+        assert_eq!(rays.len(), 100);
+        for (ray, (u, v)) in [(rays[0], (0.0, 0.0)), (rays[99], (640.0, 480.0))] {
+            let uv = c.project(ray * 1000.0);
+            assert!((uv.x - u).abs() < 1e-9 && (uv.y - v).abs() < 1e-9, "{uv:?}");
+        }
+        assert!(rays.iter().all(|r| (r.length() - 1.0).abs() < 1e-12));
+    }
+
+    /// Against a brute force over every triangle of every object, on random views of a small pile.
+    #[test]
+    fn a_view_is_clear_exactly_when_no_ray_meets_an_object_within_the_distance() {
+        let meshes = [
+            Builtin::Brick.mesh(),
+            Builtin::Mug.mesh(),
+            Builtin::Can.mesh(),
+        ];
+        let bvhs: Vec<MeshBvh> = meshes
+            .iter()
+            .map(|m| MeshBvh::new(&m.positions, &m.triangles))
+            .collect();
+        let poses = [
+            Pose::new(DMat3::IDENTITY, DVec3::new(0.0, 0.0, 15.0)),
+            Pose::new(DMat3::from_rotation_z(0.7), DVec3::new(90.0, 20.0, 0.0)),
+            Pose::new(DMat3::from_rotation_x(1.5), DVec3::new(-80.0, -40.0, 35.0)),
+        ];
+        let objects: Vec<(&MeshBvh, Pose)> = bvhs.iter().zip(poses).collect();
+        let c = camera();
+        let mut rng = SceneRng::new(11, 0);
+        let (mut clear, mut blocked) = (0, 0);
+        for _ in 0..40 {
+            let view = sample_view(
+                &mut rng,
+                DVec3::ZERO,
+                [150.0, 700.0],
+                [10.0, 80.0],
+                [-20.0, 20.0],
+            );
+            let min = 300.0;
+            let got = view_is_clear(&view, &c, &objects, min, 10);
+            let eye = view.camera_centre_in_model();
+            let want = check_rays(&c, 10).iter().all(|d| {
+                let dir = view.r.transpose() * *d;
+                meshes.iter().zip(&poses).all(|(m, p)| {
+                    let world: Vec<DVec3> = m.positions.iter().map(|x| p.apply(*x)).collect();
+                    !occluded_brute_force(&world, &m.triangles, eye, dir, 0.0, min)
+                })
+            });
+            assert_eq!(got, want, "{view:?}");
+            if got {
+                clear += 1
+            } else {
+                blocked += 1
+            }
+        }
+        // The views sample both outcomes, so the comparison means something.
+        assert!(
+            clear >= 5 && blocked >= 5,
+            "{clear} clear, {blocked} blocked"
+        );
     }
 }
