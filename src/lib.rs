@@ -55,6 +55,11 @@
 //! Conventions (DESIGN section 3): millimetres; OpenCV camera axes; `x_c = R x_m + t`; pixel (i, j) covers
 //! `[i, i+1) x [j, j+1)` and a point's pixel is `(floor u, floor v)` — bop_toolkit's convention.
 
+// The module docs explain the architecture down to the internals (`pub(crate)` modules), for the
+// crate's developers, who read them with `cargo doc --document-private-items`; links from public items
+// to those internals are meant.
+#![allow(rustdoc::private_intra_doc_links)]
+
 pub mod assets;
 pub mod commands;
 pub mod dataset;
