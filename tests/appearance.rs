@@ -23,6 +23,7 @@ fn params() -> SceneParams {
         views: 2,
         on_plane: true,
         room: false,
+        drop: None,
         camera_distance: [450.0, 550.0],
         elevation_deg: [35.0, 50.0],
         roll_deg: [-5.0, 5.0],

@@ -107,6 +107,12 @@ pub fn print_summary(s: &RenderSummary, out: &Path) {
         s.adapter,
         out.display()
     );
+    if s.removed_objects > 0 {
+        eprintln!(
+            "the drop removed {} object(s) from their scenes (no free start, off the floor or never at rest)",
+            s.removed_objects
+        );
+    }
     eprintln!(
         "queue waits: the render thread waited {:.1} s for the CPU workers, the workers {:.1} s (summed) \
          for frames: {} is the limit",

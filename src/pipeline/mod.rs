@@ -90,6 +90,14 @@ pub struct RenderSummary {
     /// workers, summed, waited on an empty one (rendering is).
     pub gpu_blocked_seconds: f64,
     pub workers_idle_seconds: f64,
+    /// Objects `scene.placement: "drop"` took out of their scenes (no free start, off the floor, never
+    /// at rest), summed over the scenes rendered; not written when 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub removed_objects: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Which shards a run renders, and the service's hooks.
@@ -386,6 +394,7 @@ pub fn run_valid_job(
         images: counts.images,
         scenes: counts.scenes,
         instances: counts.instances,
+        removed_objects: counts.removed_objects,
         shards_rendered: pending.len() as u64,
         shards_skipped: (selected.len() - pending.len()) as u64,
         depth_overflow: counts.image.depth_overflow,
@@ -415,6 +424,7 @@ struct Render<'a> {
 struct RenderCounts {
     images: u64,
     scenes: u64,
+    removed_objects: u64,
     instances: u64,
     image: ImageCounts,
     seconds: f64,
@@ -475,7 +485,7 @@ impl Render<'_> {
         );
         let progress = Progress::new(images, self.opts.progress);
         let waits = QueueWaits::default();
-        let (mut scenes, mut instances) = (0u64, 0u64);
+        let (mut scenes, mut instances, mut removed_objects) = (0u64, 0u64, 0u64);
         let start = std::time::Instant::now();
         let workers = rayon::current_num_threads().max(1);
         // The sample stage runs ahead on its own thread, at most two scenes in the channel.
@@ -498,6 +508,7 @@ impl Render<'_> {
                             shard = Some(n);
                         }
                         scenes += 1;
+                        removed_objects += s.scene.removed as u64;
                         let draws = SceneDraws::new(&s, &inputs.targets);
                         gpu.begin(&s, &draws)?;
                         for v in 0..s.scene.views.len() {
@@ -538,6 +549,7 @@ impl Render<'_> {
         Ok(RenderCounts {
             images,
             scenes,
+            removed_objects,
             instances,
             image: write.counts(),
             seconds: start.elapsed().as_secs_f64(),

@@ -3,9 +3,11 @@
 //! The render stage turns a [`SceneSample`] into images; nothing here touches the GPU, so a test can
 //! sample scenes without an adapter.
 
+use crate::pipeline::gpu_scene::PLANE_HALF_MM;
 use crate::pipeline::spec::{JobSpec, Placement};
 use crate::render::lighting::KeyLight;
 use crate::render::sun_extraction::ExtractedLight;
+use crate::scene::physics::{Floor, SceneDrop};
 use crate::scene::placement::PlacementGeometry;
 use crate::scene::rng::SceneRng;
 use crate::scene::sample::{sample_scene, PlaneTexture, SampledScene, SceneParams};
@@ -160,6 +162,17 @@ fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
         views: spec.counts.views_per_scene,
         on_plane: spec.scene.placement != Placement::Floating,
         room: spec.scene.placement == Placement::Room,
+        drop: (spec.scene.placement == Placement::Drop).then(|| SceneDrop {
+            settings: spec
+                .scene
+                .physics
+                .clone()
+                .unwrap_or_default()
+                .drop_settings(),
+            floor: Floor {
+                half_mm: PLANE_HALF_MM,
+            },
+        }),
         camera_distance: spec.scene.camera_distance,
         elevation_deg: spec.scene.elevation_deg,
         roll_deg: spec.scene.roll_deg,

@@ -19,6 +19,9 @@ use rapier3d::prelude as rp;
 /// Millimetres per metre.
 const MM: f64 = 1000.0;
 
+/// How far two colliders may overlap at a resting contact (m).
+const ALLOWED_OVERLAP_M: f64 = 0.0005;
+
 /// Bullet's clamp of a contact's combined friction (`MAX_FRICTION` in `btManifoldResult.cpp`).
 pub const MAX_COMBINED_FRICTION: f64 = 10.0;
 
@@ -110,6 +113,59 @@ pub struct DropOutcome {
     pub simulated_s: f64,
 }
 
+/// A scene's drop: the settings and the floor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneDrop {
+    pub settings: DropSettings,
+    pub floor: Floor,
+}
+
+/// Places `geoms` by a drop (`scene.placement: "drop"`): start poses in BlenderProc's box (the BOP
+/// scripts' `[-0.2, -0.2, 0]..[0.2, 0.2, 0.6]` m, its width scaled by `spread / 1.2`, raised by half
+/// the largest object so that none starts in the floor), then [`drop_bodies`]. Returns (index into
+/// `geoms`, model-to-world pose) of the objects kept, and how many were removed (no free start, off
+/// the floor, or never at rest).
+pub fn drop_placement(
+    rng: &mut crate::scene::rng::SceneRng,
+    geoms: &[&crate::scene::placement::PlacementGeometry],
+    spread: f64,
+    d: &SceneDrop,
+) -> (Vec<(usize, Pose)>, u32) {
+    let largest = geoms.iter().map(|g| g.radius).fold(0.0, f64::max);
+    let half = 200.0 * spread / 1.2;
+    let starts = start_poses(
+        rng,
+        geoms,
+        DVec3::new(-half, -half, largest),
+        DVec3::new(half, half, largest + 600.0),
+        1000,
+    );
+    let bodies: Vec<(usize, DropBody)> = starts
+        .iter()
+        .enumerate()
+        .filter_map(|(k, s)| {
+            s.map(|start| {
+                (
+                    k,
+                    DropBody {
+                        points: &geoms[k].mesh.positions,
+                        start,
+                    },
+                )
+            })
+        })
+        .collect();
+    let list: Vec<DropBody> = bodies.iter().map(|(_, b)| b.clone()).collect();
+    let out = drop_bodies(&list, d.floor, &d.settings);
+    let kept: Vec<(usize, Pose)> = bodies
+        .iter()
+        .zip(&out.poses)
+        .filter_map(|((k, _), p)| p.ok().map(|p| (*k, p)))
+        .collect();
+    let removed = (geoms.len() - kept.len()) as u32;
+    (kept, removed)
+}
+
 /// The floor: the square `[-half_mm, half_mm]²` of the plane z = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Floor {
@@ -150,6 +206,9 @@ impl DropWorld {
             integration_parameters: rp::IntegrationParameters {
                 dt: s.step_s() as f32,
                 num_solver_iterations: s.solver_iterations.max(1) as usize,
+                // Contacts may overlap by 0.5 mm (rapier's default, 5 mm, is visible at BOP scales;
+                // Bullet's collision margin in BlenderProc is 1 mm).
+                normalized_allowed_linear_error: ALLOWED_OVERLAP_M as f32,
                 ..Default::default()
             },
             ..Default::default()

@@ -18,6 +18,8 @@ pub struct SceneParams {
     pub on_plane: bool,
     /// Objects on the floor of a room (`on_plane` too): walls, a ceiling panel and a point light.
     pub room: bool,
+    /// `scene.placement: "drop"`: objects dropped with rigid-body physics (`on_plane` too).
+    pub drop: Option<super::physics::SceneDrop>,
     pub camera_distance: [f64; 2],
     pub elevation_deg: [f64; 2],
     pub roll_deg: [f64; 2],
@@ -88,6 +90,8 @@ pub struct SampledScene {
     pub environment: Option<EnvironmentChoice>,
     /// `scene.placement: "room"`.
     pub room: Option<Room>,
+    /// Objects the drop removed (no free start, off the floor, never at rest); 0 without a drop.
+    pub removed: u32,
 }
 
 fn jitter(rng: &mut SceneRng, base: [f32; 3], amount: f64) -> [f32; 3] {
@@ -119,10 +123,10 @@ pub fn sample_scene(
         .collect();
     let largest = geoms.iter().map(|g| 2.0 * g.radius).fold(1.0, f64::max);
     let radius = p.spread * largest * (geoms.len() as f64).sqrt() * 0.5;
-    let placed = if p.on_plane {
-        place_on_plane(rng, &geoms, radius, 50)
-    } else {
-        place_floating(rng, &geoms, radius, 0.0, 50)
+    let (placed, removed) = match &p.drop {
+        Some(d) => super::physics::drop_placement(rng, &geoms, p.spread, d),
+        None if p.on_plane => (place_on_plane(rng, &geoms, radius, 50), 0),
+        None => (place_floating(rng, &geoms, radius, 0.0, 50), 0),
     };
     let mut objects = Vec::with_capacity(placed.len());
     let mut extent = 0f64;
@@ -213,5 +217,6 @@ pub fn sample_scene(
         extent,
         environment,
         room,
+        removed,
     }
 }

@@ -21,7 +21,8 @@ pub use keypoints::{cap_k, default_k_for, KeypointSpec};
 pub use lights::LightSpec;
 pub use object_entry::ObjectEntry;
 pub use sections::{
-    BackgroundSpec, Counts, DepthFormat, MaterialSpec, OutputSpec, Placement, RgbFormat, SceneSpec,
+    BackgroundSpec, Counts, DepthFormat, MaterialSpec, OutputSpec, PhysicsSpec, Placement,
+    RgbFormat, SceneSpec,
 };
 pub use validate::check_card_params;
 

@@ -47,6 +47,93 @@ pub enum Placement {
     /// On the floor of a room (four textured walls, open at the top, an emissive ceiling panel and a
     /// point light), cameras inside, as BlenderProc's BOP challenge scripts build theirs.
     Room,
+    /// Dropped onto the plane with rigid-body physics (rapier3d), as BlenderProc's BOP challenge
+    /// scripts drop theirs: piles, objects leaning on and hiding each other (`scene.physics`).
+    Drop,
+}
+
+/// The rigid-body drop's settings (`scene.placement: "drop"`); every default is BlenderProc's
+/// BOP-challenge value (`scene::physics::DropSettings::BLENDERPROC`, which gives each source).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsSpec {
+    /// One frame (s): BlenderProc steps at 24 frames per second.
+    #[serde(default = "default_time_step")]
+    #[schemars(range(min = 0.001, max = 0.1))]
+    pub time_step_s: f64,
+    /// Physics steps per frame.
+    #[serde(default = "default_substeps")]
+    #[schemars(range(min = 1, max = 100))]
+    pub substeps: u32,
+    /// Constraint solver iterations per step.
+    #[serde(default = "default_solver_iterations")]
+    #[schemars(range(min = 1, max = 100))]
+    pub solver_iterations: u32,
+    /// Friction of objects and floor (Bullet's clamp of the combined friction to 10 applies).
+    #[serde(default = "default_friction")]
+    #[schemars(range(min = 0.0, max = 1000.0))]
+    pub friction: f64,
+    /// Fraction of linear velocity lost per second (Blender's damping).
+    #[serde(default = "default_damping")]
+    #[schemars(range(min = 0.0, max = 0.999))]
+    pub linear_damping: f64,
+    /// Fraction of angular velocity lost per second (Blender's damping).
+    #[serde(default = "default_damping")]
+    #[schemars(range(min = 0.0, max = 0.999))]
+    pub angular_damping: f64,
+    /// Mass of every object (kg).
+    #[serde(default = "default_mass")]
+    #[schemars(range(min = 0.001, max = 1000.0))]
+    pub mass_kg: f64,
+}
+
+fn default_time_step() -> f64 {
+    crate::scene::physics::DropSettings::BLENDERPROC.time_step_s
+}
+fn default_substeps() -> u32 {
+    crate::scene::physics::DropSettings::BLENDERPROC.substeps
+}
+fn default_solver_iterations() -> u32 {
+    crate::scene::physics::DropSettings::BLENDERPROC.solver_iterations
+}
+fn default_friction() -> f64 {
+    crate::scene::physics::DropSettings::BLENDERPROC.friction
+}
+fn default_damping() -> f64 {
+    crate::scene::physics::DropSettings::BLENDERPROC.linear_damping
+}
+fn default_mass() -> f64 {
+    crate::scene::physics::DropSettings::BLENDERPROC.mass_kg
+}
+
+impl Default for PhysicsSpec {
+    fn default() -> Self {
+        PhysicsSpec {
+            time_step_s: default_time_step(),
+            substeps: default_substeps(),
+            solver_iterations: default_solver_iterations(),
+            friction: default_friction(),
+            linear_damping: default_damping(),
+            angular_damping: default_damping(),
+            mass_kg: default_mass(),
+        }
+    }
+}
+
+impl PhysicsSpec {
+    /// The drop's settings: these values, BlenderProc's rest rule.
+    pub fn drop_settings(&self) -> crate::scene::physics::DropSettings {
+        crate::scene::physics::DropSettings {
+            time_step_s: self.time_step_s,
+            substeps: self.substeps,
+            solver_iterations: self.solver_iterations,
+            friction: self.friction,
+            linear_damping: self.linear_damping,
+            angular_damping: self.angular_damping,
+            mass_kg: self.mass_kg,
+            ..crate::scene::physics::DropSettings::BLENDERPROC
+        }
+    }
 }
 
 /// Sampling ranges of scenes and views.
@@ -71,6 +158,10 @@ pub struct SceneSpec {
     #[serde(default = "default_spread")]
     #[schemars(range(min = 0.1, max = 100.0))]
     pub spread: f64,
+    /// The drop's settings, with `placement: "drop"` (BlenderProc's values when left out; not
+    /// written when absent, so specs without it keep their bytes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<PhysicsSpec>,
 }
 
 fn default_distance() -> [f64; 2] {
@@ -94,6 +185,7 @@ impl Default for SceneSpec {
             elevation_deg: default_elevation(),
             roll_deg: default_roll(),
             spread: default_spread(),
+            physics: None,
         }
     }
 }
@@ -219,6 +311,49 @@ impl Default for OutputSpec {
             depth_scale: default_depth_scale(),
             chunk_size: default_chunk(),
             layout: Layout::Bop,
+        }
+    }
+}
+
+#[cfg(test)]
+mod drop_spec_tests {
+    use crate::pipeline::spec::{JobSpec, Placement};
+
+    const BASE: &str =
+        r#""objects": [{"builtin": "mug"}], "camera": {"preset": "lm"}, "counts": {"images": 1}"#;
+
+    #[test]
+    fn the_drop_takes_blenderprocs_settings_and_specs_without_it_keep_their_bytes() {
+        let plain = JobSpec::from_json(format!("{{{BASE}}}").as_bytes()).unwrap();
+        assert!(!serde_json::to_string(&plain).unwrap().contains("physics"));
+        let drop = JobSpec::from_json(
+            format!(
+                r#"{{{BASE}, "scene": {{"placement": "drop", "physics": {{"substeps": 10}}}}}}"#
+            )
+            .as_bytes(),
+        )
+        .unwrap();
+        assert_eq!(drop.scene.placement, Placement::Drop);
+        let s = drop.scene.physics.as_ref().unwrap().drop_settings();
+        let bp = crate::scene::physics::DropSettings::BLENDERPROC;
+        assert_eq!(
+            s,
+            crate::scene::physics::DropSettings { substeps: 10, ..bp }
+        );
+        for (scene, path) in [
+            (r#"{"placement": "plane", "physics": {}}"#, "scene.physics"),
+            (
+                r#"{"placement": "drop", "physics": {"friction": -1}}"#,
+                "scene.physics.friction",
+            ),
+            (
+                r#"{"placement": "drop", "physics": {"substeps": 0}}"#,
+                "scene.physics.substeps",
+            ),
+        ] {
+            let e = JobSpec::from_json(format!(r#"{{{BASE}, "scene": {scene}}}"#).as_bytes())
+                .unwrap_err();
+            assert_eq!(e.path, path, "{scene}: {}", e.message);
         }
     }
 }

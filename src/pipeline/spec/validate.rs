@@ -3,8 +3,8 @@
 use super::camera::camera_preset;
 use super::{
     fail, CameraSpec, Counts, JobSpec, KeypointSpec, LightSpec, MaterialSpec, ObjectEntry,
-    OutputSpec, SceneSpec, SpecError, CAMERA_PRESETS, MAX_CHUNK_SIZE, MAX_IMAGES, MAX_IMAGE_SIDE,
-    MAX_OBJECTS_PER_SCENE, MAX_VIEWS,
+    OutputSpec, Placement, SceneSpec, SpecError, CAMERA_PRESETS, MAX_CHUNK_SIZE, MAX_IMAGES,
+    MAX_IMAGE_SIDE, MAX_OBJECTS_PER_SCENE, MAX_VIEWS,
 };
 use crate::objects::card::CardParams;
 
@@ -182,6 +182,36 @@ fn check_scene(s: &SceneSpec) -> Result<(), SpecError> {
             "scene.spread",
             format!("must be in [0.1, 100], got {}", s.spread),
         );
+    }
+    if let Some(ph) = &s.physics {
+        if s.placement != Placement::Drop {
+            return fail("scene.physics", "applies only to \"placement\": \"drop\"");
+        }
+        for (name, v, lo, hi) in [
+            ("time_step_s", ph.time_step_s, 0.001, 0.1),
+            ("friction", ph.friction, 0.0, 1000.0),
+            ("linear_damping", ph.linear_damping, 0.0, 0.999),
+            ("angular_damping", ph.angular_damping, 0.0, 0.999),
+            ("mass_kg", ph.mass_kg, 0.001, 1000.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return fail(
+                    &format!("scene.physics.{name}"),
+                    format!("must be in [{lo}, {hi}], got {v}"),
+                );
+            }
+        }
+        for (name, v) in [
+            ("substeps", ph.substeps),
+            ("solver_iterations", ph.solver_iterations),
+        ] {
+            if !(1..=100).contains(&v) {
+                return fail(
+                    &format!("scene.physics.{name}"),
+                    format!("must be in [1, 100], got {v}"),
+                );
+            }
+        }
     }
     Ok(())
 }
