@@ -157,7 +157,7 @@ fn the_same_seed_and_scene_give_the_same_scene() {
 
 /// `scene.placement: "drop"`: the same (seed, scene) gives the same dropped scene, every kept object
 /// rests on the floor or on another object, and what the drop removed is counted. Curved objects (the
-/// can's rim) sink up to 1.5 mm into the floor here, more than issue 29's 1 mm: the bound below is
+/// can) sink up to about 1.5 mm into the floor, more than issue 29's 1 mm: the bound below (2 mm) is
 /// what the drop does today, not the target (the bricks of `scene::physics`'s tests meet 1 mm).
 #[test]
 fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {

@@ -113,6 +113,10 @@ pub struct DropOutcome {
     pub simulated_s: f64,
 }
 
+/// Tries per object for a free start (BlenderProc's `max_tries` is 1000 with a cheaper test; the
+/// exact mesh test here costs more, and a box too small for the objects should fail fast).
+const START_ATTEMPTS: u32 = 200;
+
 /// A scene's drop: the settings and the floor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneDrop {
@@ -138,7 +142,7 @@ pub fn drop_placement(
         geoms,
         DVec3::new(-half, -half, largest),
         DVec3::new(half, half, largest + 600.0),
-        1000,
+        START_ATTEMPTS,
     );
     let bodies: Vec<(usize, DropBody)> = starts
         .iter()

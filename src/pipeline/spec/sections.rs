@@ -158,8 +158,8 @@ pub struct SceneSpec {
     #[serde(default = "default_spread")]
     #[schemars(range(min = 0.1, max = 100.0))]
     pub spread: f64,
-    /// The drop's settings, with `placement: "drop"` (BlenderProc's values when left out; not
-    /// written when absent, so specs without it keep their bytes).
+    /// The drop's settings, read with `placement: "drop"` only (BlenderProc's values when left out;
+    /// not written when absent, so specs without it keep their bytes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub physics: Option<PhysicsSpec>,
 }
@@ -340,8 +340,12 @@ mod drop_spec_tests {
             s,
             crate::scene::physics::DropSettings { substeps: 10, ..bp }
         );
+        // Schema-valid with any placement (as JSON Schema states it), read only by the drop.
+        JobSpec::from_json(
+            format!(r#"{{{BASE}, "scene": {{"placement": "plane", "physics": {{}}}}}}"#).as_bytes(),
+        )
+        .unwrap();
         for (scene, path) in [
-            (r#"{"placement": "plane", "physics": {}}"#, "scene.physics"),
             (
                 r#"{"placement": "drop", "physics": {"friction": -1}}"#,
                 "scene.physics.friction",

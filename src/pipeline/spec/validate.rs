@@ -3,8 +3,8 @@
 use super::camera::camera_preset;
 use super::{
     fail, CameraSpec, Counts, JobSpec, KeypointSpec, LightSpec, MaterialSpec, ObjectEntry,
-    OutputSpec, Placement, SceneSpec, SpecError, CAMERA_PRESETS, MAX_CHUNK_SIZE, MAX_IMAGES,
-    MAX_IMAGE_SIDE, MAX_OBJECTS_PER_SCENE, MAX_VIEWS,
+    OutputSpec, SceneSpec, SpecError, CAMERA_PRESETS, MAX_CHUNK_SIZE, MAX_IMAGES, MAX_IMAGE_SIDE,
+    MAX_OBJECTS_PER_SCENE, MAX_VIEWS,
 };
 use crate::objects::card::CardParams;
 
@@ -183,10 +183,8 @@ fn check_scene(s: &SceneSpec) -> Result<(), SpecError> {
             format!("must be in [0.1, 100], got {}", s.spread),
         );
     }
+    // Checked whatever the placement, as JSON Schema states it; only `placement: "drop"` reads it.
     if let Some(ph) = &s.physics {
-        if s.placement != Placement::Drop {
-            return fail("scene.physics", "applies only to \"placement\": \"drop\"");
-        }
         for (name, v, lo, hi) in [
             ("time_step_s", ph.time_step_s, 0.001, 0.1),
             ("friction", ph.friction, 0.0, 1000.0),
