@@ -144,27 +144,18 @@ pub fn drop_placement(
         DVec3::new(half, half, largest + 600.0),
         START_ATTEMPTS,
     );
-    let bodies: Vec<(usize, DropBody)> = starts
+    let bodies: Vec<DropBody> = starts
         .iter()
-        .enumerate()
-        .filter_map(|(k, s)| {
-            s.map(|start| {
-                (
-                    k,
-                    DropBody {
-                        points: &geoms[k].mesh.positions,
-                        start,
-                    },
-                )
-            })
+        .map(|&(k, start)| DropBody {
+            points: &geoms[k].mesh.positions,
+            start,
         })
         .collect();
-    let list: Vec<DropBody> = bodies.iter().map(|(_, b)| b.clone()).collect();
-    let out = drop_bodies(&list, d.floor, &d.settings);
-    let kept: Vec<(usize, Pose)> = bodies
+    let out = drop_bodies(&bodies, d.floor, &d.settings);
+    let kept: Vec<(usize, Pose)> = starts
         .iter()
-        .zip(&out.poses)
-        .filter_map(|((k, _), p)| p.ok().map(|p| (*k, p)))
+        .zip(out.poses)
+        .filter_map(|(&(k, _), p)| p.ok().map(|p| (k, p)))
         .collect();
     let removed = (geoms.len() - kept.len()) as u32;
     (kept, removed)
@@ -331,39 +322,25 @@ fn run_drop(w: &mut DropWorld, floor: Floor, s: &DropSettings) -> DropOutcome {
 
 /// Start poses for a drop, as BlenderProc samples them: a uniform random rotation and a position
 /// uniform in the box `lo..hi` (mm; the position of the object's centre), redrawn (up to `attempts`
-/// times) until the object overlaps none placed before it. Returns each object's pose, or `None`
-/// when no free spot was found.
+/// times) until the object overlaps none placed before it. Returns (index into `geoms`, pose) of the
+/// objects that found a free spot.
 pub fn start_poses(
     rng: &mut crate::scene::rng::SceneRng,
     geoms: &[&crate::scene::placement::PlacementGeometry],
     lo: DVec3,
     hi: DVec3,
     attempts: u32,
-) -> Vec<Option<Pose>> {
+) -> Vec<(usize, Pose)> {
     use crate::geometry::so3::rotation_from_uniforms;
-    use crate::scene::placement::meshes_intersect;
-    let mut placed: Vec<(usize, Pose)> = Vec::new();
-    let mut out = vec![None; geoms.len()];
-    for (k, g) in geoms.iter().enumerate() {
-        for _ in 0..attempts {
-            let r = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform());
-            let at = DVec3::new(
-                rng.range([lo.x, hi.x]),
-                rng.range([lo.y, hi.y]),
-                rng.range([lo.z, hi.z]),
-            );
-            let pose = Pose::new(r, at - r * g.centre);
-            if placed
-                .iter()
-                .all(|(j, pj)| !meshes_intersect(g, &pose, geoms[*j], pj))
-            {
-                placed.push((k, pose));
-                out[k] = Some(pose);
-                break;
-            }
-        }
-    }
-    out
+    crate::scene::placement::place_without_overlap(rng, geoms, attempts, |rng, g| {
+        let r = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform());
+        let at = DVec3::new(
+            rng.range([lo.x, hi.x]),
+            rng.range([lo.y, hi.y]),
+            rng.range([lo.z, hi.z]),
+        );
+        Pose::new(r, at - r * g.centre)
+    })
 }
 
 #[cfg(test)]
@@ -394,10 +371,8 @@ mod tests {
             DVec3::new(200.0, 200.0, 600.0),
             1000,
         );
-        let starts = starts
-            .into_iter()
-            .map(|p| p.expect("a free start"))
-            .collect();
+        assert_eq!(starts.len(), n, "every object finds a free start");
+        let starts = starts.into_iter().map(|(_, p)| p).collect();
         (geoms, starts)
     }
 

@@ -114,23 +114,19 @@ pub fn resting_pose(rng: &mut SceneRng, g: &PlacementGeometry, xy: [f64; 2]) -> 
     Pose::new(r, DVec3::new(xy[0] - c.x, xy[1] - c.y, -lowest))
 }
 
-/// Places objects `order` (indices into `geoms`) on the plane inside a disc of `radius` mm around the
-/// origin, each with up to `attempts` tries; an object that finds no free spot is left out. Returns
-/// (index into `geoms`, model-to-world pose) of those placed.
-pub fn place_on_plane(
+/// Places `geoms` one after another: each draws candidate poses with `draw`, up to `attempts` times,
+/// until one overlaps none of those placed before it ([`meshes_intersect`]); an object that finds none
+/// is left out. Returns (index into `geoms`, model-to-world pose) of those placed.
+pub fn place_without_overlap(
     rng: &mut SceneRng,
     geoms: &[&PlacementGeometry],
-    radius: f64,
     attempts: u32,
+    mut draw: impl FnMut(&mut SceneRng, &PlacementGeometry) -> Pose,
 ) -> Vec<(usize, Pose)> {
     let mut placed: Vec<(usize, Pose)> = Vec::new();
     for (k, g) in geoms.iter().enumerate() {
         for _ in 0..attempts {
-            let (rr, th) = (
-                radius * rng.uniform().sqrt(),
-                rng.range([0.0, std::f64::consts::TAU]),
-            );
-            let pose = resting_pose(rng, g, [rr * th.cos(), rr * th.sin()]);
+            let pose = draw(rng, g);
             if placed
                 .iter()
                 .all(|(j, pj)| !meshes_intersect(g, &pose, geoms[*j], pj))
@@ -143,6 +139,24 @@ pub fn place_on_plane(
     placed
 }
 
+/// Places objects `order` (indices into `geoms`) on the plane inside a disc of `radius` mm around the
+/// origin, each with up to `attempts` tries; an object that finds no free spot is left out. Returns
+/// (index into `geoms`, model-to-world pose) of those placed.
+pub fn place_on_plane(
+    rng: &mut SceneRng,
+    geoms: &[&PlacementGeometry],
+    radius: f64,
+    attempts: u32,
+) -> Vec<(usize, Pose)> {
+    place_without_overlap(rng, geoms, attempts, |rng, g| {
+        let (rr, th) = (
+            radius * rng.uniform().sqrt(),
+            rng.range([0.0, std::f64::consts::TAU]),
+        );
+        resting_pose(rng, g, [rr * th.cos(), rr * th.sin()])
+    })
+}
+
 /// Places objects floating with uniform random rotations, centres uniform in a ball of `radius` mm
 /// around `(0, 0, height)`, without interpenetration.
 pub fn place_floating(
@@ -152,25 +166,10 @@ pub fn place_floating(
     height: f64,
     attempts: u32,
 ) -> Vec<(usize, Pose)> {
-    let mut placed: Vec<(usize, Pose)> = Vec::new();
-    for (k, g) in geoms.iter().enumerate() {
-        for _ in 0..attempts {
-            let r = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform());
-            let dir = crate::geometry::so3::rotation_from_uniforms(
-                rng.uniform(),
-                rng.uniform(),
-                rng.uniform(),
-            ) * DVec3::Z;
-            let at = DVec3::new(0.0, 0.0, height) + dir * radius * rng.uniform().cbrt();
-            let pose = Pose::new(r, at - r * g.centre);
-            if placed
-                .iter()
-                .all(|(j, pj)| !meshes_intersect(g, &pose, geoms[*j], pj))
-            {
-                placed.push((k, pose));
-                break;
-            }
-        }
-    }
-    placed
+    place_without_overlap(rng, geoms, attempts, |rng, g| {
+        let r = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform());
+        let dir = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform()) * DVec3::Z;
+        let at = DVec3::new(0.0, 0.0, height) + dir * radius * rng.uniform().cbrt();
+        Pose::new(r, at - r * g.centre)
+    })
 }

@@ -39,6 +39,14 @@ fn range_f(path: &str, r: [f64; 2], lo: f64, hi: f64) -> Result<(), SpecError> {
     Ok(())
 }
 
+/// One number in `[lo, hi]`.
+fn value_f(path: &str, v: f64, lo: f64, hi: f64) -> Result<(), SpecError> {
+    if !(v.is_finite() && (lo..=hi).contains(&v)) {
+        return fail(path, format!("must be in [{lo}, {hi}], got {v}"));
+    }
+    Ok(())
+}
+
 fn range_u(path: &str, r: [u32; 2], lo: u32, hi: u32) -> Result<(), SpecError> {
     range_f(path, [r[0] as f64, r[1] as f64], lo as f64, hi as f64)
 }
@@ -177,12 +185,7 @@ fn check_scene(s: &SceneSpec) -> Result<(), SpecError> {
     range_f("scene.camera_distance", s.camera_distance, 10.0, 100_000.0)?;
     range_f("scene.elevation_deg", s.elevation_deg, 1.0, 90.0)?;
     range_f("scene.roll_deg", s.roll_deg, -180.0, 180.0)?;
-    if !(s.spread.is_finite() && (0.1..=100.0).contains(&s.spread)) {
-        return fail(
-            "scene.spread",
-            format!("must be in [0.1, 100], got {}", s.spread),
-        );
-    }
+    value_f("scene.spread", s.spread, 0.1, 100.0)?;
     // Checked whatever the placement, as JSON Schema states it; only `placement: "drop"` reads it.
     if let Some(ph) = &s.physics {
         for (name, v, lo, hi) in [
@@ -191,24 +194,10 @@ fn check_scene(s: &SceneSpec) -> Result<(), SpecError> {
             ("linear_damping", ph.linear_damping, 0.0, 0.999),
             ("angular_damping", ph.angular_damping, 0.0, 0.999),
             ("mass_kg", ph.mass_kg, 0.001, 1000.0),
+            ("substeps", ph.substeps as f64, 1.0, 100.0),
+            ("solver_iterations", ph.solver_iterations as f64, 1.0, 100.0),
         ] {
-            if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return fail(
-                    &format!("scene.physics.{name}"),
-                    format!("must be in [{lo}, {hi}], got {v}"),
-                );
-            }
-        }
-        for (name, v) in [
-            ("substeps", ph.substeps),
-            ("solver_iterations", ph.solver_iterations),
-        ] {
-            if !(1..=100).contains(&v) {
-                return fail(
-                    &format!("scene.physics.{name}"),
-                    format!("must be in [1, 100], got {v}"),
-                );
-            }
+            value_f(&format!("scene.physics.{name}"), v, lo, hi)?;
         }
     }
     Ok(())
