@@ -4,7 +4,9 @@
 //!
 //! World frame: z up, the plane is z = 0.
 
+pub mod collider;
 pub(crate) mod hull;
+pub mod occlusion;
 pub mod physics;
 pub mod placement;
 pub mod rng;
