@@ -2,6 +2,7 @@
 //! random rotations, never interpenetrating. Interpenetration is checked exactly: no edge of either mesh
 //! crosses the other's surface (segment queries against each object's BVH), after a bounding-sphere test.
 
+use super::collider::{ColliderKind, ColliderShape};
 use super::hull::convex_hull;
 use super::rng::SceneRng;
 use super::stable_poses::{stable_poses, StablePose};
@@ -22,6 +23,8 @@ pub struct PlacementGeometry {
     /// Centre of mass (hull volume centroid) and the radius of the bounding sphere around it.
     pub centre: DVec3,
     pub radius: f64,
+    /// The drop's collision shape: the hull unless [`PlacementGeometry::with_collider`] chose another.
+    pub collider: ColliderShape,
 }
 
 impl PlacementGeometry {
@@ -51,6 +54,7 @@ impl PlacementGeometry {
             .map(|p| (*p - centre).length())
             .fold(0.0, f64::max);
         PlacementGeometry {
+            collider: ColliderShape::new(&mesh, ColliderKind::Hull),
             mesh,
             bvh,
             edges,
@@ -58,6 +62,14 @@ impl PlacementGeometry {
             centre,
             radius,
         }
+    }
+
+    /// The same geometry with the drop's collision shape of `kind` (computed here, once per mesh).
+    pub fn with_collider(mut self, kind: ColliderKind) -> PlacementGeometry {
+        if kind != ColliderKind::Hull {
+            self.collider = ColliderShape::new(&self.mesh, kind);
+        }
+        self
     }
 }
 
@@ -172,4 +184,46 @@ pub fn place_floating(
         let at = DVec3::new(0.0, 0.0, height) + dir * radius * rng.uniform().cbrt();
         Pose::new(r, at - r * g.centre)
     })
+}
+
+/// BlenderProc's `sample_poses_on_surface` as `main_lm_upright.py` calls it: each object upright (its
+/// model frame's z up) with a random yaw, at a position uniform in the square `[-half, half]²`, lowered
+/// onto the plane z = 0, kept when it overlaps none placed before it and its origin lies `spacing`
+/// (mm, `[min, max]`) from the nearest placed object's origin (the first has no spacing rule); up to
+/// `attempts` tries, after which the object is left out (BlenderProc hides it).
+pub fn place_upright(
+    rng: &mut SceneRng,
+    geoms: &[&PlacementGeometry],
+    half: f64,
+    spacing: [f64; 2],
+    attempts: u32,
+) -> Vec<(usize, Pose)> {
+    let mut placed: Vec<(usize, Pose)> = Vec::new();
+    for (k, g) in geoms.iter().enumerate() {
+        for _ in 0..attempts {
+            let xy = [rng.range([-half, half]), rng.range([-half, half])];
+            let r = DMat3::from_rotation_z(rng.range([0.0, std::f64::consts::TAU]));
+            let lowest = g
+                .mesh
+                .positions
+                .iter()
+                .map(|p| (r * *p).z)
+                .fold(f64::INFINITY, f64::min);
+            let pose = Pose::new(r, DVec3::new(xy[0], xy[1], -lowest));
+            let nearest = placed
+                .iter()
+                .map(|(_, q)| (q.t - pose.t).length())
+                .fold(f64::INFINITY, f64::min);
+            let spaced = placed.is_empty() || (spacing[0]..=spacing[1]).contains(&nearest);
+            if spaced
+                && placed
+                    .iter()
+                    .all(|(j, pj)| !meshes_intersect(g, &pose, geoms[*j], pj))
+            {
+                placed.push((k, pose));
+                break;
+            }
+        }
+    }
+    placed
 }

@@ -22,8 +22,9 @@ pub struct Room {
     pub height: f64,
     /// Textures of the walls at +x, -x, +y, -y.
     pub walls: [PlaneTexture; 4],
-    /// The emissive panel's half size (square, mm) and radiance, at `height` facing down.
+    /// The emissive panel's half size (square, mm), height (mm) and radiance, facing down.
     pub panel_half: f64,
+    pub panel_height: f64,
     pub panel_radiance: [f32; 3],
     /// The panel's light and the random point light.
     pub lights: [PointLight; 2],
@@ -86,7 +87,72 @@ pub fn sample_room(
         height,
         walls,
         panel_half,
+        panel_height: height - 1.0,
         panel_radiance: panel_colour.map(|c| c * panel_radiance_scale),
+        lights: [panel, point],
+    }
+}
+
+/// A room given in BlenderProc's terms (`scene.room`): its size, and the ranges of its ceiling's
+/// emission and its point light in Blender's units, with the factor into this renderer's units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoomLighting {
+    pub half_size: f64,
+    pub ceiling_strength: [f64; 2],
+    pub ceiling_colour: [f64; 2],
+    /// Watts.
+    pub point_energy: [f64; 2],
+    pub point_colour: [f64; 2],
+    /// The point light's distance range from the floor's centre (mm).
+    pub point_shell_mm: [f64; 2],
+    pub exposure: f64,
+}
+
+/// Samples a room as BlenderProc's BOP scripts build theirs: a square floor of `2 half_size`, walls as
+/// high as the floor is wide, an emissive ceiling plane 1.5 times the floor's width at 2.5 times its
+/// width above it (6 m at 10 m for the 4 m room) with strength S and colour c drawn per channel, and a
+/// point light of power P on a shell about the floor's centre (elevation 5-89 degrees, any azimuth).
+/// Radiance `S c` and radiant intensity `P c / (4 pi)`, times `exposure`; the panel shines as a
+/// Lambertian point light of intensity `radiance x area` at its centre.
+pub fn sample_room_lit(
+    rng: &mut SceneRng,
+    l: &RoomLighting,
+    mut wall_texture: impl FnMut(&mut SceneRng) -> PlaneTexture,
+) -> Room {
+    let half_size = l.half_size;
+    let height = 2.0 * half_size;
+    let walls = [0; 4].map(|_| wall_texture(rng));
+    let panel_half = 1.5 * half_size;
+    let panel_height = 5.0 * half_size;
+    let strength = rng.range(l.ceiling_strength);
+    let colour = |rng: &mut SceneRng| [0; 3].map(|_| rng.range(l.ceiling_colour) as f32);
+    let panel_colour = colour(rng);
+    let radiance = (strength * l.exposure) as f32;
+    let area_m2 = (2.0 * panel_half / 1000.0).powi(2);
+    let panel = PointLight {
+        position: DVec3::new(0.0, 0.0, panel_height),
+        colour: panel_colour,
+        intensity: radiance * area_m2 as f32,
+        downward: true,
+    };
+    let energy = rng.range(l.point_energy);
+    let point_colour = [0; 3].map(|_| rng.range(l.point_colour) as f32);
+    let r = rng.range(l.point_shell_mm);
+    let el = rng.range([5.0f64, 89.0]).to_radians();
+    let az = rng.range([-180.0f64, 180.0]).to_radians();
+    let point = PointLight {
+        position: r * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()),
+        colour: point_colour,
+        intensity: (energy / (4.0 * std::f64::consts::PI) * l.exposure) as f32,
+        downward: false,
+    };
+    Room {
+        half_size,
+        height,
+        walls,
+        panel_half,
+        panel_height,
+        panel_radiance: panel_colour.map(|c| c * radiance),
         lights: [panel, point],
     }
 }
@@ -129,7 +195,7 @@ impl Room {
 
     /// The emissive panel: a square at the walls' top, facing down.
     pub fn panel(&self) -> RoomMesh {
-        let (s, z) = (self.panel_half, self.height - 1.0);
+        let (s, z) = (self.panel_half, self.panel_height);
         RoomMesh {
             positions: vec![
                 DVec3::new(-s, -s, z),

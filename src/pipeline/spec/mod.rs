@@ -12,6 +12,9 @@ mod input_shim;
 mod keypoints;
 mod lights;
 mod object_entry;
+pub mod occlusion;
+pub mod recipe;
+pub mod room;
 mod sections;
 mod validate;
 
@@ -56,6 +59,24 @@ fn fail<T>(path: &str, message: impl Into<String>) -> Result<T, SpecError> {
     })
 }
 
+/// The spec's JSON with its `scene.recipe` expanded ([`recipe::expand`]), or `None` when it names none
+/// (or is no JSON: the reader reports that).
+fn expand_recipe(bytes: &[u8]) -> Result<Option<Vec<u8>>, SpecError> {
+    if !bytes.windows(8).any(|w| w == b"\"recipe\"") {
+        return Ok(None);
+    }
+    let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(bytes) else {
+        return Ok(None);
+    };
+    if value.pointer("/scene/recipe").is_none() {
+        return Ok(None);
+    }
+    recipe::expand(&mut value).map_err(|(path, message)| SpecError { path, message })?;
+    Ok(Some(
+        serde_json::to_vec(&value).expect("a JSON value serializes"),
+    ))
+}
+
 /// A render job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -98,6 +119,8 @@ impl JobSpec {
                 format!("is {} bytes; at most {MAX_SPEC_BYTES}", bytes.len()),
             );
         }
+        let expanded = expand_recipe(bytes)?;
+        let bytes = expanded.as_deref().unwrap_or(bytes);
         let spec: JobSpec =
             crate::util::json_request::parse_json_request(bytes).map_err(|e| SpecError {
                 path: if e.path == "(body)" {

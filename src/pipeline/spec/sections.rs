@@ -50,6 +50,10 @@ pub enum Placement {
     /// Dropped onto the plane with rigid-body physics (rapier3d), as BlenderProc's BOP challenge
     /// scripts drop theirs: piles, objects leaning on and hiding each other (`scene.physics`).
     Drop,
+    /// Upright (model frame) with a random yaw on the floor, each centre 10-200 mm from its nearest
+    /// neighbour's, up to 100 tries per object, no physics: BlenderProc's `sample_poses_on_surface` in
+    /// `main_lm_upright.py`.
+    Upright,
 }
 
 /// The rigid-body drop's settings (`scene.placement: "drop"`); every default is BlenderProc's
@@ -162,6 +166,37 @@ pub struct SceneSpec {
     /// not written when absent, so specs without it keep their bytes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub physics: Option<PhysicsSpec>,
+    /// A preset of BlenderProc's BOP-challenge scripts (docs/recipes.md), expanded into the spec's
+    /// other fields before it is read; fields the spec gives win.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recipe: Option<super::recipe::Recipe>,
+    /// The drop's collision shapes: `"decomposition"` (parry's VHACD; default) or `"hull"`
+    /// (BlenderProc's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collider: Option<crate::scene::collider::ColliderKind>,
+    /// The room's size and lights in Blender's units (placements `room`, `drop`, `upright`): a drop or
+    /// an upright placement with it stands in that room, with static walls.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub room: Option<super::room::RoomSpec>,
+    /// Half-width range (mm) of the square objects start in (`drop`: BlenderProc's start box, drawn
+    /// per try; `upright`: the floor region). The drop's default is 200 mm x `spread` / 1.2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(inner(range(min = 10.0, max = 10_000.0)))]
+    pub placement_box_mm: Option<[f64; 2]>,
+    /// BlenderProc's point of interest: each view looks at the centre, among a random subset of this
+    /// many targets, nearest the subset's mean, from a shell about the floor's centre. Without it,
+    /// views look at the objects' mean from a shell about it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 1, max = MAX_OBJECTS_PER_SCENE))]
+    pub poi_objects: Option<u32>,
+    /// BlenderProc's obstacle-in-view check: a view is redrawn while a target or distractor lies
+    /// closer than this (mm) along any of 10 x 10 rays through the image.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0.0, max = 10_000.0))]
+    pub min_view_distance: Option<f64>,
+    /// Views chosen so that a share of the annotated instances is partly hidden.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub occlusion: Option<super::occlusion::OcclusionSpec>,
 }
 
 fn default_distance() -> [f64; 2] {
@@ -186,6 +221,13 @@ impl Default for SceneSpec {
             roll_deg: default_roll(),
             spread: default_spread(),
             physics: None,
+            recipe: None,
+            collider: None,
+            room: None,
+            placement_box_mm: None,
+            poi_objects: None,
+            min_view_distance: None,
+            occlusion: None,
         }
     }
 }

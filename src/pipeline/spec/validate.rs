@@ -200,6 +200,58 @@ fn check_scene(s: &SceneSpec) -> Result<(), SpecError> {
             value_f(&format!("scene.physics.{name}"), v, lo, hi)?;
         }
     }
+    check_scene_rules(s)
+}
+
+/// Checks the room, the start box, the camera rules and the occlusion target (their schema bounds).
+fn check_scene_rules(s: &SceneSpec) -> Result<(), SpecError> {
+    if let Some(r) = &s.room {
+        value_f("scene.room.size_mm", r.size_mm, 500.0, 20_000.0)?;
+        range_f(
+            "scene.room.ceiling.strength",
+            r.ceiling.strength,
+            0.0,
+            100.0,
+        )?;
+        range_f("scene.room.ceiling.colour", r.ceiling.colour, 0.0, 1.0)?;
+        range_f(
+            "scene.room.point_light.energy",
+            r.point_light.energy,
+            0.0,
+            10_000.0,
+        )?;
+        range_f(
+            "scene.room.point_light.colour",
+            r.point_light.colour,
+            0.0,
+            1.0,
+        )?;
+        range_f(
+            "scene.room.point_light.shell_mm",
+            r.point_light.shell_mm,
+            0.0,
+            20_000.0,
+        )?;
+    }
+    if let Some(b) = s.placement_box_mm {
+        range_f("scene.placement_box_mm", b, 10.0, 10_000.0)?;
+    }
+    if let Some(n) = s.poi_objects {
+        value_f(
+            "scene.poi_objects",
+            n as f64,
+            1.0,
+            super::MAX_OBJECTS_PER_SCENE as f64,
+        )?;
+    }
+    if let Some(d) = s.min_view_distance {
+        value_f("scene.min_view_distance", d, 0.0, 10_000.0)?;
+    }
+    if let Some(o) = &s.occlusion {
+        range_f("scene.occlusion.visib_fract", o.visib_fract, 0.0, 1.0)?;
+        value_f("scene.occlusion.fraction", o.fraction, 0.0, 1.0)?;
+        value_f("scene.occlusion.candidates", o.candidates as f64, 1.0, 64.0)?;
+    }
     Ok(())
 }
 

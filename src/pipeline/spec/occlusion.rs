@@ -1,0 +1,33 @@
+//! `scene.occlusion`: views chosen so that a share of the job's annotated instances is partly hidden
+//! (none of BlenderProc, Kubric or bop_toolkit offers this). Candidate views are scored before
+//! rendering with the CPU ray tracer at reduced resolution ([`crate::scene::occlusion`]).
+
+use serde::{Deserialize, Serialize};
+
+/// The occlusion target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OcclusionSpec {
+    /// The `visib_fract` range that counts as occluded, `[lo, hi]`.
+    #[serde(default = "default_range")]
+    #[schemars(inner(range(min = 0.0, max = 1.0)))]
+    pub visib_fract: [f64; 2],
+    /// The share of annotated instances asked to fall in the range.
+    #[serde(default = "default_fraction")]
+    #[schemars(range(min = 0.0, max = 1.0))]
+    pub fraction: f64,
+    /// Candidate views drawn per kept view.
+    #[serde(default = "default_candidates")]
+    #[schemars(range(min = 1, max = 64))]
+    pub candidates: u32,
+}
+
+fn default_range() -> [f64; 2] {
+    [0.1, 0.7]
+}
+fn default_fraction() -> f64 {
+    0.5
+}
+fn default_candidates() -> u32 {
+    8
+}
