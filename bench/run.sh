@@ -13,6 +13,7 @@
 #   bash bench/run.sh serve      # the HTTP service under 200 polling clients and 20 submitted jobs
 #   bash bench/run.sh recon      # `report recon` (Chamfer per view + combined) vs trimesh + scipy, per model
 #   bash bench/run.sh pipeline   # CPU ms per labelled image (replayed render outputs) vs PIL + numpy + hashlib
+#   bash bench/run.sh physics    # the drop of a bop_ycbv scene (27 objects) on one core vs pybullet
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -244,6 +245,19 @@ if [[ $what == all || $what == recon ]]; then
     t1=$(date +%s.%N)
     emit "$("$PY" -c "import json; r=json.load(open('$d/report/report_recon.json')); print(json.dumps({'impl': 'vapo-synth report recon', 'object': '$name', 'seconds': round($t1 - $t0, 3), 'views_percent': [round(v['chamfer_percent'], 2) for v in r['views']], 'combined_percent': round(r['combined']['chamfer_percent'], 2), 'floor_percent': round(r['sampling_floor_percent'], 2)}))")"
     emit "$("$PY" bench/peers/chamfer_trimesh.py "$d/set/set.json" "$ply" | "$PY" -c "import json,sys; r=json.load(sys.stdin); r['object']='$name'; r['views_percent']=[round(v, 2) for v in r['views_percent']]; print(json.dumps(r))")"
+  done
+fi
+
+if [[ $what == all || $what == physics ]]; then
+  # The drop of a bop_ycbv scene (21 Linemod targets cycling over the models, 6 built-in distractors, the
+  # 4 m room's walls, BlenderProc's start box and settings) on one core, with each collider, against
+  # pybullet dropping the same collider parts from the same starts with the same settings.
+  # Needs pybullet (`.venv/bin/pip install pybullet`).
+  for collider in decomposition hull; do
+    d=$OUT/physics/$collider
+    emit "$(taskset -c 0 $B bench physics --collider "$collider" --scenes "${PHYSICS_SCENES:-5}" --out "$d")"
+    emit "$(taskset -c 0 "$PY" bench/peers/physics_pybullet.py "$d/physics_input.json" --mass-props rapier |
+      "$PY" -c "import json,sys; r=json.load(sys.stdin); r['collider']='$collider'; print(json.dumps(r))")"
   done
 fi
 

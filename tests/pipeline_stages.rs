@@ -131,6 +131,7 @@ fn the_label_stage_labels_a_cpu_frame_as_the_label_functions_do() {
     let stage = LabelStage {
         camera,
         cards: &cards,
+        occlusion_range: None,
         params,
         rgb: RgbFormat::Png,
         jpeg_quality: 95,

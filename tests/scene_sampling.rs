@@ -19,6 +19,9 @@ fn params(on_plane: bool) -> SceneParams {
         on_plane,
         room: false,
         drop: None,
+        upright: None,
+        room_lighting: None,
+        view_rules: None,
         camera_distance: [500.0, 900.0],
         elevation_deg: [20.0, 70.0],
         roll_deg: [-15.0, 15.0],
@@ -169,7 +172,11 @@ fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
     p.spread = 1.2;
     p.drop = Some(SceneDrop {
         settings: DropSettings::BLENDERPROC,
-        floor: Floor { half_mm: 20_000.0 },
+        floor: Floor {
+            half_mm: 20_000.0,
+            walls_mm: None,
+        },
+        start_half_mm: None,
     });
     let mut above_floor = 0;
     for scene in 0..3 {

@@ -349,6 +349,9 @@ pub enum BenchCommand {
     /// The CPU side of a labelled image: a job's render outputs recorded once, then replayed through
     /// the real encode, label and write stages on N threads into real shards (issue 20).
     Pipeline(crate::commands::bench_pipeline::PipelineArgs),
+    /// The rigid-body drop of a `bop_ycbv` scene (27 objects) on one thread; writes the pybullet
+    /// peer's input (issue 29).
+    Physics(crate::commands::bench_physics::PhysicsArgs),
 }
 
 /// Runs a benchmark.
@@ -371,5 +374,6 @@ pub fn run(command: BenchCommand) -> Result<()> {
         BenchCommand::Prepare { mesh, n, k, c } => bench_prepare(mesh.as_deref(), &n, k, c),
         BenchCommand::Filtering(a) => crate::commands::bench_filtering::run(a),
         BenchCommand::Pipeline(a) => crate::commands::bench_pipeline::run(a),
+        BenchCommand::Physics(a) => crate::commands::bench_physics::run(a),
     }
 }

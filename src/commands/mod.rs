@@ -5,6 +5,7 @@ pub mod args;
 pub(crate) mod assets;
 pub(crate) mod bench;
 pub(crate) mod bench_filtering;
+pub(crate) mod bench_physics;
 pub(crate) mod bench_pipeline;
 pub(crate) mod check_input;
 pub mod demo;

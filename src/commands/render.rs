@@ -109,8 +109,14 @@ pub fn print_summary(s: &RenderSummary, out: &Path) {
     );
     if s.removed_objects > 0 {
         eprintln!(
-            "the drop removed {} object(s) from their scenes (no free start, off the floor or never at rest)",
+            "scene sampling removed {} object(s) from their scenes (no free start or spot, off the floor or never at rest)",
             s.removed_objects
+        );
+    }
+    if s.scene_redraws > 0 || s.unchecked_views > 0 {
+        eprintln!(
+            "the obstacle-in-view check drew {} scene(s) again; {} view(s) kept without passing it",
+            s.scene_redraws, s.unchecked_views
         );
     }
     eprintln!(

@@ -51,6 +51,17 @@ pub struct Manifest {
     /// The shard's canonical tar (relative path), also listed in `files`.
     pub tar: String,
     pub files: Vec<ManifestFile>,
+    /// Objects scene sampling took out of the scenes with images in this shard (a drop's: no free
+    /// start, off the floor, never at rest); left out when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub removed_objects: u64,
+    /// Scenes drawn again because their views failed the obstacle-in-view check; left out when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub scene_redraws: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// Size and sha256 of a file, streamed.
@@ -190,6 +201,8 @@ mod tests {
             adapter: AdapterReport::default(),
             tar: "a.bin".into(),
             files: vec![e],
+            removed_objects: 0,
+            scene_redraws: 0,
         };
         m.verify(dir.path(), "s", "i").unwrap();
         assert_eq!(

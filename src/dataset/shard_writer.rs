@@ -179,6 +179,7 @@ impl OutputFolder {
             images,
             tmp,
             state: Mutex::new(ShardState::default()),
+            tally: Mutex::new(SceneTally::default()),
         })
     }
 }
@@ -204,11 +205,30 @@ pub struct ShardWriter {
     images: Range<u64>,
     tmp: PathBuf,
     state: Mutex<ShardState>,
+    /// What scene sampling took out or drew again, over the scenes with images in this shard.
+    tally: Mutex<SceneTally>,
+}
+
+/// What the sample stage took out of, or drew again for, the scenes with images in a shard (a scene
+/// whose images span two shards counts in both): written to the shard's manifest when non-zero.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SceneTally {
+    /// Objects removed (a drop's: no free start, off the floor, never at rest; upright: no free spot).
+    pub removed_objects: u64,
+    /// Scenes drawn again because their views failed the obstacle-in-view check.
+    pub scene_redraws: u64,
 }
 
 impl ShardWriter {
     pub fn shard(&self) -> u64 {
         self.shard
+    }
+
+    /// Adds a scene with images in this shard to the manifest's tally.
+    pub fn note_scene(&self, t: SceneTally) {
+        let mut tally = self.tally.lock().unwrap_or_else(|e| e.into_inner());
+        tally.removed_objects += t.removed_objects;
+        tally.scene_redraws += t.scene_redraws;
     }
 
     /// Writes one image's members into the shard's temporary folder (any thread, any order). Returns
@@ -331,6 +351,7 @@ impl ShardWriter {
             .collect::<Result<Vec<_>, _>>()?;
         // Hashing is its own stage: taken out of the finish stage's time again.
         exclude(Stage::ShardFinish, Stage::Sha256, hashing);
+        let tally = *self.tally.lock().unwrap_or_else(|e| e.into_inner());
         let manifest = Manifest {
             shard: n,
             layout: self.folder.layout.name().to_string(),
@@ -343,6 +364,8 @@ impl ShardWriter {
             adapter: base.adapter.clone(),
             tar: tar_rel,
             files,
+            removed_objects: tally.removed_objects,
+            scene_redraws: tally.scene_redraws,
         };
         let mp = out.join(manifest_path(n));
         at(

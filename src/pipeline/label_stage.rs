@@ -54,6 +54,8 @@ pub fn fill_background_depth(camera: &Camera, v: &mut RenderedView) {
 pub struct LabelStage<'a> {
     pub camera: Camera,
     pub cards: &'a Cards,
+    /// `scene.occlusion`'s `visib_fract` range, counted in [`ImageCounts`].
+    pub occlusion_range: Option<[f64; 2]>,
     pub params: LabelParams,
     pub rgb: RgbFormat,
     pub jpeg_quality: u8,
@@ -72,6 +74,11 @@ pub struct ImageCounts {
     pub depth_overflow: u64,
     /// Instances whose labels fell back to the first N/2 FPS keypoints.
     pub fallbacks: u64,
+    /// Annotated instances per tenth of `visib_fract` (`[0, 0.1)`, ..., `[0.9, 1]`), as written to
+    /// `scene_gt_info`.
+    pub visib_fract_histogram: [u64; 10],
+    /// Annotated instances whose `visib_fract` lies in the occlusion target's range (0 without one).
+    pub in_occlusion_range: u64,
 }
 
 impl<'a> LabelStage<'a> {
@@ -79,6 +86,7 @@ impl<'a> LabelStage<'a> {
         LabelStage {
             camera,
             cards,
+            occlusion_range: spec.scene.occlusion.as_ref().map(|o| o.visib_fract),
             params: spec.label_params(),
             rgb: spec.output.rgb,
             jpeg_quality: spec.output.jpeg_quality,
@@ -150,10 +158,18 @@ impl<'a> LabelStage<'a> {
             kp_info,
             recon_views: v.recon_views,
         };
-        let counts = ImageCounts {
+        let mut counts = ImageCounts {
             depth_overflow: overflow,
             fallbacks,
+            ..ImageCounts::default()
         };
+        for info in &record.gt_info {
+            let f = info.visib_fract;
+            counts.visib_fract_histogram[((f * 10.0).floor().max(0.0) as usize).min(9)] += 1;
+            if let Some([lo, hi]) = self.occlusion_range {
+                counts.in_occlusion_range += (f >= lo && f <= hi) as u64;
+            }
+        }
         Ok((record, counts))
     }
 

@@ -94,6 +94,32 @@ pub struct RenderSummary {
     /// at rest), summed over the scenes rendered; not written when 0.
     #[serde(skip_serializing_if = "is_zero")]
     pub removed_objects: u64,
+    /// Annotated instances per tenth of `visib_fract` (`[0, 0.1)`, ..., `[0.9, 1]`), measured on the
+    /// `scene_gt_info` written.
+    #[serde(default)]
+    pub visib_fract_histogram: [u64; 10],
+    /// With `scene.occlusion`: the target and what the written `scene_gt_info` achieved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub occlusion: Option<OcclusionReport>,
+    /// Scenes drawn again because their views failed the obstacle-in-view check; not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub scene_redraws: u64,
+    /// Views kept although no try passed the check (a scene's last redraw); not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub unchecked_views: u64,
+}
+
+/// `scene.occlusion` against the run's `scene_gt_info`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OcclusionReport {
+    /// The asked `visib_fract` range and share of annotated instances in it.
+    pub visib_fract: [f64; 2],
+    pub fraction: f64,
+    /// The share achieved in the written `scene_gt_info`, and whether it reaches `fraction`.
+    pub achieved: f64,
+    pub met: bool,
+    /// The share the pre-render scoring expected (reduced-resolution ray casting).
+    pub scored: f64,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -395,9 +421,23 @@ pub fn run_valid_job(
         scenes: counts.scenes,
         instances: counts.instances,
         removed_objects: counts.removed_objects,
+        scene_redraws: counts.scene_redraws,
+        unchecked_views: counts.unchecked_views,
         shards_rendered: pending.len() as u64,
         shards_skipped: (selected.len() - pending.len()) as u64,
         depth_overflow: counts.image.depth_overflow,
+        visib_fract_histogram: counts.image.visib_fract_histogram,
+        occlusion: job.spec().scene.occlusion.as_ref().map(|o| {
+            let annotated: u64 = counts.image.visib_fract_histogram.iter().sum();
+            let achieved = counts.image.in_occlusion_range as f64 / annotated.max(1) as f64;
+            OcclusionReport {
+                visib_fract: o.visib_fract,
+                fraction: o.fraction,
+                achieved,
+                met: achieved >= o.fraction,
+                scored: counts.occlusion_scored.0 as f64 / counts.occlusion_scored.1.max(1) as f64,
+            }
+        }),
         adapter,
         seconds: t0.elapsed().as_secs_f64(),
         render_seconds: counts.seconds,
@@ -425,6 +465,9 @@ struct RenderCounts {
     images: u64,
     scenes: u64,
     removed_objects: u64,
+    scene_redraws: u64,
+    unchecked_views: u64,
+    occlusion_scored: (u64, u64),
     instances: u64,
     image: ImageCounts,
     seconds: f64,
@@ -448,6 +491,7 @@ impl Render<'_> {
             .sum();
         let sampler = SceneSampler::with_materials(
             job.spec(),
+            job.camera(),
             inputs
                 .targets
                 .iter()
@@ -486,6 +530,8 @@ impl Render<'_> {
         let progress = Progress::new(images, self.opts.progress);
         let waits = QueueWaits::default();
         let (mut scenes, mut instances, mut removed_objects) = (0u64, 0u64, 0u64);
+        let (mut scene_redraws, mut unchecked_views) = (0u64, 0u64);
+        let mut occlusion_scored = (0u64, 0u64);
         let start = std::time::Instant::now();
         let workers = rayon::current_num_threads().max(1);
         // The sample stage runs ahead on its own thread, at most two scenes in the channel.
@@ -509,6 +555,17 @@ impl Render<'_> {
                         }
                         scenes += 1;
                         removed_objects += s.scene.removed as u64;
+                        scene_redraws += s.scene.redraws as u64;
+                        unchecked_views += s.scene.unchecked_views as u64;
+                        occlusion_scored.0 += s.scene.occlusion_scored.0 as u64;
+                        occlusion_scored.1 += s.scene.occlusion_scored.1 as u64;
+                        write.note_scene(
+                            n,
+                            crate::dataset::shard_writer::SceneTally {
+                                removed_objects: s.scene.removed as u64,
+                                scene_redraws: s.scene.redraws as u64,
+                            },
+                        );
                         let draws = SceneDraws::new(&s, &inputs.targets);
                         gpu.begin(&s, &draws)?;
                         for v in 0..s.scene.views.len() {
@@ -550,6 +607,9 @@ impl Render<'_> {
             images,
             scenes,
             removed_objects,
+            scene_redraws,
+            unchecked_views,
+            occlusion_scored,
             instances,
             image: write.counts(),
             seconds: start.elapsed().as_secs_f64(),

@@ -58,28 +58,35 @@ impl SceneSampler {
         distractors: Vec<std::sync::Arc<crate::objects::Mesh>>,
         backgrounds: usize,
     ) -> SceneSampler {
-        Self::with_materials(spec, targets, distractors, backgrounds, 0)
+        let camera = spec.resolve_camera(std::path::Path::new(".")).unwrap();
+        Self::with_materials(spec, &camera, targets, distractors, backgrounds, 0)
     }
 
     /// [`SceneSampler::new`] with `material_sets` PBR material sets for the plane.
     pub fn with_materials(
         spec: &JobSpec,
+        camera: &crate::geometry::Camera,
         targets: Vec<std::sync::Arc<crate::objects::Mesh>>,
         distractors: Vec<std::sync::Arc<crate::objects::Mesh>>,
         backgrounds: usize,
         material_sets: usize,
     ) -> SceneSampler {
+        // The drop's colliders, once per mesh per job (a decomposition takes a fraction of a second).
+        let collider = match spec.scene.placement {
+            Placement::Drop => spec.scene.collider.unwrap_or_default(),
+            _ => crate::scene::collider::ColliderKind::Hull,
+        };
         let geometry = |meshes: Vec<std::sync::Arc<crate::objects::Mesh>>| {
             meshes
                 .into_par_iter()
-                .map(PlacementGeometry::new)
+                .map(|m| PlacementGeometry::new(m).with_collider(collider))
                 .collect::<Vec<_>>()
         };
         SceneSampler {
             seed: spec.seed,
             params: SceneParams {
                 material_sets,
-                ..scene_params(spec, backgrounds)
+                ..scene_params(spec, camera, backgrounds)
             },
             targets: geometry(targets),
             distractors: geometry(distractors),
@@ -101,6 +108,14 @@ impl SceneSampler {
         let tg: Vec<&PlacementGeometry> = self.targets.iter().collect();
         let dg: Vec<&PlacementGeometry> = self.distractors.iter().collect();
         let mut scene = sample_scene(&mut rng, &self.params, &tg, &dg);
+        // A scene whose views failed the obstacle-in-view check is drawn again, from where its
+        // stream stands, up to SCENE_REDRAWS times; the last draw is kept either way.
+        let mut redraws = 0;
+        while scene.unchecked_views > 0 && redraws < SCENE_REDRAWS {
+            redraws += 1;
+            scene = sample_scene(&mut rng, &self.params, &tg, &dg);
+        }
+        scene.redraws = redraws;
         if let Some(env) = scene.environment {
             if let Some(l) = self.map_lights[env.index] {
                 scene
@@ -154,24 +169,61 @@ fn map_light(l: &ExtractedLight, yaw: f64, intensity: f32) -> KeyLight {
     }
 }
 
+/// Redraws of a scene whose views fail the obstacle-in-view check.
+pub const SCENE_REDRAWS: u32 = 5;
+
 /// The scene sampler's parameters from the spec.
-fn scene_params(spec: &JobSpec, backgrounds: usize) -> SceneParams {
+fn scene_params(
+    spec: &JobSpec,
+    camera: &crate::geometry::Camera,
+    backgrounds: usize,
+) -> SceneParams {
+    let sc = &spec.scene;
+    let room_lighting = sc.room.as_ref().map(|r| r.lighting());
+    let in_room = match sc.placement {
+        Placement::Room => true,
+        Placement::Drop | Placement::Upright => room_lighting.is_some(),
+        _ => false,
+    };
+    let floor = match &room_lighting {
+        Some(l) if in_room => Floor {
+            half_mm: l.half_size,
+            walls_mm: Some(2.0 * l.half_size),
+        },
+        _ => Floor {
+            half_mm: PLANE_HALF_MM,
+            walls_mm: None,
+        },
+    };
+    let rules =
+        sc.poi_objects.is_some() || sc.min_view_distance.is_some() || sc.occlusion.is_some();
+    let view_rules = rules.then(|| crate::scene::views::ViewRules {
+        camera: *camera,
+        poi_objects: sc.poi_objects,
+        min_view_distance_mm: sc.min_view_distance,
+        occlusion: sc
+            .occlusion
+            .as_ref()
+            .map(|o| crate::scene::occlusion::OcclusionTarget {
+                range: o.visib_fract,
+                fraction: o.fraction,
+                candidates: o.candidates,
+            }),
+    });
     SceneParams {
+        upright: (sc.placement == Placement::Upright)
+            .then(|| sc.placement_box_mm.map_or(400.0, |b| b[1])),
+        room_lighting: room_lighting.filter(|_| in_room),
+        view_rules,
         objects_per_scene: spec.counts.objects_per_scene,
         distractors_per_scene: spec.counts.distractors_per_scene,
         views: spec.counts.views_per_scene,
         on_plane: spec.scene.placement != Placement::Floating,
-        room: spec.scene.placement == Placement::Room,
-        drop: (spec.scene.placement == Placement::Drop).then(|| SceneDrop {
-            settings: spec
-                .scene
-                .physics
-                .clone()
-                .unwrap_or_default()
-                .drop_settings(),
-            floor: Floor {
-                half_mm: PLANE_HALF_MM,
-            },
+        room: in_room,
+        drop: (sc.placement == Placement::Drop).then(|| SceneDrop {
+            settings: sc.physics.clone().unwrap_or_default().drop_settings(),
+            floor,
+            start_half_mm: sc.placement_box_mm,
         }),
         camera_distance: spec.scene.camera_distance,
         elevation_deg: spec.scene.elevation_deg,
@@ -275,5 +327,124 @@ mod tests {
             }
         }
         assert_eq!(seen, [true, true]);
+    }
+
+    fn recipe_spec(recipe: &str, extra: &str) -> JobSpec {
+        JobSpec::from_json(
+            format!(
+                r#"{{"objects": [{{"builtin": "mug"}}, {{"builtin": "brick"}}, {{"builtin": "can"}}],
+                    "distractors": [{{"builtin": "sphere"}}, {{"builtin": "spool"}}],
+                    "camera": {{"preset": "lm"}}, "counts": {{"images": 50}},
+                    "scene": {{"recipe": "{recipe}"{extra}}}, "seed": 3}}"#
+            )
+            .as_bytes(),
+        )
+        .unwrap()
+    }
+
+    fn builtin_sampler(spec: &JobSpec) -> SceneSampler {
+        let meshes = |b: &[Builtin]| b.iter().map(|b| Arc::new(b.mesh())).collect::<Vec<_>>();
+        SceneSampler::new(
+            spec,
+            meshes(&[Builtin::Mug, Builtin::Brick, Builtin::Can]),
+            meshes(&[Builtin::Sphere, Builtin::Spool]),
+            0,
+        )
+    }
+
+    /// `bop_lm_upright`: 15 targets and 9 distractors upright on the floor of a 4 m room, 25 views,
+    /// and every kept view passes BlenderProc's proximity rule, checked by brute force (every ray of
+    /// the 10 x 10 grid against every triangle of every object).
+    #[test]
+    fn the_lm_upright_recipe_stands_objects_up_and_keeps_every_view_clear() {
+        let spec = recipe_spec("bop_lm_upright", "");
+        assert_eq!(spec.counts.views_per_scene, 25);
+        assert_eq!(spec.scene.placement, Placement::Upright);
+        let camera = spec.resolve_camera(std::path::Path::new(".")).unwrap();
+        let sampler = builtin_sampler(&spec);
+        let meshes = [Builtin::Mug, Builtin::Brick, Builtin::Can];
+        let others = [Builtin::Sphere, Builtin::Spool];
+        for index in 0..2 {
+            let s = sampler.sample(index);
+            let sc = &s.scene;
+            assert_eq!(sc.views.len(), 25);
+            assert_eq!(sc.objects.len() + sc.removed as usize, 24);
+            let room = sc.room.as_ref().expect("a room");
+            assert_eq!(room.half_size, 2000.0);
+            for o in &sc.objects {
+                // Upright: the model's z axis is the world's.
+                assert!((o.model_to_world.r * glam::DVec3::Z - glam::DVec3::Z).length() < 1e-9);
+                assert!(o.model_to_world.t.x.abs() <= 400.0 && o.model_to_world.t.y.abs() <= 400.0);
+            }
+            if sc.unchecked_views > 0 {
+                continue;
+            }
+            let rays = crate::scene::views::check_rays(&camera, 10);
+            for view in &sc.views {
+                let eye = view.camera_centre_in_model();
+                for d in &rays {
+                    let dir = view.r.transpose() * *d;
+                    for o in &sc.objects {
+                        let m = if o.distractor {
+                            others[o.object].mesh()
+                        } else {
+                            meshes[o.object].mesh()
+                        };
+                        let world: Vec<glam::DVec3> = m
+                            .positions
+                            .iter()
+                            .map(|p| o.model_to_world.apply(*p))
+                            .collect();
+                        let hit = crate::raytrace::triangle::closest_brute_force(
+                            &world,
+                            &m.triangles,
+                            eye,
+                            dir,
+                            0.0,
+                        );
+                        assert!(
+                            hit.is_none_or(|(t, _)| t >= 300.0),
+                            "a view with an object at {hit:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// `bop_ycbv` with an occlusion target: the scene drops 27 objects in the room (walls keep them in),
+    /// and the chosen views' scored share of occluded targets reaches the target where a plain draw
+    /// of the same scene does not.
+    #[test]
+    fn the_ycbv_recipe_drops_objects_in_the_room_and_occlusion_views_raise_the_occluded_share() {
+        let plain = recipe_spec(
+            "bop_ycbv",
+            r#", "occlusion": {"visib_fract": [0.1, 0.7], "fraction": 0.0}"#,
+        );
+        let aimed = recipe_spec(
+            "bop_ycbv",
+            r#", "occlusion": {"visib_fract": [0.1, 0.7], "fraction": 0.6}"#,
+        );
+        assert_eq!(plain.scene.placement, Placement::Drop);
+        let (a, b) = (
+            builtin_sampler(&plain).sample(0),
+            builtin_sampler(&aimed).sample(0),
+        );
+        // The same objects, dropped the same way (views are drawn after).
+        assert_eq!(a.scene.objects.len(), b.scene.objects.len());
+        assert_eq!(a.scene.objects.len() + a.scene.removed as usize, 27);
+        for o in &a.scene.objects {
+            assert!(o.model_to_world.t.x.abs() < 2000.0 && o.model_to_world.t.y.abs() < 2000.0);
+        }
+        let share = |s: &SceneSample| {
+            s.scene.occlusion_scored.0 as f64 / s.scene.occlusion_scored.1.max(1) as f64
+        };
+        assert!(
+            share(&b) >= 0.6 || share(&b) > share(&a) + 0.2,
+            "{} vs {}",
+            share(&b),
+            share(&a)
+        );
+        assert!(share(&b) > share(&a), "{} vs {}", share(&b), share(&a));
     }
 }

@@ -24,6 +24,7 @@ pub struct WriteStage<'a> {
     writers: Mutex<BTreeMap<u64, Arc<ShardWriter>>>,
     overflow: AtomicU64,
     fallbacks: AtomicU64,
+    visib: Mutex<([u64; 10], u64)>,
 }
 
 impl<'a> WriteStage<'a> {
@@ -43,6 +44,7 @@ impl<'a> WriteStage<'a> {
             writers: Mutex::new(BTreeMap::new()),
             overflow: AtomicU64::new(0),
             fallbacks: AtomicU64::new(0),
+            visib: Mutex::new(([0; 10], 0)),
         }
     }
 
@@ -57,10 +59,24 @@ impl<'a> WriteStage<'a> {
         Ok(())
     }
 
+    /// Adds a scene with images in shard `n` (begun) to its manifest's tally.
+    pub fn note_scene(&self, n: u64, tally: crate::dataset::shard_writer::SceneTally) {
+        if let Some(w) = self.writers().get(&n) {
+            w.note_scene(tally);
+        }
+    }
+
     /// Encodes, labels and writes one view; finishes its shard when it is the shard's last.
     pub fn consume(&self, view: RenderedView) -> Result<()> {
         let shard = view.shard;
         let (record, counts) = self.labels.run(view)?;
+        {
+            let mut v = self.visib.lock().unwrap_or_else(|p| p.into_inner());
+            for (bin, n) in v.0.iter_mut().zip(counts.visib_fract_histogram) {
+                *bin += n;
+            }
+            v.1 += counts.in_occlusion_range;
+        }
         self.overflow
             .fetch_add(counts.depth_overflow, Ordering::Relaxed);
         self.fallbacks
@@ -86,9 +102,13 @@ impl<'a> WriteStage<'a> {
 
     /// What the consumed views added to the run's counters.
     pub fn counts(&self) -> ImageCounts {
+        let (visib_fract_histogram, in_occlusion_range) =
+            *self.visib.lock().unwrap_or_else(|p| p.into_inner());
         ImageCounts {
             depth_overflow: self.overflow.load(Ordering::Relaxed),
             fallbacks: self.fallbacks.load(Ordering::Relaxed),
+            visib_fract_histogram,
+            in_occlusion_range,
         }
     }
 }

@@ -1,10 +1,11 @@
 //! One sampled scene: which objects, where they rest, the camera views, key lights, environment,
 //! materials and the plane's texture — all drawn, in a fixed order, from the scene's own stream.
 
-use super::placement::{place_floating, place_on_plane, PlacementGeometry};
+use super::occlusion::ScoredObject;
+use super::placement::{place_floating, place_on_plane, place_upright, PlacementGeometry};
 use super::rng::SceneRng;
-use super::room::{sample_room, Room};
-use super::views::sample_view;
+use super::room::{sample_room, sample_room_lit, Room, RoomLighting};
+use super::views::{sample_view, ViewRules, ViewScene};
 use crate::geometry::Pose;
 pub use crate::render::lighting::{KeyLight, Material, Sky};
 use glam::DVec3;
@@ -20,6 +21,12 @@ pub struct SceneParams {
     pub room: bool,
     /// `scene.placement: "drop"`: objects dropped with rigid-body physics (`on_plane` too).
     pub drop: Option<super::physics::SceneDrop>,
+    /// `scene.placement: "upright"`: the half-width (mm) of the floor region objects stand in.
+    pub upright: Option<f64>,
+    /// `scene.room`: the room's size and lights in BlenderProc's terms (`room` too).
+    pub room_lighting: Option<RoomLighting>,
+    /// BlenderProc's camera rules (point of interest, obstacle-in-view check), when the spec asks.
+    pub view_rules: Option<ViewRules>,
     pub camera_distance: [f64; 2],
     pub elevation_deg: [f64; 2],
     pub roll_deg: [f64; 2],
@@ -92,6 +99,13 @@ pub struct SampledScene {
     pub room: Option<Room>,
     /// Objects the drop removed (no free start, off the floor, never at rest); 0 without a drop.
     pub removed: u32,
+    /// Times the scene was drawn again because its views failed the obstacle-in-view check.
+    pub redraws: u32,
+    /// Views kept although they failed the check (the last draw ran out of tries).
+    pub unchecked_views: u32,
+    /// With an occlusion target: the targets in the asked `visib_fract` range and in view, summed
+    /// over the chosen views, as scored before rendering.
+    pub occlusion_scored: (u32, u32),
 }
 
 fn jitter(rng: &mut SceneRng, base: [f32; 3], amount: f64) -> [f32; 3] {
@@ -123,10 +137,15 @@ pub fn sample_scene(
         .collect();
     let largest = geoms.iter().map(|g| 2.0 * g.radius).fold(1.0, f64::max);
     let radius = p.spread * largest * (geoms.len() as f64).sqrt() * 0.5;
-    let (placed, removed) = match &p.drop {
-        Some(d) => super::physics::drop_placement(rng, &geoms, p.spread, d),
-        None if p.on_plane => (place_on_plane(rng, &geoms, radius, 50), 0),
-        None => (place_floating(rng, &geoms, radius, 0.0, 50), 0),
+    let (placed, removed) = match (&p.drop, p.upright) {
+        (Some(d), _) => super::physics::drop_placement(rng, &geoms, p.spread, d),
+        (None, Some(half)) => {
+            let placed = place_upright(rng, &geoms, half, UPRIGHT_SPACING_MM, UPRIGHT_TRIES);
+            let removed = (geoms.len() - placed.len()) as u32;
+            (placed, removed)
+        }
+        (None, None) if p.on_plane => (place_on_plane(rng, &geoms, radius, 50), 0),
+        (None, None) => (place_floating(rng, &geoms, radius, 0.0, 50), 0),
     };
     let mut objects = Vec::with_capacity(placed.len());
     let mut extent = 0f64;
@@ -151,9 +170,20 @@ pub fn sample_scene(
     if !objects.is_empty() {
         centre /= objects.len() as f64;
     }
-    let views: Vec<Pose> = (0..p.views)
-        .map(|_| sample_view(rng, centre, p.camera_distance, p.elevation_deg, p.roll_deg))
-        .collect();
+    let (views, unchecked_views, occlusion) = match &p.view_rules {
+        None => (
+            (0..p.views)
+                .map(|_| sample_view(rng, centre, p.camera_distance, p.elevation_deg, p.roll_deg))
+                .collect(),
+            0,
+            (0, 0),
+        ),
+        Some(rules) => {
+            let scene = view_scene(&objects, targets, distractors);
+            let v = rules.sample_views(rng, p, &scene, centre);
+            (v.views, v.unchecked, v.occlusion)
+        }
+    };
     let n_lights = rng.int(p.key_lights);
     let lights = (0..n_lights)
         .map(|_| {
@@ -199,14 +229,18 @@ pub fn sample_scene(
             .map(|v: &Pose| v.camera_centre_in_model())
             .collect();
         let sets = p.material_sets;
-        sample_room(rng, &eyes, extent, p.light_intensity, |rng| match sets {
+        let texture = move |rng: &mut SceneRng| match sets {
             0 => PlaneTexture::Procedural {
                 seed: rng.next_u64(),
             },
             n => PlaneTexture::Material {
                 index: (rng.next_u64() % n as u64) as usize,
             },
-        })
+        };
+        match &p.room_lighting {
+            Some(l) => sample_room_lit(rng, l, texture),
+            None => sample_room(rng, &eyes, extent, p.light_intensity, texture),
+        }
     });
     SampledScene {
         objects,
@@ -218,5 +252,51 @@ pub fn sample_scene(
         environment,
         room,
         removed,
+        redraws: 0,
+        unchecked_views,
+        occlusion_scored: occlusion,
     }
 }
+
+/// The placed objects as the camera rules see them.
+fn view_scene<'a>(
+    objects: &[PlacedObject],
+    targets: &[&'a PlacementGeometry],
+    distractors: &[&'a PlacementGeometry],
+) -> ViewScene<'a> {
+    let geom = |o: &PlacedObject| {
+        if o.distractor {
+            distractors[o.object]
+        } else {
+            targets[o.object]
+        }
+    };
+    ViewScene {
+        objects: objects
+            .iter()
+            .map(|o| {
+                let g = geom(o);
+                ScoredObject {
+                    bvh: &g.bvh,
+                    pose: o.model_to_world,
+                    centre: o.model_to_world.apply(g.centre),
+                    radius: g.radius,
+                    target: !o.distractor,
+                }
+            })
+            .collect(),
+        target_centres: objects
+            .iter()
+            .filter(|o| !o.distractor)
+            .map(|o| {
+                let (lo, hi) = geom(o).mesh.bbox();
+                o.model_to_world.apply(0.5 * (lo + hi))
+            })
+            .collect(),
+    }
+}
+
+/// `main_lm_upright.py`'s `sample_poses_on_surface(..., min_distance=0.01, max_distance=0.2)` and its
+/// default `max_tries=100`.
+const UPRIGHT_SPACING_MM: [f64; 2] = [10.0, 200.0];
+const UPRIGHT_TRIES: u32 = 100;

@@ -1,5 +1,6 @@
 //! Camera views on a shell around the scene centre, looking at it with in-plane roll.
 
+use super::occlusion::{self, OcclusionTarget, ScoredObject};
 use super::rng::SceneRng;
 use crate::geometry::Camera;
 use crate::geometry::Pose;
@@ -33,6 +34,169 @@ pub fn sample_view(
     let az = rng.range([0.0, 360.0]).to_radians();
     let roll = rng.range(roll_deg).to_radians();
     shell_view(target, d, el, az, roll)
+}
+
+/// The world-to-camera pose of a camera at `eye` looking at `target`, rolled by `roll` (radians)
+/// about its optical axis (BlenderProc's `rotation_from_forward_vec(..., inplane_rot=roll)`).
+pub fn look_view(eye: DVec3, target: DVec3, roll: f64) -> Pose {
+    let look = Pose::look_at(eye, target, DVec3::Z);
+    Pose::new(
+        DMat3::from_rotation_z(roll) * look.r,
+        DMat3::from_rotation_z(roll) * look.t,
+    )
+}
+
+/// BlenderProc's `compute_poi`: among `centres`, the one nearest their mean.
+pub fn point_of_interest(centres: &[DVec3]) -> DVec3 {
+    let mean = centres.iter().copied().sum::<DVec3>() / centres.len().max(1) as f64;
+    centres
+        .iter()
+        .copied()
+        .min_by(|a, b| (*a - mean).length().total_cmp(&(*b - mean).length()))
+        .unwrap_or(DVec3::ZERO)
+}
+
+/// Tries per view of the obstacle-in-view check before the scene is drawn again (BlenderProc tries
+/// without end).
+pub const VIEW_TRIES: u32 = 100;
+
+/// The obstacle-in-view check's rays: BlenderProc's default `sqrt_number_of_rays`.
+pub const CHECK_GRID: u32 = 10;
+
+/// BlenderProc's camera rules (`scene.poi_objects`, `scene.min_view_distance`) and the occlusion
+/// target (`scene.occlusion`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewRules {
+    pub camera: Camera,
+    /// Look at the point of interest of a random subset of this many targets, from a shell about
+    /// the floor's centre.
+    pub poi_objects: Option<u32>,
+    /// Reject views with a target or distractor closer than this (mm) along the check rays.
+    pub min_view_distance_mm: Option<f64>,
+    pub occlusion: Option<OcclusionTarget>,
+}
+
+/// What the camera rules see of a scene: every placed object (targets and distractors) and the
+/// targets' bounding-box centres (for the point of interest).
+pub struct ViewScene<'a> {
+    pub objects: Vec<ScoredObject<'a>>,
+    pub target_centres: Vec<DVec3>,
+}
+
+/// The outcome of [`ViewRules::sample_views`]: the views, how many passed no check (the scene is
+/// then drawn again), and the scene's `(in range, in view)` target counts when occlusion is scored.
+pub struct SampledViews {
+    pub views: Vec<Pose>,
+    pub unchecked: u32,
+    pub occlusion: (u32, u32),
+}
+
+impl ViewRules {
+    /// One candidate view: the shell, the point of interest and the in-plane roll drawn anew (as
+    /// BlenderProc draws all three on every try).
+    pub fn candidate(
+        &self,
+        rng: &mut SceneRng,
+        p: &super::sample::SceneParams,
+        scene: &ViewScene,
+        centre: DVec3,
+    ) -> Pose {
+        let Some(n) = self.poi_objects else {
+            return sample_view(rng, centre, p.camera_distance, p.elevation_deg, p.roll_deg);
+        };
+        let mut targets = scene.target_centres.clone();
+        // A subset without replacement: a partial Fisher-Yates shuffle.
+        let k = (n as usize).min(targets.len());
+        for i in 0..k {
+            let j = i + (rng.next_u64() % (targets.len() - i) as u64) as usize;
+            targets.swap(i, j);
+        }
+        let poi = point_of_interest(&targets[..k]);
+        let d = rng.range(p.camera_distance);
+        let el = rng.range(p.elevation_deg).to_radians();
+        let az = rng.range([-180.0, 180.0]).to_radians();
+        let roll = rng.range(p.roll_deg).to_radians();
+        let eye = d * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        look_view(eye, poi, roll)
+    }
+
+    /// Whether `view` passes the obstacle-in-view check (always, without a distance).
+    pub fn passes(&self, view: &Pose, scene: &ViewScene) -> bool {
+        let Some(d) = self.min_view_distance_mm else {
+            return true;
+        };
+        let posed: Vec<(&MeshBvh, Pose)> = scene.objects.iter().map(|o| (o.bvh, o.pose)).collect();
+        view_is_clear(view, &self.camera, &posed, d, CHECK_GRID)
+    }
+
+    /// The first of [`VIEW_TRIES`] candidates that passes the check, or the last one and `false`.
+    fn checked_candidate(
+        &self,
+        rng: &mut SceneRng,
+        p: &super::sample::SceneParams,
+        scene: &ViewScene,
+        centre: DVec3,
+    ) -> (Pose, bool) {
+        let mut last = None;
+        for _ in 0..VIEW_TRIES {
+            let v = self.candidate(rng, p, scene, centre);
+            if self.passes(&v, scene) {
+                return (v, true);
+            }
+            last = Some(v);
+        }
+        (last.expect("VIEW_TRIES > 0"), false)
+    }
+
+    /// The scene's views: each the first candidate that passes the check, or with an occlusion
+    /// target the chosen ([`occlusion::choose`]) of `candidates` such (scored in parallel; the draws
+    /// stay in order, so the scene is the same on any thread count).
+    pub fn sample_views(
+        &self,
+        rng: &mut SceneRng,
+        p: &super::sample::SceneParams,
+        scene: &ViewScene,
+        centre: DVec3,
+    ) -> SampledViews {
+        use rayon::prelude::*;
+        let mut out = SampledViews {
+            views: Vec::with_capacity(p.views as usize),
+            unchecked: 0,
+            occlusion: (0, 0),
+        };
+        for _ in 0..p.views {
+            let Some(target) = self.occlusion else {
+                let (v, ok) = self.checked_candidate(rng, p, scene, centre);
+                out.unchecked += (!ok) as u32;
+                out.views.push(v);
+                continue;
+            };
+            let drawn: Vec<(Pose, bool)> = (0..target.candidates.max(1))
+                .map(|_| self.checked_candidate(rng, p, scene, centre))
+                .collect();
+            let scores: Vec<(u32, u32)> = drawn
+                .par_iter()
+                .map(|(v, _)| {
+                    let f = occlusion::visible_fractions(&self.camera, v, &scene.objects);
+                    occlusion::in_range(&f, target.range)
+                })
+                .collect();
+            // Candidates that failed the check only when none passed.
+            let passed: Vec<usize> = (0..drawn.len()).filter(|&k| drawn[k].1).collect();
+            let pool: Vec<usize> = if passed.is_empty() {
+                (0..drawn.len()).collect()
+            } else {
+                passed
+            };
+            let pooled: Vec<(u32, u32)> = pool.iter().map(|&k| scores[k]).collect();
+            let k = pool[occlusion::choose(out.occlusion, &pooled, target.fraction)];
+            out.unchecked += (!drawn[k].1) as u32;
+            out.occlusion.0 += scores[k].0;
+            out.occlusion.1 += scores[k].1;
+            out.views.push(drawn[k].0);
+        }
+        out
+    }
 }
 
 /// The rays of the obstacle-in-view check: a `grid x grid` lattice over the image, its outer rays

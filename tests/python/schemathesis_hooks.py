@@ -19,7 +19,7 @@ import schemathesis
 
 RANGES = {
     "counts": ["objects_per_scene", "distractors_per_scene"],
-    "scene": ["camera_distance", "elevation_deg", "roll_deg"],
+    "scene": ["camera_distance", "elevation_deg", "roll_deg", "placement_box_mm"],
     "lights": ["key_lights", "intensity", "elevation_deg", "environment", "environment_yaw_deg"],
     "materials": ["roughness", "metallic"],
 }
@@ -32,9 +32,26 @@ def _int_in(v, lo, hi):
     return float(v).is_integer() and lo <= v <= hi
 
 
-def _fix_spec(spec, max_pixels):
-    for section, fields in RANGES.items():
+# Ranges inside a section's objects: (section, path of objects, fields).
+NESTED_RANGES = [
+    ("scene", ["room", "ceiling"], ["strength", "colour"]),
+    ("scene", ["room", "point_light"], ["energy", "colour", "shell_mm"]),
+    ("scene", ["occlusion"], ["visib_fract"]),
+]
+
+
+def _nested(spec):
+    for section, path, fields in NESTED_RANGES:
         part = spec.get(section)
+        for key in path:
+            part = part.get(key) if isinstance(part, dict) else None
+        if isinstance(part, dict):
+            yield part, fields
+
+
+def _fix_spec(spec, max_pixels):
+    parts = [(spec.get(section), fields) for section, fields in RANGES.items()] + list(_nested(spec))
+    for part, fields in parts:
         if not isinstance(part, dict):
             continue
         for f in fields:

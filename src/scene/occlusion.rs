@@ -1,0 +1,229 @@
+//! Views chosen for occlusion (`scene.occlusion`): candidate views are scored before rendering by each
+//! target's visible fraction (BOP's `visib_fract`: pixels where it is the nearest surface over pixels
+//! it covers), ray cast with the objects' BVHs at reduced resolution, and each view slot takes the
+//! candidate that brings the scene's share of targets in the asked range to the asked fraction with
+//! the least excess (the highest share when none reaches it). The floor and walls occlude nothing
+//! here (objects stand on the floor, cameras inside the walls).
+
+use crate::geometry::{Camera, Pose};
+use crate::raytrace::MeshBvh;
+use glam::DVec3;
+
+/// The occlusion target of a job.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OcclusionTarget {
+    /// The `visib_fract` range that counts, `[lo, hi]` inclusive.
+    pub range: [f64; 2],
+    /// The share of annotated instances asked to fall in it.
+    pub fraction: f64,
+    /// Candidate views per view slot.
+    pub candidates: u32,
+}
+
+/// The longer image side, in rays, of the scoring grid.
+pub const SCORE_RAYS_PER_SIDE: u32 = 96;
+
+/// A placed object as the scorer sees it: its BVH, model-to-world pose, the world centre and radius
+/// of a sphere around it, and whether it is a target.
+#[derive(Clone, Copy)]
+pub struct ScoredObject<'a> {
+    pub bvh: &'a MeshBvh,
+    pub pose: Pose,
+    pub centre: DVec3,
+    pub radius: f64,
+    pub target: bool,
+}
+
+/// Each target's visible fraction from `view` (world to camera), in `objects`' order of targets;
+/// `None` for a target no ray meets (out of view). Rays through the centres of a grid with
+/// [`SCORE_RAYS_PER_SIDE`] cells along the longer side.
+pub fn visible_fractions(
+    camera: &Camera,
+    view: &Pose,
+    objects: &[ScoredObject],
+) -> Vec<Option<f64>> {
+    let step = (camera.width.max(camera.height) as f64 / SCORE_RAYS_PER_SIDE as f64).max(1.0);
+    let (nx, ny) = (
+        (camera.width as f64 / step).ceil() as u32,
+        (camera.height as f64 / step).ceil() as u32,
+    );
+    let eye = view.camera_centre_in_model();
+    let to_world = view.r.transpose();
+    // Each object's model frame, once.
+    let frames: Vec<(glam::DMat3, DVec3)> = objects
+        .iter()
+        .map(|o| (o.pose.r.transpose(), o.pose.t))
+        .collect();
+    let mut full = vec![0u32; objects.len()];
+    let mut visible = vec![0u32; objects.len()];
+    let mut hits: Vec<(usize, f64)> = Vec::with_capacity(objects.len());
+    for j in 0..ny {
+        for i in 0..nx {
+            let (u, v) = ((i as f64 + 0.5) * step, (j as f64 + 0.5) * step);
+            let d = to_world
+                * DVec3::new(
+                    (u - camera.cx) / camera.fx,
+                    (v - camera.cy) / camera.fy,
+                    1.0,
+                )
+                .normalize();
+            hits.clear();
+            for (k, o) in objects.iter().enumerate() {
+                // The bounding sphere first.
+                let oc = o.centre - eye;
+                let along = oc.dot(d);
+                if oc.length_squared() - along * along > o.radius * o.radius {
+                    continue;
+                }
+                let (rt, t) = frames[k];
+                if let Some((hit, _)) = o.bvh.closest(rt * (eye - t), rt * d, 0.0) {
+                    hits.push((k, hit));
+                }
+            }
+            if let Some(&(nearest, _)) = hits.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
+                visible[nearest] += 1;
+            }
+            for (k, _) in &hits {
+                full[*k] += 1;
+            }
+        }
+    }
+    objects
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| o.target)
+        .map(|(k, _)| (full[k] > 0).then(|| visible[k] as f64 / full[k] as f64))
+        .collect()
+}
+
+/// How many of `fractions` (targets in view) lie in `range`, and how many are in view.
+pub fn in_range(fractions: &[Option<f64>], range: [f64; 2]) -> (u32, u32) {
+    let seen: Vec<f64> = fractions.iter().flatten().copied().collect();
+    let inside = seen
+        .iter()
+        .filter(|f| **f >= range[0] && **f <= range[1])
+        .count();
+    (inside as u32, seen.len() as u32)
+}
+
+/// The candidate for the next view slot: given the scene's running `(in range, in view)` counts and
+/// each candidate's, the one whose running share reaches `fraction` with the least excess; the one
+/// with the highest share when none reaches it (the first on ties).
+pub fn choose(running: (u32, u32), candidates: &[(u32, u32)], fraction: f64) -> usize {
+    let share = |c: &(u32, u32)| {
+        let (i, n) = (running.0 + c.0, running.1 + c.1);
+        if n == 0 {
+            0.0
+        } else {
+            i as f64 / n as f64
+        }
+    };
+    let reaching = candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| share(c) >= fraction)
+        .min_by(|a, b| share(a.1).total_cmp(&share(b.1)));
+    match reaching {
+        Some((k, _)) => k,
+        None => {
+            candidates
+                .iter()
+                .enumerate()
+                .fold((0, f64::MIN), |best, (k, c)| {
+                    if share(c) > best.1 {
+                        (k, share(c))
+                    } else {
+                        best
+                    }
+                })
+                .0
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::objects::Builtin;
+
+    fn camera() -> Camera {
+        Camera {
+            fx: 572.4,
+            fy: 573.6,
+            cx: 325.3,
+            cy: 242.0,
+            width: 640,
+            height: 480,
+        }
+    }
+
+    /// Two spheres on the optical axis, the near one hiding part of the far one: the far one's
+    /// fraction is the share of its disc outside the near one's (an independent, analytic value).
+    #[test]
+    fn a_sphere_behind_a_sphere_is_hidden_by_the_share_of_their_discs_that_overlaps() {
+        let mesh = Builtin::Sphere.mesh();
+        let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+        let r = mesh
+            .positions
+            .iter()
+            .map(|p| p.length())
+            .fold(0.0, f64::max);
+        let view = Pose::look_at(DVec3::new(0.0, 0.0, 1000.0), DVec3::ZERO, DVec3::Y);
+        // Far sphere at the origin; the near one 400 mm closer and shifted sideways by `s`.
+        let s = 0.8 * r;
+        let near = DVec3::new(s, 0.0, 400.0);
+        let objects = [
+            ScoredObject {
+                bvh: &bvh,
+                pose: Pose::new(glam::DMat3::IDENTITY, DVec3::ZERO),
+                centre: DVec3::ZERO,
+                radius: r,
+                target: true,
+            },
+            ScoredObject {
+                bvh: &bvh,
+                pose: Pose::new(glam::DMat3::IDENTITY, near),
+                centre: near,
+                radius: r,
+                target: true,
+            },
+        ];
+        let f = visible_fractions(&camera(), &view, &objects);
+        assert_eq!(f[1], Some(1.0));
+        // Discs on the image: radii (in pixels) and the centres' distance; the far disc's visible
+        // share is 1 - overlap / its area (circle-circle intersection).
+        let (r1, r2) = (r * 572.4 / 1000.0, r * 572.4 / 600.0);
+        let d = s * 572.4 / 600.0;
+        let lens = |a: f64, b: f64, d: f64| {
+            a * a * ((d * d + a * a - b * b) / (2.0 * d * a)).acos()
+                + b * b * ((d * d + b * b - a * a) / (2.0 * d * b)).acos()
+                - 0.5 * ((-d + a + b) * (d + a - b) * (d - a + b) * (d + a + b)).sqrt()
+        };
+        let want = 1.0 - lens(r1, r2, d) / (std::f64::consts::PI * r1 * r1);
+        let got = f[0].unwrap();
+        assert!((got - want).abs() < 0.05, "{got} vs {want}");
+        assert_eq!(in_range(&f, [0.1, 0.7]), ((want <= 0.7) as u32, 2));
+        // Out of view: None.
+        let away = Pose::look_at(
+            DVec3::new(0.0, 0.0, 1000.0),
+            DVec3::new(0.0, 5000.0, 1000.0),
+            DVec3::Z,
+        );
+        assert_eq!(
+            visible_fractions(&camera(), &away, &objects),
+            vec![None, None]
+        );
+    }
+
+    #[test]
+    fn the_choice_reaches_the_fraction_with_the_least_excess() {
+        // Running 1 of 4; candidates add (in, seen).
+        let c = [(0, 4), (4, 4), (2, 4), (3, 4)];
+        // Target 0.5: (1+2)/8 = 0.375 no; (1+3)/8 = 0.5 yes, (1+4)/8 = 0.625 yes: the least excess.
+        assert_eq!(choose((1, 4), &c, 0.5), 3);
+        // Unreachable target: the highest share.
+        assert_eq!(choose((1, 4), &c, 0.9), 1);
+        // Target 0: the lowest share that reaches it.
+        assert_eq!(choose((1, 4), &c, 0.0), 0);
+    }
+}
