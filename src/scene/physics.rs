@@ -791,6 +791,31 @@ mod tests {
         check_contacts(&geoms, 4, 150.0, 2.0);
     }
 
+    /// A room's walls keep objects on a small floor that they would otherwise roll off.
+    #[test]
+    fn walls_keep_objects_on_the_floor() {
+        let (geoms, starts) = scene_in(&[Builtin::Can, Builtin::Sphere], 12, 9, 60.0);
+        let b = bodies(&geoms, &starts);
+        let small = |walls_mm| Floor {
+            half_mm: 130.0,
+            walls_mm,
+        };
+        let s = DropSettings::BLENDERPROC;
+        let open = drop_bodies(&b, small(None), &s);
+        let walled = drop_bodies(&b, small(Some(300.0)), &s);
+        let left = |o: &DropOutcome| {
+            o.poses
+                .iter()
+                .filter(|p| **p == Err(Removal::LeftFloor))
+                .count()
+        };
+        assert!(left(&open) > 0, "{:?}", open.poses);
+        assert_eq!(left(&walled), 0, "{:?}", walled.poses);
+        for p in walled.poses.iter().flatten() {
+            assert!(p.t.x.abs() < 130.0 && p.t.y.abs() < 130.0);
+        }
+    }
+
     #[test]
     fn objects_off_the_floor_are_removed_and_named() {
         let (geoms, mut starts) = scene(&[Builtin::Brick], 3, 5);
