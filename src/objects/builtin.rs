@@ -398,6 +398,57 @@ pub fn plane_mesh(half: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     )
 }
 
+/// A torus about z: a tube of radius `tube` around a circle of radius `ring` (mm), `na` segments
+/// around the ring and `nb` around the tube. For tests: a closed mesh with a hole a hull would fill.
+#[cfg(test)]
+pub(crate) fn torus(ring: f64, tube: f64, na: usize, nb: usize) -> Mesh {
+    let mut m = Mesh::default();
+    for i in 0..na {
+        let a = 2.0 * PI * i as f64 / na as f64;
+        let radial = DVec3::new(a.cos(), a.sin(), 0.0);
+        for j in 0..nb {
+            let b = 2.0 * PI * j as f64 / nb as f64;
+            let n = b.cos() * radial + b.sin() * DVec3::Z;
+            m.positions.push(ring * radial + tube * n);
+            m.normals.push(n);
+        }
+    }
+    let (sa, sb) = (na as u32, nb as u32);
+    for i in 0..sa {
+        for j in 0..sb {
+            let a = i * sb + j;
+            let b = i * sb + (j + 1) % sb;
+            let c = ((i + 1) % sa) * sb + (j + 1) % sb;
+            let d = ((i + 1) % sa) * sb + j;
+            m.triangles.push([a, d, c]);
+            m.triangles.push([a, c, b]);
+        }
+    }
+    orient_triangles_to_normals(&mut m);
+    m
+}
+
+/// A bowl (closed: outer wall, rim, inner wall, inner bottom) of outer radius `r` and height `h` (mm)
+/// with walls `wall` thick. For tests: a concave support a hull would cover with a lid.
+#[cfg(test)]
+pub(crate) fn bowl(r: f64, h: f64, wall: f64) -> Mesh {
+    let foot = 0.45 * r;
+    let mut m = lathe(
+        &[
+            (0.0, 0.0),
+            (foot, 0.0),
+            (r, h),
+            (r - wall, h),
+            (foot - wall, wall),
+            (0.0, wall),
+        ],
+        48,
+        5.0,
+    );
+    orient_triangles_to_normals(&mut m);
+    m
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -464,55 +515,4 @@ mod tests {
             }
         }
     }
-}
-
-/// A torus about z: a tube of radius `tube` around a circle of radius `ring` (mm), `na` segments
-/// around the ring and `nb` around the tube. For tests: a closed mesh with a hole a hull would fill.
-#[cfg(test)]
-pub(crate) fn torus(ring: f64, tube: f64, na: usize, nb: usize) -> Mesh {
-    let mut m = Mesh::default();
-    for i in 0..na {
-        let a = 2.0 * PI * i as f64 / na as f64;
-        let radial = DVec3::new(a.cos(), a.sin(), 0.0);
-        for j in 0..nb {
-            let b = 2.0 * PI * j as f64 / nb as f64;
-            let n = b.cos() * radial + b.sin() * DVec3::Z;
-            m.positions.push(ring * radial + tube * n);
-            m.normals.push(n);
-        }
-    }
-    let (sa, sb) = (na as u32, nb as u32);
-    for i in 0..sa {
-        for j in 0..sb {
-            let a = i * sb + j;
-            let b = i * sb + (j + 1) % sb;
-            let c = ((i + 1) % sa) * sb + (j + 1) % sb;
-            let d = ((i + 1) % sa) * sb + j;
-            m.triangles.push([a, d, c]);
-            m.triangles.push([a, c, b]);
-        }
-    }
-    orient_triangles_to_normals(&mut m);
-    m
-}
-
-/// A bowl (closed: outer wall, rim, inner wall, inner bottom) of outer radius `r` and height `h` (mm)
-/// with walls `wall` thick. For tests: a concave support a hull would cover with a lid.
-#[cfg(test)]
-pub(crate) fn bowl(r: f64, h: f64, wall: f64) -> Mesh {
-    let foot = 0.45 * r;
-    let mut m = lathe(
-        &[
-            (0.0, 0.0),
-            (foot, 0.0),
-            (r, h),
-            (r - wall, h),
-            (foot - wall, wall),
-            (0.0, wall),
-        ],
-        48,
-        5.0,
-    );
-    orient_triangles_to_normals(&mut m);
-    m
 }
