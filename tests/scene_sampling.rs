@@ -159,9 +159,9 @@ fn the_same_seed_and_scene_give_the_same_scene() {
 }
 
 /// `scene.placement: "drop"`: the same (seed, scene) gives the same dropped scene, every kept object
-/// rests on the floor or on another object, and what the drop removed is counted. Curved objects (the
-/// can) sink up to about 1.5 mm into the floor, more than issue 29's 1 mm: the bound below (2 mm) is
-/// what the drop does today, not the target (the bricks of `scene::physics`'s tests meet 1 mm).
+/// rests on the floor or on another object, and what the drop removed is counted. The floor bound
+/// (2 mm) is the piles' measured interpenetration bound of `scene::physics`'s tests, not issue 29's
+/// 1 mm (which bricks and Linemod piles meet).
 #[test]
 fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
     use vapo_synth::scene::physics::{DropSettings, Floor, SceneDrop};
@@ -176,7 +176,8 @@ fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
             half_mm: 20_000.0,
             walls_mm: None,
         },
-        start_half_mm: None,
+        // A start box a third as wide as BlenderProc's, drawn per try: piles, not a spread.
+        start_half_mm: Some([60.0, 80.0]),
     });
     let mut above_floor = 0;
     for scene in 0..3 {
@@ -210,6 +211,6 @@ fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
             }
         }
     }
-    // Eight objects in BlenderProc's 0.4 m box: some end up on others.
+    // Eight objects in a 0.15 m box: some end up on others.
     assert!(above_floor >= 1, "no object rests on another");
 }
