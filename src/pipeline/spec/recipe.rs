@@ -230,7 +230,7 @@ impl Recipe {
 /// (`counts.distractors_per_scene` only when the spec lists `distractors`).
 /// Returns `Err((path, message))` for a name that is no recipe; a spec without a recipe is left alone.
 pub fn expand(spec: &mut Value) -> Result<(), (String, String)> {
-    let Some(name) = spec.pointer("/scene/recipe") else {
+    let Some(name) = spec.pointer("/scene/recipe").filter(|v| !v.is_null()) else {
         return Ok(());
     };
     let Some(recipe) = name.as_str().and_then(Recipe::from_name) else {
@@ -347,6 +347,10 @@ mod tests {
         let once = spec.clone();
         expand(&mut spec).unwrap();
         assert_eq!(spec, once);
+        // `null` is no recipe (the schema allows it).
+        let mut none = serde_json::json!({"scene": {"recipe": null}});
+        expand(&mut none).unwrap();
+        assert_eq!(none, serde_json::json!({"scene": {"recipe": null}}));
         let mut bad = serde_json::json!({"scene": {"recipe": "bop_nope"}});
         assert_eq!(expand(&mut bad).unwrap_err().0, "scene.recipe");
     }
