@@ -9,10 +9,13 @@ use crate::geometry::Pose;
 use crate::objects::source::MeshSource;
 use crate::objects::{Builtin, Mesh};
 use crate::scene::collider::ColliderKind;
-use crate::scene::physics::{drop_bodies, start_poses_in, DropBody, DropSettings, Floor};
+use crate::scene::physics::{
+    blenderproc_start_box, drop_bodies, start_poses_in, DropBody, DropSettings, Floor,
+    START_ATTEMPTS,
+};
 use crate::scene::placement::PlacementGeometry;
 use crate::scene::rng::SceneRng;
-use glam::{DQuat, DVec3};
+use glam::DQuat;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -123,21 +126,13 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         let starts = start_poses_in(
             &mut rng,
             &refs,
-            |rng| {
-                let lo = DVec3::new(-rng.range(ab), -rng.range(ab), largest);
-                let hi = DVec3::new(
-                    rng.range(ab),
-                    rng.range(ab),
-                    largest + rng.range([400.0, 600.0]),
-                );
-                (lo, hi)
-            },
-            200,
+            |rng| blenderproc_start_box(rng, ab, largest),
+            START_ATTEMPTS,
         );
         let bodies: Vec<DropBody> = starts
             .iter()
             .map(|&(k, start)| DropBody {
-                parts: &refs[k].collider.parts,
+                parts: &refs[k].collider().parts,
                 start,
             })
             .collect();
@@ -151,7 +146,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
     let shapes: Vec<serde_json::Value> = geoms
         .iter()
         .map(|g| {
-            json!({"parts": g.collider.parts.iter().map(|part| part.iter().map(|p| [p.x / 1e3, p.y / 1e3, p.z / 1e3]).collect::<Vec<_>>()).collect::<Vec<_>>()})
+            json!({"parts": g.collider().parts.iter().map(|part| part.iter().map(|p| [p.x / 1e3, p.y / 1e3, p.z / 1e3]).collect::<Vec<_>>()).collect::<Vec<_>>()})
         })
         .collect();
     let input = json!({
@@ -172,7 +167,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
     let path = a.out.join("physics_input.json");
     write_file(&path, input.to_string().as_bytes())?;
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let parts: usize = geoms.iter().map(|g| g.collider.parts.len()).sum();
+    let parts: usize = geoms.iter().map(|g| g.collider().parts.len()).sum();
     println!(
         "{}",
         json!({

@@ -71,15 +71,20 @@ impl SceneSampler {
         backgrounds: usize,
         material_sets: usize,
     ) -> SceneSampler {
-        // The drop's colliders, once per mesh per job (a decomposition takes a fraction of a second).
-        let collider = match spec.scene.placement {
-            Placement::Drop => spec.scene.collider.unwrap_or_default(),
-            _ => crate::scene::collider::ColliderKind::Hull,
-        };
+        // The drop's colliders, once per mesh per job (a decomposition takes a fraction of a second);
+        // other placements build none.
+        let collider = (spec.scene.placement == Placement::Drop)
+            .then(|| spec.scene.collider.unwrap_or_default());
         let geometry = |meshes: Vec<std::sync::Arc<crate::objects::Mesh>>| {
             meshes
                 .into_par_iter()
-                .map(|m| PlacementGeometry::new(m).with_collider(collider))
+                .map(|m| {
+                    let g = PlacementGeometry::new(m);
+                    match collider {
+                        Some(kind) => g.with_collider(kind),
+                        None => g,
+                    }
+                })
                 .collect::<Vec<_>>()
         };
         SceneSampler {

@@ -147,14 +147,7 @@ mod tests {
     use crate::objects::Builtin;
 
     fn camera() -> Camera {
-        Camera {
-            fx: 572.4,
-            fy: 573.6,
-            cx: 325.3,
-            cy: 242.0,
-            width: 640,
-            height: 480,
-        }
+        Camera::LINEMOD
     }
 
     /// Two spheres on the optical axis, the near one hiding part of the far one: the far one's
@@ -192,8 +185,9 @@ mod tests {
         assert_eq!(f[1], Some(1.0));
         // Discs on the image: radii (in pixels) and the centres' distance; the far disc's visible
         // share is 1 - overlap / its area (circle-circle intersection).
-        let (r1, r2) = (r * 572.4 / 1000.0, r * 572.4 / 600.0);
-        let d = s * 572.4 / 600.0;
+        let fx = camera().fx;
+        let (r1, r2) = (r * fx / 1000.0, r * fx / 600.0);
+        let d = s * fx / 600.0;
         let lens = |a: f64, b: f64, d: f64| {
             a * a * ((d * d + a * a - b * b) / (2.0 * d * a)).acos()
                 + b * b * ((d * d + b * b - a * a) / (2.0 * d * b)).acos()

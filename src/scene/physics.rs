@@ -122,7 +122,24 @@ pub struct DropOutcome {
 
 /// Tries per object for a free start (BlenderProc's `max_tries` is 1000 with a cheaper test; the
 /// exact mesh test here costs more, and a box too small for the objects should fail fast).
-const START_ATTEMPTS: u32 = 200;
+pub const START_ATTEMPTS: u32 = 200;
+
+/// BlenderProc's `sample_pose_func` box, drawn per try: the corners `U(-b, -a)` and `U(a, b)` in x
+/// and y for `ab = [a, b]` (mm), z from 0 to `U(400, 600)` mm, all raised by `lift` (the largest
+/// object's radius, so that none starts in the floor).
+pub fn blenderproc_start_box(
+    rng: &mut crate::scene::rng::SceneRng,
+    ab: [f64; 2],
+    lift: f64,
+) -> (DVec3, DVec3) {
+    let lo = DVec3::new(-rng.range(ab), -rng.range(ab), lift);
+    let hi = DVec3::new(
+        rng.range(ab),
+        rng.range(ab),
+        lift + rng.range([400.0, 600.0]),
+    );
+    (lo, hi)
+}
 
 /// A scene's drop: the settings, the floor (and walls), and the start box's half-width range (mm,
 /// drawn per try as BlenderProc does; `None`: a fixed box of 200 mm x spread / 1.2).
@@ -156,27 +173,17 @@ pub fn drop_placement(
                 START_ATTEMPTS,
             )
         }
-        // BlenderProc's `sample_pose_func`: the corners `U(-b, -a)` and `U(a, b)` in x and y, z from 0
-        // to `U(400, 600)` mm, per try (raised by the largest radius).
         Some(ab) => start_poses_in(
             rng,
             geoms,
-            |rng| {
-                let lo = DVec3::new(-rng.range(ab), -rng.range(ab), largest);
-                let hi = DVec3::new(
-                    rng.range(ab),
-                    rng.range(ab),
-                    largest + rng.range([400.0, 600.0]),
-                );
-                (lo, hi)
-            },
+            |rng| blenderproc_start_box(rng, ab, largest),
             START_ATTEMPTS,
         ),
     };
     let bodies: Vec<DropBody> = starts
         .iter()
         .map(|&(k, start)| DropBody {
-            parts: &geoms[k].collider.parts,
+            parts: &geoms[k].collider().parts,
             start,
         })
         .collect();
@@ -457,18 +464,22 @@ mod tests {
     ) -> (Vec<PlacementGeometry>, Vec<Pose>) {
         let geoms: Vec<PlacementGeometry> =
             (0..n).map(|i| geometry(kinds[i % kinds.len()])).collect();
+        let starts = free_starts(&geoms, seed, half, 50.0);
+        (geoms, starts)
+    }
+
+    /// A free start for every one of `geoms` in the box `±half` mm wide, `z_lo` to 600 mm high.
+    fn free_starts(geoms: &[PlacementGeometry], seed: u64, half: f64, z_lo: f64) -> Vec<Pose> {
         let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
-        let mut rng = SceneRng::new(seed, 0);
         let starts = start_poses(
-            &mut rng,
+            &mut SceneRng::new(seed, 0),
             &refs,
-            DVec3::new(-half, -half, 50.0),
+            DVec3::new(-half, -half, z_lo),
             DVec3::new(half, half, 600.0),
             1000,
         );
-        assert_eq!(starts.len(), n, "every object finds a free start");
-        let starts = starts.into_iter().map(|(_, p)| p).collect();
-        (geoms, starts)
+        assert_eq!(starts.len(), geoms.len(), "every object finds a free start");
+        starts.into_iter().map(|(_, p)| p).collect()
     }
 
     fn bodies<'a>(geoms: &'a [PlacementGeometry], starts: &[Pose]) -> Vec<DropBody<'a>> {
@@ -476,7 +487,7 @@ mod tests {
             .iter()
             .zip(starts)
             .map(|(g, s)| DropBody {
-                parts: &g.collider.parts,
+                parts: &g.collider().parts,
                 start: *s,
             })
             .collect()
@@ -650,17 +661,7 @@ mod tests {
         half: f64,
         creep_mm: f64,
     ) -> (usize, f64) {
-        let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
-        let mut rng = SceneRng::new(seed, 0);
-        let starts = start_poses(
-            &mut rng,
-            &refs,
-            DVec3::new(-half, -half, 80.0),
-            DVec3::new(half, half, 600.0),
-            1000,
-        );
-        assert_eq!(starts.len(), geoms.len());
-        let starts: Vec<Pose> = starts.into_iter().map(|(_, p)| p).collect();
+        let starts = free_starts(geoms, seed, half, 80.0);
         let b = bodies(geoms, &starts);
         let s = DropSettings::BLENDERPROC;
         let mut w = DropWorld::new(&b, FLOOR, &s);

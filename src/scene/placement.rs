@@ -23,8 +23,9 @@ pub struct PlacementGeometry {
     /// Centre of mass (hull volume centroid) and the radius of the bounding sphere around it.
     pub centre: DVec3,
     pub radius: f64,
-    /// The drop's collision shape: the hull unless [`PlacementGeometry::with_collider`] chose another.
-    pub collider: ColliderShape,
+    /// The drop's collision shape, made on first use ([`PlacementGeometry::collider`]) or by
+    /// [`PlacementGeometry::with_collider`], so that jobs without a drop never build one.
+    collider: std::sync::OnceLock<ColliderShape>,
 }
 
 impl PlacementGeometry {
@@ -54,7 +55,7 @@ impl PlacementGeometry {
             .map(|p| (*p - centre).length())
             .fold(0.0, f64::max);
         PlacementGeometry {
-            collider: ColliderShape::new(&mesh, ColliderKind::Hull),
+            collider: std::sync::OnceLock::new(),
             mesh,
             bvh,
             edges,
@@ -65,11 +66,19 @@ impl PlacementGeometry {
     }
 
     /// The same geometry with the drop's collision shape of `kind` (computed here, once per mesh).
-    pub fn with_collider(mut self, kind: ColliderKind) -> PlacementGeometry {
-        if kind != ColliderKind::Hull {
-            self.collider = ColliderShape::new(&self.mesh, kind);
+    pub fn with_collider(self, kind: ColliderKind) -> PlacementGeometry {
+        let shape = ColliderShape::new(&self.mesh, kind);
+        PlacementGeometry {
+            collider: std::sync::OnceLock::from(shape),
+            ..self
         }
-        self
+    }
+
+    /// The drop's collision shape: the one [`PlacementGeometry::with_collider`] gave, else the hull
+    /// (BlenderProc's), made on first use.
+    pub fn collider(&self) -> &ColliderShape {
+        self.collider
+            .get_or_init(|| ColliderShape::new(&self.mesh, ColliderKind::Hull))
     }
 }
 

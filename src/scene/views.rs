@@ -273,14 +273,7 @@ mod obstacle_in_view_tests {
     use crate::raytrace::triangle::occluded_brute_force;
 
     fn camera() -> Camera {
-        Camera {
-            fx: 572.4,
-            fy: 573.6,
-            cx: 325.3,
-            cy: 242.0,
-            width: 640,
-            height: 480,
-        }
+        Camera::LINEMOD
     }
 
     #[test]
