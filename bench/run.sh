@@ -251,13 +251,16 @@ fi
 if [[ $what == all || $what == physics ]]; then
   # The drop of a bop_ycbv scene (21 Linemod targets cycling over the models, 6 built-in distractors, the
   # 4 m room's walls, BlenderProc's start box and settings) on one core, with each collider, against
-  # pybullet dropping the same collider parts from the same starts with the same settings.
-  # Needs pybullet (`.venv/bin/pip install pybullet`).
+  # pybullet dropping the same collider parts from the same starts with the same settings, as Blender
+  # runs it (no deactivation) and with Bullet's deactivation (vapo-synth lets rapier put resting objects
+  # to sleep). Needs pybullet (`.venv/bin/pip install pybullet`).
   for collider in decomposition hull; do
     d=$OUT/physics/$collider
     emit "$(taskset -c 0 $B bench physics --collider "$collider" --scenes "${PHYSICS_SCENES:-5}" --out "$d")"
-    emit "$(taskset -c 0 "$PY" bench/peers/physics_pybullet.py "$d/physics_input.json" --mass-props rapier |
-      "$PY" -c "import json,sys; r=json.load(sys.stdin); r['collider']='$collider'; print(json.dumps(r))")"
+    for sleep in "" --sleep; do
+      emit "$(taskset -c 0 "$PY" bench/peers/physics_pybullet.py "$d/physics_input.json" --mass-props rapier $sleep |
+        "$PY" -c "import json,sys; r=json.load(sys.stdin); r['collider']='$collider'; print(json.dumps(r))")"
+    done
   done
 fi
 

@@ -5,7 +5,7 @@ with Blender's Bullet.
 
 Usage:
     python bench/peers/physics_pybullet.py INPUT.json [POSES_OUT.json]
-        [--mass-props blender|rapier] [--solver blender|pybullet] [--share-shapes]
+        [--mass-props blender|rapier] [--solver blender|pybullet] [--share-shapes] [--sleep]
 
 Needs pybullet (3.2.7 tested), numpy and scipy.
 
@@ -25,10 +25,10 @@ body's position and quaternion place its model frame in the world.
 Prints ONE JSON line to stdout:
     {"peer": "pybullet", "version", "scenes", "ms_per_scene", "ms_per_scene_min", "prep_ms_mean",
      "create_ms_mean", "step_ms_mean", "simulated_s_mean", "steps_per_scene_mean", "bodies_per_scene_mean",
-     "left_floor", "never_rested", "no_collider", "mass_props", "solver", "shared_shapes"}
+     "left_floor", "never_rested", "no_collider", "mass_props", "solver", "shared_shapes", "sleep"}
 ms_per_scene is the mean over scenes of everything done for a scene (nothing is left out but the imports
 and reading INPUT.json): prep (each distinct shape's hulls and mass properties, and the OBJ file of a
-multi-part shape), create (resetSimulation, engine parameters, floor, walls, collision shapes, bodies) and
+multi-part shape, made in the first scene that uses the shape), create (resetSimulation, engine parameters, floor, walls, collision shapes, bodies) and
 step (stepping and the rest checks, up to the final poses). left_floor, never_rested and no_collider count
 bodies over all scenes, as vapo-synth removes them: centre outside the floor square or below z = -1 mm;
 still moving at the last check; a part with no 3D hull.
@@ -70,7 +70,9 @@ blenkernel rigidbody.cc):
   applyDamping does v *= (1 - d)^dt every step (btRigidBody.cpp, not BT_USE_OLD_DAMPING_METHOD), which is
   Blender's "fraction of velocity lost per second" (RB_body_set_damping calls setDamping).
 - No deactivation (pybullet's rigid bodies get DISABLE_DEACTIVATION unless sleeping is enabled; Blender's
-  use_deactivation is off by default), gravity -9.81, a static floor box whose top face is z = 0 over
+  use_deactivation is off by default); --sleep enables Bullet's deactivation with vapo-synth's threshold
+  (half the rest speed, rest_distance_m / check_interval_s / 2, as sleepThreshold; Bullet's deactivation
+  time is its global 2 s, which pybullet does not expose), gravity -9.81, a static floor box whose top face is z = 0 over
   [-floor_half_m, floor_half_m]^2, static walls (boxes 0.1 m thick outside x, y = +-half_m, from z = 0 to
   height_m) when given.
 - Stepping: fixedTimeStep = time_step_s / substeps and numSolverIterations = solver_iterations, one
@@ -270,7 +272,7 @@ def create_collision_shape(props):
     return p.createCollisionShape(p.GEOM_MESH, vertices=props.parts[0].tolist())
 
 
-def create_body(props, col, pos, quat, s):
+def create_body(props, col, pos, quat, s, sleep):
     mass = float(s["mass_kg"])
     body = p.createMultiBody(baseMass=mass, baseCollisionShapeIndex=col, basePosition=pos,
                              baseOrientation=quat, baseInertialFramePosition=props.com.tolist(),
@@ -281,6 +283,9 @@ def create_body(props, col, pos, quat, s):
                      lateralFriction=float(s["friction"]), restitution=0.0, rollingFriction=0.0,
                      spinningFriction=0.0, linearDamping=float(s["linear_damping"]),
                      angularDamping=float(s["angular_damping"]))
+    if sleep:
+        threshold = 0.5 * float(s["rest_distance_m"]) / max(float(s["check_interval_s"]), 1e-9)
+        p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, sleepThreshold=threshold)
     return body
 
 
@@ -307,12 +312,12 @@ def motion(a, b):
 # One scene
 
 
-def run_scene(doc, scene, args, tmpdir):
+def run_scene(doc, scene, args, tmpdir, props):
     s = doc["settings"]
     t0 = time.perf_counter()
 
-    # prep: hulls and mass properties of the shapes this scene uses (and OBJ files of compounds).
-    props = {}
+    # prep: hulls and mass properties of the shapes this scene uses that no scene before it used (and OBJ
+    # files of compounds), once per job as vapo-synth builds its rapier shapes.
     for b in scene["bodies"]:
         k = int(b["shape"])
         if k not in props:
@@ -341,7 +346,7 @@ def run_scene(doc, scene, args, tmpdir):
             col = shared[k]
         else:
             col = create_collision_shape(sp)
-        bodies.append(create_body(sp, col, b["position"], b["quaternion_xyzw"], s))
+        bodies.append(create_body(sp, col, b["position"], b["quaternion_xyzw"], s, args.sleep))
         inv_inertial.append(p.invertTransform(sp.com.tolist(), sp.orientation.tolist()))
     t2 = time.perf_counter()
 
@@ -405,6 +410,8 @@ def main():
     ap.add_argument("--share-shapes", action="store_true",
                     help="one collision shape per shape and scene instead of one per body (Blender and "
                          "vapo-synth build one per object)")
+    ap.add_argument("--sleep", action="store_true",
+                    help="let Bullet deactivate bodies at rest, as vapo-synth lets rapier (Blender does not)")
     args = ap.parse_args()
 
     with open(args.input) as f:
@@ -414,8 +421,9 @@ def main():
     with stdout_to_stderr(), tempfile.TemporaryDirectory(prefix="physics_pybullet_") as tmpdir:
         client = p.connect(p.DIRECT)
         try:
+            props = {}
             for scene in doc["scenes"]:
-                results.append(run_scene(doc, scene, args, tmpdir))
+                results.append(run_scene(doc, scene, args, tmpdir, props))
         finally:
             p.disconnect(client)
 
@@ -442,6 +450,7 @@ def main():
         "mass_props": args.mass_props,
         "solver": args.solver,
         "shared_shapes": args.share_shapes,
+        "sleep": args.sleep,
     }
     if args.poses_out:
         with open(args.poses_out, "w") as f:

@@ -132,7 +132,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         let bodies: Vec<DropBody> = starts
             .iter()
             .map(|&(k, start)| DropBody {
-                parts: &refs[k].collider().parts,
+                collider: refs[k].collider(),
                 start,
             })
             .collect();

@@ -8,10 +8,12 @@
 //! takes the convex hull of each part.
 
 use crate::objects::Mesh;
+use crate::scene::physics::RigidShape;
 use glam::DVec3;
 use rapier3d::parry::math::Vector as PVector;
 use rapier3d::parry::transformation::vhacd::{VHACDParameters, VHACD};
 use std::collections::HashMap;
+use std::sync::OnceLock;
 
 /// The decomposition runs on a copy of the mesh with at most this many vertices.
 pub const MAX_DECOMPOSITION_VERTICES: usize = 20_000;
@@ -48,18 +50,40 @@ pub enum ColliderKind {
 }
 
 /// A collision shape: convex parts, each as points in the model frame (mm).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ColliderShape {
     pub parts: Vec<Vec<DVec3>>,
+    /// The physics engine's shape of the parts, built by the first drop that uses it (one per mesh
+    /// per job, not one per object per scene).
+    rigid: OnceLock<Option<RigidShape>>,
+}
+
+impl PartialEq for ColliderShape {
+    fn eq(&self, other: &ColliderShape) -> bool {
+        self.parts == other.parts
+    }
 }
 
 impl ColliderShape {
+    /// The shape whose convex parts are the hulls of `parts`.
+    pub fn from_parts(parts: Vec<Vec<DVec3>>) -> ColliderShape {
+        ColliderShape {
+            parts,
+            rigid: OnceLock::new(),
+        }
+    }
+
+    /// rapier's shape of the parts; `None` when a part has no hull.
+    pub fn rigid(&self) -> Option<&RigidShape> {
+        self.rigid
+            .get_or_init(|| RigidShape::new(&self.parts))
+            .as_ref()
+    }
+
     /// The shape of `kind` for `mesh`. A mesh VHACD finds no part in (open or degenerate) gets its
     /// hull.
     pub fn new(mesh: &Mesh, kind: ColliderKind) -> ColliderShape {
-        let hull = || ColliderShape {
-            parts: vec![hull_safe(&mesh.positions)],
-        };
+        let hull = || ColliderShape::from_parts(vec![hull_safe(&mesh.positions)]);
         match kind {
             ColliderKind::Hull => hull(),
             ColliderKind::Decomposition => {
@@ -67,9 +91,7 @@ impl ColliderShape {
                 if parts.is_empty() {
                     hull()
                 } else {
-                    ColliderShape {
-                        parts: parts.iter().map(|p| hull_safe(p)).collect(),
-                    }
+                    ColliderShape::from_parts(parts.iter().map(|p| hull_safe(p)).collect())
                 }
             }
         }

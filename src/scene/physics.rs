@@ -14,8 +14,11 @@
 //! Rapier's contact defaults are tuned for games: piles of 1 kg objects sank millimetres into each
 //! other, so contacts here are stiffer, corrected four times per step, never clustered across a
 //! compound's parts and recomputed after 2 mm of motion (docs/job-spec.md, "The drop's contacts").
+//! An object slower than half the rest speed for half a check interval sleeps until something it
+//! touches moves ([`activation`]); each collider's rapier shape is built once per job.
 
 use crate::geometry::Pose;
+use crate::scene::collider::ColliderShape;
 use glam::{DMat3, DQuat, DVec3};
 use rapier3d::prelude as rp;
 
@@ -88,16 +91,29 @@ impl DropSettings {
     }
 }
 
+/// When rapier may put an object to sleep (stop simulating it until something it touches moves):
+/// once no point of it has moved faster than half BlenderProc's rest speed (`rest_distance_m /
+/// check_interval_s`, 5 mm/s at the BOP settings) for half a check interval. An object that sleeps
+/// is at rest by BlenderProc's rule, so the rule's outcome is kept, and a pile that came to rest
+/// costs nothing more to simulate.
+fn activation(s: &DropSettings) -> rp::RigidBodyActivation {
+    let interval = s.check_interval_s.max(s.step_s());
+    let mut a = rp::RigidBodyActivation::active();
+    a.normalized_linear_threshold = (0.5 * s.rest_distance_m / interval) as f32;
+    a.angular_threshold = (0.5 * s.rest_angle_rad / interval) as f32;
+    a.time_until_sleep = (0.5 * interval) as f32;
+    a
+}
+
 /// rapier's damping coefficient for Blender's "fraction of velocity lost per second".
 fn damping_coefficient(fraction_per_second: f64) -> f64 {
     -(1.0 - fraction_per_second.clamp(0.0, 1.0 - 1e-9)).ln()
 }
 
-/// One object to drop: its collider's convex parts (each as points in the model frame, mm, whose
-/// convex hull is the part; [`crate::scene::collider`]) and its pose at the start.
+/// One object to drop: its collider ([`crate::scene::collider`]) and its pose at the start.
 #[derive(Debug, Clone)]
 pub struct DropBody<'a> {
-    pub parts: &'a [Vec<DVec3>],
+    pub collider: &'a ColliderShape,
     pub start: Pose,
 }
 
@@ -183,7 +199,7 @@ pub fn drop_placement(
     let bodies: Vec<DropBody> = starts
         .iter()
         .map(|&(k, start)| DropBody {
-            parts: &geoms[k].collider().parts,
+            collider: geoms[k].collider(),
             start,
         })
         .collect();
@@ -226,26 +242,48 @@ fn from_rapier_pose(p: &rp::Pose) -> Pose {
     )
 }
 
-/// The rapier shape of convex `parts` (mm): one convex hull, or a compound of hulls; `None` when a
-/// part has no hull.
-fn collision_shape(parts: &[Vec<DVec3>]) -> Option<rp::SharedShape> {
-    let hull = |part: &[DVec3]| {
-        let points: Vec<rp::Vector> = part
-            .iter()
-            .map(|p| rp::Vector::new((p.x / MM) as f32, (p.y / MM) as f32, (p.z / MM) as f32))
-            .collect();
-        rp::SharedShape::convex_hull(&points)
-    };
-    match parts {
-        [one] => hull(one),
-        _ if parts.is_empty() => None,
-        _ => {
-            let shapes = parts
+/// A collider's rapier shape (metres) and its mass properties at unit density, built once per
+/// collider ([`crate::scene::collider::ColliderShape::rigid`]) and shared by every object using it.
+#[derive(Debug, Clone)]
+pub struct RigidShape {
+    shape: rp::SharedShape,
+    unit_density: rp::MassProperties,
+}
+
+impl RigidShape {
+    /// One convex hull, or a compound of hulls, of convex `parts` (mm); `None` when a part has no
+    /// hull.
+    pub fn new(parts: &[Vec<DVec3>]) -> Option<RigidShape> {
+        let hull = |part: &[DVec3]| {
+            let points: Vec<rp::Vector> = part
                 .iter()
-                .map(|p| Some((rp::Pose::IDENTITY, hull(p)?)))
-                .collect::<Option<Vec<_>>>()?;
-            Some(rp::SharedShape::compound(shapes))
-        }
+                .map(|p| rp::Vector::new((p.x / MM) as f32, (p.y / MM) as f32, (p.z / MM) as f32))
+                .collect();
+            rp::SharedShape::convex_hull(&points)
+        };
+        let shape = match parts {
+            [one] => hull(one)?,
+            _ if parts.is_empty() => return None,
+            _ => {
+                let shapes = parts
+                    .iter()
+                    .map(|p| Some((rp::Pose::IDENTITY, hull(p)?)))
+                    .collect::<Option<Vec<_>>>()?;
+                rp::SharedShape::compound(shapes)
+            }
+        };
+        let unit_density = shape.mass_properties(1.0);
+        Some(RigidShape {
+            shape,
+            unit_density,
+        })
+    }
+
+    /// The mass properties of a solid of uniform density and mass `kg`.
+    fn mass_properties(&self, kg: f64) -> rp::MassProperties {
+        let mut m = self.unit_density;
+        m.set_mass(kg as f32, true);
+        m
     }
 }
 
@@ -308,16 +346,18 @@ impl DropWorld {
         let handles = bodies
             .iter()
             .map(|b| {
-                let collider = rp::ColliderBuilder::new(collision_shape(b.parts)?)
-                    .mass(s.mass_kg as f32)
+                let rigid = b.collider.rigid()?;
+                let collider = rp::ColliderBuilder::new(rigid.shape.clone())
+                    .mass_properties(rigid.mass_properties(s.mass_kg))
                     .friction(friction)
                     .friction_combine_rule(rp::CoefficientCombineRule::Multiply);
                 let body = rp::RigidBodyBuilder::dynamic()
                     .pose(to_rapier_pose(&b.start))
                     .linear_damping(damping_coefficient(s.linear_damping) as f32)
-                    .angular_damping(damping_coefficient(s.angular_damping) as f32)
-                    .can_sleep(false);
-                Some(world.insert(body, collider).0)
+                    .angular_damping(damping_coefficient(s.angular_damping) as f32);
+                let h = world.insert(body, collider).0;
+                *world.bodies[h].activation_mut() = activation(s);
+                Some(h)
             })
             .collect();
         DropWorld { world, handles }
@@ -328,6 +368,17 @@ impl DropWorld {
             .iter()
             .map(|h| h.map(|h| from_rapier_pose(self.world.bodies[h].position())))
             .collect()
+    }
+
+    /// Wakes every object and keeps it awake (the tests' re-simulation of a pile at rest must move
+    /// what would move, not what sleeping froze).
+    #[cfg(test)]
+    fn wake_all(&mut self) {
+        for h in self.handles.iter().flatten() {
+            let body = &mut self.world.bodies[*h];
+            body.activation_mut().normalized_linear_threshold = -1.0;
+            body.wake_up(true);
+        }
     }
 
     /// Steps `seconds` of simulated time.
@@ -487,7 +538,7 @@ mod tests {
             .iter()
             .zip(starts)
             .map(|(g, s)| DropBody {
-                parts: &g.collider().parts,
+                collider: g.collider(),
                 start: *s,
             })
             .collect()
@@ -533,12 +584,14 @@ mod tests {
     #[test]
     fn bricks_come_to_rest_in_piles_without_interpenetrating_or_floating() {
         let geoms: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
-        let (on_others, _) = check_contacts(&geoms, 3, 100.0, 1.0);
+        let on_others = check_contacts(&geoms, 3, 100.0, 1.0);
         assert!(on_others >= 2, "only {on_others} bricks on others");
     }
 
-    /// How deep two meshes of a pile may interpenetrate (mm). The issue asks 1 mm: bricks and Linemod
-    /// piles stay under 0.6 mm, but a thin-walled bowl nested in another sinks 2.2 mm into its wall.
+    /// How deep two meshes of a checked pile may interpenetrate (mm). The issue asks 1 mm: the checked
+    /// brick and Linemod piles stay under 0.6 mm and the bowls 2.2 mm (a thin-walled bowl nested in
+    /// another), but other seeds sink pairs 3-7 mm into each other ([`contact_sweep`],
+    /// docs/job-spec.md): these tests guard the piles they drop, not every pile.
     const PILE_DEPTH_MM: f64 = 2.5;
 
     /// 26 unit directions: the cube's faces, edges and corners.
@@ -651,16 +704,25 @@ mod tests {
         (d1.max(d2), g1.min(g2))
     }
 
-    /// Drops `geoms` (one body each) from BlenderProc's box with their colliders, checks the contacts
-    /// on the meshes: no pair interpenetrates more than 1 mm, nothing sinks more than 2 mm into the
-    /// floor, every object off the floor lies within 2 mm of another (none floats), one more second
-    /// moves nothing more than `creep_mm`. Returns how many rest on others.
-    fn check_contacts(
-        geoms: &[PlacementGeometry],
-        seed: u64,
-        half: f64,
-        creep_mm: f64,
-    ) -> (usize, f64) {
+    /// What a drop of a test pile gives, measured on the meshes.
+    #[derive(Debug)]
+    struct PileContacts {
+        /// Objects removed, and of those kept, those resting higher than 2 mm above the floor (on
+        /// others).
+        removed: usize,
+        on_others: usize,
+        /// Deepest interpenetration of two meshes, and the deepest sink into the floor (mm).
+        deepest: f64,
+        floor_sink: f64,
+        /// The largest gap between an object and its nearest support, floor or object (mm).
+        widest_gap: f64,
+        /// The farthest an object moved in one more second, all of them awake (mm).
+        creep: f64,
+    }
+
+    /// Drops `geoms` (one body each) from BlenderProc's box with their colliders and measures the
+    /// contacts on the meshes, then wakes every object and simulates one more second.
+    fn measure_contacts(geoms: &[PlacementGeometry], seed: u64, half: f64) -> PileContacts {
         let starts = free_starts(geoms, seed, half, 80.0);
         let b = bodies(geoms, &starts);
         let s = DropSettings::BLENDERPROC;
@@ -672,7 +734,6 @@ mod tests {
             .enumerate()
             .filter_map(|(i, p)| p.ok().map(|p| (i, p)))
             .collect();
-        assert!(kept.len() + 1 >= geoms.len(), "{:?}", out.poses);
         let lowest = |g: &PlacementGeometry, p: &Pose| {
             g.mesh
                 .positions
@@ -680,36 +741,95 @@ mod tests {
                 .map(|v| p.apply(*v).z)
                 .fold(f64::MAX, f64::min)
         };
-        let (mut on_others, mut worst) = (0, 0f64);
+        let mut m = PileContacts {
+            removed: geoms.len() - kept.len(),
+            on_others: 0,
+            deepest: 0.0,
+            floor_sink: 0.0,
+            widest_gap: 0.0,
+            creep: 0.0,
+        };
         for &(i, pi) in &kept {
             let low = lowest(&geoms[i], &pi);
-            assert!(low > -2.0, "object {i} {low} mm into the floor");
+            m.floor_sink = m.floor_sink.max(-low);
             let mut gap = low.max(0.0);
             for &(j, pj) in &kept {
                 if i != j {
                     let (depth, g) = mesh_contact(&geoms[i], &pi, &geoms[j], &pj);
-                    assert!(
-                        depth <= PILE_DEPTH_MM,
-                        "objects {i} and {j} interpenetrate {depth} mm"
-                    );
-                    worst = worst.max(depth);
+                    m.deepest = m.deepest.max(depth);
                     gap = gap.min(g);
                 }
             }
-            assert!(gap <= 2.0, "object {i} floats {gap} mm above its support");
-            on_others += (low > 2.0) as usize;
+            m.widest_gap = m.widest_gap.max(gap);
+            m.on_others += (low > 2.0) as usize;
         }
+        w.wake_all();
         w.advance(1.0, s.step_s());
         let now = w.poses();
         for &(i, p) in &kept {
-            let (d, _) = motion(&p, &now[i].unwrap());
-            assert!(d < creep_mm, "object {i} moved {d} mm after coming to rest");
+            m.creep = m.creep.max(motion(&p, &now[i].unwrap()).0);
         }
-        eprintln!(
-            "pile of {}: {on_others} on others, deepest {worst:.3} mm",
-            kept.len()
+        eprintln!("seed {seed}: {m:?}");
+        m
+    }
+
+    /// [`measure_contacts`], checked: no pair interpenetrates more than [`PILE_DEPTH_MM`], nothing
+    /// sinks more than 2 mm into the floor, every object lies within 2 mm of a support (none floats),
+    /// one more second moves nothing more than `creep_mm`. Returns how many rest on others.
+    fn check_contacts(geoms: &[PlacementGeometry], seed: u64, half: f64, creep_mm: f64) -> usize {
+        let m = measure_contacts(geoms, seed, half);
+        assert!(m.removed <= 1, "objects removed: {m:?}");
+        assert!(m.deepest <= PILE_DEPTH_MM, "interpenetration: {m:?}");
+        assert!(m.floor_sink < 2.0, "into the floor: {m:?}");
+        assert!(m.widest_gap <= 2.0, "an object floats: {m:?}");
+        assert!(
+            m.creep < creep_mm,
+            "an object moved after coming to rest: {m:?}"
         );
-        (on_others, worst)
+        m.on_others
+    }
+
+    /// Not a check: the contact measures of several piles, to compare settings
+    /// (`cargo test --lib contact_sweep -- --ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn contact_sweep() {
+        use crate::objects::builtin::{bowl, torus};
+        let bricks: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
+        let mixed: Vec<PlacementGeometry> = (0..20)
+            .map(|k| {
+                decomposed(match k % 3 {
+                    0 => bowl(60.0, 40.0, 4.0),
+                    1 => torus(40.0, 12.0, 32, 16),
+                    _ => Builtin::Brick.mesh(),
+                })
+            })
+            .collect();
+        let seeds: Vec<u64> = (0..4).collect();
+        let runs: Vec<(&str, u64, PileContacts)> = std::thread::scope(|sc| {
+            let handles: Vec<_> = [("bricks", &bricks, 100.0), ("mixed", &mixed, 150.0)]
+                .into_iter()
+                .map(|(name, g, half)| {
+                    let seeds = &seeds;
+                    sc.spawn(move || {
+                        seeds
+                            .iter()
+                            .map(|&k| (name, k, measure_contacts(g, k, half)))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().unwrap())
+                .collect()
+        });
+        for (name, seed, m) in runs {
+            println!(
+                "SWEEP {name} {seed} removed {} on_others {} deepest {:.3} sink {:.3} gap {:.3} creep {:.3}",
+                m.removed, m.on_others, m.deepest, m.floor_sink, m.widest_gap, m.creep
+            );
+        }
     }
 
     fn decomposed(mesh: crate::objects::Mesh) -> PlacementGeometry {
@@ -729,7 +849,7 @@ mod tests {
                 _ => Builtin::Brick.mesh(),
             }));
         }
-        let (on_others, _) = check_contacts(&geoms, 11, 150.0, 1.0);
+        let on_others = check_contacts(&geoms, 11, 150.0, 1.0);
         assert!(on_others >= 2, "only {on_others} objects on others");
     }
 

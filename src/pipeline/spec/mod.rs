@@ -68,7 +68,10 @@ fn expand_recipe(bytes: &[u8]) -> Result<Option<Vec<u8>>, SpecError> {
     let Ok(mut value) = serde_json::from_slice::<serde_json::Value>(bytes) else {
         return Ok(None);
     };
-    if value.pointer("/scene/recipe").is_none_or(serde_json::Value::is_null) {
+    if value
+        .pointer("/scene/recipe")
+        .is_none_or(serde_json::Value::is_null)
+    {
         return Ok(None);
     }
     recipe::expand(&mut value).map_err(|(path, message)| SpecError { path, message })?;
