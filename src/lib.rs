@@ -12,6 +12,7 @@
 //!            server     the HTTP layer: axum routes, status codes, OpenAPI (ApiError); no business logic
 //!             └─> service   serve's job system: validate once, queue, worker, uploads, reports (Service, Store)
 //!   commands, service ─> pipeline   a job from a ValidSpec to shard manifests (run_valid_job, PipelineError)
+//!   commands ─> eval   pose-accuracy metrics as bop_toolkit scores them (MSSD, MSPD, ADD, ADD-S, AUC)
 //!                          └─> dataset   every output format: BOP files, ShardWriter, manifests, masks, depth
 //!                          └─> scene     scene sampling: hulls, stable poses, placement, views, lights
 //!                          └─> render    render::gpu (the only wgpu code: GpuRenderer) and CPU frames
@@ -63,6 +64,7 @@
 pub mod assets;
 pub mod commands;
 pub mod dataset;
+pub mod eval;
 pub mod geometry;
 pub mod labels;
 pub mod objects;
