@@ -10,7 +10,7 @@ use crate::objects::source::MeshSource;
 use crate::objects::{Builtin, Mesh};
 use crate::scene::collider::ColliderKind;
 use crate::scene::physics::{
-    blenderproc_start_box, drop_bodies, start_poses_in, DropBody, DropSettings, Floor,
+    blenderproc_start_box, drop_bodies, drop_bodies_at, start_poses_in, DropSettings, Floor,
     START_ATTEMPTS,
 };
 use crate::scene::placement::PlacementGeometry;
@@ -129,13 +129,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
             |rng| blenderproc_start_box(rng, ab, largest),
             START_ATTEMPTS,
         );
-        let bodies: Vec<DropBody> = starts
-            .iter()
-            .map(|&(k, start)| DropBody {
-                collider: refs[k].collider(),
-                start,
-            })
-            .collect();
+        let bodies = drop_bodies_at(&refs, &starts);
         let t = Instant::now();
         let out = drop_bodies(&bodies, floor, &settings);
         scene_ms.push(t.elapsed().as_secs_f64() * 1e3);

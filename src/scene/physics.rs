@@ -89,6 +89,11 @@ impl DropSettings {
     pub fn step_s(&self) -> f64 {
         self.time_step_s / self.substeps.max(1) as f64
     }
+
+    /// The rest rule's check interval (s), at least one step.
+    fn interval_s(&self) -> f64 {
+        self.check_interval_s.max(self.step_s())
+    }
 }
 
 /// When rapier may put an object to sleep (stop simulating it until something it touches moves):
@@ -97,7 +102,7 @@ impl DropSettings {
 /// is at rest by BlenderProc's rule, so the rule's outcome is kept, and a pile that came to rest
 /// costs nothing more to simulate.
 fn activation(s: &DropSettings) -> rp::RigidBodyActivation {
-    let interval = s.check_interval_s.max(s.step_s());
+    let interval = s.interval_s();
     let mut a = rp::RigidBodyActivation::active();
     a.normalized_linear_threshold = (0.5 * s.rest_distance_m / interval) as f32;
     a.angular_threshold = (0.5 * s.rest_angle_rad / interval) as f32;
@@ -196,14 +201,7 @@ pub fn drop_placement(
             START_ATTEMPTS,
         ),
     };
-    let bodies: Vec<DropBody> = starts
-        .iter()
-        .map(|&(k, start)| DropBody {
-            collider: geoms[k].collider(),
-            start,
-        })
-        .collect();
-    let out = drop_bodies(&bodies, d.floor, &d.settings);
+    let out = drop_bodies(&drop_bodies_at(geoms, &starts), d.floor, &d.settings);
     let kept: Vec<(usize, Pose)> = starts
         .iter()
         .zip(out.poses)
@@ -211,6 +209,20 @@ pub fn drop_placement(
         .collect();
     let removed = (geoms.len() - kept.len()) as u32;
     (kept, removed)
+}
+
+/// The bodies of a drop from start poses as [`start_poses`] returns them: (index into `geoms`, pose).
+pub fn drop_bodies_at<'a>(
+    geoms: &[&'a crate::scene::placement::PlacementGeometry],
+    starts: &[(usize, Pose)],
+) -> Vec<DropBody<'a>> {
+    starts
+        .iter()
+        .map(|&(k, start)| DropBody {
+            collider: geoms[k].collider(),
+            start,
+        })
+        .collect()
 }
 
 /// The floor: the square `[-half_mm, half_mm]²` of the plane z = 0, and static walls of that height
@@ -406,7 +418,7 @@ pub fn drop_bodies(bodies: &[DropBody], floor: Floor, s: &DropSettings) -> DropO
 /// [`drop_bodies`] on a world made for it (the tests go on stepping it).
 fn run_drop(w: &mut DropWorld, floor: Floor, s: &DropSettings) -> DropOutcome {
     let step_s = s.step_s();
-    let interval = s.check_interval_s.max(step_s);
+    let interval = s.interval_s();
     let mut before = w.poses();
     let mut simulated = 0.0;
     let moving = |a: &[Option<Pose>], b: &[Option<Pose>]| -> Vec<bool> {
@@ -534,14 +546,11 @@ mod tests {
     }
 
     fn bodies<'a>(geoms: &'a [PlacementGeometry], starts: &[Pose]) -> Vec<DropBody<'a>> {
-        geoms
-            .iter()
-            .zip(starts)
-            .map(|(g, s)| DropBody {
-                collider: g.collider(),
-                start: *s,
-            })
-            .collect()
+        let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
+        drop_bodies_at(
+            &refs,
+            &starts.iter().copied().enumerate().collect::<Vec<_>>(),
+        )
     }
 
     const FLOOR: Floor = Floor {
@@ -734,13 +743,6 @@ mod tests {
             .enumerate()
             .filter_map(|(i, p)| p.ok().map(|p| (i, p)))
             .collect();
-        let lowest = |g: &PlacementGeometry, p: &Pose| {
-            g.mesh
-                .positions
-                .iter()
-                .map(|v| p.apply(*v).z)
-                .fold(f64::MAX, f64::min)
-        };
         let mut m = PileContacts {
             removed: geoms.len() - kept.len(),
             on_others: 0,
@@ -750,7 +752,7 @@ mod tests {
             creep: 0.0,
         };
         for &(i, pi) in &kept {
-            let low = lowest(&geoms[i], &pi);
+            let low = geoms[i].lowest_z(&pi.r) + pi.t.z;
             m.floor_sink = m.floor_sink.max(-low);
             let mut gap = low.max(0.0);
             for &(j, pj) in &kept {

@@ -74,6 +74,16 @@ impl PlacementGeometry {
         }
     }
 
+    /// The height of the mesh's lowest vertex once turned by `r` (mm): lowering the object by it sets
+    /// it on the plane z = 0.
+    pub fn lowest_z(&self, r: &DMat3) -> f64 {
+        self.mesh
+            .positions
+            .iter()
+            .map(|p| (*r * *p).z)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The drop's collision shape: the one [`PlacementGeometry::with_collider`] gave, else the hull
     /// (BlenderProc's), made on first use.
     pub fn collider(&self) -> &ColliderShape {
@@ -126,13 +136,7 @@ pub fn resting_pose(rng: &mut SceneRng, g: &PlacementGeometry, xy: [f64; 2]) -> 
     // Centre of mass above (xy); the lowest vertex exactly on z = 0 (the hull was built from support
     // points, so a vertex may lie a hair below its facet).
     let c = r * g.centre;
-    let lowest = g
-        .mesh
-        .positions
-        .iter()
-        .map(|p| (r * *p).z)
-        .fold(f64::INFINITY, f64::min);
-    Pose::new(r, DVec3::new(xy[0] - c.x, xy[1] - c.y, -lowest))
+    Pose::new(r, DVec3::new(xy[0] - c.x, xy[1] - c.y, -g.lowest_z(&r)))
 }
 
 /// Places `geoms` one after another: each draws candidate poses with `draw`, up to `attempts` times,
@@ -212,13 +216,7 @@ pub fn place_upright(
         for _ in 0..attempts {
             let xy = [rng.range([-half, half]), rng.range([-half, half])];
             let r = DMat3::from_rotation_z(rng.range([0.0, std::f64::consts::TAU]));
-            let lowest = g
-                .mesh
-                .positions
-                .iter()
-                .map(|p| (r * *p).z)
-                .fold(f64::INFINITY, f64::min);
-            let pose = Pose::new(r, DVec3::new(xy[0], xy[1], -lowest));
+            let pose = Pose::new(r, DVec3::new(xy[0], xy[1], -g.lowest_z(&r)));
             let nearest = placed
                 .iter()
                 .map(|(_, q)| (q.t - pose.t).length())
