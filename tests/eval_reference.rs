@@ -199,3 +199,304 @@ fn pose_errors_equal_bop_toolkit() {
         models.len()
     );
 }
+
+const PYTHON_VSD: &str = r#"
+import json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from bop_toolkit_lib import pose_error
+doc = json.load(open(sys.argv[2]))
+w, h = doc["width"], doc["height"]
+K = np.array(doc["K"], dtype=np.float64).reshape(3, 3)
+images = np.fromfile(sys.argv[3], dtype=np.float32).reshape(-1, 3, h, w)
+class Given:
+    """bop_toolkit's renderer interface, answering with the given depth: the estimate, then the
+    ground truth (the order pose_error.vsd renders them in)."""
+    def __init__(self, est, gt): self.queue = [est, gt]
+    def render_object(self, obj_id, R, t, fx, fy, cx, cy): return {"depth": self.queue.pop(0)}
+taus = list(np.arange(0.05, 0.51, 0.05))
+out = []
+for c, im in zip(doc["cases"], images):
+    test, gt, est = im[0].copy(), im[1], im[2]
+    e = pose_error.vsd(np.eye(3), np.zeros((3, 1)), np.eye(3), np.zeros((3, 1)), test, K,
+                       c["delta"], taus, True, c["diameter"], Given(est, gt), 1, "step")
+    out.append([float(v) for v in e])
+print(json.dumps(out))
+"#;
+
+/// VSD on the same depth images equals bop_toolkit's `pose_error.vsd` (`step` cost, `bop19`
+/// visibility) to 1e-12: depth rasterised from built-in meshes, a scene with an occluder in front,
+/// sensor noise and holes (missing depth), estimates from 0.5% to 30% of the diameter off.
+#[test]
+fn vsd_equals_bop_toolkit() {
+    use vapo_synth::eval::vsd::{bop19_fractions, distance_image, vsd};
+    use vapo_synth::render::cpu_raster::{rasterise, RasterInstance};
+    let Some((toolkit, python)) = reference() else {
+        return;
+    };
+    let camera = Camera {
+        fx: 286.2,
+        fy: 286.7,
+        cx: 159.3,
+        cy: 121.4,
+        width: 320,
+        height: 240,
+    };
+    let mut rng = common::rng(7);
+    let occluder = Builtin::Brick.mesh();
+    let mut cases = Vec::new();
+    let mut bytes: Vec<u8> = Vec::new();
+    let mut ours = Vec::new();
+    for b in [Builtin::Can, Builtin::Mug, Builtin::Brick] {
+        let mesh = b.mesh();
+        let info = b.model_info(&mesh);
+        let draw = |pose: Pose| {
+            rasterise(
+                &camera,
+                &[RasterInstance {
+                    positions: &mesh.positions,
+                    triangles: &mesh.triangles,
+                    pose,
+                }],
+            )
+            .depth
+        };
+        for k in 0..6 {
+            let gt = common::random_pose(&mut rng, DVec3::ZERO, 5.0 * info.diameter);
+            let near = estimates(&mut rng, &gt, info.diameter);
+            let est = near[(k * 5) % near.len()];
+            // The scene: the object, a brick in front of part of it, noise and 2% holes.
+            let front = Pose::new(
+                common::random_rotation(&mut rng),
+                gt.t * 0.8 + DVec3::new(rng.random_range(-30.0..30.0), 0.0, 0.0),
+            );
+            let scene = rasterise(
+                &camera,
+                &[
+                    RasterInstance {
+                        positions: &mesh.positions,
+                        triangles: &mesh.triangles,
+                        pose: gt,
+                    },
+                    RasterInstance {
+                        positions: &occluder.positions,
+                        triangles: &occluder.triangles,
+                        pose: front,
+                    },
+                ],
+            );
+            let test: Vec<f32> = scene
+                .depth
+                .iter()
+                .map(|&z| match () {
+                    _ if rng.random::<f64>() < 0.02 => 0.0,
+                    _ if z > 0.0 => z + rng.random_range(-4.0f32..4.0),
+                    _ => z,
+                })
+                .collect();
+            let (gt_depth, est_depth) = (draw(gt), draw(est));
+            let delta = if k % 2 == 0 { 15.0 } else { 5.0 };
+            ours.push(vsd(
+                &distance_image(&test, &camera),
+                &distance_image(&gt_depth, &camera),
+                &distance_image(&est_depth, &camera),
+                delta,
+                &bop19_fractions(),
+                Some(info.diameter),
+            ));
+            for img in [&test, &gt_depth, &est_depth] {
+                bytes.extend(img.iter().flat_map(|v| v.to_le_bytes()));
+            }
+            cases.push(json!({"delta": delta, "diameter": info.diameter}));
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("cases.json");
+    let images = dir.path().join("images.f32");
+    let doc = json!({"width": camera.width, "height": camera.height,
+                     "K": camera.k_row_major(), "cases": cases});
+    std::fs::write(&input, serde_json::to_vec(&doc).unwrap()).unwrap();
+    std::fs::write(&images, &bytes).unwrap();
+    let out = Command::new(&python)
+        .arg("-c")
+        .arg(PYTHON_VSD)
+        .arg(&toolkit)
+        .arg(&input)
+        .arg(&images)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let theirs: Vec<Vec<f64>> = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(theirs.len(), ours.len());
+    let mut spread = std::collections::BTreeSet::new();
+    for (k, (t, o)) in theirs.iter().zip(&ours).enumerate() {
+        for (a, b) in t.iter().zip(o) {
+            assert!(
+                (a - b).abs() <= 1e-12,
+                "case {k}: ours {o:?} vs bop_toolkit {t:?}"
+            );
+            spread.insert((b * 100.0).round() as i64);
+        }
+    }
+    // The cases are not all 0 or all 1.
+    assert!(spread.len() > 10, "VSD values too alike: {spread:?}");
+}
+
+const PYTHON_MATCH: &str = r#"
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from bop_toolkit_lib import pose_matching, score
+doc = json.load(open(sys.argv[2]))
+out = []
+for th in doc["thresholds"]:
+    matches = []
+    for s in doc["scenes"]:
+        scene_gt = {int(k): v for k, v in s["gt"].items()}
+        scene_gt_info = {int(k): v for k, v in s["gt_info"].items()}
+        valid = {int(k): v for k, v in s["valid"].items()}
+        errs = [dict(e, errors={int(g): [x] for g, x in e["errors"].items()},
+                     gt_visib_fracts={int(g): x for g, x in e["gt_visib_fracts"].items()})
+                for e in s["errs"]]
+        matches += pose_matching.match_poses_scene(s["scene_id"], scene_gt, scene_gt_info, valid,
+                                                   errs, [th], -1)
+    sc = score.calc_localization_scores(doc["scene_ids"], doc["obj_ids"], matches, -1, False)
+    out.append({"tp": sc["tp_count"], "targets": sc["targets_count"],
+                "obj": {str(k): v for k, v in sc["obj_recalls"].items()}})
+print(json.dumps(out))
+"#;
+
+/// The greedy matching and the recalls equal bop_toolkit's `match_poses_scene` and
+/// `calc_localization_scores` on random images: several instances per object, tied scores, errors
+/// on and beside the thresholds, infinite errors, instances that are not targets.
+#[test]
+fn matching_and_recalls_equal_bop_toolkit() {
+    use vapo_synth::eval::bop19::{recalls, EstimateErrors, ImageErrors, Instance, Metric};
+    let Some((toolkit, python)) = reference() else {
+        return;
+    };
+    let mut rng = common::rng(11);
+    let thresholds = [0.05, 0.1, 0.2, 0.3];
+    let mut images = Vec::new();
+    let mut scenes = Vec::new();
+    for scene_id in [1u32, 4] {
+        let (mut gt, mut gt_info, mut valid, mut errs) = (
+            serde_json::Map::new(),
+            serde_json::Map::new(),
+            serde_json::Map::new(),
+            Vec::new(),
+        );
+        for im_id in 0..25u32 {
+            let n = rng.random_range(1..7usize);
+            let instances: Vec<Instance> = (0..n)
+                .map(|_| Instance {
+                    obj_id: rng.random_range(1..4),
+                    visib_fract: (rng.random_range(0..10) as f64) / 10.0,
+                    valid: rng.random::<f64>() < 0.8,
+                    diameter: 100.0,
+                })
+                .collect();
+            let mut estimates = Vec::new();
+            for _ in 0..rng.random_range(0..8usize) {
+                let obj_id = rng.random_range(1..4);
+                let errors: Vec<(usize, f64)> = instances
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, i)| i.obj_id == obj_id)
+                    .map(|(g, _)| {
+                        let e = match rng.random_range(0..10) {
+                            0 => f64::INFINITY,
+                            1 => thresholds[rng.random_range(0..4)],
+                            _ => rng.random_range(0.0..0.4),
+                        };
+                        (g, e)
+                    })
+                    .collect();
+                let score = (rng.random_range(0..5) as f64) / 4.0;
+                estimates.push(EstimateErrors {
+                    obj_id,
+                    score,
+                    errors: BTreeMap::from([(Metric::Mssd, errors)]),
+                });
+            }
+            gt.insert(
+                im_id.to_string(),
+                json!(instances
+                    .iter()
+                    .map(|i| json!({"obj_id": i.obj_id}))
+                    .collect::<Vec<_>>()),
+            );
+            gt_info.insert(
+                im_id.to_string(),
+                json!(instances
+                    .iter()
+                    .map(|i| json!({"visib_fract": i.visib_fract}))
+                    .collect::<Vec<_>>()),
+            );
+            valid.insert(
+                im_id.to_string(),
+                json!(instances.iter().map(|i| i.valid).collect::<Vec<_>>()),
+            );
+            for (est_id, e) in estimates.iter().enumerate() {
+                let es = &e.errors[&Metric::Mssd];
+                errs.push(json!({
+                    "im_id": im_id, "obj_id": e.obj_id, "est_id": est_id, "score": e.score,
+                    // JSON has no infinity: a large error stands for it on bop_toolkit's side.
+                    "errors": es.iter().map(|(g, x)| (g.to_string(), json!(if x.is_finite() { *x } else { 1e30 }))).collect::<serde_json::Map<_, _>>(),
+                    "gt_visib_fracts": es.iter().map(|(g, _)| (g.to_string(), json!(instances[*g].visib_fract))).collect::<serde_json::Map<_, _>>(),
+                }));
+            }
+            images.push(ImageErrors {
+                scene_id,
+                im_id,
+                instances,
+                estimates,
+            });
+        }
+        scenes.push(json!({"scene_id": scene_id, "gt": gt, "gt_info": gt_info, "valid": valid, "errs": errs}));
+    }
+    let doc = json!({"thresholds": thresholds, "scenes": scenes, "scene_ids": [1, 4], "obj_ids": [1, 2, 3]});
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("matching.json");
+    std::fs::write(&input, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let out = Command::new(&python)
+        .arg("-c")
+        .arg(PYTHON_MATCH)
+        .arg(&toolkit)
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let theirs: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    let all = recalls(&images, Metric::Mssd, &thresholds, &|_| true);
+    let mut tps = Vec::new();
+    for (k, (t, r)) in theirs.iter().zip(&all).enumerate() {
+        assert_eq!(
+            t["tp"].as_u64().unwrap(),
+            r.true_positives,
+            "threshold {}",
+            thresholds[k]
+        );
+        assert_eq!(t["targets"].as_u64().unwrap(), r.targets);
+        for obj in 1..4u32 {
+            let ours = recalls(&images, Metric::Mssd, &[thresholds[k]], &|i| {
+                i.obj_id == obj
+            })[0];
+            assert_eq!(
+                t["obj"][obj.to_string()].as_f64().unwrap(),
+                ours.value(),
+                "object {obj}"
+            );
+        }
+        tps.push(r.true_positives);
+    }
+    // The thresholds matter: more matches at each larger one.
+    assert!(tps.windows(2).all(|w| w[0] < w[1]), "{tps:?}");
+}

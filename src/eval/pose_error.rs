@@ -4,6 +4,7 @@
 //! `points` are the model's points (bop_toolkit takes the vertices of `models_eval/` when present);
 //! `symmetries` come from [`crate::eval::symmetry_set::symmetry_transformations`].
 
+use crate::eval::nearest::PointTree;
 use crate::geometry::{Camera, Pose};
 use glam::DVec3;
 
@@ -57,20 +58,19 @@ pub fn add(est: &Pose, gt: &Pose, points: &[DVec3]) -> f64 {
 
 /// ADD-S, the average distance to the closest point (mm): for each model point in the ground-truth
 /// pose, the distance to the nearest model point in the estimated pose, averaged (bop_toolkit's
-/// `adi`). Exact nearest neighbours by brute force, `O(n²)` in the number of points. `NaN` for no
-/// points.
+/// `adi`). Exact nearest neighbours from a k-d tree of `points` ([`PointTree`]); [`add_s_with`]
+/// takes a tree built once per model. `NaN` for no points.
 pub fn add_s(est: &Pose, gt: &Pose, points: &[DVec3]) -> f64 {
-    let posed: Vec<DVec3> = points.iter().map(|&x| est.apply(x)).collect();
+    add_s_with(&PointTree::new(points), est, gt, points)
+}
+
+/// [`add_s`] with the k-d tree of `points`: each ground-truth point is taken into the estimate's
+/// model frame, `R_estᵀ (P_gt x - t_est)`, where its nearest model point is the nearest posed one.
+pub fn add_s_with(tree: &PointTree, est: &Pose, gt: &Pose, points: &[DVec3]) -> f64 {
+    let back = est.r.transpose();
     let sum: f64 = points
         .iter()
-        .map(|&x| {
-            let q = gt.apply(x);
-            posed
-                .iter()
-                .map(|p| (*p - q).length_squared())
-                .fold(f64::INFINITY, f64::min)
-                .sqrt()
-        })
+        .map(|&x| tree.nearest_distance(back * (gt.apply(x) - est.t)))
         .sum();
     sum / points.len() as f64
 }

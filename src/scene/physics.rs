@@ -834,6 +834,84 @@ mod tests {
         }
     }
 
+    /// Not a check: follows the deepest pair of one pile frame by frame (mesh depth, rapier's deepest
+    /// contact, the pair's speeds), to see whether the depth arrives at impact or grows at rest
+    /// (`cargo test --lib trace_deepest_pair -- --ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn trace_deepest_pair() {
+        let seed: u64 = std::env::var("TRACE_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0);
+        let geoms: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
+        let starts = free_starts(&geoms, seed, 100.0, 80.0);
+        let b = bodies(&geoms, &starts);
+        let s = DropSettings::BLENDERPROC;
+        let out = drop_bodies(&b, FLOOR, &s);
+        let mut worst = (0.0, 0, 0);
+        for i in 0..geoms.len() {
+            for j in i + 1..geoms.len() {
+                if let (Ok(pi), Ok(pj)) = (&out.poses[i], &out.poses[j]) {
+                    let (d, _) = mesh_contact(&geoms[i], pi, &geoms[j], pj);
+                    if d > worst.0 {
+                        worst = (d, i, j);
+                    }
+                }
+            }
+        }
+        let (_, i, j) = worst;
+        println!(
+            "TRACE worst pair {i} {j} depth {:.3} after {} s",
+            worst.0, out.simulated_s
+        );
+        let mut w = DropWorld::new(&b, FLOOR, &s);
+        let (hi, hj) = (w.handles[i].unwrap(), w.handles[j].unwrap());
+        let (ci, cj) = (
+            w.world.bodies[hi].colliders()[0],
+            w.world.bodies[hj].colliders()[0],
+        );
+        for frame in 0..(out.simulated_s * 24.0).round() as usize + 24 {
+            w.advance(s.time_step_s, s.step_s());
+            let p = w.poses();
+            let (d, g) = mesh_contact(&geoms[i], &p[i].unwrap(), &geoms[j], &p[j].unwrap());
+            let rapier = w.world.contact_pair(ci, cj).map(|pair| {
+                let n = pair
+                    .manifolds()
+                    .iter()
+                    .map(|m| m.points.len())
+                    .sum::<usize>();
+                let deep = pair.find_deepest_contact().map(|(_, c)| c.dist * 1000.0);
+                (pair.manifolds().len(), n, deep)
+            });
+            if frame % 20 == 0 {
+                for pair in w.world.contact_pairs_with(ci) {
+                    let other = if pair.collider1 == ci {
+                        pair.collider2
+                    } else {
+                        pair.collider1
+                    };
+                    let ob = w.world.colliders[other].parent();
+                    let k = w.handles.iter().position(|h| h.is_some() && *h == ob);
+                    for m in pair.manifolds() {
+                        let pts: Vec<String> = m
+                            .points
+                            .iter()
+                            .map(|c| format!("{:.2}", c.dist * 1000.0))
+                            .collect();
+                        println!("TRACE   with {k:?} normal {:?} pts {pts:?}", m.data.normal);
+                    }
+                }
+            }
+            let (bi, bj) = (&w.world.bodies[hi], &w.world.bodies[hj]);
+            println!(
+                "TRACE {frame:4} depth {d:7.3} gap {g:7.3} rapier {rapier:?} v {:.4} {:.4} w {:.3} {:.3} sleep {} {} z {:.1} {:.1}",
+                bi.linvel().length(), bj.linvel().length(), bi.angvel().length(), bj.angvel().length(),
+                bi.is_sleeping(), bj.is_sleeping(), p[i].unwrap().t.z, p[j].unwrap().t.z
+            );
+        }
+    }
+
     fn decomposed(mesh: crate::objects::Mesh) -> PlacementGeometry {
         PlacementGeometry::new(Arc::new(mesh)).with_collider(ColliderKind::Decomposition)
     }
