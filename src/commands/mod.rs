@@ -10,6 +10,7 @@ pub(crate) mod bench_pipeline;
 pub(crate) mod check_input;
 pub mod demo;
 pub(crate) mod error;
+pub(crate) mod eval;
 pub(crate) mod fixture;
 pub(crate) mod label;
 pub(crate) mod prepare;
@@ -35,6 +36,9 @@ pub enum Command {
     /// Render mask/, mask_visib/ and scene_gt_info.json (wgpu) for a BOP dataset from its scene_gt and
     /// scene_camera, then its keypoint labels.
     RenderGt(render_gt::RenderGtArgs),
+    /// Score a BOP19 results file against a BOP-layout dataset (VSD, MSSD, MSPD, AR as bop_toolkit;
+    /// ADD(-S) and its AUC) into eval.json, eval.md and charts.
+    Eval(eval::EvalArgs),
     /// Draw one labelled image: mask outlines and keypoints coloured by visibility or importance.
     Preview(preview::PreviewArgs),
     /// Write a reconstruction set made from a CAD mesh (views on a Fibonacci sphere, each corrupted
@@ -84,6 +88,7 @@ pub fn dispatch(command: Command, limits: ReadLimits) -> error::Result<()> {
         Command::Label(a) => label::run(a),
         Command::Fixture(a) => fixture::run(a),
         Command::RenderGt(a) => render_gt::run(a),
+        Command::Eval(a) => eval::run(a),
         Command::Preview(a) => preview::run(a),
         Command::ReconFixture(a) => recon_fixture::run(a),
         Command::Render(a) => render::run_render(a),

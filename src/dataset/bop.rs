@@ -139,6 +139,20 @@ pub fn read_scene_camera(path: &Path) -> Result<BTreeMap<u32, ImageCamera>, BopE
     by_image_id(path, read_json(path)?)
 }
 
+/// The `visib_fract` of every instance of `scene_gt_info.json`, per image (the other keys are not
+/// read).
+pub fn read_scene_visib_fract(path: &Path) -> Result<BTreeMap<u32, Vec<f64>>, BopError> {
+    #[derive(Deserialize)]
+    struct Entry {
+        visib_fract: f64,
+    }
+    let raw: BTreeMap<u32, Vec<Entry>> = by_image_id(path, read_json(path)?)?;
+    Ok(raw
+        .into_iter()
+        .map(|(k, v)| (k, v.into_iter().map(|e| e.visib_fract).collect()))
+        .collect())
+}
+
 pub fn read_dataset_camera(path: &Path) -> Result<DatasetCamera, BopError> {
     read_json(path)
 }

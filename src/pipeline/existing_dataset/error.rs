@@ -1,9 +1,9 @@
-//! The one error of the workflows over an existing BOP dataset (`label`, `render-gt`): the file, folder or
+//! The one error of the workflows over an existing BOP dataset (`label`, `render-gt`, `eval`): the file, folder or
 //! scene it concerns and what is wrong with it.
 
 use std::path::{Path, PathBuf};
 
-/// A failure of `label` or `render-gt`, naming the file or scene it concerns.
+/// A failure of `label`, `render-gt` or `eval`, naming the file or scene it concerns.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     /// A file or folder of the dataset that cannot be used: `path: what is wrong with it`.
@@ -15,6 +15,9 @@ pub enum DatasetError {
     Object(#[from] crate::objects::ObjectError),
     #[error(transparent)]
     Gpu(#[from] crate::render::gpu::GpuError),
+    /// A results file of `eval`, naming the line.
+    #[error(transparent)]
+    Results(#[from] crate::eval::results_csv::ResultsError),
 }
 
 /// `path: msg`.

@@ -1,0 +1,64 @@
+//! `eval`: scores a BOP19 results file against a BOP-layout dataset (BOP19's VSD, MSSD, MSPD and AR
+//! as bop_toolkit computes them, ADD(-S) and its AUC) and writes `eval.json`, `eval.md` and charts.
+//! The command parses its flags and prints the headline; the workflow is
+//! [`crate::pipeline::existing_dataset::evaluate`].
+
+use crate::commands::error::CommandError;
+use crate::pipeline::existing_dataset::eval_outputs::write_eval_outputs;
+use crate::pipeline::existing_dataset::evaluate::{evaluate, EvalOptions};
+use std::path::PathBuf;
+
+/// The arguments of `eval`.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    /// Dataset root (camera.json, models_eval/ or models/, the split folder).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Split folder, e.g. test or train_pbr.
+    #[arg(long)]
+    split: String,
+    /// BOP19 results file (scene_id,im_id,obj_id,score,R,t,time).
+    #[arg(long)]
+    results: PathBuf,
+    /// Output folder for eval.json, eval.md and the charts.
+    #[arg(long)]
+    out: PathBuf,
+    /// Targets file in test_targets_bop19.json's format (default: the dataset's, for a test split;
+    /// else every instance with visib_fract >= 0.1).
+    #[arg(long)]
+    targets: Option<PathBuf>,
+    /// Comma-separated object ids scored with ADD-S in ADD(-S) (default: objects with symmetries in
+    /// models_info.json; PoseCNN's YCB-V list is 13,16,19,20,21).
+    #[arg(long, value_delimiter = ',')]
+    symmetric_ids: Option<Vec<u32>>,
+    /// VSD's visibility tolerance δ in mm (BOP19: 15, 5 for ITODD).
+    #[arg(long, default_value_t = 15.0)]
+    vsd_delta: f64,
+}
+
+/// Runs `eval` and prints the headline scores.
+pub fn run(a: EvalArgs) -> crate::commands::error::Result<()> {
+    if !(a.vsd_delta.is_finite() && a.vsd_delta > 0.0) {
+        return Err(CommandError::argument(
+            "--vsd-delta",
+            format!("must be a positive number of mm, got {}", a.vsd_delta),
+        ));
+    }
+    let opts = EvalOptions {
+        root: a.dataset,
+        split: a.split,
+        results: a.results,
+        targets: a.targets,
+        symmetric_ids: a.symmetric_ids.map(|v| v.into_iter().collect()),
+        vsd_delta_mm: a.vsd_delta,
+    };
+    let r = evaluate(&opts)?;
+    write_eval_outputs(&r, &a.out)?;
+    let o = &r.overall;
+    eprintln!(
+        "{} targets in {} images: AR {:.4} (VSD {:.4}, MSSD {:.4}, MSPD {:.4}); ADD(-S) 0.1d {:.4}, AUC ADD-S {:.4}, AUC ADD(-S) {:.4}; {:.2} s ({:.2} s rendering) -> {}",
+        r.targets, r.images, o.ar, o.ar_vsd, o.ar_mssd, o.ar_mspd, o.recall_add_s_or_add_01d,
+        o.auc_add_s, o.auc_add_s_or_add, r.seconds, r.render_seconds, a.out.display()
+    );
+    Ok(())
+}
