@@ -199,3 +199,124 @@ fn a_webdataset_output_is_refused() {
     assert!(!o.status.success());
     assert!(err.contains("webdataset output"), "{err}");
 }
+
+/// Keypoint predictions made from the labels: positions shifted by (3, 4) px are 5 px off, the
+/// labels' own `v` as the score ranks perfectly against `v`; a prediction row for an instance
+/// without labels is refused naming the file; an image left out counts its instances as missing.
+#[test]
+fn keypoint_predictions_score_against_the_labels() {
+    use vapo_synth::util::npz::{read_npz, write_npz, Array};
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("spec.json");
+    std::fs::write(&spec, SPEC).unwrap();
+    let ds = tmp.path().join("ds");
+    let o = Command::new(bin())
+        .arg("render")
+        .arg(&spec)
+        .arg("--out")
+        .arg(&ds)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let preds = tmp.path().join("preds");
+    let (mut instances, mut skipped) = (0usize, 0usize);
+    let mut first: Option<std::path::PathBuf> = None;
+    for scene in std::fs::read_dir(ds.join("train_pbr")).unwrap().flatten() {
+        let name = scene.file_name();
+        std::fs::create_dir_all(preds.join(&name)).unwrap();
+        for kp in std::fs::read_dir(scene.path().join("kp"))
+            .unwrap()
+            .flatten()
+        {
+            let labels = read_npz(&std::fs::read(kp.path()).unwrap()).unwrap();
+            let gt = labels["gt_ids"].clone();
+            if instances > 0 && skipped == 0 {
+                // Leave one image out: its instances are missing.
+                skipped = gt.shape[0];
+                continue;
+            }
+            let uv: Vec<f32> = labels["uv"]
+                .to_f32()
+                .unwrap()
+                .iter()
+                .enumerate()
+                .map(|(i, &x)| {
+                    if x.is_finite() {
+                        x + if i % 2 == 0 { 3.0 } else { 4.0 }
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let score: Vec<f32> = labels["v"]
+                .to_u8()
+                .unwrap()
+                .iter()
+                .map(|&x| x as f32)
+                .collect();
+            let uv = Array::from_f32(&labels["uv"].shape, &uv);
+            let score = Array::from_f32(&labels["v"].shape, &score);
+            let path = preds.join(&name).join(kp.file_name());
+            std::fs::write(
+                &path,
+                write_npz(&[("gt_ids", &gt), ("uv", &uv), ("vis_score", &score)]),
+            )
+            .unwrap();
+            instances += gt.shape[0];
+            first.get_or_insert(path);
+        }
+    }
+    let out = tmp.path().join("out");
+    let run = |out: &Path| {
+        Command::new(bin())
+            .args(["eval", "--dataset"])
+            .arg(&ds)
+            .args(["--split", "train_pbr", "--keypoints"])
+            .arg(&preds)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let o = run(&out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("eval.json")).unwrap()).unwrap();
+    let k = &j["keypoints"];
+    assert_eq!(k["instances"].as_u64().unwrap() as usize, instances, "{k}");
+    assert_eq!(k["instances_missing"].as_u64().unwrap() as usize, skipped);
+    assert!(
+        (k["error_px_mean"].as_f64().unwrap() - 5.0).abs() < 1e-4,
+        "{k}"
+    );
+    assert!((k["top_k_error_px"]["n_selected"].as_f64().unwrap() - 5.0).abs() < 1e-4);
+    assert_eq!(k["visibility"]["v"]["ap"], 1.0);
+    assert_eq!(k["visibility"]["v"]["recall_at_0_5"], 1.0);
+    assert!(
+        j.get("bop19").is_none(),
+        "no pose metrics without --results"
+    );
+    // A prediction row for an instance the labels do not have.
+    let path = first.unwrap();
+    let mut p = read_npz(&std::fs::read(&path).unwrap()).unwrap();
+    let mut ids = p["gt_ids"].to_i32().unwrap();
+    ids[0] = 99;
+    p.insert("gt_ids".into(), Array::from_i32(&[ids.len()], &ids));
+    std::fs::write(
+        &path,
+        write_npz(&[
+            ("gt_ids", &p["gt_ids"]),
+            ("uv", &p["uv"]),
+            ("vis_score", &p["vis_score"]),
+        ]),
+    )
+    .unwrap();
+    let o = run(&tmp.path().join("bad"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("gt_id 99 has no labels")
+            && err.contains(path.to_str().unwrap()),
+        "{err}"
+    );
+}

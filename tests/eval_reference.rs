@@ -500,3 +500,76 @@ fn matching_and_recalls_equal_bop_toolkit() {
     // The thresholds matter: more matches at each larger one.
     assert!(tps.windows(2).all(|w| w[0] < w[1]), "{tps:?}");
 }
+
+const PYTHON_AP: &str = r#"
+import json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from bop_toolkit_lib import score
+out = []
+for items in json.load(open(sys.argv[2])):
+    ranked = sorted(items, key=lambda x: x[0], reverse=True)
+    tp = np.cumsum([1 if p else 0 for _, p in ranked]).astype(np.float64)
+    fp = np.cumsum([0 if p else 1 for _, p in ranked]).astype(np.float64)
+    npos = sum(1 for _, p in items if p)
+    out.append(float(score.calc_ap(tp / npos, tp / (tp + fp))))
+print(json.dumps(out))
+"#;
+
+/// The keypoint visibility AP equals bop_toolkit's `score.calc_ap` (VOC's rule at COCO's 101 recall
+/// points) on the same rankings: random scores, ties, rankings from perfect to reversed.
+#[test]
+fn visibility_ap_equals_bop_toolkit() {
+    use vapo_synth::eval::keypoint_metrics::visibility_scores;
+    let Some((toolkit, python)) = reference() else {
+        return;
+    };
+    let mut rng = common::rng(5);
+    let mut cases: Vec<Vec<(f64, bool)>> = Vec::new();
+    for k in 0..40 {
+        let n = rng.random_range(2..300);
+        let quality = k as f64 / 40.0;
+        let items: Vec<(f64, bool)> = (0..n)
+            .map(|_| {
+                let positive = rng.random::<f64>() < 0.6;
+                let signal = if positive { quality } else { -quality };
+                // Scores on a coarse grid, so that ties occur.
+                let s: f64 = (rng.random::<f64>() + signal).clamp(0.0, 1.0);
+                ((s * 20.0).round() / 20.0, positive)
+            })
+            .collect();
+        if items.iter().any(|x| x.1) {
+            cases.push(items);
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("ap.json");
+    std::fs::write(&input, serde_json::to_vec(&cases).unwrap()).unwrap();
+    let out = Command::new(&python)
+        .arg("-c")
+        .arg(PYTHON_AP)
+        .arg(&toolkit)
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let theirs: Vec<f64> = serde_json::from_slice(&out.stdout).unwrap();
+    let mut spread = Vec::new();
+    for (k, (t, items)) in theirs.iter().zip(&cases).enumerate() {
+        let ours = visibility_scores(items).ap;
+        assert!(
+            (ours - t).abs() < 1e-12,
+            "case {k}: {ours} vs bop_toolkit {t}"
+        );
+        spread.push(ours);
+    }
+    spread.sort_by(f64::total_cmp);
+    assert!(
+        spread[0] < 0.7 && spread[spread.len() - 1] > 0.99,
+        "{spread:?}"
+    );
+}

@@ -17,9 +17,13 @@ pub struct EvalArgs {
     /// Split folder, e.g. test or train_pbr.
     #[arg(long)]
     split: String,
-    /// BOP19 results file (scene_id,im_id,obj_id,score,R,t,time).
+    /// BOP19 results file (scene_id,im_id,obj_id,score,R,t,time): the pose metrics.
     #[arg(long)]
-    results: PathBuf,
+    results: Option<PathBuf>,
+    /// Folder of keypoint predictions {scene:06d}/{im:06d}.npz (gt_ids, uv, vis_score): the
+    /// keypoint metrics against the split's kp/ labels.
+    #[arg(long)]
+    keypoints: Option<PathBuf>,
     /// Output folder for eval.json, eval.md and the charts.
     #[arg(long)]
     out: PathBuf,
@@ -44,21 +48,38 @@ pub fn run(a: EvalArgs) -> crate::commands::error::Result<()> {
             format!("must be a positive number of mm, got {}", a.vsd_delta),
         ));
     }
+    if a.results.is_none() && a.keypoints.is_none() {
+        return Err(CommandError::argument(
+            "--results",
+            "or --keypoints is needed: a BOP19 results file, a folder of keypoint predictions, or both",
+        ));
+    }
     let opts = EvalOptions {
         root: a.dataset,
         split: a.split,
         results: a.results,
+        keypoints: a.keypoints,
         targets: a.targets,
         symmetric_ids: a.symmetric_ids.map(|v| v.into_iter().collect()),
         vsd_delta_mm: a.vsd_delta,
     };
     let r = evaluate(&opts)?;
     write_eval_outputs(&r, &a.out)?;
-    let o = &r.overall;
-    eprintln!(
-        "{} targets in {} images: AR {:.4} (VSD {:.4}, MSSD {:.4}, MSPD {:.4}); ADD(-S) 0.1d {:.4}, AUC ADD-S {:.4}, AUC ADD(-S) {:.4}; {:.2} s ({:.2} s rendering) -> {}",
-        r.targets, r.images, o.ar, o.ar_vsd, o.ar_mssd, o.ar_mspd, o.recall_add_s_or_add_01d,
-        o.auc_add_s, o.auc_add_s_or_add, r.seconds, r.render_seconds, a.out.display()
-    );
+    if let Some(p) = &r.pose {
+        let o = &p.overall;
+        eprintln!(
+            "poses: {} targets in {} images: AR {:.4} (VSD {:.4}, MSSD {:.4}, MSPD {:.4}); ADD(-S) 0.1d {:.4}, AUC ADD-S {:.4}, AUC ADD(-S) {:.4} ({:.2} s rendering)",
+            p.targets, p.images, o.ar, o.ar_vsd, o.ar_mssd, o.ar_mspd, o.recall_add_s_or_add_01d,
+            o.auc_add_s, o.auc_add_s_or_add, p.render_seconds
+        );
+    }
+    if let Some(k) = &r.keypoints {
+        let o = &k.overall;
+        eprintln!(
+            "keypoints: {} instances in {} images ({} without a prediction): error {:.2} px mean, {:.2} median; visibility AP {:.4} (v)",
+            o.instances, k.images, k.instances_missing, o.error_px_mean, o.error_px_median, o.visibility[0].1.ap
+        );
+    }
+    eprintln!("{:.2} s -> {}", r.seconds, a.out.display());
     Ok(())
 }

@@ -9,6 +9,8 @@
 //! - [`bop19`]: the average recalls (AR, AR_VSD, AR_MSSD, AR_MSPD), the ADD(-S) recall and the AUCs
 //!   ([`auc`]) of a set of images' errors, overall or for any subset of the targets.
 //! - [`results_csv`]: the reader of BOP19 results files.
+//! - [`keypoint_metrics`]: 2D keypoint error, visibility precision/recall/AP and the top-k error
+//!   by importance, for models that predict VAPO's outputs.
 //!
 //! The workflow that reads a dataset, renders VSD's depth and writes `eval.json` is
 //! `pipeline::existing_dataset::evaluate`. The layer sits above `render` and `geometry` and below
@@ -17,6 +19,7 @@
 
 pub mod auc;
 pub mod bop19;
+pub mod keypoint_metrics;
 pub mod matching;
 pub mod nearest;
 pub mod pose_error;

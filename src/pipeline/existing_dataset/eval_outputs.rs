@@ -4,8 +4,10 @@
 //! `visib_fract` band). Each file is written under a temporary name and renamed when complete.
 
 use crate::eval::bop19::{Scores, Thresholds};
+use crate::eval::keypoint_metrics::KeypointScores;
 use crate::pipeline::existing_dataset::error::{err, DatasetError};
-use crate::pipeline::existing_dataset::evaluate::EvalReport;
+use crate::pipeline::existing_dataset::evaluate::{EvalReport, PoseReport};
+use crate::pipeline::existing_dataset::evaluate_keypoints::KeypointReport;
 use crate::report::chart::{BarChart, BarGroup};
 use serde_json::{json, Value};
 use std::path::Path;
@@ -26,8 +28,51 @@ fn scores_json(s: &Scores) -> Value {
     })
 }
 
-/// `eval.json`.
+/// `eval.json`: the pose scores at the top level (with `--results`), the keypoint scores under
+/// `keypoints` (with `--keypoints`).
 pub fn eval_json(r: &EvalReport) -> Value {
+    let mut v = match &r.pose {
+        Some(p) => pose_json(p),
+        None => json!({}),
+    };
+    v["dataset"] = json!(r.dataset);
+    v["split"] = json!(r.split);
+    v["seconds"] = json!(r.seconds);
+    if let Some(k) = &r.keypoints {
+        v["keypoints"] = keypoint_json(k);
+    }
+    v
+}
+
+fn keypoint_scores_json(s: &KeypointScores) -> Value {
+    json!({
+        "instances": s.instances,
+        "visible_keypoints": s.visible_keypoints,
+        "error_px_mean": s.error_px_mean,
+        "error_px_median": s.error_px_median,
+        "visibility": s.visibility.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+        "top_k_error_px": s.top_k_error_px.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+    })
+}
+
+fn keypoint_json(k: &KeypointReport) -> Value {
+    let mut v = keypoint_scores_json(&k.overall);
+    v["predictions"] = json!(k.predictions);
+    v["images"] = json!(k.images);
+    v["instances_missing"] = json!(k.instances_missing);
+    v["per_visibility"] = json!(k
+        .per_visibility
+        .iter()
+        .map(|((lo, hi), s)| {
+            let mut b = keypoint_scores_json(s);
+            b["visib_fract"] = json!([lo, hi]);
+            b
+        })
+        .collect::<Vec<_>>());
+    v
+}
+
+fn pose_json(r: &PoseReport) -> Value {
     let th = Thresholds::bop19();
     let o = scores_json(&r.overall);
     json!({
@@ -51,8 +96,6 @@ pub fn eval_json(r: &EvalReport) -> Value {
             "auc_max_mm": crate::eval::bop19::AUC_MAX_MM,
         },
         "vsd_delta_mm": r.vsd_delta_mm,
-        "dataset": r.dataset,
-        "split": r.split,
         "results": r.results,
         "models": r.models,
         "targets_from": r.targets_from,
@@ -61,7 +104,7 @@ pub fn eval_json(r: &EvalReport) -> Value {
         "estimates_ignored": r.estimates_ignored,
         "adapter": r.adapter.as_ref().map(|a| a.to_string()),
         "render_seconds": r.render_seconds,
-        "seconds": r.seconds,
+        "pose_seconds": r.seconds,
     })
 }
 
@@ -84,18 +127,78 @@ fn row(name: &str, s: &Scores) -> String {
 }
 
 /// `eval.md`: the scores in percent, overall, per object and per band.
-pub fn eval_md(r: &EvalReport) -> String {
+pub fn eval_md(e: &EvalReport) -> String {
+    let mut s = format!("# Evaluation of split `{}` of `{}`\n\n", e.split, e.dataset);
+    if let Some(p) = &e.pose {
+        s.push_str(&pose_md(p));
+    }
+    if let Some(k) = &e.keypoints {
+        s.push_str(&keypoint_md(k));
+    }
+    s
+}
+
+/// A pixel error with two decimals, "–" for none.
+fn px(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.2}")
+    } else {
+        "–".into()
+    }
+}
+
+fn keypoint_row(name: &str, k: &KeypointScores) -> String {
+    let mut r = format!(
+        "| {name} | {} | {} | {} | {} |",
+        k.instances,
+        k.visible_keypoints,
+        px(k.error_px_mean),
+        px(k.error_px_median)
+    );
+    for (_, v) in &k.visibility {
+        r.push_str(&format!(
+            " {} / {} / {} |",
+            pct(v.precision_at_0_5),
+            pct(v.recall_at_0_5),
+            pct(v.ap)
+        ));
+    }
+    for (_, t) in &k.top_k_error_px {
+        r.push_str(&format!(" {} |", px(*t)));
+    }
+    r + "\n"
+}
+
+fn keypoint_md(k: &KeypointReport) -> String {
+    let mut s = format!(
+        "## Keypoints\n\nPredictions `{}`: {} images, {} labelled instances without a prediction. Errors in px; visibility as precision / recall / AP (%) at score 0.5.\n\n| | instances | visible keypoints | error mean | error median | `v` | `v_ex` | `v_in` | top N_vis/2 | top N' | top 128 |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        k.predictions, k.images, k.instances_missing
+    );
+    s.push_str(&keypoint_row("all", &k.overall));
+    for ((lo, hi), b) in &k.per_visibility {
+        s.push_str(&keypoint_row(
+            &format!(
+                "visib_fract [{lo}, {hi}{}",
+                if *hi >= 1.0 { "]" } else { ")" }
+            ),
+            b,
+        ));
+    }
+    s + "\n"
+}
+
+fn pose_md(r: &PoseReport) -> String {
     let head = "| | targets | AR | AR_VSD | AR_MSSD | AR_MSPD | ADD(-S) 0.1d | AUC ADD-S | AUC ADD(-S) |\n|---|---|---|---|---|---|---|---|---|\n";
     let mut s = format!(
-        "# Evaluation of `{}`\n\nDataset `{}`, split `{}`, models from `{}/`, targets: {}. {} images, {} estimates ({} not taken). VSD δ = {} mm. Scores in percent.\n\n## Overall\n\n{head}",
-        r.results, r.dataset, r.split, r.models, r.targets_from, r.images, r.estimates, r.estimates_ignored, r.vsd_delta_mm
+        "## Poses\n\nResults `{}`, models from `{}/`, targets: {}. {} images, {} estimates ({} not taken). VSD δ = {} mm. Scores in percent.\n\n### Overall\n\n{head}",
+        r.results, r.models, r.targets_from, r.images, r.estimates, r.estimates_ignored, r.vsd_delta_mm
     );
     s.push_str(&row("all", &r.overall));
-    s.push_str(&format!("\n## Per object\n\n{head}"));
+    s.push_str(&format!("\n### Per object\n\n{head}"));
     for (k, sc) in &r.per_object {
         s.push_str(&row(&format!("obj {k}"), sc));
     }
-    s.push_str(&format!("\n## Per visibility (`visib_fract`)\n\n{head}"));
+    s.push_str(&format!("\n### Per visibility (`visib_fract`)\n\n{head}"));
     for ((lo, hi), sc) in &r.per_visibility {
         s.push_str(&row(
             &format!("[{lo}, {hi}{}", if *hi >= 1.0 { "]" } else { ")" }),
@@ -110,7 +213,7 @@ fn percent(v: &[f64]) -> Vec<Option<f64>> {
 }
 
 /// Recall (%) of VSD, MSSD and MSPD at their k-th thresholds.
-pub fn threshold_chart(r: &EvalReport) -> BarChart {
+pub fn threshold_chart(r: &PoseReport) -> BarChart {
     let th = Thresholds::bop19();
     let o = &r.overall;
     BarChart {
@@ -130,7 +233,7 @@ pub fn threshold_chart(r: &EvalReport) -> BarChart {
 }
 
 /// AR and the ADD(-S) recall (%) per `visib_fract` band (bands without targets left empty).
-pub fn visibility_chart(r: &EvalReport) -> BarChart {
+pub fn visibility_chart(r: &PoseReport) -> BarChart {
     BarChart {
         title: "Recall per visib_fract band".into(),
         series: vec![
@@ -157,10 +260,13 @@ pub fn visibility_chart(r: &EvalReport) -> BarChart {
 pub fn write_eval_outputs(r: &EvalReport, out: &Path) -> Result<(), DatasetError> {
     std::fs::create_dir_all(out).map_err(|e| err(out, format!("cannot create: {e}")))?;
     let json = serde_json::to_string_pretty(&eval_json(r)).expect("plain data serialises") + "\n";
-    let charts = [
-        ("recall_vs_threshold", threshold_chart(r)),
-        ("recall_vs_visibility", visibility_chart(r)),
-    ];
+    let charts = match &r.pose {
+        Some(p) => vec![
+            ("recall_vs_threshold", threshold_chart(p)),
+            ("recall_vs_visibility", visibility_chart(p)),
+        ],
+        None => vec![],
+    };
     let mut files: Vec<(String, Vec<u8>)> = vec![
         ("eval.json".into(), json.into_bytes()),
         ("eval.md".into(), eval_md(r).into_bytes()),

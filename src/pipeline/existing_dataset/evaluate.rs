@@ -33,6 +33,7 @@ use crate::objects::model_info::{read_models_info, ModelInfo};
 use crate::objects::prepare::list_models;
 use crate::objects::source::load_mesh_file;
 use crate::pipeline::existing_dataset::error::{err, DatasetError};
+use crate::pipeline::existing_dataset::evaluate_keypoints::{evaluate_keypoints, KeypointReport};
 use crate::render::frame::DrawInstance;
 use crate::render::gpu::{AdapterReport, GeometryOptions, GpuRenderer};
 use glam::DVec3;
@@ -59,7 +60,10 @@ pub const VISIBILITY_BANDS: [(f64, f64); 6] = [
 pub struct EvalOptions {
     pub root: PathBuf,
     pub split: String,
-    pub results: PathBuf,
+    /// A BOP19 results file (poses).
+    pub results: Option<PathBuf>,
+    /// A folder of keypoint predictions ([`crate::pipeline::existing_dataset::evaluate_keypoints`]).
+    pub keypoints: Option<PathBuf>,
     /// A targets file in `test_targets_bop19.json`'s format, instead of the dataset's.
     pub targets: Option<PathBuf>,
     /// The objects ADD(-S) scores with ADD-S; `None`: those with symmetries in `models_info.json`.
@@ -90,11 +94,47 @@ struct TargetImage {
     chosen: Vec<usize>,
 }
 
-/// What `eval` found: the scores and what they were computed from.
+/// What `eval` found: the pose scores (with `--results`), the keypoint scores (with `--keypoints`).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct EvalReport {
     pub dataset: String,
     pub split: String,
+    pub pose: Option<PoseReport>,
+    pub keypoints: Option<KeypointReport>,
+    pub seconds: f64,
+}
+
+/// Runs the evaluation: poses, keypoints or both.
+pub fn evaluate(opts: &EvalOptions) -> Result<EvalReport, DatasetError> {
+    let t0 = std::time::Instant::now();
+    let root = &opts.root;
+    if !root.join(&opts.split).is_dir() && looks_like_webdataset(root) {
+        return Err(err(
+            root,
+            "is a webdataset output (shard-*.tar): eval reads BOP-layout datasets; render the job \
+             with \"output\": {\"format\": \"bop\"} or unpack the shards",
+        ));
+    }
+    let pose = match &opts.results {
+        Some(r) => Some(evaluate_poses(opts, r)?),
+        None => None,
+    };
+    let keypoints = match &opts.keypoints {
+        Some(d) => Some(evaluate_keypoints(root, &opts.split, d)?),
+        None => None,
+    };
+    Ok(EvalReport {
+        dataset: root.display().to_string(),
+        split: opts.split.clone(),
+        pose,
+        keypoints,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The pose scores of a results file and what they were computed from.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PoseReport {
     pub results: String,
     pub models: String,
     pub targets_from: String,
@@ -113,17 +153,10 @@ pub struct EvalReport {
     pub seconds: f64,
 }
 
-/// Runs the evaluation.
-pub fn evaluate(opts: &EvalOptions) -> Result<EvalReport, DatasetError> {
+/// The pose part of the evaluation, of the results file `results_path`.
+fn evaluate_poses(opts: &EvalOptions, results_path: &Path) -> Result<PoseReport, DatasetError> {
     let t0 = std::time::Instant::now();
     let root = &opts.root;
-    if !root.join(&opts.split).is_dir() && looks_like_webdataset(root) {
-        return Err(err(
-            root,
-            "is a webdataset output (shard-*.tar): eval reads BOP-layout datasets; render the job \
-             with \"output\": {\"format\": \"bop\"} or unpack the shards",
-        ));
-    }
     let split_dir = split_folder(root, &opts.split)?;
     let cam_path = root.join("camera.json");
     if !cam_path.is_file() {
@@ -144,8 +177,8 @@ pub fn evaluate(opts: &EvalOptions) -> Result<EvalReport, DatasetError> {
             )
         })?;
     let infos = read_models_info(&models_dir.join("models_info.json"))?;
-    let results = read_results(&opts.results).map_err(DatasetError::from)?;
-    let results_name = opts.results.display().to_string();
+    let results = read_results(results_path).map_err(DatasetError::from)?;
+    let results_name = results_path.display().to_string();
     for e in &results {
         if !infos.contains_key(&e.obj_id) {
             return Err(line_error(
@@ -195,9 +228,7 @@ pub fn evaluate(opts: &EvalOptions) -> Result<EvalReport, DatasetError> {
             ((lo, hi), scores(&errors, &th, &keep))
         })
         .collect();
-    Ok(EvalReport {
-        dataset: root.display().to_string(),
-        split: opts.split.clone(),
+    Ok(PoseReport {
         results: results_name,
         models: models_dir
             .file_name()

@@ -12,6 +12,7 @@
 pub(crate) mod error;
 pub mod eval_outputs;
 pub mod evaluate;
+pub mod evaluate_keypoints;
 pub(crate) mod label;
 pub(crate) mod render_gt;
 
