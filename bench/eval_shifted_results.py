@@ -11,7 +11,8 @@ import random
 import sys
 
 root, split, frac, out = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
-info = json.load(open(os.path.join(root, "models", "models_info.json")))
+models = "models_eval" if os.path.isdir(os.path.join(root, "models_eval")) else "models"
+info = json.load(open(os.path.join(root, models, "models_info.json")))
 random.seed(1)
 lines = ["scene_id,im_id,obj_id,score,R,t,time"]
 for scene_dir in sorted(glob.glob(os.path.join(root, split, "*", ""))):

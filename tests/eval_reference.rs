@@ -573,3 +573,38 @@ fn visibility_ap_equals_bop_toolkit() {
         "{spread:?}"
     );
 }
+
+/// The average recalls sum as `np.mean` does: `numpy_sum` equals numpy's own sum bit for bit on
+/// random arrays of 1 to 400 values (every branch of the pairwise rule).
+#[test]
+fn recall_means_sum_as_numpy() {
+    use vapo_synth::eval::bop19::numpy_sum;
+    let Some((_, python)) = reference() else {
+        return;
+    };
+    let mut rng = common::rng(2);
+    let arrays: Vec<Vec<f64>> = (0..60)
+        .map(|k| {
+            let n = 1 + (k * k * 7) % 400;
+            (0..n).map(|_| rng.random::<f64>()).collect()
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("arrays.json");
+    std::fs::write(&input, serde_json::to_vec(&arrays).unwrap()).unwrap();
+    let out = Command::new(&python)
+        .arg("-c")
+        .arg("import json, sys, numpy as np; print(json.dumps([float(np.mean(a)) for a in json.load(open(sys.argv[1]))]))")
+        .arg(&input)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let theirs: Vec<f64> = serde_json::from_slice(&out.stdout).unwrap();
+    for (a, t) in arrays.iter().zip(theirs) {
+        assert_eq!(numpy_sum(a) / a.len() as f64, t, "{} values", a.len());
+    }
+}

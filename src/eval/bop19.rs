@@ -113,13 +113,43 @@ pub fn recalls(
         .collect()
 }
 
-/// The mean of recall values (0 for none).
+/// The mean of recall values (0 for none), summed as `np.mean` sums them ([`numpy_sum`]), so the
+/// average recalls equal bop_toolkit's to the last bit.
 pub fn mean_recall(r: &[Recall]) -> f64 {
     if r.is_empty() {
         0.0
     } else {
-        r.iter().map(Recall::value).sum::<f64>() / r.len() as f64
+        numpy_sum(&r.iter().map(Recall::value).collect::<Vec<_>>()) / r.len() as f64
     }
+}
+
+/// NumPy's pairwise summation of float64 (`pairwise_sum` in its `loops_utils.h`): under 8 values
+/// in order; up to 128 in eight interleaved partial sums, combined pairwise, then the rest in order;
+/// above, the two halves (the first a multiple of 8 long) summed apart.
+pub fn numpy_sum(a: &[f64]) -> f64 {
+    let n = a.len();
+    if n < 8 {
+        return a.iter().fold(0.0, |s, v| s + v);
+    }
+    if n <= 128 {
+        let mut r = [0f64; 8];
+        r.copy_from_slice(&a[..8]);
+        let mut i = 8;
+        while i < n - n % 8 {
+            for (j, rj) in r.iter_mut().enumerate() {
+                *rj += a[i + j];
+            }
+            i += 8;
+        }
+        let mut s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for v in &a[i..] {
+            s += v;
+        }
+        return s;
+    }
+    let half = n / 2;
+    let half = half - half % 8;
+    numpy_sum(&a[..half]) + numpy_sum(&a[half..])
 }
 
 /// The error (mm) of each target `keep` accepts under `metric` with the estimate matched to it
@@ -289,6 +319,33 @@ mod tests {
             "{}",
             s.auc_add_s
         );
+    }
+
+    /// The pairwise order gives another last bit than a plain left-to-right sum on values chosen
+    /// for it, and the same value where the order cannot matter.
+    #[test]
+    fn sums_in_numpys_pairwise_order() {
+        let v: Vec<f64> = (0..100).map(|i| 0.1 + (i % 7) as f64 * 0.037).collect();
+        let plain = v.iter().fold(0.0, |s, x| s + x);
+        let mut r = [0f64; 8];
+        for (k, x) in v[..96].iter().enumerate() {
+            r[k % 8] += x;
+        }
+        let by_hand = ((r[0] + r[1]) + (r[2] + r[3]))
+            + ((r[4] + r[5]) + (r[6] + r[7]))
+            + v[96]
+            + v[97]
+            + v[98]
+            + v[99];
+        assert_eq!(numpy_sum(&v), by_hand);
+        assert_ne!(
+            numpy_sum(&v),
+            plain,
+            "the values should tell the orders apart"
+        );
+        assert_eq!(numpy_sum(&[1.0, 2.0, 3.0]), 6.0);
+        let big: Vec<f64> = (0..300).map(|i| i as f64).collect();
+        assert_eq!(numpy_sum(&big), 44850.0);
     }
 
     /// A band counts only its targets; an instance without an estimate is a miss, and its AUC error
