@@ -136,10 +136,12 @@ fn shifted_ground_truth_scores_as_its_shift() {
     assert!(mssd[1..].iter().all(|r| r == 1.0), "{mssd:?}");
     let far = scores(&ds, tmp.path(), 0.15);
     assert_eq!(far["add"]["recall_add_s_or_add_0.1d"], 0.0, "{far}");
-    // Between the two, the recalls and AR fall with the shift.
+    // Between the two, AR falls with the shift; the curve is drawn into the test's target folder
+    // (`target/tmp/eval_shift_curve.{svg,png}`).
     let mut last = 1.0 + 1e-9;
     let mut curve = Vec::new();
-    for frac in [0.05, 0.08, 0.1, 0.12, 0.15] {
+    for k in 5..=15 {
+        let frac = k as f64 / 100.0;
         let s = scores(&ds, tmp.path(), frac);
         let ar = s["bop19"]["ar"].as_f64().unwrap();
         assert!(ar < last, "AR {ar} at {frac} after {last}");
@@ -151,6 +153,23 @@ fn shifted_ground_truth_scores_as_its_shift() {
         ));
     }
     eprintln!("shift / d, AR, ADD 0.1d: {curve:?}");
+    let chart = vapo_synth::report::chart::BarChart {
+        title: "eval of ground truth shifted by a fraction of the diameter".into(),
+        series: vec![
+            ("AR".into(), [66, 133, 244]),
+            ("ADD 0.1d".into(), [219, 68, 55]),
+        ],
+        groups: curve
+            .iter()
+            .map(|&(f, ar, add)| vapo_synth::report::chart::BarGroup {
+                label: format!("{f:.2}"),
+                values: vec![Some(100.0 * ar), Some(100.0 * add)],
+            })
+            .collect(),
+    };
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    std::fs::write(dir.join("eval_shift_curve.svg"), chart.to_svg()).unwrap();
+    std::fs::write(dir.join("eval_shift_curve.png"), chart.to_png()).unwrap();
     // Per object and per band: the keys the docs give, values in [0, 1].
     for (_, o) in near["per_object"].as_object().unwrap() {
         assert!((0.0..=1.0).contains(&o["bop19"]["ar"].as_f64().unwrap()));

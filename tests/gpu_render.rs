@@ -583,3 +583,86 @@ fn culling_back_faces_of_closed_meshes_leaves_the_geometry_frame_unchanged() {
     );
     eprintln!("depth differs at {depth_differs} of {depth_compared} compared pixels");
 }
+
+/// The depth `eval` compares for VSD (each model drawn alone, `instance_depth`, several in one frame)
+/// against a ray cast of each model alone: a pixel disagrees when one side has the model and the other
+/// not, or their depths differ by more than 1 mm. At most 0.1% of the image's pixels disagree.
+#[test]
+fn vsd_model_depth_agrees_with_a_ray_cast_of_each_model_alone() {
+    let meshes: Vec<Mesh> = match test_data("VSD depth vs ray cast on Linemod") {
+        Some(d) => [1u32, 5, 6, 8, 9]
+            .iter()
+            .map(|id| load_mesh_file(&d.join(format!("lm/models/obj_{id:06}.ply"))).unwrap())
+            .collect(),
+        None => vec![
+            Builtin::Mug.mesh(),
+            Builtin::Can.mesh(),
+            Builtin::Rock.mesh(),
+        ],
+    };
+    let cam = Camera::LINEMOD;
+    let mut gpu = renderer();
+    for (k, m) in meshes.iter().enumerate() {
+        gpu.upload_mesh(k as u64, &m.positions, &m.triangles)
+            .unwrap();
+    }
+    let bvhs: Vec<MeshBvh> = meshes
+        .iter()
+        .map(|m| MeshBvh::new(&m.positions, &m.triangles))
+        .collect();
+    let mut r = rng(43);
+    let (mut differ, mut pixels, mut silhouettes) = (0usize, 0usize, 0usize);
+    for _ in 0..3 {
+        // Each model twice (an estimate and its ground truth, as eval draws them), overlapping.
+        let draws: Vec<DrawInstance> = (0..2 * meshes.len())
+            .map(|i| {
+                let k = i % meshes.len();
+                let (lo, hi) = meshes[k].bbox();
+                let mut p = random_pose(&mut r, 0.5 * (lo + hi), 700.0);
+                p.t.x += (k as f64 - 1.0) * 60.0;
+                DrawInstance {
+                    mesh: k as u64,
+                    pose: p,
+                }
+            })
+            .collect();
+        let f = gpu
+            .render_geometry(
+                &cam,
+                &draws,
+                GeometryOptions {
+                    instance_depth: true,
+                    annotated: Some(0),
+                },
+            )
+            .unwrap();
+        let depths = f.instance_depth.unwrap();
+        for (d, depth) in draws.iter().zip(&depths) {
+            let k = d.mesh as usize;
+            let reference = reference_frame(
+                &cam,
+                &[PosedBvh {
+                    bvh: &bvhs[k],
+                    pose: d.pose,
+                }],
+            );
+            for (&g, &rd) in depth.iter().zip(&reference.depth) {
+                silhouettes += (g > 0.0 || rd > 0.0) as usize;
+                if (g > 0.0) != (rd > 0.0) || (g - rd).abs() > 1.0 {
+                    differ += 1;
+                }
+            }
+            pixels += depth.len();
+        }
+    }
+    eprintln!(
+        "{differ} of {pixels} pixels ({:.4}%; {:.3}% of the silhouettes' {silhouettes}) differ",
+        100.0 * differ as f64 / pixels as f64,
+        100.0 * differ as f64 / silhouettes as f64
+    );
+    assert!(silhouettes > 50_000, "too small: {silhouettes}");
+    assert!(
+        differ * 1000 <= pixels,
+        "{differ} of {pixels} pixels differ"
+    );
+}

@@ -35,17 +35,27 @@ pub struct EvalArgs {
     /// models_info.json; PoseCNN's YCB-V list is 13,16,19,20,21).
     #[arg(long, value_delimiter = ',')]
     symmetric_ids: Option<Vec<u32>>,
-    /// VSD's visibility tolerance δ in mm (BOP19: 15, 5 for ITODD).
-    #[arg(long, default_value_t = 15.0)]
-    vsd_delta: f64,
+    /// VSD's visibility tolerance δ in mm (default as BOP19: 5 when the dataset folder is named
+    /// itodd, else 15).
+    #[arg(long)]
+    vsd_delta: Option<f64>,
 }
 
 /// Runs `eval` and prints the headline scores.
 pub fn run(a: EvalArgs) -> crate::commands::error::Result<()> {
-    if !(a.vsd_delta.is_finite() && a.vsd_delta > 0.0) {
+    let name = a
+        .dataset
+        .components()
+        .next_back()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let vsd_delta = a
+        .vsd_delta
+        .unwrap_or_else(|| crate::eval::vsd::bop19_delta_mm(&name));
+    if !(vsd_delta.is_finite() && vsd_delta > 0.0) {
         return Err(CommandError::argument(
             "--vsd-delta",
-            format!("must be a positive number of mm, got {}", a.vsd_delta),
+            format!("must be a positive number of mm, got {vsd_delta}"),
         ));
     }
     if a.results.is_none() && a.keypoints.is_none() {
@@ -61,7 +71,7 @@ pub fn run(a: EvalArgs) -> crate::commands::error::Result<()> {
         keypoints: a.keypoints,
         targets: a.targets,
         symmetric_ids: a.symmetric_ids.map(|v| v.into_iter().collect()),
-        vsd_delta_mm: a.vsd_delta,
+        vsd_delta_mm: vsd_delta,
     };
     let r = evaluate(&opts)?;
     write_eval_outputs(&r, &a.out)?;

@@ -2,7 +2,7 @@
 //! JSON, Markdown and a bar chart (SVG and PNG).
 
 pub(crate) mod canvas;
-pub(crate) mod chart;
+pub mod chart;
 pub(crate) mod contact_sheet;
 pub(crate) mod font;
 pub(crate) mod preview;
