@@ -1,8 +1,8 @@
 //! Views chosen for occlusion (`scene.occlusion`): candidate views are scored before rendering by each
 //! target's visible fraction (BOP's `visib_fract`: pixels where it is the nearest surface over pixels
 //! it covers), ray cast with the objects' BVHs at reduced resolution, and each view slot takes the
-//! candidate that brings the scene's share of targets in the asked range to the asked fraction with
-//! the least excess (the highest share when none reaches it). The floor and walls occlude nothing
+//! candidate that brings the scene's share of targets in the asked range to the asked fraction (plus
+//! [`AIM_ABOVE`]) with the least excess (the highest share when none reaches it). The floor and walls occlude nothing
 //! here (objects stand on the floor, cameras inside the walls).
 
 use crate::geometry::{Camera, Pose};
@@ -22,6 +22,11 @@ pub struct OcclusionTarget {
 
 /// The longer image side, in rays, of the scoring grid.
 pub const SCORE_RAYS_PER_SIDE: u32 = 96;
+
+/// How far above the asked fraction the views aim (on the scored share): the 96-ray scoring misjudges
+/// a few instances near the range's ends, so a job whose views scored exactly the fraction measured
+/// 49.8% in its written `scene_gt_info` against 50% asked (docs/job-spec.md).
+pub const AIM_ABOVE: f64 = 0.02;
 
 /// A placed object as the scorer sees it: its BVH, model-to-world pose, the world centre and radius
 /// of a sphere around it, and whether it is a target.

@@ -189,7 +189,8 @@ impl ViewRules {
                 passed
             };
             let pooled: Vec<(u32, u32)> = pool.iter().map(|&k| scores[k]).collect();
-            let k = pool[occlusion::choose(out.occlusion, &pooled, target.fraction)];
+            let aim = (target.fraction + occlusion::AIM_ABOVE).min(1.0);
+            let k = pool[occlusion::choose(out.occlusion, &pooled, aim)];
             out.unchecked += (!drawn[k].1) as u32;
             out.occlusion.0 += scores[k].0;
             out.occlusion.1 += scores[k].1;

@@ -28,6 +28,8 @@ fn default_range() -> [f64; 2] {
 fn default_fraction() -> f64 {
     0.5
 }
+/// 24: with 8 the `bop_ycbv` example reached 47% of its 50% target, with 24 it meets it (50.2%) for 4%
+/// more render time (docs/job-spec.md).
 fn default_candidates() -> u32 {
-    8
+    24
 }
