@@ -12,7 +12,8 @@
 //!            server     the HTTP layer: axum routes, status codes, OpenAPI (ApiError); no business logic
 //!             └─> service   serve's job system: validate once, queue, worker, uploads, reports (Service, Store)
 //!   commands, service ─> pipeline   a job from a ValidSpec to shard manifests (run_valid_job, PipelineError)
-//!   commands ─> eval   pose-accuracy metrics as bop_toolkit scores them (MSSD, MSPD, ADD, ADD-S, AUC)
+//!   commands ─> pipeline::existing_dataset::evaluate   `eval`: reads a split, renders VSD's depth (render::gpu)
+//!   pipeline ─> eval   the metrics as pure functions: VSD, MSSD, MSPD, ADD(-S), matching, AR, AUC, keypoints
 //!                          └─> dataset   every output format: BOP files, ShardWriter, manifests, masks, depth
 //!                          └─> scene     scene sampling: hulls, stable poses, placement, views, lights
 //!                          └─> render    render::gpu (the only wgpu code: GpuRenderer) and CPU frames
