@@ -205,8 +205,11 @@ fn evaluate_poses(opts: &EvalOptions, results_path: &Path) -> Result<PoseReport,
         .collect();
     let models = load_models(&models_dir, &infos, &used, opts.symmetric_ids.as_ref())?;
     let chosen: usize = images.iter().map(|i| i.chosen.len()).sum();
-    let (vsd_errors, adapter, render_seconds) =
-        vsd_for_images(&images, &results, &models, opts.vsd_delta_mm, &models_dir)?;
+    let VsdRun {
+        per_image: vsd_errors,
+        adapter,
+        seconds: render_seconds,
+    } = vsd_for_images(&images, &results, &models, opts.vsd_delta_mm, &models_dir)?;
     let errors: Vec<ImageErrors> = images
         .par_iter()
         .zip(vsd_errors)
@@ -462,16 +465,26 @@ fn load_models(
         .collect()
 }
 
+/// One estimate's VSD errors: per τ, `(instance index, error)` for each instance of its object.
+type VsdLists = Vec<Vec<(usize, f64)>>;
+
+/// The VSD errors of every image's chosen estimates, the adapter that rendered them (none when
+/// nothing overlapped) and the seconds it took.
+struct VsdRun {
+    per_image: Vec<Vec<VsdLists>>,
+    adapter: Option<AdapterReport>,
+    seconds: f64,
+}
+
 /// Per image, per chosen estimate, its VSD errors against each instance of its object (one list
 /// per τ), from one geometry frame of the image's instances and estimates drawn alone each.
-#[allow(clippy::type_complexity)]
 fn vsd_for_images(
     images: &[TargetImage],
     results: &[Estimate],
     models: &BTreeMap<u32, (EvalModel, crate::objects::Mesh)>,
     delta: f64,
     models_dir: &Path,
-) -> Result<(Vec<Vec<Vec<Vec<(usize, f64)>>>>, Option<AdapterReport>, f64), DatasetError> {
+) -> Result<VsdRun, DatasetError> {
     let taus = crate::eval::vsd::bop19_fractions();
     let t0 = std::time::Instant::now();
     let mut gpu: Option<GpuRenderer> = None;
@@ -585,11 +598,15 @@ fn vsd_for_images(
         out.push(per_est);
     }
     let adapter = gpu.as_ref().map(|g| g.adapter().clone());
-    Ok((out, adapter, t0.elapsed().as_secs_f64()))
+    Ok(VsdRun {
+        per_image: out,
+        adapter,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
 }
 
 /// VSD 1 against every instance of `obj` (per τ): nothing of the estimate overlaps.
-fn all_ones(im: &TargetImage, obj: u32, n: usize) -> Vec<Vec<(usize, f64)>> {
+fn all_ones(im: &TargetImage, obj: u32, n: usize) -> VsdLists {
     let row: Vec<(usize, f64)> = im
         .gt
         .iter()
@@ -605,7 +622,7 @@ fn image_errors(
     im: &TargetImage,
     results: &[Estimate],
     models: &BTreeMap<u32, (EvalModel, crate::objects::Mesh)>,
-    vsd: Vec<Vec<Vec<(usize, f64)>>>,
+    vsd: Vec<VsdLists>,
 ) -> ImageErrors {
     let mspd_scale = 640.0 / im.camera.width as f64;
     let estimates = im
