@@ -132,6 +132,7 @@ fn the_label_stage_labels_a_cpu_frame_as_the_label_functions_do() {
         camera,
         cards: &cards,
         occlusion_range: None,
+        occlusion_by_keypoints: false,
         params,
         rgb: RgbFormat::Png,
         jpeg_quality: 95,

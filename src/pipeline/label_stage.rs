@@ -56,6 +56,9 @@ pub struct LabelStage<'a> {
     pub cards: &'a Cards,
     /// `scene.occlusion`'s `visib_fract` range, counted in [`ImageCounts`].
     pub occlusion_range: Option<[f64; 2]>,
+    /// The range applies to each instance's share of externally visible keypoints (`n_ex / N`)
+    /// instead of its `visib_fract` (`scene.occlusion.by: "keypoints"`).
+    pub occlusion_by_keypoints: bool,
     pub params: LabelParams,
     pub rgb: RgbFormat,
     pub jpeg_quality: u8,
@@ -77,7 +80,8 @@ pub struct ImageCounts {
     /// Annotated instances per tenth of `visib_fract` (`[0, 0.1)`, ..., `[0.9, 1]`), as written to
     /// `scene_gt_info`.
     pub visib_fract_histogram: [u64; 10],
-    /// Annotated instances whose `visib_fract` lies in the occlusion target's range (0 without one).
+    /// Annotated instances whose `visib_fract` (or share of externally visible keypoints) lies in the
+    /// occlusion target's range (0 without one).
     pub in_occlusion_range: u64,
 }
 
@@ -87,6 +91,9 @@ impl<'a> LabelStage<'a> {
             camera,
             cards,
             occlusion_range: spec.scene.occlusion.as_ref().map(|o| o.visib_fract),
+            occlusion_by_keypoints: spec.scene.occlusion.as_ref().is_some_and(|o| {
+                o.by == crate::pipeline::spec::occlusion::OcclusionMeasure::Keypoints
+            }),
             params: spec.label_params(),
             rgb: spec.output.rgb,
             jpeg_quality: spec.output.jpeg_quality,
@@ -166,7 +173,13 @@ impl<'a> LabelStage<'a> {
         for info in &record.gt_info {
             let f = info.visib_fract;
             counts.visib_fract_histogram[((f * 10.0).floor().max(0.0) as usize).min(9)] += 1;
-            if let Some([lo, hi]) = self.occlusion_range {
+            if let (Some([lo, hi]), false) = (self.occlusion_range, self.occlusion_by_keypoints) {
+                counts.in_occlusion_range += (f >= lo && f <= hi) as u64;
+            }
+        }
+        if let (Some([lo, hi]), true) = (self.occlusion_range, self.occlusion_by_keypoints) {
+            for k in &record.kp_info {
+                let f = k.n_ex as f64 / self.keypoints.max(1) as f64;
                 counts.in_occlusion_range += (f >= lo && f <= hi) as u64;
             }
         }

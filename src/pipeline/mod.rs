@@ -120,6 +120,11 @@ pub struct OcclusionReport {
     pub met: bool,
     /// The share the pre-render scoring expected (reduced-resolution ray casting).
     pub scored: f64,
+    /// `"keypoints"` when the range applies to the share of externally visible keypoints (measured
+    /// on the written labels, `n_ex / N`); absent for `visib_fract`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
+    pub by: Option<String>,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -436,6 +441,8 @@ pub fn run_valid_job(
                 achieved,
                 met: achieved >= o.fraction,
                 scored: counts.occlusion_scored.0 as f64 / counts.occlusion_scored.1.max(1) as f64,
+                by: (o.by == crate::pipeline::spec::occlusion::OcclusionMeasure::Keypoints)
+                    .then(|| "keypoints".to_string()),
             }
         }),
         adapter,

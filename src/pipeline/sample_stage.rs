@@ -213,6 +213,7 @@ fn scene_params(
                 range: o.visib_fract,
                 fraction: o.fraction,
                 candidates: o.candidates,
+                by_keypoints: o.by == crate::pipeline::spec::occlusion::OcclusionMeasure::Keypoints,
             }),
     });
     SceneParams {

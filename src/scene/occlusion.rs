@@ -18,6 +18,9 @@ pub struct OcclusionTarget {
     pub fraction: f64,
     /// Candidate views per view slot.
     pub candidates: u32,
+    /// Score the share of externally visible keypoints ([`external_keypoint_fractions`]) instead of
+    /// the visible fraction.
+    pub by_keypoints: bool,
 }
 
 /// The longer image side, in rays, of the scoring grid.
@@ -28,6 +31,11 @@ pub const SCORE_RAYS_PER_SIDE: u32 = 96;
 /// 49.8% in its written `scene_gt_info` against 50% asked (docs/job-spec.md).
 pub const AIM_ABOVE: f64 = 0.02;
 
+/// [`AIM_ABOVE`] when keypoints are scored: 64 keypoints by nearest hit overestimated the labels'
+/// share (512 keypoints by the visible mask) by 3 points on the `bop_ycbv` example (52.0% scored,
+/// 49.1% written).
+pub const AIM_ABOVE_KEYPOINTS: f64 = 0.05;
+
 /// A placed object as the scorer sees it: its BVH, model-to-world pose, the world centre and radius
 /// of a sphere around it, and whether it is a target.
 #[derive(Clone, Copy)]
@@ -37,6 +45,10 @@ pub struct ScoredObject<'a> {
     pub centre: DVec3,
     pub radius: f64,
     pub target: bool,
+    /// Keypoints of a target in its model frame (the first FPS keypoints,
+    /// [`crate::scene::placement::PlacementGeometry::scoring_keypoints`]); empty for a distractor or
+    /// when keypoints are not scored.
+    pub keypoints: &'a [DVec3],
 }
 
 /// Each target's visible fraction from `view` (world to camera), in `objects`' order of targets;
@@ -101,6 +113,65 @@ pub fn visible_fractions(
         .collect()
 }
 
+/// Each target's share of externally visible keypoints from `view`, in `objects`' order of targets,
+/// as the labels' `v_ex` decides it from the visible mask: a keypoint counts when it projects into the
+/// image in front of the camera and the nearest surface along its ray is the target's own (its back
+/// side included); `None` for a target none of whose keypoints is in the image.
+pub fn external_keypoint_fractions(
+    camera: &Camera,
+    view: &Pose,
+    objects: &[ScoredObject],
+) -> Vec<Option<f64>> {
+    let eye = view.camera_centre_in_model();
+    let frames: Vec<(glam::DMat3, DVec3)> = objects
+        .iter()
+        .map(|o| (o.pose.r.transpose(), o.pose.t))
+        .collect();
+    let nearest = |d: DVec3| {
+        objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| {
+                let oc = o.centre - eye;
+                let along = oc.dot(d);
+                oc.length_squared() - along * along <= o.radius * o.radius
+            })
+            .filter_map(|(k, o)| {
+                let (rt, t) = frames[k];
+                o.bvh.closest(rt * (eye - t), rt * d, 0.0).map(|h| (k, h.0))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|h| h.0)
+    };
+    objects
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| o.target)
+        .map(|(k, o)| {
+            let (mut seen, mut visible) = (0u32, 0u32);
+            for &x in o.keypoints {
+                let w = o.pose.apply(x);
+                let c = view.apply(w);
+                if c.z <= 0.0 {
+                    continue;
+                }
+                let uv = camera.project(c);
+                if uv.x < 0.0
+                    || uv.y < 0.0
+                    || uv.x >= camera.width as f64
+                    || uv.y >= camera.height as f64
+                {
+                    continue;
+                }
+                seen += 1;
+                visible += (nearest((w - eye).normalize()) == Some(k)) as u32;
+            }
+            // Keypoints outside the image are not visible: the share is over all of them.
+            (seen > 0).then(|| visible as f64 / o.keypoints.len() as f64)
+        })
+        .collect()
+}
+
 /// How many of `fractions` (targets in view) lie in `range`, and how many are in view.
 pub fn in_range(fractions: &[Option<f64>], range: [f64; 2]) -> (u32, u32) {
     let seen: Vec<f64> = fractions.iter().flatten().copied().collect();
@@ -155,6 +226,68 @@ mod tests {
         Camera::LINEMOD
     }
 
+    /// The far sphere's keypoints behind a near sphere: a keypoint is externally visible exactly when
+    /// the segment from the camera to it misses the near sphere (checked analytically, keypoints within
+    /// 2 mm of the near sphere's tangent cone left out); the near one sees all its own.
+    #[test]
+    fn keypoints_behind_a_sphere_are_hidden_where_their_rays_meet_it() {
+        let mesh = Builtin::Sphere.mesh();
+        let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+        let g = crate::scene::placement::PlacementGeometry::new(std::sync::Arc::new(mesh.clone()));
+        let kp = g.scoring_keypoints();
+        assert_eq!(kp.len(), crate::scene::placement::SCORING_KEYPOINTS);
+        let r = mesh
+            .positions
+            .iter()
+            .map(|p| p.length())
+            .fold(0.0, f64::max);
+        let eye = DVec3::new(0.0, 0.0, 1000.0);
+        let view = Pose::look_at(eye, DVec3::ZERO, DVec3::Y);
+        let near = DVec3::new(0.5 * r, 0.0, 400.0);
+        let objects = [
+            ScoredObject {
+                bvh: &bvh,
+                pose: Pose::new(glam::DMat3::IDENTITY, DVec3::ZERO),
+                centre: DVec3::ZERO,
+                radius: r,
+                target: true,
+                keypoints: kp,
+            },
+            ScoredObject {
+                bvh: &bvh,
+                pose: Pose::new(glam::DMat3::IDENTITY, near),
+                centre: near,
+                radius: r,
+                target: true,
+                keypoints: kp,
+            },
+        ];
+        let f = external_keypoint_fractions(&camera(), &view, &objects);
+        assert_eq!(f[1], Some(1.0));
+        // Analytically: the distance from the near centre to the segment eye → keypoint.
+        let (mut hidden, mut unsure) = (0usize, 0usize);
+        for &x in kp {
+            let d = (x - eye).normalize();
+            let along = (near - eye).dot(d).clamp(0.0, (x - eye).length());
+            let miss = ((near - eye) - d * along).length() - r;
+            if miss.abs() < 2.0 {
+                unsure += 1;
+            } else if miss < 0.0 {
+                hidden += 1;
+            }
+        }
+        let got = f[0].unwrap() * kp.len() as f64;
+        let want = (kp.len() - hidden) as f64;
+        assert!(
+            hidden > 5 && hidden < kp.len() - 5,
+            "{hidden} hidden: not a partial case"
+        );
+        assert!(
+            (got - want).abs() <= unsure as f64,
+            "{got} visible vs {want} (±{unsure})"
+        );
+    }
+
     /// Two spheres on the optical axis, the near one hiding part of the far one: the far one's
     /// fraction is the share of its disc outside the near one's (an independent, analytic value).
     #[test]
@@ -177,6 +310,7 @@ mod tests {
                 centre: DVec3::ZERO,
                 radius: r,
                 target: true,
+                keypoints: &[],
             },
             ScoredObject {
                 bvh: &bvh,
@@ -184,6 +318,7 @@ mod tests {
                 centre: near,
                 radius: r,
                 target: true,
+                keypoints: &[],
             },
         ];
         let f = visible_fractions(&camera(), &view, &objects);

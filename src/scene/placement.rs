@@ -26,7 +26,12 @@ pub struct PlacementGeometry {
     /// The drop's collision shape, made on first use ([`PlacementGeometry::collider`]) or by
     /// [`PlacementGeometry::with_collider`], so that jobs without a drop never build one.
     collider: std::sync::OnceLock<ColliderShape>,
+    /// [`PlacementGeometry::scoring_keypoints`], made on first use.
+    keypoints: std::sync::OnceLock<Vec<DVec3>>,
 }
+
+/// How many keypoints the occlusion scoring casts per target (`scene.occlusion.by: "keypoints"`).
+pub const SCORING_KEYPOINTS: usize = 64;
 
 impl PlacementGeometry {
     pub fn new(mesh: Arc<Mesh>) -> PlacementGeometry {
@@ -56,6 +61,7 @@ impl PlacementGeometry {
             .fold(0.0, f64::max);
         PlacementGeometry {
             collider: std::sync::OnceLock::new(),
+            keypoints: std::sync::OnceLock::new(),
             mesh,
             bvh,
             edges,
@@ -70,6 +76,7 @@ impl PlacementGeometry {
         let shape = ColliderShape::new(&self.mesh, kind);
         PlacementGeometry {
             collider: std::sync::OnceLock::from(shape),
+            keypoints: std::sync::OnceLock::new(),
             ..self
         }
     }
@@ -82,6 +89,34 @@ impl PlacementGeometry {
             .iter()
             .map(|p| (*r * *p).z)
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The first [`SCORING_KEYPOINTS`] FPS keypoints of the mesh's vertices on a face (model frame), with
+    /// the cards' FPS rule: the first keypoints of a card of a mesh with at least N surface vertices.
+    pub fn scoring_keypoints(&self) -> &[DVec3] {
+        self.keypoints.get_or_init(|| {
+            let mut on_face = vec![false; self.mesh.positions.len()];
+            for t in &self.mesh.triangles {
+                for &i in t {
+                    if let Some(f) = on_face.get_mut(i as usize) {
+                        *f = true;
+                    }
+                }
+            }
+            let pts: Vec<DVec3> = self
+                .mesh
+                .positions
+                .iter()
+                .zip(&on_face)
+                .filter(|(_, f)| **f)
+                .map(|(p, _)| *p)
+                .collect();
+            crate::objects::keypoints::farthest_point_sampling(&pts, SCORING_KEYPOINTS)
+                .ids
+                .into_iter()
+                .map(|i| pts[i])
+                .collect()
+        })
     }
 
     /// The drop's collision shape: the one [`PlacementGeometry::with_collider`] gave, else the hull

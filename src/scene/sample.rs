@@ -179,7 +179,8 @@ pub fn sample_scene(
             (0, 0),
         ),
         Some(rules) => {
-            let scene = view_scene(&objects, targets, distractors);
+            let by_keypoints = rules.occlusion.is_some_and(|o| o.by_keypoints);
+            let scene = view_scene(&objects, targets, distractors, by_keypoints);
             let v = rules.sample_views(rng, p, &scene, centre);
             (v.views, v.unchecked, v.occlusion)
         }
@@ -259,10 +260,13 @@ pub fn sample_scene(
 }
 
 /// The placed objects as the camera rules see them.
+/// The scene as the view rules see it; `keypoints`: give the targets their scoring keypoints
+/// (`scene.occlusion.by: "keypoints"`).
 fn view_scene<'a>(
     objects: &[PlacedObject],
     targets: &[&'a PlacementGeometry],
     distractors: &[&'a PlacementGeometry],
+    keypoints: bool,
 ) -> ViewScene<'a> {
     let geom = |o: &PlacedObject| {
         if o.distractor {
@@ -282,6 +286,11 @@ fn view_scene<'a>(
                     centre: o.model_to_world.apply(g.centre),
                     radius: g.radius,
                     target: !o.distractor,
+                    keypoints: if keypoints && !o.distractor {
+                        g.scoring_keypoints()
+                    } else {
+                        &[]
+                    },
                 }
             })
             .collect(),

@@ -177,7 +177,11 @@ impl ViewRules {
             let scores: Vec<(u32, u32)> = drawn
                 .par_iter()
                 .map(|(v, _)| {
-                    let f = occlusion::visible_fractions(&self.camera, v, &scene.objects);
+                    let f = if target.by_keypoints {
+                        occlusion::external_keypoint_fractions(&self.camera, v, &scene.objects)
+                    } else {
+                        occlusion::visible_fractions(&self.camera, v, &scene.objects)
+                    };
                     occlusion::in_range(&f, target.range)
                 })
                 .collect();
@@ -189,7 +193,12 @@ impl ViewRules {
                 passed
             };
             let pooled: Vec<(u32, u32)> = pool.iter().map(|&k| scores[k]).collect();
-            let aim = (target.fraction + occlusion::AIM_ABOVE).min(1.0);
+            let margin = if target.by_keypoints {
+                occlusion::AIM_ABOVE_KEYPOINTS
+            } else {
+                occlusion::AIM_ABOVE
+            };
+            let aim = (target.fraction + margin).min(1.0);
             let k = pool[occlusion::choose(out.occlusion, &pooled, aim)];
             out.unchecked += (!drawn[k].1) as u32;
             out.occlusion.0 += scores[k].0;

@@ -20,6 +20,30 @@ pub struct OcclusionSpec {
     #[serde(default = "default_candidates")]
     #[schemars(range(min = 1, max = 64))]
     pub candidates: u32,
+    /// What the range applies to: each instance's `visib_fract` (the default, left out of the
+    /// canonical JSON), or its share of externally visible keypoints (`n_ex / N` of its labels).
+    #[serde(default, skip_serializing_if = "OcclusionMeasure::is_default")]
+    pub by: OcclusionMeasure,
+}
+
+/// The per-instance value `scene.occlusion.visib_fract` ranges over.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum OcclusionMeasure {
+    /// BOP's `visib_fract` (visible pixels over silhouette pixels).
+    #[default]
+    VisibFract,
+    /// The share of the instance's N keypoints that are externally visible (`v_ex`: its pixel in the
+    /// instance's visible mask), the cases the paper's labels are for.
+    Keypoints,
+}
+
+impl OcclusionMeasure {
+    fn is_default(&self) -> bool {
+        *self == OcclusionMeasure::VisibFract
+    }
 }
 
 fn default_range() -> [f64; 2] {
