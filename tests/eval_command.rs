@@ -69,6 +69,22 @@ fn shifted_results(ds: &Path, frac: f64, seed: u64) -> String {
     out
 }
 
+/// Renders [`SPEC`] into `tmp/ds` with the real binary; returns the dataset folder.
+fn render_split(tmp: &Path) -> std::path::PathBuf {
+    let spec = tmp.join("spec.json");
+    std::fs::write(&spec, SPEC).unwrap();
+    let ds = tmp.join("ds");
+    let o = Command::new(bin())
+        .arg("render")
+        .arg(&spec)
+        .arg("--out")
+        .arg(&ds)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ds
+}
+
 fn eval(ds: &Path, results: &Path, out: &Path) -> std::process::Output {
     Command::new(bin())
         .args(["eval", "--dataset"])
@@ -102,17 +118,7 @@ fn scores(ds: &Path, tmp: &Path, frac: f64) -> serde_json::Value {
 #[test]
 fn shifted_ground_truth_scores_as_its_shift() {
     let tmp = tempfile::tempdir().unwrap();
-    let spec = tmp.path().join("spec.json");
-    std::fs::write(&spec, SPEC).unwrap();
-    let ds = tmp.path().join("ds");
-    let o = Command::new(bin())
-        .arg("render")
-        .arg(&spec)
-        .arg("--out")
-        .arg(&ds)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ds = render_split(tmp.path());
 
     let exact = scores(&ds, tmp.path(), 0.0);
     let n = exact["targets"].as_u64().unwrap();
@@ -226,17 +232,7 @@ fn a_webdataset_output_is_refused() {
 fn keypoint_predictions_score_against_the_labels() {
     use vapo_synth::util::npz::{read_npz, write_npz, Array};
     let tmp = tempfile::tempdir().unwrap();
-    let spec = tmp.path().join("spec.json");
-    std::fs::write(&spec, SPEC).unwrap();
-    let ds = tmp.path().join("ds");
-    let o = Command::new(bin())
-        .arg("render")
-        .arg(&spec)
-        .arg("--out")
-        .arg(&ds)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ds = render_split(tmp.path());
     let preds = tmp.path().join("preds");
     let (mut instances, mut skipped) = (0usize, 0usize);
     let mut first: Option<std::path::PathBuf> = None;

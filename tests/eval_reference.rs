@@ -47,6 +47,26 @@ fn reference() -> Option<(PathBuf, PathBuf)> {
     }
 }
 
+/// Runs `script` with `args` in the reference's Python and parses what it prints as JSON.
+fn run_python<T: serde::de::DeserializeOwned>(
+    python: &std::path::Path,
+    script: &str,
+    args: &[&std::path::Path],
+) -> T {
+    let out = Command::new(python)
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 const PYTHON: &str = r#"
 import json, sys
 import numpy as np
@@ -162,19 +182,7 @@ fn pose_errors_equal_bop_toolkit() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("cases.json");
     std::fs::write(&input, serde_json::to_vec(&doc).unwrap()).unwrap();
-    let out = Command::new(&python)
-        .arg("-c")
-        .arg(PYTHON)
-        .arg(&toolkit)
-        .arg(&input)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let theirs: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    let theirs: Vec<serde_json::Value> = run_python(&python, PYTHON, &[&toolkit, &input]);
     assert_eq!(theirs.len(), ours.len());
     let mut worst = 0f64;
     for (k, (t, o)) in theirs.iter().zip(&ours).enumerate() {
@@ -317,20 +325,7 @@ fn vsd_equals_bop_toolkit() {
                      "K": camera.k_row_major(), "cases": cases});
     std::fs::write(&input, serde_json::to_vec(&doc).unwrap()).unwrap();
     std::fs::write(&images, &bytes).unwrap();
-    let out = Command::new(&python)
-        .arg("-c")
-        .arg(PYTHON_VSD)
-        .arg(&toolkit)
-        .arg(&input)
-        .arg(&images)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let theirs: Vec<Vec<f64>> = serde_json::from_slice(&out.stdout).unwrap();
+    let theirs: Vec<Vec<f64>> = run_python(&python, PYTHON_VSD, &[&toolkit, &input, &images]);
     assert_eq!(theirs.len(), ours.len());
     let mut spread = std::collections::BTreeSet::new();
     for (k, (t, o)) in theirs.iter().zip(&ours).enumerate() {
@@ -462,19 +457,7 @@ fn matching_and_recalls_equal_bop_toolkit() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("matching.json");
     std::fs::write(&input, serde_json::to_vec(&doc).unwrap()).unwrap();
-    let out = Command::new(&python)
-        .arg("-c")
-        .arg(PYTHON_MATCH)
-        .arg(&toolkit)
-        .arg(&input)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let theirs: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    let theirs: Vec<serde_json::Value> = run_python(&python, PYTHON_MATCH, &[&toolkit, &input]);
     let all = recalls(&images, Metric::Mssd, &thresholds, &|_| true);
     let mut tps = Vec::new();
     for (k, (t, r)) in theirs.iter().zip(&all).enumerate() {
@@ -545,19 +528,7 @@ fn visibility_ap_equals_bop_toolkit() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("ap.json");
     std::fs::write(&input, serde_json::to_vec(&cases).unwrap()).unwrap();
-    let out = Command::new(&python)
-        .arg("-c")
-        .arg(PYTHON_AP)
-        .arg(&toolkit)
-        .arg(&input)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let theirs: Vec<f64> = serde_json::from_slice(&out.stdout).unwrap();
+    let theirs: Vec<f64> = run_python(&python, PYTHON_AP, &[&toolkit, &input]);
     let mut spread = Vec::new();
     for (k, (t, items)) in theirs.iter().zip(&cases).enumerate() {
         let ours = visibility_scores(items).ap;
@@ -592,18 +563,7 @@ fn recall_means_sum_as_numpy() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("arrays.json");
     std::fs::write(&input, serde_json::to_vec(&arrays).unwrap()).unwrap();
-    let out = Command::new(&python)
-        .arg("-c")
-        .arg("import json, sys, numpy as np; print(json.dumps([float(np.mean(a)) for a in json.load(open(sys.argv[1]))]))")
-        .arg(&input)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let theirs: Vec<f64> = serde_json::from_slice(&out.stdout).unwrap();
+    let theirs: Vec<f64> = run_python(&python, "import json, sys, numpy as np; print(json.dumps([float(np.mean(a)) for a in json.load(open(sys.argv[1]))]))", &[&input]);
     for (a, t) in arrays.iter().zip(theirs) {
         assert_eq!(numpy_sum(a) / a.len() as f64, t, "{} values", a.len());
     }

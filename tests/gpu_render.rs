@@ -215,32 +215,45 @@ fn compare_with_reference(
     (agree, union, worst, snapped)
 }
 
-#[test]
-fn posed_meshes_agree_with_the_ray_cast_reference() {
-    // Five real Linemod models at 640x480 when the data is there; the built-in objects otherwise.
-    let meshes: Vec<Mesh> = match test_data("GPU vs reference on Linemod") {
+/// Linemod models 1, 5, 6, 8 and 9 when the test data is there, else the built-ins `fallback`.
+fn linemod_or(test: &str, fallback: &[Builtin]) -> Vec<Mesh> {
+    match test_data(test) {
         Some(d) => [1u32, 5, 6, 8, 9]
             .iter()
             .map(|id| load_mesh_file(&d.join(format!("lm/models/obj_{id:06}.ply"))).unwrap())
             .collect(),
-        None => vec![
-            Builtin::Mug.mesh(),
-            Builtin::Can.mesh(),
-            Builtin::Brick.mesh(),
-            Builtin::Rock.mesh(),
-            Builtin::Spool.mesh(),
-        ],
-    };
-    let cam = Camera::LINEMOD;
-    let mut gpu = renderer();
+        None => fallback.iter().map(|b| b.mesh()).collect(),
+    }
+}
+
+/// Uploads `meshes` under their indices and returns their BVHs (the ray-cast reference's input).
+fn upload_with_bvhs(gpu: &mut GpuRenderer, meshes: &[Mesh]) -> Vec<MeshBvh> {
     for (k, m) in meshes.iter().enumerate() {
         gpu.upload_mesh(k as u64, &m.positions, &m.triangles)
             .unwrap();
     }
-    let bvhs: Vec<MeshBvh> = meshes
+    meshes
         .iter()
         .map(|m| MeshBvh::new(&m.positions, &m.triangles))
-        .collect();
+        .collect()
+}
+
+#[test]
+fn posed_meshes_agree_with_the_ray_cast_reference() {
+    // Five real Linemod models at 640x480 when the data is there; the built-in objects otherwise.
+    let meshes = linemod_or(
+        "GPU vs reference on Linemod",
+        &[
+            Builtin::Mug,
+            Builtin::Can,
+            Builtin::Brick,
+            Builtin::Rock,
+            Builtin::Spool,
+        ],
+    );
+    let cam = Camera::LINEMOD;
+    let mut gpu = renderer();
+    let bvhs = upload_with_bvhs(&mut gpu, &meshes);
     let mut r = rng(41);
     let (mut agree, mut union, mut worst, mut snapped) = (0, 0, 0f64, 0);
     for frame in 0..4 {
@@ -589,27 +602,13 @@ fn culling_back_faces_of_closed_meshes_leaves_the_geometry_frame_unchanged() {
 /// not, or their depths differ by more than 1 mm. At most 0.1% of the image's pixels disagree.
 #[test]
 fn vsd_model_depth_agrees_with_a_ray_cast_of_each_model_alone() {
-    let meshes: Vec<Mesh> = match test_data("VSD depth vs ray cast on Linemod") {
-        Some(d) => [1u32, 5, 6, 8, 9]
-            .iter()
-            .map(|id| load_mesh_file(&d.join(format!("lm/models/obj_{id:06}.ply"))).unwrap())
-            .collect(),
-        None => vec![
-            Builtin::Mug.mesh(),
-            Builtin::Can.mesh(),
-            Builtin::Rock.mesh(),
-        ],
-    };
+    let meshes = linemod_or(
+        "VSD depth vs ray cast on Linemod",
+        &[Builtin::Mug, Builtin::Can, Builtin::Rock],
+    );
     let cam = Camera::LINEMOD;
     let mut gpu = renderer();
-    for (k, m) in meshes.iter().enumerate() {
-        gpu.upload_mesh(k as u64, &m.positions, &m.triangles)
-            .unwrap();
-    }
-    let bvhs: Vec<MeshBvh> = meshes
-        .iter()
-        .map(|m| MeshBvh::new(&m.positions, &m.triangles))
-        .collect();
+    let bvhs = upload_with_bvhs(&mut gpu, &meshes);
     let mut r = rng(43);
     let (mut differ, mut pixels, mut silhouettes) = (0usize, 0usize, 0usize);
     for _ in 0..3 {

@@ -51,6 +51,18 @@ pub struct ScoredObject<'a> {
     pub keypoints: &'a [DVec3],
 }
 
+/// The distance along the ray `eye + s d` (world frame, `d` unit) to `o`'s surface, if the ray meets
+/// it: the bounding sphere first, then the BVH in the model frame `frame` (`R_m2w^T`, `t_m2w`).
+fn ray_hit(o: &ScoredObject, frame: (glam::DMat3, DVec3), eye: DVec3, d: DVec3) -> Option<f64> {
+    let oc = o.centre - eye;
+    let along = oc.dot(d);
+    if oc.length_squared() - along * along > o.radius * o.radius {
+        return None;
+    }
+    let (rt, t) = frame;
+    o.bvh.closest(rt * (eye - t), rt * d, 0.0).map(|h| h.0)
+}
+
 /// Each target's visible fraction from `view` (world to camera), in `objects`' order of targets;
 /// `None` for a target no ray meets (out of view). Rays through the centres of a grid with
 /// [`SCORE_RAYS_PER_SIDE`] cells along the longer side.
@@ -86,14 +98,7 @@ pub fn visible_fractions(
                 .normalize();
             hits.clear();
             for (k, o) in objects.iter().enumerate() {
-                // The bounding sphere first.
-                let oc = o.centre - eye;
-                let along = oc.dot(d);
-                if oc.length_squared() - along * along > o.radius * o.radius {
-                    continue;
-                }
-                let (rt, t) = frames[k];
-                if let Some((hit, _)) = o.bvh.closest(rt * (eye - t), rt * d, 0.0) {
+                if let Some(hit) = ray_hit(o, frames[k], eye, d) {
                     hits.push((k, hit));
                 }
             }
@@ -131,15 +136,7 @@ pub fn external_keypoint_fractions(
         objects
             .iter()
             .enumerate()
-            .filter(|(_, o)| {
-                let oc = o.centre - eye;
-                let along = oc.dot(d);
-                oc.length_squared() - along * along <= o.radius * o.radius
-            })
-            .filter_map(|(k, o)| {
-                let (rt, t) = frames[k];
-                o.bvh.closest(rt * (eye - t), rt * d, 0.0).map(|h| (k, h.0))
-            })
+            .filter_map(|(k, o)| ray_hit(o, frames[k], eye, d).map(|h| (k, h)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|h| h.0)
     };
