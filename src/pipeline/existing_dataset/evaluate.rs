@@ -196,6 +196,7 @@ fn evaluate_poses(opts: &EvalOptions, results_path: &Path) -> Result<PoseReport,
         opts,
         &split_dir,
         &dataset_camera.camera(),
+        &infos,
         &results,
         &results_name,
     )?;
@@ -293,6 +294,7 @@ fn target_images(
     opts: &EvalOptions,
     split_dir: &Path,
     size: &Camera,
+    infos: &BTreeMap<u32, ModelInfo>,
     results: &[Estimate],
     results_name: &str,
 ) -> Result<(Vec<TargetImage>, String), DatasetError> {
@@ -386,7 +388,8 @@ fn target_images(
                         obj_id,
                         visib_fract,
                         valid,
-                        diameter: 0.0,
+                        // An object without an entry is refused when its model is loaded.
+                        diameter: infos.get(&obj_id).map_or(0.0, |i| i.diameter),
                     })
                     .collect(),
                 depth_path: dir.join("depth").join(format!("{im_id:06}.png")),
@@ -678,14 +681,7 @@ fn image_errors(
     ImageErrors {
         scene_id: im.scene_id,
         im_id: im.im_id,
-        instances: im
-            .instances
-            .iter()
-            .map(|i| Instance {
-                diameter: models.get(&i.obj_id).map_or(0.0, |m| m.0.info.diameter),
-                ..i.clone()
-            })
-            .collect(),
+        instances: im.instances.clone(),
         estimates,
     }
 }
