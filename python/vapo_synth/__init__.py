@@ -6,6 +6,9 @@
   (``streaming.py``; needs the ``webdataset`` extra).
 - :class:`BopDataset` / :func:`collate_instances` — map-style dataset over BOP chunks written by
   vapo-synth or BlenderProc (``bop.py``).
+- :mod:`vapo_synth.cloud` — outputs that ``render``/``batch`` wrote to object storage (``s3://``), read
+  without the server: complete shards listed from ``manifests/``, sha256 checked while streaming (the
+  ``cloud`` extra: fsspec with s3fs).
 - Readers: object cards, the visibility report, shard manifests (``readers.py``), and the member
   decoders (``decode.py``): 16-bit depth PNG, EXR depth, COCO RLE masks, ``.kp.npz``.
 

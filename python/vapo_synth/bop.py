@@ -143,6 +143,11 @@ class BopDataset:
             requested are left out of the items.
         scene_ids: only these scene (chunk) ids; all by default.
         models_kp: the object-card folder; ``root/models_kp`` by default.
+        cache_dir: for a ``root`` in object storage (``s3://bucket/prefix``, written by ``render`` or
+            ``batch``; needs the ``cloud`` extra): where its complete chunks are fetched to, each
+            chunk's tar verified against its manifest while it streams (:func:`vapo_synth.cloud.fetch_bop`);
+            a new temporary folder by default.
+        storage_options: fsspec's options for such a root (else the store's environment, ``AWS_*``).
 
     At construction every scene folder ``root/split/NNNNNN/`` (sorted) has its ``scene_gt.json`` read
     once; the other scene files are read when an item of the scene is first asked for (cached for a few
@@ -182,7 +187,18 @@ class BopDataset:
         load=("rgb", "depth", "mask", "mask_visib", "kp"),
         scene_ids=None,
         models_kp=None,
+        cache_dir=None,
+        storage_options=None,
     ):
+        from .cloud import fetch_bop, is_cloud_url
+
+        self.source = str(root)
+        if is_cloud_url(root):
+            if cache_dir is None:
+                import tempfile
+
+                cache_dir = tempfile.mkdtemp(prefix="vapo-bop-")
+            root = fetch_bop(root, cache_dir, split, storage_options)
         self.root = Path(root)
         self.split = split
         if per not in ("image", "instance"):

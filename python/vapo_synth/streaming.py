@@ -88,6 +88,10 @@ __all__ = [
 ]
 
 SCHEMES = ("vapo+http", "vapo+https")
+#: Object-store shard URLs (``cloud.vapo_cloud_url``): fsspec, verified against the manifest.
+CLOUD_SCHEMES = tuple("vapo+" + s for s in ("s3", "gs", "gcs", "az", "abfs"))
+# storage_options of webdataset_pipeline, by the prefix URL its shards came from.
+_STORAGE_OPTIONS = {}
 _SHARD_PATH = re.compile(r"^(?P<prefix>.*)/v1/jobs/(?P<job>[^/]+)/shards/(?P<n>\d+)$")
 _BOP_MESSAGE = (
     "job {job} is in the BOP layout: its shards are chunk tars (tars/train_pbr_NNNNNN.tar), not webdataset "
@@ -278,14 +282,28 @@ def _gopen_vapo(url, mode="rb", bufsize=8192, **kw):
     return open_shard(url)
 
 
+def _gopen_vapo_cloud(url, mode="rb", bufsize=8192, **kw):
+    """webdataset ``gopen`` handler of the ``vapo+s3`` (and gs, az) schemes."""
+    from .cloud import open_vapo_cloud_url
+
+    if mode != "rb":
+        raise ValueError(f"{url.split('#')[0]}: vapo shards are read-only (mode {mode!r})")
+    base = url[len("vapo+"):].split("#", 1)[0]
+    options = next((o for prefix, o in _STORAGE_OPTIONS.items() if base.startswith(prefix + "/")), None)
+    return open_vapo_cloud_url(url, options)
+
+
 def register_opener():
-    """Registers the ``vapo+http`` / ``vapo+https`` schemes with webdataset's ``gopen`` (idempotent)."""
+    """Registers the ``vapo+http`` / ``vapo+https`` schemes (and ``vapo+s3``, ``vapo+gs``, ``vapo+az``)
+    with webdataset's ``gopen`` (idempotent)."""
     import importlib
 
     wds = _need_webdataset()
     gopen = importlib.import_module("webdataset.gopen")  # the module (webdataset.gopen is also a function)
     for s in SCHEMES:
         gopen.gopen_schemes[s] = _gopen_vapo
+    for s in CLOUD_SCHEMES:
+        gopen.gopen_schemes[s] = _gopen_vapo_cloud
     return wds
 
 
@@ -311,9 +329,11 @@ def _finish_streams(sources):
 
 
 def _finish_one(src):
+    from .cloud import VerifiedFile
+
     stream = src.get("stream")
     try:
-        if isinstance(stream, VerifiedShardStream):
+        if isinstance(stream, (VerifiedShardStream, VerifiedFile)):
             stream.finish()
     finally:
         if stream is not None:
@@ -539,14 +559,17 @@ def webdataset_pipeline(
     poll_s: float = 1.0,
     timeout: float | None = None,
     handler=None,
+    storage_options: dict | None = None,
     **webdataset_kwargs,
 ):
     """A ``webdataset.WebDataset`` over a job's shards, read from the server (see the module docstring).
 
     Args:
-        job_or_urls: a :class:`~vapo_synth.Job`, a job id (with ``client``), or a list of shard URLs
-            (``vapo+http(s)://`` URLs, this server's ``http(s)://.../v1/jobs/{id}/shards/{n}`` URLs,
-            entries of ``Job.shards()``, or local tar paths, which are read unverified).
+        job_or_urls: a :class:`~vapo_synth.Job`, a job id (with ``client``), an object-store prefix that
+            ``render``/``batch`` wrote (``s3://bucket/prefix``: its complete shards, listed from
+            ``manifests/`` and verified while streaming; needs the ``cloud`` extra), or a list of shard
+            URLs (``vapo+http(s)://`` URLs, this server's ``http(s)://.../v1/jobs/{id}/shards/{n}``
+            URLs, entries of ``Job.shards()``, or local tar paths, which are read unverified).
         client: the client for job ids and plain URLs (default: the one registered for the URL's host).
         shuffle: sample shuffle buffer size (0 = the shards' order).
         split_by_node, split_by_worker: split the shards by shard index across nodes
@@ -559,6 +582,8 @@ def webdataset_pipeline(
         poll_s: seconds between listings while waiting for a job.
         timeout: seconds to wait for a running job (None = no limit).
         handler: webdataset's exception handler (default: re-raise).
+        storage_options: for an object-store prefix: fsspec's options (endpoint, credentials), else the
+            store's environment (``AWS_*``) is used.
         webdataset_kwargs: passed on to ``webdataset.WebDataset``.
 
     Raises ValueError for a job in the BOP layout; ShardIntegrityError while iterating, for a shard whose
@@ -569,7 +594,21 @@ def webdataset_pipeline(
         if client is None:
             raise ValueError("webdataset_pipeline: a job id needs client=")
         job_or_urls = client.job(job_or_urls)
-    if isinstance(job_or_urls, Job):
+    from .cloud import complete_shards, is_cloud_url, vapo_cloud_url
+
+    if is_cloud_url(job_or_urls) and not job_or_urls.endswith(".tar"):
+        prefix = job_or_urls.rstrip("/")
+        shards = complete_shards(prefix, storage_options)
+        bop = [m for m in shards if m.get("layout") != "webdataset"]
+        if bop:
+            raise ValueError(
+                f"{prefix}: the output is in the BOP layout (chunk tars are not webdataset samples); "
+                f"read it with vapo_synth.BopDataset({prefix!r}, cache_dir=...)"
+            )
+        _STORAGE_OPTIONS[prefix] = storage_options
+        source = ShardSource(urls=[vapo_cloud_url(m) for m in shards],
+                             split_by_node=split_by_node, split_by_worker=split_by_worker)
+    elif isinstance(job_or_urls, Job):
         job = job_or_urls
         if job.layout == "bop":
             raise ValueError(_BOP_MESSAGE.format(job=job.id))

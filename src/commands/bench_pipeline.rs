@@ -15,10 +15,12 @@
 //! `--dump DIR` writes the recorded views as `.npz` files for the Python peer (bench/peers/).
 
 use crate::commands::error::{CommandError, IoContext, Result};
+use crate::dataset::output_url::OutputUrl;
 use crate::dataset::shard_writer::files_under;
+use crate::dataset::store_output::StoreOutput;
 use crate::geometry::Camera;
 use crate::pipeline::label_stage::fill_background_depth;
-use crate::pipeline::replay::{record_job, replay_job, Recording, ReplayRun};
+use crate::pipeline::replay::{record_job, replay_job, replay_job_to, Recording, ReplayRun};
 use crate::pipeline::spec::JobSpec;
 use crate::pipeline::ValidSpec;
 use crate::util::npz::{write_npz, Array};
@@ -53,6 +55,10 @@ pub struct PipelineArgs {
     /// Write the recorded views as npz files here (the Python peer's input).
     #[arg(long)]
     dump: Option<PathBuf>,
+    /// Upload every replayed shard to this object-store prefix (`s3://bucket/prefix`), each run under
+    /// `images-{N}-threads-{T}/`, as `render --out s3://...` does.
+    #[arg(long)]
+    upload: Option<String>,
 }
 
 /// The default spec: the example with 5 objects per scene, Linemod models or built-in objects.
@@ -135,7 +141,12 @@ pub fn run(a: PipelineArgs) -> Result<()> {
             let drop_shard = |m: &crate::dataset::manifest::Manifest| remove_shard(&dir, m);
             let on_shard: Option<&(dyn Fn(&crate::dataset::manifest::Manifest) + Sync)> =
                 if a.keep { None } else { Some(&drop_shard) };
-            let run = replay_job(&job, &base, &dir, &rec, t.max(1), on_shard)?;
+            let store = match &a.upload {
+                Some(url) => Some(replay_store(url, images, t)?),
+                None => None,
+            };
+            let on_shard = if store.is_some() { None } else { on_shard };
+            let run = replay_job_to(&job, &base, &dir, &rec, t.max(1), on_shard, store.as_ref())?;
             println!("{}", run_json(&job, &rec, &run));
         }
     }
@@ -143,6 +154,23 @@ pub fn run(a: PipelineArgs) -> Result<()> {
         let _ = std::fs::remove_dir_all(&out);
     }
     Ok(())
+}
+
+/// The store of `--upload`, at `images-{N}-threads-{T}/` under its prefix.
+fn replay_store(url: &str, images: u64, threads: usize) -> Result<StoreOutput> {
+    let run = format!(
+        "{}/images-{images}-threads-{threads}",
+        url.trim_end_matches('/')
+    );
+    match OutputUrl::parse(&run).map_err(|e| CommandError::argument("--upload", e))? {
+        OutputUrl::Store(u) => {
+            StoreOutput::connect(&u).map_err(|e| CommandError::argument("--upload", e))
+        }
+        OutputUrl::Local(_) => Err(CommandError::argument(
+            "--upload",
+            format!("{url}: expected an object-store URL (s3://bucket/prefix)"),
+        )),
+    }
 }
 
 /// A fresh folder under the system's temporary folder.

@@ -4,6 +4,8 @@
 //! again into the same folder replaces the earlier demo output.
 
 use crate::commands::error::{write_file, CommandError, IoContext, Result};
+use crate::commands::output::Output;
+use crate::dataset::store_output::StoreOutput;
 use crate::pipeline::spec::JobSpec;
 use crate::pipeline::{run_valid_job, RenderSummary, RunOptions, ValidSpec, SPLIT};
 use crate::report::canvas::RgbCanvas;
@@ -16,8 +18,10 @@ use std::path::Path;
 /// The demo's job spec.
 pub const DEMO_SPEC: &str = include_str!("../../examples/demo.json");
 
-/// Runs the demo into `out`.
-pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
+/// Runs the demo into `output`: a folder, or a store (then the contact sheet is drawn from the images
+/// read back from it, and uploaded with `demo_job.json`).
+pub fn run_demo(output: &Output, progress: bool) -> Result<RenderSummary> {
+    let out = output.folder();
     // The one checked entry point: validated, the camera resolved once.
     let job = JobSpec::parse(DEMO_SPEC.as_bytes())
         .and_then(|spec| ValidSpec::new(spec, out))
@@ -41,13 +45,58 @@ pub fn run_demo(out: &Path, progress: bool) -> Result<RenderSummary> {
     write_file(&out.join("demo_job.json"), DEMO_SPEC.as_bytes())?;
     let opts = RunOptions {
         progress,
+        store: output.store(),
         ..RunOptions::default()
     };
     let images = job.spec().counts.images;
     let summary = run_valid_job(&job, out, out, &opts)?;
+    if let Some(store) = output.store() {
+        read_back_first_chunk(store, out, images)?;
+    }
     let sheet = sheet_of(out, images)?;
-    write_file(&out.join("contact_sheet.png"), &sheet.to_png())?;
+    let png = sheet.to_png();
+    write_file(&out.join("contact_sheet.png"), &png)?;
+    if let Some(store) = output.store() {
+        for (name, bytes) in [
+            ("demo_job.json", DEMO_SPEC.as_bytes()),
+            ("contact_sheet.png", &png),
+        ] {
+            let sha = crate::objects::source::sha256_hex(bytes);
+            store
+                .put(name, bytes.to_vec(), &sha)
+                .map_err(|e| CommandError::invalid(e.to_string()))?;
+        }
+    }
     Ok(summary)
+}
+
+/// Downloads the RGB and kp files of the first chunk's first 12 images from the store into `dir`,
+/// where [`sheet_of`] reads them.
+fn read_back_first_chunk(store: &StoreOutput, dir: &Path, images: u64) -> Result<()> {
+    let chunk = format!("{SPLIT}/000000");
+    for im in 0..images.min(12) as u32 {
+        let kp = format!("{chunk}/kp/{im:06}.npz");
+        let mut rels = vec![kp];
+        for ext in ["jpg", "png"] {
+            let rgb = format!("{chunk}/rgb/{im:06}.{ext}");
+            if store
+                .head(&rgb)
+                .map_err(|e| CommandError::invalid(e.to_string()))?
+                .is_some()
+            {
+                rels.push(rgb);
+                break;
+            }
+        }
+        for rel in rels {
+            let bytes = store
+                .get(&rel, 256 << 20)
+                .map_err(|e| CommandError::invalid(e.to_string()))?
+                .ok_or_else(|| CommandError::invalid(format!("{}: missing", store.shown(&rel))))?;
+            write_file(&dir.join(&rel), &bytes)?;
+        }
+    }
+    Ok(())
 }
 
 /// The contact sheet of the first chunk's images (up to 12).
@@ -95,18 +144,25 @@ pub fn sheet_of(out: &Path, images: u64) -> Result<RgbCanvas> {
 /// The arguments of `demo`.
 #[derive(clap::Args, Debug)]
 pub struct DemoArgs {
-    /// Output folder.
+    /// Output folder, or an object-store URL (s3://bucket/prefix).
     #[arg(long)]
-    out: std::path::PathBuf,
+    out: String,
+    /// With a store URL: where the shard is staged before it is uploaded.
+    #[arg(long)]
+    scratch: Option<std::path::PathBuf>,
 }
 
 /// Runs `demo` and prints where its contact sheet is.
 pub fn run(a: DemoArgs) -> Result<()> {
-    let s = run_demo(&a.out, true)?;
-    crate::commands::render::print_summary(&s, &a.out);
-    eprintln!(
-        "contact sheet: {}",
-        a.out.join("contact_sheet.png").display()
-    );
+    let output = Output::open(&a.out, a.scratch.as_deref())?;
+    let s = run_demo(&output, true)?;
+    crate::commands::render::print_summary(&s, &output.shown());
+    match output.store() {
+        Some(store) => eprintln!("contact sheet: {}", store.shown("contact_sheet.png")),
+        None => eprintln!(
+            "contact sheet: {}",
+            output.folder().join("contact_sheet.png").display()
+        ),
+    }
     Ok(())
 }

@@ -13,6 +13,7 @@ pub(crate) mod error;
 pub(crate) mod eval;
 pub(crate) mod fixture;
 pub(crate) mod label;
+pub(crate) mod output;
 pub(crate) mod prepare;
 pub(crate) mod preview;
 pub mod recon_fixture;

@@ -2,6 +2,7 @@
 //! Kubernetes Indexed Jobs or Slurm arrays).
 
 use crate::commands::error::{CommandError, Result};
+use crate::commands::output::Output;
 use crate::pipeline::plan::worker_index_from_env;
 use crate::pipeline::{run_valid_job, RenderSummary, RunOptions, ValidSpec};
 use std::path::{Path, PathBuf};
@@ -11,9 +12,14 @@ use std::path::{Path, PathBuf};
 pub struct RenderArgs {
     /// The job spec.
     job: PathBuf,
-    /// Output folder (models/, models_kp/, camera.json, train_pbr/, job.json).
+    /// Output folder (models/, models_kp/, camera.json, train_pbr/, job.json), or an object-store URL
+    /// (s3://bucket/prefix, gs://, az://; file:///path is a folder).
     #[arg(long)]
-    out: PathBuf,
+    out: String,
+    /// With a store URL: where shards are staged before they are uploaded (default: the system's
+    /// temporary directory).
+    #[arg(long)]
+    scratch: Option<PathBuf>,
 }
 
 /// The arguments of `batch`.
@@ -21,9 +27,12 @@ pub struct RenderArgs {
 pub struct BatchArgs {
     /// The job spec.
     job: PathBuf,
-    /// Output folder (shared by all workers).
+    /// Output folder or object-store URL (shared by all workers).
     #[arg(long)]
-    out: PathBuf,
+    out: String,
+    /// With a store URL: where shards are staged before they are uploaded.
+    #[arg(long)]
+    scratch: Option<PathBuf>,
     /// Shards to render, e.g. `0,5-9` (default: all, or this worker's).
     #[arg(long, conflicts_with_all = ["worker", "workers"])]
     shards: Option<String>,
@@ -45,12 +54,14 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let base = spec_base(&a.job);
     // The one checked entry point: validated, the camera resolved once.
     let job = ValidSpec::read(&a.job)?;
+    let out = Output::open(&a.out, a.scratch.as_deref())?;
     let opts = RunOptions {
         progress: true,
+        store: out.store(),
         ..RunOptions::default()
     };
-    let s = run_valid_job(&job, base, &a.out, &opts)?;
-    print_summary(&s, &a.out);
+    let s = run_valid_job(&job, base, out.folder(), &opts)?;
+    print_summary(&s, &out.shown());
     Ok(())
 }
 
@@ -58,6 +69,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
 pub fn run_batch(a: BatchArgs) -> Result<()> {
     let job = ValidSpec::read(&a.job)?;
     let plan = job.plan();
+    let mut worker = None;
     let selected = match (&a.shards, a.workers) {
         (Some(list), _) => Some(plan.parse_shards(list)?),
         (None, Some(n)) => {
@@ -72,25 +84,29 @@ pub fn run_batch(a: BatchArgs) -> Result<()> {
                     )
                 })?,
             };
+            worker = Some(i);
             let s = plan.worker_shards(i, n)?;
             eprintln!("worker {i} of {n}: shards {s:?} of {}", plan.shards());
             Some(s)
         }
         (None, None) => None,
     };
+    let out = Output::open(&a.out, a.scratch.as_deref())?;
     let opts = RunOptions {
         shards: selected,
         progress: true,
+        store: out.store(),
+        worker,
         ..RunOptions::default()
     };
     let base = spec_base(&a.job);
-    let s = run_valid_job(&job, base, &a.out, &opts)?;
-    print_summary(&s, &a.out);
+    let s = run_valid_job(&job, base, out.folder(), &opts)?;
+    print_summary(&s, &out.shown());
     Ok(())
 }
 
 /// The closing lines of a render on stderr.
-pub fn print_summary(s: &RenderSummary, out: &Path) {
+pub fn print_summary(s: &RenderSummary, out: &str) {
     eprintln!(
         "rendered {} images ({} scenes, {} instances, {} shards, {} complete shards skipped, {} fallbacks) in {:.1} s ({:.1} images/s rendering, peak memory {}) on {} -> {}",
         s.images,
@@ -105,7 +121,7 @@ pub fn print_summary(s: &RenderSummary, out: &Path) {
             .map(|b| format!("{:.0} MiB", b as f64 / (1 << 20) as f64))
             .unwrap_or_else(|| "unknown".into()),
         s.adapter,
-        out.display()
+        out
     );
     if s.removed_objects > 0 {
         eprintln!(

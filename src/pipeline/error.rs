@@ -63,6 +63,15 @@ pub enum PipelineError {
     /// A test hook's environment variable has a value it cannot use.
     #[error("{name}: '{value}' is not a non-negative integer")]
     Environment { name: &'static str, value: String },
+    /// An object store that cannot be reached or used (the error names the URL or object).
+    #[error(transparent)]
+    Store(#[from] crate::dataset::store_output::StoreError),
+    /// An object of a store's output that this job must not replace.
+    #[error("{object}: {reason}; write to another prefix (or remove it)")]
+    StoreDiffers {
+        object: String,
+        reason: &'static str,
+    },
     /// The run was cancelled from outside ([`crate::pipeline::RunOptions::cancel`]).
     #[error("cancelled")]
     Cancelled,

@@ -34,6 +34,7 @@ pub mod render_stage;
 pub mod replay;
 pub(crate) mod sample_stage;
 pub mod spec;
+pub(crate) mod store_job_files;
 pub(crate) mod valid_spec;
 pub(crate) mod visibility_report;
 pub(crate) mod write_stage;
@@ -45,6 +46,7 @@ pub use valid_spec::{CheckError, SpecRules, ValidSpec};
 use crate::dataset::manifest::{InputFile, Manifest};
 use crate::dataset::shard_writer::{ManifestBase, OutputFolder};
 use crate::dataset::shards::manifest_path;
+use crate::dataset::store_output::StoreOutput;
 use crate::objects::model_info::models_info_json;
 use crate::pipeline::cards::prepare_cards;
 use crate::pipeline::environment_maps::{load_environment_maps, PreparedMap};
@@ -149,6 +151,11 @@ pub struct RunOptions<'a> {
     /// Called on the GPU thread with every rendered view before it is labelled (`bench pipeline`
     /// records them).
     pub on_view: Option<&'a (dyn Fn(&RenderedView) + Sync)>,
+    /// An object store the output goes to; `out` is then the local staging folder, and each shard
+    /// leaves it once it is uploaded ([`crate::dataset::store_shards`]).
+    pub store: Option<&'a StoreOutput>,
+    /// This worker's index, for `runs/worker-{I}.json` in a store (0 when not given).
+    pub worker: Option<u64>,
 }
 
 /// Everything a job reads, loaded.
@@ -368,6 +375,58 @@ fn pending_shards(
     Ok(pending)
 }
 
+/// [`pending_shards`] for a store: the selected shards whose manifest does not verify in the store
+/// (a manifest there that does not verify is deleted first), cleared in the staging folder.
+fn pending_in_store(
+    store: &StoreOutput,
+    folder: &OutputFolder,
+    selected: &[u64],
+    base: &ManifestBase,
+    opts: &RunOptions<'_>,
+) -> Result<Vec<u64>> {
+    // One listing of `manifests/`: only the manifests there are read.
+    let present: std::collections::BTreeSet<String> = store
+        .list("manifests")?
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect();
+    let mut pending = Vec::new();
+    for &n in selected {
+        let verified = if present.contains(&manifest_path(n)) {
+            crate::dataset::store_shards::verify_in_store(
+                store,
+                n,
+                &base.spec_sha256,
+                &base.inputs_sha256,
+            )?
+        } else {
+            Err(crate::dataset::manifest::ManifestMismatch::Missing(
+                store.shown(&manifest_path(n)),
+            ))
+        };
+        match verified {
+            Ok(m) => {
+                if let Some(f) = opts.on_shard {
+                    f(&m);
+                }
+            }
+            Err(why) => {
+                if !matches!(why, crate::dataset::manifest::ManifestMismatch::Missing(_)) {
+                    tracing::warn!(shard = n, "rendering shard {n} again: {why}");
+                    store.delete(&manifest_path(n))?;
+                }
+                folder.clear(n).map_err(|error| PipelineError::ClearShard {
+                    shard: n,
+                    out: folder.root().to_path_buf(),
+                    error,
+                })?;
+                pending.push(n);
+            }
+        }
+    }
+    Ok(pending)
+}
+
 /// The shards of a run selected from the plan (all, or `opts.shards`).
 fn selected_shards(job: &ValidSpec, opts: &RunOptions<'_>) -> Result<Vec<u64>> {
     let shards = job.plan().shards();
@@ -396,6 +455,9 @@ pub fn run_valid_job(
     let selected = selected_shards(job, opts)?;
     let spec_sha256 = job.sha256();
     check_output_folder(out, &spec_sha256)?;
+    if let Some(store) = opts.store {
+        store_job_files::check_store_job(store, &spec_sha256)?;
+    }
     let inputs = Inputs::load(job, base, opts.uploads.as_deref())?;
     // The adapter first: without one nothing is written.
     let gpu = GpuRenderer::new()?;
@@ -410,8 +472,14 @@ pub fn run_valid_job(
     write_job_json(out, job, &manifest_base, None)?;
     let folder = OutputFolder::new(out, job.spec().output.layout);
     write_dataset_files(&folder, job, &inputs.targets)?;
-    let pending = pending_shards(&folder, &selected, &manifest_base, opts)?;
+    let pending = match opts.store {
+        Some(store) => pending_in_store(store, &folder, &selected, &manifest_base, opts)?,
+        None => pending_shards(&folder, &selected, &manifest_base, opts)?,
+    };
     let cards = prepare_cards(&inputs.targets, job.spec().card_params(), out)?;
+    if let Some(store) = opts.store {
+        store_job_files::publish_job_files(store, out)?;
+    }
     let render = Render {
         job,
         inputs: &inputs,
@@ -454,6 +522,9 @@ pub fn run_valid_job(
         workers_idle_seconds: counts.waits.consumers_idle_seconds(),
     };
     write_job_json(out, job, &manifest_base, Some(&summary))?;
+    if let Some(store) = opts.store {
+        store_job_files::publish_run(store, opts.worker.unwrap_or(0), &selected, &summary)?;
+    }
     Ok(summary)
 }
 
@@ -533,7 +604,8 @@ impl Render<'_> {
             plan,
             self.manifest_base,
             self.opts.on_shard,
-        );
+        )
+        .with_store(self.opts.store);
         let progress = Progress::new(images, self.opts.progress);
         let waits = QueueWaits::default();
         let (mut scenes, mut instances, mut removed_objects) = (0u64, 0u64, 0u64);

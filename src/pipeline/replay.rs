@@ -14,6 +14,7 @@ use super::{
 };
 use crate::dataset::manifest::Manifest;
 use crate::dataset::shard_writer::{ManifestBase, OutputFolder};
+use crate::dataset::store_output::StoreOutput;
 use crate::pipeline::cards::prepare_cards;
 use crate::pipeline::error::Result;
 use crate::pipeline::label_stage::LabelStage;
@@ -77,6 +78,20 @@ pub fn replay_job(
     workers: usize,
     on_shard: Option<&(dyn Fn(&Manifest) + Sync)>,
 ) -> Result<ReplayRun> {
+    replay_job_to(job, base, out, rec, workers, on_shard, None)
+}
+
+/// [`replay_job`] with each finished shard uploaded to `store` (then removed from `out`), as `render`
+/// with a store URL does.
+pub fn replay_job_to(
+    job: &ValidSpec,
+    base: &Path,
+    out: &Path,
+    rec: &Recording,
+    workers: usize,
+    on_shard: Option<&(dyn Fn(&Manifest) + Sync)>,
+    store: Option<&StoreOutput>,
+) -> Result<ReplayRun> {
     assert!(!rec.views.is_empty(), "a recording holds at least one view");
     let spec_sha256 = job.sha256();
     check_output_folder(out, &spec_sha256)?;
@@ -101,7 +116,8 @@ pub fn replay_job(
         plan,
         &manifest_base,
         on_shard,
-    );
+    )
+    .with_store(store);
     let images: u64 = pending
         .iter()
         .map(|&n| plan.shard_images(n).count() as u64)

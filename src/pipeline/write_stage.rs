@@ -6,6 +6,8 @@
 
 use crate::dataset::manifest::Manifest;
 use crate::dataset::shard_writer::{ManifestBase, OutputFolder, ShardWriter};
+use crate::dataset::store_output::StoreOutput;
+use crate::dataset::store_shards::{publish_shard, Published};
 use crate::pipeline::error::Result;
 use crate::pipeline::label_stage::{ImageCounts, LabelStage};
 use crate::pipeline::plan::Plan;
@@ -21,6 +23,7 @@ pub struct WriteStage<'a> {
     plan: &'a Plan,
     manifest_base: &'a ManifestBase,
     on_shard: Option<&'a (dyn Fn(&Manifest) + Sync)>,
+    store: Option<&'a StoreOutput>,
     writers: Mutex<BTreeMap<u64, Arc<ShardWriter>>>,
     overflow: AtomicU64,
     fallbacks: AtomicU64,
@@ -41,11 +44,19 @@ impl<'a> WriteStage<'a> {
             plan,
             manifest_base,
             on_shard,
+            store: None,
             writers: Mutex::new(BTreeMap::new()),
             overflow: AtomicU64::new(0),
             fallbacks: AtomicU64::new(0),
             visib: Mutex::new(([0; 10], 0)),
         }
+    }
+
+    /// Uploads each finished shard to `store` (and removes it from the local folder) before
+    /// `on_shard` hears of it.
+    pub fn with_store(mut self, store: Option<&'a StoreOutput>) -> WriteStage<'a> {
+        self.store = store;
+        self
     }
 
     fn writers(&self) -> std::sync::MutexGuard<'_, BTreeMap<u64, Arc<ShardWriter>>> {
@@ -85,6 +96,16 @@ impl<'a> WriteStage<'a> {
         if writer.write_image(&record)? {
             self.writers().remove(&shard);
             let m = writer.finish(self.manifest_base)?;
+            if let Some(store) = self.store {
+                let published = publish_shard(store, self.folder, &m)?;
+                if published == Published::KeptOther {
+                    tracing::warn!(
+                        shard = m.shard,
+                        "shard {} was completed by another worker first; its manifest was kept",
+                        m.shard
+                    );
+                }
+            }
             if let Some(f) = self.on_shard {
                 f(&m);
             }

@@ -163,6 +163,9 @@ impl Service {
             on_shard_cleared: Some(&on_shard_cleared),
             uploads: Some(self.objects_dir()),
             on_view: None,
+            // The service keeps its outputs in its local data folder.
+            store: None,
+            worker: None,
         };
         run_valid_job(&valid, &base, &self.job_dir(id), &opts).map(|s| s.render_seconds)
     }

@@ -3,6 +3,7 @@
 
 pub mod files;
 pub mod http;
+pub mod s3;
 pub mod server;
 
 use glam::{DMat3, DVec3};
