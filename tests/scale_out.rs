@@ -118,6 +118,104 @@ fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
     assert_eq!(without_job_json(&slurm_out), want, "Slurm array tasks");
 }
 
+/// The manifest's container command and completions.
+fn k8s_command(name: &str) -> (Vec<String>, u32) {
+    let manifest = std::fs::read_to_string(docker(name)).unwrap();
+    let command: Vec<String> = manifest
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("command:"))
+        .map(|c| serde_json::from_str(c.trim()).expect("command is a one-line JSON-style list"))
+        .expect("a command line");
+    let completions: u32 = manifest
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("completions:"))
+        .and_then(|n| n.trim().parse().ok())
+        .expect("completions");
+    (command, completions)
+}
+
+#[test]
+fn the_kubernetes_and_slurm_recipes_writing_to_a_bucket_equal_one_local_batch_run() {
+    let Some(s3) = common::s3::S3Server::start("recipes writing to a bucket") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("job.json");
+    std::fs::write(&spec, SPEC).unwrap();
+    let local = tmp.path().join("one");
+    run_ok(
+        Command::new(bin())
+            .args([
+                "batch",
+                spec.to_str().unwrap(),
+                "--out",
+                local.to_str().unwrap(),
+            ])
+            .env_remove("JOB_COMPLETION_INDEX")
+            .env_remove("SLURM_ARRAY_TASK_ID"),
+    );
+    let (command, completions) = k8s_command("k8s-indexed-job-s3.yaml");
+    let url = command
+        .iter()
+        .find(|a| a.starts_with("s3://"))
+        .expect("an s3:// output")
+        .clone();
+    let (bucket, prefix) = url["s3://".len()..].split_once('/').unwrap();
+    s3.create_bucket(bucket);
+    let scratch = tmp.path().join("scratch");
+    std::fs::create_dir(&scratch).unwrap();
+    for i in 0..completions {
+        let args: Vec<String> = command[1..]
+            .iter()
+            .map(|a| match a.as_str() {
+                "/jobs/job.json" => spec.display().to_string(),
+                "/scratch" => scratch.display().to_string(),
+                other => other.to_string(),
+            })
+            .collect();
+        let mut c = Command::new(bin());
+        c.args(&args)
+            .env("JOB_COMPLETION_INDEX", i.to_string())
+            .env_remove("SLURM_ARRAY_TASK_ID");
+        for (k, v) in s3.env() {
+            c.env(k, v);
+        }
+        run_ok(&mut c);
+    }
+    let down = tmp.path().join("k8s");
+    s3.download(bucket, prefix, &down);
+    let workers: Vec<u64> = (0..completions as u64).collect();
+    common::s3::assert_equal_to_local(&local, &down, &workers);
+
+    // The Slurm script with OUT a bucket and SCRATCH set.
+    let bin_dir = bin().parent().unwrap().to_path_buf();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    for task in 0..2 {
+        let mut c = Command::new("bash");
+        c.arg(docker("slurm-array.sh"))
+            .env("PATH", &path)
+            .env("JOB", &spec)
+            .env("OUT", format!("s3://{bucket}/slurm"))
+            .env("SCRATCH", &scratch)
+            .env("SLURM_ARRAY_TASK_ID", task.to_string())
+            .env("SLURM_ARRAY_TASK_MIN", "0")
+            .env("SLURM_ARRAY_TASK_COUNT", "2")
+            .env_remove("JOB_COMPLETION_INDEX");
+        for (k, v) in s3.env() {
+            c.env(k, v);
+        }
+        run_ok(&mut c);
+    }
+    let down = tmp.path().join("slurm");
+    s3.download(bucket, "slurm", &down);
+    common::s3::assert_equal_to_local(&local, &down, &[0, 1]);
+    assert_eq!(std::fs::read_dir(&scratch).unwrap().count(), 0);
+}
+
 #[test]
 fn the_dockerfile_builds_with_the_readme_command() {
     let dockerfile = std::fs::read_to_string(docker("Dockerfile")).unwrap();

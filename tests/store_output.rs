@@ -7,8 +7,8 @@
 
 mod common;
 
-use common::s3::{FaultProxy, S3Server, SECRET};
-use common::{bin, snapshot};
+use common::bin;
+use common::s3::{assert_equal_to_local, FaultProxy, S3Server, SECRET};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Arc;
@@ -69,43 +69,6 @@ fn ok(o: &Output) {
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// A local run's `job.json` as a store holds it: `last_run` null, the same text otherwise.
-fn spec_part_of(job_json: &[u8]) -> Vec<u8> {
-    let mut v: serde_json::Value = serde_json::from_slice(job_json).unwrap();
-    v["last_run"] = serde_json::Value::Null;
-    (serde_json::to_string_pretty(&v).unwrap() + "\n").into_bytes()
-}
-
-/// The downloaded objects equal the local run's files, byte for byte (job.json: its spec part), and
-/// the only other objects are the workers' run summaries.
-fn assert_equal_to_local(local: &Path, downloaded: &Path, workers: &[u64]) {
-    let want = snapshot(local);
-    let got = snapshot(downloaded);
-    let mut got_files: Vec<&PathBuf> = got.iter().map(|(p, _)| p).collect();
-    for w in workers {
-        let run = PathBuf::from(format!("runs/worker-{w}.json"));
-        let i = got_files
-            .iter()
-            .position(|p| **p == run)
-            .unwrap_or_else(|| panic!("no {}", run.display()));
-        got_files.remove(i);
-    }
-    let want_files: Vec<&PathBuf> = want.iter().map(|(p, _)| p).collect();
-    assert_eq!(got_files, want_files, "the same objects as local files");
-    for (p, bytes) in &want {
-        let there = &got.iter().find(|(q, _)| q == p).unwrap().1;
-        if p == Path::new("job.json") {
-            assert_eq!(*there, spec_part_of(bytes), "job.json's spec part");
-        } else {
-            assert!(
-                there == bytes,
-                "{} differs from the local run's",
-                p.display()
-            );
-        }
-    }
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! ([`crate::dataset::output_url`]) with a local staging folder (`--scratch`, default a new folder in
 //! the system's temporary directory) that holds each shard until it is uploaded. The store is
 //! connected and checked before anything is read or rendered; the staging folder is removed when the
-//! command ends.
+//! command ends, and staging folders of processes that no longer run (killed workers) are removed
+//! when the next one starts there.
 
 use crate::commands::error::{CommandError, Result};
 use crate::dataset::output_url::OutputUrl;
@@ -30,6 +31,7 @@ impl Output {
                 let store =
                     StoreOutput::connect(&url).map_err(|e| CommandError::invalid(e.to_string()))?;
                 let parent = scratch.map_or_else(std::env::temp_dir, Path::to_path_buf);
+                remove_stale_stages(&parent);
                 let stage = parent.join(format!("vapo-synth-stage-{}", std::process::id()));
                 remove_path(&stage)
                     .map_err(|e| CommandError::invalid(format!("{}: {e}", stage.display())))?;
@@ -64,6 +66,26 @@ impl Output {
         match self {
             Output::Local(p) => p.display().to_string(),
             Output::Store { store, .. } => store.url().to_string(),
+        }
+    }
+}
+
+/// Removes the staging folders under `parent` of processes that are gone (a worker killed before it
+/// could remove its own); a folder whose process id is alive is left alone.
+fn remove_stale_stages(parent: &Path) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name
+            .strip_prefix("vapo-synth-stage-")
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = remove_path(&e.path());
         }
     }
 }
