@@ -14,6 +14,8 @@
 #   bash bench/run.sh recon      # `report recon` (Chamfer per view + combined) vs trimesh + scipy, per model
 #   bash bench/run.sh pipeline   # CPU ms per labelled image (replayed render outputs) vs PIL + numpy + hashlib
 #   bash bench/run.sh physics    # the drop of a bop_ycbv scene (27 objects) on one core vs pybullet
+#   bash bench/run.sh store      # a webdataset job into a local S3 server (moto) vs local disk; peak RSS
+#                                # of uploads at chunk_size 1,000 vs 10,000
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -200,6 +202,61 @@ EOF
     emit "$("$PY" -c "import json; s=json.load(open('$d/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth batch (memory)', 'images': s['images'], 'seconds': round(s['seconds'], 1), 'peak_rss_mib': round(s['peak_rss_bytes'] / 2**20, 1)}))")"
     rm -rf "$d"
   done
+fi
+
+if [[ $what == all || $what == store ]]; then
+  # Issue 31. moto's S3 server on core 1; vapo-synth on core 0 for both outputs (local disk, then S3), two
+  # interleaved rounds; the server's own CPU time (utime + stime from /proc) per run.
+  port=${STORE_PORT:-5199}
+  taskset -c 1 "$PY" -m moto.server -H 127.0.0.1 -p "$port" >/dev/null 2>&1 &
+  moto=$!
+  trap 'kill $moto 2>/dev/null || true' EXIT
+  until "$PY" -c "import socket; socket.create_connection(('127.0.0.1', $port), 1)" 2>/dev/null; do sleep 0.2; done
+  export AWS_ACCESS_KEY_ID=bench AWS_SECRET_ACCESS_KEY=bench AWS_REGION=us-east-1 \
+    AWS_ENDPOINT=http://127.0.0.1:$port AWS_ALLOW_HTTP=true AWS_ENDPOINT_URL=http://127.0.0.1:$port
+  "$PY" -c "import boto3; boto3.client('s3').create_bucket(Bucket='bench')"
+  ticks() { awk '{print $14 + $15}' /proc/$moto/stat; }
+  hz=$(getconf CLK_TCK)
+  images=${STORE_IMAGES:-48}
+  spec=$OUT/store_spec.json
+  lm_pbr_spec "$images" "$spec" webdataset 8
+  # STORE_RENDER=0: the memory runs only.
+  [[ ${STORE_RENDER:-1} == 1 ]] && for round in 1 2; do
+    for target in local s3; do
+      if [[ $target == local ]]; then d=$OUT/store_local; rm -rf "$d"; else d=s3://bench/round-$round; fi
+      c0=$(ticks); t0=$(date +%s.%N)
+      taskset -c 0 $B render "$spec" --out "$d" --scratch "$OUT" 2>/dev/null
+      t1=$(date +%s.%N); c1=$(ticks)
+      emit "$("$PY" -c "import json; w = $t1 - $t0; print(json.dumps({'impl': 'vapo-synth render -> $target', 'round': $round, 'images': $images, 'wall_seconds': round(w, 3), 'images_per_s': round($images / w, 3), 's3_server_cpu_seconds': round(($c1 - $c0) / $hz, 2)}))")"
+    done
+  done
+  # Memory of the upload path: the CPU stages replayed (bench pipeline) into S3 and to disk, 10,000 images
+  # of a small job (160x120, built-in objects) in shards of 1,000 and of 10,000, each in its own process.
+  for chunk in 1000 10000; do
+    mspec=$OUT/store_mem_$chunk.json
+    "$PY" - "$chunk" "$mspec" <<'PYEOF'
+import json, sys
+chunk, out = int(sys.argv[1]), sys.argv[2]
+spec = {
+    "objects": [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")],
+    "counts": {"images": 20, "views_per_scene": 4, "objects_per_scene": [2, 4]},
+    "camera": {"fx": 150, "fy": 150, "cx": 80, "cy": 60, "width": 160, "height": 120},
+    "scene": {"camera_distance": [450, 700]},
+    "keypoints": {"n": 128},
+    "output": {"chunk_size": chunk, "layout": "webdataset"},
+    "seed": 3,
+}
+open(out, "w").write(json.dumps(spec))
+PYEOF
+    for target in local s3; do
+      up=(); [[ $target == s3 ]] && up=(--upload "s3://bench/mem-$chunk")
+      emit "$($B bench pipeline --spec "$mspec" --record 20 --images "${STORE_MEM_IMAGES:-10000}" --threads 2 \
+        --out "$OUT/store_mem" "${up[@]}" 2>/dev/null | tail -1 | sed "s/^{/{\"store\": \"$target\", \"chunk_size\": $chunk, /")"
+    done
+  done
+  rm -rf "$OUT/store_mem" "$OUT/store_local"
+  kill $moto 2>/dev/null || true
+  trap - EXIT
 fi
 
 if [[ $what == all || $what == pipeline ]]; then

@@ -228,4 +228,6 @@ fn the_dockerfile_builds_with_the_readme_command() {
     assert_eq!(builds, ["build --release --locked"]);
     assert!(readme.contains("cargo build --release --locked"));
     assert!(dockerfile.contains("mesa-vulkan-drivers libvulkan1"));
+    // HTTPS object stores (`--out s3://...`): the system's CA certificates, which reqwest's rustls reads.
+    assert!(dockerfile.contains(" ca-certificates "));
 }

@@ -366,7 +366,7 @@ fn uploaded_objects_are_content_addressed_checked_and_render() {
             .zip(&paths)
             .map(|(n, p)| (n.to_string(), p.as_path()))
             .collect();
-        vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
+        vapo_synth::util::tar::write_tar(&mut tar, members.iter().map(|(n, p)| (n, p))).unwrap();
         tar
     };
     let tar = bundle(&["tet.mtl", "tet.obj"]);
@@ -707,7 +707,7 @@ fn reconstruction_sets_render_from_the_model_roots_and_as_uploads() {
         .map(|(n, p)| (n.to_string(), p.as_path()))
         .collect();
     let mut tar = Vec::new();
-    vapo_synth::util::tar::write_tar(&mut tar, &members).unwrap();
+    vapo_synth::util::tar::write_tar(&mut tar, members.iter().map(|(n, p)| (n, p))).unwrap();
     let tar_h = [
         ("Authorization", "Bearer test-token-123"),
         ("Content-Type", "application/x-tar"),
@@ -730,7 +730,7 @@ fn reconstruction_sets_render_from_the_model_roots_and_as_uploads() {
     assert_eq!(recon_views(&uploaded), views);
     // A bundle whose manifest names a mesh it does not hold is refused, naming the manifest.
     let mut short = Vec::new();
-    vapo_synth::util::tar::write_tar(&mut short, &members[..3]).unwrap();
+    vapo_synth::util::tar::write_tar(&mut short, members[..3].iter().map(|(n, p)| (n, p))).unwrap();
     let bad = request(&s.addr, "POST", "/v1/objects", &tar_h, &short);
     assert_eq!(bad.status, 422, "{}", String::from_utf8_lossy(&bad.body));
     assert_eq!(bad.json()["field"], "recon_set.json");

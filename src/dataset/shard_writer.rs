@@ -184,7 +184,7 @@ impl OutputFolder {
     }
 }
 
-/// The per-image JSON entries of a shard, and how many of its images are written.
+/// The per-image JSON entries of a shard (BOP: its scene files), and how many of its images are written.
 #[derive(Default)]
 struct ShardState {
     gt: BTreeMap<u32, Vec<GtInstance>>,
@@ -256,13 +256,16 @@ impl ShardWriter {
         };
         let mut s = self.state.lock().unwrap_or_else(|p| p.into_inner());
         s.digests.extend(digests);
-        let im = r.im_id;
-        s.gt.insert(im, r.gt.clone());
-        s.camera.insert(im, r.camera.clone());
-        s.info.insert(im, r.gt_info.clone());
-        s.kp.insert(im, r.kp_info.clone());
-        if let Some(v) = &r.recon_views {
-            s.recon_view.insert(im, v.clone());
+        // The scene files are the BOP layout's; a webdataset shard keeps nothing per image.
+        if self.folder.layout == Layout::Bop {
+            let im = r.im_id;
+            s.gt.insert(im, r.gt.clone());
+            s.camera.insert(im, r.camera.clone());
+            s.info.insert(im, r.gt_info.clone());
+            s.kp.insert(im, r.kp_info.clone());
+            if let Some(v) = &r.recon_views {
+                s.recon_view.insert(im, v.clone());
+            }
         }
         s.written += 1;
         Ok(s.written == self.images.end - self.images.start)
@@ -298,12 +301,9 @@ impl ShardWriter {
                 state.digests.extend(scene_files);
                 let chunk = chunk_dir(SPLIT, n);
                 let rels = at(files_under(tmp), "listing", tmp)?;
-                let members: Vec<(String, PathBuf)> = rels
-                    .iter()
-                    .map(|r| (format!("{chunk}/{r}"), tmp.join(r)))
-                    .collect();
+                let members = rels.iter().map(|r| (format!("{chunk}/{r}"), tmp.join(r)));
                 tar_digest = Some(at(
-                    write_tar_atomic(&tar_path, &members),
+                    write_tar_atomic(&tar_path, members),
                     "writing",
                     &tar_path,
                 )?);
@@ -315,10 +315,9 @@ impl ShardWriter {
             }
             Layout::Webdataset => {
                 let rels = at(files_under(tmp), "listing", tmp)?;
-                let members: Vec<(String, PathBuf)> =
-                    rels.iter().map(|r| (r.clone(), tmp.join(r))).collect();
+                let members = rels.iter().map(|r| (r.as_str(), tmp.join(r)));
                 tar_digest = Some(at(
-                    write_tar_atomic(&tar_path, &members),
+                    write_tar_atomic(&tar_path, members),
                     "writing",
                     &tar_path,
                 )?);
@@ -548,7 +547,10 @@ impl<W: std::io::Write> std::io::Write for HashingWriter<W> {
 /// Writes a canonical tar of `members` to `dest` under a temporary name, fsync'd, then renamed; returns
 /// its size and sha256, computed while writing. Its writeback starts while it is written
 /// ([`WriteBehind`]), so the fsync waits for the last few megabytes only.
-fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Result<FileDigest> {
+fn write_tar_atomic<N: AsRef<str>>(
+    dest: &Path,
+    members: impl Iterator<Item = (N, PathBuf)>,
+) -> std::io::Result<FileDigest> {
     use sha2::Digest;
     std::fs::create_dir_all(dest.parent().expect("parent"))?;
     let tmp = temp_path(dest);
@@ -559,11 +561,7 @@ fn write_tar_atomic(dest: &Path, members: &[(String, PathBuf)]) -> std::io::Resu
             hasher: sha2::Sha256::new(),
             size: 0,
         };
-        let refs: Vec<(String, &Path)> = members
-            .iter()
-            .map(|(n, p)| (n.clone(), p.as_path()))
-            .collect();
-        write_tar(&mut w, &refs)?;
+        write_tar(&mut w, members)?;
         let digest = (w.size, format!("{:x}", w.hasher.finalize()));
         let f = w
             .inner

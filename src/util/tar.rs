@@ -62,11 +62,19 @@ pub fn header(name: &str, size: u64) -> io::Result<[u8; BLOCK]> {
 }
 
 /// Streams a canonical tar of `members` (archive name, file on disk) into `out`, in the given order.
-/// Returns the archive's size in bytes.
-pub fn write_tar<W: Write>(out: &mut W, members: &[(String, &Path)]) -> io::Result<u64> {
+/// Returns the archive's size in bytes. The members may be produced lazily, so a shard of many files
+/// never holds all their paths at once.
+pub fn write_tar<W, I, N, P>(out: &mut W, members: I) -> io::Result<u64>
+where
+    W: Write,
+    I: IntoIterator<Item = (N, P)>,
+    N: AsRef<str>,
+    P: AsRef<Path>,
+{
     let mut total = 0u64;
     let mut buf = vec![0u8; 1 << 16];
     for (name, path) in members {
+        let (name, path) = (name.as_ref(), path.as_ref());
         let mut f = std::fs::File::open(path)?;
         let size = f.metadata()?.len();
         out.write_all(&header(name, size)?)?;
@@ -147,7 +155,7 @@ mod tests {
         let p = dir.path().join("x");
         std::fs::write(&p, b"hello").unwrap();
         let mut out = Vec::new();
-        let n = write_tar(&mut out, &[(long.clone(), p.as_path())]).unwrap();
+        let n = write_tar(&mut out, [(long.as_str(), p.as_path())]).unwrap();
         assert_eq!(n as usize, out.len());
         assert_eq!(out.len() % 512, 0);
         let m = read_tar(&out).unwrap();
