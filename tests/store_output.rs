@@ -3,7 +3,8 @@
 //! a local run object by object; a SIGKILL in the middle of a multipart upload leaves no manifest and the
 //! next run resumes; a store answering 503 for a while is retried, one that stays down fails the shard
 //! and the next run resumes it; bad URLs, a missing bucket, refused credentials and another spec under
-//! the same prefix are clear errors before anything is rendered; credentials never reach a message.
+//! the same prefix are clear errors before anything is rendered; credentials never reach a message;
+//! `demo` into a bucket equals a local demo, its contact sheet included.
 
 mod common;
 
@@ -344,4 +345,39 @@ fn a_store_answering_503_is_retried_and_one_that_stays_down_fails_the_shard_unti
     let down = tmp.path().join("down-b");
     s3.download("flaky", "b", &down);
     assert_equal_to_local(&local, &down, &[0]);
+}
+
+#[test]
+fn demo_into_s3_equals_a_local_demo_contact_sheet_included() {
+    let Some(s3) = S3Server::start("demo_into_s3") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let local = tmp.path().join("local");
+    ok(&run(&["demo", "--out", local.to_str().unwrap()], &[]));
+    s3.create_bucket("demo");
+    let scratch = tmp.path().join("scratch");
+    std::fs::create_dir(&scratch).unwrap();
+    let o = run(
+        &[
+            "demo",
+            "--out",
+            "s3://demo/d",
+            "--scratch",
+            scratch.to_str().unwrap(),
+        ],
+        &s3.env(),
+    );
+    ok(&o);
+    assert!(
+        stderr(&o).contains("contact sheet: s3://demo/d/contact_sheet.png"),
+        "{}",
+        stderr(&o)
+    );
+    let down = tmp.path().join("down");
+    s3.download("demo", "d", &down);
+    // The sheet drawn from the images read back from the store equals the local demo's, and so does
+    // every other object.
+    assert_equal_to_local(&local, &down, &[0]);
+    assert_eq!(std::fs::read_dir(&scratch).unwrap().count(), 0);
 }
