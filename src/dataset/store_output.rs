@@ -54,13 +54,18 @@ const SHA256_KEY: &str = "sha256";
 /// What went wrong with an object store; every message names the URL or object.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("{url}: the store cannot be configured: {message}")]
-    Config { url: String, message: String },
-    #[error(
-        "{url}: the store refused access ({message}); check the bucket's name and the credentials in \
-         the store's environment (AWS_ACCESS_KEY_ID, AWS_PROFILE, AWS_ENDPOINT, ...)"
-    )]
-    Access { url: String, message: String },
+    #[error("{url}: the store cannot be configured: {message}; check {hint}")]
+    Config {
+        url: String,
+        message: String,
+        hint: &'static str,
+    },
+    #[error("{url}: the store refused access ({message}); check the bucket's name and {hint}")]
+    Access {
+        url: String,
+        message: String,
+        hint: &'static str,
+    },
     #[error("{url}: no such bucket ({message})")]
     NoBucket { url: String, message: String },
     #[error(
@@ -150,6 +155,7 @@ fn build_store(url: &StoreUrl) -> Result<Arc<dyn ObjectStore>, StoreError> {
     let config = |e: object_store::Error| StoreError::Config {
         url: url.to_string(),
         message: e.to_string(),
+        hint: credentials_hint(url.scheme),
     };
     let store: Arc<dyn ObjectStore> = match url.scheme {
         StoreScheme::S3 => {
@@ -161,6 +167,7 @@ fn build_store(url: &StoreUrl) -> Result<Arc<dyn ObjectStore>, StoreError> {
                     StoreError::Config {
                         url: url.to_string(),
                         message,
+                        hint: credentials_hint(url.scheme),
                     }
                 })?
             {
@@ -184,6 +191,24 @@ fn build_store(url: &StoreUrl) -> Result<Arc<dyn ObjectStore>, StoreError> {
         ),
     };
     Ok(store)
+}
+
+/// Where a store's credentials come from, for messages.
+fn credentials_hint(scheme: StoreScheme) -> &'static str {
+    match scheme {
+        StoreScheme::S3 => {
+            "the credentials in the environment (AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY, or \
+             AWS_PROFILE; AWS_REGION; AWS_ENDPOINT for an S3-compatible store)"
+        }
+        StoreScheme::Gcs => {
+            "the credentials in the environment (GOOGLE_APPLICATION_CREDENTIALS or \
+             GOOGLE_SERVICE_ACCOUNT)"
+        }
+        StoreScheme::Azure => {
+            "the credentials in the environment (AZURE_STORAGE_ACCOUNT_NAME with \
+             AZURE_STORAGE_ACCOUNT_KEY or AZURE_STORAGE_SAS_KEY)"
+        }
+    }
 }
 
 impl StoreOutput {
@@ -256,7 +281,11 @@ impl StoreOutput {
             || raw.contains("status code: 403")
             || raw.contains("credential")
         {
-            Err(StoreError::Access { url, message })
+            Err(StoreError::Access {
+                url,
+                message,
+                hint: credentials_hint(self.url.scheme),
+            })
         } else {
             Err(StoreError::Unreachable { url, message })
         }
