@@ -572,3 +572,34 @@ enum PartError {
     Local(std::io::Error),
     Store(object_store::Error),
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_xml_error_body_is_cut_to_its_code_and_message() {
+        let e = object_store::Error::Generic {
+            store: "S3",
+            source:
+                "Error performing GET http://h/b in 6ms - Server returned non-2xx status code: \
+                     404 Not Found: <?xml version=\"1.0\"?>\n<Error><Code>NoSuchBucket</Code>\
+                     <Message>The specified bucket does not exist</Message><RequestId>x</RequestId>\
+                     </Error>"
+                    .into(),
+        };
+        assert_eq!(
+            reason(&e),
+            "Generic S3 error: Error performing GET http://h/b in 6ms - Server returned non-2xx \
+             status code: 404 Not Found: NoSuchBucket: The specified bucket does not exist"
+        );
+        let plain = object_store::Error::Generic {
+            store: "S3",
+            source: "HTTP error: error sending request".into(),
+        };
+        assert_eq!(
+            reason(&plain),
+            "Generic S3 error: HTTP error: error sending request"
+        );
+    }
+}
