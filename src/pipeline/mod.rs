@@ -523,7 +523,8 @@ pub fn run_valid_job(
     };
     write_job_json(out, job, &manifest_base, Some(&summary))?;
     if let Some(store) = opts.store {
-        store_job_files::publish_run(store, opts.worker.unwrap_or(0), &selected, &summary)?;
+        let rel = store_job_files::run_file(opts.worker, &selected, opts.shards.is_none());
+        store_job_files::publish_run(store, &rel, opts.worker, &selected, &summary)?;
     }
     Ok(summary)
 }

@@ -5,7 +5,7 @@
 //! first file that differs. `job.json` is compared on what the spec fixes (the spec, its sha256, the
 //! inputs' sha256, the layout and the plan), not on the binary version or the adapter, which workers
 //! may differ in and which each shard's manifest records. Each worker's run summary goes to
-//! `runs/worker-{I}.json`.
+//! `runs/worker-{I}.json` (a run of a `--shards` list: `runs/shards-{list}.json`, [`run_file`]).
 
 use crate::dataset::shard_writer::files_under;
 use crate::dataset::store_output::{Created, StoreOutput};
@@ -97,19 +97,56 @@ pub fn publish_job_files(store: &StoreOutput, stage: &Path) -> Result<()> {
 /// What a worker's `runs/worker-{I}.json` holds.
 #[derive(serde::Serialize)]
 struct WorkerRun<'a> {
-    worker: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    worker: Option<u64>,
     shards: &'a [u64],
     last_run: &'a RenderSummary,
 }
 
-/// Writes this worker's run summary to `runs/worker-{I}.json` (replacing its previous run's).
+/// The name of a run's summary: `runs/worker-{I}.json` for worker I (0 for a run of every shard), and
+/// for a run of a `--shards` list `runs/shards-{list}.json` with the list in ranges (`0,5-9`), or its
+/// sha256's first 16 hex digits when that is longer than 64 characters.
+pub fn run_file(worker: Option<u64>, shards: &[u64], every_shard: bool) -> String {
+    if let Some(i) = worker {
+        return format!("runs/worker-{i}.json");
+    }
+    if every_shard {
+        return "runs/worker-0.json".to_string();
+    }
+    let mut sorted = shards.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < sorted.len() {
+        let mut j = i;
+        while j + 1 < sorted.len() && sorted[j + 1] == sorted[j] + 1 {
+            j += 1;
+        }
+        parts.push(if i == j {
+            sorted[i].to_string()
+        } else {
+            format!("{}-{}", sorted[i], sorted[j])
+        });
+        i = j + 1;
+    }
+    let list = parts.join(",");
+    if list.len() <= 64 {
+        format!("runs/shards-{list}.json")
+    } else {
+        let sha = crate::objects::source::sha256_hex(list.as_bytes());
+        format!("runs/shards-{}.json", &sha[..16])
+    }
+}
+
+/// Writes this run's summary to `rel` ([`run_file`]), replacing that worker's previous run's.
 pub fn publish_run(
     store: &StoreOutput,
-    worker: u64,
+    rel: &str,
+    worker: Option<u64>,
     shards: &[u64],
     summary: &RenderSummary,
 ) -> Result<()> {
-    let rel = format!("runs/worker-{worker}.json");
     let value = serde_json::to_value(WorkerRun {
         worker,
         shards,
@@ -118,6 +155,24 @@ pub fn publish_run(
     .expect("plain data");
     let text = serde_json::to_string_pretty(&value).expect("json") + "\n";
     let sha = crate::objects::source::sha256_hex(text.as_bytes());
-    store.put(&rel, text.into_bytes(), &sha)?;
+    store.put(rel, text.into_bytes(), &sha)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::run_file;
+
+    #[test]
+    fn run_files_are_named_by_worker_or_by_shard_ranges() {
+        assert_eq!(run_file(Some(3), &[3, 7], false), "runs/worker-3.json");
+        assert_eq!(run_file(None, &[0, 1, 2, 3], true), "runs/worker-0.json");
+        assert_eq!(
+            run_file(None, &[9, 0, 5, 6, 7, 8], false),
+            "runs/shards-0,5-9.json"
+        );
+        let many: Vec<u64> = (0..100).map(|i| 2 * i).collect();
+        let name = run_file(None, &many, false);
+        assert_eq!(name.len(), "runs/shards-.json".len() + 16, "{name}");
+    }
 }
