@@ -14,7 +14,8 @@
 //!   commands, service ─> pipeline   a job from a ValidSpec to shard manifests (run_valid_job, PipelineError)
 //!   commands ─> pipeline::existing_dataset::evaluate   `eval`: reads a split, renders VSD's depth (render::gpu)
 //!   pipeline ─> eval   the metrics as pure functions: VSD, MSSD, MSPD, ADD(-S), matching, AR, AUC, keypoints
-//!                          └─> dataset   every output format: BOP files, ShardWriter, manifests, masks, depth
+//!                          └─> dataset   every output format: BOP files, ShardWriter, manifests, masks, depth;
+//!                                        the output sink: a folder, or an object store (StoreOutput)
 //!                          └─> scene     scene sampling: hulls, stable poses, placement, views, lights
 //!                          └─> render    render::gpu (the only wgpu code: GpuRenderer) and CPU frames
 //!                          └─> raytrace, report   BVH visibility (MeshBvh) and the accuracy report
@@ -38,7 +39,9 @@
 //!    uploaded meshes under `pipeline::gpu_scene::MeshKey`s), [`pipeline::label_stage`] (encode + label)
 //!    on the worker pool.
 //! 3. [`dataset::shard_writer::ShardWriter`] writes each [`dataset::shard_writer::ImageRecord`], and
-//!    `finish` writes the shard's tar and its [`dataset::manifest::Manifest`] last.
+//!    `finish` writes the shard's tar and its [`dataset::manifest::Manifest`] last. With `--out
+//!    s3://...` that folder is local staging: [`dataset::store_shards::publish_shard`] uploads the
+//!    shard's files, its tar, then its manifest (create-only) and removes it from staging.
 //!
 //! - [`geometry`] and [`labels`] are pure functions on plain data: no I/O, no globals. Each label equation
 //!   lives in one small function whose doc comment names the paper equation (`\label{eq:...}`) it

@@ -5,7 +5,7 @@
 //! - **Credentials** come from each store's own environment (`AWS_ACCESS_KEY_ID`, `AWS_SECRET_ACCESS_KEY`,
 //!   `AWS_SESSION_TOKEN`, `AWS_REGION`, `AWS_ENDPOINT`, `AWS_ALLOW_HTTP`, web identity and instance
 //!   metadata; `GOOGLE_*`; `AZURE_*`), and for S3 also from the shared `~/.aws/credentials` and
-//!   `~/.aws/config` files of `AWS_PROFILE` when the environment has no key ([`aws_profile`]). They
+//!   `~/.aws/config` files of `AWS_PROFILE` when the environment has no key ((`dataset::aws_profile`)). They
 //!   are never read from the spec, and no message here contains them: errors show the object's URL and
 //!   the store's reason.
 //! - **Retries**: throttling (429) and server errors (5xx) are retried with exponential backoff
