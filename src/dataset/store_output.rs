@@ -347,12 +347,12 @@ impl StoreOutput {
         }
     }
 
-    /// [`StoreOutput::head`] of many objects, at most 16 requests at once, in the order given.
+    /// [`StoreOutput::head`] of many objects, at most 64 requests at once, in the order given.
     pub fn head_many(&self, rels: &[String]) -> Result<Vec<Option<ObjectInfo>>, StoreError> {
         self.runtime
             .block_on(
                 futures::stream::iter(rels.iter().map(|r| self.head_async(r)))
-                    .buffered(16)
+                    .buffered(64)
                     .collect::<Vec<_>>(),
             )
             .into_iter()
