@@ -19,6 +19,7 @@ mod light_packing;
 pub mod material_textures;
 pub(crate) mod mesh_cache;
 pub(crate) mod point_shadow;
+pub mod ray_query;
 pub(crate) mod readback;
 mod scene_resources;
 mod shadow_pass;
@@ -63,6 +64,8 @@ pub struct GpuRenderer {
     uncaptured: Arc<Mutex<Option<String>>>,
     timeout: Duration,
     filtering: TextureFiltering,
+    /// The closest-hit ray query pipeline, created on first use.
+    ray_query: Option<ray_query::RayQuery>,
 }
 
 impl GpuRenderer {
@@ -128,6 +131,7 @@ impl GpuRenderer {
             uncaptured,
             timeout: DEFAULT_TIMEOUT,
             filtering: default_filtering(&report_copy),
+            ray_query: None,
         };
         renderer.check("creating the pipelines")?;
         Ok(renderer)
@@ -170,6 +174,25 @@ impl GpuRenderer {
             });
         }
         Ok(())
+    }
+
+    /// The nearest hit of each ray against `bvh` ([`ray_query`]: a compute pass, in batches of
+    /// [`ray_query::BATCH`] rays); the pipeline is created on first use.
+    pub fn closest_hits(
+        &mut self,
+        bvh: &crate::raytrace::flat_bvh::FlatBvh,
+        rays: &[ray_query::GpuRay],
+    ) -> Result<Vec<ray_query::GpuHit>, GpuError> {
+        if self.ray_query.is_none() {
+            self.ray_query = Some(ray_query::RayQuery::new(&self.device));
+            self.check("creating the ray query pipeline")?;
+        }
+        let query = self.ray_query.as_ref().expect("created above");
+        let adapter = self.report.to_string();
+        let hits =
+            query.closest_hits(&self.device, &self.queue, bvh, rays, self.timeout, &adapter)?;
+        self.check("ray queries")?;
+        Ok(hits)
     }
 
     /// Whether a mesh was uploaded under `key`.

@@ -118,27 +118,29 @@ pub fn slots<T: Pod>(values: &[T]) -> Vec<u8> {
     bytes
 }
 
+/// The members (name, offset) and size of struct `name` in a WGSL source, as naga lays it out (the
+/// layout tests of the shaders' structs).
+#[cfg(test)]
+pub(crate) fn reflect(source: &str, name: &str) -> (Vec<(String, u32)>, u32) {
+    let module = naga::front::wgsl::parse_str(source).expect("the shader parses");
+    for (_, ty) in module.types.iter() {
+        if ty.name.as_deref() == Some(name) {
+            if let naga::TypeInner::Struct { members, span } = &ty.inner {
+                let m = members
+                    .iter()
+                    .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+                    .collect();
+                return (m, *span);
+            }
+        }
+    }
+    panic!("no struct {name} in the shader");
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::mem::offset_of;
-
-    /// The members (name, offset) and size of struct `name` in a WGSL source, as naga lays it out.
-    fn reflect(source: &str, name: &str) -> (Vec<(String, u32)>, u32) {
-        let module = naga::front::wgsl::parse_str(source).expect("the shader parses");
-        for (_, ty) in module.types.iter() {
-            if ty.name.as_deref() == Some(name) {
-                if let naga::TypeInner::Struct { members, span } = &ty.inner {
-                    let m = members
-                        .iter()
-                        .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
-                        .collect();
-                    return (m, *span);
-                }
-            }
-        }
-        panic!("no struct {name} in the shader");
-    }
 
     macro_rules! layout {
         ($t:ty { $($f:ident),* $(,)? }) => {
