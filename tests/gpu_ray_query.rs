@@ -1,7 +1,8 @@
 //! Closest-hit ray queries on the GPU (issue 30's first part: an obvhs BVH flattened into storage
 //! buffers and traversed in WGSL) against the same traversal on the CPU, which the unit tests check
 //! against brute force: on the built-in mug and, when present, a Linemod model, rays from around the
-//! object towards it and past it hit the same triangles at the same distances.
+//! object towards it and past it hit the same triangles at the same distances; and a scene's pixel-centre
+//! rays traced on the GPU give the instance ids and depths of the f64 CPU reference frame.
 
 mod common;
 
@@ -128,4 +129,93 @@ fn gpu_closest_hits_equal_the_cpu_traversal() {
             .unwrap_or_else(|e| panic!("{e}"));
         check("lm obj_000001", &m, &mut gpu, 100_000);
     }
+}
+
+#[test]
+fn a_scene_traced_on_the_gpu_gives_the_reference_frames_ids_and_depth() {
+    use vapo_synth::geometry::{Camera, Pose};
+    use vapo_synth::raytrace::reference_buffers::{reference_frame, PosedBvh};
+    use vapo_synth::raytrace::MeshBvh;
+    let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
+    let camera = Camera {
+        fx: 572.4,
+        fy: 573.6,
+        cx: 325.3,
+        cy: 242.0,
+        width: 640,
+        height: 480,
+    };
+    let meshes: Vec<Mesh> = [
+        Builtin::Mug,
+        Builtin::Can,
+        Builtin::Brick,
+        Builtin::Rock,
+        Builtin::Spool,
+    ]
+    .iter()
+    .map(|b| b.mesh())
+    .collect();
+    let mut rng = common::rng(3);
+    let poses: Vec<Pose> = meshes
+        .iter()
+        .map(|m| {
+            let c = m.positions.iter().fold(glam::DVec3::ZERO, |a, p| a + *p)
+                / m.positions.len() as f64;
+            common::random_pose(&mut rng, c, 500.0)
+        })
+        .collect();
+    let posed: Vec<(&Mesh, Pose)> = meshes.iter().zip(poses.iter().copied()).collect();
+    let (bvh, first) = FlatBvh::build_posed(&posed, 4);
+    // Camera-frame rays through the pixel centres with z = 1: t is the hit's Z.
+    let rays: Vec<GpuRay> = (0..camera.height)
+        .flat_map(|j| (0..camera.width).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            let d = camera.pixel_centre_ray(i, j);
+            GpuRay {
+                origin: [0.0; 3],
+                t_max: f32::MAX,
+                dir: [d.x as f32, d.y as f32, d.z as f32],
+                pad: 0,
+            }
+        })
+        .collect();
+    let hits = gpu
+        .closest_hits(&bvh, &rays)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let bvhs: Vec<MeshBvh> = meshes
+        .iter()
+        .map(|m| MeshBvh::new(&m.positions, &m.triangles))
+        .collect();
+    let scene: Vec<PosedBvh> = bvhs
+        .iter()
+        .zip(&poses)
+        .map(|(bvh, pose)| PosedBvh { bvh, pose: *pose })
+        .collect();
+    let want = reference_frame(&camera, &scene);
+    let (mut covered, mut id_differs, mut worst) = (0usize, 0usize, 0f32);
+    for (k, h) in hits.iter().enumerate() {
+        let id = if h.id == GpuHit::NONE {
+            0
+        } else {
+            FlatBvh::instance_of(&first, h.id) as u32 + 1
+        };
+        covered += (want.ids[k] != 0) as usize;
+        if id != want.ids[k] {
+            id_differs += 1;
+        } else if id != 0 {
+            worst = worst.max((h.t - want.depth[k]).abs());
+        }
+    }
+    eprintln!(
+        "{} pixels, {covered} covered: {id_differs} with another instance or background than the f64 \
+         reference, depth within {worst:.4} mm elsewhere",
+        hits.len()
+    );
+    assert!(covered > 10_000, "{covered} pixels covered");
+    // f32 against f64: only pixels whose centre grazes a silhouette may go the other way.
+    assert!(
+        id_differs * 1000 <= covered,
+        "{id_differs} of {covered} pixels differ"
+    );
+    assert!(worst < 0.01, "depth differs by {worst} mm");
 }

@@ -166,6 +166,33 @@ impl FlatBvh {
         FlatBvh { nodes, triangles }
     }
 
+    /// The BVH of posed meshes in one frame (a scene in camera or world coordinates: `x = R x_m + t`),
+    /// with each instance's first triangle id: triangle ids run over the instances in order, so the
+    /// instance of id `k` is the last one whose first id is at most `k` ([`FlatBvh::instance_of`]).
+    pub fn build_posed(
+        instances: &[(&crate::objects::Mesh, crate::geometry::Pose)],
+        max_leaf: u32,
+    ) -> (FlatBvh, Vec<u32>) {
+        let mut positions = Vec::new();
+        let mut triangles = Vec::new();
+        let mut first = Vec::with_capacity(instances.len());
+        for (mesh, pose) in instances {
+            first.push(triangles.len() as u32);
+            let base = positions.len() as u32;
+            positions.extend(mesh.positions.iter().map(|p| {
+                let x = pose.r * *p + pose.t;
+                [x.x as f32, x.y as f32, x.z as f32]
+            }));
+            triangles.extend(mesh.triangles.iter().map(|t| t.map(|v| v + base)));
+        }
+        (FlatBvh::build(&positions, &triangles, max_leaf), first)
+    }
+
+    /// The instance a triangle id of [`FlatBvh::build_posed`] belongs to.
+    pub fn instance_of(first: &[u32], id: u32) -> usize {
+        first.partition_point(|&f| f <= id).saturating_sub(1)
+    }
+
     /// The nearest hit `(t, triangle id)` of `origin + t dir` for `0 < t < t_max`: the traversal of
     /// `shaders/ray_query.wgsl`, on the CPU.
     pub fn closest_hit(&self, origin: [f32; 3], dir: [f32; 3], t_max: f32) -> Option<(f32, u32)> {
