@@ -6,6 +6,7 @@
 /// rasteriser of test fixtures).
 pub const NEAR_MM: f64 = 1.0;
 
+pub mod atrous;
 pub mod cpu_raster;
 pub(crate) mod environment;
 pub mod environment_map;
