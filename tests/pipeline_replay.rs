@@ -51,7 +51,7 @@ fn replayed_views_write_the_recorded_shards_and_cycle_into_larger_jobs() {
     let (summary, rec) = record_job(&job(5), Path::new("."), &recorded).unwrap();
     assert_eq!((summary.images, rec.views.len()), (5, 5));
     let same = tmp.path().join("same");
-    let run = replay_job(&job(5), Path::new("."), &same, &rec, 2, None).unwrap();
+    let run = replay_job(&job(5), Path::new("."), &same, &rec, 2, None, None).unwrap();
     assert_eq!(run.images, 5);
     let (want, got) = (shard_files(&recorded), shard_files(&same));
     assert!(want.len() > 10, "{} files", want.len());
@@ -66,7 +66,7 @@ fn replayed_views_write_the_recorded_shards_and_cycle_into_larger_jobs() {
     // 11 images from 5 views on 1 thread: 4 shards of 3, 3, 3 and 2 images.
     let big = tmp.path().join("big");
     let job11 = job(11);
-    let run = replay_job(&job11, Path::new("."), &big, &rec, 1, None).unwrap();
+    let run = replay_job(&job11, Path::new("."), &big, &rec, 1, None, None).unwrap();
     assert_eq!(run.images, 11);
     assert!(run.cpu_seconds > 0.0);
     let labelled: u64 = run

@@ -8,15 +8,7 @@ use common::{bin, snapshot};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const SPEC: &str = r#"{
-  "objects": [{"builtin": "can"}, {"builtin": "spool"}],
-  "counts": {"images": 8, "views_per_scene": 2, "objects_per_scene": [1, 2]},
-  "camera": {"fx": 200, "fy": 200, "cx": 80, "cy": 60, "width": 160, "height": 120},
-  "scene": {"camera_distance": [400, 550]},
-  "keypoints": {"n": 64, "k": 8},
-  "output": {"chunk_size": 2},
-  "seed": 9
-}"#;
+use common::SMALL_JOB as SPEC;
 
 fn docker(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -36,12 +28,11 @@ fn run_ok(c: &mut Command) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-#[test]
-fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
-    let tmp = tempfile::tempdir().unwrap();
-    let spec = tmp.path().join("job.json");
+/// The spec written into `dir`, and one `batch` run of it into `dir/one` (no scheduler variables).
+fn one_batch_run(dir: &Path) -> (PathBuf, PathBuf) {
+    let spec = dir.join("job.json");
     std::fs::write(&spec, SPEC).unwrap();
-    let one = tmp.path().join("one");
+    let one = dir.join("one");
     run_ok(
         Command::new(bin())
             .args([
@@ -53,31 +44,43 @@ fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
             .env_remove("JOB_COMPLETION_INDEX")
             .env_remove("SLURM_ARRAY_TASK_ID"),
     );
+    (spec, one)
+}
+
+/// `PATH` with the built binary's folder first, as the Slurm script finds `vapo-synth`.
+fn path_with_binary() -> String {
+    format!(
+        "{}:{}",
+        bin().parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    )
+}
+
+/// The manifest's container command with its paths replaced (`from`, `to` pairs).
+fn k8s_args(command: &[String], replace: &[(&str, &Path)]) -> Vec<String> {
+    command[1..]
+        .iter()
+        .map(|a| {
+            replace
+                .iter()
+                .find(|(from, _)| a == from)
+                .map_or_else(|| a.clone(), |(_, to)| to.display().to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (spec, one) = one_batch_run(tmp.path());
     let want = without_job_json(&one);
 
     // Kubernetes: the container's command and the number of completions, from the manifest.
-    let manifest = std::fs::read_to_string(docker("k8s-indexed-job.yaml")).unwrap();
-    let command: Vec<String> = manifest
-        .lines()
-        .find_map(|l| l.trim().strip_prefix("command:"))
-        .map(|c| serde_json::from_str(c.trim()).expect("command is a one-line JSON-style list"))
-        .expect("a command line");
-    let completions: u32 = manifest
-        .lines()
-        .find_map(|l| l.trim().strip_prefix("completions:"))
-        .and_then(|n| n.trim().parse().ok())
-        .expect("completions");
+    let (command, completions) = k8s_command("k8s-indexed-job.yaml");
     assert_eq!(command[0], "vapo-synth");
     let k8s_out = tmp.path().join("k8s");
     for i in 0..completions {
-        let args: Vec<String> = command[1..]
-            .iter()
-            .map(|a| match a.as_str() {
-                "/jobs/job.json" => spec.display().to_string(),
-                "/out" => k8s_out.display().to_string(),
-                other => other.to_string(),
-            })
-            .collect();
+        let args = k8s_args(&command, &[("/jobs/job.json", &spec), ("/out", &k8s_out)]);
         run_ok(
             Command::new(bin())
                 .args(&args)
@@ -96,12 +99,7 @@ fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
     let (a, b) = array.split_once('-').unwrap();
     let count = b.trim().parse::<u32>().unwrap() - a.trim().parse::<u32>().unwrap() + 1;
     let slurm_out = tmp.path().join("slurm");
-    let bin_dir = bin().parent().unwrap().to_path_buf();
-    let path = format!(
-        "{}:{}",
-        bin_dir.display(),
-        std::env::var("PATH").unwrap_or_default()
-    );
+    let path = path_with_binary();
     for task in 1..=count {
         run_ok(
             Command::new("bash")
@@ -140,20 +138,7 @@ fn the_kubernetes_and_slurm_recipes_writing_to_a_bucket_equal_one_local_batch_ru
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
-    let spec = tmp.path().join("job.json");
-    std::fs::write(&spec, SPEC).unwrap();
-    let local = tmp.path().join("one");
-    run_ok(
-        Command::new(bin())
-            .args([
-                "batch",
-                spec.to_str().unwrap(),
-                "--out",
-                local.to_str().unwrap(),
-            ])
-            .env_remove("JOB_COMPLETION_INDEX")
-            .env_remove("SLURM_ARRAY_TASK_ID"),
-    );
+    let (spec, local) = one_batch_run(tmp.path());
     let (command, completions) = k8s_command("k8s-indexed-job-s3.yaml");
     let url = command
         .iter()
@@ -165,14 +150,10 @@ fn the_kubernetes_and_slurm_recipes_writing_to_a_bucket_equal_one_local_batch_ru
     let scratch = tmp.path().join("scratch");
     std::fs::create_dir(&scratch).unwrap();
     for i in 0..completions {
-        let args: Vec<String> = command[1..]
-            .iter()
-            .map(|a| match a.as_str() {
-                "/jobs/job.json" => spec.display().to_string(),
-                "/scratch" => scratch.display().to_string(),
-                other => other.to_string(),
-            })
-            .collect();
+        let args = k8s_args(
+            &command,
+            &[("/jobs/job.json", &spec), ("/scratch", &scratch)],
+        );
         let mut c = Command::new(bin());
         c.args(&args)
             .env("JOB_COMPLETION_INDEX", i.to_string())
@@ -188,12 +169,7 @@ fn the_kubernetes_and_slurm_recipes_writing_to_a_bucket_equal_one_local_batch_ru
     common::s3::assert_equal_to_local(&local, &down, &workers);
 
     // The Slurm script with OUT a bucket and SCRATCH set.
-    let bin_dir = bin().parent().unwrap().to_path_buf();
-    let path = format!(
-        "{}:{}",
-        bin_dir.display(),
-        std::env::var("PATH").unwrap_or_default()
-    );
+    let path = path_with_binary();
     for task in 0..2 {
         let mut c = Command::new("bash");
         c.arg(docker("slurm-array.sh"))

@@ -14,15 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Arc;
 
-const SPEC: &str = r#"{
-  "objects": [{"builtin": "can"}, {"builtin": "spool"}],
-  "counts": {"images": 8, "views_per_scene": 2, "objects_per_scene": [1, 2]},
-  "camera": {"fx": 200, "fy": 200, "cx": 80, "cy": 60, "width": 160, "height": 120},
-  "scene": {"camera_distance": [400, 550]},
-  "keypoints": {"n": 64, "k": 8},
-  "output": {"chunk_size": 2},
-  "seed": 9
-}"#;
+use common::SMALL_JOB as SPEC;
 
 /// Shards of over 5 MiB (PNG colour, EXR depth at 640 x 480), so their tars go up in several parts.
 const BIG_SPEC: &str = r#"{

@@ -20,7 +20,7 @@ use crate::dataset::shard_writer::files_under;
 use crate::dataset::store_output::StoreOutput;
 use crate::geometry::Camera;
 use crate::pipeline::label_stage::fill_background_depth;
-use crate::pipeline::replay::{record_job, replay_job, replay_job_to, Recording, ReplayRun};
+use crate::pipeline::replay::{record_job, replay_job, Recording, ReplayRun};
 use crate::pipeline::spec::JobSpec;
 use crate::pipeline::ValidSpec;
 use crate::util::npz::{write_npz, Array};
@@ -146,7 +146,7 @@ pub fn run(a: PipelineArgs) -> Result<()> {
                 None => None,
             };
             let on_shard = if store.is_some() { None } else { on_shard };
-            let run = replay_job_to(&job, &base, &dir, &rec, t.max(1), on_shard, store.as_ref())?;
+            let run = replay_job(&job, &base, &dir, &rec, t.max(1), on_shard, store.as_ref())?;
             println!("{}", run_json(&job, &rec, &run));
         }
     }
@@ -208,7 +208,7 @@ fn shard_files(dir: &Path) -> Result<Vec<(String, Vec<u8>)>> {
 fn check_replay(job: &ValidSpec, base: &Path, out: &Path, rec: &Recording) -> Result<()> {
     let dir = out.join("replay-check");
     crate::util::atomic::remove_path(&dir).at("reading", &dir)?;
-    replay_job(job, base, &dir, rec, 2, None)?;
+    replay_job(job, base, &dir, rec, 2, None, None)?;
     let (want, got) = (shard_files(&out.join("recorded"))?, shard_files(&dir)?);
     let differ: Vec<&str> = want
         .iter()

@@ -74,26 +74,32 @@ pub fn run_demo(output: &Output, progress: bool) -> Result<RenderSummary> {
 /// where [`sheet_of`] reads them.
 fn read_back_first_chunk(store: &StoreOutput, dir: &Path, images: u64) -> Result<()> {
     let chunk = format!("{SPLIT}/000000");
+    let get = |rel: &str| {
+        store
+            .get(rel, 256 << 20)
+            .map_err(|e| CommandError::invalid(e.to_string()))
+    };
     for im in 0..images.min(12) as u32 {
-        let kp = format!("{chunk}/kp/{im:06}.npz");
-        let mut rels = vec![kp];
-        for ext in ["jpg", "png"] {
-            let rgb = format!("{chunk}/rgb/{im:06}.{ext}");
-            if store
-                .head(&rgb)
-                .map_err(|e| CommandError::invalid(e.to_string()))?
-                .is_some()
-            {
-                rels.push(rgb);
-                break;
+        // The kp file, then the colour image under the first extension the store has.
+        let wanted = [
+            vec![format!("{chunk}/kp/{im:06}.npz")],
+            ["jpg", "png"]
+                .iter()
+                .map(|ext| format!("{chunk}/rgb/{im:06}.{ext}"))
+                .collect(),
+        ];
+        for candidates in wanted {
+            let mut found = None;
+            for rel in &candidates {
+                if let Some(bytes) = get(rel)? {
+                    found = Some((rel, bytes));
+                    break;
+                }
             }
-        }
-        for rel in rels {
-            let bytes = store
-                .get(&rel, 256 << 20)
-                .map_err(|e| CommandError::invalid(e.to_string()))?
-                .ok_or_else(|| CommandError::invalid(format!("{}: missing", store.shown(&rel))))?;
-            write_file(&dir.join(&rel), &bytes)?;
+            let (rel, bytes) = found.ok_or_else(|| {
+                CommandError::invalid(format!("{}: missing", store.shown(&candidates[0])))
+            })?;
+            write_file(&dir.join(rel), &bytes)?;
         }
     }
     Ok(())

@@ -108,7 +108,7 @@ pub fn publish_shard(
             .unwrap_or_default();
         store.upload_file(&m.tar, &root.join(&m.tar), &tar)?;
         let text = m.to_json().into_bytes();
-        let sha = sha256_hex(&text);
+        let sha = crate::objects::source::sha256_hex(&text);
         match store.put_create(&rel, text, &sha)? {
             Created::Yes => Published::Uploaded,
             Created::AlreadyExists => Published::KeptOther,
@@ -119,9 +119,4 @@ pub fn publish_shard(
         error,
     })?;
     Ok(published)
-}
-
-fn sha256_hex(bytes: &[u8]) -> String {
-    use sha2::{Digest, Sha256};
-    format!("{:x}", Sha256::digest(bytes))
 }

@@ -43,7 +43,7 @@ pub use crate::dataset::shard_writer::SPLIT;
 pub use error::PipelineError;
 pub use valid_spec::{CheckError, SpecRules, ValidSpec};
 
-use crate::dataset::manifest::{InputFile, Manifest};
+use crate::dataset::manifest::{InputFile, Manifest, ManifestMismatch};
 use crate::dataset::shard_writer::{ManifestBase, OutputFolder};
 use crate::dataset::shards::manifest_path;
 use crate::dataset::store_output::StoreOutput;
@@ -339,7 +339,9 @@ fn write_dataset_files(
 }
 
 /// The selected shards whose manifest does not verify, cleared for rendering; `on_shard` hears of the
-/// complete ones.
+/// complete ones. With a store (`opts.store`) the manifests are the store's: `manifests/` is listed once,
+/// only those there are read, and one that does not verify is deleted before its shard is rendered
+/// again; the staging folder is cleared either way.
 fn pending_shards(
     folder: &OutputFolder,
     selected: &[u64],
@@ -347,62 +349,33 @@ fn pending_shards(
     opts: &RunOptions<'_>,
 ) -> Result<Vec<u64>> {
     let out = folder.root();
+    let listed: Option<std::collections::BTreeSet<String>> = match opts.store {
+        Some(store) => Some(
+            store
+                .list("manifests")?
+                .into_iter()
+                .map(|(p, _)| p)
+                .collect(),
+        ),
+        None => None,
+    };
     let mut pending = Vec::new();
     for &n in selected {
-        let verified = Manifest::read(&out.join(manifest_path(n))).and_then(|m| {
-            m.verify(out, &base.spec_sha256, &base.inputs_sha256)
-                .map(|()| m)
-        });
-        match verified {
-            Ok(m) => {
-                if let Some(f) = opts.on_shard {
-                    f(&m);
-                }
+        let rel = manifest_path(n);
+        let verified = match (opts.store, &listed) {
+            (Some(store), Some(listed)) if listed.contains(&rel) => {
+                crate::dataset::store_shards::verify_in_store(
+                    store,
+                    n,
+                    &base.spec_sha256,
+                    &base.inputs_sha256,
+                )?
             }
-            Err(_) => {
-                if let Some(f) = opts.on_shard_cleared {
-                    f(n);
-                }
-                folder.clear(n).map_err(|error| PipelineError::ClearShard {
-                    shard: n,
-                    out: out.to_path_buf(),
-                    error,
-                })?;
-                pending.push(n);
-            }
-        }
-    }
-    Ok(pending)
-}
-
-/// [`pending_shards`] for a store: the selected shards whose manifest does not verify in the store
-/// (a manifest there that does not verify is deleted first), cleared in the staging folder.
-fn pending_in_store(
-    store: &StoreOutput,
-    folder: &OutputFolder,
-    selected: &[u64],
-    base: &ManifestBase,
-    opts: &RunOptions<'_>,
-) -> Result<Vec<u64>> {
-    // One listing of `manifests/`: only the manifests there are read.
-    let present: std::collections::BTreeSet<String> = store
-        .list("manifests")?
-        .into_iter()
-        .map(|(p, _)| p)
-        .collect();
-    let mut pending = Vec::new();
-    for &n in selected {
-        let verified = if present.contains(&manifest_path(n)) {
-            crate::dataset::store_shards::verify_in_store(
-                store,
-                n,
-                &base.spec_sha256,
-                &base.inputs_sha256,
-            )?
-        } else {
-            Err(crate::dataset::manifest::ManifestMismatch::Missing(
-                store.shown(&manifest_path(n)),
-            ))
+            (Some(store), _) => Err(ManifestMismatch::Missing(store.shown(&rel))),
+            (None, _) => Manifest::read(&out.join(&rel)).and_then(|m| {
+                m.verify(out, &base.spec_sha256, &base.inputs_sha256)
+                    .map(|()| m)
+            }),
         };
         match verified {
             Ok(m) => {
@@ -411,13 +384,18 @@ fn pending_in_store(
                 }
             }
             Err(why) => {
-                if !matches!(why, crate::dataset::manifest::ManifestMismatch::Missing(_)) {
-                    tracing::warn!(shard = n, "rendering shard {n} again: {why}");
-                    store.delete(&manifest_path(n))?;
+                if let Some(store) = opts.store {
+                    if !matches!(why, ManifestMismatch::Missing(_)) {
+                        tracing::warn!(shard = n, "rendering shard {n} again: {why}");
+                        store.delete(&rel)?;
+                    }
+                }
+                if let Some(f) = opts.on_shard_cleared {
+                    f(n);
                 }
                 folder.clear(n).map_err(|error| PipelineError::ClearShard {
                     shard: n,
-                    out: folder.root().to_path_buf(),
+                    out: out.to_path_buf(),
                     error,
                 })?;
                 pending.push(n);
@@ -472,10 +450,7 @@ pub fn run_valid_job(
     write_job_json(out, job, &manifest_base, None)?;
     let folder = OutputFolder::new(out, job.spec().output.layout);
     write_dataset_files(&folder, job, &inputs.targets)?;
-    let pending = match opts.store {
-        Some(store) => pending_in_store(store, &folder, &selected, &manifest_base, opts)?,
-        None => pending_shards(&folder, &selected, &manifest_base, opts)?,
-    };
+    let pending = pending_shards(&folder, &selected, &manifest_base, opts)?;
     let cards = prepare_cards(&inputs.targets, job.spec().card_params(), out)?;
     if let Some(store) = opts.store {
         store_job_files::publish_job_files(store, out)?;

@@ -69,21 +69,10 @@ pub struct ReplayRun {
 }
 
 /// Replays `rec`'s views as the images of `job` (image g is view `g % views`, renumbered into g's
-/// shard) into `out` on `workers` threads. `on_shard` hears of each shard as it completes.
+/// shard) into `out` on `workers` threads. `on_shard` hears of each shard as it completes. With a
+/// `store`, each finished shard is uploaded to it (then removed from `out`), as `render` with a store
+/// URL does.
 pub fn replay_job(
-    job: &ValidSpec,
-    base: &Path,
-    out: &Path,
-    rec: &Recording,
-    workers: usize,
-    on_shard: Option<&(dyn Fn(&Manifest) + Sync)>,
-) -> Result<ReplayRun> {
-    replay_job_to(job, base, out, rec, workers, on_shard, None)
-}
-
-/// [`replay_job`] with each finished shard uploaded to `store` (then removed from `out`), as `render`
-/// with a store URL does.
-pub fn replay_job_to(
     job: &ValidSpec,
     base: &Path,
     out: &Path,

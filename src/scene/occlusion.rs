@@ -219,6 +219,23 @@ mod tests {
     use super::*;
     use crate::objects::Builtin;
 
+    /// A target sphere of radius `r` at `at`, unrotated, scored with `keypoints`.
+    fn target_at<'a>(
+        bvh: &'a MeshBvh,
+        at: DVec3,
+        r: f64,
+        keypoints: &'a [DVec3],
+    ) -> ScoredObject<'a> {
+        ScoredObject {
+            bvh,
+            pose: Pose::new(glam::DMat3::IDENTITY, at),
+            centre: at,
+            radius: r,
+            target: true,
+            keypoints,
+        }
+    }
+
     fn camera() -> Camera {
         Camera::LINEMOD
     }
@@ -242,22 +259,8 @@ mod tests {
         let view = Pose::look_at(eye, DVec3::ZERO, DVec3::Y);
         let near = DVec3::new(0.5 * r, 0.0, 400.0);
         let objects = [
-            ScoredObject {
-                bvh: &bvh,
-                pose: Pose::new(glam::DMat3::IDENTITY, DVec3::ZERO),
-                centre: DVec3::ZERO,
-                radius: r,
-                target: true,
-                keypoints: kp,
-            },
-            ScoredObject {
-                bvh: &bvh,
-                pose: Pose::new(glam::DMat3::IDENTITY, near),
-                centre: near,
-                radius: r,
-                target: true,
-                keypoints: kp,
-            },
+            target_at(&bvh, DVec3::ZERO, r, kp),
+            target_at(&bvh, near, r, kp),
         ];
         let f = external_keypoint_fractions(&camera(), &view, &objects);
         assert_eq!(f[1], Some(1.0));
@@ -301,22 +304,8 @@ mod tests {
         let s = 0.8 * r;
         let near = DVec3::new(s, 0.0, 400.0);
         let objects = [
-            ScoredObject {
-                bvh: &bvh,
-                pose: Pose::new(glam::DMat3::IDENTITY, DVec3::ZERO),
-                centre: DVec3::ZERO,
-                radius: r,
-                target: true,
-                keypoints: &[],
-            },
-            ScoredObject {
-                bvh: &bvh,
-                pose: Pose::new(glam::DMat3::IDENTITY, near),
-                centre: near,
-                radius: r,
-                target: true,
-                keypoints: &[],
-            },
+            target_at(&bvh, DVec3::ZERO, r, &[]),
+            target_at(&bvh, near, r, &[]),
         ];
         let f = visible_fractions(&camera(), &view, &objects);
         assert_eq!(f[1], Some(1.0));

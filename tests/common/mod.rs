@@ -97,6 +97,18 @@ pub fn labels(card: &ObjectCard, pose: &Pose, camera: &Camera, mask: &[u8]) -> I
     label_instance(&set, pose, camera, &view, &LabelParams::default())
 }
 
+/// A small job of two built-in objects: 8 images of 160 x 120 in 4 shards of 2 (the scale-out and
+/// object-store tests compare runs of it).
+pub const SMALL_JOB: &str = r#"{
+  "objects": [{"builtin": "can"}, {"builtin": "spool"}],
+  "counts": {"images": 8, "views_per_scene": 2, "objects_per_scene": [1, 2]},
+  "camera": {"fx": 200, "fy": 200, "cx": 80, "cy": 60, "width": 160, "height": 120},
+  "scene": {"camera_distance": [400, 550]},
+  "keypoints": {"n": 64, "k": 8},
+  "output": {"chunk_size": 2},
+  "seed": 9
+}"#;
+
 /// Path of the built binary.
 pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_vapo-synth"))
