@@ -21,15 +21,13 @@ streams (:class:`VerifiedFile`), so a shard whose bytes differ raises
 
 from __future__ import annotations
 
-import hashlib
-import io
 import json
 import os
 import tarfile
 import urllib.parse
 from pathlib import Path
 
-from .errors import ShardIntegrityError
+from .verified_stream import VerifyingStream
 
 __all__ = ["CLOUD_SCHEMES", "is_cloud_url", "complete_shards", "open_verified", "fetch_bop", "VerifiedFile"]
 
@@ -89,33 +87,13 @@ def complete_shards(url: str, storage_options=None) -> list:
     return out
 
 
-class VerifiedFile(io.RawIOBase):
+class VerifiedFile(VerifyingStream):
     """A readable stream over an object that computes its sha256 on the fly and raises
     :class:`ShardIntegrityError` at its end (or at :meth:`finish`) when size or digest differ."""
 
     def __init__(self, fileobj, name: str, size: int, sha256: str, url: str):
-        super().__init__()
+        super().__init__(name, size, sha256, url)
         self._f = fileobj
-        self.name = name
-        self.size = int(size)
-        self.sha256 = sha256
-        self.url = url
-        self._hash = hashlib.sha256()
-        self._count = 0
-        self._verified = False
-
-    def readable(self) -> bool:
-        return True
-
-    def _verify(self):
-        if self._verified:
-            return
-        self._verified = True
-        if self._count != self.size:
-            raise ShardIntegrityError(self.name, str(self.size), str(self._count), self.url, what="size")
-        digest = self._hash.hexdigest()
-        if digest != self.sha256:
-            raise ShardIntegrityError(self.name, self.sha256, digest, self.url)
 
     def read(self, n: int = -1) -> bytes:
         if self._verified:
@@ -124,21 +102,10 @@ class VerifiedFile(io.RawIOBase):
         if not data:
             self._verify()
             return b""
-        self._hash.update(data)
-        self._count += len(data)
+        self._take(data)
         if self._count > self.size:
             self._verify()
         return data
-
-    def readinto(self, b) -> int:
-        data = self.read(len(b))
-        b[: len(data)] = data
-        return len(data)
-
-    def finish(self):
-        """Reads what is left and verifies."""
-        while not self._verified:
-            self.read(1 << 20)
 
     def close(self):
         try:

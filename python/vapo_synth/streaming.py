@@ -64,16 +64,15 @@ webdataset's raw ``{"__key__", "__url__", "rgb.jpg": bytes, ...}`` dicts.
 
 from __future__ import annotations
 
-import hashlib
 import http.client
-import io
 import os
 import re
 import time
 import urllib.parse
 
 from .client import FINAL_STATES, Client, Job, lookup_client
-from .errors import JobError, ShardIntegrityError
+from .errors import JobError
+from .verified_stream import VerifyingStream
 
 __all__ = [
     "webdataset_pipeline",
@@ -145,7 +144,7 @@ def _listing_entry(client: Client, http_url: str):
     raise ValueError(f"{http_url}: shard {m['n']} of job {m['job']} is not complete (not in the listing)")
 
 
-class VerifiedShardStream(io.RawIOBase):
+class VerifiedShardStream(VerifyingStream):
     """A shard's HTTP body as a readable binary stream that computes its sha256 on the fly.
 
     When the last byte (``size``) has been read — or at end of stream — the digest is compared with
@@ -155,22 +154,11 @@ class VerifiedShardStream(io.RawIOBase):
     """
 
     def __init__(self, client: Client, url: str, name: str, size: int, sha256: str, max_resumes: int = 3):
-        super().__init__()
+        super().__init__(name, size, sha256, url)
         self.client = client
-        self.url = url
-        self.name = name
-        self.size = int(size)
-        self.sha256 = sha256
         self.max_resumes = max_resumes
         self.resumes = 0
-        self._count = 0
-        self._hash = hashlib.sha256()
-        self._verified = False
-        self._failure = None
         self._resp = client.open("GET", url)
-
-    def readable(self) -> bool:
-        return True
 
     def _reopen(self, why):
         if self.resumes >= self.max_resumes:
@@ -188,19 +176,6 @@ class VerifiedShardStream(io.RawIOBase):
             resp.close()
             raise ConnectionError(f"{self.name}: the server did not resume at byte {self._count} ({cr!r})")
         self._resp = resp
-
-    def _verify(self):
-        if self._verified:
-            return
-        self._verified = True
-        if self._count != self.size:
-            self._failure = ShardIntegrityError(self.name, str(self.size), str(self._count), self.url, what="size")
-        else:
-            digest = self._hash.hexdigest()
-            if digest != self.sha256:
-                self._failure = ShardIntegrityError(self.name, self.sha256, digest, self.url)
-        if self._failure is not None:
-            raise self._failure
 
     def read(self, n: int = -1) -> bytes:
         if self._failure is not None:
@@ -225,26 +200,13 @@ class VerifiedShardStream(io.RawIOBase):
             if data:
                 break
             self._reopen("the connection closed early")
-        self._hash.update(data)
-        self._count += len(data)
+        self._take(data)
         if self._count >= self.size:
             self._verify()
         return data
 
-    def readinto(self, b) -> int:
-        data = self.read(len(b))
-        b[: len(data)] = data
-        return len(data)
-
     def readall(self) -> bytes:
         return self.read(-1)
-
-    def finish(self):
-        """Reads the rest of the body and verifies (raises ShardIntegrityError on a mismatch)."""
-        while not self._verified and self._failure is None:
-            self.read(1 << 20)
-        if self._failure is not None:
-            raise self._failure
 
     def close(self):
         try:

@@ -73,25 +73,23 @@ def _env(endpoint):
     return {**os.environ, **CREDS, "AWS_ENDPOINT": endpoint, "AWS_ALLOW_HTTP": "true"}
 
 
-def _batch_array(vapo_bin, spec, url, endpoint):
+def _local_and_array(vapo_bin, tmp_path, layout, url, endpoint):
+    """The spec in ``layout``, one local ``batch`` run of it, and a 2-worker ``batch`` array into ``url``;
+    returns the local output folder."""
+    spec = tmp_path / f"{layout}.json"
+    spec.write_text(SPEC.replace("LAYOUT", layout))
+    local = tmp_path / "local"
+    run_vapo(vapo_bin, "batch", spec, "--out", local)
     for w in ("0", "1"):
         p = subprocess.run([str(vapo_bin), "batch", str(spec), "--out", url, "--worker", w, "--workers", "2"],
                            capture_output=True, text=True, env=_env(endpoint), timeout=600)
         assert p.returncode == 0, p.stderr
-
-
-def _spec(tmp_path, layout):
-    p = tmp_path / f"{layout}.json"
-    p.write_text(SPEC.replace("LAYOUT", layout))
-    return p
+    return local
 
 
 def test_webdataset_pipeline_streams_a_batch_array_from_s3_verified(vapo_bin, s3, tmp_path):
     endpoint, client = s3
-    spec = _spec(tmp_path, "webdataset")
-    local = tmp_path / "local"
-    run_vapo(vapo_bin, "batch", spec, "--out", local)
-    _batch_array(vapo_bin, spec, "s3://array/wds", endpoint)
+    local = _local_and_array(vapo_bin, tmp_path, "webdataset", "s3://array/wds", endpoint)
 
     shards = complete_shards("s3://array/wds")
     assert [m["shard"] for m in shards] == [0, 1, 2, 3]
@@ -126,10 +124,7 @@ def test_webdataset_pipeline_streams_a_batch_array_from_s3_verified(vapo_bin, s3
 
 def test_bop_dataset_reads_a_batch_array_from_s3(vapo_bin, s3, tmp_path):
     endpoint, _ = s3
-    spec = _spec(tmp_path, "bop")
-    local = tmp_path / "local"
-    run_vapo(vapo_bin, "batch", spec, "--out", local)
-    _batch_array(vapo_bin, spec, "s3://array/bop", endpoint)
+    local = _local_and_array(vapo_bin, tmp_path, "bop", "s3://array/bop", endpoint)
 
     ref = BopDataset(local)
     ds = BopDataset("s3://array/bop", cache_dir=tmp_path / "cache")
