@@ -1,22 +1,5 @@
-// Closest-hit ray queries over a binary BVH in storage buffers (src/raytrace/flat_bvh.rs lays them out;
-// src/render/gpu/ray_query.rs dispatches this). One invocation per ray: the nearer child first, a
-// 64-entry stack, Möller–Trumbore; the same arithmetic as FlatBvh::closest_hit on the CPU.
-
-struct Node {
-    min: vec3<f32>,
-    first: u32,
-    max: vec3<f32>,
-    count: u32,
-};
-
-struct Tri {
-    v0: vec3<f32>,
-    id: u32,
-    v1: vec3<f32>,
-    pad1: u32,
-    v2: vec3<f32>,
-    pad2: u32,
-};
+// Closest-hit ray queries (src/render/gpu/ray_query.rs dispatches this): one invocation per ray over
+// the BVH of shaders/bvh.wgsl, whose source is prepended to this one.
 
 struct Ray {
     origin: vec3<f32>,
@@ -36,51 +19,6 @@ struct Hit {
 @group(0) @binding(2) var<storage, read> rays: array<Ray>;
 @group(0) @binding(3) var<storage, read_write> hits: array<Hit>;
 
-const STACK: u32 = 64u;
-const NO_HIT: u32 = 0xffffffffu;
-const PARALLEL: f32 = 1e-12;
-const BIG: f32 = 3.4028235e38;
-
-fn safe_inverse(d: vec3<f32>) -> vec3<f32> {
-    let big = select(vec3<f32>(BIG), vec3<f32>(-BIG), d < vec3<f32>(0.0));
-    return select(vec3<f32>(1.0) / d, big, abs(d) < vec3<f32>(1e-30));
-}
-
-// The parameter at which the ray enters the node's box within (0, t_max], or -1 when it misses.
-fn enter(n: Node, origin: vec3<f32>, inv: vec3<f32>, t_max: f32) -> f32 {
-    let t0 = (n.min - origin) * inv;
-    let t1 = (n.max - origin) * inv;
-    let lo = min(t0, t1);
-    let hi = max(t0, t1);
-    let near = max(max(max(lo.x, lo.y), lo.z), 0.0);
-    let far = min(min(min(hi.x, hi.y), hi.z), t_max);
-    return select(-1.0, near, near <= far);
-}
-
-// Möller–Trumbore: the hit's parameter in (0, t_max), or -1.
-fn intersect(t: Tri, origin: vec3<f32>, dir: vec3<f32>, t_max: f32) -> f32 {
-    let e1 = t.v1 - t.v0;
-    let e2 = t.v2 - t.v0;
-    let p = cross(dir, e2);
-    let det = dot(e1, p);
-    if (abs(det) < PARALLEL) {
-        return -1.0;
-    }
-    let inv = 1.0 / det;
-    let s = origin - t.v0;
-    let u = dot(s, p) * inv;
-    if (u < 0.0 || u > 1.0) {
-        return -1.0;
-    }
-    let q = cross(s, e1);
-    let v = dot(dir, q) * inv;
-    if (v < 0.0 || u + v > 1.0) {
-        return -1.0;
-    }
-    let h = dot(e2, q) * inv;
-    return select(-1.0, h, h > 0.0 && h < t_max);
-}
-
 @compute @workgroup_size(64)
 fn closest_hit(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
@@ -88,55 +26,6 @@ fn closest_hit(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let ray = rays[i];
-    var hit = Hit(ray.t_max, NO_HIT);
-    if (arrayLength(&nodes) == 0u) {
-        hits[i] = hit;
-        return;
-    }
-    let inv = safe_inverse(ray.dir);
-    if (enter(nodes[0], ray.origin, inv, ray.t_max) < 0.0) {
-        hits[i] = hit;
-        return;
-    }
-    var stack: array<u32, STACK>;
-    var sp = 0u;
-    var node = 0u;
-    loop {
-        let n = nodes[node];
-        if (n.count > 0u) {
-            for (var k = n.first; k < n.first + n.count; k++) {
-                let t = intersect(tris[k], ray.origin, ray.dir, hit.t);
-                if (t >= 0.0) {
-                    hit = Hit(t, tris[k].id);
-                }
-            }
-        } else {
-            let l = n.first;
-            let r = n.first + 1u;
-            let tl = enter(nodes[l], ray.origin, inv, hit.t);
-            let tr = enter(nodes[r], ray.origin, inv, hit.t);
-            if (tl >= 0.0 && tr >= 0.0) {
-                if (sp < STACK) {
-                    stack[sp] = select(l, r, tl <= tr);
-                    sp++;
-                }
-                node = select(r, l, tl <= tr);
-                continue;
-            }
-            if (tl >= 0.0) {
-                node = l;
-                continue;
-            }
-            if (tr >= 0.0) {
-                node = r;
-                continue;
-            }
-        }
-        if (sp == 0u) {
-            break;
-        }
-        sp--;
-        node = stack[sp];
-    }
-    hits[i] = hit;
+    let h = trace(ray.origin, ray.dir, ray.t_max, false);
+    hits[i] = Hit(h.t, h.id);
 }

@@ -36,7 +36,7 @@ fn bad_specs_give_their_exact_error_and_write_nothing() {
         (
             format!("{{{BASE}, \"colour\": 1}}"),
             "colour: unknown field `colour`, expected one of `objects`, `distractors`, `counts`, `camera`, \
-             `scene`, `lights`, `materials`, `background`, `keypoints`, `output`, `seed` at line 1 column 95",
+             `scene`, `lights`, `materials`, `background`, `keypoints`, `output`, `render`, `seed` at line 1 column 95",
         ),
         (
             r#"{"objects": [], "counts": {"images": 2}, "camera": {"preset": "lm"}}"#.into(),
@@ -94,6 +94,28 @@ fn bad_specs_give_their_exact_error_and_write_nothing() {
         (
             r#"{"objects": [{"builtin": "mug"}], "counts": {"images": 2, "distractors_per_scene": [0, 2]}, "camera": {"preset": "lm"}}"#.into(),
             "counts.distractors_per_scene: asks for distractors but `distractors` lists no objects",
+        ),
+        (
+            format!("{{{BASE}, \"render\": {{\"appearance\": \"path\", \"samples\": 0}}}}"),
+            "render.samples: must be in [1, 4096], got 0",
+        ),
+        (
+            format!("{{{BASE}, \"render\": {{\"max_bounces\": 17}}}}"),
+            "render.max_bounces: must be at most 16, got 17",
+        ),
+        (
+            format!("{{{BASE}, \"render\": {{\"appearance\": \"cycles\"}}}}"),
+            "render.appearance: unknown variant `cycles`, expected `raster` or `path` at line 1 column 120",
+        ),
+        (
+            format!("{{{BASE}, \"render\": {{\"denoise\": \"atrous\"}}}}"),
+            "render.denoise: applies to appearance \"path\"; the raster mode has no noise to remove",
+        ),
+        (
+            format!(
+                "{{{BASE}, \"scene\": {{\"placement\": \"room\", \"room\": {{\"point_light\": {{\"radius_mm\": -1}}}}}}}}"
+            ),
+            "scene.room.point_light.radius_mm: must be in [0, 5000], got -1",
         ),
     ];
     let tmp = tempfile::tempdir().unwrap();

@@ -46,6 +46,10 @@ pub struct ServeArgs {
     /// Largest image in pixels (width x height).
     #[arg(long, default_value_t = 4096 * 4096)]
     max_pixels: u64,
+    /// Most path-traced work per image: `render.samples` x width x height (default: 256 samples of a
+    /// 640 x 480 image).
+    #[arg(long, default_value_t = 256 * 640 * 480)]
+    max_path_work: u64,
     /// Free space (MiB) the data folder keeps: uploads and jobs are refused (507) below it.
     #[arg(long, default_value_t = 1024)]
     min_free_mb: u64,
@@ -80,6 +84,7 @@ pub fn run(a: ServeArgs, limits: ReadLimits) -> Result<()> {
         model_roots: a.models_roots.clone(),
         max_images: a.max_images,
         max_pixels: a.max_pixels,
+        max_path_work: a.max_path_work,
         limits,
         min_free_bytes: a.min_free_mb << 20,
         max_concurrent_uploads: a.max_concurrent_uploads,
@@ -96,6 +101,7 @@ pub fn run(a: ServeArgs, limits: ReadLimits) -> Result<()> {
     let document = openapi::document(&openapi::DocumentLimits {
         max_images: a.max_images,
         max_pixels: a.max_pixels,
+        max_path_work: a.max_path_work,
         max_body: a.max_body,
         max_upload: a.max_upload,
     });

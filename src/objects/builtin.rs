@@ -259,7 +259,7 @@ fn brick(h: DVec3, n: usize) -> Mesh {
 }
 
 /// A unit icosphere with `levels` subdivisions (normals = positions).
-fn icosphere(levels: usize) -> Mesh {
+pub fn icosphere(levels: usize) -> Mesh {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut pos: Vec<DVec3> = [
         (-1.0, t, 0.0),

@@ -9,13 +9,14 @@ use crate::objects::builtin::plane_mesh;
 use crate::pipeline::environment_maps::PreparedMap;
 use crate::pipeline::error::Result;
 use crate::pipeline::objects::{JobObject, LoadedObject};
+use crate::pipeline::path_render::{CpuMesh, LightChanges, PathAssets, PathRender};
 use crate::pipeline::sample_stage::{Backdrop, SceneSample};
 use crate::render::frame::DrawInstance;
 use crate::render::gpu::material_textures::{MaterialImages, MaterialMaps};
 use crate::render::gpu::{AppearanceDraw, GpuRenderer, SceneLighting};
 use crate::render::lighting::Material;
 use crate::render::material_set::MaterialSetFiles;
-use crate::render::procedural_texture::procedural_texture;
+use crate::render::procedural_texture::{procedural_texture, Rgba8};
 use crate::scene::room::Room;
 use crate::scene::sample::PlaneTexture;
 use crate::util::image_file::read_rgba;
@@ -265,6 +266,8 @@ impl SceneDraws {
 /// The renderer with the job's meshes uploaded, and the textures that follow the scenes.
 pub struct GpuScene {
     pub gpu: GpuRenderer,
+    /// The path-traced appearance (`render.appearance: "path"`), with CPU copies of what is uploaded.
+    path: Option<PathRender>,
     backgrounds: Vec<PathBuf>,
     backgrounds_loaded: BTreeSet<usize>,
     environment_maps: Vec<Arc<PreparedMap>>,
@@ -281,26 +284,46 @@ impl GpuScene {
         backgrounds: Vec<PathBuf>,
         environment_maps: Vec<Arc<PreparedMap>>,
         material_sets: Vec<MaterialSetFiles>,
+        mut path: Option<PathRender>,
     ) -> Result<GpuScene> {
+        let mut assets = path.as_mut().map(|p| &mut p.assets);
         for o in targets {
-            upload_object(&mut gpu, MeshKey::Target(o.obj_id()), o, |view| {
-                MeshKey::TargetView {
+            upload_object(
+                &mut gpu,
+                &mut assets,
+                MeshKey::Target(o.obj_id()),
+                o,
+                |view| MeshKey::TargetView {
                     obj_id: o.obj_id(),
                     view,
-                }
-            })?;
+                },
+            )?;
         }
         for (index, o) in distractors.iter().enumerate() {
-            upload_object(&mut gpu, MeshKey::Distractor(index), o, |view| {
-                MeshKey::DistractorView { index, view }
-            })?;
+            upload_object(
+                &mut gpu,
+                &mut assets,
+                MeshKey::Distractor(index),
+                o,
+                |view| MeshKey::DistractorView { index, view },
+            )?;
         }
         let (pp, pt) = plane_mesh(PLANE_HALF_MM);
         let plane = MeshKey::Plane.id();
         gpu.upload_mesh(plane, &pp, &pt)?;
         gpu.upload_mesh_attributes(plane, &[glam::DVec3::Z; 4], None, None, None)?;
+        if let Some(a) = assets {
+            let mesh = CpuMesh {
+                normals: vec![glam::DVec3::Z; pp.len()],
+                positions: pp,
+                triangles: pt,
+                ..CpuMesh::default()
+            };
+            a.add_mesh(plane, mesh, None);
+        }
         Ok(GpuScene {
             gpu,
+            path,
             backgrounds,
             backgrounds_loaded: BTreeSet::new(),
             environment_maps,
@@ -324,19 +347,18 @@ impl GpuScene {
                     }
                 };
                 if let Some(image) = image {
-                    self.gpu.upload_texture(TextureKey::Plane.id(), &image)?;
+                    self.upload_texture(TextureKey::Plane.id(), &image)?;
                 }
             }
             Backdrop::Procedural { seed } => {
                 let key = TextureKey::Background(0).id();
-                self.gpu
-                    .upload_texture(key, &procedural_texture(seed, 256))?;
+                self.upload_texture(key, &procedural_texture(seed, 256))?;
             }
             Backdrop::Image { index } => {
                 if self.backgrounds_loaded.insert(index) {
                     let image = read_background(&self.backgrounds, index)?;
                     let key = TextureKey::Background(index).id();
-                    self.gpu.upload_texture(key, &image)?;
+                    self.upload_texture(key, &image)?;
                 }
             }
             Backdrop::Environment => {}
@@ -361,8 +383,46 @@ impl GpuScene {
             centre: glam::DVec3::ZERO,
             radius: s.scene.extent * 1.3,
         };
+        if let Some(p) = &mut self.path {
+            let map = s
+                .scene
+                .environment
+                .map(|e| (self.environment_maps[e.index].clone(), e.yaw));
+            let changes = LightChanges {
+                map_light_first: map.as_ref().is_some_and(|(m, _)| m.light().is_some()),
+                panel_light_first: s.scene.room.is_some(),
+            };
+            p.begin_scene(&lighting, map, changes);
+            // The raster pass's shadow maps are not needed.
+            return Ok(());
+        }
         self.gpu.begin_scene(&lighting, &draws.draws)?;
         Ok(())
+    }
+
+    /// Uploads a texture, with a CPU copy for the path tracer.
+    fn upload_texture(&mut self, key: u64, image: &Rgba8) -> Result<()> {
+        self.gpu.upload_texture(key, image)?;
+        if let Some(p) = &mut self.path {
+            p.assets.add_texture(key, image);
+        }
+        Ok(())
+    }
+
+    /// One view's RGB8: rasterised, or path traced as job image `image`.
+    pub fn render_rgb(
+        &mut self,
+        view: (&crate::geometry::Camera, &Pose),
+        draws: &[AppearanceDraw],
+        background: Option<u64>,
+        image: u64,
+    ) -> Result<Vec<u8>> {
+        Ok(match &mut self.path {
+            Some(p) => p.render_view(&mut self.gpu, view, draws, background, image)?,
+            None => self
+                .gpu
+                .render_appearance(view.0, view.1, draws, background)?,
+        })
     }
 }
 
@@ -380,25 +440,35 @@ impl GpuScene {
         for k in 0..4 {
             let m = room.wall(k);
             let key = MeshKey::Wall(k).id();
-            self.gpu.upload_mesh(key, &m.positions, &m.triangles)?;
-            self.gpu
-                .upload_mesh_attributes(key, &m.normals, None, Some(&m.uvs), None)?;
+            self.upload_room_mesh(key, m)?;
             match room.walls[k] {
                 PlaneTexture::Material { index } => self.use_material_set(index)?,
-                PlaneTexture::Procedural { seed } => self
-                    .gpu
-                    .upload_texture(TextureKey::Wall(k).id(), &procedural_texture(seed, 256))?,
+                PlaneTexture::Procedural { seed } => {
+                    self.upload_texture(TextureKey::Wall(k).id(), &procedural_texture(seed, 256))?
+                }
                 PlaneTexture::Image { index } => {
                     let image = read_background(&self.backgrounds, index)?;
-                    self.gpu.upload_texture(TextureKey::Wall(k).id(), &image)?;
+                    self.upload_texture(TextureKey::Wall(k).id(), &image)?;
                 }
             }
         }
-        let p = room.panel();
-        let key = MeshKey::Panel.id();
-        self.gpu.upload_mesh(key, &p.positions, &p.triangles)?;
+        self.upload_room_mesh(MeshKey::Panel.id(), room.panel())
+    }
+
+    fn upload_room_mesh(&mut self, key: u64, m: crate::scene::room::RoomMesh) -> Result<()> {
+        self.gpu.upload_mesh(key, &m.positions, &m.triangles)?;
         self.gpu
-            .upload_mesh_attributes(key, &p.normals, None, Some(&p.uvs), None)?;
+            .upload_mesh_attributes(key, &m.normals, None, Some(&m.uvs), None)?;
+        if let Some(p) = &mut self.path {
+            let mesh = CpuMesh {
+                positions: m.positions,
+                normals: m.normals,
+                colors: None,
+                uvs: Some(m.uvs),
+                triangles: m.triangles,
+            };
+            p.assets.add_mesh(key, mesh, None);
+        }
         Ok(())
     }
 
@@ -424,6 +494,14 @@ impl GpuScene {
                 orm: set.orm.as_ref().map(|o| (o, maps)),
             },
         )?;
+        if let Some(p) = &mut self.path {
+            p.assets.add_material(
+                TextureKey::Material(index).id(),
+                &set.colour,
+                set.normal.as_ref(),
+                set.orm.as_ref().map(|o| (o, maps)),
+            );
+        }
         Ok(())
     }
 }
@@ -437,17 +515,19 @@ fn read_background(
 }
 
 /// Uploads an object's mesh under `key`, and each view mesh of a CAD-free object under `view_key(v)`.
+/// (With the path tracer's copies in `assets`.)
 fn upload_object(
     gpu: &mut GpuRenderer,
+    assets: &mut Option<&mut PathAssets>,
     key: MeshKey,
     o: &JobObject,
     view_key: impl Fn(usize) -> MeshKey,
 ) -> Result<()> {
     let LoadedObject { mesh, texture, .. } = o.base();
-    upload_mesh(gpu, key, mesh, texture.as_ref())?;
+    upload_mesh(gpu, assets, key, mesh, texture.as_ref())?;
     if let Some(r) = o.recon() {
         for (v, (view, texture)) in r.object.set.views.iter().zip(&r.textures).enumerate() {
-            upload_mesh(gpu, view_key(v), &view.mesh, texture.as_ref())?;
+            upload_mesh(gpu, assets, view_key(v), &view.mesh, texture.as_ref())?;
         }
     }
     Ok(())
@@ -455,10 +535,21 @@ fn upload_object(
 
 fn upload_mesh(
     gpu: &mut GpuRenderer,
+    assets: &mut Option<&mut PathAssets>,
     key: MeshKey,
     m: &crate::objects::Mesh,
-    texture: Option<&crate::render::procedural_texture::Rgba8>,
+    texture: Option<&Rgba8>,
 ) -> Result<()> {
+    if let Some(a) = assets {
+        let copy = CpuMesh {
+            positions: m.positions.clone(),
+            normals: m.normals.clone(),
+            colors: m.colors.clone(),
+            uvs: m.uvs.clone(),
+            triangles: m.triangles.clone(),
+        };
+        a.add_mesh(key.id(), copy, texture);
+    }
     gpu.upload_mesh(key.id(), &m.positions, &m.triangles)?;
     gpu.upload_mesh_attributes(
         key.id(),

@@ -27,6 +27,7 @@ pub(crate) mod job_json;
 pub mod label_stage;
 pub(crate) mod objects;
 pub(crate) mod overlap;
+pub(crate) mod path_render;
 pub(crate) mod plan;
 pub(crate) mod progress;
 pub mod recon;
@@ -567,6 +568,7 @@ impl Render<'_> {
             inputs.backgrounds.clone(),
             inputs.environment_maps.clone(),
             inputs.material_sets.clone(),
+            path_render::for_spec(job.spec()),
         )?;
         let stage = RenderStage {
             camera: job.camera(),
@@ -632,7 +634,7 @@ impl Render<'_> {
                                 return Err(PipelineError::Cancelled);
                             }
                             let im_id = (g - n * plan.shard_size) as u32;
-                            let view = stage.render_view(&mut gpu, &s, &draws, v, (n, im_id))?;
+                            let view = stage.render_view(&mut gpu, &s, &draws, v, (n, im_id), g)?;
                             instances += view.gt.len() as u64;
                             if let Some(f) = self.opts.on_view {
                                 f(&view);

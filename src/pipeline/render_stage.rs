@@ -41,7 +41,8 @@ pub struct RenderStage<'a> {
 }
 
 impl RenderStage<'_> {
-    /// Renders view `v` of scene `s` (already begun on `gpu`) as image `im_id` of shard `shard`.
+    /// Renders view `v` of scene `s` (already begun on `gpu`) as image `im_id` of shard `shard`, the
+    /// job's image `image` (which seeds a path-traced view's random streams).
     pub fn render_view(
         &self,
         gpu: &mut GpuScene,
@@ -49,13 +50,12 @@ impl RenderStage<'_> {
         draws: &SceneDraws,
         v: usize,
         (shard, im_id): (u64, u32),
+        image: u64,
     ) -> Result<RenderedView> {
         let view = &s.scene.views[v];
         let lists = draws.for_view(view, s, self.targets, self.distractors);
         let background = draws.background.map(|t| t.id());
-        let rgb = gpu
-            .gpu
-            .render_appearance(self.camera, view, &lists.appearance, background)?;
+        let rgb = gpu.render_rgb((self.camera, view), &lists.appearance, background, image)?;
         let options = GeometryOptions {
             instance_depth: false,
             annotated: Some(draws.n_targets),

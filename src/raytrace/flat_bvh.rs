@@ -2,7 +2,7 @@
 //! ([`obvhs::bvh2::builder::build_bvh2`], the same presets as [`crate::raytrace::wide_bvh`]); its nodes
 //! become an array of 32-byte [`FlatNode`]s and its triangles are stored in leaf order as 48-byte
 //! [`FlatTriangle`]s, both plain `Pod` data laid out as WGSL's storage structs (`vec3<f32>` then a
-//! `u32` fills 16 bytes), so they upload as storage buffers unchanged and `shaders/ray_query.wgsl`
+//! `u32` fills 16 bytes), so they upload as storage buffers unchanged and `shaders/bvh.wgsl`
 //! traverses them.
 //!
 //! [`FlatBvh::closest_hit`] is that traversal on the CPU in the same f32 arithmetic (nearer child first,
@@ -194,7 +194,7 @@ impl FlatBvh {
     }
 
     /// The nearest hit `(t, triangle id)` of `origin + t dir` for `0 < t < t_max`: the traversal of
-    /// `shaders/ray_query.wgsl`, on the CPU.
+    /// `shaders/bvh.wgsl`, on the CPU.
     pub fn closest_hit(&self, origin: [f32; 3], dir: [f32; 3], t_max: f32) -> Option<(f32, u32)> {
         let inv = safe_inverse(dir);
         let root = self.nodes.first()?;

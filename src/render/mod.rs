@@ -15,5 +15,7 @@ pub mod gpu;
 pub mod lighting;
 pub mod material_set;
 pub(crate) mod mip_chain;
+pub mod path_scene;
 pub mod procedural_texture;
 pub(crate) mod sun_extraction;
+pub mod tone_curve;

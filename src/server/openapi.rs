@@ -28,6 +28,8 @@ const PATHS: &str = include_str!("openapi_paths.json");
 pub struct DocumentLimits {
     pub max_images: u64,
     pub max_pixels: u64,
+    /// `render.samples` x width x height of a path-traced image.
+    pub max_path_work: u64,
     #[serde(rename = "max_body_bytes")]
     pub max_body: usize,
     #[serde(rename = "max_upload_bytes")]
@@ -158,6 +160,7 @@ mod tests {
         DocumentLimits {
             max_images: 1000,
             max_pixels: 640 * 480,
+            max_path_work: 16 * 640 * 480,
             max_body: 1 << 20,
             max_upload: 1 << 24,
         }
@@ -218,8 +221,10 @@ mod tests {
             ..limits()
         });
         let s = &d["components"]["schemas"];
-        let cases: [(&str, &str, &str); 8] = [
+        let cases: [(&str, &str, &str); 10] = [
             ("Counts", "images", "/counts/images"),
+            ("RenderSpec", "samples", "/render/samples"),
+            ("RenderSpec", "max_bounces", "/render/max_bounces"),
             ("Counts", "views_per_scene", "/counts/views_per_scene"),
             ("KeypointSpec", "n", "/keypoints/n"),
             ("OutputSpec", "jpeg_quality", "/output/jpeg_quality"),

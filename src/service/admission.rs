@@ -29,6 +29,7 @@ impl Service {
             roots: Some(&self.canonical_roots),
             max_images: self.config.max_images,
             max_pixels: self.config.max_pixels,
+            max_path_work: self.config.max_path_work,
             has_upload: None,
         }
     }
@@ -127,6 +128,7 @@ mod tests {
             model_roots: vec![],
             max_images: 10,
             max_pixels: 1 << 20,
+            max_path_work: u64::MAX,
             limits: Default::default(),
             min_free_bytes: 0,
             max_concurrent_uploads: 1,

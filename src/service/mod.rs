@@ -38,6 +38,8 @@ pub struct ServiceConfig {
     pub max_images: u64,
     /// Largest image (width x height) a job may ask for.
     pub max_pixels: u64,
+    /// Most path-traced work per image a job may ask for: `render.samples` x width x height.
+    pub max_path_work: u64,
     /// Bounds of every reader of uploaded or referenced files (images, meshes).
     pub limits: ReadLimits,
     /// Free bytes the data folder must keep: uploads and new jobs are refused (507) below it.

@@ -195,6 +195,7 @@ mod tests {
             model_roots: vec![dir.join("root")],
             max_images: 100,
             max_pixels: 1 << 22,
+            max_path_work: u64::MAX,
             limits: Default::default(),
             min_free_bytes: 0,
             max_concurrent_uploads: 1,

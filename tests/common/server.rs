@@ -113,6 +113,7 @@ pub fn small_service_config(data: std::path::PathBuf) -> vapo_synth::service::Se
         model_roots: vec![],
         max_images: 10,
         max_pixels: 1 << 20,
+        max_path_work: u64::MAX,
         limits: vapo_synth::util::read_limits::ReadLimits::DEFAULT,
         min_free_bytes: 0,
         max_concurrent_uploads: 1,

@@ -43,10 +43,12 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(vapo_bin, tm
         pytest.skip("schemathesis is not installed in this Python (tests/python/requirements.txt)")
     proc = subprocess.Popen(
         # Small limits (stated in the generated document) keep the jobs schemathesis gets accepted
-        # cheap for the worker: at most 2 images of at most 640 x 480 (the presets' size).
+        # cheap for the worker: at most 2 images of at most 640 x 480 (the presets' size), path traced
+        # with at most 4 samples of 80 x 60 pixels' worth.
         [
             str(vapo_bin), "serve", "--data", str(tmp_path / "data"), "--addr", "127.0.0.1:0",
             "--max-images", "2", "--max-pixels", str(640 * 480), "--min-free-mb", "1",
+            "--max-path-work", str(4 * 80 * 60),
         ],
         stderr=subprocess.PIPE,
         text=True,

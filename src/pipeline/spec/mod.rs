@@ -14,6 +14,7 @@ mod lights;
 mod object_entry;
 pub mod occlusion;
 pub mod recipe;
+pub mod render;
 pub mod room;
 mod sections;
 mod validate;
@@ -102,6 +103,9 @@ pub struct JobSpec {
     pub keypoints: KeypointSpec,
     #[serde(default)]
     pub output: OutputSpec,
+    /// How RGB is made (`render.appearance`: raster or path traced); absent: the raster mode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub render: Option<render::RenderSpec>,
     #[serde(default)]
     pub seed: u64,
 }

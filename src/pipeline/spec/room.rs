@@ -61,7 +61,18 @@ pub struct PointLightSpec {
     #[serde(default = "default_shell")]
     #[schemars(inner(range(min = 0.0, max = 20_000.0)))]
     pub shell_mm: [f64; 2],
+    /// The light's radius (mm; Blender's `shadow_soft_size`, 250 by default as a new Blender light's):
+    /// the path-traced mode's sphere light, whose shadows soften with it. The raster mode's shadow maps
+    /// are hard. Absent from the canonical spec when not given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0.0, max = MAX_RADIUS_MM))]
+    pub radius_mm: Option<f64>,
 }
+
+/// Blender's default point-light radius (`shadow_soft_size`, 0.25 m).
+pub const DEFAULT_RADIUS_MM: f64 = 250.0;
+/// The largest point-light radius.
+pub const MAX_RADIUS_MM: f64 = 5000.0;
 
 fn default_size() -> f64 {
     4000.0
@@ -94,6 +105,7 @@ impl Default for PointLightSpec {
             energy: default_energy(),
             colour: default_colour(),
             shell_mm: default_shell(),
+            radius_mm: None,
         }
     }
 }

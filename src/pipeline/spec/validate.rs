@@ -232,6 +232,14 @@ fn check_scene_rules(s: &SceneSpec) -> Result<(), SpecError> {
             0.0,
             20_000.0,
         )?;
+        if let Some(radius) = r.point_light.radius_mm {
+            value_f(
+                "scene.room.point_light.radius_mm",
+                radius,
+                0.0,
+                super::room::MAX_RADIUS_MM,
+            )?;
+        }
     }
     if let Some(b) = s.placement_box_mm {
         range_f("scene.placement_box_mm", b, 10.0, 10_000.0)?;
@@ -330,6 +338,10 @@ impl JobSpec {
         check_lights(&self.lights)?;
         check_materials(&self.materials)?;
         check_keypoints(&self.keypoints)?;
-        check_output(&self.output)
+        check_output(&self.output)?;
+        if let Some(r) = &self.render {
+            r.check()?;
+        }
+        Ok(())
     }
 }

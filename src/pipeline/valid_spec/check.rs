@@ -6,6 +6,7 @@
 
 use super::files::{confine, recon_files, ReconFiles};
 use super::ValidSpec;
+use crate::pipeline::spec::render::Appearance;
 use crate::pipeline::spec::{CameraSpec, JobSpec, ObjectEntry, SpecError};
 use std::path::{Path, PathBuf};
 
@@ -24,6 +25,8 @@ pub struct SpecRules<'a> {
     pub max_images: u64,
     /// Largest image (width x height) a job may ask for.
     pub max_pixels: u64,
+    /// Most path-traced work per image (`render.samples` x width x height) a job may ask for.
+    pub max_path_work: u64,
     /// Looks up uploaded objects; `None` outside the service (the run refuses them).
     pub has_upload: Option<HasUpload<'a>>,
 }
@@ -36,6 +39,7 @@ impl<'a> SpecRules<'a> {
             roots: None,
             max_images: u64::MAX,
             max_pixels: u64::MAX,
+            max_path_work: u64::MAX,
             has_upload: None,
         }
     }
@@ -53,7 +57,8 @@ pub enum CheckError {
     /// Out of the spec's own bounds, or a path that does not exist.
     #[error(transparent)]
     Invalid(#[from] SpecError),
-    /// Over one of the caller's limits ([`SpecRules::max_images`], [`SpecRules::max_pixels`]).
+    /// Over one of the caller's limits ([`SpecRules::max_images`], [`SpecRules::max_pixels`],
+    /// [`SpecRules::max_path_work`]).
     #[error(transparent)]
     OverLimit(SpecError),
     /// A path outside the roots.
@@ -134,6 +139,22 @@ impl ValidSpec {
                     camera.width, camera.height, rules.max_pixels
                 ),
             ));
+        }
+        if let Some(r) = spec
+            .render
+            .as_ref()
+            .filter(|r| r.appearance == Appearance::Path)
+        {
+            let work = r.samples as u64 * pixels;
+            if work > rules.max_path_work {
+                return Err(over_limit(
+                    "render.samples",
+                    format!(
+                        "{} samples x {}x{} pixels is {work} paths per image; this server takes at most {}",
+                        r.samples, camera.width, camera.height, rules.max_path_work
+                    ),
+                ));
+            }
         }
         Ok(ValidSpec::checked(spec, camera, recon))
     }

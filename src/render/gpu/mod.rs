@@ -18,6 +18,7 @@ pub(crate) mod grow_buffer;
 mod light_packing;
 pub mod material_textures;
 pub(crate) mod mesh_cache;
+pub mod path_trace;
 pub(crate) mod point_shadow;
 pub mod ray_query;
 pub(crate) mod readback;
@@ -66,6 +67,8 @@ pub struct GpuRenderer {
     filtering: TextureFiltering,
     /// The closest-hit ray query pipeline, created on first use.
     ray_query: Option<ray_query::RayQuery>,
+    /// The path tracer's pipeline, created on first use.
+    path_tracer: Option<path_trace::PathTracer>,
 }
 
 impl GpuRenderer {
@@ -132,6 +135,7 @@ impl GpuRenderer {
             timeout: DEFAULT_TIMEOUT,
             filtering: default_filtering(&report_copy),
             ray_query: None,
+            path_tracer: None,
         };
         renderer.check("creating the pipelines")?;
         Ok(renderer)
@@ -193,6 +197,59 @@ impl GpuRenderer {
             query.closest_hits(&self.device, &self.queue, bvh, rays, self.timeout, &adapter)?;
         self.check("ray queries")?;
         Ok(hits)
+    }
+
+    fn path_tracer(&mut self) -> Result<&path_trace::PathTracer, GpuError> {
+        if self.path_tracer.is_none() {
+            self.path_tracer = Some(path_trace::PathTracer::new(&self.device));
+            self.check("creating the path tracer")?;
+        }
+        Ok(self.path_tracer.as_ref().expect("created above"))
+    }
+
+    /// Uploads a path-traced scene's buffers ([`path_trace`]); its views reuse them.
+    pub fn upload_path_scene(
+        &mut self,
+        scene: &crate::render::path_scene::PackedScene,
+    ) -> Result<path_trace::UploadedScene, GpuError> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let device = self.device.clone();
+        let uploaded = self.path_tracer()?.upload(&device, scene);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::OutOfMemory {
+                adapter: self.report.to_string(),
+                during: format!(
+                    "uploading a path-traced scene ({} triangles): {e}",
+                    scene.shades.len()
+                ),
+            });
+        }
+        self.check("uploading a path-traced scene")?;
+        Ok(uploaded)
+    }
+
+    /// Path traces one view of an uploaded scene.
+    pub fn render_path(
+        &mut self,
+        scene: &path_trace::UploadedScene,
+        camera: &Camera,
+        world_to_camera: &crate::geometry::Pose,
+        settings: &path_trace::PathSettings,
+    ) -> Result<path_trace::PathImage, GpuError> {
+        self.check("before a path-traced frame")?;
+        let (device, queue) = (self.device.clone(), self.queue.clone());
+        let adapter = self.report.to_string();
+        let gpu = frame_context::FrameContext {
+            device: &device,
+            queue: &queue,
+            timeout: self.timeout,
+            adapter: &adapter,
+        };
+        let image = self
+            .path_tracer()?
+            .render(&gpu, scene, camera, world_to_camera, settings);
+        self.check("path tracing a frame")?;
+        image
     }
 
     /// Whether a mesh was uploaded under `key`.

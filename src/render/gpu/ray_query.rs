@@ -1,5 +1,6 @@
 //! Closest-hit ray queries on the GPU (the first part of issue 30's path tracer): a compute pipeline
-//! over a [`FlatBvh`] in storage buffers (`shaders/ray_query.wgsl`), one invocation per ray, created
+//! over a [`FlatBvh`] in storage buffers (`shaders/ray_query.wgsl` after the traversal of
+//! `shaders/bvh.wgsl`, [`SHADER`]), one invocation per ray, created
 //! once per renderer and reused. Rays go in batches of at most [`BATCH`] per submission, so each one
 //! stays well under the readback timeout on a software adapter.
 
@@ -7,6 +8,12 @@ use crate::raytrace::flat_bvh::FlatBvh;
 use crate::render::gpu::error::GpuError;
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
+
+/// The shader: the BVH traversal library, then the ray query's entry point.
+pub const SHADER: &str = concat!(
+    include_str!("../../../shaders/bvh.wgsl"),
+    include_str!("../../../shaders/ray_query.wgsl")
+);
 
 /// Rays per submission.
 pub const BATCH: usize = 1 << 18;
@@ -59,9 +66,7 @@ impl RayQuery {
     pub fn new(device: &wgpu::Device) -> RayQuery {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("ray_query.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(
-                include_str!("../../../shaders/ray_query.wgsl").into(),
-            ),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("ray query"),
@@ -213,8 +218,6 @@ mod tests {
     use crate::raytrace::flat_bvh::{FlatNode, FlatTriangle};
     use crate::render::gpu::uniforms::reflect;
     use std::mem::{offset_of, size_of};
-
-    const SHADER: &str = include_str!("../../../shaders/ray_query.wgsl");
 
     fn fields(f: &[(&str, usize)], size: usize) -> (Vec<(String, u32)>, u32) {
         (

@@ -118,6 +118,19 @@ pub fn slots<T: Pod>(values: &[T]) -> Vec<u8> {
     bytes
 }
 
+/// A Rust struct's members (name, offset) and size, as [`reflect`] gives a WGSL struct's.
+#[cfg(test)]
+macro_rules! layout {
+    ($t:ty { $($f:ident),* $(,)? }) => {
+        (
+            vec![$((stringify!($f).to_string(), std::mem::offset_of!($t, $f) as u32)),*],
+            std::mem::size_of::<$t>() as u32,
+        )
+    };
+}
+#[cfg(test)]
+pub(crate) use layout;
+
 /// The members (name, offset) and size of struct `name` in a WGSL source, as naga lays it out (the
 /// layout tests of the shaders' structs).
 #[cfg(test)]
@@ -140,16 +153,6 @@ pub(crate) fn reflect(source: &str, name: &str) -> (Vec<(String, u32)>, u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::mem::offset_of;
-
-    macro_rules! layout {
-        ($t:ty { $($f:ident),* $(,)? }) => {
-            (
-                vec![$((stringify!($f).to_string(), offset_of!($t, $f) as u32)),*],
-                std::mem::size_of::<$t>() as u32,
-            )
-        };
-    }
 
     const PBR: &str = include_str!("../../../shaders/pbr.wgsl");
     const SHADOW: &str = include_str!("../../../shaders/shadow.wgsl");

@@ -80,6 +80,7 @@ fn requests_waiting_for_the_store_leave_the_runtime_thread_free() {
         model_roots: vec![],
         max_images: 10,
         max_pixels: 1 << 20,
+        max_path_work: u64::MAX,
         limits: ReadLimits::DEFAULT,
         min_free_bytes: 0,
         max_concurrent_uploads: 1,
