@@ -16,6 +16,10 @@
 #   bash bench/run.sh physics    # the drop of a bop_ycbv scene (27 objects) on one core vs pybullet
 #   bash bench/run.sh store      # a webdataset job into a local S3 server (moto) vs local disk; peak RSS
 #                                # of uploads at chunk_size 1,000 vs 10,000
+#   bash bench/run.sh cycles     # path and raster modes vs Blender Cycles on 3 exported room scenes
+#                                # (320 x 240): ꟻLIP and MAE against Cycles at 1024 samples, seconds per
+#                                # image; needs BPY (a Python 3.13 with bpy, numpy and pillow) and
+#                                # flip-evaluator in PYTHON
 #
 # Needs: a Python with numpy and pillow (PYTHON, default .venv/bin/python; `bash scripts/test.sh` makes it);
 # for raycast also open3d (`apt-get install -y libusb-1.0-0 && .venv/bin/pip install open3d`);
@@ -324,4 +328,44 @@ fi
 if [[ $what == all || $what == serve ]]; then
   # Load: 20 jobs submitted at once, 200 clients polling status for 60 s; errors, lost jobs, p50/p99.
   emit "$("$PY" bench/load_serve.py "$B" --clients 200 --jobs 20 --seconds 60)"
+fi
+
+if [[ $what == all || $what == cycles ]]; then
+  # Three scenes of Linemod objects (the built-ins without the data) in BlenderProc's room under a
+  # bundled HDRI, 320 x 240, the Standard view; vapo-synth renders them in both modes, exports them, and
+  # Cycles renders the exports with BlenderProc's settings (50 samples) and 1024 samples (the reference).
+  BPY=${BPY:-/tmp/bpyvenv/bin/python}
+  d=$OUT/cycles
+  rm -rf "$d"
+  mkdir -p "$d"
+  "$PY" - "$DATA" "$d" <<'PYEOF'
+import json, sys
+from pathlib import Path
+data, d = Path(sys.argv[1]), Path(sys.argv[2])
+models = data / "lm" / "models"
+objects = ([{"models": str(models.resolve()), "ids": [1, 5, 6, 8, 9]}] if models.is_dir()
+           else [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")])
+spec = {"objects": objects, "counts": {"images": 3, "views_per_scene": 1, "objects_per_scene": [5, 5]},
+        "camera": {"fx": 286.2, "fy": 286.9, "cx": 162.7, "cy": 121.2, "width": 320, "height": 240},
+        "scene": {"placement": "room", "room": {}, "camera_distance": [600, 900], "elevation_deg": [35, 70]},
+        "lights": {"environment_map": "bundled"}, "keypoints": {"n": 16, "k": 4},
+        "output": {"rgb": "png"}, "seed": 11}
+for mode, render in [("path", {"appearance": "path", "tone_curve": "standard", "denoise": "atrous"}),
+                     ("raster", {"tone_curve": "standard"})]:
+    (d / f"{mode}.json").write_text(json.dumps({**spec, "render": render}))
+PYEOF
+  for mode in path raster; do
+    $B render "$d/$mode.json" --out "$d/$mode" 2>/dev/null
+    emit "$("$PY" -c "import json; s=json.load(open('$d/$mode/job.json'))['last_run']; print(json.dumps({'impl': 'vapo-synth $mode', 'adapter': s['adapter'], 'seconds_per_image': round(s['render_seconds'] / s['images'], 2)}))")"
+    for k in 0 1 2; do cp "$d/$mode/train_pbr/000000/rgb/00000$k.png" "$d/${mode}_$k.png"; done
+  done
+  # The timed renders first, the references (untimed) after them.
+  for k in 0 1 2; do
+    $B export-scene "$d/path.json" --image $k --out "$d/export_$k" 2>/dev/null
+    emit "$("$BPY" bench/peers/cycles_render.py "$d/export_$k" --out "$d/cycles_50_$k" --samples 50 2>/dev/null | tail -1)"
+  done
+  for k in 0 1 2; do
+    "$BPY" bench/peers/cycles_render.py "$d/export_$k" --out "$d/cycles_ref_$k" --samples 1024 --reference >/dev/null 2>&1
+  done
+  "$PY" bench/compare_cycles.py "$d" 3 | while read -r line; do emit "$line"; done
 fi

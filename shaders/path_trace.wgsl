@@ -40,6 +40,8 @@ struct Params {
     emit_e1: array<vec4<f32>, 8>,
     // xyz: third vertex minus first; w: the triangle's share of the emitters' power.
     emit_e2: array<vec4<f32>, 8>,
+    // rgb: the triangle's emitted radiance.
+    emit_rad: array<vec4<f32>, 8>,
 };
 
 struct Shade {
@@ -515,43 +517,44 @@ fn direct(s: Surface, v: vec3<f32>, bsdf_follows: bool) -> vec3<f32> {
         acc += w[j];
     }
     let chosen = w[j] / total;
+    // The branches only choose a direction; the BSDF and the one shadow ray are shared, so that lanes
+    // of a SIMD group that chose different lights still trace together.
+    var l = vec3<f32>(0.0, 0.0, 1.0);
+    // Radiance (or irradiance) over the light sample's density, before the BSDF and MIS weights.
+    var emitted = vec3<f32>(0.0);
+    var t_max = BIG;
+    // The density of the sample for the power heuristic (0: a delta or sphere light, no MIS).
+    var pdf_light = 0.0;
+    // With an emissive triangle, its index + 1: the shadow ray must hit it.
+    var emitter = 0u;
     if (j < 4u) {
-        let l = params.key_dir[j].xyz;
-        let e = bsdf(s, v, l);
-        if (e.pdf > 0.0 && unoccluded(p, l, BIG)) {
-            return e.f * params.key_col[j].rgb / chosen;
-        }
-        return vec3<f32>(0.0);
-    }
-    if (j < 8u) {
+        l = params.key_dir[j].xyz;
+        emitted = params.key_col[j].rgb / chosen;
+    } else if (j < 8u) {
         let k = j - 4u;
         let c = params.point_pos[k].xyz;
         let r = params.point_pos[k].w;
         let to = c - p;
         let d2 = max(dot(to, to), 1.0);
         let dist = sqrt(d2);
-        var l = to / dist;
+        l = to / dist;
         var weight = 1.0 / d2;
-        var t_max = dist;
+        t_max = dist;
+        let u1 = rand();
+        let u2 = rand();
         if (r > 0.0 && dist > r * 1.0001) {
             // A sphere of radius r: uniform in its cone; radiance I / (pi r^2); weight L / pdf.
             let sin2 = r * r / d2;
             let cos_max = sqrt(max(0.0, 1.0 - sin2));
-            l = basis(l) * cone(cos_max, rand(), rand());
+            l = basis(l) * cone(cos_max, u1, u2);
             weight = 2.0 * (1.0 - cos_max) / (r * r);
             t_max = dist - r;
         }
-        var emitted = params.point_col[k].rgb * weight;
+        emitted = params.point_col[k].rgb * weight / chosen;
         if (params.point_col[k].w > 0.5) {
             emitted *= max(l.z, 0.0);
         }
-        let e = bsdf(s, v, l);
-        if (e.pdf > 0.0 && unoccluded(p, l, t_max)) {
-            return e.f * emitted / chosen;
-        }
-        return vec3<f32>(0.0);
-    }
-    if (j == 8u) {
+    } else if (j == 8u) {
         // A triangle by its share of the emitted power, a point uniformly on it.
         let ut = rand();
         var k = 0u;
@@ -570,27 +573,36 @@ fn direct(s: Surface, v: vec3<f32>, bsdf_follows: bool) -> vec3<f32> {
         let to = q - p;
         let d2 = dot(to, to);
         let dist = sqrt(d2);
-        let l = to / dist;
+        l = to / dist;
         let nq = normalize(cross(params.emit_e1[k].xyz, params.emit_e2[k].xyz));
         let cos_l = abs(dot(nq, l));
-        let e = bsdf(s, v, l);
-        if (e.pdf > 0.0 && cos_l > 1e-6) {
-            let pdf_light = chosen * params.emit_e2[k].w / params.emit_v0[k].w * d2 / cos_l;
-            let h = trace(p, l, dist * 1.001, false);
-            if (h.id != NO_HIT && shades[h.id].emitter == k + 1u) {
-                let radiance = materials[shades[h.id].material].emission.rgb;
-                return e.f * radiance * mis(pdf_light, e.pdf, bsdf_follows) / pdf_light;
-            }
+        if (cos_l > 1e-6) {
+            pdf_light = chosen * params.emit_e2[k].w / params.emit_v0[k].w * d2 / cos_l;
+            emitted = params.emit_rad[k].rgb / pdf_light;
+            t_max = dist * 1.001;
+            emitter = k + 1u;
         }
+    } else {
+        l = env_sample(rand(), rand(), rand(), rand());
+        pdf_light = chosen * env_pdf(l);
+        if (pdf_light > 0.0) {
+            emitted = env_radiance(l) / pdf_light;
+        }
+    }
+    let e = bsdf(s, v, l);
+    if (e.pdf <= 0.0 || all(emitted == vec3<f32>(0.0))) {
         return vec3<f32>(0.0);
     }
-    let l = env_sample(rand(), rand(), rand(), rand());
-    let pdf_light = chosen * env_pdf(l);
-    let e = bsdf(s, v, l);
-    if (e.pdf > 0.0 && pdf_light > 0.0 && unoccluded(p, l, BIG)) {
-        return e.f * env_radiance(l) * mis(pdf_light, e.pdf, bsdf_follows) / pdf_light;
+    let h = trace(p, l, t_max, emitter == 0u);
+    let reached = select(h.id == NO_HIT, h.id != NO_HIT && shades[h.id].emitter == emitter, emitter > 0u);
+    if (!reached) {
+        return vec3<f32>(0.0);
     }
-    return vec3<f32>(0.0);
+    var weight = 1.0;
+    if (pdf_light > 0.0) {
+        weight = mis(pdf_light, e.pdf, bsdf_follows);
+    }
+    return e.f * emitted * weight;
 }
 
 // The first hit's albedo and camera Z, and its normal (zero where the camera ray misses).

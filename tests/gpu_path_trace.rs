@@ -434,3 +434,78 @@ fn a_path_traced_job_changes_only_its_rgb_and_repeats_its_bytes() {
         }
     }
 }
+
+#[test]
+fn export_scene_writes_a_gltf_whose_poses_are_the_rendered_jobs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = room_job("");
+    let rendered = run_job(tmp.path(), "job", &spec, "2");
+    let file = tmp.path().join("job.json");
+    let export = |image: &str, out: &Path| {
+        Command::new(common::bin())
+            .args([
+                "export-scene",
+                file.to_str().unwrap(),
+                "--image",
+                image,
+                "--out",
+            ])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let out = tmp.path().join("scene1");
+    let o = export("1", &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The gltf crate reads (and validates) it.
+    let gltf = gltf::Gltf::open(out.join("scene.gltf")).unwrap_or_else(|e| panic!("{e}"));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("scene.gltf")).unwrap()).unwrap();
+    let vapo = &json["extras"]["vapo"];
+    assert_eq!(vapo["camera"]["fx"], 200.0);
+    assert_eq!(vapo["environment"]["file"], "environment.hdr");
+    assert!(out.join("environment.hdr").is_file());
+    // The room's point light (the panel is a mesh) and the instances' poses: composed with the
+    // exported world-to-camera, each target's is the rendered job's scene_gt pose of image 1.
+    assert_eq!(vapo["point_lights"].as_array().unwrap().len(), 1);
+    let w2c: Vec<f64> = serde_json::from_value(vapo["camera"]["world_to_camera"].clone()).unwrap();
+    let w2c = glam::DMat4::from_cols_slice(&w2c);
+    let gt: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(rendered.join("train_pbr/000000/scene_gt.json")).unwrap(),
+    )
+    .unwrap();
+    let nodes: Vec<gltf::Node> = gltf.nodes().collect();
+    let targets = gt["1"].as_array().unwrap();
+    assert!(!targets.is_empty());
+    for (k, t) in targets.iter().enumerate() {
+        let m = nodes[k + 1].transform().matrix();
+        let m2w = glam::DMat4::from_cols_array_2d(&m.map(|c| c.map(f64::from)));
+        let m2c = w2c * m2w;
+        let r: Vec<f64> = serde_json::from_value(t["cam_R_m2c"].clone()).unwrap();
+        let tr: Vec<f64> = serde_json::from_value(t["cam_t_m2c"].clone()).unwrap();
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!(
+                    (m2c.col(j)[i] - r[3 * i + j]).abs() < 1e-5,
+                    "instance {k}: R"
+                );
+            }
+            assert!((m2c.col(3)[i] - tr[i]).abs() < 1e-2, "instance {k}: t");
+        }
+    }
+    // The root turns z-up millimetres into y-up metres; the buffer holds what the accessors say.
+    let bin = std::fs::read(out.join("scene.bin")).unwrap();
+    assert_eq!(gltf.buffers().next().unwrap().length(), bin.len());
+    // An image outside the job, and an existing folder, are refused with the flag named.
+    let o = export("2", &tmp.path().join("scene2"));
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--image: 2 is outside the job's images 0..2"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("scene2").exists());
+    let o = export("0", &out);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("exists"));
+}

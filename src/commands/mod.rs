@@ -11,6 +11,7 @@ pub(crate) mod check_input;
 pub mod demo;
 pub(crate) mod error;
 pub(crate) mod eval;
+pub(crate) mod export_scene;
 pub(crate) mod fixture;
 pub(crate) mod label;
 pub(crate) mod output;
@@ -47,6 +48,9 @@ pub enum Command {
     ReconFixture(recon_fixture::ReconFixtureArgs),
     /// Render a synthetic BOP dataset (train_pbr) from a job spec (JSON).
     Render(render::RenderArgs),
+    /// Write one image's sampled scene as glTF 2.0 (meshes, poses, materials, textures, camera) with
+    /// its lights, environment map and full intrinsics in documented extras, for Blender or any renderer.
+    ExportScene(export_scene::ExportSceneArgs),
     /// Render some or all shards of a job (BOP chunks or webdataset tars); rerunning resumes.
     ///
     /// Shards whose manifest verifies are skipped, the rest are rendered again. With `--workers N`
@@ -93,6 +97,7 @@ pub fn dispatch(command: Command, limits: ReadLimits) -> error::Result<()> {
         Command::Preview(a) => preview::run(a),
         Command::ReconFixture(a) => recon_fixture::run(a),
         Command::Render(a) => render::run_render(a),
+        Command::ExportScene(a) => export_scene::run(a),
         Command::Batch(a) => render::run_batch(a),
         Command::Serve(a) => serve::run(a, limits),
         Command::CheckInput(a) => check_input::run(a, limits),

@@ -400,6 +400,11 @@ impl GpuScene {
         Ok(())
     }
 
+    /// The path-traced appearance, when the job has one.
+    pub fn path(&self) -> Option<&PathRender> {
+        self.path.as_ref()
+    }
+
     /// Uploads a texture, with a CPU copy for the path tracer.
     fn upload_texture(&mut self, key: u64, image: &Rgba8) -> Result<()> {
         self.gpu.upload_texture(key, image)?;

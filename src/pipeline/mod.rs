@@ -21,6 +21,7 @@ pub mod cards;
 pub(crate) mod environment_maps;
 pub(crate) mod error;
 pub mod existing_dataset;
+pub mod export_scene;
 pub mod frame_gt;
 pub(crate) mod gpu_scene;
 pub(crate) mod job_json;
@@ -169,6 +170,37 @@ struct Inputs {
 }
 
 impl Inputs {
+    /// The job's scene sampler over these objects, backgrounds, material sets and maps.
+    fn scene_sampler(&self, job: &ValidSpec) -> SceneSampler {
+        let meshes = |list: &[JobObject]| list.iter().map(|o| o.base().mesh.clone()).collect();
+        SceneSampler::with_materials(
+            job.spec(),
+            job.camera(),
+            meshes(&self.targets),
+            meshes(&self.distractors),
+            self.backgrounds.len(),
+            self.material_sets.len(),
+        )
+        .with_environment_maps(self.environment_maps.iter().map(|m| m.light()).collect())
+    }
+
+    /// The renderer with these inputs uploaded (and copied for `path`, the path-traced mode).
+    fn gpu_scene(
+        &self,
+        gpu: GpuRenderer,
+        path: Option<path_render::PathRender>,
+    ) -> Result<GpuScene> {
+        GpuScene::new(
+            gpu,
+            &self.targets,
+            &self.distractors,
+            self.backgrounds.clone(),
+            self.environment_maps.clone(),
+            self.material_sets.clone(),
+            path,
+        )
+    }
+
     fn load(job: &ValidSpec, base: &Path, uploads: Option<&Path>) -> Result<Inputs> {
         let spec = job.spec();
         // The order of the checks before the split: objects, distractors, backgrounds, the map.
@@ -544,32 +576,8 @@ impl Render<'_> {
             .iter()
             .map(|&n| plan.shard_images(n).count() as u64)
             .sum();
-        let sampler = SceneSampler::with_materials(
-            job.spec(),
-            job.camera(),
-            inputs
-                .targets
-                .iter()
-                .map(|o| o.base().mesh.clone())
-                .collect(),
-            inputs
-                .distractors
-                .iter()
-                .map(|o| o.base().mesh.clone())
-                .collect(),
-            inputs.backgrounds.len(),
-            inputs.material_sets.len(),
-        )
-        .with_environment_maps(inputs.environment_maps.iter().map(|m| m.light()).collect());
-        let mut gpu = GpuScene::new(
-            gpu,
-            &inputs.targets,
-            &inputs.distractors,
-            inputs.backgrounds.clone(),
-            inputs.environment_maps.clone(),
-            inputs.material_sets.clone(),
-            path_render::for_spec(job.spec()),
-        )?;
+        let sampler = inputs.scene_sampler(job);
+        let mut gpu = inputs.gpu_scene(gpu, path_render::for_spec(job.spec()))?;
         let stage = RenderStage {
             camera: job.camera(),
             depth_scale: job.spec().output.depth_scale,

@@ -267,6 +267,19 @@ impl PathRender {
         })
     }
 
+    /// Calls `f` with the scene of `draws` under the current scene's lights.
+    pub fn with_scene<T>(
+        &self,
+        draws: &[AppearanceDraw],
+        f: impl FnOnce(&PathScene) -> T,
+    ) -> Result<T, GpuError> {
+        let lights = self
+            .lights
+            .as_ref()
+            .ok_or_else(|| GpuError::InvalidRequest("a view before its scene".into()))?;
+        Ok(f(&self.scene(draws, lights)?))
+    }
+
     /// One view's RGB8: `draws` traced through `camera` at `world_to_camera`, as image `image` of the
     /// job (its random streams), over the background texture `background` when given.
     pub fn render_view(
@@ -364,11 +377,193 @@ pub fn for_spec(spec: &crate::pipeline::spec::JobSpec) -> Option<PathRender> {
     if render.appearance != crate::pipeline::spec::render::Appearance::Path {
         return None;
     }
+    Some(for_spec_with(spec, render.clone()))
+}
+
+/// A path-traced appearance of the job's scenes with `render`'s settings.
+pub fn for_spec_with(spec: &crate::pipeline::spec::JobSpec, render: RenderSpec) -> PathRender {
     let radius = spec
         .scene
         .room
         .as_ref()
         .and_then(|r| r.point_light.radius_mm)
         .unwrap_or(crate::pipeline::spec::room::DEFAULT_RADIUS_MM);
-    Some(PathRender::new(render.clone(), radius, spec.seed))
+    PathRender::new(render, radius, spec.seed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Camera, Pose};
+    use crate::render::environment::{eval_sh, irradiance_sh, sky_radiance, Environment};
+    use crate::render::gpu::path_trace::PathSettings;
+    use crate::render::lighting::Material;
+    use crate::render::tone_curve::aces;
+
+    const SKY: Sky = Sky {
+        zenith: [0.35, 0.5, 0.9],
+        horizon: [0.8, 0.8, 0.75],
+        ground: [0.3, 0.25, 0.2],
+        intensity: 1.0,
+    };
+
+    /// The largest relative error of the sky's 9-coefficient irradiance over 200 normals, against
+    /// the irradiance integrated by the midpoint rule.
+    fn sh_error() -> f64 {
+        let c = irradiance_sh(Environment::Sky(&SKY));
+        let mut worst = 0.0f64;
+        for n in crate::geometry::sphere::fibonacci_sphere(200) {
+            let frame = glam::DMat3::from_cols(
+                n.any_orthonormal_vector(),
+                n.cross(n.any_orthonormal_vector()),
+                n,
+            );
+            let mut e = 0.0;
+            let (nt, np) = (200, 200);
+            for i in 0..nt {
+                let ct = (i as f64 + 0.5) / nt as f64;
+                let st = (1.0 - ct * ct).sqrt();
+                for j in 0..np {
+                    let phi = (j as f64 + 0.5) / np as f64 * std::f64::consts::TAU;
+                    let d = frame * glam::DVec3::new(st * phi.cos(), st * phi.sin(), ct);
+                    e += crate::render::environment_map::luminance(
+                        sky_radiance(&SKY, d).map(|v| v as f32),
+                    ) * ct;
+                }
+            }
+            e *= std::f64::consts::TAU / (nt * np) as f64;
+            let sh = eval_sh(&c, n);
+            let sh = 0.2126 * sh[0] + 0.7152 * sh[1] + 0.0722 * sh[2];
+            worst = worst.max((sh - e).abs() / e);
+        }
+        worst
+    }
+
+    /// The radiance under the ACES curve whose sRGB byte is `b` (bisection; the curve is monotone).
+    fn unaces(b: u8) -> f64 {
+        let target = crate::render::mip_chain::srgb_to_linear(b);
+        let (mut lo, mut hi) = (0.0f32, 16.0f32);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if aces(mid) < target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi) as f64
+    }
+
+    #[test]
+    fn a_diffuse_sphere_under_the_sky_alone_is_as_bright_as_in_the_raster_mode() {
+        let mut gpu = GpuRenderer::new().unwrap_or_else(|e| panic!("{e}"));
+        let mut mesh = crate::objects::builtin::icosphere(4);
+        for p in &mut mesh.positions {
+            *p = *p * 100.0 + glam::DVec3::new(0.0, 0.0, 400.0);
+        }
+        let camera = Camera {
+            fx: 160.0,
+            fy: 160.0,
+            cx: 48.0,
+            cy: 48.0,
+            width: 96,
+            height: 96,
+        };
+        let material = Material {
+            base_color: [0.8; 3],
+            roughness: 1.0,
+            metallic: 0.0,
+        };
+        gpu.upload_mesh(1, &mesh.positions, &mesh.triangles)
+            .unwrap();
+        gpu.upload_mesh_attributes(1, &mesh.normals, None, None, None)
+            .unwrap();
+        let draws = [AppearanceDraw {
+            mesh: 1,
+            model_to_world: Pose::IDENTITY,
+            material,
+            texture: None,
+            world_uv_tile: None,
+            casts_shadow: false,
+            emission: None,
+        }];
+        let lighting = SceneLighting {
+            lights: vec![],
+            sky: SKY,
+            environment: None,
+            environment_yaw: 0.0,
+            point_lights: vec![],
+            centre: glam::DVec3::new(0.0, 0.0, 400.0),
+            radius: 200.0,
+        };
+        gpu.begin_scene(&lighting, &draws).unwrap();
+        let raster = gpu
+            .render_appearance(&camera, &Pose::IDENTITY, &draws, None)
+            .unwrap();
+        let map = bake_sky(&SKY);
+        let scene = PathScene {
+            instances: vec![PathInstance {
+                mesh: PathMesh::of(&mesh),
+                model_to_world: Pose::IDENTITY,
+                material: PathMaterial::plain(material),
+            }],
+            textures: vec![],
+            key_lights: vec![],
+            point_lights: vec![],
+            environment: Some(PathEnvironment {
+                map: &map,
+                yaw: 0.0,
+                intensity: 1.0,
+            }),
+        };
+        let uploaded = gpu
+            .upload_path_scene(&scene.pack(MAX_LEAF).unwrap())
+            .unwrap();
+        let settings = PathSettings {
+            samples: 256,
+            max_bounces: 3,
+            seed: 1,
+            image: 0,
+            transparent_misses: false,
+        };
+        let traced = gpu
+            .render_path(&uploaded, &camera, &Pose::IDENTITY, &settings)
+            .unwrap();
+        // Interior pixels (all 8 neighbours on the sphere too), the mean radiance of each mode.
+        let w = camera.width as usize;
+        let on = |p: usize| traced.coverage[p] == 1.0;
+        let (mut path, mut ras, mut n) = (0.0, 0.0, 0);
+        for y in 1..camera.height as usize - 1 {
+            for x in 1..w - 1 {
+                let p = y * w + x;
+                if !(on(p)
+                    && on(p - 1)
+                    && on(p + 1)
+                    && on(p - w)
+                    && on(p + w)
+                    && on(p - w - 1)
+                    && on(p + w + 1))
+                {
+                    continue;
+                }
+                for k in 0..3 {
+                    path += traced.radiance[p][k] as f64;
+                    ras += unaces(raster[3 * p + k]);
+                }
+                n += 1;
+            }
+        }
+        assert!(n > 500, "{n} interior pixels");
+        let (path, ras) = (path / (3 * n) as f64, ras / (3 * n) as f64);
+        let e_sh = sh_error();
+        let rel = (path - ras).abs() / ras;
+        eprintln!(
+            "mean radiance: path {path:.4}, raster {ras:.4} ({rel:.4}); SH error up to {e_sh:.4}"
+        );
+        // The SH's error, and 3% for the raster's split-sum specular, its 8-bit bytes and the noise.
+        assert!(
+            rel < e_sh + 0.03,
+            "path {path} vs raster {ras}: {rel} apart, SH error {e_sh}"
+        );
+    }
 }

@@ -17,5 +17,6 @@ pub mod material_set;
 pub(crate) mod mip_chain;
 pub mod path_scene;
 pub mod procedural_texture;
+pub mod scene_export;
 pub(crate) mod sun_extraction;
 pub mod tone_curve;

@@ -178,6 +178,7 @@ pub struct SceneParams {
     pub emit_v0: [[f32; 4]; EMITTERS],
     pub emit_e1: [[f32; 4]; EMITTERS],
     pub emit_e2: [[f32; 4]; EMITTERS],
+    pub emit_rad: [[f32; 4]; EMITTERS],
 }
 
 /// Every buffer of one scene.
@@ -270,6 +271,15 @@ impl EnvDistribution {
     }
 }
 
+/// An emissive triangle the shader samples as a light (world frame).
+struct Emitter {
+    vertices: [DVec3; 3],
+    area: f64,
+    /// Area x luminance of the radiance.
+    power: f64,
+    radiance: [f32; 3],
+}
+
 /// The bytes of an RGBA colour as `unpack4x8unorm` reads them.
 fn pack_unorm(c: [f32; 4]) -> u32 {
     let b = c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u32);
@@ -350,7 +360,7 @@ impl PathScene<'_> {
         let mut positions = Vec::new();
         let mut triangles = Vec::new();
         let mut shades = Vec::new();
-        let mut emitters: Vec<([DVec3; 3], f64, f64)> = Vec::new();
+        let mut emitters: Vec<Emitter> = Vec::new();
         for (k, inst) in self.instances.iter().enumerate() {
             let m = &inst.mesh;
             let pose = inst.model_to_world;
@@ -369,7 +379,12 @@ impl PathScene<'_> {
                     let area = 0.5 * (v[1] - v[0]).cross(v[2] - v[0]).length();
                     let power = area * luminance(e);
                     if emitters.len() < EMITTERS && power > 0.0 {
-                        emitters.push((v, area, power));
+                        emitters.push(Emitter {
+                            vertices: v,
+                            area,
+                            power,
+                            radiance: e,
+                        });
                         emitter = emitters.len() as u32;
                     }
                 }
@@ -450,7 +465,7 @@ impl PathScene<'_> {
         (env, params)
     }
 
-    fn light_params(&self, p: &mut SceneParams, emitters: &[([DVec3; 3], f64, f64)]) {
+    fn light_params(&self, p: &mut SceneParams, emitters: &[Emitter]) {
         for (k, l) in self.key_lights.iter().enumerate() {
             let d = l.direction.normalize();
             p.key_dir[k] = [d.x as f32, d.y as f32, d.z as f32, 0.0];
@@ -470,17 +485,19 @@ impl PathScene<'_> {
             let c = l.colour.map(|c| c * l.intensity * 1e6);
             p.point_col[k] = [c[0], c[1], c[2], if l.downward { 1.0 } else { 0.0 }];
         }
-        let total: f64 = emitters.iter().map(|e| e.2).sum();
-        for (k, (v, area, power)) in emitters.iter().enumerate() {
+        let total: f64 = emitters.iter().map(|e| e.power).sum();
+        for (k, e) in emitters.iter().enumerate() {
+            let v = e.vertices;
             let (e1, e2) = (v[1] - v[0], v[2] - v[0]);
-            p.emit_v0[k] = [v[0].x as f32, v[0].y as f32, v[0].z as f32, *area as f32];
-            p.emit_e1[k] = [e1.x as f32, e1.y as f32, e1.z as f32, *power as f32];
+            p.emit_v0[k] = [v[0].x as f32, v[0].y as f32, v[0].z as f32, e.area as f32];
+            p.emit_e1[k] = [e1.x as f32, e1.y as f32, e1.z as f32, e.power as f32];
             p.emit_e2[k] = [
                 e2.x as f32,
                 e2.y as f32,
                 e2.z as f32,
-                (power / total) as f32,
+                (e.power / total) as f32,
             ];
+            p.emit_rad[k] = [e.radiance[0], e.radiance[1], e.radiance[2], 0.0];
         }
         p.counts = [
             self.key_lights.len() as u32,

@@ -44,6 +44,7 @@ pub struct GpuParams {
     pub emit_v0: [[f32; 4]; EMITTERS],
     pub emit_e1: [[f32; 4]; EMITTERS],
     pub emit_e2: [[f32; 4]; EMITTERS],
+    pub emit_rad: [[f32; 4]; EMITTERS],
 }
 
 /// What one view is rendered with.
@@ -251,6 +252,7 @@ impl PathTracer {
             emit_v0: scene.params.emit_v0,
             emit_e1: scene.params.emit_e1,
             emit_e2: scene.params.emit_e2,
+            emit_rad: scene.params.emit_rad,
         };
         params.env_dims[3] = u32::from(settings.transparent_misses);
         let per_dispatch = (RAYS_PER_SUBMISSION / pixels.max(1)).clamp(1, u32::MAX as u64) as u32;
@@ -367,7 +369,8 @@ mod tests {
             light_power,
             emit_v0,
             emit_e1,
-            emit_e2
+            emit_e2,
+            emit_rad
         });
         assert_eq!(params, reflect(SHADER, "Params"));
         let shade = layout!(GpuShade {
