@@ -340,8 +340,7 @@ pub fn finish(traced: &PathImage, spec: &RenderSpec, background: Option<&Rgba8>)
             )
             .expect("the traced buffers have the image's size")
         }
-        // Validation refuses "oidn" where the library is not loaded.
-        Denoise::None | Denoise::Oidn => traced.radiance.clone(),
+        Denoise::None => traced.radiance.clone(),
     };
     let curve = match spec.tone_curve {
         SpecCurve::Aces => ToneCurve::Aces,

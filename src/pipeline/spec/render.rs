@@ -25,9 +25,9 @@ pub struct RenderSpec {
     #[serde(default = "default_bounces")]
     #[schemars(range(max = MAX_BOUNCES))]
     pub max_bounces: u32,
-    /// The denoiser applied to the path-traced image: `"none"`, `"atrous"` (an edge-aware à-trous
-    /// filter guided by albedo, normal and depth) or `"oidn"` (Open Image Denoise, when its library is
-    /// found at run time).
+    /// The denoiser applied to the path-traced image (the raster mode has no noise and ignores it):
+    /// `"none"` or `"atrous"` (an edge-aware à-trous filter guided by albedo, normal and depth). Open
+    /// Image Denoise is not offered: this build does not load it.
     #[serde(default)]
     pub denoise: Denoise,
     /// `"aces"` (the ACES fit after the renderer's exposure; the default) or `"standard"` (the plain sRGB
@@ -54,7 +54,6 @@ pub enum Denoise {
     #[default]
     None,
     Atrous,
-    Oidn,
 }
 
 #[derive(
@@ -99,18 +98,6 @@ impl RenderSpec {
             return super::fail(
                 "render.max_bounces",
                 format!("must be at most {MAX_BOUNCES}, got {}", self.max_bounces),
-            );
-        }
-        if self.denoise == Denoise::Oidn {
-            return super::fail(
-                "render.denoise",
-                "\"oidn\": this build does not load Open Image Denoise yet; use \"atrous\" or \"none\"",
-            );
-        }
-        if self.appearance == Appearance::Raster && self.denoise != Denoise::None {
-            return super::fail(
-                "render.denoise",
-                "applies to appearance \"path\"; the raster mode has no noise to remove",
             );
         }
         Ok(())
