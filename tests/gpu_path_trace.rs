@@ -509,3 +509,61 @@ fn export_scene_writes_a_gltf_whose_poses_are_the_rendered_jobs() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("exists"));
 }
+
+#[test]
+fn open_image_denoise_is_refused_where_it_is_missing_and_cleans_where_it_loads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let oidn = r#", "render": {"appearance": "path", "samples": 4, "denoise": "oidn"}"#;
+    let spec = tmp.path().join("oidn.json");
+    std::fs::write(&spec, room_job(oidn)).unwrap();
+    let out = tmp.path().join("out");
+    let o = Command::new(common::bin())
+        .args([
+            "render",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("VAPO_OIDN_LIB", "/nonexistent/libOpenImageDenoise.so.2")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("render.denoise: \"oidn\": Open Image Denoise cannot be loaded: VAPO_OIDN_LIB=/nonexistent/libOpenImageDenoise.so.2"),
+        "{err}"
+    );
+    assert!(!out.exists(), "a refused job wrote {}", out.display());
+    let Ok(lib) = vapo_synth::render::oidn::library() else {
+        eprintln!("skipping the denoising half: no Open Image Denoise (set VAPO_OIDN_LIB to libOpenImageDenoise.so.2)");
+        return;
+    };
+    // Denoised at 16 samples, the scene is nearer its 1024-sample image than undenoised.
+    let reference = convergence_scene(1024);
+    let noisy = convergence_scene(16);
+    let clean = PathImage {
+        radiance: lib
+            .denoise(
+                &noisy.radiance,
+                &noisy.albedo,
+                &noisy.normal,
+                noisy.width,
+                noisy.height,
+            )
+            .unwrap_or_else(|e| panic!("{e}")),
+        ..noisy.clone()
+    };
+    let (before, after) = (rmse(&noisy, &reference), rmse(&clean, &reference));
+    eprintln!("OIDN {}: rmse {before:.4} -> {after:.4}", lib.version());
+    assert!(after < 0.6 * before, "rmse {before} -> {after}");
+    // A job records the library's version in its manifests.
+    let out = run_job(tmp.path(), "job", &room_job(oidn), "2");
+    let manifest = std::fs::read_to_string(out.join("manifests/shard-000000.json")).unwrap();
+    assert!(
+        manifest.contains(&format!(
+            "\"denoiser\": \"Open Image Denoise {}\"",
+            lib.version()
+        )),
+        "{manifest}"
+    );
+}

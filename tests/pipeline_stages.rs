@@ -259,6 +259,7 @@ fn base() -> ManifestBase {
             name: "none".into(),
             ..Default::default()
         },
+        denoiser: None,
     }
 }
 

@@ -108,8 +108,8 @@ fn bad_specs_give_their_exact_error_and_write_nothing() {
             "render.appearance: unknown variant `cycles`, expected `raster` or `path` at line 1 column 120",
         ),
         (
-            format!("{{{BASE}, \"render\": {{\"denoise\": \"oidn\"}}}}"),
-            "render.denoise: unknown variant `oidn`, expected `none` or `atrous` at line 1 column 115",
+            format!("{{{BASE}, \"render\": {{\"tone_curve\": \"filmic\"}}}}"),
+            "render.tone_curve: unknown variant `filmic`, expected `aces` or `standard` at line 1 column 120",
         ),
         (
             format!(

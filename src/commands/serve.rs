@@ -102,6 +102,7 @@ pub fn run(a: ServeArgs, limits: ReadLimits) -> Result<()> {
         max_images: a.max_images,
         max_pixels: a.max_pixels,
         max_path_work: a.max_path_work,
+        oidn: crate::render::oidn::library().is_ok(),
         max_body: a.max_body,
         max_upload: a.max_upload,
     });

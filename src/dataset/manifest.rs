@@ -48,6 +48,10 @@ pub struct Manifest {
     pub binary_version: String,
     /// The adapter that rendered the shard.
     pub adapter: AdapterReport,
+    /// The denoiser library that cleaned its images, with its version (`render.denoise: "oidn"`);
+    /// left out otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub denoiser: Option<String>,
     /// The shard's canonical tar (relative path), also listed in `files`.
     pub tar: String,
     pub files: Vec<ManifestFile>,
@@ -199,6 +203,7 @@ mod tests {
             inputs_sha256: "i".into(),
             binary_version: "0".into(),
             adapter: AdapterReport::default(),
+            denoiser: None,
             tar: "a.bin".into(),
             files: vec![e],
             removed_objects: 0,

@@ -72,6 +72,8 @@ pub struct ManifestBase {
     /// The asset files among the inputs, listed in every manifest.
     pub inputs: Vec<crate::dataset::manifest::InputFile>,
     pub adapter: AdapterReport,
+    /// Recorded in each manifest ([`crate::dataset::manifest::Manifest::denoiser`]).
+    pub denoiser: Option<String>,
 }
 
 /// A job's output folder in one layout.
@@ -361,6 +363,7 @@ impl ShardWriter {
             inputs: base.inputs.clone(),
             binary_version: env!("CARGO_PKG_VERSION").to_string(),
             adapter: base.adapter.clone(),
+            denoiser: base.denoiser.clone(),
             tar: tar_rel,
             files,
             removed_objects: tally.removed_objects,

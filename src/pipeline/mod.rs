@@ -479,6 +479,7 @@ pub fn run_valid_job(
         inputs_sha256: inputs.sha256(&assets)?,
         inputs: assets,
         adapter: adapter.clone(),
+        denoiser: path_render::denoiser(job.spec()),
     };
     write_job_json(out, job, &manifest_base, None)?;
     let folder = OutputFolder::new(out, job.spec().output.layout);

@@ -318,12 +318,18 @@ impl PathRender {
             })?),
             None => None,
         };
-        Ok(finish(&traced, &self.spec, bg.map(|b| b.as_ref())))
+        finish(&traced, &self.spec, bg.map(|b| b.as_ref()))
+            .map_err(|e| GpuError::InvalidRequest(format!("Open Image Denoise: {e}")))
     }
 }
 
-/// Denoises (as the spec asks), composites over the background and tone-maps a traced view.
-pub fn finish(traced: &PathImage, spec: &RenderSpec, background: Option<&Rgba8>) -> Vec<u8> {
+/// Denoises (as the spec asks), composites over the background and tone-maps a traced view; the error
+/// is Open Image Denoise's.
+pub fn finish(
+    traced: &PathImage,
+    spec: &RenderSpec,
+    background: Option<&Rgba8>,
+) -> Result<Vec<u8>, String> {
     let radiance = match spec.denoise {
         Denoise::Atrous => {
             let guides = Guides {
@@ -340,6 +346,13 @@ pub fn finish(traced: &PathImage, spec: &RenderSpec, background: Option<&Rgba8>)
             )
             .expect("the traced buffers have the image's size")
         }
+        Denoise::Oidn => crate::render::oidn::library()?.denoise(
+            &traced.radiance,
+            &traced.albedo,
+            &traced.normal,
+            traced.width,
+            traced.height,
+        )?,
         Denoise::None => traced.radiance.clone(),
     };
     let curve = match spec.tone_curve {
@@ -367,7 +380,19 @@ pub fn finish(traced: &PathImage, spec: &RenderSpec, background: Option<&Rgba8>)
             out.push(linear_to_srgb(lin));
         }
     }
-    out
+    Ok(out)
+}
+
+/// The denoiser library a job's images are cleaned with, for its manifests: Open Image Denoise and
+/// its version when the spec path traces with `denoise: "oidn"` (checked loadable by validation).
+pub fn denoiser(spec: &crate::pipeline::spec::JobSpec) -> Option<String> {
+    let r = spec.render.as_ref()?;
+    let oidn = r.appearance == crate::pipeline::spec::render::Appearance::Path
+        && r.denoise == Denoise::Oidn;
+    oidn.then(|| match crate::render::oidn::library() {
+        Ok(lib) => format!("Open Image Denoise {}", lib.version()),
+        Err(e) => format!("Open Image Denoise (not loaded: {e})"),
+    })
 }
 
 /// The job's path-traced appearance, when its spec asks for one.

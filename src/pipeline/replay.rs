@@ -91,6 +91,7 @@ pub fn replay_job(
         inputs_sha256: inputs.sha256(&assets)?,
         inputs: assets,
         adapter: rec.adapter.clone(),
+        denoiser: crate::pipeline::path_render::denoiser(job.spec()),
     };
     write_job_json(out, job, &manifest_base, None)?;
     let folder = OutputFolder::new(out, job.spec().output.layout);

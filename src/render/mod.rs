@@ -15,6 +15,7 @@ pub mod gpu;
 pub mod lighting;
 pub mod material_set;
 pub(crate) mod mip_chain;
+pub mod oidn;
 pub mod path_scene;
 pub mod procedural_texture;
 pub mod scene_export;

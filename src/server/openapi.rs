@@ -30,6 +30,8 @@ pub struct DocumentLimits {
     pub max_pixels: u64,
     /// `render.samples` x width x height of a path-traced image.
     pub max_path_work: u64,
+    /// Whether Open Image Denoise loads on this server (`render.denoise: "oidn"` is offered).
+    pub oidn: bool,
     #[serde(rename = "max_body_bytes")]
     pub max_body: usize,
     #[serde(rename = "max_upload_bytes")]
@@ -87,6 +89,11 @@ pub fn document(limits: &DocumentLimits) -> Value {
         "preset",
         json!({"type": "string", "enum": CAMERA_PRESETS}),
     );
+    if !limits.oidn {
+        if let Some(e) = defs["Denoise"]["enum"].as_array_mut() {
+            e.retain(|v| v != "oidn");
+        }
+    }
     let side = (MAX_IMAGE_SIDE as u64).min(limits.max_pixels.max(1));
     for axis in ["width", "height"] {
         if let Some(p) = variant_property(&mut defs["CameraSpec"], "fx", axis) {
@@ -161,6 +168,7 @@ mod tests {
             max_images: 1000,
             max_pixels: 640 * 480,
             max_path_work: 16 * 640 * 480,
+            oidn: false,
             max_body: 1 << 20,
             max_upload: 1 << 24,
         }

@@ -26,8 +26,8 @@ pub struct RenderSpec {
     #[schemars(range(max = MAX_BOUNCES))]
     pub max_bounces: u32,
     /// The denoiser applied to the path-traced image (the raster mode has no noise and ignores it):
-    /// `"none"` or `"atrous"` (an edge-aware à-trous filter guided by albedo, normal and depth). Open
-    /// Image Denoise is not offered: this build does not load it.
+    /// `"none"`, `"atrous"` (an edge-aware à-trous filter guided by albedo, normal and depth) or
+    /// `"oidn"` (Open Image Denoise, loaded at run time: refused where the library is not found).
     #[serde(default)]
     pub denoise: Denoise,
     /// `"aces"` (the ACES fit after the renderer's exposure; the default) or `"standard"` (the plain sRGB
@@ -54,6 +54,7 @@ pub enum Denoise {
     #[default]
     None,
     Atrous,
+    Oidn,
 }
 
 #[derive(

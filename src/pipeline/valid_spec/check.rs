@@ -6,7 +6,7 @@
 
 use super::files::{confine, recon_files, ReconFiles};
 use super::ValidSpec;
-use crate::pipeline::spec::render::Appearance;
+use crate::pipeline::spec::render::{Appearance, Denoise};
 use crate::pipeline::spec::{CameraSpec, JobSpec, ObjectEntry, SpecError};
 use std::path::{Path, PathBuf};
 
@@ -145,6 +145,16 @@ impl ValidSpec {
             .as_ref()
             .filter(|r| r.appearance == Appearance::Path)
         {
+            if r.denoise == Denoise::Oidn {
+                if let Err(e) = crate::render::oidn::library() {
+                    return Err(CheckError::Invalid(SpecError {
+                        path: "render.denoise".into(),
+                        message: format!(
+                            "\"oidn\": Open Image Denoise cannot be loaded: {e}; or use \"atrous\""
+                        ),
+                    }));
+                }
+            }
             let work = r.samples as u64 * pixels;
             if work > rules.max_path_work {
                 return Err(over_limit(
