@@ -10,14 +10,8 @@
 // sample (GGX VNDF or cosine-weighted Lambert) and Russian roulette from the third vertex on. Random numbers come from a stream seeded by (seed, image,
 // pixel, sample): the bytes do not depend on how samples are batched.
 
-struct Params {
-    cam_to_world: mat4x4<f32>,
-    // fx, fy, cx, cy (pixels; pixel (i, j) spans [i, i + 1) x [j, j + 1)).
-    intr: vec4<f32>,
-    // width, height, first sample, samples in this dispatch.
-    size: vec4<u32>,
-    // seed (low, high words), image index, max bounces.
-    seed: vec4<u32>,
+// The scene's lights and environment (src/render/path_scene.rs's SceneParams, packed once per scene).
+struct SceneParams {
     // cos yaw, sin yaw, environment intensity, 1 / (sum of the map's sampling weights) (0: no map).
     env: vec4<f32>,
     // map width, height, offset of its conditional CDFs, flags (1: primary misses are transparent).
@@ -42,6 +36,18 @@ struct Params {
     emit_e2: array<vec4<f32>, 8>,
     // rgb: the triangle's emitted radiance.
     emit_rad: array<vec4<f32>, 8>,
+};
+
+// One dispatch's parameters: the camera, the sample range and seeds, and the scene's.
+struct Params {
+    cam_to_world: mat4x4<f32>,
+    // fx, fy, cx, cy (pixels; pixel (i, j) spans [i, i + 1) x [j, j + 1)).
+    intr: vec4<f32>,
+    // width, height, first sample, samples in this dispatch.
+    size: vec4<u32>,
+    // seed (low, high words), image index, max bounces.
+    seed: vec4<u32>,
+    scene: SceneParams,
 };
 
 struct Shade {
@@ -151,48 +157,48 @@ fn mis(pdf_light: f32, pdf_bsdf: f32, bsdf_follows: bool) -> f32 {
 
 // A world direction in the map's frame: turned by -yaw about z.
 fn env_dir(d: vec3<f32>) -> vec3<f32> {
-    let c = params.env.x;
-    let s = params.env.y;
+    let c = params.scene.env.x;
+    let s = params.scene.env.y;
     return vec3<f32>(c * d.x + s * d.y, c * d.y - s * d.x, d.z);
 }
 
 fn world_dir(m: vec3<f32>) -> vec3<f32> {
-    let c = params.env.x;
-    let s = params.env.y;
+    let c = params.scene.env.x;
+    let s = params.scene.env.y;
     return vec3<f32>(c * m.x - s * m.y, s * m.x + c * m.y, m.z);
 }
 
 // The map's pixel in world direction `d`.
 fn env_pixel(d: vec3<f32>) -> vec2<u32> {
     let m = env_dir(d);
-    let w = params.env_dims.x;
-    let h = params.env_dims.y;
+    let w = params.scene.env_dims.x;
+    let h = params.scene.env_dims.y;
     let u = fract(atan2(m.y, m.x) / (2.0 * PI) + 1.0);
     let v = acos(clamp(m.z, -1.0, 1.0)) * INV_PI;
     return vec2<u32>(min(u32(u * f32(w)), w - 1u), min(u32(v * f32(h)), h - 1u));
 }
 
 fn env_texel(p: vec2<u32>) -> vec3<f32> {
-    let k = 3u * (p.y * params.env_dims.x + p.x);
+    let k = 3u * (p.y * params.scene.env_dims.x + p.x);
     return vec3<f32>(env[k], env[k + 1u], env[k + 2u]);
 }
 
 fn env_radiance(d: vec3<f32>) -> vec3<f32> {
-    if (params.env.w == 0.0) {
+    if (params.scene.env.w == 0.0) {
         return vec3<f32>(0.0);
     }
-    return env_texel(env_pixel(d)) * params.env.z;
+    return env_texel(env_pixel(d)) * params.scene.env.z;
 }
 
 // The sampling weight of a pixel: its luminance times the sine of its centre's polar angle.
 fn env_weight(p: vec2<u32>) -> f32 {
-    let theta = (f32(p.y) + 0.5) / f32(params.env_dims.y) * PI;
+    let theta = (f32(p.y) + 0.5) / f32(params.scene.env_dims.y) * PI;
     return luminance(env_texel(p)) * sin(theta);
 }
 
 // The solid-angle density of the map's sampling in world direction `d`.
 fn env_pdf(d: vec3<f32>) -> f32 {
-    if (params.env.w == 0.0) {
+    if (params.scene.env.w == 0.0) {
         return 0.0;
     }
     let m = env_dir(d);
@@ -201,8 +207,8 @@ fn env_pdf(d: vec3<f32>) -> f32 {
         return 0.0;
     }
     let p = env_pixel(d);
-    let texels = f32(params.env_dims.x * params.env_dims.y);
-    return env_weight(p) * params.env.w * texels / (2.0 * PI * PI * s);
+    let texels = f32(params.scene.env_dims.x * params.scene.env_dims.y);
+    return env_weight(p) * params.scene.env.w * texels / (2.0 * PI * PI * s);
 }
 
 // The first index in [lo, lo + n) whose CDF value exceeds `u` (the CDF's last value is 1).
@@ -222,11 +228,11 @@ fn cdf_search(lo: u32, n: u32, u: f32) -> u32 {
 
 // A world direction drawn from the map's distribution (the marginal CDF of rows, then the row's CDF).
 fn env_sample(u1: f32, u2: f32, u3: f32, u4: f32) -> vec3<f32> {
-    let w = params.env_dims.x;
-    let h = params.env_dims.y;
+    let w = params.scene.env_dims.x;
+    let h = params.scene.env_dims.y;
     let marginal = 3u * w * h;
     let y = cdf_search(marginal, h, u1);
-    let x = cdf_search(params.env_dims.z + y * w, w, u2);
+    let x = cdf_search(params.scene.env_dims.z + y * w, w, u2);
     let phi = (f32(x) + u3) / f32(w) * 2.0 * PI;
     let theta = (f32(y) + u4) / f32(h) * PI;
     let m = vec3<f32>(sin(theta) * cos(phi), sin(theta) * sin(phi), cos(theta));
@@ -466,7 +472,7 @@ fn hit_emission(s: Surface, origin: vec3<f32>, d: vec3<f32>, t: f32, pdf_bsdf: f
     }
     let k = s.emitter - 1u;
     let cos_l = abs(dot(s.ng, d));
-    let pdf_light = chosen_emitters * params.emit_e2[k].w / params.emit_v0[k].w * t * t / max(cos_l, 1e-8);
+    let pdf_light = chosen_emitters * params.scene.emit_e2[k].w / params.scene.emit_v0[k].w * t * t / max(cos_l, 1e-8);
     return s.emission * power_heuristic(pdf_bsdf, pdf_light);
 }
 
@@ -484,20 +490,20 @@ fn direct(s: Surface, v: vec3<f32>, bsdf_follows: bool) -> vec3<f32> {
     let p = offset(s.p, s.ng);
     // Key lights 0-3, point lights 4-7, the emissive triangles 8, the environment 9.
     var w: array<f32, 10>;
-    for (var k = 0u; k < params.counts.x; k++) {
-        w[k] = luminance(params.key_col[k].rgb);
+    for (var k = 0u; k < params.scene.counts.x; k++) {
+        w[k] = luminance(params.scene.key_col[k].rgb);
     }
-    for (var k = 0u; k < params.counts.y; k++) {
-        let to = params.point_pos[k].xyz - p;
-        let r = params.point_pos[k].w;
-        w[4u + k] = luminance(params.point_col[k].rgb) / max(dot(to, to), r * r + 1.0);
+    for (var k = 0u; k < params.scene.counts.y; k++) {
+        let to = params.scene.point_pos[k].xyz - p;
+        let r = params.scene.point_pos[k].w;
+        w[4u + k] = luminance(params.scene.point_col[k].rgb) / max(dot(to, to), r * r + 1.0);
     }
-    for (var k = 0u; k < params.counts.z; k++) {
-        let centre = params.emit_v0[k].xyz + (params.emit_e1[k].xyz + params.emit_e2[k].xyz) / 3.0;
+    for (var k = 0u; k < params.scene.counts.z; k++) {
+        let centre = params.scene.emit_v0[k].xyz + (params.scene.emit_e1[k].xyz + params.scene.emit_e2[k].xyz) / 3.0;
         let to = centre - p;
-        w[8] += params.emit_e1[k].w / max(dot(to, to), params.emit_v0[k].w);
+        w[8] += params.scene.emit_e1[k].w / max(dot(to, to), params.scene.emit_v0[k].w);
     }
-    w[9] = select(0.0, params.light_power.x, params.env.w > 0.0);
+    w[9] = select(0.0, params.scene.light_power.x, params.scene.env.w > 0.0);
     var total = 0.0;
     for (var k = 0u; k < 10u; k++) {
         total += w[k];
@@ -528,12 +534,12 @@ fn direct(s: Surface, v: vec3<f32>, bsdf_follows: bool) -> vec3<f32> {
     // With an emissive triangle, its index + 1: the shadow ray must hit it.
     var emitter = 0u;
     if (j < 4u) {
-        l = params.key_dir[j].xyz;
-        emitted = params.key_col[j].rgb / chosen;
+        l = params.scene.key_dir[j].xyz;
+        emitted = params.scene.key_col[j].rgb / chosen;
     } else if (j < 8u) {
         let k = j - 4u;
-        let c = params.point_pos[k].xyz;
-        let r = params.point_pos[k].w;
+        let c = params.scene.point_pos[k].xyz;
+        let r = params.scene.point_pos[k].w;
         let to = c - p;
         let d2 = max(dot(to, to), 1.0);
         let dist = sqrt(d2);
@@ -550,18 +556,18 @@ fn direct(s: Surface, v: vec3<f32>, bsdf_follows: bool) -> vec3<f32> {
             weight = 2.0 * (1.0 - cos_max) / (r * r);
             t_max = dist - r;
         }
-        emitted = params.point_col[k].rgb * weight / chosen;
-        if (params.point_col[k].w > 0.5) {
+        emitted = params.scene.point_col[k].rgb * weight / chosen;
+        if (params.scene.point_col[k].w > 0.5) {
             emitted *= max(l.z, 0.0);
         }
     } else if (j == 8u) {
         // A triangle by its share of the emitted power, a point uniformly on it.
         let ut = rand();
         var k = 0u;
-        var cdf = params.emit_e2[0].w;
-        while (k + 1u < params.counts.z && cdf <= ut) {
+        var cdf = params.scene.emit_e2[0].w;
+        while (k + 1u < params.scene.counts.z && cdf <= ut) {
             k++;
-            cdf += params.emit_e2[k].w;
+            cdf += params.scene.emit_e2[k].w;
         }
         var b1 = rand();
         var b2 = rand();
@@ -569,16 +575,16 @@ fn direct(s: Surface, v: vec3<f32>, bsdf_follows: bool) -> vec3<f32> {
             b1 = 1.0 - b1;
             b2 = 1.0 - b2;
         }
-        let q = params.emit_v0[k].xyz + params.emit_e1[k].xyz * b1 + params.emit_e2[k].xyz * b2;
+        let q = params.scene.emit_v0[k].xyz + params.scene.emit_e1[k].xyz * b1 + params.scene.emit_e2[k].xyz * b2;
         let to = q - p;
         let d2 = dot(to, to);
         let dist = sqrt(d2);
         l = to / dist;
-        let nq = normalize(cross(params.emit_e1[k].xyz, params.emit_e2[k].xyz));
+        let nq = normalize(cross(params.scene.emit_e1[k].xyz, params.scene.emit_e2[k].xyz));
         let cos_l = abs(dot(nq, l));
         if (cos_l > 1e-6) {
-            pdf_light = chosen * params.emit_e2[k].w / params.emit_v0[k].w * d2 / cos_l;
-            emitted = params.emit_rad[k].rgb / pdf_light;
+            pdf_light = chosen * params.scene.emit_e2[k].w / params.scene.emit_v0[k].w * d2 / cos_l;
+            emitted = params.scene.emit_rad[k].rgb / pdf_light;
             t_max = dist * 1.001;
             emitter = k + 1u;
         }
@@ -625,7 +631,7 @@ fn radiance(xy: vec2<f32>) -> vec4<f32> {
         let h = trace(origin, d, BIG, false);
         if (h.id == NO_HIT) {
             if (depth == 0u) {
-                if ((params.env_dims.w & 1u) == 0u) {
+                if ((params.scene.env_dims.w & 1u) == 0u) {
                     l_sum += env_radiance(d);
                 }
             } else {

@@ -164,8 +164,10 @@ pub struct GpuMaterial {
     pub extra: [f32; 4],
 }
 
-/// The scene part of the shader's parameters (lights and the environment's sampling constants).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+/// The scene part of the shader's parameters (`SceneParams` of `shaders/path_trace.wgsl`: lights and
+/// the environment's sampling constants).
+#[derive(Clone, Copy, Debug, PartialEq, Default, Pod, Zeroable)]
+#[repr(C)]
 pub struct SceneParams {
     pub env: [f32; 4],
     pub env_dims: [u32; 4],

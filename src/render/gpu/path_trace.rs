@@ -9,7 +9,7 @@
 use crate::geometry::{Camera, Pose};
 use crate::render::gpu::error::GpuError;
 use crate::render::gpu::frame_context::FrameContext;
-use crate::render::path_scene::{PackedScene, SceneParams, EMITTERS, KEY_LIGHTS, POINT_LIGHTS};
+use crate::render::path_scene::{PackedScene, SceneParams};
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
@@ -33,18 +33,7 @@ pub struct GpuParams {
     pub intr: [f32; 4],
     pub size: [u32; 4],
     pub seed: [u32; 4],
-    pub env: [f32; 4],
-    pub env_dims: [u32; 4],
-    pub counts: [u32; 4],
-    pub key_dir: [[f32; 4]; KEY_LIGHTS],
-    pub key_col: [[f32; 4]; KEY_LIGHTS],
-    pub point_pos: [[f32; 4]; POINT_LIGHTS],
-    pub point_col: [[f32; 4]; POINT_LIGHTS],
-    pub light_power: [f32; 4],
-    pub emit_v0: [[f32; 4]; EMITTERS],
-    pub emit_e1: [[f32; 4]; EMITTERS],
-    pub emit_e2: [[f32; 4]; EMITTERS],
-    pub emit_rad: [[f32; 4]; EMITTERS],
+    pub scene: SceneParams,
 }
 
 /// What one view is rendered with.
@@ -241,20 +230,9 @@ impl PathTracer {
                 (settings.image as u32) ^ ((settings.image >> 32) as u32).wrapping_mul(0x9E37_79B9),
                 settings.max_bounces,
             ],
-            env: scene.params.env,
-            env_dims: scene.params.env_dims,
-            counts: scene.params.counts,
-            key_dir: scene.params.key_dir,
-            key_col: scene.params.key_col,
-            point_pos: scene.params.point_pos,
-            point_col: scene.params.point_col,
-            light_power: scene.params.light_power,
-            emit_v0: scene.params.emit_v0,
-            emit_e1: scene.params.emit_e1,
-            emit_e2: scene.params.emit_e2,
-            emit_rad: scene.params.emit_rad,
+            scene: scene.params,
         };
-        params.env_dims[3] = u32::from(settings.transparent_misses);
+        params.scene.env_dims[3] = u32::from(settings.transparent_misses);
         let per_dispatch = (RAYS_PER_SUBMISSION / pixels.max(1)).clamp(1, u32::MAX as u64) as u32;
         let mut first = 0;
         while first < settings.samples {
@@ -359,6 +337,10 @@ mod tests {
             intr,
             size,
             seed,
+            scene
+        });
+        assert_eq!(params, reflect(SHADER, "Params"));
+        let scene = layout!(SceneParams {
             env,
             env_dims,
             counts,
@@ -372,7 +354,7 @@ mod tests {
             emit_e2,
             emit_rad
         });
-        assert_eq!(params, reflect(SHADER, "Params"));
+        assert_eq!(scene, reflect(SHADER, "SceneParams"));
         let shade = layout!(GpuShade {
             n0,
             c0,
