@@ -390,17 +390,7 @@ fn run_job(dir: &Path, name: &str, spec: &str, threads: &str) -> PathBuf {
     let file = dir.join(format!("{name}.json"));
     std::fs::write(&file, spec).unwrap();
     let out = dir.join(name);
-    let o = Command::new(common::bin())
-        .args([
-            "render",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::render_job(&file, &out, threads);
     out
 }
 

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{bin, snapshot};
+use common::{bin, render_job as render, snapshot};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vapo_synth::pipeline::spec::JobSpec;
@@ -154,20 +154,6 @@ const SMALL: &str = r#"{
   "output": {"chunk_size": 3},
   "seed": 42
 }"#;
-
-fn render(spec: &Path, out: &Path, threads: &str) {
-    let o = Command::new(bin())
-        .args([
-            "render",
-            spec.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env("RAYON_NUM_THREADS", threads)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
 
 #[test]
 fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files() {

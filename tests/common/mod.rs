@@ -114,6 +114,21 @@ pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_vapo-synth"))
 }
 
+/// Runs `render SPEC --out OUT` on `threads` rayon threads; panics with its stderr when it fails.
+pub fn render_job(spec: &std::path::Path, out: &std::path::Path, threads: &str) {
+    let o = std::process::Command::new(bin())
+        .args([
+            "render",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 /// All files under `dir`, relative, with their bytes, sorted by path.
 pub fn snapshot(dir: &std::path::Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut out = Vec::new();
