@@ -407,9 +407,9 @@ impl GpuScene {
 
     /// Uploads a texture, with a CPU copy for the path tracer.
     fn upload_texture(&mut self, key: u64, image: &Rgba8) -> Result<()> {
-        self.gpu.upload_texture(key, image)?;
-        if let Some(p) = &mut self.path {
-            p.assets.add_texture(key, image);
+        match &mut self.path {
+            Some(p) => p.assets.add_texture(key, image),
+            None => self.gpu.upload_texture(key, image)?,
         }
         Ok(())
     }
@@ -462,17 +462,20 @@ impl GpuScene {
 
     fn upload_room_mesh(&mut self, key: u64, m: crate::scene::room::RoomMesh) -> Result<()> {
         self.gpu.upload_mesh(key, &m.positions, &m.triangles)?;
-        self.gpu
-            .upload_mesh_attributes(key, &m.normals, None, Some(&m.uvs), None)?;
-        if let Some(p) = &mut self.path {
-            let mesh = CpuMesh {
-                positions: m.positions,
-                normals: m.normals,
-                colors: None,
-                uvs: Some(m.uvs),
-                triangles: m.triangles,
-            };
-            p.assets.add_mesh(key, mesh, None);
+        match &mut self.path {
+            Some(p) => {
+                let mesh = CpuMesh {
+                    positions: m.positions,
+                    normals: m.normals,
+                    colors: None,
+                    uvs: Some(m.uvs),
+                    triangles: m.triangles,
+                };
+                p.assets.add_mesh(key, mesh, None);
+            }
+            None => self
+                .gpu
+                .upload_mesh_attributes(key, &m.normals, None, Some(&m.uvs), None)?,
         }
         Ok(())
     }
@@ -491,21 +494,20 @@ impl GpuScene {
             roughness: set.orm_channels.roughness,
             metallic: set.orm_channels.metallic,
         };
-        self.gpu.upload_material(
-            TextureKey::Material(index).id(),
-            &MaterialImages {
-                colour: &set.colour,
-                normal: set.normal.as_ref(),
-                orm: set.orm.as_ref().map(|o| (o, maps)),
-            },
-        )?;
-        if let Some(p) = &mut self.path {
-            p.assets.add_material(
-                TextureKey::Material(index).id(),
-                &set.colour,
-                set.normal.as_ref(),
-                set.orm.as_ref().map(|o| (o, maps)),
-            );
+        let key = TextureKey::Material(index).id();
+        let orm = set.orm.as_ref().map(|o| (o, maps));
+        match &mut self.path {
+            Some(p) => p
+                .assets
+                .add_material(key, &set.colour, set.normal.as_ref(), orm),
+            None => self.gpu.upload_material(
+                key,
+                &MaterialImages {
+                    colour: &set.colour,
+                    normal: set.normal.as_ref(),
+                    orm,
+                },
+            )?,
         }
         Ok(())
     }
@@ -545,23 +547,27 @@ fn upload_mesh(
     m: &crate::objects::Mesh,
     texture: Option<&Rgba8>,
 ) -> Result<()> {
-    if let Some(a) = assets {
-        let copy = CpuMesh {
-            positions: m.positions.clone(),
-            normals: m.normals.clone(),
-            colors: m.colors.clone(),
-            uvs: m.uvs.clone(),
-            triangles: m.triangles.clone(),
-        };
-        a.add_mesh(key.id(), copy, texture);
-    }
+    // The geometry pass needs the positions in either mode; the shading attributes go to the raster
+    // pass, or to the path tracer's copies.
     gpu.upload_mesh(key.id(), &m.positions, &m.triangles)?;
-    gpu.upload_mesh_attributes(
-        key.id(),
-        &m.normals,
-        m.colors.as_deref(),
-        m.uvs.as_deref(),
-        texture,
-    )?;
+    match assets {
+        Some(a) => {
+            let copy = CpuMesh {
+                positions: m.positions.clone(),
+                normals: m.normals.clone(),
+                colors: m.colors.clone(),
+                uvs: m.uvs.clone(),
+                triangles: m.triangles.clone(),
+            };
+            a.add_mesh(key.id(), copy, texture);
+        }
+        None => gpu.upload_mesh_attributes(
+            key.id(),
+            &m.normals,
+            m.colors.as_deref(),
+            m.uvs.as_deref(),
+            texture,
+        )?,
+    }
     Ok(())
 }
