@@ -83,7 +83,7 @@ impl ColliderShape {
     /// The shape of `kind` for `mesh`. A mesh VHACD finds no part in (open or degenerate) gets its
     /// hull.
     pub fn new(mesh: &Mesh, kind: ColliderKind) -> ColliderShape {
-        let hull = || ColliderShape::from_parts(vec![hull_safe(&mesh.positions)]);
+        let hull = || ColliderShape::from_parts(vec![hull_safe(&corners(&mesh.positions))]);
         match kind {
             ColliderKind::Hull => hull(),
             ColliderKind::Decomposition => {
@@ -91,7 +91,9 @@ impl ColliderShape {
                 if parts.is_empty() {
                     hull()
                 } else {
-                    ColliderShape::from_parts(parts.iter().map(|p| hull_safe(p)).collect())
+                    ColliderShape::from_parts(
+                        parts.iter().map(|p| hull_safe(&corners(p))).collect(),
+                    )
                 }
             }
         }
@@ -237,6 +239,15 @@ fn jittered(points: &[DVec3], amplitude: f64, seed: u64) -> Vec<DVec3> {
 /// more than twice the jitter. The jitter is far below the meshes' precision and the same on every run.
 const JITTER_ATTEMPTS: u64 = 8;
 
+/// How far a part's convex hull may be cut back (mm) when its points are reduced to its corners
+/// ([`crate::scene::hull::hull_corners`]): a quarter of the contacts' allowed overlap.
+pub const HULL_TOLERANCE_MM: f64 = 0.05;
+
+/// The corners of the hull of `points` to [`HULL_TOLERANCE_MM`] (all of them where they span no volume).
+fn corners(points: &[DVec3]) -> Vec<DVec3> {
+    crate::scene::hull::hull_corners(points, HULL_TOLERANCE_MM).unwrap_or_else(|| points.to_vec())
+}
+
 fn hull_safe(points: &[DVec3]) -> Vec<DVec3> {
     let mut last = points.to_vec();
     for attempt in 0..JITTER_ATTEMPTS {
@@ -375,8 +386,11 @@ mod tests {
         let brick = Builtin::Brick.mesh();
         let hull = ColliderShape::new(&brick, ColliderKind::Hull);
         assert_eq!(hull.parts.len(), 1);
-        for (p, q) in hull.parts[0].iter().zip(&brick.positions) {
-            assert!((*p - *q).abs().max_element() <= 0.04);
+        // The hull's points are the box's 8 corners (to the jitter), not its 726 vertices.
+        assert_eq!(hull.parts[0].len(), 8);
+        let half = DVec3::new(40.0, 25.0, 15.0);
+        for p in &hull.parts[0] {
+            assert!((p.abs() - half).abs().max_element() <= 0.04, "{p}");
         }
         let parts = ColliderShape::new(&brick, ColliderKind::Decomposition).parts;
         assert!(!parts.is_empty());
@@ -385,9 +399,8 @@ mod tests {
             let planes = hull_planes(p);
             assert!(p.iter().all(|q| outside(&planes, *q) <= 0.1));
         }
-        // Every part's points lie on or in the brick (40 x 25 x 15 mm half extents), and together
-        // they reach its corners (the decomposition covers the brick).
-        let half = DVec3::new(40.0, 25.0, 15.0);
+        // Every part's points lie on or in the brick, and together they reach its corners (the
+        // decomposition covers the brick).
         let mut lo = DVec3::splat(f64::MAX);
         let mut hi = DVec3::splat(f64::MIN);
         for p in parts.iter().flatten() {

@@ -65,11 +65,91 @@ fn support_points(points: &[DVec3]) -> Vec<DVec3> {
 
 /// The convex hull of `points`; `None` when they are (nearly) coplanar or fewer than 4.
 pub fn convex_hull(points: &[DVec3]) -> Option<ConvexHull> {
-    let pts = if points.len() > 64 {
-        support_points(points)
+    if points.len() > 64 {
+        hull_of_all(&support_points(points))
     } else {
-        points.to_vec()
-    };
+        hull_of_all(points)
+    }
+}
+
+/// The 26 directions of a cube's faces, edges and corners.
+fn cube_directions() -> impl Iterator<Item = DVec3> {
+    (0..27).filter(|&k| k != 13).map(|k| {
+        DVec3::new(
+            (k % 3) as f64 - 1.0,
+            ((k / 3) % 3) as f64 - 1.0,
+            (k / 9) as f64 - 1.0,
+        )
+    })
+}
+
+/// The corners of a convex polytope that approximates the hull of `points` from inside to `tolerance`
+/// (mm): no point lies more than `tolerance` outside any of its face planes. Built by farthest-point
+/// insertion (quickhull's rule with a stop): from the extreme points along 26 directions, each round adds,
+/// per face, the point farthest above it, until none is more than `tolerance` above. Points the polytope
+/// holds (to `tolerance`) never come back, since it only grows.
+///
+/// A mesh's hull has a vertex wherever the mesh has one on it: a tessellated box's hull has hundreds, its
+/// flat sides split into many faces. Only its 8 corners shape it; the others cost every support query
+/// and leave contact generation (which clips at most four vertices of a face) a sliver of each side.
+/// `None` when the points span no volume.
+pub fn hull_corners(points: &[DVec3], tolerance: f64) -> Option<Vec<DVec3>> {
+    let mut chosen: Vec<DVec3> = cube_directions()
+        .map(|d| {
+            points
+                .iter()
+                .copied()
+                .max_by(|a, b| a.dot(d).total_cmp(&b.dot(d)))
+                .unwrap_or(DVec3::ZERO)
+        })
+        .collect();
+    chosen.sort_by(|a, b| {
+        a.to_array()
+            .partial_cmp(&b.to_array())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    chosen.dedup();
+    // Points on a face are above it by rounding alone: never more than this.
+    let scale = points
+        .iter()
+        .map(|p| p.abs().max_element())
+        .fold(0.0, f64::max);
+    let tolerance = tolerance.max(1e-9 * scale);
+    let mut pending: Vec<DVec3> = points.to_vec();
+    // Each round adds at least one point more than the tolerance outside, so it ends; the bound
+    // only guards against a hull that drops what was added.
+    for _ in 0..=points.len() {
+        let hull = hull_of_all(&chosen)?;
+        let planes: Vec<(DVec3, f64)> = (0..hull.triangles.len()).map(|t| hull.plane(t)).collect();
+        // Per face, the farthest point above it (by more than the tolerance).
+        let mut farthest: Vec<Option<(f64, DVec3)>> = vec![None; planes.len()];
+        pending.retain(|p| {
+            let (face, above) = planes
+                .iter()
+                .enumerate()
+                .map(|(k, (n, d))| (k, n.dot(*p) - d))
+                .fold((0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
+            if above <= tolerance {
+                return false;
+            }
+            if farthest[face].is_none_or(|(best, _)| above > best) {
+                farthest[face] = Some((above, *p));
+            }
+            true
+        });
+        let added: Vec<DVec3> = farthest.into_iter().flatten().map(|(_, p)| p).collect();
+        if added.is_empty() {
+            return Some(hull.points);
+        }
+        chosen = hull.points;
+        chosen.extend(added);
+    }
+    hull_of_all(points).map(|h| h.points)
+}
+
+/// The convex hull of every one of `points` (no reduction to support points).
+fn hull_of_all(points: &[DVec3]) -> Option<ConvexHull> {
+    let pts = points.to_vec();
     if pts.len() < 4 {
         return None;
     }
@@ -204,5 +284,58 @@ mod tests {
             }
         }
         assert!(convex_hull(&pts[..3]).is_none());
+    }
+
+    /// Farthest-point insertion against an independent check: every point within the tolerance of
+    /// every face plane of the corners' hull, the corners a subset of the points, a tessellated box
+    /// down to its 8 corners, and with no tolerance the whole hull.
+    #[test]
+    fn hull_corners_hold_every_point_to_the_tolerance() {
+        let mut pts = Vec::new();
+        let n = 8;
+        for i in 0..=n {
+            for j in 0..=n {
+                let (u, v) = (
+                    2.0 * i as f64 / n as f64 - 1.0,
+                    2.0 * j as f64 / n as f64 - 1.0,
+                );
+                for s in [-1.0, 1.0] {
+                    pts.push(DVec3::new(40.0 * s, 25.0 * u, 15.0 * v));
+                    pts.push(DVec3::new(40.0 * u, 25.0 * s, 15.0 * v));
+                    pts.push(DVec3::new(40.0 * u, 25.0 * v, 15.0 * s));
+                }
+            }
+        }
+        let box_corners = hull_corners(&pts, 0.05).unwrap();
+        assert_eq!(box_corners.len(), 8);
+        assert!(box_corners
+            .iter()
+            .all(|c| (c.abs() - DVec3::new(40.0, 25.0, 15.0)).length() < 1e-12));
+        // An ellipsoid's surface, 2000 points of a Fibonacci sphere stretched.
+        let ellipsoid: Vec<DVec3> = crate::geometry::sphere::fibonacci_sphere(2000)
+            .iter()
+            .map(|d| *d * DVec3::new(50.0, 30.0, 20.0))
+            .collect();
+        let whole = hull_of_all(&ellipsoid).unwrap().points.len();
+        for tolerance in [0.2, 1.0] {
+            let c = hull_corners(&ellipsoid, tolerance).unwrap();
+            assert!(c.iter().all(|p| ellipsoid.contains(p)));
+            let h = hull_of_all(&c).unwrap();
+            let worst = ellipsoid
+                .iter()
+                .map(|p| {
+                    (0..h.triangles.len())
+                        .map(|t| {
+                            let (n, d) = h.plane(t);
+                            n.dot(*p) - d
+                        })
+                        .fold(f64::MIN, f64::max)
+                })
+                .fold(f64::MIN, f64::max);
+            assert!(worst <= tolerance, "{tolerance}: {worst}");
+            assert!(c.len() < whole, "{tolerance}: {} of {whole}", c.len());
+        }
+        assert_eq!(hull_corners(&ellipsoid, 0.0).unwrap().len(), whole);
+        assert!(hull_corners(&pts[..3], 0.05).is_none());
     }
 }

@@ -5,6 +5,7 @@
 //! World frame: z up, the plane is z = 0.
 
 pub mod collider;
+pub mod contact_hull;
 pub(crate) mod hull;
 pub mod occlusion;
 pub mod physics;

@@ -258,7 +258,7 @@ fn from_rapier_pose(p: &rp::Pose) -> Pose {
 /// collider ([`crate::scene::collider::ColliderShape::rigid`]) and shared by every object using it.
 #[derive(Debug, Clone)]
 pub struct RigidShape {
-    shape: rp::SharedShape,
+    pub(crate) shape: rp::SharedShape,
     unit_density: rp::MassProperties,
 }
 
@@ -271,7 +271,7 @@ impl RigidShape {
                 .iter()
                 .map(|p| rp::Vector::new((p.x / MM) as f32, (p.y / MM) as f32, (p.z / MM) as f32))
                 .collect();
-            rp::SharedShape::convex_hull(&points)
+            crate::scene::contact_hull::ContactHull::from_points(&points).map(rp::SharedShape::new)
         };
         let shape = match parts {
             [one] => hull(one)?,
@@ -593,15 +593,23 @@ mod tests {
     #[test]
     fn bricks_come_to_rest_in_piles_without_interpenetrating_or_floating() {
         let geoms: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
-        let on_others = check_contacts(&geoms, 3, 100.0, 1.0);
-        assert!(on_others >= 2, "only {on_others} bricks on others");
+        // Seed 0 sank a brick 6.8 mm into another while its hull had the mesh's 726 vertices (a
+        // rocking one-point contact); seed 3 is a pile of 6 on others.
+        for seed in [0, 3] {
+            let on_others = check_contacts(&geoms, seed, 100.0, 1.0, ISSUE_DEPTH_MM);
+            assert!(on_others >= 2, "only {on_others} bricks on others");
+        }
     }
 
-    /// How deep two meshes of a checked pile may interpenetrate (mm). The issue asks 1 mm: the checked
-    /// brick and Linemod piles stay under 0.6 mm and the bowls 2.2 mm (a thin-walled bowl nested in
-    /// another), but other seeds sink pairs 3-7 mm into each other ([`contact_sweep`],
-    /// docs/job-spec.md): these tests guard the piles they drop, not every pile.
+    /// How deep two meshes of a checked pile may interpenetrate (mm). The issue asks 1 mm: brick piles
+    /// (whose colliders are their 8 corners, [`crate::scene::contact_hull`]) stay under 0.1 mm on every
+    /// seed of [`contact_sweep`] and are held to the issue's 1 mm; the checked Linemod pile reaches
+    /// 0.94 mm, and piles of decomposed thin-walled bowls 1.2-1.9 mm (a bowl nested in another, its
+    /// convex parts thicker than its 4 mm wall; docs/job-spec.md), so those are held to this.
     const PILE_DEPTH_MM: f64 = 2.5;
+
+    /// The issue's bound on interpenetration (mm).
+    const ISSUE_DEPTH_MM: f64 = 1.0;
 
     /// 26 unit directions: the cube's faces, edges and corners.
     fn directions() -> Vec<DVec3> {
@@ -775,13 +783,19 @@ mod tests {
         m
     }
 
-    /// [`measure_contacts`], checked: no pair interpenetrates more than [`PILE_DEPTH_MM`], nothing
+    /// [`measure_contacts`], checked: no pair interpenetrates more than `depth_mm`, nothing
     /// sinks more than 2 mm into the floor, every object lies within 2 mm of a support (none floats),
     /// one more second moves nothing more than `creep_mm`. Returns how many rest on others.
-    fn check_contacts(geoms: &[PlacementGeometry], seed: u64, half: f64, creep_mm: f64) -> usize {
+    fn check_contacts(
+        geoms: &[PlacementGeometry],
+        seed: u64,
+        half: f64,
+        creep_mm: f64,
+        depth_mm: f64,
+    ) -> usize {
         let m = measure_contacts(geoms, seed, half);
         assert!(m.removed <= 1, "objects removed: {m:?}");
-        assert!(m.deepest <= PILE_DEPTH_MM, "interpenetration: {m:?}");
+        assert!(m.deepest <= depth_mm, "interpenetration: {m:?}");
         assert!(m.floor_sink < 2.0, "into the floor: {m:?}");
         assert!(m.widest_gap <= 2.0, "an object floats: {m:?}");
         assert!(
@@ -844,8 +858,21 @@ mod tests {
             .ok()
             .and_then(|s| s.parse().ok())
             .unwrap_or(0);
-        let geoms: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
-        let starts = free_starts(&geoms, seed, 100.0, 80.0);
+        let mixed = std::env::var("TRACE_PILE").is_ok_and(|p| p == "mixed");
+        let geoms: Vec<PlacementGeometry> = (0..20)
+            .map(|k| {
+                if !mixed {
+                    return geometry(Builtin::Brick);
+                }
+                use crate::objects::builtin::{bowl, torus};
+                decomposed(match k % 3 {
+                    0 => bowl(60.0, 40.0, 4.0),
+                    1 => torus(40.0, 12.0, 32, 16),
+                    _ => Builtin::Brick.mesh(),
+                })
+            })
+            .collect();
+        let starts = free_starts(&geoms, seed, if mixed { 150.0 } else { 100.0 }, 80.0);
         let b = bodies(&geoms, &starts);
         let s = DropSettings::BLENDERPROC;
         let out = drop_bodies(&b, FLOOR, &s);
@@ -929,7 +956,7 @@ mod tests {
                 _ => Builtin::Brick.mesh(),
             }));
         }
-        let on_others = check_contacts(&geoms, 11, 150.0, 1.0);
+        let on_others = check_contacts(&geoms, 11, 150.0, 1.0, PILE_DEPTH_MM);
         assert!(on_others >= 2, "only {on_others} objects on others");
     }
 
@@ -989,7 +1016,7 @@ mod tests {
         }
         // At rest by BlenderProc's rule (under 1 cm/s) a Linemod pile may still creep: one more second
         // moves an object up to 1.4 mm (the issue asks 1 mm; see docs/job-spec.md).
-        check_contacts(&geoms, 4, 150.0, 2.0);
+        check_contacts(&geoms, 4, 150.0, 2.0, PILE_DEPTH_MM);
     }
 
     /// A room's walls keep objects on a small floor that they would otherwise roll off.
