@@ -168,7 +168,7 @@ fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
     let geoms = geometries();
     let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
     let mut p = params(true);
-    p.objects_per_scene = [8, 8];
+    p.objects_per_scene = [12, 12];
     p.spread = 1.2;
     p.drop = Some(SceneDrop {
         settings: DropSettings::BLENDERPROC,
@@ -176,8 +176,9 @@ fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
             half_mm: 20_000.0,
             walls_mm: None,
         },
-        // A start box a third as wide as BlenderProc's, drawn per try: piles, not a spread.
-        start_half_mm: Some([60.0, 80.0]),
+        // A start box a quarter as wide as BlenderProc's, drawn per try: piles, not a spread (a
+        // start that finds no free spot is counted as removed).
+        start_half_mm: Some([40.0, 50.0]),
     });
     let mut above_floor = 0;
     for scene in 0..3 {
@@ -191,7 +192,7 @@ fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
         };
         assert_eq!(poses(&a), poses(&b));
         assert_eq!(a.removed, b.removed);
-        assert_eq!(a.objects.len() + a.removed as usize, 8, "scene {scene}");
+        assert_eq!(a.objects.len() + a.removed as usize, 12, "scene {scene}");
         for o in &a.objects {
             let low = geoms[o.object]
                 .mesh
@@ -211,6 +212,6 @@ fn dropped_scenes_are_repeatable_and_rest_on_the_floor() {
             }
         }
     }
-    // Eight objects in a 0.15 m box: some end up on others.
+    // Twelve objects from a 0.1 m box: some end up on others.
     assert!(above_floor >= 1, "no object rests on another");
 }
