@@ -4,7 +4,8 @@
 //!
 //! A hull lets objects hover over concave supports (a bowl's opening, a mug's handle, a torus's hole:
 //! what BlenderProc users report); the decomposition follows the surface to VHACD's concavity tolerance.
-//! Shapes are lists of convex parts, each given by points in the model frame (mm); the physics engine
+//! Shapes are lists of convex parts, each given by points in the model frame (mm): the corners of the
+//! part's hull to [`HULL_TOLERANCE_MM`] ([`crate::scene::hull::hull_corners`]); the physics engine
 //! takes the convex hull of each part.
 
 use crate::objects::Mesh;

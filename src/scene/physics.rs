@@ -10,7 +10,9 @@
 //! feature, so the same inputs give the same poses bit for bit on every machine and thread count.
 //!
 //! Colliders are convex parts ([`crate::scene::collider`]: a decomposition, or the hull BlenderProc
-//! uses); the floor is a box whose top face is z = 0, and in a room four static walls stand around it.
+//! uses), each the corners of its hull given to rapier as a [`crate::scene::contact_hull::ContactHull`]
+//! (contacts on whole faces); the floor is a box whose top face is z = 0, and in a room four static
+//! walls stand around it.
 //! Rapier's contact defaults are tuned for games: piles of 1 kg objects sank millimetres into each
 //! other, so contacts here are stiffer, corrected four times per step, never clustered across a
 //! compound's parts and recomputed after 2 mm of motion (docs/job-spec.md, "The drop's contacts").
