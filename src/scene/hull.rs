@@ -73,7 +73,7 @@ pub fn convex_hull(points: &[DVec3]) -> Option<ConvexHull> {
 }
 
 /// The 26 directions of a cube's faces, edges and corners.
-fn cube_directions() -> impl Iterator<Item = DVec3> {
+pub(crate) fn cube_directions() -> impl Iterator<Item = DVec3> {
     (0..27).filter(|&k| k != 13).map(|k| {
         DVec3::new(
             (k % 3) as f64 - 1.0,

@@ -613,21 +613,6 @@ mod tests {
     /// The issue's bound on interpenetration (mm).
     const ISSUE_DEPTH_MM: f64 = 1.0;
 
-    /// 26 unit directions: the cube's faces, edges and corners.
-    fn directions() -> Vec<DVec3> {
-        let mut d = Vec::new();
-        for x in -1..=1 {
-            for y in -1..=1 {
-                for z in -1..=1 {
-                    if (x, y, z) != (0, 0, 0) {
-                        d.push(DVec3::new(x as f64, y as f64, z as f64).normalize());
-                    }
-                }
-            }
-        }
-        d
-    }
-
     /// Whether `q` lies inside the closed mesh of `bvh`: an odd number of crossings along at least two
     /// of three skew rays.
     fn inside(bvh: &MeshBvh, q: DVec3) -> bool {
@@ -693,7 +678,9 @@ mod tests {
         b: &PlacementGeometry,
         pb: &Pose,
     ) -> (f64, f64) {
-        let dirs = directions();
+        let dirs: Vec<DVec3> = crate::scene::hull::cube_directions()
+            .map(|d| d.normalize())
+            .collect();
         let one_way = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
             let rel = Pose::new(py.r.transpose(), -(py.r.transpose() * py.t)).compose(px);
             let (mut depth, mut gap) = (0f64, f64::INFINITY);
@@ -812,17 +799,8 @@ mod tests {
     #[test]
     #[ignore]
     fn contact_sweep() {
-        use crate::objects::builtin::{bowl, torus};
         let bricks: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
-        let mixed: Vec<PlacementGeometry> = (0..20)
-            .map(|k| {
-                decomposed(match k % 3 {
-                    0 => bowl(60.0, 40.0, 4.0),
-                    1 => torus(40.0, 12.0, 32, 16),
-                    _ => Builtin::Brick.mesh(),
-                })
-            })
-            .collect();
+        let mixed = mixed_pile(20);
         let seeds: Vec<u64> = (0..4).collect();
         let runs: Vec<(&str, u64, PileContacts)> = std::thread::scope(|sc| {
             let handles: Vec<_> = [("bricks", &bricks, 100.0), ("mixed", &mixed, 150.0)]
@@ -861,19 +839,11 @@ mod tests {
             .and_then(|s| s.parse().ok())
             .unwrap_or(0);
         let mixed = std::env::var("TRACE_PILE").is_ok_and(|p| p == "mixed");
-        let geoms: Vec<PlacementGeometry> = (0..20)
-            .map(|k| {
-                if !mixed {
-                    return geometry(Builtin::Brick);
-                }
-                use crate::objects::builtin::{bowl, torus};
-                decomposed(match k % 3 {
-                    0 => bowl(60.0, 40.0, 4.0),
-                    1 => torus(40.0, 12.0, 32, 16),
-                    _ => Builtin::Brick.mesh(),
-                })
-            })
-            .collect();
+        let geoms: Vec<PlacementGeometry> = if mixed {
+            mixed_pile(20)
+        } else {
+            (0..20).map(|_| geometry(Builtin::Brick)).collect()
+        };
         let starts = free_starts(&geoms, seed, if mixed { 150.0 } else { 100.0 }, 80.0);
         let b = bodies(&geoms, &starts);
         let s = DropSettings::BLENDERPROC;
@@ -945,19 +915,25 @@ mod tests {
         PlacementGeometry::new(Arc::new(mesh)).with_collider(ColliderKind::Decomposition)
     }
 
+    /// `n` decomposed bowls, tori and bricks in turn (concave supports, holes, flat faces).
+    fn mixed_pile(n: usize) -> Vec<PlacementGeometry> {
+        use crate::objects::builtin::{bowl, torus};
+        (0..n)
+            .map(|k| {
+                decomposed(match k % 3 {
+                    0 => bowl(60.0, 40.0, 4.0),
+                    1 => torus(40.0, 12.0, 32, 16),
+                    _ => Builtin::Brick.mesh(),
+                })
+            })
+            .collect()
+    }
+
     /// Bowls, tori and boxes (concave supports, holes, flat faces) with decomposed colliders: contacts
     /// measured on the meshes, and piles.
     #[test]
     fn decomposed_bowls_tori_and_boxes_rest_on_their_meshes_in_piles() {
-        use crate::objects::builtin::{bowl, torus};
-        let mut geoms = Vec::new();
-        for k in 0..20 {
-            geoms.push(decomposed(match k % 3 {
-                0 => bowl(60.0, 40.0, 4.0),
-                1 => torus(40.0, 12.0, 32, 16),
-                _ => Builtin::Brick.mesh(),
-            }));
-        }
+        let geoms = mixed_pile(20);
         let on_others = check_contacts(&geoms, 11, 150.0, 1.0, PILE_DEPTH_MM);
         assert!(on_others >= 2, "only {on_others} objects on others");
     }
