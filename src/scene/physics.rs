@@ -34,6 +34,20 @@ const ALLOWED_OVERLAP_M: f64 = 0.0002;
 /// into each other by millimetres.
 const CONTACT_HZ: f32 = 240.0;
 
+/// Position-correction passes over the contacts after each of rapier's velocity passes (rapier's
+/// default, one, leaves piles interpenetrating by millimetres under friction 10).
+const STABILIZATION_PASSES: usize = 4;
+
+/// rapier's substeps for Bullet's `solver_iters`: the same number of passes over the contacts per
+/// step. Bullet (Blender's engine) sweeps the contacts `solver_iters` times per step (BlenderProc:
+/// 25); rapier's solver splits each step into `num_solver_iterations` substeps of one velocity pass
+/// and [`STABILIZATION_PASSES`] position passes each, so 25 iterations are 5 substeps of 5 passes.
+/// (Giving rapier 25 substeps, 125 passes, took 1.7x as long and left the piles no better:
+/// docs/job-spec.md, "The drop's contacts, measured".)
+fn rapier_substeps(solver_iterations: u32) -> usize {
+    ((solver_iterations as f64 / (1 + STABILIZATION_PASSES) as f64).round() as usize).max(1)
+}
+
 /// Bullet's clamp of a contact's combined friction (`MAX_FRICTION` in `btManifoldResult.cpp`).
 pub const MAX_COMBINED_FRICTION: f64 = 10.0;
 
@@ -313,13 +327,11 @@ impl DropWorld {
             gravity: rp::Vector::new(0.0, 0.0, -9.81),
             integration_parameters: rp::IntegrationParameters {
                 dt: s.step_s() as f32,
-                num_solver_iterations: s.solver_iterations.max(1) as usize,
+                num_solver_iterations: rapier_substeps(s.solver_iterations),
                 // Contacts may overlap by 0.2 mm (rapier's default, 5 mm, is visible at BOP scales;
                 // Bullet's collision margin in BlenderProc is 1 mm).
                 normalized_allowed_linear_error: ALLOWED_OVERLAP_M as f32,
-                // Four position-correction passes per step (rapier's default, one, leaves piles
-                // interpenetrating by millimetres under friction 10).
-                num_internal_stabilization_iterations: 4,
+                num_internal_stabilization_iterations: STABILIZATION_PASSES,
                 // A contact is recomputed once its pair moved 10x the allowed overlap (rapier's
                 // ratio; its default, 5 cm, lets stale contacts sink curved objects by millimetres).
                 normalized_contact_recycle_distance: 10.0 * ALLOWED_OVERLAP_M as f32,
@@ -801,7 +813,12 @@ mod tests {
     fn contact_sweep() {
         let bricks: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
         let mixed = mixed_pile(20);
-        let seeds: Vec<u64> = (0..4).collect();
+        // SWEEP_SEEDS=k: seeds k..k+4 (default 0).
+        let first: u64 = std::env::var("SWEEP_SEEDS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0);
+        let seeds: Vec<u64> = (first..first + 4).collect();
         let runs: Vec<(&str, u64, PileContacts)> = std::thread::scope(|sc| {
             let handles: Vec<_> = [("bricks", &bricks, 100.0), ("mixed", &mixed, 150.0)]
                 .into_iter()
@@ -1034,6 +1051,22 @@ mod tests {
             "{:?}",
             out.poses
         );
+    }
+
+    /// Bullet's iterations become rapier substeps with as many passes over the contacts, to within
+    /// half a substep's passes, never none.
+    #[test]
+    fn rapier_gets_as_many_contact_passes_as_bullets_iterations() {
+        assert_eq!(rapier_substeps(25), 5);
+        for it in 1..=100u32 {
+            let passes = rapier_substeps(it) * (1 + STABILIZATION_PASSES);
+            let off = (passes as f64 - it as f64).abs();
+            assert!(
+                off <= (1 + STABILIZATION_PASSES) as f64 / 2.0 || it < 3,
+                "{it}: {passes}"
+            );
+            assert!(rapier_substeps(it) >= 1);
+        }
     }
 
     #[test]
