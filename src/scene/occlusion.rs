@@ -2,7 +2,8 @@
 //! target's visible fraction (BOP's `visib_fract`: pixels where it is the nearest surface over pixels
 //! it covers), ray cast with the objects' BVHs at reduced resolution, and each view slot takes the
 //! candidate that brings the scene's share of targets in the asked range to the asked fraction (plus
-//! [`AIM_ABOVE`]) with the least excess (the highest share when none reaches it). The floor and walls occlude nothing
+//! [`AIM_ABOVE`]) with the least excess; while none reaches it, up to [`EXTRA_DRAWS`] more sets of
+//! candidates are drawn, then the highest share is taken. The floor and walls occlude nothing
 //! here (objects stand on the floor, cameras inside the walls).
 
 use crate::geometry::{Camera, Pose};
@@ -22,6 +23,10 @@ pub struct OcclusionTarget {
     /// the visible fraction.
     pub by_keypoints: bool,
 }
+
+/// How many more sets of `candidates` a view slot draws while none of its candidates reaches the aim
+/// (a pile that hides little in most views still has some that hide more).
+pub const EXTRA_DRAWS: u32 = 3;
 
 /// The longer image side, in rays, of the scoring grid.
 pub const SCORE_RAYS_PER_SIDE: u32 = 96;
@@ -179,10 +184,10 @@ pub fn in_range(fractions: &[Option<f64>], range: [f64; 2]) -> (u32, u32) {
     (inside as u32, seen.len() as u32)
 }
 
-/// The candidate for the next view slot: given the scene's running `(in range, in view)` counts and
-/// each candidate's, the one whose running share reaches `fraction` with the least excess; the one
-/// with the highest share when none reaches it (the first on ties).
-pub fn choose(running: (u32, u32), candidates: &[(u32, u32)], fraction: f64) -> usize {
+/// The candidate for the next view slot, and whether it reaches `fraction`: given the scene's running
+/// `(in range, in view)` counts and each candidate's, the one whose running share reaches `fraction`
+/// with the least excess; the one with the highest share when none reaches it (the first on ties).
+pub fn choose(running: (u32, u32), candidates: &[(u32, u32)], fraction: f64) -> (usize, bool) {
     let share = |c: &(u32, u32)| {
         let (i, n) = (running.0 + c.0, running.1 + c.1);
         if n == 0 {
@@ -197,8 +202,8 @@ pub fn choose(running: (u32, u32), candidates: &[(u32, u32)], fraction: f64) -> 
         .filter(|(_, c)| share(c) >= fraction)
         .min_by(|a, b| share(a.1).total_cmp(&share(b.1)));
     match reaching {
-        Some((k, _)) => k,
-        None => {
+        Some((k, _)) => (k, true),
+        None => (
             candidates
                 .iter()
                 .enumerate()
@@ -209,8 +214,9 @@ pub fn choose(running: (u32, u32), candidates: &[(u32, u32)], fraction: f64) -> 
                         best
                     }
                 })
-                .0
-        }
+                .0,
+            false,
+        ),
     }
 }
 
@@ -340,10 +346,10 @@ mod tests {
         // Running 1 of 4; candidates add (in, seen).
         let c = [(0, 4), (4, 4), (2, 4), (3, 4)];
         // Target 0.5: (1+2)/8 = 0.375 no; (1+3)/8 = 0.5 yes, (1+4)/8 = 0.625 yes: the least excess.
-        assert_eq!(choose((1, 4), &c, 0.5), 3);
-        // Unreachable target: the highest share.
-        assert_eq!(choose((1, 4), &c, 0.9), 1);
+        assert_eq!(choose((1, 4), &c, 0.5), (3, true));
+        // Unreachable target: the highest share, reported as not reaching it.
+        assert_eq!(choose((1, 4), &c, 0.9), (1, false));
         // Target 0: the lowest share that reaches it.
-        assert_eq!(choose((1, 4), &c, 0.0), 0);
+        assert_eq!(choose((1, 4), &c, 0.0), (0, true));
     }
 }

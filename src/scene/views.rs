@@ -149,7 +149,8 @@ impl ViewRules {
     }
 
     /// The scene's views: each the first candidate that passes the check, or with an occlusion
-    /// target the chosen ([`occlusion::choose`]) of `candidates` such (scored in parallel; the draws
+    /// target the chosen ([`occlusion::choose`]) of `candidates` such, and of up to
+    /// [`occlusion::EXTRA_DRAWS`] more sets while none reaches the aim (scored in parallel; the draws
     /// stay in order, so the scene is the same on any thread count).
     pub fn sample_views(
         &self,
@@ -158,7 +159,6 @@ impl ViewRules {
         scene: &ViewScene,
         centre: DVec3,
     ) -> SampledViews {
-        use rayon::prelude::*;
         let mut out = SampledViews {
             views: Vec::with_capacity(p.views as usize),
             unchecked: 0,
@@ -171,20 +171,54 @@ impl ViewRules {
                 out.views.push(v);
                 continue;
             };
-            let drawn: Vec<(Pose, bool)> = (0..target.candidates.max(1))
+            let (v, passed, score) =
+                self.occlusion_view(rng, p, scene, centre, &target, out.occlusion);
+            out.unchecked += (!passed) as u32;
+            out.occlusion.0 += score.0;
+            out.occlusion.1 += score.1;
+            out.views.push(v);
+        }
+        out
+    }
+
+    /// One view slot under an occlusion target: `candidates` views (each the first of its tries
+    /// that passes the check), scored, and up to [`occlusion::EXTRA_DRAWS`] more sets while none
+    /// brings the scene's running `(in range, in view)` counts to the aim; returns the chosen view,
+    /// whether it passed the check, and its counts.
+    fn occlusion_view(
+        &self,
+        rng: &mut SceneRng,
+        p: &super::sample::SceneParams,
+        scene: &ViewScene,
+        centre: DVec3,
+        target: &OcclusionTarget,
+        running: (u32, u32),
+    ) -> (Pose, bool, (u32, u32)) {
+        use rayon::prelude::*;
+        let margin = if target.by_keypoints {
+            occlusion::AIM_ABOVE_KEYPOINTS
+        } else {
+            occlusion::AIM_ABOVE
+        };
+        let aim = (target.fraction + margin).min(1.0);
+        let score = |v: &Pose| {
+            let f = if target.by_keypoints {
+                occlusion::external_keypoint_fractions(&self.camera, v, &scene.objects)
+            } else {
+                occlusion::visible_fractions(&self.camera, v, &scene.objects)
+            };
+            occlusion::in_range(&f, target.range)
+        };
+        let mut drawn: Vec<(Pose, bool)> = Vec::new();
+        let mut scores: Vec<(u32, u32)> = Vec::new();
+        let mut k = 0;
+        for _ in 0..=occlusion::EXTRA_DRAWS {
+            let more: Vec<(Pose, bool)> = (0..target.candidates.max(1))
                 .map(|_| self.checked_candidate(rng, p, scene, centre))
                 .collect();
-            let scores: Vec<(u32, u32)> = drawn
-                .par_iter()
-                .map(|(v, _)| {
-                    let f = if target.by_keypoints {
-                        occlusion::external_keypoint_fractions(&self.camera, v, &scene.objects)
-                    } else {
-                        occlusion::visible_fractions(&self.camera, v, &scene.objects)
-                    };
-                    occlusion::in_range(&f, target.range)
-                })
-                .collect();
+            let more_scores: Vec<(u32, u32)> = more.par_iter().map(|(v, _)| score(v)).collect();
+            drawn.extend(more);
+            scores.extend(more_scores);
             // Candidates that failed the check only when none passed.
             let passed: Vec<usize> = (0..drawn.len()).filter(|&k| drawn[k].1).collect();
             let pool: Vec<usize> = if passed.is_empty() {
@@ -193,19 +227,13 @@ impl ViewRules {
                 passed
             };
             let pooled: Vec<(u32, u32)> = pool.iter().map(|&k| scores[k]).collect();
-            let margin = if target.by_keypoints {
-                occlusion::AIM_ABOVE_KEYPOINTS
-            } else {
-                occlusion::AIM_ABOVE
-            };
-            let aim = (target.fraction + margin).min(1.0);
-            let k = pool[occlusion::choose(out.occlusion, &pooled, aim)];
-            out.unchecked += (!drawn[k].1) as u32;
-            out.occlusion.0 += scores[k].0;
-            out.occlusion.1 += scores[k].1;
-            out.views.push(drawn[k].0);
+            let (best, reached) = occlusion::choose(running, &pooled, aim);
+            k = pool[best];
+            if reached {
+                break;
+            }
         }
-        out
+        (drawn[k].0, drawn[k].1, scores[k])
     }
 }
 
