@@ -16,7 +16,7 @@ pub struct OcclusionSpec {
     #[serde(default = "default_fraction")]
     #[schemars(range(min = 0.0, max = 1.0))]
     pub fraction: f64,
-    /// Candidate views drawn per kept view.
+    /// Candidate views drawn per kept view (up to four sets of them while none reaches the aim).
     #[serde(default = "default_candidates")]
     #[schemars(range(min = 1, max = 64))]
     pub candidates: u32,
