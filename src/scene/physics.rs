@@ -43,8 +43,7 @@ const STABILIZATION_PASSES: usize = 4;
 /// 25); rapier's solver splits each step into `num_solver_iterations` substeps of one velocity pass
 /// and [`STABILIZATION_PASSES`] position passes each, so 25 iterations are 5 substeps of 5 passes.
 /// (Giving rapier 25 substeps, 125 passes, took 1.7x (hulls) to 3x (decomposition) as long and left
-/// the piles no better:
-/// docs/job-spec.md, "The drop's contacts, measured".)
+/// the piles no better: docs/job-spec.md, "The drop's contacts, measured".)
 fn rapier_substeps(solver_iterations: u32) -> usize {
     ((solver_iterations as f64 / (1 + STABILIZATION_PASSES) as f64).round() as usize).max(1)
 }
