@@ -148,8 +148,7 @@ pub fn hull_corners(points: &[DVec3], tolerance: f64) -> Option<Vec<DVec3>> {
 }
 
 /// The convex hull of every one of `points` (no reduction to support points).
-fn hull_of_all(points: &[DVec3]) -> Option<ConvexHull> {
-    let pts = points.to_vec();
+fn hull_of_all(pts: &[DVec3]) -> Option<ConvexHull> {
     if pts.len() < 4 {
         return None;
     }
@@ -190,7 +189,7 @@ fn hull_of_all(points: &[DVec3]) -> Option<ConvexHull> {
         }
     };
     for t in tris.iter_mut() {
-        orient(t, &pts);
+        orient(t, pts);
     }
     let above = |t: &[usize; 3], p: DVec3, pts: &[DVec3]| {
         let [a, b, c] = t.map(|i| pts[i]);
@@ -202,7 +201,7 @@ fn hull_of_all(points: &[DVec3]) -> Option<ConvexHull> {
         if [i0, i1, i2, i3].contains(&pi) {
             continue;
         }
-        let visible: Vec<bool> = tris.iter().map(|t| above(t, p, &pts)).collect();
+        let visible: Vec<bool> = tris.iter().map(|t| above(t, p, pts)).collect();
         if !visible.iter().any(|&v| v) {
             continue;
         }

@@ -14,7 +14,7 @@
 //! (contacts on whole faces); the floor is a box whose top face is z = 0, and in a room four static
 //! walls stand around it.
 //! Rapier's contact defaults are tuned for games: piles of 1 kg objects sank millimetres into each
-//! other, so contacts here are stiffer, corrected four times per step, never clustered across a
+//! other, so contacts here are stiffer, corrected by four passes in each substep, never clustered across a
 //! compound's parts and recomputed after 2 mm of motion (docs/job-spec.md, "The drop's contacts").
 //! An object slower than half the rest speed for half a check interval sleeps until something it
 //! touches moves ([`activation`]); each collider's rapier shape is built once per job.
@@ -274,7 +274,7 @@ fn from_rapier_pose(p: &rp::Pose) -> Pose {
 /// collider ([`crate::scene::collider::ColliderShape::rigid`]) and shared by every object using it.
 #[derive(Debug, Clone)]
 pub struct RigidShape {
-    pub(crate) shape: rp::SharedShape,
+    shape: rp::SharedShape,
     unit_density: rp::MassProperties,
 }
 
@@ -618,8 +618,9 @@ mod tests {
     /// How deep two meshes of a checked pile may interpenetrate (mm). The issue asks 1 mm: brick piles
     /// (whose colliders are their 8 corners, [`crate::scene::contact_hull`]) stay under 0.1 mm on every
     /// seed of [`contact_sweep`] and are held to the issue's 1 mm; the checked Linemod pile reaches
-    /// 0.94 mm, and piles of decomposed thin-walled bowls 1.2-1.9 mm (a bowl nested in another, its
-    /// convex parts thicker than its 4 mm wall; docs/job-spec.md), so those are held to this.
+    /// 0.94 mm, and half the sweep's piles of decomposed thin-walled bowls and tori hold a pair 1.75-2.55
+    /// mm deep (a torus or a bowl wedged into a bowl's 4 mm wall; docs/job-spec.md), so those are held
+    /// to this.
     const PILE_DEPTH_MM: f64 = 2.5;
 
     /// The issue's bound on interpenetration (mm).
