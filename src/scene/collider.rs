@@ -3,12 +3,17 @@
 //! mesh per job on a copy of the mesh decimated to at most [`MAX_DECOMPOSITION_VERTICES`] vertices.
 //!
 //! A hull lets objects hover over concave supports (a bowl's opening, a mug's handle, a torus's hole:
-//! what BlenderProc users report); the decomposition follows the surface to VHACD's concavity tolerance.
+//! what BlenderProc users report); the decomposition follows the surface to VHACD's concavity tolerance,
+//! its parts grown into each other so that contacts next to where two parts meet push out through the
+//! surface ([`crate::scene::part_growth`]).
 //! Shapes are lists of convex parts, each given by points in the model frame (mm): the corners of the
 //! part's hull to [`HULL_TOLERANCE_MM`] ([`crate::scene::hull::hull_corners`]); the physics engine
 //! takes the convex hull of each part.
 
 use crate::objects::Mesh;
+use crate::scene::part_growth::{
+    grow_parts, surface_samples, GROWTH_REACH_MM, GROWTH_TOLERANCE_MM, SAMPLE_SPACING_MM,
+};
 use crate::scene::physics::RigidShape;
 use glam::DVec3;
 use rapier3d::parry::math::Vector as PVector;
@@ -102,7 +107,8 @@ impl ColliderShape {
 }
 
 /// VHACD's convex parts of `mesh` (decimated to at most `max_vertices` first), each the points of the
-/// hull of the mesh's triangles in that part (parry's `compute_exact_convex_hulls`), in mm.
+/// hull of the mesh's triangles in that part (parry's `compute_exact_convex_hulls`), grown into its
+/// neighbours ([`crate::scene::part_growth`]), in mm.
 pub fn decompose(mesh: &Mesh, max_vertices: usize) -> Vec<Vec<DVec3>> {
     let (positions, triangles) = decimate(&mesh.positions, &mesh.triangles, max_vertices);
     if triangles.is_empty() {
@@ -127,9 +133,11 @@ pub fn decompose(mesh: &Mesh, max_vertices: usize) -> Vec<Vec<DVec3>> {
     for (t, k) in triangles.iter().zip(owner) {
         parts[k].extend_from_slice(t);
     }
-    parts
+    let mut surface: Vec<Vec<DVec3>> = Vec::new();
+    let parts: Vec<Vec<DVec3>> = parts
         .into_iter()
-        .filter_map(|mut ids| {
+        .filter_map(|triangle_ids| {
+            let mut ids = triangle_ids.clone();
             ids.sort_unstable();
             ids.dedup();
             // Coincident vertices (creases, seams) once: parry's quickhull drops extreme points
@@ -137,9 +145,15 @@ pub fn decompose(mesh: &Mesh, max_vertices: usize) -> Vec<Vec<DVec3>> {
             let mut pts: Vec<DVec3> = ids.iter().map(|&i| positions[i as usize]).collect();
             pts.sort_by(|a, b| a.to_array().partial_cmp(&b.to_array()).unwrap());
             pts.dedup();
-            (pts.len() >= 4).then_some(pts)
+            if pts.len() < 4 {
+                return None;
+            }
+            let own: Vec<[u32; 3]> = triangle_ids.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+            surface.push(surface_samples(&positions, &own, SAMPLE_SPACING_MM));
+            Some(pts)
         })
-        .collect()
+        .collect();
+    grow_parts(&parts, &surface, GROWTH_REACH_MM, GROWTH_TOLERANCE_MM)
 }
 
 /// The part each triangle belongs to: the part whose voxel holds the triangle's centroid, else one of

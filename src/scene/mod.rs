@@ -8,6 +8,7 @@ pub mod collider;
 pub mod contact_hull;
 pub(crate) mod hull;
 pub mod occlusion;
+pub mod part_growth;
 pub mod physics;
 pub mod placement;
 pub mod rng;

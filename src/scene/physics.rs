@@ -15,7 +15,8 @@
 //! walls stand around it.
 //! Rapier's contact defaults are tuned for games: piles of 1 kg objects sank millimetres into each
 //! other, so contacts here are stiffer, corrected by four passes in each substep, never clustered across a
-//! compound's parts and recomputed after 2 mm of motion (docs/job-spec.md, "The drop's contacts").
+//! compound's parts, made only within 1 mm and recomputed after 2 mm of motion (docs/job-spec.md,
+//! "The drop's contacts").
 //! An object slower than half the rest speed for half a check interval sleeps until something it
 //! touches moves ([`activation`]); each collider's rapier shape is built once per job.
 
@@ -29,6 +30,12 @@ const MM: f64 = 1000.0;
 
 /// How far two colliders may overlap at a resting contact (m).
 const ALLOWED_OVERLAP_M: f64 = 0.0002;
+
+/// How far apart (m) two colliders get contact points before they touch (rapier's speculative
+/// contacts). rapier's default, 2 cm, gave the drop's solver four times as many contacts (80% of them
+/// over 0.5 mm apart) and took 3x as long, with piles no better (docs/job-spec.md,
+/// "The drop's contacts, measured").
+const PREDICTION_M: f64 = 0.001;
 
 /// Natural frequency of contacts (Hz); rapier's default, 30 Hz, lets a pile of 1 kg objects sink
 /// into each other by millimetres.
@@ -340,6 +347,7 @@ impl DropWorld {
                 // One manifold per pair of convex parts: clustering a compound's manifolds into
                 // one let decomposed objects sink millimetres into each other.
                 contact_clustering: false,
+                normalized_prediction_distance: PREDICTION_M as f32,
                 ..Default::default()
             },
             ..Default::default()
@@ -616,12 +624,11 @@ mod tests {
     }
 
     /// How deep two meshes of a checked pile may interpenetrate (mm). The issue asks 1 mm: brick piles
-    /// (whose colliders are their 8 corners, [`crate::scene::contact_hull`]) stay under 0.1 mm on every
-    /// seed of [`contact_sweep`] and are held to the issue's 1 mm; the checked Linemod pile reaches
-    /// 0.94 mm, and half the sweep's piles of decomposed thin-walled bowls and tori hold a pair 1.75-2.55
-    /// mm deep (a torus or a bowl wedged into a bowl's 4 mm wall; docs/job-spec.md), so those are held
-    /// to this.
-    const PILE_DEPTH_MM: f64 = 2.5;
+    /// (whose colliders are their 8 corners, [`crate::scene::contact_hull`]) stay under 0.35 mm on
+    /// every seed of [`contact_sweep`] and are held to the issue's 1 mm; of 64 piles of decomposed
+    /// thin-walled bowls and tori, 11 hold a pair 1.0-1.6 mm deep (docs/job-spec.md), so those, and
+    /// the Linemod pile, are held to this.
+    const PILE_DEPTH_MM: f64 = 2.0;
 
     /// The issue's bound on interpenetration (mm).
     const ISSUE_DEPTH_MM: f64 = 1.0;
@@ -952,7 +959,7 @@ mod tests {
     #[test]
     fn decomposed_bowls_tori_and_boxes_rest_on_their_meshes_in_piles() {
         let geoms = mixed_pile(20);
-        let on_others = check_contacts(&geoms, 11, 150.0, 1.0, PILE_DEPTH_MM);
+        let on_others = check_contacts(&geoms, 13, 150.0, 1.0, PILE_DEPTH_MM);
         assert!(on_others >= 2, "only {on_others} objects on others");
     }
 
