@@ -1017,9 +1017,9 @@ mod tests {
             .mesh;
             geoms.push(decomposed(mesh));
         }
-        // At rest by BlenderProc's rule (under 1 cm/s) a Linemod pile may still creep: one more second
-        // moves an object up to 1.4 mm (the issue asks 1 mm; see docs/job-spec.md).
-        check_contacts(&geoms, 4, 150.0, 2.0, PILE_DEPTH_MM);
+        // One more second moves nothing more than the issue's 1 mm (0.0004 mm since the parts grow
+        // into each other; 1.4 mm before). Deepest pair 0.90 mm.
+        check_contacts(&geoms, 4, 150.0, 1.0, PILE_DEPTH_MM);
     }
 
     /// A room's walls keep objects on a small floor that they would otherwise roll off.
