@@ -71,7 +71,7 @@ impl SceneSampler {
         backgrounds: usize,
         material_sets: usize,
     ) -> SceneSampler {
-        // The drop's colliders, once per mesh per job (a decomposition takes a fraction of a second);
+        // The drop's colliders, once per mesh per job (a decomposition takes about a second per model);
         // other placements build none.
         let collider = (spec.scene.placement == Placement::Drop)
             .then(|| spec.scene.collider.unwrap_or_default());
