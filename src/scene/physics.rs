@@ -936,6 +936,60 @@ mod tests {
         }
     }
 
+    /// Not a check: the widest gap of one mixed pile (`TRACE_SEED`) measured by [`mesh_contact`]'s rays
+    /// and exactly (every vertex against every triangle, both ways), to see how far the rays' upper
+    /// bound lies above the gap (`cargo test --lib exact_widest_gap -- --ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn exact_widest_gap() {
+        let seed: u64 = std::env::var("TRACE_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0);
+        let geoms = mixed_pile(20);
+        let starts = free_starts(&geoms, seed, 150.0, 80.0);
+        let out = drop_bodies(&bodies(&geoms, &starts), FLOOR, &DropSettings::BLENDERPROC);
+        let kept: Vec<(usize, Pose)> = out
+            .poses
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| p.ok().map(|p| (i, p)))
+            .collect();
+        let exact = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
+            let rel = Pose::new(py.r.transpose(), -(py.r.transpose() * py.t)).compose(px);
+            x.mesh
+                .positions
+                .iter()
+                .map(|v| rel.apply(*v))
+                .filter(|q| (*q - y.centre).length() <= y.radius + 10.0)
+                .map(|q| {
+                    y.mesh.triangles.iter().fold(f64::INFINITY, |m, t| {
+                        let [a, b, c] = t.map(|i| y.mesh.positions[i as usize]);
+                        m.min(point_triangle_distance(q, a, b, c))
+                    })
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        for &(i, pi) in &kept {
+            let low = (geoms[i].lowest_z(&pi.r) + pi.t.z).max(0.0);
+            let (mut rays, mut true_gap) = (low, low);
+            for &(j, pj) in &kept {
+                if i != j {
+                    rays = rays.min(mesh_contact(&geoms[i], &pi, &geoms[j], &pj).1);
+                    true_gap = true_gap
+                        .min(exact(&geoms[i], &pi, &geoms[j], &pj))
+                        .min(exact(&geoms[j], &pj, &geoms[i], &pi));
+                }
+            }
+            if rays > 1.0 {
+                println!(
+                    "GAP seed {seed} object {i} (kind {}) rays {rays:.3} exact {true_gap:.3}",
+                    i % 3
+                );
+            }
+        }
+    }
+
     fn decomposed(mesh: crate::objects::Mesh) -> PlacementGeometry {
         PlacementGeometry::new(Arc::new(mesh)).with_collider(ColliderKind::Decomposition)
     }
