@@ -115,10 +115,7 @@ pub fn decompose(mesh: &Mesh, max_vertices: usize) -> Vec<Vec<DVec3>> {
         return Vec::new();
     }
     // parry works in f32: metres about the bounding box's centre keep the precision.
-    let (lo, hi) = positions.iter().fold(
-        (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
+    let (lo, hi) = bounds(&positions);
     let centre = 0.5 * (lo + hi);
     let points: Vec<PVector> = positions
         .iter()
@@ -203,21 +200,36 @@ fn triangle_parts(d: &VHACD, points: &[PVector], triangles: &[[u32; 3]]) -> Vec<
         .collect()
 }
 
-/// The face planes of the convex hull of `points` (mm) as the physics engine builds it (parry's
-/// quickhull, in metres): outward unit normal `n` and offset `d`, `n . x <= d` inside. Empty when the points
-/// span no volume.
-pub(crate) fn hull_planes(points: &[DVec3]) -> Vec<(DVec3, f64)> {
+/// The convex hull of `points` (mm) as the physics engine builds it (parry's quickhull, in metres):
+/// its vertices (mm) and triangles. `None` when the points span no volume.
+pub(crate) fn hull_mesh(points: &[DVec3]) -> Option<(Vec<DVec3>, Vec<[u32; 3]>)> {
     let pts: Vec<PVector> = points
         .iter()
         .map(|p| PVector::new((p.x / 1e3) as f32, (p.y / 1e3) as f32, (p.z / 1e3) as f32))
         .collect();
-    let Ok((vertices, faces)) = rapier3d::parry::transformation::try_convex_hull(&pts) else {
-        return Vec::new();
-    };
-    let v: Vec<DVec3> = vertices
+    let (vertices, faces) = rapier3d::parry::transformation::try_convex_hull(&pts).ok()?;
+    let v = vertices
         .iter()
         .map(|p| DVec3::new(p.x as f64, p.y as f64, p.z as f64) * 1e3)
         .collect();
+    Some((v, faces))
+}
+
+/// The smallest and largest coordinates of `points` (mm).
+pub(crate) fn bounds(points: &[DVec3]) -> (DVec3, DVec3) {
+    points.iter().fold(
+        (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    )
+}
+
+/// The face planes of the convex hull of `points` (mm) as the physics engine builds it (parry's
+/// quickhull, in metres): outward unit normal `n` and offset `d`, `n . x <= d` inside. Empty when the points
+/// span no volume.
+pub(crate) fn hull_planes(points: &[DVec3]) -> Vec<(DVec3, f64)> {
+    let Some((v, faces)) = hull_mesh(points) else {
+        return Vec::new();
+    };
     let centre = v.iter().copied().sum::<DVec3>() / v.len().max(1) as f64;
     faces
         .iter()
@@ -297,10 +309,7 @@ pub fn decimate(
     if positions.len() <= max_vertices || positions.is_empty() {
         return (positions.to_vec(), triangles.to_vec());
     }
-    let (lo, hi) = positions.iter().fold(
-        (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
+    let (lo, hi) = bounds(positions);
     let size = (hi - lo).max_element().max(1e-9);
     // A cell of the whole box leaves one cluster; find the smallest cell (to 1/64 of the range) that
     // leaves at most `max_vertices`.

@@ -13,9 +13,8 @@
 //! lets a support stand further from the surface than that (a bowl's cavity and a torus's hole stay
 //! open, a crease VHACD cut at stays cut).
 
-use crate::scene::collider::{hull_planes, outside};
+use crate::scene::collider::{bounds, hull_mesh, hull_planes, outside};
 use glam::DVec3;
-use rapier3d::parry::math::Vector as PVector;
 
 /// How far (mm) a part may grow into a neighbour: past the depth at which the drop's contacts
 /// settle (docs/job-spec.md, "The drop's contacts, measured").
@@ -31,27 +30,6 @@ pub const SAMPLE_SPACING_MM: f64 = 1.0;
 /// as within it: the distance to a union of convex sets changes by at most the step, so the bound
 /// holds to the tolerance plus this over the square root of three.
 const FINEST_EDGE_MM: f64 = 0.25;
-
-/// The hull of `points` (mm) as parry's quickhull builds it: its vertices and triangles.
-fn hull_mesh(points: &[DVec3]) -> Option<(Vec<DVec3>, Vec<[u32; 3]>)> {
-    let pts: Vec<PVector> = points
-        .iter()
-        .map(|p| PVector::new((p.x / 1e3) as f32, (p.y / 1e3) as f32, (p.z / 1e3) as f32))
-        .collect();
-    let (vertices, faces) = rapier3d::parry::transformation::try_convex_hull(&pts).ok()?;
-    let v = vertices
-        .iter()
-        .map(|p| DVec3::new(p.x as f64, p.y as f64, p.z as f64) * 1e3)
-        .collect();
-    Some((v, faces))
-}
-
-fn bounds(points: &[DVec3]) -> (DVec3, DVec3) {
-    points.iter().fold(
-        (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    )
-}
 
 /// Points on triangles `triangles` of `positions` (mm) at most `spacing` apart along each triangle's
 /// longest edge: each triangle's barycentric grid.
@@ -138,15 +116,14 @@ pub fn grow_parts(
     if originals.iter().any(|h| h.planes.is_empty()) || surface.len() != parts.len() {
         return parts.to_vec();
     }
-    let boxes: Vec<(DVec3, DVec3)> = originals.iter().map(|h| (h.lo, h.hi)).collect();
     (0..parts.len())
         .map(|k| {
-            let (lo, hi) = (boxes[k].0 - reach, boxes[k].1 + reach);
+            let (lo, hi) = (originals[k].lo - reach, originals[k].hi + reach);
             let mut grown = parts[k].clone();
             for (j, theirs) in surface.iter().enumerate() {
                 if j == k
-                    || (boxes[j].0 - hi).max_element() > 0.0
-                    || (lo - boxes[j].1).max_element() > 0.0
+                    || (originals[j].lo - hi).max_element() > 0.0
+                    || (lo - originals[j].hi).max_element() > 0.0
                 {
                     continue;
                 }
