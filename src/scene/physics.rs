@@ -688,6 +688,31 @@ mod tests {
         (p - (a + ab * (vb * denom) + ac * (vc * denom))).length()
     }
 
+    /// The exact distance from `q` (in `y`'s model frame) to `y`'s mesh: to its nearest triangle.
+    fn distance_to_mesh(y: &PlacementGeometry, q: DVec3) -> f64 {
+        y.mesh.triangles.iter().fold(f64::INFINITY, |m, t| {
+            let [a, b, c] = t.map(|i| y.mesh.positions[i as usize]);
+            m.min(point_triangle_distance(q, a, b, c))
+        })
+    }
+
+    /// The pile the diagnostics follow: `TRACE_SEED` (default 0).
+    fn trace_seed() -> u64 {
+        std::env::var("TRACE_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0)
+    }
+
+    /// The objects a drop kept, with their poses.
+    fn kept_poses(out: &DropOutcome) -> Vec<(usize, Pose)> {
+        out.poses
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| p.ok().map(|p| (i, p)))
+            .collect()
+    }
+
     /// Contact of two posed closed meshes, measured on the meshes (not the colliders): (the largest
     /// depth of a vertex of either inside the other, its exact distance to the other's surface; the
     /// smallest distance from a vertex of either to the other's surface outside it, bounded from
@@ -714,11 +739,7 @@ mod tests {
                     .filter_map(|d| y.bvh.closest(q, *d, 0.0).map(|h| h.0))
                     .fold(f64::INFINITY, f64::min);
                 if inside(&y.bvh, q) {
-                    let exact = y.mesh.triangles.iter().fold(nearest, |m, t| {
-                        let [a, b, c] = t.map(|i| y.mesh.positions[i as usize]);
-                        m.min(point_triangle_distance(q, a, b, c))
-                    });
-                    depth = depth.max(exact);
+                    depth = depth.max(nearest.min(distance_to_mesh(y, q)));
                 } else {
                     gap = gap.min(nearest);
                 }
@@ -754,12 +775,7 @@ mod tests {
         let s = DropSettings::BLENDERPROC;
         let mut w = DropWorld::new(&b, FLOOR, &s);
         let out = run_drop(&mut w, FLOOR, &s);
-        let kept: Vec<(usize, Pose)> = out
-            .poses
-            .iter()
-            .enumerate()
-            .filter_map(|(i, p)| p.ok().map(|p| (i, p)))
-            .collect();
+        let kept = kept_poses(&out);
         let mut m = PileContacts {
             removed: geoms.len() - kept.len(),
             on_others: 0,
@@ -859,10 +875,7 @@ mod tests {
     #[test]
     #[ignore]
     fn trace_deepest_pair() {
-        let seed: u64 = std::env::var("TRACE_SEED")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(0);
+        let seed = trace_seed();
         let mixed = std::env::var("TRACE_PILE").is_ok_and(|p| p == "mixed");
         let geoms: Vec<PlacementGeometry> = if mixed {
             mixed_pile(20)
@@ -942,19 +955,11 @@ mod tests {
     #[test]
     #[ignore]
     fn exact_widest_gap() {
-        let seed: u64 = std::env::var("TRACE_SEED")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(0);
+        let seed = trace_seed();
         let geoms = mixed_pile(20);
         let starts = free_starts(&geoms, seed, 150.0, 80.0);
         let out = drop_bodies(&bodies(&geoms, &starts), FLOOR, &DropSettings::BLENDERPROC);
-        let kept: Vec<(usize, Pose)> = out
-            .poses
-            .iter()
-            .enumerate()
-            .filter_map(|(i, p)| p.ok().map(|p| (i, p)))
-            .collect();
+        let kept = kept_poses(&out);
         let exact = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
             let rel = Pose::new(py.r.transpose(), -(py.r.transpose() * py.t)).compose(px);
             x.mesh
@@ -962,12 +967,7 @@ mod tests {
                 .iter()
                 .map(|v| rel.apply(*v))
                 .filter(|q| (*q - y.centre).length() <= y.radius + 10.0)
-                .map(|q| {
-                    y.mesh.triangles.iter().fold(f64::INFINITY, |m, t| {
-                        let [a, b, c] = t.map(|i| y.mesh.positions[i as usize]);
-                        m.min(point_triangle_distance(q, a, b, c))
-                    })
-                })
+                .map(|q| distance_to_mesh(y, q))
                 .fold(f64::INFINITY, f64::min)
         };
         for &(i, pi) in &kept {
