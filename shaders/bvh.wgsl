@@ -1,22 +1,29 @@
-// Closest-hit and any-hit traversal of a binary BVH in storage buffers (src/raytrace/flat_bvh.rs lays
-// them out). A library: the shader that includes it (its source is prepended) declares
-// `nodes: array<Node>` and `tris: array<Tri>`. The nearer child first, a 64-entry stack, Möller–Trumbore;
-// the same arithmetic as FlatBvh::closest_hit on the CPU.
+// Closest-hit and any-hit traversal of an eight-wide compressed BVH (CWBVH, Ylitie et al. 2017, as
+// obvhs lays it out; src/raytrace/flat_bvh.rs flattens it) in storage buffers. A library: the shader
+// that includes it (its source is prepended) declares `nodes: array<Node>` and `tris: array<Tri>`, runs
+// 64 invocations per workgroup and sets `bvh_lane` to its `local_invocation_index` before tracing. The
+// same arithmetic, child order and stack as FlatBvh::closest_hit on the CPU.
+//
+// The traversal stack lives in workgroup memory, one column per invocation: a function's private array
+// is zero-filled on every call and, on Mesa's lavapipe, spilled lane by lane (there a private stack cost
+// the binary tree this replaced about a third of its traversal time; BENCHMARKS.md). Nodes and triangles
+// are read as whole 16-byte words, so each is a few loads.
 
+// See FlatNode: head (grid origin, exponents and inner-child mask), links (first child, first
+// triangle, child metadata), per axis the children's low then high planes, one byte each.
 struct Node {
-    min: vec3<f32>,
-    first: u32,
-    max: vec3<f32>,
-    count: u32,
+    head: vec4<u32>,
+    links: vec4<u32>,
+    qx: vec4<u32>,
+    qy: vec4<u32>,
+    qz: vec4<u32>,
 };
 
+// A triangle's corners; the w of `v0_id` is the triangle's index in the mesh (as bits).
 struct Tri {
-    v0: vec3<f32>,
-    id: u32,
-    v1: vec3<f32>,
-    pad1: u32,
-    v2: vec3<f32>,
-    pad2: u32,
+    v0_id: vec4<f32>,
+    v1: vec4<f32>,
+    v2: vec4<f32>,
 };
 
 // A traversal's result: `id` NO_HIT for none (then `t` is the ray's t_max); `u`, `v` the barycentric
@@ -29,38 +36,37 @@ struct TraceHit {
     slot: u32,
 };
 
-const STACK: u32 = 64u;
+// Stack entries per invocation (FlatBvh::fits_stack checks every tree against it), and invocations
+// per workgroup.
+const STACK: u32 = 32u;
+const BVH_GROUP: u32 = 64u;
 const NO_HIT: u32 = 0xffffffffu;
 const PARALLEL: f32 = 1e-12;
 const BIG: f32 = 3.4028235e38;
+// The nearest a child box may be entered (mm).
+const NEAR: f32 = 1e-4;
+
+// Node groups still to visit: entry k of invocation i at k * BVH_GROUP + i.
+var<workgroup> bvh_stack: array<vec2<u32>, 2048>;
+var<private> bvh_lane: u32;
 
 fn safe_inverse(d: vec3<f32>) -> vec3<f32> {
     let big = select(vec3<f32>(BIG), vec3<f32>(-BIG), d < vec3<f32>(0.0));
     return select(vec3<f32>(1.0) / d, big, abs(d) < vec3<f32>(1e-30));
 }
 
-// The parameter at which the ray enters the node's box within (0, t_max], or -1 when it misses.
-fn enter(n: Node, origin: vec3<f32>, inv: vec3<f32>, t_max: f32) -> f32 {
-    let t0 = (n.min - origin) * inv;
-    let t1 = (n.max - origin) * inv;
-    let lo = min(t0, t1);
-    let hi = max(t0, t1);
-    let near = max(max(max(lo.x, lo.y), lo.z), 0.0);
-    let far = min(min(min(hi.x, hi.y), hi.z), t_max);
-    return select(-1.0, near, near <= far);
-}
-
 // Möller–Trumbore: (t, u, v) of the hit with t in (0, t_max), or t = -1.
 fn intersect(t: Tri, origin: vec3<f32>, dir: vec3<f32>, t_max: f32) -> vec3<f32> {
-    let e1 = t.v1 - t.v0;
-    let e2 = t.v2 - t.v0;
+    let v0 = t.v0_id.xyz;
+    let e1 = t.v1.xyz - v0;
+    let e2 = t.v2.xyz - v0;
     let p = cross(dir, e2);
     let det = dot(e1, p);
     if (abs(det) < PARALLEL) {
         return vec3<f32>(-1.0, 0.0, 0.0);
     }
     let inv = 1.0 / det;
-    let s = origin - t.v0;
+    let s = origin - v0;
     let u = dot(s, p) * inv;
     if (u < 0.0 || u > 1.0) {
         return vec3<f32>(-1.0, 0.0, 0.0);
@@ -74,58 +80,89 @@ fn intersect(t: Tri, origin: vec3<f32>, dir: vec3<f32>, t_max: f32) -> vec3<f32>
     return vec3<f32>(select(-1.0, h, h > 0.0 && h < t_max), u, v);
 }
 
-// The nearest hit of `origin + t dir` for 0 < t < t_max; with `any`, the first hit found.
+// Byte c (0-7) of eight bytes held in two words, as a float.
+fn byte8(w: vec2<u32>, c: u32) -> f32 {
+    return f32((select(w.x, w.y, c >= 4u) >> ((c & 3u) * 8u)) & 0xffu);
+}
+
+// The children of `n` the ray enters within (NEAR, t_max], as a hit mask: an inner child sets bit
+// 24 + (slot ^ octant) (the highest bit is the nearest child in the ray's direction), a leaf its
+// triangles' bits. Each plane is put on the grid before the slab test, so no 0 * inf arises.
+fn node_hits(n: Node, origin: vec3<f32>, inv: vec3<f32>, oct: u32, t_max: f32) -> u32 {
+    let w = n.head.w;
+    let e = vec3<f32>(bitcast<f32>((w & 0xffu) << 23u), bitcast<f32>(((w >> 8u) & 0xffu) << 23u), bitcast<f32>(((w >> 16u) & 0xffu) << 23u));
+    let base = bitcast<vec3<f32>>(n.head.xyz) - origin;
+    var mask = 0u;
+    for (var c = 0u; c < 8u; c++) {
+        let m = (select(n.links.z, n.links.w, c >= 4u) >> ((c & 3u) * 8u)) & 0xffu;
+        if (m == 0u) {
+            continue;
+        }
+        let lo = (vec3<f32>(byte8(n.qx.xy, c), byte8(n.qy.xy, c), byte8(n.qz.xy, c)) * e + base) * inv;
+        let hi = (vec3<f32>(byte8(n.qx.zw, c), byte8(n.qy.zw, c), byte8(n.qz.zw, c)) * e + base) * inv;
+        let a = min(lo, hi);
+        let b = max(lo, hi);
+        let near = max(max(max(a.x, a.y), a.z), NEAR);
+        let far = min(min(min(b.x, b.y), b.z), t_max);
+        if (near <= far) {
+            let inner = (m & (m << 1u) & 0x10u) != 0u;
+            let bit = (m ^ select(0u, oct, inner)) & 0x1fu;
+            mask |= ((m >> 5u) & 7u) << bit;
+        }
+    }
+    return mask;
+}
+
+// The nearest hit of `origin + t dir` for 0 < t < t_max; with `any`, the first hit found. A group of
+// children still to visit waits on the stack while the nearest is entered; a node's leaf triangles are
+// tested before the next node is.
 fn trace(origin: vec3<f32>, dir: vec3<f32>, t_max: f32, any: bool) -> TraceHit {
     var hit = TraceHit(t_max, NO_HIT, 0.0, 0.0, 0u);
-    if (arrayLength(&nodes) == 0u) {
-        return hit;
-    }
     let inv = safe_inverse(dir);
-    if (enter(nodes[0], origin, inv, t_max) < 0.0) {
-        return hit;
-    }
-    var stack: array<u32, STACK>;
+    let oct = select(0u, 4u, dir.x >= 0.0) | select(0u, 2u, dir.y >= 0.0) | select(0u, 1u, dir.z >= 0.0);
     var sp = 0u;
-    var node = 0u;
+    // (first node, hit bits in the high byte | inner-child mask), (first triangle, hit bits): the root
+    // is the one inner child of a virtual group.
+    var group = vec2<u32>(0u, 0x80000000u);
+    var prims = vec2<u32>(0u, 0u);
     loop {
-        let n = nodes[node];
-        if (n.count > 0u) {
-            for (var k = n.first; k < n.first + n.count; k++) {
-                let h = intersect(tris[k], origin, dir, hit.t);
-                if (h.x >= 0.0) {
-                    hit = TraceHit(h.x, tris[k].id, h.y, h.z, k);
-                    if (any) {
-                        return hit;
-                    }
+        while (prims.y != 0u) {
+            let k = firstLeadingBit(prims.y);
+            prims.y &= ~(1u << k);
+            let slot = prims.x + k;
+            let tri = tris[slot];
+            let h = intersect(tri, origin, dir, hit.t);
+            if (h.x >= 0.0) {
+                hit = TraceHit(h.x, bitcast<u32>(tri.v0_id.w), h.y, h.z, slot);
+                if (any) {
+                    return hit;
                 }
             }
+        }
+        if ((group.y & 0xff000000u) != 0u) {
+            let hits = group.y;
+            let bit = firstLeadingBit(hits);
+            group.y &= ~(1u << bit);
+            if ((group.y & 0xff000000u) != 0u && sp < STACK) {
+                bvh_stack[sp * BVH_GROUP + bvh_lane] = group;
+                sp++;
+            }
+            let slot = (bit - 24u) ^ oct;
+            let rank = countOneBits(hits & ~(0xffffffffu << slot));
+            let n = nodes[group.x + rank];
+            let mask = node_hits(n, origin, inv, oct, hit.t);
+            group = vec2<u32>(n.links.x, (mask & 0xff000000u) | (n.head.w >> 24u));
+            prims = vec2<u32>(n.links.y, mask & 0x00ffffffu);
         } else {
-            let l = n.first;
-            let r = n.first + 1u;
-            let tl = enter(nodes[l], origin, inv, hit.t);
-            let tr = enter(nodes[r], origin, inv, hit.t);
-            if (tl >= 0.0 && tr >= 0.0) {
-                if (sp < STACK) {
-                    stack[sp] = select(l, r, tl <= tr);
-                    sp++;
-                }
-                node = select(r, l, tl <= tr);
-                continue;
-            }
-            if (tl >= 0.0) {
-                node = l;
-                continue;
-            }
-            if (tr >= 0.0) {
-                node = r;
-                continue;
-            }
+            group = vec2<u32>(0u, 0u);
         }
-        if (sp == 0u) {
-            break;
+        if (prims.y == 0u && (group.y & 0xff000000u) == 0u) {
+            if (sp == 0u) {
+                break;
+            }
+            sp--;
+            group = bvh_stack[sp * BVH_GROUP + bvh_lane];
         }
-        sp--;
-        node = stack[sp];
     }
     return hit;
 }

@@ -291,8 +291,8 @@ fn surface(h: TraceHit, origin: vec3<f32>, dir: vec3<f32>) -> Surface {
     let w0 = 1.0 - h.u - h.v;
     var s: Surface;
     s.p = origin + dir * h.t;
-    let e1 = tri.v1 - tri.v0;
-    let e2 = tri.v2 - tri.v0;
+    let e1 = tri.v1.xyz - tri.v0_id.xyz;
+    let e2 = tri.v2.xyz - tri.v0_id.xyz;
     var ng = normalize(cross(e1, e2));
     var n = normalize(sh.n0 * w0 + sh.n1 * h.u + sh.n2 * h.v);
     if (dot(ng, dir) > 0.0) {
@@ -683,7 +683,8 @@ fn radiance(xy: vec2<f32>) -> vec4<f32> {
 }
 
 @compute @workgroup_size(8, 8)
-fn path_trace(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn path_trace(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
+    bvh_lane = lane;
     let w = params.size.x;
     let h = params.size.y;
     if (gid.x >= w || gid.y >= h) {

@@ -20,7 +20,8 @@ struct Hit {
 @group(0) @binding(3) var<storage, read_write> hits: array<Hit>;
 
 @compute @workgroup_size(64)
-fn closest_hit(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn closest_hit(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
+    bvh_lane = lane;
     let i = gid.x;
     if (i >= arrayLength(&rays)) {
         return;

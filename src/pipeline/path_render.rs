@@ -31,8 +31,8 @@ use std::sync::Arc;
 /// The procedural sky is baked into a map of this size for importance sampling.
 const SKY_MAP: (u32, u32) = (128, 64);
 
-/// Leaf size of the per-scene BVH.
-const MAX_LEAF: u32 = 4;
+/// Leaf size of the per-scene BVH (a CWBVH leaf holds at most 3).
+const MAX_LEAF: u32 = 3;
 
 /// A mesh as the path tracer needs it (positions, normals, colours, uvs, triangles).
 #[derive(Debug, Clone, Default)]

@@ -1,31 +1,44 @@
-//! A binary BVH flattened for the GPU (the first part of issue 30's path tracer): obvhs builds the tree
-//! ([`obvhs::bvh2::builder::build_bvh2`], the same presets as [`crate::raytrace::wide_bvh`]); its nodes
-//! become an array of 32-byte [`FlatNode`]s and its triangles are stored in leaf order as 48-byte
-//! [`FlatTriangle`]s, both plain `Pod` data laid out as WGSL's storage structs (`vec3<f32>` then a
-//! `u32` fills 16 bytes), so they upload as storage buffers unchanged and `shaders/bvh.wgsl`
-//! traverses them.
+//! An eight-wide compressed BVH flattened for the GPU (issue 30's path tracer): obvhs builds it
+//! ([`obvhs::cwbvh::builder::build_cwbvh_from_tris`]: PLOC with spatial splits, reinsertion, then the
+//! collapse into CWBVH nodes of Ylitie et al., "Efficient Incoherent Ray Traversal on GPUs Through
+//! Compressed Wide BVHs", HPG 2017, with the same presets as [`crate::raytrace::wide_bvh`]); its nodes
+//! become an array of 80-byte [`FlatNode`]s and its triangles are stored in leaf order as 48-byte
+//! [`FlatTriangle`]s, both plain `Pod` data laid out as WGSL's storage structs, so they upload as
+//! storage buffers unchanged and `shaders/bvh.wgsl` traverses them.
 //!
-//! [`FlatBvh::closest_hit`] is that traversal on the CPU in the same f32 arithmetic (nearer child first,
-//! a 64-entry stack, Möller–Trumbore with the same tests), the reference the GPU kernel is checked
-//! against; it is itself checked against every triangle tested by brute force.
+//! Why eight-wide and quantised: on Mesa's lavapipe (the adapter where there is no GPU) every storage
+//! load of a value that differs between the lanes of a SIMD group runs as a loop over the lanes, so the
+//! traversal's cost is the number of words it loads. A node here holds eight children's boxes, each
+//! plane one byte on the node's grid, in 80 bytes; the binary tree this replaced loaded 56 bytes for two
+//! children. Measured in BENCHMARKS.md ("Path-traced appearance against Cycles").
+//!
+//! [`FlatBvh::closest_hit`] is that traversal on the CPU in the same f32 arithmetic (the same child
+//! order, stack and tests), the reference the GPU kernel is checked against; it is itself checked
+//! against every triangle tested by brute force.
 
 use bytemuck::{Pod, Zeroable};
-use obvhs::bvh2::builder::build_bvh2;
+use obvhs::cwbvh::builder::build_cwbvh_from_tris;
+use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::triangle::Triangle;
 use std::time::Duration;
 
-/// One node: an inner node (`count == 0`) has its children at `first` and `first + 1`; a leaf has
-/// triangles `first .. first + count` of [`FlatBvh::triangles`].
+/// One CWBVH node, as obvhs lays it out (`CwBvhNode`), in five 16-byte words:
+/// - `head`: the grid's origin (x, y, z as f32 bits) and, in `w`, the grid's three power-of-two
+///   exponents (bytes 0-2) and the mask of children that are inner nodes (byte 3);
+/// - `links`: the first child node, the first triangle, and eight bytes of child metadata (an inner
+///   child: `24 + slot`; a leaf: its triangle offset in the low 5 bits, its count in unary above);
+/// - `qx`, `qy`, `qz`: per axis, the eight children's low planes then their high planes, one byte each.
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 #[repr(C)]
 pub struct FlatNode {
-    pub min: [f32; 3],
-    pub first: u32,
-    pub max: [f32; 3],
-    pub count: u32,
+    pub head: [u32; 4],
+    pub links: [u32; 4],
+    pub qx: [u32; 4],
+    pub qy: [u32; 4],
+    pub qz: [u32; 4],
 }
 
-/// One triangle, with the index it had in the mesh.
+/// One triangle, with the index it had in the mesh (in the shader, `id` is the `w` of `v0`).
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 #[repr(C)]
 pub struct FlatTriangle {
@@ -37,18 +50,24 @@ pub struct FlatTriangle {
     pub pad2: u32,
 }
 
-/// The deepest traversal the stack holds (obvhs's trees of meshes up to millions of triangles are far
-/// shallower).
-pub const STACK: usize = 64;
+/// The traversal stack's entries (node groups; at most one per level of the tree). `shaders/bvh.wgsl`
+/// holds the same number per invocation in workgroup memory.
+pub const STACK: usize = 32;
 
 /// Below this `|det|` a ray is taken as parallel to a triangle.
 const PARALLEL: f32 = 1e-12;
+
+/// The nearest a child box may be entered (obvhs's epsilon; in the scene's units, mm).
+const NEAR: f32 = 1e-4;
 
 /// A mesh's BVH as the GPU reads it.
 #[derive(Debug, Clone)]
 pub struct FlatBvh {
     pub nodes: Vec<FlatNode>,
     pub triangles: Vec<FlatTriangle>,
+    /// Levels of nodes from the root to the deepest leaf (0: no nodes); the traversal needs
+    /// `depth - 1` stack entries at most.
+    pub depth: usize,
 }
 
 fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
@@ -79,17 +98,47 @@ pub fn safe_inverse(d: [f32; 3]) -> [f32; 3] {
     })
 }
 
-/// The ray parameter at which `origin + t dir` enters the node's box within `(0, t_max]`, if it does.
-fn enter(n: &FlatNode, origin: [f32; 3], inv: [f32; 3], t_max: f32) -> Option<f32> {
-    let mut near = 0.0f32;
-    let mut far = t_max;
-    for a in 0..3 {
-        let t0 = (n.min[a] - origin[a]) * inv[a];
-        let t1 = (n.max[a] - origin[a]) * inv[a];
-        near = near.max(t0.min(t1));
-        far = far.min(t0.max(t1));
+/// Byte `c` of eight bytes held in two words.
+fn byte8(lo: u32, hi: u32, c: u32) -> u32 {
+    (if c >= 4 { hi } else { lo } >> ((c & 3) * 8)) & 0xff
+}
+
+/// The ray's octant as the child order reads it: bit 2 for +x, bit 1 for +y, bit 0 for +z.
+fn octant(dir: [f32; 3]) -> u32 {
+    (u32::from(dir[0] >= 0.0) << 2) | (u32::from(dir[1] >= 0.0) << 1) | u32::from(dir[2] >= 0.0)
+}
+
+/// The children of `n` that `origin + t dir` enters within `(NEAR, t_max]`, as a hit mask: an inner
+/// child sets bit `24 + (slot ^ octant)` (so the highest bit is the nearest child in the ray's
+/// direction), a leaf sets its triangles' bits (offsets from the node's first triangle). Each plane is
+/// placed on the grid (`origin + q 2^e`) before the slab test, so an axis-parallel ray meets no
+/// `0 * inf`.
+fn node_hits(n: &FlatNode, origin: [f32; 3], inv: [f32; 3], oct: u32, t_max: f32) -> u32 {
+    let e = [0, 1, 2].map(|a| f32::from_bits(((n.head[3] >> (8 * a)) & 0xff) << 23));
+    let base = [0, 1, 2].map(|a| f32::from_bits(n.head[a]) - origin[a]);
+    let planes = [n.qx, n.qy, n.qz];
+    let mut mask = 0;
+    for c in 0..8u32 {
+        let m = byte8(n.links[2], n.links[3], c);
+        if m == 0 {
+            continue;
+        }
+        let mut near = NEAR;
+        let mut far = t_max;
+        for a in 0..3 {
+            let q = planes[a];
+            let lo = (byte8(q[0], q[1], c) as f32 * e[a] + base[a]) * inv[a];
+            let hi = (byte8(q[2], q[3], c) as f32 * e[a] + base[a]) * inv[a];
+            near = near.max(lo.min(hi));
+            far = far.min(lo.max(hi));
+        }
+        if near <= far {
+            let inner = m & (m << 1) & 0x10 != 0;
+            let bit = (m ^ if inner { oct } else { 0 }) & 0x1f;
+            mask |= ((m >> 5) & 7) << bit;
+        }
     }
-    (near <= far).then_some(near)
+    mask
 }
 
 /// Möller–Trumbore: the ray parameter of the hit with triangle `t`, if it lies in `(0, t_max)`.
@@ -118,8 +167,27 @@ pub fn intersect(t: &FlatTriangle, origin: [f32; 3], dir: [f32; 3], t_max: f32) 
     (hit > 0.0 && hit < t_max).then_some(hit)
 }
 
+/// Levels from node `root` down to its deepest leaf.
+fn tree_depth(nodes: &[FlatNode]) -> usize {
+    if nodes.is_empty() {
+        return 0;
+    }
+    let mut deepest = 0;
+    let mut todo = vec![(0usize, 1usize)];
+    while let Some((i, level)) = todo.pop() {
+        deepest = deepest.max(level);
+        let n = &nodes[i];
+        let imask = n.head[3] >> 24;
+        let inner = (0..8).filter(|c| imask & (1 << c) != 0).count();
+        todo.extend((0..inner).map(|k| (n.links[0] as usize + k, level + 1)));
+    }
+    deepest
+}
+
 impl FlatBvh {
-    /// The BVH of a triangle mesh (f32 positions), leaves of at most `max_leaf` triangles.
+    /// The BVH of a triangle mesh (f32 positions), leaves of at most `max_leaf` triangles (1 to 3, the
+    /// most a CWBVH leaf holds; larger values are taken as 3). A triangle that spatial splits cut into
+    /// pieces sits in several leaves, so `triangles` may hold it more than once.
     pub fn build(positions: &[[f32; 3]], triangles: &[[u32; 3]], max_leaf: u32) -> FlatBvh {
         let v = |i: u32| glam::Vec3A::from(positions[i as usize]);
         let prims: Vec<Triangle> = triangles
@@ -134,19 +202,15 @@ impl FlatBvh {
             return FlatBvh {
                 nodes: Vec::new(),
                 triangles: Vec::new(),
+                depth: 0,
             };
         }
-        let params = crate::raytrace::wide_bvh::build_params(max_leaf);
-        let bvh = build_bvh2(&prims, params, &mut Duration::default());
-        let nodes = bvh
+        let params = crate::raytrace::wide_bvh::build_params(max_leaf.clamp(1, 3));
+        let bvh = build_cwbvh_from_tris(&prims, params, &mut Duration::default());
+        let nodes: Vec<FlatNode> = bvh
             .nodes
             .iter()
-            .map(|n| FlatNode {
-                min: n.aabb.min.into(),
-                first: n.first_index,
-                max: n.aabb.max.into(),
-                count: n.prim_count,
-            })
+            .map(|n: &CwBvhNode| bytemuck::cast(*n))
             .collect();
         let triangles = bvh
             .primitive_indices
@@ -163,9 +227,13 @@ impl FlatBvh {
                 }
             })
             .collect();
-        FlatBvh { nodes, triangles }
+        let depth = tree_depth(&nodes);
+        FlatBvh {
+            nodes,
+            triangles,
+            depth,
+        }
     }
-
     /// The BVH of posed meshes in one frame (a scene in camera or world coordinates: `x = R x_m + t`),
     /// with each instance's first triangle id: triangle ids run over the instances in order, so the
     /// instance of id `k` is the last one whose first id is at most `k` ([`FlatBvh::instance_of`]).
@@ -193,57 +261,62 @@ impl FlatBvh {
         first.partition_point(|&f| f <= id).saturating_sub(1)
     }
 
+    /// Whether the GPU traversal's stack ([`STACK`] entries) holds this tree's deepest path.
+    pub fn fits_stack(&self) -> bool {
+        self.depth <= STACK + 1
+    }
+
     /// The nearest hit `(t, triangle id)` of `origin + t dir` for `0 < t < t_max`: the traversal of
-    /// `shaders/bvh.wgsl`, on the CPU.
+    /// `shaders/bvh.wgsl`, on the CPU. A group of children still to visit waits on the stack while the
+    /// nearest is entered; a node's leaf triangles are tested before the next node is.
     pub fn closest_hit(&self, origin: [f32; 3], dir: [f32; 3], t_max: f32) -> Option<(f32, u32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
         let inv = safe_inverse(dir);
-        let root = self.nodes.first()?;
-        enter(root, origin, inv, t_max)?;
+        let oct = octant(dir);
         let mut best = t_max;
         let mut id = None;
-        let mut stack = [0u32; STACK];
+        let mut stack = [[0u32; 2]; STACK];
         let mut sp = 0usize;
-        let mut node = 0u32;
+        // (first node, hit bits in the high byte and the inner-child mask in the low byte), and
+        // (first triangle, hit bits): the root is the one inner child of a virtual group.
+        let mut group = [0u32, 0x8000_0000];
+        let mut prims = [0u32, 0];
         loop {
-            let n = &self.nodes[node as usize];
-            if n.count > 0 {
-                for k in n.first..n.first + n.count {
-                    let t = &self.triangles[k as usize];
-                    if let Some(hit) = intersect(t, origin, dir, best) {
-                        best = hit;
-                        id = Some(t.id);
-                    }
+            while prims[1] != 0 {
+                let k = 31 - prims[1].leading_zeros();
+                prims[1] &= !(1 << k);
+                let t = &self.triangles[(prims[0] + k) as usize];
+                if let Some(hit) = intersect(t, origin, dir, best) {
+                    best = hit;
+                    id = Some(t.id);
                 }
+            }
+            if group[1] & 0xff00_0000 != 0 {
+                let hits = group[1];
+                let bit = 31 - hits.leading_zeros();
+                group[1] &= !(1 << bit);
+                if group[1] & 0xff00_0000 != 0 && sp < STACK {
+                    stack[sp] = group;
+                    sp += 1;
+                }
+                let slot = (bit - 24) ^ oct;
+                let rank = (hits & !(u32::MAX << slot)).count_ones();
+                let n = &self.nodes[(group[0] + rank) as usize];
+                let mask = node_hits(n, origin, inv, oct, best);
+                group = [n.links[0], (mask & 0xff00_0000) | (n.head[3] >> 24)];
+                prims = [n.links[1], mask & 0x00ff_ffff];
             } else {
-                let (l, r) = (n.first, n.first + 1);
-                let tl = enter(&self.nodes[l as usize], origin, inv, best);
-                let tr = enter(&self.nodes[r as usize], origin, inv, best);
-                match (tl, tr) {
-                    (Some(a), Some(b)) => {
-                        let (near, far) = if a <= b { (l, r) } else { (r, l) };
-                        if sp < STACK {
-                            stack[sp] = far;
-                            sp += 1;
-                        }
-                        node = near;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        node = l;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        node = r;
-                        continue;
-                    }
-                    (None, None) => {}
+                group = [0, 0];
+            }
+            if prims[1] == 0 && group[1] & 0xff00_0000 == 0 {
+                if sp == 0 {
+                    break;
                 }
+                sp -= 1;
+                group = stack[sp];
             }
-            if sp == 0 {
-                break;
-            }
-            sp -= 1;
-            node = stack[sp];
         }
         id.map(|i| (best, i))
     }
@@ -268,9 +341,15 @@ mod tests {
     #[test]
     fn the_traversal_finds_the_brute_force_nearest_hit() {
         let (p, t) = mug();
-        let bvh = FlatBvh::build(&p, &t, 4);
-        assert_eq!(bvh.triangles.len(), t.len());
+        let bvh = FlatBvh::build(&p, &t, 3);
+        // Every triangle is in a leaf (spatial splits may put one in several).
+        let mut seen = vec![false; t.len()];
+        bvh.triangles
+            .iter()
+            .for_each(|tri| seen[tri.id as usize] = true);
+        assert!(seen.iter().all(|&s| s), "a triangle is in no leaf");
         assert!(bvh.nodes.len() > 1);
+        assert!(bvh.depth > 1 && bvh.fits_stack(), "depth {}", bvh.depth);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let (mut hits, n) = (0, 4000);
         for _ in 0..n {

@@ -126,6 +126,12 @@ pub enum PathSceneError {
     },
     #[error("instance {instance}: {message}")]
     BadInstance { instance: usize, message: String },
+    #[error(
+        "the scene's BVH is {depth} levels deep; the GPU traversal's stack holds trees up to {} levels (fewer, larger \
+         instances or a decimated mesh give a shallower tree)",
+        crate::raytrace::flat_bvh::STACK + 1
+    )]
+    TooDeep { depth: usize },
     #[error("texture {texture}: size {width}x{height} and {bytes} bytes disagree")]
     BadTexture {
         texture: usize,
@@ -407,6 +413,9 @@ impl PathScene<'_> {
             }
         }
         let bvh = FlatBvh::build(&positions, &triangles, max_leaf);
+        if !bvh.fits_stack() {
+            return Err(PathSceneError::TooDeep { depth: bvh.depth });
+        }
         let (texels, offsets) = self.texels();
         let materials = self
             .instances

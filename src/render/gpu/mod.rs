@@ -187,6 +187,13 @@ impl GpuRenderer {
         bvh: &crate::raytrace::flat_bvh::FlatBvh,
         rays: &[ray_query::GpuRay],
     ) -> Result<Vec<ray_query::GpuHit>, GpuError> {
+        if !bvh.fits_stack() {
+            return Err(GpuError::InvalidRequest(format!(
+                "a BVH {} levels deep; the GPU traversal's stack holds trees up to {} levels",
+                bvh.depth,
+                crate::raytrace::flat_bvh::STACK + 1
+            )));
+        }
         if self.ray_query.is_none() {
             self.ray_query = Some(ray_query::RayQuery::new(&self.device));
             self.check("creating the ray query pipeline")?;

@@ -140,12 +140,7 @@ impl PathTracer {
                 usage: wgpu::BufferUsages::STORAGE,
             })
         };
-        let empty_node = [crate::raytrace::flat_bvh::FlatNode {
-            min: [f32::MAX; 3],
-            first: 0,
-            max: [-f32::MAX; 3],
-            count: 0,
-        }];
+        let empty_node = [crate::raytrace::flat_bvh::FlatNode::zeroed()];
         let nodes: &[_] = if scene.bvh.nodes.is_empty() {
             &empty_node
         } else {

@@ -104,12 +104,7 @@ impl RayQuery {
         adapter: &str,
     ) -> Result<Vec<GpuHit>, GpuError> {
         // An empty storage buffer cannot be bound: an empty tree is one node that no ray enters.
-        let empty_node = [crate::raytrace::flat_bvh::FlatNode {
-            min: [f32::MAX; 3],
-            first: 0,
-            max: [-f32::MAX; 3],
-            count: 0,
-        }];
+        let empty_node = [crate::raytrace::flat_bvh::FlatNode::zeroed()];
         let nodes: &[_] = if bvh.nodes.is_empty() {
             &empty_node
         } else {
@@ -230,25 +225,25 @@ mod tests {
     fn the_buffers_match_ray_query_wgsl() {
         let node = fields(
             &[
-                ("min", offset_of!(FlatNode, min)),
-                ("first", offset_of!(FlatNode, first)),
-                ("max", offset_of!(FlatNode, max)),
-                ("count", offset_of!(FlatNode, count)),
+                ("head", offset_of!(FlatNode, head)),
+                ("links", offset_of!(FlatNode, links)),
+                ("qx", offset_of!(FlatNode, qx)),
+                ("qy", offset_of!(FlatNode, qy)),
+                ("qz", offset_of!(FlatNode, qz)),
             ],
             size_of::<FlatNode>(),
         );
         assert_eq!(node, reflect(SHADER, "Node"));
+        // The shader reads a triangle as three 16-byte words; the id is the first one's w.
         let tri = fields(
             &[
-                ("v0", offset_of!(FlatTriangle, v0)),
-                ("id", offset_of!(FlatTriangle, id)),
+                ("v0_id", offset_of!(FlatTriangle, v0)),
                 ("v1", offset_of!(FlatTriangle, v1)),
-                ("pad1", offset_of!(FlatTriangle, pad1)),
                 ("v2", offset_of!(FlatTriangle, v2)),
-                ("pad2", offset_of!(FlatTriangle, pad2)),
             ],
             size_of::<FlatTriangle>(),
         );
+        assert_eq!(offset_of!(FlatTriangle, id), 12);
         assert_eq!(tri, reflect(SHADER, "Tri"));
         let ray = fields(
             &[
