@@ -4,7 +4,8 @@
 // 64 invocations per workgroup and sets `bvh_lane` to its `local_invocation_index` before tracing. The
 // same arithmetic, child order and stack as FlatBvh::closest_hit on the CPU.
 //
-// The traversal stack lives in workgroup memory, one column per invocation: a function's private array
+// The traversal stack lives in workgroup memory, one column per invocation (on the GL backend,
+// src/render/gpu/bvh_stack.rs rewrites it into a private array): a function's private array
 // is zero-filled on every call and, on Mesa's lavapipe, spilled lane by lane (there a private stack cost
 // the binary tree this replaced about a third of its traversal time; BENCHMARKS.md). Nodes and triangles
 // are read as whole 16-byte words, so each is a few loads.

@@ -9,6 +9,7 @@ pub mod adapter;
 mod appearance_layouts;
 pub(crate) mod appearance_pass;
 mod appearance_pipelines;
+mod bvh_stack;
 pub(crate) mod error;
 pub(crate) mod frame_context;
 pub(crate) mod geometry_pass;
@@ -69,6 +70,8 @@ pub struct GpuRenderer {
     ray_query: Option<ray_query::RayQuery>,
     /// The path tracer's pipeline, created on first use.
     path_tracer: Option<path_trace::PathTracer>,
+    /// Where the BVH traversal of both keeps its stack (by backend).
+    stack_memory: bvh_stack::StackMemory,
 }
 
 impl GpuRenderer {
@@ -78,6 +81,7 @@ impl GpuRenderer {
         let backends = adapter::backends_from_env();
         let (_instance, adapter) = adapter::choose_adapter(backends)?;
         let report = AdapterReport::from_info(&adapter.get_info());
+        let stack_memory = bvh_stack::StackMemory::for_backend(adapter.get_info().backend);
         let name = report.to_string();
         let downlevel = adapter.get_downlevel_capabilities();
         if !downlevel
@@ -136,6 +140,7 @@ impl GpuRenderer {
             filtering: default_filtering(&report_copy),
             ray_query: None,
             path_tracer: None,
+            stack_memory,
         };
         renderer.check("creating the pipelines")?;
         Ok(renderer)
@@ -195,7 +200,7 @@ impl GpuRenderer {
             )));
         }
         if self.ray_query.is_none() {
-            self.ray_query = Some(ray_query::RayQuery::new(&self.device));
+            self.ray_query = Some(ray_query::RayQuery::new(&self.device, self.stack_memory));
             self.check("creating the ray query pipeline")?;
         }
         let query = self.ray_query.as_ref().expect("created above");
@@ -208,7 +213,7 @@ impl GpuRenderer {
 
     fn path_tracer(&mut self) -> Result<&path_trace::PathTracer, GpuError> {
         if self.path_tracer.is_none() {
-            self.path_tracer = Some(path_trace::PathTracer::new(&self.device));
+            self.path_tracer = Some(path_trace::PathTracer::new(&self.device, self.stack_memory));
             self.check("creating the path tracer")?;
         }
         Ok(self.path_tracer.as_ref().expect("created above"))

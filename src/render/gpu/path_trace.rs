@@ -99,10 +99,14 @@ fn non_empty(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
 }
 
 impl PathTracer {
-    pub fn new(device: &wgpu::Device) -> PathTracer {
+    /// The pipeline, with the traversal's stack in `stack` memory.
+    pub fn new(
+        device: &wgpu::Device,
+        stack: crate::render::gpu::bvh_stack::StackMemory,
+    ) -> PathTracer {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("path_trace.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            source: wgpu::ShaderSource::Wgsl(stack.shader(SHADER).into()),
         });
         let storage = wgpu::BufferBindingType::Storage { read_only: true };
         let mut entries = vec![entry(0, wgpu::BufferBindingType::Uniform)];

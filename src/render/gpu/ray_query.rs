@@ -63,10 +63,14 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 }
 
 impl RayQuery {
-    pub fn new(device: &wgpu::Device) -> RayQuery {
+    /// The pipeline, with the traversal's stack in `stack` memory.
+    pub fn new(
+        device: &wgpu::Device,
+        stack: crate::render::gpu::bvh_stack::StackMemory,
+    ) -> RayQuery {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("ray_query.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+            source: wgpu::ShaderSource::Wgsl(stack.shader(SHADER).into()),
         });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("ray query"),
