@@ -54,6 +54,9 @@ pub struct FlatTriangle {
 /// holds the same number per invocation in workgroup memory.
 pub const STACK: usize = 32;
 
+/// The deepest tree (levels of nodes) the stack holds: one entry per level above the deepest.
+pub const MAX_DEPTH: usize = STACK + 1;
+
 /// Below this `|det|` a ray is taken as parallel to a triangle.
 const PARALLEL: f32 = 1e-12;
 
@@ -167,7 +170,7 @@ pub fn intersect(t: &FlatTriangle, origin: [f32; 3], dir: [f32; 3], t_max: f32) 
     (hit > 0.0 && hit < t_max).then_some(hit)
 }
 
-/// Levels from node `root` down to its deepest leaf.
+/// Levels of nodes from the root (node 0) down to the deepest leaf.
 fn tree_depth(nodes: &[FlatNode]) -> usize {
     if nodes.is_empty() {
         return 0;
@@ -177,8 +180,8 @@ fn tree_depth(nodes: &[FlatNode]) -> usize {
     while let Some((i, level)) = todo.pop() {
         deepest = deepest.max(level);
         let n = &nodes[i];
-        let imask = n.head[3] >> 24;
-        let inner = (0..8).filter(|c| imask & (1 << c) != 0).count();
+        // A node's inner children sit one after another from its first child.
+        let inner = (n.head[3] >> 24).count_ones() as usize;
         todo.extend((0..inner).map(|k| (n.links[0] as usize + k, level + 1)));
     }
     deepest
@@ -234,6 +237,7 @@ impl FlatBvh {
             depth,
         }
     }
+
     /// The BVH of posed meshes in one frame (a scene in camera or world coordinates: `x = R x_m + t`),
     /// with each instance's first triangle id: triangle ids run over the instances in order, so the
     /// instance of id `k` is the last one whose first id is at most `k` ([`FlatBvh::instance_of`]).
@@ -263,7 +267,7 @@ impl FlatBvh {
 
     /// Whether the GPU traversal's stack ([`STACK`] entries) holds this tree's deepest path.
     pub fn fits_stack(&self) -> bool {
-        self.depth <= STACK + 1
+        self.depth <= MAX_DEPTH
     }
 
     /// The nearest hit `(t, triangle id)` of `origin + t dir` for `0 < t < t_max`: the traversal of

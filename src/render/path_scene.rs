@@ -129,7 +129,7 @@ pub enum PathSceneError {
     #[error(
         "the scene's BVH is {depth} levels deep; the GPU traversal's stack holds trees up to {} levels (fewer, larger \
          instances or a decimated mesh give a shallower tree)",
-        crate::raytrace::flat_bvh::STACK + 1
+        crate::raytrace::flat_bvh::MAX_DEPTH
     )]
     TooDeep { depth: usize },
     #[error("texture {texture}: size {width}x{height} and {bytes} bytes disagree")]

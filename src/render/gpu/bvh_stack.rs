@@ -4,7 +4,7 @@
 //! on Mesa's lavapipe it is also spilled lane by lane, which cost the path tracer a fifth of its time
 //! there (BENCHMARKS.md, "Path-traced appearance against Cycles"). On the GL backend, naga zero-fills
 //! workgroup memory in the shader itself, with one store per element, and Mesa's GLSL compiler then
-//! takes about 45 s on the path tracer (against 2 s with a private stack). So there the stack stays in
+//! took 50 s to build the path tracer (4.6 s with a private stack, uncached). So there the stack stays in
 //! private memory. The shader is written for workgroup memory; [`StackMemory::shader`] rewrites the
 //! three places that name the stack.
 
@@ -58,6 +58,15 @@ mod tests {
         assert_eq!(BVH.matches(WORKGROUP_DECLARATION).count(), 1);
         assert_eq!(BVH.matches(STACK_POINTER).count(), 1);
         assert_eq!(BVH.matches(WORKGROUP_ENTRY).count(), 2);
+        // The shader's stack is the CPU traversal's, one column per invocation of a workgroup of 64.
+        let stack = crate::raytrace::flat_bvh::STACK;
+        assert_eq!(
+            BVH.matches(&format!("const STACK: u32 = {stack}u;"))
+                .count(),
+            1
+        );
+        assert_eq!(BVH.matches("const BVH_GROUP: u32 = 64u;").count(), 1);
+        assert!(WORKGROUP_DECLARATION.contains(&format!("array<vec2<u32>, {}>", stack * 64)));
     }
 
     #[test]

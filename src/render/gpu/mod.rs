@@ -80,8 +80,9 @@ impl GpuRenderer {
     pub fn new() -> Result<GpuRenderer, GpuError> {
         let backends = adapter::backends_from_env();
         let (_instance, adapter) = adapter::choose_adapter(backends)?;
-        let report = AdapterReport::from_info(&adapter.get_info());
-        let stack_memory = bvh_stack::StackMemory::for_backend(adapter.get_info().backend);
+        let info = adapter.get_info();
+        let report = AdapterReport::from_info(&info);
+        let stack_memory = bvh_stack::StackMemory::for_backend(info.backend);
         let name = report.to_string();
         let downlevel = adapter.get_downlevel_capabilities();
         if !downlevel
@@ -196,7 +197,7 @@ impl GpuRenderer {
             return Err(GpuError::InvalidRequest(format!(
                 "a BVH {} levels deep; the GPU traversal's stack holds trees up to {} levels",
                 bvh.depth,
-                crate::raytrace::flat_bvh::STACK + 1
+                crate::raytrace::flat_bvh::MAX_DEPTH
             )));
         }
         if self.ray_query.is_none() {
