@@ -19,7 +19,7 @@ use glam::DVec3;
 use rapier3d::parry::math::Vector as PVector;
 use rapier3d::parry::transformation::vhacd::{VHACDParameters, VHACD};
 use std::collections::HashMap;
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 /// The decomposition runs on a copy of the mesh with at most this many vertices.
 pub const MAX_DECOMPOSITION_VERTICES: usize = 20_000;
@@ -59,6 +59,10 @@ pub enum ColliderKind {
 #[derive(Debug, Clone)]
 pub struct ColliderShape {
     pub parts: Vec<Vec<DVec3>>,
+    /// The mesh on which the drop measures this shape's contacts with other such shapes
+    /// ([`crate::scene::surface_contacts`]): a decomposition's; `None` for a hull (BlenderProc's
+    /// shape, contacts on the hull), also the hull a mesh gets where VHACD finds no part.
+    pub surface: Option<Arc<Mesh>>,
     /// The physics engine's shape of the parts, built by the first drop that uses it (one per mesh
     /// per job, not one per object per scene).
     rigid: OnceLock<Option<RigidShape>>,
@@ -71,10 +75,12 @@ impl PartialEq for ColliderShape {
 }
 
 impl ColliderShape {
-    /// The shape whose convex parts are the hulls of `parts`.
-    pub fn from_parts(parts: Vec<Vec<DVec3>>) -> ColliderShape {
+    /// The shape whose convex parts are the hulls of `parts`, its contacts measured on `surface`
+    /// where given.
+    pub fn from_parts(parts: Vec<Vec<DVec3>>, surface: Option<Arc<Mesh>>) -> ColliderShape {
         ColliderShape {
             parts,
+            surface,
             rigid: OnceLock::new(),
         }
     }
@@ -82,14 +88,14 @@ impl ColliderShape {
     /// rapier's shape of the parts; `None` when a part has no hull.
     pub fn rigid(&self) -> Option<&RigidShape> {
         self.rigid
-            .get_or_init(|| RigidShape::new(&self.parts))
+            .get_or_init(|| RigidShape::new(&self.parts, self.surface.clone()))
             .as_ref()
     }
 
     /// The shape of `kind` for `mesh`. A mesh VHACD finds no part in (open or degenerate) gets its
     /// hull.
-    pub fn new(mesh: &Mesh, kind: ColliderKind) -> ColliderShape {
-        let hull = || ColliderShape::from_parts(vec![hull_safe(&corners(&mesh.positions))]);
+    pub fn new(mesh: &Arc<Mesh>, kind: ColliderKind) -> ColliderShape {
+        let hull = || ColliderShape::from_parts(vec![hull_safe(&corners(&mesh.positions))], None);
         match kind {
             ColliderKind::Hull => hull(),
             ColliderKind::Decomposition => {
@@ -99,6 +105,7 @@ impl ColliderShape {
                 } else {
                     ColliderShape::from_parts(
                         parts.iter().map(|p| hull_safe(&corners(p))).collect(),
+                        Some(mesh.clone()),
                     )
                 }
             }
@@ -407,7 +414,7 @@ mod tests {
 
     #[test]
     fn a_brick_decomposes_into_parts_that_fill_its_box_and_a_hull_is_one_part() {
-        let brick = Builtin::Brick.mesh();
+        let brick = Arc::new(Builtin::Brick.mesh());
         let hull = ColliderShape::new(&brick, ColliderKind::Hull);
         assert_eq!(hull.parts.len(), 1);
         // The hull's points are the box's 8 corners (to the jitter), not its 726 vertices.
@@ -445,7 +452,8 @@ mod tests {
             (torus(40.0, 12.0, 32, 16), DVec3::ZERO),
             (bowl(60.0, 40.0, 4.0), DVec3::new(0.0, 0.0, 25.0)),
         ] {
-            let parts = ColliderShape::new(&mesh, ColliderKind::Decomposition).parts;
+            let parts =
+                ColliderShape::new(&Arc::new(mesh.clone()), ColliderKind::Decomposition).parts;
             assert!(parts.len() > 1);
             let hulls: Vec<_> = parts.iter().map(|p| hull_planes(p)).collect();
             let outside = |v: DVec3| hulls.iter().map(|h| outside(h, v)).fold(f64::MAX, f64::min);

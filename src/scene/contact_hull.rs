@@ -12,7 +12,6 @@
 use rapier3d::parry::bounding_volume::{Aabb, BoundingSphere};
 use rapier3d::parry::mass_properties::MassProperties;
 use rapier3d::parry::math::{Pose, Real, Vector};
-use rapier3d::parry::query::{PointProjection, PointQuery, Ray, RayCast, RayIntersection};
 use rapier3d::parry::shape::{
     ConvexPolyhedron, FeatureId, PackedFeatureId, PolygonalFeature, PolygonalFeatureMap, Shape,
     ShapeType, SubShapeId, SupportMap, TypedShape,
@@ -128,27 +127,7 @@ impl PolygonalFeatureMap for ContactHull {
     }
 }
 
-impl RayCast for ContactHull {
-    fn cast_local_ray_and_get_normal(
-        &self,
-        ray: &Ray,
-        max_time_of_impact: Real,
-        solid: bool,
-    ) -> Option<RayIntersection> {
-        self.poly
-            .cast_local_ray_and_get_normal(ray, max_time_of_impact, solid)
-    }
-}
-
-impl PointQuery for ContactHull {
-    fn project_local_point(&self, pt: Vector, solid: bool) -> PointProjection {
-        self.poly.project_local_point(pt, solid)
-    }
-
-    fn project_local_point_and_get_feature(&self, pt: Vector) -> (PointProjection, FeatureId) {
-        self.poly.project_local_point_and_get_feature(pt)
-    }
-}
+crate::scene::shape_delegation::delegate_ray_and_point_queries!(ContactHull, poly);
 
 impl Shape for ContactHull {
     fn compute_local_aabb(&self) -> Aabb {

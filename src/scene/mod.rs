@@ -14,5 +14,7 @@ pub mod placement;
 pub mod rng;
 pub(crate) mod room;
 pub mod sample;
+pub(crate) mod shape_delegation;
 pub(crate) mod stable_poses;
+pub mod surface_contacts;
 pub mod views;

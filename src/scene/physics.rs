@@ -12,7 +12,9 @@
 //! Colliders are convex parts ([`crate::scene::collider`]: a decomposition, or the hull BlenderProc
 //! uses), each the corners of its hull given to rapier as a [`crate::scene::contact_hull::ContactHull`]
 //! (contacts on whole faces); the floor is a box whose top face is z = 0, and in a room four static
-//! walls stand around it.
+//! walls stand around it. Between two decomposed objects the contacts are measured on their meshes
+//! ([`crate::scene::surface_contacts`]: the parts say where and in which direction, the meshes how
+//! far).
 //! Rapier's contact defaults are tuned for games: piles of 1 kg objects sank millimetres into each
 //! other, so contacts here are stiffer, corrected by four passes in each substep, never clustered across a
 //! compound's parts, made only within 1 mm and recomputed after 2 mm of motion (docs/job-spec.md,
@@ -22,7 +24,9 @@
 
 use crate::geometry::Pose;
 use crate::scene::collider::ColliderShape;
+use crate::scene::surface_contacts::{Surface, SurfaceCompound, SurfaceDispatcher};
 use glam::{DMat3, DQuat, DVec3};
+use rapier3d::parry::query::QueryDispatcher;
 use rapier3d::prelude as rp;
 
 /// Millimetres per metre.
@@ -256,7 +260,7 @@ pub struct Floor {
     pub walls_mm: Option<f64>,
 }
 
-fn to_rapier_pose(p: &Pose) -> rp::Pose {
+pub(crate) fn to_rapier_pose(p: &Pose) -> rp::Pose {
     let q = DQuat::from_mat3(&p.r).normalize();
     rp::Pose::from_parts(
         rp::Vector::new(
@@ -268,7 +272,7 @@ fn to_rapier_pose(p: &Pose) -> rp::Pose {
     )
 }
 
-fn from_rapier_pose(p: &rp::Pose) -> Pose {
+pub(crate) fn from_rapier_pose(p: &rp::Pose) -> Pose {
     let (t, q) = (p.translation, p.rotation);
     let q = DQuat::from_xyzw(q.x as f64, q.y as f64, q.z as f64, q.w as f64).normalize();
     Pose::new(
@@ -286,9 +290,13 @@ pub struct RigidShape {
 }
 
 impl RigidShape {
-    /// One convex hull, or a compound of hulls, of convex `parts` (mm); `None` when a part has no
-    /// hull.
-    pub fn new(parts: &[Vec<DVec3>]) -> Option<RigidShape> {
+    /// One convex hull, or a compound of hulls, of convex `parts` (mm); with a `surface`, the
+    /// compound's contacts with other such shapes are measured on the meshes
+    /// ([`crate::scene::surface_contacts`]). `None` when a part has no hull.
+    pub fn new(
+        parts: &[Vec<DVec3>],
+        surface: Option<std::sync::Arc<crate::objects::Mesh>>,
+    ) -> Option<RigidShape> {
         let hull = |part: &[DVec3]| {
             let points: Vec<rp::Vector> = part
                 .iter()
@@ -296,16 +304,21 @@ impl RigidShape {
                 .collect();
             crate::scene::contact_hull::ContactHull::from_points(&points).map(rp::SharedShape::new)
         };
-        let shape = match parts {
-            [one] => hull(one)?,
-            _ if parts.is_empty() => return None,
-            _ => {
-                let shapes = parts
-                    .iter()
-                    .map(|p| Some((rp::Pose::IDENTITY, hull(p)?)))
-                    .collect::<Option<Vec<_>>>()?;
-                rp::SharedShape::compound(shapes)
-            }
+        let compound = || {
+            let shapes = parts
+                .iter()
+                .map(|p| Some((rp::Pose::IDENTITY, hull(p)?)))
+                .collect::<Option<Vec<_>>>()?;
+            Some(rp::Compound::new(shapes))
+        };
+        let shape = match (parts, surface) {
+            (_, _) if parts.is_empty() => return None,
+            (_, Some(mesh)) => rp::SharedShape::new(SurfaceCompound::new(
+                compound()?,
+                std::sync::Arc::new(Surface::new(mesh)),
+            )),
+            ([one], None) => hull(one)?,
+            (_, None) => rp::SharedShape::new(compound()?),
         };
         let unit_density = shape.mass_properties(1.0);
         Some(RigidShape {
@@ -350,6 +363,9 @@ impl DropWorld {
                 normalized_prediction_distance: PREDICTION_M as f32,
                 ..Default::default()
             },
+            narrow_phase: rp::NarrowPhase::with_query_dispatcher(
+                SurfaceDispatcher.chain(rapier3d::parry::query::DefaultQueryDispatcher),
+            ),
             ..Default::default()
         };
         let friction = s.friction.clamp(0.0, MAX_COMBINED_FRICTION.sqrt()) as f32;
@@ -623,14 +639,10 @@ mod tests {
         }
     }
 
-    /// How deep two meshes of a checked pile may interpenetrate (mm). The issue asks 1 mm: brick piles
-    /// (whose colliders are their 8 corners, [`crate::scene::contact_hull`]) stay under 0.35 mm on
-    /// every seed of [`contact_sweep`] and are held to the issue's 1 mm; of 64 piles of decomposed
-    /// thin-walled bowls and tori, 11 hold a pair 1.0-1.6 mm deep (docs/job-spec.md), so those, and
-    /// the Linemod pile, are held to this.
-    const PILE_DEPTH_MM: f64 = 2.0;
-
-    /// The issue's bound on interpenetration (mm).
+    /// The issue's bound on interpenetration (mm). Brick piles (hull colliders, their 8 corners:
+    /// [`crate::scene::contact_hull`]) stay under 0.35 mm on every seed of [`contact_sweep`]; the
+    /// decomposed piles checked here are within it, but 12 of 128 mixed piles of the sweep hold a pair
+    /// 1.0-1.86 mm deep (docs/job-spec.md, "Contacts measured on the meshes").
     const ISSUE_DEPTH_MM: f64 = 1.0;
 
     /// Whether `q` lies inside the closed mesh of `bvh`: an odd number of crossings along at least two
@@ -831,27 +843,38 @@ mod tests {
     }
 
     /// Not a check: the contact measures of several piles, to compare settings
-    /// (`cargo test --lib contact_sweep -- --ignored --nocapture`).
+    /// (`cargo test --lib contact_sweep -- --ignored --nocapture`; `SWEEP_SEEDS=k`: seeds k.. (default
+    /// 0), `SWEEP_COUNT=n` of them (default 4), `SWEEP_PILES=mixed`: only the mixed piles), on two
+    /// threads.
     #[test]
     #[ignore]
     fn contact_sweep() {
+        let var = |name: &str, default: u64| {
+            std::env::var(name)
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(default)
+        };
+        let (first, count) = (var("SWEEP_SEEDS", 0), var("SWEEP_COUNT", 4));
         let bricks: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
         let mixed = mixed_pile(20);
-        // SWEEP_SEEDS=k: seeds k..k+4 (default 0).
-        let first: u64 = std::env::var("SWEEP_SEEDS")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0);
-        let seeds: Vec<u64> = (first..first + 4).collect();
+        let mut piles = vec![("mixed", &mixed, 150.0)];
+        if std::env::var("SWEEP_PILES").as_deref() != Ok("mixed") {
+            piles.insert(0, ("bricks", &bricks, 100.0));
+        }
+        let jobs: Vec<(&str, &Vec<PlacementGeometry>, f64, u64)> = piles
+            .iter()
+            .flat_map(|&(name, g, half)| (first..first + count).map(move |k| (name, g, half, k)))
+            .collect();
         let runs: Vec<(&str, u64, PileContacts)> = std::thread::scope(|sc| {
-            let handles: Vec<_> = [("bricks", &bricks, 100.0), ("mixed", &mixed, 150.0)]
-                .into_iter()
-                .map(|(name, g, half)| {
-                    let seeds = &seeds;
+            let handles: Vec<_> = (0..2)
+                .map(|t| {
+                    let jobs = &jobs;
                     sc.spawn(move || {
-                        seeds
-                            .iter()
-                            .map(|&k| (name, k, measure_contacts(g, k, half)))
+                        jobs.iter()
+                            .skip(t)
+                            .step_by(2)
+                            .map(|&(name, g, half, k)| (name, k, measure_contacts(g, k, half)))
                             .collect::<Vec<_>>()
                     })
                 })
@@ -1052,7 +1075,7 @@ mod tests {
     #[test]
     fn decomposed_bowls_tori_and_boxes_rest_on_their_meshes_in_piles() {
         let geoms = mixed_pile(20);
-        let on_others = check_contacts(&geoms, 13, 150.0, 1.0, PILE_DEPTH_MM);
+        let on_others = check_contacts(&geoms, 13, 150.0, 1.0, ISSUE_DEPTH_MM);
         assert!(on_others >= 2, "only {on_others} objects on others");
     }
 
@@ -1110,9 +1133,9 @@ mod tests {
             .mesh;
             geoms.push(decomposed(mesh));
         }
-        // One more second moves nothing more than the issue's 1 mm (0.0004 mm since the parts grow
-        // into each other; 1.4 mm before). Deepest pair 0.90 mm.
-        check_contacts(&geoms, 4, 150.0, 1.0, PILE_DEPTH_MM);
+        // One more second moves nothing more than the issue's 1 mm (0.0004 mm; 1.4 mm before the
+        // parts grew into each other). Deepest pair 0.22 mm (0.90 mm with contacts on the parts).
+        check_contacts(&geoms, 4, 150.0, 1.0, ISSUE_DEPTH_MM);
     }
 
     /// A room's walls keep objects on a small floor that they would otherwise roll off.

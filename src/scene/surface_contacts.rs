@@ -1,0 +1,612 @@
+//! The drop's contacts measured on the meshes: where two decomposed objects touch, parry finds the
+//! contact on their convex parts (which says where, and in which direction, the two meet), and
+//! [`SurfaceDispatcher`] then measures each contact's distance on the meshes themselves, along the
+//! contact's normal, and adds contacts at the mesh vertices of either object that lie inside the
+//! other, before rapier's solver sees them.
+//!
+//! A part's hull stands off the mesh where the mesh curves (the chord of a bowl's wall stands up to
+//! 5 mm into its cavity), so an object resting on parts rests on those chords, floating above the
+//! mesh; where a part leaves a corner of the surface uncovered another object's part can push into
+//! the mesh by as much. The distance the solver keeps at zero is the meshes' own (docs/job-spec.md,
+//! "Contacts measured on the meshes").
+//!
+//! The mesh rides in the collider's shape ([`SurfaceCompound`]: the parts' compound with the mesh
+//! and its BVH), so rapier's contact recycling keeps the measured distances between full contact
+//! updates, as it keeps the parts' (a physics hook would turn recycling off for every pair it sees).
+
+use crate::geometry::Pose;
+use crate::objects::Mesh;
+use crate::raytrace::MeshBvh;
+use crate::scene::contact_hull::ContactHull;
+use crate::scene::physics::{from_rapier_pose, to_rapier_pose};
+use glam::DVec3;
+use rapier3d::geometry::{ContactData, ContactManifoldData};
+use rapier3d::parry::bounding_volume::{Aabb, BoundingSphere};
+use rapier3d::parry::mass_properties::MassProperties;
+use rapier3d::parry::math::{Pose as PPose, Real, Vector};
+use rapier3d::parry::query::details::NormalConstraints;
+use rapier3d::parry::query::TrackedContact;
+use rapier3d::parry::query::{
+    ClosestPoints, Contact, ContactManifold, ContactManifoldsWorkspace, DefaultQueryDispatcher,
+    NonlinearRigidMotion, PersistentQueryDispatcher, QueryDispatcher, ShapeCastHit,
+    ShapeCastOptions, ShapeDistance, ShapeIntersection, Unsupported,
+};
+use rapier3d::parry::shape::PackedFeatureId;
+use rapier3d::parry::shape::{CompositeShape, Compound, Shape, ShapeType, TypedShape};
+use std::sync::Arc;
+
+/// How far (mm) either way along a contact's normal the meshes' surfaces are looked for: past the
+/// largest bulge of a part over its mesh (4.9 mm for a 120 mm bowl with 4 mm walls) and a contact's
+/// depth. A contact whose surfaces lie farther keeps the parts' distance.
+pub const SURFACE_WINDOW_MM: f64 = 6.0;
+
+/// A mesh (model frame, mm) and its BVH.
+pub struct Surface {
+    mesh: Arc<Mesh>,
+    bvh: MeshBvh,
+    /// The mesh's distinct vertices (coincident ones once) by cell of a grid of [`VERTEX_CELL_MM`].
+    cells: std::collections::HashMap<[i32; 3], Vec<u32>>,
+    /// The filled cells, sorted.
+    keys: Vec<[i32; 3]>,
+}
+
+/// The side (mm) of the cells [`Surface::vertices_in`] looks vertices up by.
+const VERTEX_CELL_MM: f64 = 8.0;
+
+fn cell(p: DVec3) -> [i32; 3] {
+    let c = (p / VERTEX_CELL_MM).floor();
+    [c.x as i32, c.y as i32, c.z as i32]
+}
+
+impl Surface {
+    pub fn new(mesh: Arc<Mesh>) -> Surface {
+        let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+        let mut cells: std::collections::HashMap<[i32; 3], Vec<u32>> = Default::default();
+        let mut seen = std::collections::HashSet::new();
+        for (k, p) in mesh.positions.iter().enumerate() {
+            if seen.insert([p.x, p.y, p.z].map(|c| (c * 1e4).round() as i64)) {
+                cells.entry(cell(*p)).or_default().push(k as u32);
+            }
+        }
+        let mut keys: Vec<[i32; 3]> = cells.keys().copied().collect();
+        keys.sort_unstable();
+        Surface {
+            mesh,
+            bvh,
+            cells,
+            keys,
+        }
+    }
+
+    /// The vertices within the box `lo..hi` (model frame, mm), in a fixed order.
+    fn vertices_in(&self, (lo, hi): (DVec3, DVec3)) -> impl Iterator<Item = (u32, DVec3)> + '_ {
+        let (a, b) = (cell(lo), cell(hi));
+        let span = (0..3).map(|i| (b[i] - a[i] + 1) as i64).product::<i64>();
+        let inside = |k: &[i32; 3]| (0..3).all(|i| a[i] <= k[i] && k[i] <= b[i]);
+        // A box of more cells than the mesh fills: the filled ones, in their (sorted) order.
+        let keys: Vec<[i32; 3]> = if span > self.keys.len() as i64 {
+            self.keys.iter().copied().filter(inside).collect()
+        } else {
+            (a[0]..=b[0])
+                .flat_map(|x| {
+                    (a[1]..=b[1]).flat_map(move |y| (a[2]..=b[2]).map(move |z| [x, y, z]))
+                })
+                .collect()
+        };
+        keys.into_iter()
+            .filter_map(|k| self.cells.get(&k))
+            .flatten()
+            .map(|&v| (v, self.mesh.positions[v as usize]))
+            .filter(move |(_, p)| p.cmpge(lo).all() && p.cmple(hi).all())
+    }
+
+    /// How deep `p` (model frame, mm) lies inside the mesh along `dir`: the distance to the first
+    /// crossing ahead where the line leaves the solid, within `window`; `None` where the first
+    /// crossing enters it (`p` outside) or none lies within the window.
+    fn depth_along(&self, p: DVec3, dir: DVec3, window: f64) -> Option<f64> {
+        let (t, tri) = self.bvh.closest(p, dir, 0.0)?;
+        let [a, b, c] = self.mesh.triangles[tri as usize].map(|i| self.mesh.positions[i as usize]);
+        ((b - a).cross(c - a).dot(dir) > 0.0 && t <= window).then_some(t)
+    }
+
+    /// Where the line `p + s n` (model frame, mm; `n` of unit length) crosses the surface within
+    /// `|s| <= window`: the crossing nearest `s = 0` at which the line leaves the solid (`leaving`:
+    /// the triangle's outward normal along `n`), or enters it.
+    pub fn crossing(&self, p: DVec3, n: DVec3, leaving: bool, window: f64) -> Option<f64> {
+        let origin = p - n * window;
+        let (mut t, mut best): (f64, Option<f64>) = (0.0, None);
+        while let Some((hit, tri)) = self.bvh.closest(origin, n, t) {
+            if hit > 2.0 * window {
+                break;
+            }
+            let [a, b, c] =
+                self.mesh.triangles[tri as usize].map(|i| self.mesh.positions[i as usize]);
+            let outward = (b - a).cross(c - a).dot(n);
+            if outward != 0.0 && (outward > 0.0) == leaving {
+                let s = hit - window;
+                if best.is_none_or(|b| s.abs() < b.abs()) {
+                    best = Some(s);
+                }
+            }
+            t = hit;
+        }
+        best
+    }
+}
+
+/// The gap (mm; negative: interpenetration) between surface `a` and surface `b` posed by `pose12`
+/// in `a`'s frame, along the line through `point` (`a`'s frame, mm) in the direction `normal` (from
+/// `a` towards `b`, unit length): where the line enters `b` less where it leaves `a`. `None` where
+/// either surface is not within `window` of `point` along the line.
+pub fn surface_gap(
+    a: &Surface,
+    b: &Surface,
+    pose12: &Pose,
+    point: DVec3,
+    normal: DVec3,
+    window: f64,
+) -> Option<f64> {
+    let leave_a = a.crossing(point, normal, true, window)?;
+    let rt = pose12.r.transpose();
+    let enter_b = b.crossing(rt * (point - pose12.t), rt * normal, false, window)?;
+    Some(enter_b - leave_a)
+}
+
+/// A decomposition's convex parts (rapier's compound, metres) with the mesh its contacts are
+/// measured on (module doc). Every query but [`SurfaceDispatcher`]'s contacts is the compound's.
+#[derive(Clone)]
+pub struct SurfaceCompound {
+    parts: Compound,
+    surface: Arc<Surface>,
+}
+
+impl SurfaceCompound {
+    pub fn new(parts: Compound, surface: Arc<Surface>) -> SurfaceCompound {
+        SurfaceCompound { parts, surface }
+    }
+}
+
+crate::scene::shape_delegation::delegate_ray_and_point_queries!(SurfaceCompound, parts);
+
+impl Shape for SurfaceCompound {
+    fn compute_local_aabb(&self) -> Aabb {
+        self.parts.compute_local_aabb()
+    }
+
+    fn compute_local_bounding_sphere(&self) -> BoundingSphere {
+        self.parts.compute_local_bounding_sphere()
+    }
+
+    fn compute_aabb(&self, position: &PPose) -> Aabb {
+        self.parts.compute_aabb(position)
+    }
+
+    fn clone_dyn(&self) -> Box<dyn Shape> {
+        Box::new(self.clone())
+    }
+
+    /// A scaled copy would no longer match its mesh.
+    fn scale_dyn(&self, _scale: Vector, _num_subdivisions: u32) -> Option<Box<dyn Shape>> {
+        None
+    }
+
+    fn mass_properties(&self, density: Real) -> MassProperties {
+        self.parts.mass_properties(density)
+    }
+
+    fn shape_type(&self) -> ShapeType {
+        ShapeType::Custom
+    }
+
+    fn as_typed_shape(&self) -> TypedShape<'_> {
+        TypedShape::Custom(self)
+    }
+
+    fn ccd_thickness(&self) -> Real {
+        self.parts.ccd_thickness()
+    }
+
+    fn ccd_angular_thickness(&self) -> Real {
+        self.parts.ccd_angular_thickness()
+    }
+
+    fn as_composite_shape(&self) -> Option<&(dyn CompositeShape + Sync)> {
+        self.parts.as_composite_shape()
+    }
+}
+
+fn dvec(v: Vector) -> DVec3 {
+    DVec3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+
+/// rapier's query dispatcher for the drop: parry's, except that the contacts between two
+/// [`SurfaceCompound`]s get the meshes' distance along each contact's normal ([`surface_gap`]).
+pub struct SurfaceDispatcher;
+
+impl SurfaceDispatcher {
+    /// Replaces each contact's distance in `manifolds` (between the parts of `a` and of `b`, posed
+    /// by `pos12` in `a`'s frame) by the meshes' where both surfaces lie within the window.
+    fn measure_on_meshes(
+        a: &SurfaceCompound,
+        b: &SurfaceCompound,
+        pos12: &PPose,
+        manifolds: &mut [ContactManifold<ContactManifoldData, ContactData>],
+    ) {
+        let pose12 = from_rapier_pose(pos12);
+        for m in manifolds {
+            let sub = |p: Option<&PPose>| p.copied().unwrap_or(PPose::IDENTITY);
+            let (sub1, sub2) = (sub(m.subshape_pos1()), sub(m.subshape_pos2()));
+            let n = dvec(sub1.rotation * m.local_n1).normalize_or_zero();
+            if n == DVec3::ZERO {
+                continue;
+            }
+            for c in m.points.iter_mut() {
+                let p1 = dvec(sub1.transform_point(c.local_p1));
+                let p2 = dvec(pos12.transform_point(sub2.transform_point(c.local_p2)));
+                let mid = (p1 + p2) * 500.0;
+                if let Some(gap) =
+                    surface_gap(&a.surface, &b.surface, &pose12, mid, n, SURFACE_WINDOW_MM)
+                {
+                    c.dist = (gap / 1000.0) as Real;
+                } else {
+                    // Neither pushed apart by the parts' overlap (a part sunk into another's bulge
+                    // where the meshes are apart) nor let through.
+                    c.dist = c.dist.max(0.0);
+                }
+            }
+        }
+    }
+}
+
+/// Marks the feature ids of the contacts [`SurfaceDispatcher::vertex_contacts`] adds.
+const VERTEX_CONTACT: u32 = 1 << 29;
+
+/// The overlap of two boxes, if any.
+fn overlap(a: &Aabb, b: &Aabb) -> Option<Aabb> {
+    let (lo, hi) = (a.mins.max(b.mins), a.maxs.min(b.maxs));
+    lo.cmple(hi).all().then(|| Aabb::new(lo, hi))
+}
+
+/// Whether `p` (mm, the part's frame) lies inside the part's hull (behind every face's plane).
+fn inside_hull(hull: &ContactHull, p: DVec3) -> bool {
+    let poly = hull.polyhedron();
+    let q = fvec(p / 1000.0);
+    poly.faces().iter().all(|f| {
+        let first = poly.vertices_adj_to_face()[f.first_vertex_or_edge as usize];
+        f.normal.dot(q - poly.points()[first as usize]) <= 0.0
+    })
+}
+
+/// Whether [`SurfaceDispatcher::vertex_contacts`] made `c`.
+fn is_vertex_contact(c: &TrackedContact<ContactData>) -> bool {
+    c.fid1 == PackedFeatureId::face(VERTEX_CONTACT)
+        || c.fid2 == PackedFeatureId::face(VERTEX_CONTACT)
+}
+
+/// At most this many vertex contacts per manifold (the deepest).
+const VERTEX_CONTACTS_PER_MANIFOLD: usize = 4;
+
+fn fvec(v: DVec3) -> Vector {
+    Vector::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+impl SurfaceDispatcher {
+    /// Contacts at the mesh vertices of either object that lie inside the other's mesh, within the
+    /// overlap of the manifold's two parts, each as deep as it lies along the manifold's normal:
+    /// the parts' own contact points say where their hulls meet, which need not be where the meshes
+    /// cross (a bowl's rim in a torus's tube).
+    fn vertex_contacts(
+        a: &SurfaceCompound,
+        b: &SurfaceCompound,
+        pose12: &Pose,
+        manifolds: &mut [ContactManifold<ContactManifoldData, ContactData>],
+    ) {
+        let w = SURFACE_WINDOW_MM;
+        let rt = pose12.r.transpose();
+        let pose21 = Pose::new(rt, -(rt * pose12.t));
+        for m in manifolds.iter_mut() {
+            let n = dvec(m.local_n1).normalize_or_zero();
+            if n == DVec3::ZERO {
+                continue;
+            }
+            let (Some((_, part_a)), Some((_, part_b))) = (
+                a.parts.shapes().get(m.subshape1 as usize),
+                b.parts.shapes().get(m.subshape2 as usize),
+            ) else {
+                continue;
+            };
+            let (Some(hull_a), Some(hull_b)) = (
+                part_a.as_shape::<ContactHull>(),
+                part_b.as_shape::<ContactHull>(),
+            ) else {
+                continue;
+            };
+            let mut found: Vec<(f64, TrackedContact<ContactData>)> = Vec::new();
+            // Where the two parts' boxes overlap, in each frame.
+            let (ba, bb) = (part_a.compute_local_aabb(), part_b.compute_local_aabb());
+            let (pos12, pos21) = (to_rapier_pose(pose12), to_rapier_pose(&pose21));
+            let Some(in_a) = overlap(&ba, &bb.transform_by(&pos12)) else {
+                continue;
+            };
+            let Some(in_b) = overlap(&bb, &in_a.transform_by(&pos21)) else {
+                continue;
+            };
+            // b's vertices inside a's part and mesh: they leave a along +n.
+            let in_b_mm = (dvec(in_b.mins) * 1000.0, dvec(in_b.maxs) * 1000.0);
+            for (vi, v) in b.surface.vertices_in(in_b_mm) {
+                let q = pose12.apply(v);
+                if !inside_hull(hull_a, q) {
+                    continue;
+                }
+                if let Some(t) = a.surface.depth_along(q, n, w) {
+                    let c = TrackedContact::new(
+                        fvec((q + n * t) / 1000.0),
+                        fvec(v / 1000.0),
+                        PackedFeatureId::face(VERTEX_CONTACT),
+                        PackedFeatureId::vertex(VERTEX_CONTACT | vi),
+                        (-t / 1000.0) as Real,
+                    );
+                    found.push((t, c));
+                }
+            }
+            // a's vertices inside b's part and mesh: they leave b along -n.
+            let nb = rt * n;
+            let in_a_mm = (dvec(in_a.mins) * 1000.0, dvec(in_a.maxs) * 1000.0);
+            for (vi, v) in a.surface.vertices_in(in_a_mm) {
+                let q = pose21.apply(v);
+                if !inside_hull(hull_b, q) {
+                    continue;
+                }
+                if let Some(t) = b.surface.depth_along(q, -nb, w) {
+                    let c = TrackedContact::new(
+                        fvec(v / 1000.0),
+                        fvec((q - nb * t) / 1000.0),
+                        PackedFeatureId::vertex(VERTEX_CONTACT | vi),
+                        PackedFeatureId::face(VERTEX_CONTACT),
+                        (-t / 1000.0) as Real,
+                    );
+                    found.push((t, c));
+                }
+            }
+            found.sort_by(|x, y| y.0.total_cmp(&x.0));
+            m.points.extend(
+                found
+                    .into_iter()
+                    .take(VERTEX_CONTACTS_PER_MANIFOLD)
+                    .map(|(_, c)| c),
+            );
+        }
+    }
+}
+
+impl QueryDispatcher for SurfaceDispatcher {
+    fn intersection_test(
+        &self,
+        _: &PPose,
+        _: &dyn Shape,
+        _: &dyn Shape,
+    ) -> Result<ShapeIntersection, Unsupported> {
+        Err(Unsupported)
+    }
+
+    fn distance(
+        &self,
+        _: &PPose,
+        _: &dyn Shape,
+        _: &dyn Shape,
+    ) -> Result<ShapeDistance, Unsupported> {
+        Err(Unsupported)
+    }
+
+    fn contact(
+        &self,
+        _: &PPose,
+        _: &dyn Shape,
+        _: &dyn Shape,
+        _: Real,
+    ) -> Result<Option<Contact>, Unsupported> {
+        Err(Unsupported)
+    }
+
+    fn closest_points(
+        &self,
+        _: &PPose,
+        _: &dyn Shape,
+        _: &dyn Shape,
+        _: Real,
+    ) -> Result<ClosestPoints, Unsupported> {
+        Err(Unsupported)
+    }
+
+    fn cast_shapes(
+        &self,
+        _: &PPose,
+        _: Vector,
+        _: &dyn Shape,
+        _: &dyn Shape,
+        _: ShapeCastOptions,
+    ) -> Result<Option<ShapeCastHit>, Unsupported> {
+        Err(Unsupported)
+    }
+
+    fn cast_shapes_nonlinear(
+        &self,
+        _: &NonlinearRigidMotion,
+        _: &dyn Shape,
+        _: &NonlinearRigidMotion,
+        _: &dyn Shape,
+        _: Real,
+        _: Real,
+        _: bool,
+    ) -> Result<Option<ShapeCastHit>, Unsupported> {
+        Err(Unsupported)
+    }
+}
+
+impl PersistentQueryDispatcher<ContactManifoldData, ContactData> for SurfaceDispatcher {
+    fn contact_manifolds(
+        &self,
+        pos12: &PPose,
+        g1: &dyn Shape,
+        g2: &dyn Shape,
+        prediction: Real,
+        manifolds: &mut Vec<ContactManifold<ContactManifoldData, ContactData>>,
+        workspace: &mut Option<ContactManifoldsWorkspace>,
+    ) -> Result<(), Unsupported> {
+        let (Some(a), Some(b)) = (
+            g1.as_shape::<SurfaceCompound>(),
+            g2.as_shape::<SurfaceCompound>(),
+        ) else {
+            return Err(Unsupported);
+        };
+        // The vertex contacts of the last update, by (parts, features), for their impulses.
+        let mut last: Vec<((u32, u32, PackedFeatureId, PackedFeatureId), ContactData)> = Vec::new();
+        for m in manifolds.iter_mut() {
+            for c in m.points.iter().filter(|c| is_vertex_contact(c)) {
+                last.push(((m.subshape1, m.subshape2, c.fid1, c.fid2), c.data));
+            }
+            m.points.retain(|c| !is_vertex_contact(c));
+        }
+        DefaultQueryDispatcher
+            .contact_manifolds(pos12, g1, g2, prediction, manifolds, workspace)?;
+        SurfaceDispatcher::measure_on_meshes(a, b, pos12, manifolds);
+        let pose12 = from_rapier_pose(pos12);
+        SurfaceDispatcher::vertex_contacts(a, b, &pose12, manifolds);
+        for m in manifolds.iter_mut() {
+            let (s1, s2) = (m.subshape1, m.subshape2);
+            for c in m.points.iter_mut().filter(|c| is_vertex_contact(c)) {
+                if let Some((_, d)) = last.iter().find(|(k, _)| *k == (s1, s2, c.fid1, c.fid2)) {
+                    c.data = *d;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn contact_manifold_convex_convex(
+        &self,
+        _: &PPose,
+        _: &dyn Shape,
+        _: &dyn Shape,
+        _: Option<&dyn NormalConstraints>,
+        _: Option<&dyn NormalConstraints>,
+        _: Real,
+        _: &mut ContactManifold<ContactManifoldData, ContactData>,
+    ) -> Result<(), Unsupported> {
+        Err(Unsupported)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::objects::Builtin;
+    use glam::DMat3;
+
+    /// The built-in brick: a box 80 x 50 x 30 mm about the origin.
+    fn brick() -> Surface {
+        Surface::new(Arc::new(Builtin::Brick.mesh()))
+    }
+
+    #[test]
+    fn the_gap_along_a_normal_is_where_one_box_ends_and_the_other_begins() {
+        let (a, b) = (brick(), brick());
+        // b beside a along x, 3 mm apart, then 1.5 mm into it; b turned a quarter about z (its
+        // 50 mm side along x), so that a wrong frame would give another gap.
+        let turn = DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2);
+        for (offset, gap) in [(40.0 + 25.0 + 3.0, 3.0), (40.0 + 25.0 - 1.5, -1.5)] {
+            let pose12 = Pose::new(turn, DVec3::new(offset, 2.0, -1.0));
+            let mid = DVec3::new(40.0 + 0.5 * gap, 5.0, 3.0);
+            let g = surface_gap(&a, &b, &pose12, mid, DVec3::X, SURFACE_WINDOW_MM).unwrap();
+            assert!((g - gap).abs() < 1e-6, "{g} vs {gap}");
+        }
+        // Beyond the window either way: no gap.
+        let far = Pose::new(turn, DVec3::new(40.0 + 25.0 + 20.0, 0.0, 0.0));
+        let mid = DVec3::new(50.0, 0.0, 0.0);
+        assert_eq!(
+            surface_gap(&a, &b, &far, mid, DVec3::X, SURFACE_WINDOW_MM),
+            None
+        );
+    }
+
+    #[test]
+    fn a_crossing_is_the_nearest_one_facing_the_asked_way() {
+        let a = brick();
+        // From 1 mm inside the +x face: it leaves at +1 mm; it enters only through the -x face,
+        // 79 mm behind, beyond the window.
+        let p = DVec3::new(39.0, 0.0, 0.0);
+        assert!((a.crossing(p, DVec3::X, true, 6.0).unwrap() - 1.0).abs() < 1e-9);
+        assert_eq!(a.crossing(p, DVec3::X, false, 6.0), None);
+        // From 2 mm outside the +x face along -x: it enters at 2 mm and leaves through the -x
+        // face, 82 mm on, beyond the window.
+        let q = DVec3::new(42.0, 0.0, 0.0);
+        assert!((a.crossing(q, -DVec3::X, false, 6.0).unwrap() - 2.0).abs() < 1e-9);
+        assert_eq!(a.crossing(q, -DVec3::X, true, 6.0), None);
+        // Depth inside along a direction: the first crossing ahead, if it leaves the solid.
+        assert!(
+            (a.depth_along(DVec3::new(0.0, 0.0, 14.0), DVec3::Z, 6.0)
+                .unwrap()
+                - 1.0)
+                .abs()
+                < 1e-9
+        );
+        assert_eq!(
+            a.depth_along(DVec3::new(0.0, 0.0, 16.0), -DVec3::Z, 6.0),
+            None
+        );
+        assert_eq!(
+            a.depth_along(DVec3::new(0.0, 0.0, 0.0), DVec3::Z, 6.0),
+            None
+        );
+    }
+
+    #[test]
+    fn vertices_are_looked_up_by_box_each_once() {
+        let a = brick();
+        let all: Vec<u32> = a
+            .vertices_in((DVec3::splat(-100.0), DVec3::splat(100.0)))
+            .map(|(v, _)| v)
+            .collect();
+        // The brick's distinct vertices, each once (a box of more cells than the mesh fills).
+        let mut distinct: Vec<[i64; 3]> = a
+            .mesh
+            .positions
+            .iter()
+            .map(|p| [p.x, p.y, p.z].map(|c| (c * 1e4).round() as i64))
+            .collect();
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert_eq!(all.len(), distinct.len());
+        // A box about one corner holds exactly the vertices a brute force finds there.
+        let (lo, hi) = (DVec3::new(30.0, 15.0, 5.0), DVec3::new(41.0, 26.0, 16.0));
+        let mut got: Vec<u32> = a.vertices_in((lo, hi)).map(|(v, _)| v).collect();
+        got.sort_unstable();
+        let mut want: Vec<u32> = all
+            .iter()
+            .copied()
+            .filter(|&v| {
+                let p = a.mesh.positions[v as usize];
+                p.cmpge(lo).all() && p.cmple(hi).all()
+            })
+            .collect();
+        want.sort_unstable();
+        assert!(!want.is_empty());
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn a_point_is_inside_a_hull_behind_all_its_faces() {
+        let corners: Vec<Vector> = (0..8)
+            .map(|k| {
+                let s = |b: usize| if k & b == 0 { -1.0 } else { 1.0 };
+                Vector::new(0.04 * s(1), 0.025 * s(2), 0.015 * s(4))
+            })
+            .collect();
+        let hull = ContactHull::from_points(&corners).unwrap();
+        assert!(inside_hull(&hull, DVec3::new(39.9, 24.9, 14.9)));
+        assert!(inside_hull(&hull, DVec3::ZERO));
+        assert!(!inside_hull(&hull, DVec3::new(40.1, 0.0, 0.0)));
+        assert!(!inside_hull(&hull, DVec3::new(0.0, -25.1, 0.0)));
+        assert!(!inside_hull(&hull, DVec3::new(0.0, 0.0, 15.1)));
+    }
+}
