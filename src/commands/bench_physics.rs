@@ -103,6 +103,10 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         .iter()
         .map(|m| PlacementGeometry::new(m.clone()).with_collider(kind))
         .collect();
+    // rapier's shapes (hulls, and a decomposition's mesh BVH), which the first drop would build.
+    for g in &geoms {
+        g.collider().rigid();
+    }
     let collider_ms = t0.elapsed().as_secs_f64() * 1e3;
     let settings = DropSettings::BLENDERPROC;
     let floor = Floor {
