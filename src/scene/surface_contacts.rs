@@ -44,58 +44,107 @@ pub const SURFACE_WINDOW_MM: f64 = 6.0;
 pub struct Surface {
     mesh: Arc<Mesh>,
     bvh: MeshBvh,
-    /// The mesh's distinct vertices (coincident ones once) by cell of a grid of [`VERTEX_CELL_MM`].
-    cells: std::collections::HashMap<[i32; 3], Vec<u32>>,
-    /// The filled cells, sorted.
-    keys: Vec<[i32; 3]>,
+    grid: VertexGrid,
 }
 
-/// The side (mm) of the cells [`Surface::vertices_in`] looks vertices up by.
+/// The side (mm) of the cells [`Surface::vertices_in`] looks vertices up by, for meshes up to 64
+/// cells across (larger ones get larger cells).
 const VERTEX_CELL_MM: f64 = 8.0;
 
-fn cell(p: DVec3) -> [i32; 3] {
-    let c = (p / VERTEX_CELL_MM).floor();
-    [c.x as i32, c.y as i32, c.z as i32]
+/// A mesh's distinct vertices (coincident ones once) by cell of a regular grid over its bounding box:
+/// cell `c`'s vertices are `order[start[c]..start[c + 1]]`, in index order.
+struct VertexGrid {
+    lo: DVec3,
+    side: f64,
+    dims: [usize; 3],
+    start: Vec<u32>,
+    order: Vec<u32>,
+}
+
+impl VertexGrid {
+    fn new(positions: &[DVec3]) -> VertexGrid {
+        let mut seen = std::collections::HashSet::new();
+        let distinct: Vec<u32> = (0..positions.len() as u32)
+            .filter(|&k| {
+                let p = positions[k as usize];
+                seen.insert([p.x, p.y, p.z].map(|c| (c * 1e4).round() as i64))
+            })
+            .collect();
+        let (lo, hi) = positions.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(l, h), p| (l.min(*p), h.max(*p)),
+        );
+        let (lo, extent) = if distinct.is_empty() {
+            (DVec3::ZERO, DVec3::ZERO)
+        } else {
+            (lo, hi - lo)
+        };
+        let side = VERTEX_CELL_MM.max(extent.max_element() / 64.0);
+        let dims = [extent.x, extent.y, extent.z].map(|e| (e / side) as usize + 1);
+        let mut grid = VertexGrid {
+            lo,
+            side,
+            dims,
+            start: Vec::new(),
+            order: Vec::new(),
+        };
+        let cell_of: Vec<usize> = distinct
+            .iter()
+            .map(|&v| grid.index(grid.cell(positions[v as usize])))
+            .collect();
+        let mut count = vec![0u32; dims[0] * dims[1] * dims[2] + 1];
+        for &c in &cell_of {
+            count[c + 1] += 1;
+        }
+        for c in 1..count.len() {
+            count[c] += count[c - 1];
+        }
+        let mut next = count.clone();
+        let mut order = vec![0u32; distinct.len()];
+        for (&v, &c) in distinct.iter().zip(&cell_of) {
+            order[next[c] as usize] = v;
+            next[c] += 1;
+        }
+        grid.start = count;
+        grid.order = order;
+        grid
+    }
+
+    /// The cell of `p`, clamped to the grid.
+    fn cell(&self, p: DVec3) -> [usize; 3] {
+        let c = ((p - self.lo) / self.side).floor();
+        let clamp = |x: f64, n: usize| x.clamp(0.0, (n - 1) as f64) as usize;
+        [
+            clamp(c.x, self.dims[0]),
+            clamp(c.y, self.dims[1]),
+            clamp(c.z, self.dims[2]),
+        ]
+    }
+
+    fn index(&self, [x, y, z]: [usize; 3]) -> usize {
+        (z * self.dims[1] + y) * self.dims[0] + x
+    }
 }
 
 impl Surface {
     pub fn new(mesh: Arc<Mesh>) -> Surface {
         let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
-        let mut cells: std::collections::HashMap<[i32; 3], Vec<u32>> = Default::default();
-        let mut seen = std::collections::HashSet::new();
-        for (k, p) in mesh.positions.iter().enumerate() {
-            if seen.insert([p.x, p.y, p.z].map(|c| (c * 1e4).round() as i64)) {
-                cells.entry(cell(*p)).or_default().push(k as u32);
-            }
-        }
-        let mut keys: Vec<[i32; 3]> = cells.keys().copied().collect();
-        keys.sort_unstable();
-        Surface {
-            mesh,
-            bvh,
-            cells,
-            keys,
-        }
+        let grid = VertexGrid::new(&mesh.positions);
+        Surface { mesh, bvh, grid }
     }
 
     /// The vertices within the box `lo..hi` (model frame, mm), in a fixed order.
     fn vertices_in(&self, (lo, hi): (DVec3, DVec3)) -> impl Iterator<Item = (u32, DVec3)> + '_ {
-        let (a, b) = (cell(lo), cell(hi));
-        let span = (0..3).map(|i| (b[i] - a[i] + 1) as i64).product::<i64>();
-        let inside = |k: &[i32; 3]| (0..3).all(|i| a[i] <= k[i] && k[i] <= b[i]);
-        // A box of more cells than the mesh fills: the filled ones, in their (sorted) order.
-        let keys: Vec<[i32; 3]> = if span > self.keys.len() as i64 {
-            self.keys.iter().copied().filter(inside).collect()
-        } else {
-            (a[0]..=b[0])
-                .flat_map(|x| {
-                    (a[1]..=b[1]).flat_map(move |y| (a[2]..=b[2]).map(move |z| [x, y, z]))
-                })
-                .collect()
-        };
-        keys.into_iter()
-            .filter_map(|k| self.cells.get(&k))
-            .flatten()
+        let g = &self.grid;
+        let (a, b) = (g.cell(lo), g.cell(hi));
+        let outside = !(lo.cmple(hi).all() && hi.cmpge(g.lo).all()) || g.order.is_empty();
+        let (za, zb) = if outside { (1, 0) } else { (a[2], b[2]) };
+        (za..=zb)
+            .flat_map(move |z| (a[1]..=b[1]).map(move |y| (y, z)))
+            .flat_map(move |(y, z)| {
+                let (first, last) = (g.index([a[0], y, z]), g.index([b[0], y, z]));
+                &g.order[g.start[first] as usize..g.start[last + 1] as usize]
+            })
             .map(|&v| (v, self.mesh.positions[v as usize]))
             .filter(move |(_, p)| p.cmpge(lo).all() && p.cmple(hi).all())
     }
@@ -158,11 +207,26 @@ pub fn surface_gap(
 pub struct SurfaceCompound {
     parts: Compound,
     surface: Arc<Surface>,
+    /// Each part's face planes ([`hull_planes`]; none for a part that is not a [`ContactHull`]).
+    planes: Arc<Vec<Vec<(DVec3, f64)>>>,
 }
 
 impl SurfaceCompound {
     pub fn new(parts: Compound, surface: Arc<Surface>) -> SurfaceCompound {
-        SurfaceCompound { parts, surface }
+        let planes = parts
+            .shapes()
+            .iter()
+            .map(|(_, part)| {
+                part.as_shape::<ContactHull>()
+                    .map(hull_planes)
+                    .unwrap_or_default()
+            })
+            .collect();
+        SurfaceCompound {
+            parts,
+            surface,
+            planes: Arc::new(planes),
+        }
     }
 }
 
@@ -267,14 +331,23 @@ fn overlap(a: &Aabb, b: &Aabb) -> Option<Aabb> {
     lo.cmple(hi).all().then(|| Aabb::new(lo, hi))
 }
 
-/// Whether `p` (mm, the part's frame) lies inside the part's hull (behind every face's plane).
-fn inside_hull(hull: &ContactHull, p: DVec3) -> bool {
+/// The planes of a part's hull faces (outward unit normal `n` and offset `d`, mm: the hull is where
+/// `n · p <= d` for every face).
+fn hull_planes(hull: &ContactHull) -> Vec<(DVec3, f64)> {
     let poly = hull.polyhedron();
-    let q = fvec(p / 1000.0);
-    poly.faces().iter().all(|f| {
-        let first = poly.vertices_adj_to_face()[f.first_vertex_or_edge as usize];
-        f.normal.dot(q - poly.points()[first as usize]) <= 0.0
-    })
+    poly.faces()
+        .iter()
+        .map(|f| {
+            let first = poly.vertices_adj_to_face()[f.first_vertex_or_edge as usize];
+            let n = dvec(f.normal);
+            (n, n.dot(dvec(poly.points()[first as usize]) * 1000.0))
+        })
+        .collect()
+}
+
+/// Whether `p` (mm) lies inside the hull of `planes` ([`hull_planes`]).
+fn inside_planes(planes: &[(DVec3, f64)], p: DVec3) -> bool {
+    planes.iter().all(|(n, d)| n.dot(p) <= *d)
 }
 
 /// Whether [`SurfaceDispatcher::vertex_contacts`] made `c`.
@@ -315,9 +388,9 @@ impl SurfaceDispatcher {
             ) else {
                 continue;
             };
-            let (Some(hull_a), Some(hull_b)) = (
-                part_a.as_shape::<ContactHull>(),
-                part_b.as_shape::<ContactHull>(),
+            let (Some(planes_a), Some(planes_b)) = (
+                a.planes.get(m.subshape1 as usize).filter(|p| !p.is_empty()),
+                b.planes.get(m.subshape2 as usize).filter(|p| !p.is_empty()),
             ) else {
                 continue;
             };
@@ -335,7 +408,7 @@ impl SurfaceDispatcher {
             let in_b_mm = (dvec(in_b.mins) * 1000.0, dvec(in_b.maxs) * 1000.0);
             for (vi, v) in b.surface.vertices_in(in_b_mm) {
                 let q = pose12.apply(v);
-                if !inside_hull(hull_a, q) {
+                if !inside_planes(planes_a, q) {
                     continue;
                 }
                 if let Some(t) = a.surface.depth_along(q, n, w) {
@@ -354,7 +427,7 @@ impl SurfaceDispatcher {
             let in_a_mm = (dvec(in_a.mins) * 1000.0, dvec(in_a.maxs) * 1000.0);
             for (vi, v) in a.surface.vertices_in(in_a_mm) {
                 let q = pose21.apply(v);
-                if !inside_hull(hull_b, q) {
+                if !inside_planes(planes_b, q) {
                     continue;
                 }
                 if let Some(t) = b.surface.depth_along(q, -nb, w) {
@@ -460,10 +533,11 @@ impl PersistentQueryDispatcher<ContactManifoldData, ContactData> for SurfaceDisp
             return Err(Unsupported);
         };
         // The vertex contacts of the last update, by (parts, features), for their impulses.
-        let mut last: Vec<((u32, u32, PackedFeatureId, PackedFeatureId), ContactData)> = Vec::new();
+        let mut last: std::collections::HashMap<(u32, u32, u32, u32), ContactData> =
+            Default::default();
         for m in manifolds.iter_mut() {
             for c in m.points.iter().filter(|c| is_vertex_contact(c)) {
-                last.push(((m.subshape1, m.subshape2, c.fid1, c.fid2), c.data));
+                last.insert((m.subshape1, m.subshape2, c.fid1.0, c.fid2.0), c.data);
             }
             m.points.retain(|c| !is_vertex_contact(c));
         }
@@ -475,7 +549,7 @@ impl PersistentQueryDispatcher<ContactManifoldData, ContactData> for SurfaceDisp
         for m in manifolds.iter_mut() {
             let (s1, s2) = (m.subshape1, m.subshape2);
             for c in m.points.iter_mut().filter(|c| is_vertex_contact(c)) {
-                if let Some((_, d)) = last.iter().find(|(k, _)| *k == (s1, s2, c.fid1, c.fid2)) {
+                if let Some(d) = last.get(&(s1, s2, c.fid1.0, c.fid2.0)) {
                     c.data = *d;
                 }
             }
@@ -567,7 +641,7 @@ mod tests {
             .vertices_in((DVec3::splat(-100.0), DVec3::splat(100.0)))
             .map(|(v, _)| v)
             .collect();
-        // The brick's distinct vertices, each once (a box of more cells than the mesh fills).
+        // The brick's distinct vertices, each once (a box larger than the grid).
         let mut distinct: Vec<[i64; 3]> = a
             .mesh
             .positions
@@ -602,11 +676,12 @@ mod tests {
                 Vector::new(0.04 * s(1), 0.025 * s(2), 0.015 * s(4))
             })
             .collect();
-        let hull = ContactHull::from_points(&corners).unwrap();
-        assert!(inside_hull(&hull, DVec3::new(39.9, 24.9, 14.9)));
-        assert!(inside_hull(&hull, DVec3::ZERO));
-        assert!(!inside_hull(&hull, DVec3::new(40.1, 0.0, 0.0)));
-        assert!(!inside_hull(&hull, DVec3::new(0.0, -25.1, 0.0)));
-        assert!(!inside_hull(&hull, DVec3::new(0.0, 0.0, 15.1)));
+        let planes = hull_planes(&ContactHull::from_points(&corners).unwrap());
+        assert_eq!(planes.len(), 6);
+        assert!(inside_planes(&planes, DVec3::new(39.9, 24.9, 14.9)));
+        assert!(inside_planes(&planes, DVec3::ZERO));
+        assert!(!inside_planes(&planes, DVec3::new(40.1, 0.0, 0.0)));
+        assert!(!inside_planes(&planes, DVec3::new(0.0, -25.1, 0.0)));
+        assert!(!inside_planes(&planes, DVec3::new(0.0, 0.0, 15.1)));
     }
 }
