@@ -626,6 +626,26 @@ mod tests {
         assert_ne!(drop_bodies(&bodies(&g2, &s2), FLOOR, &s).poses, first.poses);
     }
 
+    /// Decomposed objects, whose contacts are measured on their meshes, drop the same on any thread.
+    #[test]
+    fn decomposed_objects_drop_the_same_on_any_thread() {
+        let geoms = mixed_pile(6);
+        let starts = free_starts(&geoms, 2, 100.0, 80.0);
+        let b = bodies(&geoms, &starts);
+        let s = DropSettings::BLENDERPROC;
+        let first = drop_bodies(&b, FLOOR, &s);
+        let on_threads: Vec<DropOutcome> = std::thread::scope(|scope| {
+            let hs: Vec<_> = (0..2)
+                .map(|_| scope.spawn(|| drop_bodies(&b, FLOOR, &s)))
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for o in &on_threads {
+            assert_eq!(&first, o);
+        }
+        assert!(first.poses.iter().all(|p| p.is_ok()), "{:?}", first.poses);
+    }
+
     /// Bricks with hull colliders (BlenderProc's shape; the hull is the mesh) dropped in a box half as
     /// wide as BlenderProc's: a pile.
     #[test]
