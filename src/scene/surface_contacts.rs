@@ -289,14 +289,14 @@ pub struct SurfaceDispatcher;
 
 impl SurfaceDispatcher {
     /// Replaces each contact's distance in `manifolds` (between the parts of `a` and of `b`, posed
-    /// by `pos12` in `a`'s frame) by the meshes' where both surfaces lie within the window.
+    /// by `pos12` in `a`'s frame, metres, and by `pose12`, the same in mm) by the meshes' where both
+    /// surfaces lie within the window.
     fn measure_on_meshes(
         a: &SurfaceCompound,
         b: &SurfaceCompound,
-        pos12: &PPose,
+        (pos12, pose12): (&PPose, &Pose),
         manifolds: &mut [ContactManifold<ContactManifoldData, ContactData>],
     ) {
-        let pose12 = from_rapier_pose(pos12);
         for m in manifolds {
             let sub = |p: Option<&PPose>| p.copied().unwrap_or(PPose::IDENTITY);
             let (sub1, sub2) = (sub(m.subshape_pos1()), sub(m.subshape_pos2()));
@@ -309,7 +309,7 @@ impl SurfaceDispatcher {
                 let p2 = dvec(pos12.transform_point(sub2.transform_point(c.local_p2)));
                 let mid = (p1 + p2) * 500.0;
                 if let Some(gap) =
-                    surface_gap(&a.surface, &b.surface, &pose12, mid, n, SURFACE_WINDOW_MM)
+                    surface_gap(&a.surface, &b.surface, pose12, mid, n, SURFACE_WINDOW_MM)
                 {
                     c.dist = (gap / 1000.0) as Real;
                 } else {
@@ -377,6 +377,7 @@ impl SurfaceDispatcher {
         let w = SURFACE_WINDOW_MM;
         let rt = pose12.r.transpose();
         let pose21 = Pose::new(rt, -(rt * pose12.t));
+        let (pos12, pos21) = (to_rapier_pose(pose12), to_rapier_pose(&pose21));
         for m in manifolds.iter_mut() {
             let n = dvec(m.local_n1).normalize_or_zero();
             if n == DVec3::ZERO {
@@ -397,7 +398,6 @@ impl SurfaceDispatcher {
             let mut found: Vec<(f64, TrackedContact<ContactData>)> = Vec::new();
             // Where the two parts' boxes overlap, in each frame.
             let (ba, bb) = (part_a.compute_local_aabb(), part_b.compute_local_aabb());
-            let (pos12, pos21) = (to_rapier_pose(pose12), to_rapier_pose(&pose21));
             let Some(in_a) = overlap(&ba, &bb.transform_by(&pos12)) else {
                 continue;
             };
@@ -543,8 +543,8 @@ impl PersistentQueryDispatcher<ContactManifoldData, ContactData> for SurfaceDisp
         }
         DefaultQueryDispatcher
             .contact_manifolds(pos12, g1, g2, prediction, manifolds, workspace)?;
-        SurfaceDispatcher::measure_on_meshes(a, b, pos12, manifolds);
         let pose12 = from_rapier_pose(pos12);
+        SurfaceDispatcher::measure_on_meshes(a, b, (pos12, &pose12), manifolds);
         SurfaceDispatcher::vertex_contacts(a, b, &pose12, manifolds);
         for m in manifolds.iter_mut() {
             let (s1, s2) = (m.subshape1, m.subshape2);
