@@ -11,10 +11,12 @@
 //! takes the convex hull of each part.
 
 use crate::objects::Mesh;
+use crate::raytrace::MeshBvh;
 use crate::scene::part_growth::{
     grow_parts, surface_samples, GROWTH_REACH_MM, GROWTH_TOLERANCE_MM, SAMPLE_SPACING_MM,
 };
 use crate::scene::physics::RigidShape;
+use crate::scene::surface_contacts::Surface;
 use glam::DVec3;
 use rapier3d::parry::math::Vector as PVector;
 use rapier3d::parry::transformation::vhacd::{VHACDParameters, VHACD};
@@ -62,7 +64,7 @@ pub struct ColliderShape {
     /// The mesh on which the drop measures this shape's contacts with other such shapes
     /// ([`crate::scene::surface_contacts`]): a decomposition's; `None` for a hull (BlenderProc's
     /// shape, contacts on the hull), also the hull a mesh gets where VHACD finds no part.
-    pub surface: Option<Arc<Mesh>>,
+    pub surface: Option<Arc<Surface>>,
     /// The physics engine's shape of the parts, built by the first drop that uses it (one per mesh
     /// per job, not one per object per scene).
     rigid: OnceLock<Option<RigidShape>>,
@@ -77,7 +79,7 @@ impl PartialEq for ColliderShape {
 impl ColliderShape {
     /// The shape whose convex parts are the hulls of `parts`, its contacts measured on `surface`
     /// where given.
-    pub fn from_parts(parts: Vec<Vec<DVec3>>, surface: Option<Arc<Mesh>>) -> ColliderShape {
+    pub fn from_parts(parts: Vec<Vec<DVec3>>, surface: Option<Arc<Surface>>) -> ColliderShape {
         ColliderShape {
             parts,
             surface,
@@ -92,9 +94,9 @@ impl ColliderShape {
             .as_ref()
     }
 
-    /// The shape of `kind` for `mesh`. A mesh VHACD finds no part in (open or degenerate) gets its
-    /// hull.
-    pub fn new(mesh: &Arc<Mesh>, kind: ColliderKind) -> ColliderShape {
+    /// The shape of `kind` for `mesh` (whose BVH is `bvh`). A mesh VHACD finds no part in (open or
+    /// degenerate) gets its hull.
+    pub fn new(mesh: &Arc<Mesh>, bvh: &Arc<MeshBvh>, kind: ColliderKind) -> ColliderShape {
         let hull = || ColliderShape::from_parts(vec![hull_safe(&corners(&mesh.positions))], None);
         match kind {
             ColliderKind::Hull => hull(),
@@ -105,7 +107,7 @@ impl ColliderShape {
                 } else {
                     ColliderShape::from_parts(
                         parts.iter().map(|p| hull_safe(&corners(p))).collect(),
-                        Some(mesh.clone()),
+                        Some(Arc::new(Surface::new(mesh.clone(), bvh.clone()))),
                     )
                 }
             }
@@ -415,7 +417,8 @@ mod tests {
     #[test]
     fn a_brick_decomposes_into_parts_that_fill_its_box_and_a_hull_is_one_part() {
         let brick = Arc::new(Builtin::Brick.mesh());
-        let hull = ColliderShape::new(&brick, ColliderKind::Hull);
+        let bvh = Arc::new(MeshBvh::new(&brick.positions, &brick.triangles));
+        let hull = ColliderShape::new(&brick, &bvh, ColliderKind::Hull);
         assert_eq!(hull.parts.len(), 1);
         // The hull's points are the box's 8 corners (to the jitter), not its 726 vertices.
         assert_eq!(hull.parts[0].len(), 8);
@@ -423,7 +426,7 @@ mod tests {
         for p in &hull.parts[0] {
             assert!((p.abs() - half).abs().max_element() <= 0.04, "{p}");
         }
-        let parts = ColliderShape::new(&brick, ColliderKind::Decomposition).parts;
+        let parts = ColliderShape::new(&brick, &bvh, ColliderKind::Decomposition).parts;
         assert!(!parts.is_empty());
         // Each part's hull (as the physics engine builds it) holds the part's points.
         for p in parts.iter().chain(&hull.parts) {
@@ -452,8 +455,10 @@ mod tests {
             (torus(40.0, 12.0, 32, 16), DVec3::ZERO),
             (bowl(60.0, 40.0, 4.0), DVec3::new(0.0, 0.0, 25.0)),
         ] {
+            let bvh = Arc::new(MeshBvh::new(&mesh.positions, &mesh.triangles));
             let parts =
-                ColliderShape::new(&Arc::new(mesh.clone()), ColliderKind::Decomposition).parts;
+                ColliderShape::new(&Arc::new(mesh.clone()), &bvh, ColliderKind::Decomposition)
+                    .parts;
             assert!(parts.len() > 1);
             let hulls: Vec<_> = parts.iter().map(|p| hull_planes(p)).collect();
             let outside = |v: DVec3| hulls.iter().map(|h| outside(h, v)).fold(f64::MAX, f64::min);

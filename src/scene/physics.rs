@@ -295,7 +295,7 @@ impl RigidShape {
     /// ([`crate::scene::surface_contacts`]). `None` when a part has no hull.
     pub fn new(
         parts: &[Vec<DVec3>],
-        surface: Option<std::sync::Arc<crate::objects::Mesh>>,
+        surface: Option<std::sync::Arc<Surface>>,
     ) -> Option<RigidShape> {
         let hull = |part: &[DVec3]| {
             let points: Vec<rp::Vector> = part
@@ -313,10 +313,7 @@ impl RigidShape {
         };
         let shape = match (parts, surface) {
             (_, _) if parts.is_empty() => return None,
-            (_, Some(mesh)) => rp::SharedShape::new(SurfaceCompound::new(
-                compound()?,
-                std::sync::Arc::new(Surface::new(mesh)),
-            )),
+            (_, Some(surface)) => rp::SharedShape::new(SurfaceCompound::new(compound()?, surface)),
             ([one], None) => hull(one)?,
             (_, None) => rp::SharedShape::new(compound()?),
         };

@@ -16,7 +16,8 @@ use std::sync::Arc;
 /// What placement needs of an object, computed once per job.
 pub struct PlacementGeometry {
     pub mesh: Arc<Mesh>,
-    pub bvh: MeshBvh,
+    /// Shared with the decomposition's [`crate::scene::surface_contacts::Surface`].
+    pub bvh: Arc<MeshBvh>,
     /// Unique undirected edges of the mesh.
     pub edges: Vec<[u32; 2]>,
     pub stable: Vec<StablePose>,
@@ -35,7 +36,7 @@ pub const SCORING_KEYPOINTS: usize = 64;
 
 impl PlacementGeometry {
     pub fn new(mesh: Arc<Mesh>) -> PlacementGeometry {
-        let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+        let bvh = Arc::new(MeshBvh::new(&mesh.positions, &mesh.triangles));
         let mut edges: Vec<[u32; 2]> = mesh
             .triangles
             .iter()
@@ -73,7 +74,7 @@ impl PlacementGeometry {
 
     /// The same geometry with the drop's collision shape of `kind` (computed here, once per mesh).
     pub fn with_collider(self, kind: ColliderKind) -> PlacementGeometry {
-        let shape = ColliderShape::new(&self.mesh, kind);
+        let shape = ColliderShape::new(&self.mesh, &self.bvh, kind);
         PlacementGeometry {
             collider: std::sync::OnceLock::from(shape),
             keypoints: std::sync::OnceLock::new(),
@@ -123,7 +124,7 @@ impl PlacementGeometry {
     /// (BlenderProc's), made on first use.
     pub fn collider(&self) -> &ColliderShape {
         self.collider
-            .get_or_init(|| ColliderShape::new(&self.mesh, ColliderKind::Hull))
+            .get_or_init(|| ColliderShape::new(&self.mesh, &self.bvh, ColliderKind::Hull))
     }
 }
 

@@ -43,8 +43,17 @@ pub const SURFACE_WINDOW_MM: f64 = 6.0;
 /// A mesh (model frame, mm) and its BVH.
 pub struct Surface {
     mesh: Arc<Mesh>,
-    bvh: MeshBvh,
+    bvh: Arc<MeshBvh>,
     grid: VertexGrid,
+}
+
+impl std::fmt::Debug for Surface {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Surface")
+            .field("vertices", &self.mesh.positions.len())
+            .field("triangles", &self.mesh.triangles.len())
+            .finish()
+    }
 }
 
 /// The side (mm) of the cells [`Surface::vertices_in`] looks vertices up by, for meshes up to 64
@@ -127,8 +136,8 @@ impl VertexGrid {
 }
 
 impl Surface {
-    pub fn new(mesh: Arc<Mesh>) -> Surface {
-        let bvh = MeshBvh::new(&mesh.positions, &mesh.triangles);
+    /// The surface of `mesh`, whose BVH is `bvh`.
+    pub fn new(mesh: Arc<Mesh>, bvh: Arc<MeshBvh>) -> Surface {
         let grid = VertexGrid::new(&mesh.positions);
         Surface { mesh, bvh, grid }
     }
@@ -579,7 +588,9 @@ mod tests {
 
     /// The built-in brick: a box 80 x 50 x 30 mm about the origin.
     fn brick() -> Surface {
-        Surface::new(Arc::new(Builtin::Brick.mesh()))
+        let mesh = Arc::new(Builtin::Brick.mesh());
+        let bvh = Arc::new(MeshBvh::new(&mesh.positions, &mesh.triangles));
+        Surface::new(mesh, bvh)
     }
 
     #[test]
