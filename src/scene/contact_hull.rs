@@ -9,12 +9,10 @@
 //! the farthest from that, and the farthest on either side of the line between them), in contour order;
 //! faces of up to four vertices are unchanged.
 
-use rapier3d::parry::bounding_volume::{Aabb, BoundingSphere};
-use rapier3d::parry::mass_properties::MassProperties;
-use rapier3d::parry::math::{Pose, Real, Vector};
+use rapier3d::parry::math::{Real, Vector};
 use rapier3d::parry::shape::{
     ConvexPolyhedron, FeatureId, PackedFeatureId, PolygonalFeature, PolygonalFeatureMap, Shape,
-    ShapeType, SubShapeId, SupportMap, TypedShape,
+    SubShapeId, SupportMap,
 };
 
 /// Up to four vertices of a face (indices into the points, in contour order), the edge that follows
@@ -130,48 +128,14 @@ impl PolygonalFeatureMap for ContactHull {
 crate::scene::shape_delegation::delegate_ray_and_point_queries!(ContactHull, poly);
 
 impl Shape for ContactHull {
-    fn compute_local_aabb(&self) -> Aabb {
-        self.poly.compute_local_aabb()
-    }
-
-    fn compute_local_bounding_sphere(&self) -> BoundingSphere {
-        self.poly.compute_local_bounding_sphere()
-    }
-
-    fn compute_aabb(&self, position: &Pose) -> Aabb {
-        self.poly.compute_aabb(position)
-    }
-
-    fn clone_dyn(&self) -> Box<dyn Shape> {
-        Box::new(self.clone())
-    }
+    crate::scene::shape_delegation::delegate_shape_geometry!(poly);
 
     fn scale_dyn(&self, scale: Vector, _num_subdivisions: u32) -> Option<Box<dyn Shape>> {
         Some(Box::new(ContactHull::new(self.poly.clone().scaled(scale)?)))
     }
 
-    fn mass_properties(&self, density: Real) -> MassProperties {
-        self.poly.mass_properties(density)
-    }
-
     fn is_convex(&self) -> bool {
         true
-    }
-
-    fn shape_type(&self) -> ShapeType {
-        ShapeType::Custom
-    }
-
-    fn as_typed_shape(&self) -> TypedShape<'_> {
-        TypedShape::Custom(self)
-    }
-
-    fn ccd_thickness(&self) -> Real {
-        self.poly.ccd_thickness()
-    }
-
-    fn ccd_angular_thickness(&self) -> Real {
-        self.poly.ccd_angular_thickness()
     }
 
     fn as_support_map(&self) -> Option<&dyn SupportMap> {

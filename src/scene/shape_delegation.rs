@@ -1,6 +1,6 @@
-//! The ray and point queries of a custom parry shape that wraps another
-//! ([`crate::scene::contact_hull::ContactHull`] a convex polyhedron,
-//! [`crate::scene::surface_contacts::SurfaceCompound`] a compound): those of the shape it wraps.
+//! A custom parry shape that wraps another ([`crate::scene::contact_hull::ContactHull`] a convex
+//! polyhedron, [`crate::scene::surface_contacts::SurfaceCompound`] a compound): its ray and point
+//! queries and its geometry (bounds, mass, CCD thickness) are those of the shape it wraps.
 
 /// Implements parry's `RayCast` and `PointQuery` for `$ty` by its field `$inner`.
 macro_rules! delegate_ray_and_point_queries {
@@ -39,4 +39,55 @@ macro_rules! delegate_ray_and_point_queries {
     };
 }
 
+/// Inside `impl Shape for T`: the methods that are `T.$inner`'s (bounds, mass properties, CCD
+/// thickness), `clone_dyn`, and the `Custom` shape type.
+macro_rules! delegate_shape_geometry {
+    ($inner:ident) => {
+        fn compute_local_aabb(&self) -> rapier3d::parry::bounding_volume::Aabb {
+            self.$inner.compute_local_aabb()
+        }
+
+        fn compute_local_bounding_sphere(
+            &self,
+        ) -> rapier3d::parry::bounding_volume::BoundingSphere {
+            self.$inner.compute_local_bounding_sphere()
+        }
+
+        fn compute_aabb(
+            &self,
+            position: &rapier3d::parry::math::Pose,
+        ) -> rapier3d::parry::bounding_volume::Aabb {
+            self.$inner.compute_aabb(position)
+        }
+
+        fn clone_dyn(&self) -> Box<dyn rapier3d::parry::shape::Shape> {
+            Box::new(self.clone())
+        }
+
+        fn mass_properties(
+            &self,
+            density: rapier3d::parry::math::Real,
+        ) -> rapier3d::parry::mass_properties::MassProperties {
+            self.$inner.mass_properties(density)
+        }
+
+        fn shape_type(&self) -> rapier3d::parry::shape::ShapeType {
+            rapier3d::parry::shape::ShapeType::Custom
+        }
+
+        fn as_typed_shape(&self) -> rapier3d::parry::shape::TypedShape<'_> {
+            rapier3d::parry::shape::TypedShape::Custom(self)
+        }
+
+        fn ccd_thickness(&self) -> rapier3d::parry::math::Real {
+            self.$inner.ccd_thickness()
+        }
+
+        fn ccd_angular_thickness(&self) -> rapier3d::parry::math::Real {
+            self.$inner.ccd_angular_thickness()
+        }
+    };
+}
+
 pub(crate) use delegate_ray_and_point_queries;
+pub(crate) use delegate_shape_geometry;

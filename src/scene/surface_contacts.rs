@@ -21,8 +21,7 @@ use crate::scene::contact_hull::ContactHull;
 use crate::scene::physics::{from_rapier_pose, to_rapier_pose};
 use glam::DVec3;
 use rapier3d::geometry::{ContactData, ContactManifoldData};
-use rapier3d::parry::bounding_volume::{Aabb, BoundingSphere};
-use rapier3d::parry::mass_properties::MassProperties;
+use rapier3d::parry::bounding_volume::Aabb;
 use rapier3d::parry::math::{Pose as PPose, Real, Vector};
 use rapier3d::parry::query::details::NormalConstraints;
 use rapier3d::parry::query::TrackedContact;
@@ -32,7 +31,7 @@ use rapier3d::parry::query::{
     ShapeCastOptions, ShapeDistance, ShapeIntersection, Unsupported,
 };
 use rapier3d::parry::shape::PackedFeatureId;
-use rapier3d::parry::shape::{CompositeShape, Compound, Shape, ShapeType, TypedShape};
+use rapier3d::parry::shape::{CompositeShape, Compound, Shape};
 use std::sync::Arc;
 
 /// How far (mm) either way along a contact's normal the meshes' surfaces are looked for: past the
@@ -242,45 +241,11 @@ impl SurfaceCompound {
 crate::scene::shape_delegation::delegate_ray_and_point_queries!(SurfaceCompound, parts);
 
 impl Shape for SurfaceCompound {
-    fn compute_local_aabb(&self) -> Aabb {
-        self.parts.compute_local_aabb()
-    }
-
-    fn compute_local_bounding_sphere(&self) -> BoundingSphere {
-        self.parts.compute_local_bounding_sphere()
-    }
-
-    fn compute_aabb(&self, position: &PPose) -> Aabb {
-        self.parts.compute_aabb(position)
-    }
-
-    fn clone_dyn(&self) -> Box<dyn Shape> {
-        Box::new(self.clone())
-    }
+    crate::scene::shape_delegation::delegate_shape_geometry!(parts);
 
     /// A scaled copy would no longer match its mesh.
     fn scale_dyn(&self, _scale: Vector, _num_subdivisions: u32) -> Option<Box<dyn Shape>> {
         None
-    }
-
-    fn mass_properties(&self, density: Real) -> MassProperties {
-        self.parts.mass_properties(density)
-    }
-
-    fn shape_type(&self) -> ShapeType {
-        ShapeType::Custom
-    }
-
-    fn as_typed_shape(&self) -> TypedShape<'_> {
-        TypedShape::Custom(self)
-    }
-
-    fn ccd_thickness(&self) -> Real {
-        self.parts.ccd_thickness()
-    }
-
-    fn ccd_angular_thickness(&self) -> Real {
-        self.parts.ccd_angular_thickness()
     }
 
     fn as_composite_shape(&self) -> Option<&(dyn CompositeShape + Sync)> {
