@@ -593,6 +593,16 @@ mod tests {
         walls_mm: None,
     };
 
+    /// The drop of `b` run on two threads at once.
+    fn drops_on_two_threads(b: &[DropBody], s: &DropSettings) -> Vec<DropOutcome> {
+        std::thread::scope(|scope| {
+            let hs: Vec<_> = (0..2)
+                .map(|_| scope.spawn(|| drop_bodies(b, FLOOR, s)))
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        })
+    }
+
     #[test]
     fn the_same_drop_gives_the_same_poses_on_any_thread() {
         let (geoms, starts) = scene(&[Builtin::Brick, Builtin::Can, Builtin::Mug], 9, 7);
@@ -600,14 +610,8 @@ mod tests {
         let s = DropSettings::BLENDERPROC;
         let first = drop_bodies(&b, FLOOR, &s);
         let again = drop_bodies(&b, FLOOR, &s);
-        let on_threads: Vec<DropOutcome> = std::thread::scope(|scope| {
-            let hs: Vec<_> = (0..2)
-                .map(|_| scope.spawn(|| drop_bodies(&b, FLOOR, &s)))
-                .collect();
-            hs.into_iter().map(|h| h.join().unwrap()).collect()
-        });
         assert_eq!(first, again);
-        for o in &on_threads {
+        for o in &drops_on_two_threads(&b, &s) {
             assert_eq!(&first, o);
         }
         // The drop moved them: every start is above the floor, every kept pose is lower.
@@ -631,13 +635,7 @@ mod tests {
         let b = bodies(&geoms, &starts);
         let s = DropSettings::BLENDERPROC;
         let first = drop_bodies(&b, FLOOR, &s);
-        let on_threads: Vec<DropOutcome> = std::thread::scope(|scope| {
-            let hs: Vec<_> = (0..2)
-                .map(|_| scope.spawn(|| drop_bodies(&b, FLOOR, &s)))
-                .collect();
-            hs.into_iter().map(|h| h.join().unwrap()).collect()
-        });
-        for o in &on_threads {
+        for o in &drops_on_two_threads(&b, &s) {
             assert_eq!(&first, o);
         }
         assert!(first.poses.iter().all(|p| p.is_ok()), "{:?}", first.poses);
