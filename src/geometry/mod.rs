@@ -9,6 +9,7 @@ pub(crate) mod pose;
 pub mod so3;
 pub mod sphere;
 pub mod symmetry;
+pub mod triangle_distance;
 
 pub use camera::Camera;
 pub use pose::Pose;

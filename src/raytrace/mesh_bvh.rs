@@ -150,6 +150,20 @@ impl MeshBvh {
         }
     }
 
+    /// Visits the mesh triangles (by index) whose boxes meet the box `lo..hi`: every triangle with a
+    /// point in the box, and a few more.
+    pub fn triangles_in_box<F: FnMut(u32)>(&self, lo: DVec3, hi: DVec3, mut visit: F) {
+        let (lo, hi) = (
+            [down(lo.x), down(lo.y), down(lo.z)],
+            [up(hi.x), up(hi.y), up(hi.z)],
+        );
+        self.bvh.leaves_in_box(lo, hi, |leaf| {
+            for &face in self.packet_faces[leaf].iter().filter(|&&f| f != u32::MAX) {
+                visit(face);
+            }
+        });
+    }
+
     /// The same tree with the portable kernels (for comparing them with the SIMD ones).
     pub fn without_simd(mut self) -> MeshBvh {
         self.simd = Simd::portable();

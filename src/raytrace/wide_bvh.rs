@@ -193,6 +193,36 @@ impl WideBvh {
         closest_hit_with(&self.nodes, ray, stack, hit, node_mask_portable)
     }
 
+    /// Visits the leaves whose boxes meet the box `lo..hi` (each once, in a fixed order).
+    pub fn leaves_in_box<F: FnMut(usize)>(&self, lo: [f32; 3], hi: [f32; 3], mut visit: F) {
+        if self.nodes.is_empty() || !(0..3).all(|a| lo[a] <= hi[a]) {
+            return;
+        }
+        let mut inline = [MaybeUninit::uninit(); INLINE_STACK];
+        let mut heap = Vec::new();
+        let stack = self.stack(&mut inline, &mut heap);
+        stack[0].write((0, 0.0));
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            // SAFETY: entries below the old `sp` were written.
+            let c = unsafe { stack[sp].assume_init().0 };
+            if c & LEAF != 0 {
+                visit((c & !LEAF) as usize);
+                continue;
+            }
+            let n = &self.nodes[c as usize];
+            for slot in 0..WIDTH {
+                let meets = n.child[slot] != EMPTY
+                    && (0..3).all(|a| n.lo[a][slot] <= hi[a] && lo[a] <= n.hi[a][slot]);
+                if meets {
+                    stack[sp].write((n.child[slot], 0.0));
+                    sp += 1;
+                }
+            }
+        }
+    }
+
     /// A stack for one traversal: at most 7 pending children per level, plus the root.
     #[inline(always)]
     fn stack<'a>(
@@ -517,6 +547,57 @@ mod tests {
             first.contains(&60),
             "the first leaf reached was {first:?}, not the one holding box 60 at x = 0"
         );
+    }
+
+    /// The leaves a box query visits hold exactly the boxes that meet the query box (each once), by
+    /// brute force over the grid of [`traversal_reaches_the_boxes_on_the_ray_with_both_kernels`].
+    #[test]
+    fn a_box_query_visits_the_leaves_of_the_boxes_it_meets() {
+        let prims: Vec<Cube> = (0..400)
+            .map(|i| Cube(Vec3A::new((i % 20) as f32, (i / 20) as f32, 0.0)))
+            .collect();
+        let bvh = WideBvh::build(&prims, build_params(4));
+        for (lo, hi) in [
+            ([2.6, 3.1, -1.0], [5.2, 3.9, 1.0]),
+            ([-5.0, -5.0, 0.2], [0.1, 0.1, 0.3]),
+            ([0.0, 0.0, 0.3], [20.0, 20.0, 1.0]),
+            ([3.0, 3.0, 0.0], [2.0, 4.0, 0.0]),
+        ] {
+            let mut leaves = Vec::new();
+            bvh.leaves_in_box(lo, hi, |leaf| leaves.push(leaf));
+            let mut seen = leaves.clone();
+            seen.sort();
+            seen.dedup();
+            assert_eq!(seen.len(), leaves.len(), "a leaf visited twice");
+            let got: Vec<u32> = leaves
+                .iter()
+                .flat_map(|&l| bvh.leaf_primitives(l).to_vec())
+                .collect();
+            let meets = |c: &Cube| {
+                let b = c.aabb();
+                (0..3).all(|a| b.min[a] <= hi[a] && lo[a] <= b.max[a])
+            };
+            for (i, c) in prims.iter().enumerate() {
+                if meets(c) {
+                    assert!(got.contains(&(i as u32)), "box {i} meets {lo:?}..{hi:?}");
+                }
+            }
+            // Only leaves whose box (the union of their boxes) meets the query.
+            for &l in &leaves {
+                let (mut bl, mut bh) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(-f32::INFINITY));
+                for &i in bvh.leaf_primitives(l) {
+                    let b = prims[i as usize].aabb();
+                    (bl, bh) = (bl.min(b.min), bh.max(b.max));
+                }
+                assert!(
+                    (0..3).all(|a| bl[a] <= hi[a] && lo[a] <= bh[a]),
+                    "leaf {l} is off the box"
+                );
+            }
+            if lo[0] > hi[0] {
+                assert!(leaves.is_empty());
+            }
+        }
     }
 
     #[test]
