@@ -205,7 +205,21 @@ pub fn surface_gap(
 ) -> Option<f64> {
     let leave_a = a.crossing(point, normal, true, window)?;
     let rt = pose12.r.transpose();
-    let enter_b = b.crossing(rt * (point - pose12.t), rt * normal, false, window)?;
+    let (point_b, normal_b) = (rt * (point - pose12.t), rt * normal);
+    let enter_b = b.crossing(point_b, normal_b, false, window)?;
+    if enter_b < leave_a {
+        // An overlap only if the stretch between the two crossings lies inside both meshes: from its
+        // middle, the line first leaves a where it was found to leave a, and (backwards) first leaves
+        // b where it enters b. Where the line crosses thin walls, the two crossings can belong to
+        // walls that do not meet.
+        let mid = 0.5 * (leave_a + enter_b);
+        let ahead_a = a.depth_along(point + normal * mid, normal, window);
+        let behind_b = b.depth_along(point_b + normal_b * mid, -normal_b, window);
+        let same = |got: Option<f64>, want: f64| got.is_some_and(|t| (t - want).abs() <= 1e-6);
+        if !(same(ahead_a, leave_a - mid) && same(behind_b, mid - enter_b)) {
+            return None;
+        }
+    }
     Some(enter_b - leave_a)
 }
 
