@@ -14,6 +14,7 @@
 //! and its BVH), so rapier's contact recycling keeps the measured distances between full contact
 //! updates, as it keeps the parts' (a physics hook would turn recycling off for every pair it sees).
 
+use crate::geometry::triangle_distance::closest_point_on_triangle;
 use crate::geometry::Pose;
 use crate::objects::Mesh;
 use crate::raytrace::MeshBvh;
@@ -157,6 +158,22 @@ impl Surface {
             .filter(move |(_, p)| p.cmpge(lo).all() && p.cmple(hi).all())
     }
 
+    /// The point of the surface nearest `p` (model frame, mm) and its distance, if within `radius`.
+    fn nearest(&self, p: DVec3, radius: f64) -> Option<(f64, DVec3)> {
+        let r = DVec3::splat(radius);
+        let mut best: Option<(f64, DVec3)> = None;
+        self.bvh.triangles_in_box(p - r, p + r, |tri| {
+            let [a, b, c] =
+                self.mesh.triangles[tri as usize].map(|i| self.mesh.positions[i as usize]);
+            let q = closest_point_on_triangle(p, a, b, c);
+            let d = (q - p).length();
+            if d <= radius && best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, q));
+            }
+        });
+        best
+    }
+
     /// How deep `p` (model frame, mm) lies inside the mesh along `dir`: the distance to the first
     /// crossing ahead where the line leaves the solid, within `window`; `None` where the first
     /// crossing enters it (`p` outside) or none lies within the window.
@@ -229,25 +246,25 @@ pub fn surface_gap(
 pub struct SurfaceCompound {
     parts: Compound,
     surface: Arc<Surface>,
-    /// Each part's face planes ([`hull_planes`]; none for a part that is not a [`ContactHull`]).
-    planes: Arc<Vec<Vec<(DVec3, f64)>>>,
+    /// Each part's hull (empty for a part that is not a [`ContactHull`]).
+    hulls: Arc<Vec<PartHull>>,
 }
 
 impl SurfaceCompound {
     pub fn new(parts: Compound, surface: Arc<Surface>) -> SurfaceCompound {
-        let planes = parts
+        let hulls = parts
             .shapes()
             .iter()
             .map(|(_, part)| {
                 part.as_shape::<ContactHull>()
-                    .map(hull_planes)
+                    .map(PartHull::new)
                     .unwrap_or_default()
             })
             .collect();
         SurfaceCompound {
             parts,
             surface,
-            planes: Arc::new(planes),
+            hulls: Arc::new(hulls),
         }
     }
 }
@@ -319,124 +336,214 @@ fn overlap(a: &Aabb, b: &Aabb) -> Option<Aabb> {
     lo.cmple(hi).all().then(|| Aabb::new(lo, hi))
 }
 
-/// The planes of a part's hull faces (outward unit normal `n` and offset `d`, mm: the hull is where
-/// `n · p <= d` for every face).
-fn hull_planes(hull: &ContactHull) -> Vec<(DVec3, f64)> {
-    let poly = hull.polyhedron();
-    poly.faces()
-        .iter()
-        .map(|f| {
-            let first = poly.vertices_adj_to_face()[f.first_vertex_or_edge as usize];
-            let n = dvec(f.normal);
-            (n, n.dot(dvec(poly.points()[first as usize]) * 1000.0))
-        })
-        .collect()
+/// The overlap of two boxes (mm; empty where `lo > hi` somewhere).
+fn clip((lo, hi): (DVec3, DVec3), (lo2, hi2): (DVec3, DVec3)) -> (DVec3, DVec3) {
+    (lo.max(lo2), hi.min(hi2))
 }
 
-/// Whether `p` (mm) lies inside the hull of `planes` ([`hull_planes`]).
-fn inside_planes(planes: &[(DVec3, f64)], p: DVec3) -> bool {
-    planes.iter().all(|(n, d)| n.dot(p) <= *d)
+/// A part's hull (mm): its face planes (outward unit normal `n` and offset `d`: the hull is where
+/// `n · p <= d` for every face) and its corners.
+#[derive(Debug, Default)]
+struct PartHull {
+    planes: Vec<(DVec3, f64)>,
+    corners: Vec<DVec3>,
 }
 
-/// Whether [`SurfaceDispatcher::vertex_contacts`] made `c`.
-fn is_vertex_contact(c: &TrackedContact<ContactData>) -> bool {
-    c.fid1 == PackedFeatureId::face(VERTEX_CONTACT)
-        || c.fid2 == PackedFeatureId::face(VERTEX_CONTACT)
+impl PartHull {
+    fn new(hull: &ContactHull) -> PartHull {
+        let poly = hull.polyhedron();
+        let corners: Vec<DVec3> = poly.points().iter().map(|p| dvec(*p) * 1000.0).collect();
+        let planes = poly
+            .faces()
+            .iter()
+            .map(|f| {
+                let first = poly.vertices_adj_to_face()[f.first_vertex_or_edge as usize];
+                let n = dvec(f.normal);
+                (n, n.dot(corners[first as usize]))
+            })
+            .collect();
+        PartHull { planes, corners }
+    }
+
+    /// Whether `p` (mm) lies inside the hull.
+    fn contains(&self, p: DVec3) -> bool {
+        self.planes.iter().all(|(n, d)| n.dot(p) <= *d)
+    }
+
+    /// The box (mm) around the hull's corners moved by `pose`, widened by [`BOUNDS_SLACK_MM`]: no
+    /// point the hull [`contains`](PartHull::contains), moved by `pose`, lies outside it.
+    fn bounds_moved(&self, pose: &Pose) -> (DVec3, DVec3) {
+        let (lo, hi) = self.corners.iter().map(|c| pose.apply(*c)).fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(l, h), p| (l.min(p), h.max(p)),
+        );
+        let slack = DVec3::splat(BOUNDS_SLACK_MM);
+        (lo - slack, hi + slack)
+    }
 }
 
-/// At most this many vertex contacts per manifold (the deepest).
-const VERTEX_CONTACTS_PER_MANIFOLD: usize = 4;
+/// Slack (mm) of [`PartHull::bounds_moved`]: the planes are computed from the same corners, so a
+/// point inside them lies outside the corners' box by rounding only.
+const BOUNDS_SLACK_MM: f64 = 1e-6;
+
+/// At most this many vertex contacts per pair of objects (the deepest).
+const VERTEX_CONTACTS_PER_PAIR: usize = 8;
 
 fn fvec(v: DVec3) -> Vector {
     Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+/// One manifold of a vertex contact (its own normal: the direction out of the mesh it lies in).
+type Manifold = ContactManifold<ContactManifoldData, ContactData>;
+
+/// Marks (in `user_data`) the manifolds [`SurfaceDispatcher::vertex_contacts`] adds; they follow
+/// parry's manifolds and are taken off before parry's next update.
+const VERTEX_MANIFOLD: u32 = 0x7665_7274;
+
+/// A mesh vertex that may lie inside the other object: whose (`of_a`), its index, where it lies in
+/// the other's frame (mm), the direction its inside test looks along there, and the part pair that
+/// found it.
+struct Candidate {
+    of_a: bool,
+    vertex: u32,
+    at: DVec3,
+    look: DVec3,
+    parts: (u32, u32),
+}
+
 impl SurfaceDispatcher {
-    /// Contacts at the mesh vertices of either object that lie inside the other's mesh, within the
-    /// overlap of the manifold's two parts, each as deep as it lies along the manifold's normal:
-    /// the parts' own contact points say where their hulls meet, which need not be where the meshes
-    /// cross (a bowl's rim in a torus's tube).
+    /// The vertex contacts of one pair of objects: the mesh vertices of either that lie inside the
+    /// other's mesh (looked for within the overlap of each pair of parts in contact, inside the
+    /// other's part), the [`VERTEX_CONTACTS_PER_PAIR`] deepest, each in a manifold of its own whose
+    /// normal is the shortest way out of the other's mesh (to its nearest surface point) and whose
+    /// depth is that distance. The parts' contact points say where their hulls meet, which need not be
+    /// where the meshes cross (a bowl's rim in a torus's tube), and their normal need not point out
+    /// of the mesh there (docs/job-spec.md, "Contacts measured on the meshes").
     fn vertex_contacts(
         a: &SurfaceCompound,
         b: &SurfaceCompound,
         pose12: &Pose,
-        manifolds: &mut [ContactManifold<ContactManifoldData, ContactData>],
-    ) {
-        let w = SURFACE_WINDOW_MM;
+        manifolds: &[Manifold],
+    ) -> Vec<Manifold> {
         let rt = pose12.r.transpose();
         let pose21 = Pose::new(rt, -(rt * pose12.t));
         let (pos12, pos21) = (to_rapier_pose(pose12), to_rapier_pose(&pose21));
-        for m in manifolds.iter_mut() {
+        let mut candidates: Vec<Candidate> = Vec::new();
+        for m in manifolds {
             let n = dvec(m.local_n1).normalize_or_zero();
             if n == DVec3::ZERO {
                 continue;
             }
-            let (Some((_, part_a)), Some((_, part_b))) = (
-                a.parts.shapes().get(m.subshape1 as usize),
-                b.parts.shapes().get(m.subshape2 as usize),
+            let (Some(ba), Some(bb)) = (
+                a.parts.aabbs().get(m.subshape1 as usize),
+                b.parts.aabbs().get(m.subshape2 as usize),
             ) else {
                 continue;
             };
-            let (Some(planes_a), Some(planes_b)) = (
-                a.planes.get(m.subshape1 as usize).filter(|p| !p.is_empty()),
-                b.planes.get(m.subshape2 as usize).filter(|p| !p.is_empty()),
+            let (Some(hull_a), Some(hull_b)) = (
+                a.hulls
+                    .get(m.subshape1 as usize)
+                    .filter(|h| !h.planes.is_empty()),
+                b.hulls
+                    .get(m.subshape2 as usize)
+                    .filter(|h| !h.planes.is_empty()),
             ) else {
                 continue;
             };
-            let mut found: Vec<(f64, TrackedContact<ContactData>)> = Vec::new();
             // Where the two parts' boxes overlap, in each frame.
-            let (ba, bb) = (part_a.compute_local_aabb(), part_b.compute_local_aabb());
-            let Some(in_a) = overlap(&ba, &bb.transform_by(&pos12)) else {
+            let Some(in_a) = overlap(ba, &bb.transform_by(&pos12)) else {
                 continue;
             };
-            let Some(in_b) = overlap(&bb, &in_a.transform_by(&pos21)) else {
+            let Some(in_b) = overlap(bb, &in_a.transform_by(&pos21)) else {
                 continue;
             };
-            // b's vertices inside a's part and mesh: they leave a along +n.
-            let in_b_mm = (dvec(in_b.mins) * 1000.0, dvec(in_b.maxs) * 1000.0);
-            for (vi, v) in b.surface.vertices_in(in_b_mm) {
-                let q = pose12.apply(v);
-                if !inside_planes(planes_a, q) {
-                    continue;
-                }
-                if let Some(t) = a.surface.depth_along(q, n, w) {
-                    let c = TrackedContact::new(
-                        fvec((q + n * t) / 1000.0),
-                        fvec(v / 1000.0),
-                        PackedFeatureId::face(VERTEX_CONTACT),
-                        PackedFeatureId::vertex(VERTEX_CONTACT | vi),
-                        (-t / 1000.0) as Real,
-                    );
-                    found.push((t, c));
-                }
-            }
-            // a's vertices inside b's part and mesh: they leave b along -n.
-            let nb = rt * n;
-            let in_a_mm = (dvec(in_a.mins) * 1000.0, dvec(in_a.maxs) * 1000.0);
-            for (vi, v) in a.surface.vertices_in(in_a_mm) {
-                let q = pose21.apply(v);
-                if !inside_planes(planes_b, q) {
-                    continue;
-                }
-                if let Some(t) = b.surface.depth_along(q, -nb, w) {
-                    let c = TrackedContact::new(
-                        fvec(v / 1000.0),
-                        fvec((q - nb * t) / 1000.0),
-                        PackedFeatureId::vertex(VERTEX_CONTACT | vi),
-                        PackedFeatureId::face(VERTEX_CONTACT),
-                        (-t / 1000.0) as Real,
-                    );
-                    found.push((t, c));
-                }
-            }
-            found.sort_by(|x, y| y.0.total_cmp(&x.0));
-            m.points.extend(
-                found
-                    .into_iter()
-                    .take(VERTEX_CONTACTS_PER_MANIFOLD)
-                    .map(|(_, c)| c),
+            let parts = (m.subshape1, m.subshape2);
+            // b's vertices inside a's part: they would leave a along +n. Only those within the box
+            // around a's hull can be (tighter than the box around a's part box, once turned).
+            let in_b_mm = clip(
+                (dvec(in_b.mins) * 1000.0, dvec(in_b.maxs) * 1000.0),
+                hull_a.bounds_moved(&pose21),
             );
+            for (vertex, v) in b.surface.vertices_in(in_b_mm) {
+                let at = pose12.apply(v);
+                if hull_a.contains(at) {
+                    candidates.push(Candidate {
+                        of_a: false,
+                        vertex,
+                        at,
+                        look: n,
+                        parts,
+                    });
+                }
+            }
+            // a's vertices inside b's part: they would leave b along -n.
+            let look = -(rt * n);
+            let in_a_mm = clip(
+                (dvec(in_a.mins) * 1000.0, dvec(in_a.maxs) * 1000.0),
+                hull_b.bounds_moved(pose12),
+            );
+            for (vertex, v) in a.surface.vertices_in(in_a_mm) {
+                let at = pose21.apply(v);
+                if hull_b.contains(at) {
+                    candidates.push(Candidate {
+                        of_a: true,
+                        vertex,
+                        at,
+                        look,
+                        parts,
+                    });
+                }
+            }
         }
+        // Each vertex once (the first part pair that found it).
+        candidates.sort_by_key(|c| (c.of_a, c.vertex));
+        candidates.dedup_by_key(|c| (c.of_a, c.vertex));
+        let mut found: Vec<(f64, Manifold)> = candidates
+            .iter()
+            .filter_map(|c| {
+                let (inside, own) = if c.of_a { (b, a) } else { (a, b) };
+                let ahead = inside.surface.depth_along(c.at, c.look, f64::INFINITY)?;
+                let (depth, exit) = inside.surface.nearest(c.at, ahead.min(SURFACE_WINDOW_MM))?;
+                if depth <= 0.0 {
+                    return None;
+                }
+                let out = (exit - c.at) / depth;
+                let own_point = own.surface.mesh.positions[c.vertex as usize];
+                let mut data = ContactManifoldData::default();
+                data.user_data = VERTEX_MANIFOLD;
+                let mut m = Manifold::with_data(c.parts.0, c.parts.1, data);
+                let (contact, n1, n2) = if c.of_a {
+                    // a is pushed out of b along `out` (b's frame): the normal from a to b is -out.
+                    let contact = TrackedContact::new(
+                        fvec(own_point / 1000.0),
+                        fvec(exit / 1000.0),
+                        PackedFeatureId::vertex(VERTEX_CONTACT | c.vertex),
+                        PackedFeatureId::face(VERTEX_CONTACT),
+                        (-depth / 1000.0) as Real,
+                    );
+                    (contact, -(pose12.r * out), out)
+                } else {
+                    let contact = TrackedContact::new(
+                        fvec(exit / 1000.0),
+                        fvec(own_point / 1000.0),
+                        PackedFeatureId::face(VERTEX_CONTACT),
+                        PackedFeatureId::vertex(VERTEX_CONTACT | c.vertex),
+                        (-depth / 1000.0) as Real,
+                    );
+                    (contact, out, -(rt * out))
+                };
+                m.local_n1 = fvec(n1);
+                m.local_n2 = fvec(n2);
+                m.points.push(contact);
+                Some((depth, m))
+            })
+            .collect();
+        found.sort_by(|x, y| y.0.total_cmp(&x.0));
+        found
+            .into_iter()
+            .take(VERTEX_CONTACTS_PER_PAIR)
+            .map(|(_, m)| m)
+            .collect()
     }
 }
 
@@ -520,28 +627,25 @@ impl PersistentQueryDispatcher<ContactManifoldData, ContactData> for SurfaceDisp
         ) else {
             return Err(Unsupported);
         };
-        // The vertex contacts of the last update, by (parts, features), for their impulses.
-        let mut last: std::collections::HashMap<(u32, u32, u32, u32), ContactData> =
-            Default::default();
-        for m in manifolds.iter_mut() {
-            for c in m.points.iter().filter(|c| is_vertex_contact(c)) {
-                last.insert((m.subshape1, m.subshape2, c.fid1.0, c.fid2.0), c.data);
-            }
-            m.points.retain(|c| !is_vertex_contact(c));
-        }
+        // The vertex contacts of the last update, by features, for their impulses; then off, so
+        // that parry finds its own manifolds as it left them.
+        let last: std::collections::HashMap<(u32, u32), ContactData> = manifolds
+            .iter()
+            .filter(|m| m.data.user_data == VERTEX_MANIFOLD)
+            .flat_map(|m| m.points.iter().map(|c| ((c.fid1.0, c.fid2.0), c.data)))
+            .collect();
+        manifolds.retain(|m| m.data.user_data != VERTEX_MANIFOLD);
         DefaultQueryDispatcher
             .contact_manifolds(pos12, g1, g2, prediction, manifolds, workspace)?;
         let pose12 = from_rapier_pose(pos12);
         SurfaceDispatcher::measure_on_meshes(a, b, (pos12, &pose12), manifolds);
-        SurfaceDispatcher::vertex_contacts(a, b, &pose12, manifolds);
-        for m in manifolds.iter_mut() {
-            let (s1, s2) = (m.subshape1, m.subshape2);
-            for c in m.points.iter_mut().filter(|c| is_vertex_contact(c)) {
-                if let Some(d) = last.get(&(s1, s2, c.fid1.0, c.fid2.0)) {
-                    c.data = *d;
-                }
+        let mut vertex = SurfaceDispatcher::vertex_contacts(a, b, &pose12, manifolds);
+        for c in vertex.iter_mut().flat_map(|m| m.points.iter_mut()) {
+            if let Some(d) = last.get(&(c.fid1.0, c.fid2.0)) {
+                c.data = *d;
             }
         }
+        manifolds.extend(vertex);
         Ok(())
     }
 
@@ -666,12 +770,12 @@ mod tests {
                 Vector::new(0.04 * s(1), 0.025 * s(2), 0.015 * s(4))
             })
             .collect();
-        let planes = hull_planes(&ContactHull::from_points(&corners).unwrap());
-        assert_eq!(planes.len(), 6);
-        assert!(inside_planes(&planes, DVec3::new(39.9, 24.9, 14.9)));
-        assert!(inside_planes(&planes, DVec3::ZERO));
-        assert!(!inside_planes(&planes, DVec3::new(40.1, 0.0, 0.0)));
-        assert!(!inside_planes(&planes, DVec3::new(0.0, -25.1, 0.0)));
-        assert!(!inside_planes(&planes, DVec3::new(0.0, 0.0, 15.1)));
+        let hull = PartHull::new(&ContactHull::from_points(&corners).unwrap());
+        assert_eq!(hull.planes.len(), 6);
+        assert!(hull.contains(DVec3::new(39.9, 24.9, 14.9)));
+        assert!(hull.contains(DVec3::ZERO));
+        assert!(!hull.contains(DVec3::new(40.1, 0.0, 0.0)));
+        assert!(!hull.contains(DVec3::new(0.0, -25.1, 0.0)));
+        assert!(!hull.contains(DVec3::new(0.0, 0.0, 15.1)));
     }
 }
