@@ -9,7 +9,9 @@
 //! the farthest from that, and the farthest on either side of the line between them), in contour order;
 //! faces of up to four vertices are unchanged.
 
-use rapier3d::parry::math::{Real, Vector};
+use crate::scene::support_climb::{hull_triangles, SupportClimb};
+use rapier3d::parry::bounding_volume::Aabb;
+use rapier3d::parry::math::{Pose, Real, Vector};
 use rapier3d::parry::shape::{
     ConvexPolyhedron, FeatureId, PackedFeatureId, PolygonalFeature, PolygonalFeatureMap, Shape,
     SubShapeId, SupportMap,
@@ -29,6 +31,8 @@ struct Span {
 pub struct ContactHull {
     poly: ConvexPolyhedron,
     spans: Vec<Span>,
+    /// Support points by climbing the edges (parry scans every vertex).
+    climb: SupportClimb,
 }
 
 impl ContactHull {
@@ -38,6 +42,15 @@ impl ContactHull {
     }
 
     pub fn new(poly: ConvexPolyhedron) -> ContactHull {
+        let contours = poly.faces().iter().map(|f| {
+            let first = f.first_vertex_or_edge as usize;
+            &poly.vertices_adj_to_face()[first..first + f.num_vertices_or_edges as usize]
+        });
+        let triangles = hull_triangles(poly.points());
+        let climb = SupportClimb::new(
+            poly.points(),
+            contours.chain(triangles.iter().map(|t| &t[..])),
+        );
         let spans = poly
             .faces()
             .iter()
@@ -60,7 +73,7 @@ impl ContactHull {
                 span
             })
             .collect();
-        ContactHull { poly, spans }
+        ContactHull { poly, spans, climb }
     }
 
     pub fn polyhedron(&self) -> &ConvexPolyhedron {
@@ -97,7 +110,7 @@ fn spanning_four(at: &[Vector], normal: Vector) -> Vec<usize> {
 
 impl SupportMap for ContactHull {
     fn local_support_point(&self, dir: Vector) -> Vector {
-        self.poly.local_support_point(dir)
+        self.poly.points()[self.climb.support_id(self.poly.points(), dir)]
     }
 }
 
@@ -129,6 +142,22 @@ crate::scene::shape_delegation::delegate_ray_and_point_queries!(ContactHull, pol
 
 impl Shape for ContactHull {
     crate::scene::shape_delegation::delegate_shape_geometry!(poly);
+
+    /// The box around the moved corners, from the support points along the six axes turned back
+    /// into the hull's frame (the corners the box touches; parry moves every corner).
+    fn compute_aabb(&self, position: &Pose) -> Aabb {
+        let pts = self.poly.points();
+        let extreme = |axis: Vector| {
+            let local = position.rotation.inverse() * axis;
+            position.transform_point(pts[self.climb.support_id(pts, local)])
+        };
+        let (mut lo, mut hi) = (Vector::ZERO, Vector::ZERO);
+        for (k, axis) in [Vector::X, Vector::Y, Vector::Z].into_iter().enumerate() {
+            hi[k] = extreme(axis)[k];
+            lo[k] = extreme(-axis)[k];
+        }
+        Aabb::new(lo, hi)
+    }
 
     fn scale_dyn(&self, scale: Vector, _num_subdivisions: u32) -> Option<Box<dyn Shape>> {
         Some(Box::new(ContactHull::new(self.poly.clone().scaled(scale)?)))

@@ -16,5 +16,6 @@ pub(crate) mod room;
 pub mod sample;
 pub(crate) mod shape_delegation;
 pub(crate) mod stable_poses;
+pub mod support_climb;
 pub mod surface_contacts;
 pub mod views;

@@ -1,6 +1,6 @@
 //! A custom parry shape that wraps another ([`crate::scene::contact_hull::ContactHull`] a convex
 //! polyhedron, [`crate::scene::surface_contacts::SurfaceCompound`] a compound): its ray and point
-//! queries and its geometry (bounds, mass, CCD thickness) are those of the shape it wraps.
+//! queries and its geometry (local bounds, mass, CCD thickness) are those of the shape it wraps.
 
 /// Implements parry's `RayCast` and `PointQuery` for `$ty` by its field `$inner`.
 macro_rules! delegate_ray_and_point_queries {
@@ -39,8 +39,9 @@ macro_rules! delegate_ray_and_point_queries {
     };
 }
 
-/// Inside `impl Shape for T`: the methods that are `T.$inner`'s (bounds, mass properties, CCD
-/// thickness), `clone_dyn`, and the `Custom` shape type.
+/// Inside `impl Shape for T`: the methods that are `T.$inner`'s (local bounds, mass properties, CCD
+/// thickness), `clone_dyn`, and the `Custom` shape type. `compute_aabb` each gives itself (parry's
+/// default turns the local box, which is looser).
 macro_rules! delegate_shape_geometry {
     ($inner:ident) => {
         fn compute_local_aabb(&self) -> rapier3d::parry::bounding_volume::Aabb {
@@ -51,13 +52,6 @@ macro_rules! delegate_shape_geometry {
             &self,
         ) -> rapier3d::parry::bounding_volume::BoundingSphere {
             self.$inner.compute_local_bounding_sphere()
-        }
-
-        fn compute_aabb(
-            &self,
-            position: &rapier3d::parry::math::Pose,
-        ) -> rapier3d::parry::bounding_volume::Aabb {
-            self.$inner.compute_aabb(position)
         }
 
         fn clone_dyn(&self) -> Box<dyn rapier3d::parry::shape::Shape> {

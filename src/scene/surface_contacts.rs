@@ -274,6 +274,10 @@ crate::scene::shape_delegation::delegate_ray_and_point_queries!(SurfaceCompound,
 impl Shape for SurfaceCompound {
     crate::scene::shape_delegation::delegate_shape_geometry!(parts);
 
+    fn compute_aabb(&self, position: &rapier3d::parry::math::Pose) -> Aabb {
+        self.parts.compute_aabb(position)
+    }
+
     /// A scaled copy would no longer match its mesh.
     fn scale_dyn(&self, _scale: Vector, _num_subdivisions: u32) -> Option<Box<dyn Shape>> {
         None
