@@ -1,5 +1,6 @@
 //! The drop's collider for one convex part: parry's [`ConvexPolyhedron`] in every query, except for
-//! the face it hands rapier's contact generator.
+//! the face it hands rapier's contact generator, and its support points and moved box, which climb the
+//! hull's edges ([`SupportClimb`]) where parry scans every corner.
 //!
 //! parry builds a contact manifold by clipping the two support faces against each other, at most four
 //! vertices of each, and takes the first four of a face's contour. On a face of many vertices (a can's
