@@ -18,11 +18,12 @@ use crate::geometry::triangle_distance::closest_point_on_triangle;
 use crate::geometry::Pose;
 use crate::objects::Mesh;
 use crate::raytrace::MeshBvh;
+use crate::scene::collider::HULL_TOLERANCE_MM;
 use crate::scene::contact_hull::ContactHull;
 use crate::scene::physics::{from_rapier_pose, to_rapier_pose};
 use glam::DVec3;
 use rapier3d::geometry::{ContactData, ContactManifoldData};
-use rapier3d::parry::bounding_volume::Aabb;
+use rapier3d::parry::bounding_volume::{Aabb, BoundingVolume};
 use rapier3d::parry::math::{Pose as PPose, Real, Vector};
 use rapier3d::parry::query::details::NormalConstraints;
 use rapier3d::parry::query::TrackedContact;
@@ -369,9 +370,11 @@ impl PartHull {
         PartHull { planes, corners }
     }
 
-    /// Whether `p` (mm) lies inside the hull.
+    /// Whether `p` (mm) lies inside the hull or within [`PART_REACH_MM`] of its face planes.
     fn contains(&self, p: DVec3) -> bool {
-        self.planes.iter().all(|(n, d)| n.dot(p) <= *d)
+        self.planes
+            .iter()
+            .all(|(n, d)| n.dot(p) <= *d + PART_REACH_MM)
     }
 
     /// The box (mm) around the hull's corners moved by `pose`, widened by [`BOUNDS_SLACK_MM`]: no
@@ -386,9 +389,19 @@ impl PartHull {
     }
 }
 
-/// Slack (mm) of [`PartHull::bounds_moved`]: the planes are computed from the same corners, so a
-/// point inside them lies outside the corners' box by rounding only.
-const BOUNDS_SLACK_MM: f64 = 1e-6;
+/// How far outside a part's hull (mm) a mesh vertex still counts as the part's: the hull is cut
+/// back by up to [`HULL_TOLERANCE_MM`], so the mesh's own vertices (a bowl's rim) can lie that far
+/// outside it, and outside the part's box (seed 87 of the contact sweep: a rim vertex 2.6 mm deep in
+/// a torus, 0.008 mm outside its part's box, was never tried).
+const PART_REACH_MM: f64 = HULL_TOLERANCE_MM;
+
+/// Slack (mm) of [`PartHull::bounds_moved`]: [`PART_REACH_MM`], and 0.01 mm more for the face planes
+/// of faces parry merged though not quite coplanar (a plane through one corner of such a face can
+/// pass outside another corner).
+const BOUNDS_SLACK_MM: f64 = PART_REACH_MM + 0.01;
+
+/// [`BOUNDS_SLACK_MM`] in metres, by which the parts' boxes are loosened.
+const REACH_M: Real = (BOUNDS_SLACK_MM / 1000.0) as Real;
 
 /// At most this many vertex contacts per pair of objects (the deepest).
 const VERTEX_CONTACTS_PER_PAIR: usize = 8;
@@ -454,11 +467,12 @@ impl SurfaceDispatcher {
             ) else {
                 continue;
             };
-            // Where the two parts' boxes overlap, in each frame.
-            let Some(in_a) = overlap(ba, &bb.transform_by(&pos12)) else {
+            // Where the two parts' boxes (as far as the parts reach) overlap, in each frame.
+            let (ba, bb) = (ba.loosened(REACH_M), bb.loosened(REACH_M));
+            let Some(in_a) = overlap(&ba, &bb.transform_by(&pos12)) else {
                 continue;
             };
-            let Some(in_b) = overlap(bb, &in_a.transform_by(&pos21)) else {
+            let Some(in_b) = overlap(&bb, &in_a.transform_by(&pos21)) else {
                 continue;
             };
             let parts = (m.subshape1, m.subshape2);
