@@ -795,5 +795,20 @@ mod tests {
         assert!(!hull.contains(DVec3::new(40.1, 0.0, 0.0)));
         assert!(!hull.contains(DVec3::new(0.0, -25.1, 0.0)));
         assert!(!hull.contains(DVec3::new(0.0, 0.0, 15.1)));
+        // A mesh vertex the hull was cut back from (within the tolerance) is still the part's, and
+        // the box the vertices are looked up in, turned with the part, holds it.
+        let rim = DVec3::new(40.0 + 0.8 * PART_REACH_MM, 25.0, -15.0);
+        assert!(hull.contains(rim));
+        let turn = Pose::new(
+            glam::DMat3::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7),
+            DVec3::new(5.0, -3.0, 2.0),
+        );
+        let (lo, hi) = hull.bounds_moved(&turn);
+        let moved = turn.apply(rim);
+        assert!(
+            moved.cmpge(lo).all() && moved.cmple(hi).all(),
+            "{moved:?} {lo:?} {hi:?}"
+        );
+        assert!(!hull.contains(DVec3::new(40.0 + 1.5 * PART_REACH_MM, 0.0, 0.0)));
     }
 }
