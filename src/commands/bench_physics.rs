@@ -1,6 +1,7 @@
 //! `vapo-synth bench physics`: the rigid-body drop of a `bop_ycbv` scene (21 targets and 6
 //! distractors in the recipe's 4 m room, BlenderProc's start box and settings) timed on one thread,
-//! the colliders' construction timed apart. Writes `physics_input.json`, the same meshes' collider
+//! the colliders' construction and the pile's check on the meshes (`scene::mesh_depth`) timed apart.
+//! Writes `physics_input.json`, the same meshes' collider
 //! parts, start poses and settings, for the pybullet peer (bench/peers/physics_pybullet.py), which
 //! drops them with Bullet in the same run.
 
@@ -9,6 +10,7 @@ use crate::geometry::Pose;
 use crate::objects::source::MeshSource;
 use crate::objects::{Builtin, Mesh};
 use crate::scene::collider::ColliderKind;
+use crate::scene::mesh_depth::{deepest_pair, PosedMesh};
 use crate::scene::physics::{
     blenderproc_start_box, drop_bodies, drop_bodies_at, start_poses_in, DropSettings, Floor,
     START_ATTEMPTS,
@@ -106,6 +108,8 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
     // rapier's shapes (hulls, and a decomposition's mesh BVH), which the first drop would build.
     for g in &geoms {
         g.collider().rigid();
+        // Which meshes the pile's check measures (once per mesh per job, as the drop does).
+        g.is_closed();
     }
     let collider_ms = t0.elapsed().as_secs_f64() * 1e3;
     let settings = DropSettings::BLENDERPROC;
@@ -114,6 +118,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         walls_mm: Some(4000.0),
     };
     let mut scene_ms = Vec::new();
+    let (mut check_ms, mut deepest_mm) = (Vec::new(), 0f64);
     let mut simulated = Vec::new();
     let mut scenes_json = Vec::new();
     let mut removed = 0usize;
@@ -137,6 +142,16 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         let t = Instant::now();
         let out = drop_bodies(&bodies, floor, &settings);
         scene_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        // The pile's check on the meshes that `scene.placement: "drop"` makes after every drop.
+        let t = Instant::now();
+        let posed: Vec<PosedMesh> = starts
+            .iter()
+            .zip(&out.poses)
+            .filter_map(|(&(k, _), p)| p.ok().map(|p| PosedMesh::new(refs[k], p)))
+            .collect();
+        let deepest = deepest_pair(&posed).map_or(0.0, |d| d.0);
+        check_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        deepest_mm = deepest_mm.max(deepest);
         simulated.push(out.simulated_s);
         removed += out.poses.iter().filter(|p| p.is_err()).count() + (refs.len() - starts.len());
         scenes_json.push(json!({"bodies": starts.iter().map(|&(k, p)| body_json(chosen[k], &p)).collect::<Vec<_>>()}));
@@ -173,6 +188,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
             "objects_per_scene": TARGETS + DISTRACTORS, "scenes": a.scenes,
             "ms_per_scene": mean(&scene_ms),
             "ms_per_scene_min": scene_ms.iter().copied().fold(f64::INFINITY, f64::min),
+            "mesh_check_ms_per_scene": mean(&check_ms), "deepest_mm": deepest_mm,
             "simulated_s_mean": mean(&simulated), "removed": removed,
             "collider_ms": collider_ms, "meshes": geoms.len(), "parts_per_mesh": parts as f64 / geoms.len() as f64,
             "threads": 1,

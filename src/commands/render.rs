@@ -129,6 +129,12 @@ pub fn print_summary(s: &RenderSummary, out: &str) {
             s.removed_objects
         );
     }
+    if s.drop_redraws > 0 {
+        eprintln!(
+            "the drop was done again {} time(s): two meshes of the pile interpenetrated more than 1 mm",
+            s.drop_redraws
+        );
+    }
     if s.scene_redraws > 0 || s.unchecked_views > 0 {
         eprintln!(
             "the obstacle-in-view check drew {} scene(s) again; {} view(s) kept without passing it",

@@ -62,6 +62,10 @@ pub struct Manifest {
     /// Scenes drawn again because their views failed the obstacle-in-view check; left out when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub scene_redraws: u64,
+    /// Drops done again because two meshes of the pile interpenetrated more than 1 mm; left out
+    /// when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub drop_redraws: u64,
 }
 
 fn is_zero(n: &u64) -> bool {
@@ -208,6 +212,7 @@ mod tests {
             files: vec![e],
             removed_objects: 0,
             scene_redraws: 0,
+            drop_redraws: 0,
         };
         m.verify(dir.path(), "s", "i").unwrap();
         assert_eq!(

@@ -219,6 +219,8 @@ pub struct SceneTally {
     pub removed_objects: u64,
     /// Scenes drawn again because their views failed the obstacle-in-view check.
     pub scene_redraws: u64,
+    /// Drops done again because two meshes of the pile interpenetrated too deep.
+    pub drop_redraws: u64,
 }
 
 impl ShardWriter {
@@ -231,6 +233,7 @@ impl ShardWriter {
         let mut tally = self.tally.lock().unwrap_or_else(|e| e.into_inner());
         tally.removed_objects += t.removed_objects;
         tally.scene_redraws += t.scene_redraws;
+        tally.drop_redraws += t.drop_redraws;
     }
 
     /// Writes one image's members into the shard's temporary folder (any thread, any order). Returns
@@ -368,6 +371,7 @@ impl ShardWriter {
             files,
             removed_objects: tally.removed_objects,
             scene_redraws: tally.scene_redraws,
+            drop_redraws: tally.drop_redraws,
         };
         let mp = out.join(manifest_path(n));
         at(

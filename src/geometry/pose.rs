@@ -56,6 +56,15 @@ impl Pose {
         }
     }
 
+    /// The inverse pose, `(R^T, -R^T t)`.
+    pub fn inverse(&self) -> Pose {
+        let rt = self.r.transpose();
+        Pose {
+            r: rt,
+            t: -(rt * self.t),
+        }
+    }
+
     /// The camera centre in model coordinates, `-R^T t`.
     pub fn camera_centre_in_model(&self) -> DVec3 {
         -(self.r.transpose() * self.t)

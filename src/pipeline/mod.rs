@@ -108,6 +108,10 @@ pub struct RenderSummary {
     /// Scenes drawn again because their views failed the obstacle-in-view check; not written when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub scene_redraws: u64,
+    /// Drops done again because two meshes of the pile interpenetrated more than 1 mm
+    /// (`scene::mesh_depth`), summed over the scenes rendered; not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub drop_redraws: u64,
     /// Views kept although no try passed the check (a scene's last redraw); not written when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub unchecked_views: u64,
@@ -505,6 +509,7 @@ pub fn run_valid_job(
         instances: counts.instances,
         removed_objects: counts.removed_objects,
         scene_redraws: counts.scene_redraws,
+        drop_redraws: counts.drop_redraws,
         unchecked_views: counts.unchecked_views,
         shards_rendered: pending.len() as u64,
         shards_skipped: (selected.len() - pending.len()) as u64,
@@ -555,6 +560,7 @@ struct RenderCounts {
     scenes: u64,
     removed_objects: u64,
     scene_redraws: u64,
+    drop_redraws: u64,
     unchecked_views: u64,
     occlusion_scored: (u64, u64),
     instances: u64,
@@ -600,7 +606,7 @@ impl Render<'_> {
         let progress = Progress::new(images, self.opts.progress);
         let waits = QueueWaits::default();
         let (mut scenes, mut instances, mut removed_objects) = (0u64, 0u64, 0u64);
-        let (mut scene_redraws, mut unchecked_views) = (0u64, 0u64);
+        let (mut scene_redraws, mut unchecked_views, mut drop_redraws) = (0u64, 0u64, 0u64);
         let mut occlusion_scored = (0u64, 0u64);
         let start = std::time::Instant::now();
         let workers = rayon::current_num_threads().max(1);
@@ -628,6 +634,7 @@ impl Render<'_> {
                         scenes += 1;
                         removed_objects += s.scene.removed as u64;
                         scene_redraws += s.scene.redraws as u64;
+                        drop_redraws += s.scene.drop_redraws as u64;
                         unchecked_views += s.scene.unchecked_views as u64;
                         occlusion_scored.0 += s.scene.occlusion_scored.0 as u64;
                         occlusion_scored.1 += s.scene.occlusion_scored.1 as u64;
@@ -636,6 +643,7 @@ impl Render<'_> {
                             crate::dataset::shard_writer::SceneTally {
                                 removed_objects: s.scene.removed as u64,
                                 scene_redraws: s.scene.redraws as u64,
+                                drop_redraws: s.scene.drop_redraws as u64,
                             },
                         );
                         let draws = SceneDraws::new(&s, &inputs.targets);
@@ -680,6 +688,7 @@ impl Render<'_> {
             scenes,
             removed_objects,
             scene_redraws,
+            drop_redraws,
             unchecked_views,
             occlusion_scored,
             instances,

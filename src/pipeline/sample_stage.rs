@@ -116,11 +116,14 @@ impl SceneSampler {
         // A scene whose views failed the obstacle-in-view check is drawn again, from where its
         // stream stands, up to SCENE_REDRAWS times; the last draw is kept either way.
         let mut redraws = 0;
+        let mut drop_redraws = scene.drop_redraws;
         while scene.unchecked_views > 0 && redraws < SCENE_REDRAWS {
             redraws += 1;
             scene = sample_scene(&mut rng, &self.params, &tg, &dg);
+            drop_redraws += scene.drop_redraws;
         }
         scene.redraws = redraws;
+        scene.drop_redraws = drop_redraws;
         if let Some(env) = scene.environment {
             if let Some(l) = self.map_lights[env.index] {
                 scene

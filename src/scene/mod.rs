@@ -7,6 +7,7 @@
 pub mod collider;
 pub mod contact_hull;
 pub(crate) mod hull;
+pub mod mesh_depth;
 pub mod occlusion;
 pub mod part_growth;
 pub mod physics;

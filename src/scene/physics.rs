@@ -24,6 +24,7 @@
 
 use crate::geometry::Pose;
 use crate::scene::collider::ColliderShape;
+use crate::scene::mesh_depth::{deepest_pair, PosedMesh, MAX_DROP_DEPTH_MM};
 use crate::scene::surface_contacts::{Surface, SurfaceCompound, SurfaceDispatcher};
 use glam::{DMat3, DQuat, DVec3};
 use rapier3d::parry::query::QueryDispatcher;
@@ -198,12 +199,72 @@ pub struct SceneDrop {
     pub start_half_mm: Option<[f64; 2]>,
 }
 
+/// Drops done again, from where the scene's stream stands, because the pile held two meshes more
+/// than [`MAX_DROP_DEPTH_MM`] deep ([`drop_placement`]).
+pub const DROP_REDRAWS: u32 = 3;
+
+/// What [`drop_placement`] placed: (index into `geoms`, model-to-world pose) of the objects kept,
+/// how many were removed (no free start, off the floor, never at rest, or, after the last redraw,
+/// interpenetrating another), and how many times the drop was done again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DropPlacement {
+    pub placed: Vec<(usize, Pose)>,
+    pub removed: u32,
+    pub redraws: u32,
+}
+
 /// Places `geoms` by a drop (`scene.placement: "drop"`): start poses in BlenderProc's box (the BOP
 /// scripts' `[-0.2, -0.2, 0]..[0.2, 0.2, 0.6]` m, its width scaled by `spread / 1.2`, raised by half
-/// the largest object so that none starts in the floor), then [`drop_bodies`]. Returns (index into
-/// `geoms`, model-to-world pose) of the objects kept, and how many were removed (no free start, off
-/// the floor, or never at rest).
+/// the largest object so that none starts in the floor), then [`drop_bodies`]. The pile at rest is
+/// measured on the meshes ([`crate::scene::mesh_depth`]): where two of them interpenetrate more than
+/// [`MAX_DROP_DEPTH_MM`] the drop is done again from new start poses, up to [`DROP_REDRAWS`] times;
+/// after the last, the later object of each pair still too deep is removed (and counted).
 pub fn drop_placement(
+    rng: &mut crate::scene::rng::SceneRng,
+    geoms: &[&crate::scene::placement::PlacementGeometry],
+    spread: f64,
+    d: &SceneDrop,
+) -> DropPlacement {
+    drop_placement_within(rng, geoms, spread, d, MAX_DROP_DEPTH_MM)
+}
+
+/// [`drop_placement`] with the bound on interpenetration `max_depth_mm` (mm).
+fn drop_placement_within(
+    rng: &mut crate::scene::rng::SceneRng,
+    geoms: &[&crate::scene::placement::PlacementGeometry],
+    spread: f64,
+    d: &SceneDrop,
+    max_depth_mm: f64,
+) -> DropPlacement {
+    let mut redraws = 0;
+    loop {
+        let (mut placed, mut removed) = drop_once(rng, geoms, spread, d);
+        let mut posed: Vec<PosedMesh> = placed
+            .iter()
+            .map(|&(k, p)| PosedMesh::new(geoms[k], p))
+            .collect();
+        let too_deep =
+            |posed: &[PosedMesh]| deepest_pair(posed).filter(|&(depth, _, _)| depth > max_depth_mm);
+        if too_deep(&posed).is_some() && redraws < DROP_REDRAWS {
+            redraws += 1;
+            continue;
+        }
+        while let Some((_, _, j)) = too_deep(&posed) {
+            posed.remove(j);
+            placed.remove(j);
+            removed += 1;
+        }
+        return DropPlacement {
+            placed,
+            removed,
+            redraws,
+        };
+    }
+}
+
+/// One drop of [`drop_placement`], not checked on the meshes: the objects kept and how many were
+/// removed.
+fn drop_once(
     rng: &mut crate::scene::rng::SceneRng,
     geoms: &[&crate::scene::placement::PlacementGeometry],
     spread: f64,
@@ -657,8 +718,9 @@ mod tests {
 
     /// The issue's bound on interpenetration (mm). Brick piles (hull colliders, their 8 corners:
     /// [`crate::scene::contact_hull`]) stay under 0.35 mm on every seed of [`contact_sweep`]; the
-    /// decomposed piles checked here are within it, but 12 of 128 mixed piles of the sweep hold a pair
-    /// 1.0-1.86 mm deep (docs/job-spec.md, "Contacts measured on the meshes").
+    /// decomposed piles checked here are within it, but 8 of 1,024 mixed piles of the sweep come to
+    /// rest with a pair 1.02-1.77 mm deep, which [`drop_placement`]'s check on the meshes drops again
+    /// (docs/job-spec.md, "Every pile checked on its meshes").
     const ISSUE_DEPTH_MM: f64 = 1.0;
 
     /// Whether `q` lies inside the closed mesh of `bvh`: an odd number of crossings along at least two
@@ -720,7 +782,7 @@ mod tests {
             .map(|d| d.normalize())
             .collect();
         let one_way = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
-            let rel = Pose::new(py.r.transpose(), -(py.r.transpose() * py.t)).compose(px);
+            let rel = py.inverse().compose(px);
             let (mut depth, mut gap) = (0f64, f64::INFINITY);
             for v in &x.mesh.positions {
                 let q = rel.apply(*v);
@@ -758,6 +820,8 @@ mod tests {
         widest_gap: f64,
         /// The farthest an object moved in one more second, all of them awake (mm).
         creep: f64,
+        /// The deepest pair as the drop's own check measures it ([`crate::scene::mesh_depth`]).
+        checked_depth: f64,
     }
 
     /// Drops `geoms` (one body each) from BlenderProc's box with their colliders and measures the
@@ -776,7 +840,13 @@ mod tests {
             floor_sink: 0.0,
             widest_gap: 0.0,
             creep: 0.0,
+            checked_depth: 0.0,
         };
+        let posed: Vec<PosedMesh> = kept
+            .iter()
+            .map(|&(i, p)| PosedMesh::new(&geoms[i], p))
+            .collect();
+        m.checked_depth = deepest_pair(&posed).map_or(0.0, |d| d.0);
         for &(i, pi) in &kept {
             let low = geoms[i].lowest_z(&pi.r) + pi.t.z;
             m.floor_sink = m.floor_sink.max(-low);
@@ -867,8 +937,8 @@ mod tests {
         });
         for (name, seed, m) in runs {
             println!(
-                "SWEEP {name} {seed} removed {} on_others {} deepest {:.3} sink {:.3} gap {:.3} creep {:.3}",
-                m.removed, m.on_others, m.deepest, m.floor_sink, m.widest_gap, m.creep
+                "SWEEP {name} {seed} removed {} on_others {} deepest {:.3} sink {:.3} gap {:.3} creep {:.3} checked {:.3}",
+                m.removed, m.on_others, m.deepest, m.floor_sink, m.widest_gap, m.creep, m.checked_depth
             );
         }
     }
@@ -965,7 +1035,7 @@ mod tests {
         let out = drop_bodies(&bodies(&geoms, &starts), FLOOR, &DropSettings::BLENDERPROC);
         let kept = kept_poses(&out);
         let exact = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
-            let rel = Pose::new(py.r.transpose(), -(py.r.transpose() * py.t)).compose(px);
+            let rel = py.inverse().compose(px);
             x.mesh
                 .positions
                 .iter()
@@ -1117,6 +1187,36 @@ mod tests {
         // One more second moves nothing more than the issue's 1 mm (0.0004 mm; 1.4 mm before the
         // parts grew into each other). Deepest pair 0.22 mm (0.90 mm with contacts on the parts).
         check_contacts(&geoms, 4, 150.0, 1.0, ISSUE_DEPTH_MM);
+    }
+
+    /// The drop checks its pile on the meshes. With a bound tighter than resting contacts' own
+    /// overlap (0.001 mm) every drop of a brick pile fails it, so the drop is done again
+    /// [`DROP_REDRAWS`] times and then the objects still too deep are taken out; what is kept
+    /// holds no pair deeper, as the tests' own measure (three-ray parity, every triangle's
+    /// distance) finds, and the default bound keeps more of the same pile.
+    #[test]
+    fn a_pile_too_deep_is_dropped_again_and_what_is_kept_holds_the_bound() {
+        let geoms: Vec<PlacementGeometry> = (0..12).map(|_| geometry(Builtin::Brick)).collect();
+        let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
+        let d = SceneDrop {
+            settings: DropSettings::BLENDERPROC,
+            floor: FLOOR,
+            start_half_mm: Some([60.0, 80.0]),
+        };
+        let tight = 0.001;
+        let out = drop_placement_within(&mut SceneRng::new(5, 0), &refs, 1.0, &d, tight);
+        assert_eq!(out.redraws, DROP_REDRAWS, "{out:?}");
+        assert!(out.removed >= 1, "{out:?}");
+        assert_eq!(out.placed.len() + out.removed as usize, geoms.len());
+        for (n, &(i, pi)) in out.placed.iter().enumerate() {
+            for &(j, pj) in &out.placed[n + 1..] {
+                let (depth, _) = mesh_contact(&geoms[i], &pi, &geoms[j], &pj);
+                assert!(depth <= tight + 1e-9, "{i} and {j} {depth} mm deep");
+            }
+        }
+        let default = drop_placement_within(&mut SceneRng::new(5, 0), &refs, 1.0, &d, 1.0);
+        assert!(default.removed < out.removed, "{default:?}");
+        assert!(default.redraws < DROP_REDRAWS, "{default:?}");
     }
 
     /// A room's walls keep objects on a small floor that they would otherwise roll off.

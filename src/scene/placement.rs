@@ -29,6 +29,8 @@ pub struct PlacementGeometry {
     collider: std::sync::OnceLock<ColliderShape>,
     /// [`PlacementGeometry::scoring_keypoints`], made on first use.
     keypoints: std::sync::OnceLock<Vec<DVec3>>,
+    /// [`PlacementGeometry::is_closed`], made on first use.
+    closed: std::sync::OnceLock<bool>,
 }
 
 /// How many keypoints the occlusion scoring casts per target (`scene.occlusion.by: "keypoints"`).
@@ -63,6 +65,7 @@ impl PlacementGeometry {
         PlacementGeometry {
             collider: std::sync::OnceLock::new(),
             keypoints: std::sync::OnceLock::new(),
+            closed: std::sync::OnceLock::new(),
             mesh,
             bvh,
             edges,
@@ -80,6 +83,14 @@ impl PlacementGeometry {
             keypoints: std::sync::OnceLock::new(),
             ..self
         }
+    }
+
+    /// Whether the mesh is closed ([`crate::scene::mesh_depth::is_closed`]: every edge, its corners
+    /// matched by position, shared by exactly two triangles), so that its inside is defined.
+    pub fn is_closed(&self) -> bool {
+        *self
+            .closed
+            .get_or_init(|| crate::scene::mesh_depth::is_closed(&self.mesh))
     }
 
     /// The height of the mesh's lowest vertex once turned by `r` (mm): lowering the object by it sets
@@ -141,7 +152,7 @@ pub fn meshes_intersect(
     }
     let crosses = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
         // x's vertices in y's frame.
-        let rel = Pose::new(py.r.transpose(), -(py.r.transpose() * py.t)).compose(px);
+        let rel = py.inverse().compose(px);
         let pts: Vec<DVec3> = x.mesh.positions.iter().map(|p| rel.apply(*p)).collect();
         let (lo, hi) = (
             y.centre - DVec3::splat(y.radius),

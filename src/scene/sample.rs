@@ -97,8 +97,12 @@ pub struct SampledScene {
     pub environment: Option<EnvironmentChoice>,
     /// `scene.placement: "room"`.
     pub room: Option<Room>,
-    /// Objects the drop removed (no free start, off the floor, never at rest); 0 without a drop.
+    /// Objects the drop removed (no free start, off the floor, never at rest, too deep in another
+    /// after the last redraw); 0 without a drop.
     pub removed: u32,
+    /// Times the drop was done again because two meshes of its pile interpenetrated more than
+    /// [`crate::scene::mesh_depth::MAX_DROP_DEPTH_MM`]; 0 without a drop.
+    pub drop_redraws: u32,
     /// Times the scene was drawn again because its views failed the obstacle-in-view check.
     pub redraws: u32,
     /// Views kept although they failed the check (the last draw ran out of tries).
@@ -137,8 +141,13 @@ pub fn sample_scene(
         .collect();
     let largest = geoms.iter().map(|g| 2.0 * g.radius).fold(1.0, f64::max);
     let radius = p.spread * largest * (geoms.len() as f64).sqrt() * 0.5;
+    let mut drop_redraws = 0;
     let (placed, removed) = match (&p.drop, p.upright) {
-        (Some(d), _) => super::physics::drop_placement(rng, &geoms, p.spread, d),
+        (Some(d), _) => {
+            let drop = super::physics::drop_placement(rng, &geoms, p.spread, d);
+            drop_redraws = drop.redraws;
+            (drop.placed, drop.removed)
+        }
         (None, Some(half)) => {
             let placed = place_upright(rng, &geoms, half, UPRIGHT_SPACING_MM, UPRIGHT_TRIES);
             let removed = (geoms.len() - placed.len()) as u32;
@@ -253,6 +262,7 @@ pub fn sample_scene(
         environment,
         room,
         removed,
+        drop_redraws,
         redraws: 0,
         unchecked_views,
         occlusion_scored: occlusion,

@@ -14,7 +14,6 @@
 //! and its BVH), so rapier's contact recycling keeps the measured distances between full contact
 //! updates, as it keeps the parts' (a physics hook would turn recycling off for every pair it sees).
 
-use crate::geometry::triangle_distance::closest_point_on_triangle;
 use crate::geometry::Pose;
 use crate::objects::Mesh;
 use crate::raytrace::MeshBvh;
@@ -161,18 +160,7 @@ impl Surface {
 
     /// The point of the surface nearest `p` (model frame, mm) and its distance, if within `radius`.
     fn nearest(&self, p: DVec3, radius: f64) -> Option<(f64, DVec3)> {
-        let r = DVec3::splat(radius);
-        let mut best: Option<(f64, DVec3)> = None;
-        self.bvh.triangles_in_box(p - r, p + r, |tri| {
-            let [a, b, c] =
-                self.mesh.triangles[tri as usize].map(|i| self.mesh.positions[i as usize]);
-            let q = closest_point_on_triangle(p, a, b, c);
-            let d = (q - p).length();
-            if d <= radius && best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, q));
-            }
-        });
-        best
+        crate::scene::mesh_depth::nearest_surface_point(&self.mesh, &self.bvh, p, radius)
     }
 
     /// How deep `p` (model frame, mm) lies inside the mesh along `dir`: the distance to the first
