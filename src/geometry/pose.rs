@@ -67,7 +67,7 @@ impl Pose {
 
     /// The camera centre in model coordinates, `-R^T t`.
     pub fn camera_centre_in_model(&self) -> DVec3 {
-        -(self.r.transpose() * self.t)
+        self.inverse().t
     }
 
     /// The pose of a camera at `eye` (model coordinates) looking at `target`, with `up` towards the top of

@@ -158,6 +158,12 @@ impl Mesh {
     }
 }
 
+/// The cell of a grid of 1e-4 mm that `p` (mm) falls in: vertices at one place (a mesh's vertices
+/// split at seams) share it.
+pub fn position_key(p: DVec3) -> [i64; 3] {
+    [p.x, p.y, p.z].map(|c| (c * 1e4).round() as i64)
+}
+
 /// The axis-aligned bounding box of a point set (min, max).
 pub fn bbox_of(points: &[DVec3]) -> (DVec3, DVec3) {
     points.iter().fold(

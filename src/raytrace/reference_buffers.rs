@@ -26,7 +26,10 @@ pub fn reference_frame(camera: &Camera, scene: &[PosedBvh]) -> ReferenceFrame {
     // Camera centre and ray directions in each object's frame: x_m = R^T (x_c - t).
     let frames: Vec<(glam::DMat3, glam::DVec3)> = scene
         .iter()
-        .map(|s| (s.pose.r.transpose(), -(s.pose.r.transpose() * s.pose.t)))
+        .map(|s| {
+            let to_model = s.pose.inverse();
+            (to_model.r, to_model.t)
+        })
         .collect();
     let rows: Vec<(Vec<u32>, Vec<f32>)> = (0..h)
         .into_par_iter()

@@ -504,14 +504,20 @@ mod tests {
         (got, want)
     }
 
-    /// A 20 x 20 grid of boxes: the traversal reaches exactly the leaves whose boxes the ray meets (plus
-    /// leaf neighbours), every primitive sits in one leaf, and both kernels agree.
-    #[test]
-    fn traversal_reaches_the_boxes_on_the_ray_with_both_kernels() {
+    /// A 20 x 20 grid of unit boxes in the plane z = 0, and its tree.
+    fn cube_grid() -> (Vec<Cube>, WideBvh) {
         let prims: Vec<Cube> = (0..400)
             .map(|i| Cube(Vec3A::new((i % 20) as f32, (i / 20) as f32, 0.0)))
             .collect();
         let bvh = WideBvh::build(&prims, build_params(4));
+        (prims, bvh)
+    }
+
+    /// A 20 x 20 grid of boxes: the traversal reaches exactly the leaves whose boxes the ray meets (plus
+    /// leaf neighbours), every primitive sits in one leaf, and both kernels agree.
+    #[test]
+    fn traversal_reaches_the_boxes_on_the_ray_with_both_kernels() {
+        let (prims, bvh) = cube_grid();
         let mut all: Vec<u32> = (0..bvh.leaf_count())
             .flat_map(|l| bvh.leaf_primitives(l).to_vec())
             .collect();
@@ -553,10 +559,7 @@ mod tests {
     /// brute force over the grid of [`traversal_reaches_the_boxes_on_the_ray_with_both_kernels`].
     #[test]
     fn a_box_query_visits_the_leaves_of_the_boxes_it_meets() {
-        let prims: Vec<Cube> = (0..400)
-            .map(|i| Cube(Vec3A::new((i % 20) as f32, (i / 20) as f32, 0.0)))
-            .collect();
-        let bvh = WideBvh::build(&prims, build_params(4));
+        let (prims, bvh) = cube_grid();
         for (lo, hi) in [
             ([2.6, 3.1, -1.0], [5.2, 3.9, 1.0]),
             ([-5.0, -5.0, 0.2], [0.1, 0.1, 0.3]),

@@ -81,10 +81,7 @@ fn odd_crossings(bvh: &MeshBvh, p: DVec3, dir: DVec3) -> (bool, Option<f64>) {
 /// the parity of a ray's crossings tells. A scanned model with holes (Linemod's obj_000014 has 198
 /// open edges) is not: rays through a hole miscount, and a vertex next to it can look 12 mm deep.
 pub fn is_closed(mesh: &Mesh) -> bool {
-    let key = |i: u32| {
-        let p = mesh.positions[i as usize];
-        [p.x, p.y, p.z].map(|c| (c * 1e4).round() as i64)
-    };
+    let key = |i: u32| crate::objects::mesh::position_key(mesh.positions[i as usize]);
     let mut edges: std::collections::HashMap<([i64; 3], [i64; 3]), u32> =
         std::collections::HashMap::with_capacity(mesh.triangles.len() * 3 / 2);
     for t in &mesh.triangles {
@@ -213,6 +210,16 @@ pub fn deepest_pair(objects: &[PosedMesh]) -> Option<(f64, usize, usize)> {
     worst
 }
 
+/// The exact distance from `q` to the mesh, by every triangle (the tests' reference for
+/// [`nearest_surface_point`] and for depths measured on the meshes).
+#[cfg(test)]
+pub(crate) fn brute_distance(mesh: &Mesh, q: DVec3) -> f64 {
+    mesh.triangles.iter().fold(f64::INFINITY, |m, t| {
+        let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+        m.min((closest_point_on_triangle(q, a, b, c) - q).length())
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -221,14 +228,6 @@ mod tests {
 
     fn geometry(b: Builtin) -> PlacementGeometry {
         PlacementGeometry::new(std::sync::Arc::new(b.mesh()))
-    }
-
-    /// The distance from `q` to the mesh, by every triangle.
-    fn brute_distance(mesh: &Mesh, q: DVec3) -> f64 {
-        mesh.triangles.iter().fold(f64::INFINITY, |m, t| {
-            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
-            m.min((closest_point_on_triangle(q, a, b, c) - q).length())
-        })
     }
 
     /// Whether `q` is inside the closed mesh: an odd number of crossings along three skew rays, by

@@ -245,14 +245,17 @@ fn drop_placement_within(
             .collect();
         let too_deep =
             |posed: &[PosedMesh]| deepest_pair(posed).filter(|&(depth, _, _)| depth > max_depth_mm);
-        if too_deep(&posed).is_some() && redraws < DROP_REDRAWS {
+        // Measured once per drop; again only after an object is taken out.
+        let mut worst = too_deep(&posed);
+        if worst.is_some() && redraws < DROP_REDRAWS {
             redraws += 1;
             continue;
         }
-        while let Some((_, _, j)) = too_deep(&posed) {
+        while let Some((_, _, j)) = worst {
             posed.remove(j);
             placed.remove(j);
             removed += 1;
+            worst = too_deep(&posed);
         }
         return DropPlacement {
             placed,
@@ -598,10 +601,10 @@ pub fn start_poses_in(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::triangle_distance::closest_point_on_triangle;
     use crate::objects::Builtin;
     use crate::raytrace::MeshBvh;
     use crate::scene::collider::ColliderKind;
+    use crate::scene::mesh_depth::brute_distance;
     use crate::scene::placement::PlacementGeometry;
     use crate::scene::rng::SceneRng;
     use std::sync::Arc;
@@ -743,14 +746,6 @@ mod tests {
         odd.count() >= 2
     }
 
-    /// The exact distance from `q` (in `y`'s model frame) to `y`'s mesh: to its nearest triangle.
-    fn distance_to_mesh(y: &PlacementGeometry, q: DVec3) -> f64 {
-        y.mesh.triangles.iter().fold(f64::INFINITY, |m, t| {
-            let [a, b, c] = t.map(|i| y.mesh.positions[i as usize]);
-            m.min((closest_point_on_triangle(q, a, b, c) - q).length())
-        })
-    }
-
     /// The pile the diagnostics follow: `TRACE_SEED` (default 0).
     fn trace_seed() -> u64 {
         std::env::var("TRACE_SEED")
@@ -794,7 +789,7 @@ mod tests {
                     .filter_map(|d| y.bvh.closest(q, *d, 0.0).map(|h| h.0))
                     .fold(f64::INFINITY, f64::min);
                 if inside(&y.bvh, q) {
-                    depth = depth.max(nearest.min(distance_to_mesh(y, q)));
+                    depth = depth.max(nearest.min(brute_distance(&y.mesh, q)));
                 } else {
                     gap = gap.min(nearest);
                 }
@@ -1041,7 +1036,7 @@ mod tests {
                 .iter()
                 .map(|v| rel.apply(*v))
                 .filter(|q| (*q - y.centre).length() <= y.radius + 10.0)
-                .map(|q| distance_to_mesh(y, q))
+                .map(|q| brute_distance(&y.mesh, q))
                 .fold(f64::INFINITY, f64::min)
         };
         for &(i, pi) in &kept {
@@ -1088,7 +1083,7 @@ mod tests {
                 let worst = surface_samples(&v, &t, 0.5)
                     .into_iter()
                     .filter(|q| !inside(&bvh, *q))
-                    .map(|q| distance_to_mesh(&g, q))
+                    .map(|q| brute_distance(&g.mesh, q))
                     .fold(0.0f64, f64::max);
                 println!("BULGE {name} part {k}/{}: {worst:.2} mm", parts.len());
                 bulges.push(worst);

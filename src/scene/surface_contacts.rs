@@ -15,6 +15,7 @@
 //! updates, as it keeps the parts' (a physics hook would turn recycling off for every pair it sees).
 
 use crate::geometry::Pose;
+use crate::objects::mesh::{bbox_of, position_key};
 use crate::objects::Mesh;
 use crate::raytrace::MeshBvh;
 use crate::scene::collider::HULL_TOLERANCE_MM;
@@ -74,15 +75,9 @@ impl VertexGrid {
     fn new(positions: &[DVec3]) -> VertexGrid {
         let mut seen = std::collections::HashSet::new();
         let distinct: Vec<u32> = (0..positions.len() as u32)
-            .filter(|&k| {
-                let p = positions[k as usize];
-                seen.insert([p.x, p.y, p.z].map(|c| (c * 1e4).round() as i64))
-            })
+            .filter(|&k| seen.insert(position_key(positions[k as usize])))
             .collect();
-        let (lo, hi) = positions.iter().fold(
-            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
-            |(l, h), p| (l.min(*p), h.max(*p)),
-        );
+        let (lo, hi) = bbox_of(positions);
         let (lo, extent) = if distinct.is_empty() {
             (DVec3::ZERO, DVec3::ZERO)
         } else {
@@ -431,7 +426,7 @@ impl SurfaceDispatcher {
         manifolds: &[Manifold],
     ) -> Vec<Manifold> {
         let rt = pose12.r.transpose();
-        let pose21 = Pose::new(rt, -(rt * pose12.t));
+        let pose21 = pose12.inverse();
         let (pos12, pos21) = (to_rapier_pose(pose12), to_rapier_pose(&pose21));
         let mut candidates: Vec<Candidate> = Vec::new();
         for m in manifolds {
@@ -464,42 +459,40 @@ impl SurfaceDispatcher {
                 continue;
             };
             let parts = (m.subshape1, m.subshape2);
+            // `own`'s vertices within `within` (its frame) that lie in the other's part `hull` once
+            // moved by `to_other`, to be looked out of along `look`.
+            let mut gather = |of_a: bool,
+                              own: &SurfaceCompound,
+                              to_other: &Pose,
+                              hull: &PartHull,
+                              within: (DVec3, DVec3),
+                              look: DVec3| {
+                for (vertex, v) in own.surface.vertices_in(within) {
+                    let at = to_other.apply(v);
+                    if hull.contains(at) {
+                        candidates.push(Candidate {
+                            of_a,
+                            vertex,
+                            at,
+                            look,
+                            parts,
+                        });
+                    }
+                }
+            };
             // b's vertices inside a's part: they would leave a along +n. Only those within the box
             // around a's hull can be (tighter than the box around a's part box, once turned).
             let in_b_mm = clip(
                 (dvec(in_b.mins) * 1000.0, dvec(in_b.maxs) * 1000.0),
                 hull_a.bounds_moved(&pose21),
             );
-            for (vertex, v) in b.surface.vertices_in(in_b_mm) {
-                let at = pose12.apply(v);
-                if hull_a.contains(at) {
-                    candidates.push(Candidate {
-                        of_a: false,
-                        vertex,
-                        at,
-                        look: n,
-                        parts,
-                    });
-                }
-            }
+            gather(false, b, pose12, hull_a, in_b_mm, n);
             // a's vertices inside b's part: they would leave b along -n.
-            let look = -(rt * n);
             let in_a_mm = clip(
                 (dvec(in_a.mins) * 1000.0, dvec(in_a.maxs) * 1000.0),
                 hull_b.bounds_moved(pose12),
             );
-            for (vertex, v) in a.surface.vertices_in(in_a_mm) {
-                let at = pose21.apply(v);
-                if hull_b.contains(at) {
-                    candidates.push(Candidate {
-                        of_a: true,
-                        vertex,
-                        at,
-                        look,
-                        parts,
-                    });
-                }
-            }
+            gather(true, a, &pose21, hull_b, in_a_mm, -(rt * n));
         }
         // Each vertex once (the first part pair that found it).
         candidates.sort_by_key(|c| (c.of_a, c.vertex));
