@@ -121,7 +121,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
     let (mut check_ms, mut deepest_mm) = (Vec::new(), 0f64);
     let mut simulated = Vec::new();
     let mut scenes_json = Vec::new();
-    let mut removed = 0usize;
+    let (mut removed, mut unsettled) = (0usize, 0usize);
     for s in 0..a.scenes {
         let mut rng = SceneRng::new(1, s);
         // The recipe's draw: 21 targets cycling over the models, 6 distractors over the built-ins.
@@ -153,6 +153,8 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
         check_ms.push(t.elapsed().as_secs_f64() * 1e3);
         deepest_mm = deepest_mm.max(deepest);
         simulated.push(out.simulated_s);
+        // A scene `scene.placement: "drop"` would drop again (it never settled).
+        unsettled += (out.unsettled > 0) as usize;
         removed += out.poses.iter().filter(|p| p.is_err()).count() + (refs.len() - starts.len());
         scenes_json.push(json!({"bodies": starts.iter().map(|&(k, p)| body_json(chosen[k], &p)).collect::<Vec<_>>()}));
     }
@@ -189,7 +191,7 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
             "ms_per_scene": mean(&scene_ms),
             "ms_per_scene_min": scene_ms.iter().copied().fold(f64::INFINITY, f64::min),
             "mesh_check_ms_per_scene": mean(&check_ms), "deepest_mm": deepest_mm,
-            "simulated_s_mean": mean(&simulated), "removed": removed,
+                        "simulated_s_mean": mean(&simulated), "simulated_s": simulated, "removed": removed, "unsettled_scenes": unsettled,
             "collider_ms": collider_ms, "meshes": geoms.len(), "parts_per_mesh": parts as f64 / geoms.len() as f64,
             "threads": 1,
         })

@@ -2,8 +2,11 @@
 //! objects start above the floor with uniform random rotations and no overlap, fall under gravity onto
 //! a static floor (and walls), and are simulated until at rest by BlenderProc's rule (at least
 //! `min_time_s`, at most `max_time_s`, checked every `check_interval_s`: no object moved more than
-//! `rest_distance_m` or turned more than `rest_angle_rad` over the last interval). An object that
-//! leaves the floor area or never comes to rest is removed and reported, never silently kept.
+//! `rest_distance_m` or turned more than `rest_angle_rad` over the last interval), to which the drop
+//! adds that no object's fastest point still moves faster than a tenth of that rest speed at the
+//! check (BlenderProc's rule alone ends drops as objects begin to slide or topple). An object that
+//! leaves the floor area or never comes to rest is removed and reported, never silently kept; a
+//! pile still creeping at `max_time_s` is reported ([`DropOutcome::unsettled`]) and dropped again.
 //!
 //! Units: the scene is in millimetres, z up, the floor the plane z = 0; rapier runs in metres and
 //! seconds (its tolerances are tuned for metres), single-threaded with its `enhanced-determinism`
@@ -122,18 +125,35 @@ impl DropSettings {
     fn interval_s(&self) -> f64 {
         self.check_interval_s.max(self.step_s())
     }
+
+    /// How fast (m/s) an object's fastest point may still move at a check for the pile to be at
+    /// rest: [`SETTLE_FRACTION`] of BlenderProc's rest speed (`rest_distance_m / check_interval_s`),
+    /// 1 mm/s at the BOP settings.
+    fn settle_speed_m_s(&self) -> f64 {
+        SETTLE_FRACTION * self.rest_distance_m / self.interval_s()
+    }
 }
 
+/// The fraction of BlenderProc's rest speed an object may still have at the check that ends a drop.
+/// BlenderProc's rule alone (moved less than 1 cm over the last second) ended drops while an object
+/// had just begun to slide or topple: of 1,024 mixed piles, 8 moved 1 to 21 mm in one more second
+/// with every object awake; with this speed added to the rule (and objects sleeping only below it),
+/// one did, and it was still creeping at `max_time_s`, so it is dropped again (docs/job-spec.md,
+/// "When a pile is at rest").
+const SETTLE_FRACTION: f64 = 0.1;
+
 /// When rapier may put an object to sleep (stop simulating it until something it touches moves):
-/// once no point of it has moved faster than half BlenderProc's rest speed (`rest_distance_m /
-/// check_interval_s`, 5 mm/s at the BOP settings) for half a check interval. An object that sleeps
-/// is at rest by BlenderProc's rule, so the rule's outcome is kept, and a pile that came to rest
+/// once no point of it has moved faster than the settle speed ([`DropSettings::settle_speed_m_s`],
+/// 1 mm/s at the BOP settings) for half a check interval. rapier sleeps a body whose fastest point
+/// moves slower than twice its threshold, so the threshold is half the settle speed. An object that
+/// sleeps is at rest by the drop's rule, so the rule's outcome is kept, and a pile that came to rest
 /// costs nothing more to simulate.
 fn activation(s: &DropSettings) -> rp::RigidBodyActivation {
     let interval = s.interval_s();
     let mut a = rp::RigidBodyActivation::active();
-    a.normalized_linear_threshold = (0.5 * s.rest_distance_m / interval) as f32;
-    a.angular_threshold = (0.5 * s.rest_angle_rad / interval) as f32;
+    a.normalized_linear_threshold = (0.5 * s.settle_speed_m_s()) as f32;
+    // Only gates bodies without colliders in rapier; kept at the same tenth of the rule's turn.
+    a.angular_threshold = (SETTLE_FRACTION * s.rest_angle_rad / interval) as f32;
     a.time_until_sleep = (0.5 * interval) as f32;
     a
 }
@@ -167,6 +187,10 @@ pub struct DropOutcome {
     pub poses: Vec<Result<Pose, Removal>>,
     /// Simulated time (s).
     pub simulated_s: f64,
+    /// Objects kept (at rest by BlenderProc's rule) still creeping at `max_time_s`: their fastest
+    /// point moved faster than the settle speed and their centre farther than the settle speed
+    /// allows over the last interval (1 mm at the BOP settings; one jittering in place is kept).
+    pub unsettled: usize,
 }
 
 /// Tries per object for a free start (BlenderProc's `max_tries` is 1000 with a cheaper test; the
@@ -200,7 +224,7 @@ pub struct SceneDrop {
 }
 
 /// Drops done again, from where the scene's stream stands, because the pile held two meshes more
-/// than [`MAX_DROP_DEPTH_MM`] deep ([`drop_placement`]).
+/// than [`MAX_DROP_DEPTH_MM`] deep or never settled ([`drop_placement`]).
 pub const DROP_REDRAWS: u32 = 3;
 
 /// What [`drop_placement`] placed: (index into `geoms`, model-to-world pose) of the objects kept,
@@ -217,8 +241,10 @@ pub struct DropPlacement {
 /// scripts' `[-0.2, -0.2, 0]..[0.2, 0.2, 0.6]` m, its width scaled by `spread / 1.2`, raised by half
 /// the largest object so that none starts in the floor), then [`drop_bodies`]. The pile at rest is
 /// measured on the meshes ([`crate::scene::mesh_depth`]): where two of them interpenetrate more than
-/// [`MAX_DROP_DEPTH_MM`] the drop is done again from new start poses, up to [`DROP_REDRAWS`] times;
-/// after the last, the later object of each pair still too deep is removed (and counted).
+/// [`MAX_DROP_DEPTH_MM`], or where an object was still creeping at `max_time_s`
+/// ([`DropOutcome::unsettled`]), the drop is done again from new start poses, up to
+/// [`DROP_REDRAWS`] times; after the last, the later object of each pair still too deep is removed
+/// (and counted), and objects at rest by BlenderProc's rule alone are kept.
 pub fn drop_placement(
     rng: &mut crate::scene::rng::SceneRng,
     geoms: &[&crate::scene::placement::PlacementGeometry],
@@ -238,7 +264,7 @@ fn drop_placement_within(
 ) -> DropPlacement {
     let mut redraws = 0;
     loop {
-        let (mut placed, mut removed) = drop_once(rng, geoms, spread, d);
+        let (mut placed, mut removed, unsettled) = drop_once(rng, geoms, spread, d);
         let mut posed: Vec<PosedMesh> = placed
             .iter()
             .map(|&(k, p)| PosedMesh::new(geoms[k], p))
@@ -247,7 +273,7 @@ fn drop_placement_within(
             |posed: &[PosedMesh]| deepest_pair(posed).filter(|&(depth, _, _)| depth > max_depth_mm);
         // Measured once per drop; again only after an object is taken out.
         let mut worst = too_deep(&posed);
-        if worst.is_some() && redraws < DROP_REDRAWS {
+        if (worst.is_some() || unsettled > 0) && redraws < DROP_REDRAWS {
             redraws += 1;
             continue;
         }
@@ -265,14 +291,14 @@ fn drop_placement_within(
     }
 }
 
-/// One drop of [`drop_placement`], not checked on the meshes: the objects kept and how many were
-/// removed.
+/// One drop of [`drop_placement`], not checked on the meshes: the objects kept, how many were
+/// removed, and how many of those kept never settled.
 fn drop_once(
     rng: &mut crate::scene::rng::SceneRng,
     geoms: &[&crate::scene::placement::PlacementGeometry],
     spread: f64,
     d: &SceneDrop,
-) -> (Vec<(usize, Pose)>, u32) {
+) -> (Vec<(usize, Pose)>, u32, usize) {
     let largest = geoms.iter().map(|g| g.radius).fold(0.0, f64::max);
     let starts = match d.start_half_mm {
         None => {
@@ -299,7 +325,7 @@ fn drop_once(
         .filter_map(|(&(k, _), p)| p.ok().map(|p| (k, p)))
         .collect();
     let removed = (geoms.len() - kept.len()) as u32;
-    (kept, removed)
+    (kept, removed, out.unsettled)
 }
 
 /// The bodies of a drop from start poses as [`start_poses`] returns them: (index into `geoms`, pose).
@@ -474,6 +500,23 @@ impl DropWorld {
         DropWorld { world, handles }
     }
 
+    /// For each object, whether its fastest point moves faster than the settle speed
+    /// ([`DropSettings::settle_speed_m_s`]; a sleeping object does not move).
+    fn too_fast(&self, s: &DropSettings) -> Vec<bool> {
+        let limit = s.settle_speed_m_s();
+        self.handles
+            .iter()
+            .map(|h| {
+                h.is_some_and(|h| {
+                    let b = &self.world.bodies[h];
+                    let fastest = b.linvel().length()
+                        + b.angvel().length() * b.mass_properties().max_extent();
+                    !b.is_sleeping() && fastest as f64 > limit
+                })
+            })
+            .collect()
+    }
+
     fn poses(&self) -> Vec<Option<Pose>> {
         self.handles
             .iter()
@@ -520,11 +563,15 @@ fn run_drop(w: &mut DropWorld, floor: Floor, s: &DropSettings) -> DropOutcome {
     let interval = s.interval_s();
     let mut before = w.poses();
     let mut simulated = 0.0;
+    let off_floor =
+        |p: &Pose| p.t.x.abs() > floor.half_mm || p.t.y.abs() > floor.half_mm || p.t.z < -1.0;
+    // An object that fell off the floor is removed whatever it does, so it does not keep the others
+    // simulating.
     let moving = |a: &[Option<Pose>], b: &[Option<Pose>]| -> Vec<bool> {
         a.iter()
             .zip(b)
             .map(|(a, b)| match (a, b) {
-                (Some(a), Some(b)) => {
+                (Some(a), Some(b)) if !off_floor(b) => {
                     let (d, angle) = motion(a, b);
                     d > s.rest_distance_m * MM || angle > s.rest_angle_rad
                 }
@@ -532,34 +579,52 @@ fn run_drop(w: &mut DropWorld, floor: Floor, s: &DropSettings) -> DropOutcome {
             })
             .collect()
     };
-    let mut still_moving;
+    let (mut still_moving, mut too_fast, mut crept);
     loop {
         w.advance(interval, step_s);
         simulated += interval;
         let now = w.poses();
         still_moving = moving(&before, &now);
+        too_fast = w.too_fast(s);
+        for (fast, p) in too_fast.iter_mut().zip(&now) {
+            *fast &= !p.as_ref().is_some_and(off_floor);
+        }
+        // Moved more than the settle distance over the interval: creeping, not jittering in place.
+        crept = before
+            .iter()
+            .zip(&now)
+            .map(|(a, b)| match (a, b) {
+                (Some(a), Some(b)) => motion(a, b).0 > s.settle_speed_m_s() * interval * MM,
+                _ => false,
+            })
+            .collect::<Vec<bool>>();
         before = now;
-        let at_rest = !still_moving.iter().any(|m| *m);
+        let at_rest = !still_moving.iter().chain(&too_fast).any(|m| *m);
         if (at_rest && simulated >= s.min_time_s - 1e-9) || simulated >= s.max_time_s - 1e-9 {
             break;
         }
     }
-    let poses = before
+    let poses: Vec<Result<Pose, Removal>> = before
         .into_iter()
         .zip(still_moving)
         .map(|(p, moving)| {
             let p = p.ok_or(Removal::NoCollider)?;
-            let off = p.t.x.abs() > floor.half_mm || p.t.y.abs() > floor.half_mm || p.t.z < -1.0;
             match () {
-                _ if off => Err(Removal::LeftFloor),
+                _ if off_floor(&p) => Err(Removal::LeftFloor),
                 _ if moving => Err(Removal::NeverRested),
                 _ => Ok(p),
             }
         })
         .collect();
+    let unsettled = poses
+        .iter()
+        .zip(too_fast.iter().zip(&crept))
+        .filter(|(p, (fast, crept))| p.is_ok() && **fast && **crept)
+        .count();
     DropOutcome {
         poses,
         simulated_s: simulated,
+        unsettled,
     }
 }
 
@@ -817,6 +882,11 @@ mod tests {
         creep: f64,
         /// The deepest pair as the drop's own check measures it ([`crate::scene::mesh_depth`]).
         checked_depth: f64,
+        /// Wall time of the drop (ms) and the time it simulated (s).
+        drop_ms: f64,
+        simulated_s: f64,
+        /// Objects that never settled ([`DropOutcome::unsettled`]; the product drops such piles again).
+        unsettled: usize,
     }
 
     /// Drops `geoms` (one body each) from BlenderProc's box with their colliders and measures the
@@ -825,8 +895,10 @@ mod tests {
         let starts = free_starts(geoms, seed, half, 80.0);
         let b = bodies(geoms, &starts);
         let s = DropSettings::BLENDERPROC;
+        let clock = std::time::Instant::now();
         let mut w = DropWorld::new(&b, FLOOR, &s);
         let out = run_drop(&mut w, FLOOR, &s);
+        let drop_ms = clock.elapsed().as_secs_f64() * 1e3;
         let kept = kept_poses(&out);
         let mut m = PileContacts {
             removed: geoms.len() - kept.len(),
@@ -836,6 +908,9 @@ mod tests {
             widest_gap: 0.0,
             creep: 0.0,
             checked_depth: 0.0,
+            drop_ms,
+            simulated_s: out.simulated_s,
+            unsettled: out.unsettled,
         };
         let posed: Vec<PosedMesh> = kept
             .iter()
@@ -890,8 +965,8 @@ mod tests {
 
     /// Not a check: the contact measures of several piles, to compare settings
     /// (`cargo test --lib contact_sweep -- --ignored --nocapture`; `SWEEP_SEEDS=k`: seeds k.. (default
-    /// 0), `SWEEP_COUNT=n` of them (default 4), `SWEEP_PILES=mixed`: only the mixed piles), on two
-    /// threads.
+    /// 0), `SWEEP_COUNT=n` of them (default 4), or `SWEEP_LIST=a,b,c`: those seeds; `SWEEP_PILES=mixed`:
+    /// only the mixed piles), on two threads.
     #[test]
     #[ignore]
     fn contact_sweep() {
@@ -902,6 +977,13 @@ mod tests {
                 .unwrap_or(default)
         };
         let (first, count) = (var("SWEEP_SEEDS", 0), var("SWEEP_COUNT", 4));
+        let seeds: Vec<u64> = match std::env::var("SWEEP_LIST") {
+            Ok(list) => list
+                .split(',')
+                .filter_map(|k| k.trim().parse().ok())
+                .collect(),
+            Err(_) => (first..first + count).collect(),
+        };
         let bricks: Vec<PlacementGeometry> = (0..20).map(|_| geometry(Builtin::Brick)).collect();
         let mixed = mixed_pile(20);
         let mut piles = vec![("mixed", &mixed, 150.0)];
@@ -910,7 +992,7 @@ mod tests {
         }
         let jobs: Vec<(&str, &Vec<PlacementGeometry>, f64, u64)> = piles
             .iter()
-            .flat_map(|&(name, g, half)| (first..first + count).map(move |k| (name, g, half, k)))
+            .flat_map(|&(name, g, half)| seeds.iter().map(move |&k| (name, g, half, k)))
             .collect();
         let runs: Vec<(&str, u64, PileContacts)> = std::thread::scope(|sc| {
             let handles: Vec<_> = (0..2)
@@ -932,8 +1014,8 @@ mod tests {
         });
         for (name, seed, m) in runs {
             println!(
-                "SWEEP {name} {seed} removed {} on_others {} deepest {:.3} sink {:.3} gap {:.3} creep {:.3} checked {:.3}",
-                m.removed, m.on_others, m.deepest, m.floor_sink, m.widest_gap, m.creep, m.checked_depth
+                "SWEEP {name} {seed} removed {} on_others {} deepest {:.3} sink {:.3} gap {:.3} creep {:.3} checked {:.3} drop_ms {:.0} simulated_s {:.0} unsettled {}",
+                m.removed, m.on_others, m.deepest, m.floor_sink, m.widest_gap, m.creep, m.checked_depth, m.drop_ms, m.simulated_s, m.unsettled
             );
         }
     }
@@ -1212,6 +1294,66 @@ mod tests {
         let default = drop_placement_within(&mut SceneRng::new(5, 0), &refs, 1.0, &d, 1.0);
         assert!(default.removed < out.removed, "{default:?}");
         assert!(default.redraws < DROP_REDRAWS, "{default:?}");
+    }
+
+    /// A pile stopped while its objects still fall (a rest rule of 1 m and 10 rad per 0.25 s, under which
+    /// BlenderProc's displacement alone calls them at rest) never settled: every object is counted,
+    /// and the drop is done again [`DROP_REDRAWS`] times, then what it has is kept.
+    #[test]
+    fn a_pile_still_moving_at_the_end_is_counted_and_dropped_again() {
+        let geoms: Vec<PlacementGeometry> = (0..8).map(|_| geometry(Builtin::Brick)).collect();
+        let hasty = DropSettings {
+            min_time_s: 0.25,
+            max_time_s: 0.25,
+            check_interval_s: 0.25,
+            rest_distance_m: 1.0,
+            rest_angle_rad: 10.0,
+            ..DropSettings::BLENDERPROC
+        };
+        // From 500-600 mm up, 0.25 s of fall: 306 mm at 2.45 m/s, over the settle distance (100 mm)
+        // and speed (0.4 m/s), under the rest distance.
+        let starts = free_starts(&geoms, 3, 100.0, 500.0);
+        let out = drop_bodies(&bodies(&geoms, &starts), FLOOR, &hasty);
+        assert!(out.poses.iter().all(|p| p.is_ok()), "{out:?}");
+        assert_eq!(out.unsettled, geoms.len(), "{out:?}");
+        let refs: Vec<&PlacementGeometry> = geoms.iter().collect();
+        let scene = |settings| SceneDrop {
+            settings,
+            floor: FLOOR,
+            start_half_mm: Some([60.0, 80.0]),
+        };
+        // No bound on depth: objects caught in mid-impact are not what this is about.
+        let unbounded = f64::INFINITY;
+        let placed = drop_placement_within(
+            &mut SceneRng::new(5, 0),
+            &refs,
+            1.0,
+            &scene(hasty),
+            unbounded,
+        );
+        assert_eq!(placed.redraws, DROP_REDRAWS, "{placed:?}");
+        assert_eq!((placed.placed.len(), placed.removed), (geoms.len(), 0));
+        let settled = drop_placement(
+            &mut SceneRng::new(5, 0),
+            &refs,
+            1.0,
+            &scene(DropSettings::BLENDERPROC),
+        );
+        assert_eq!(settled.redraws, 0, "{settled:?}");
+    }
+
+    /// Mixed pile 676 passes BlenderProc's rule at 3 s while two bowls have begun to slide (one
+    /// then moves 21 mm in one more second): the settle speed keeps it simulating until it
+    /// has come to rest, and one more second, every object awake, moves nothing 1 mm.
+    #[test]
+    fn a_pile_beginning_to_slide_at_the_check_is_simulated_until_it_settles() {
+        let m = measure_contacts(&mixed_pile(20), 676, 150.0);
+        assert!(
+            m.simulated_s > DropSettings::BLENDERPROC.min_time_s,
+            "{m:?}"
+        );
+        assert_eq!(m.unsettled, 0, "{m:?}");
+        assert!(m.creep < 1.0, "{m:?}");
     }
 
     /// A room's walls keep objects on a small floor that they would otherwise roll off.
