@@ -306,6 +306,12 @@ pub(crate) fn outside(planes: &[(DVec3, f64)], p: DVec3) -> f64 {
         .fold(f64::MIN, f64::max)
 }
 
+/// Whether `p` lies within `tol` outside the hull of `planes`: `outside(planes, p) <= tol`, decided at
+/// the first plane that `p` lies farther than `tol` beyond.
+pub(crate) fn within(planes: &[(DVec3, f64)], p: DVec3, tol: f64) -> bool {
+    !planes.iter().any(|(n, d)| n.dot(p) - d > tol)
+}
+
 /// Vertex clustering: vertices are merged per cell of a cubic grid whose cell is the smallest (found by
 /// bisection on the bounding box's size) that leaves at most `max_vertices` clusters; each cluster sits
 /// at its vertices' mean, triangles that collapse are dropped. A mesh already small enough comes back
@@ -387,6 +393,34 @@ fn cluster(
 mod tests {
     use super::*;
     use crate::objects::Builtin;
+
+    /// `within` decides `outside(planes, p) <= tol` (without looking at every plane) on points in,
+    /// near and far from a rock's hull, at tolerances either side of their distances.
+    #[test]
+    fn within_is_outside_under_the_tolerance() {
+        let rock = Builtin::Rock.mesh();
+        let planes = hull_planes(&rock.positions);
+        assert!(!planes.is_empty());
+        let mut rng = crate::scene::rng::SceneRng::new(7, 0);
+        let (mut inside, mut out) = (0, 0);
+        for _ in 0..2000 {
+            let p = DVec3::new(
+                rng.range([-80.0, 80.0]),
+                rng.range([-80.0, 80.0]),
+                rng.range([-80.0, 80.0]),
+            );
+            let d = outside(&planes, p);
+            for tol in [0.0, 0.5, d, d - 1e-9, d + 1e-9, 20.0] {
+                assert_eq!(within(&planes, p, tol), d <= tol, "{p} {d} {tol}");
+            }
+            if d <= 0.0 {
+                inside += 1
+            } else {
+                out += 1
+            }
+        }
+        assert!(inside > 50 && out > 50, "{inside} {out}");
+    }
 
     #[test]
     fn decimation_keeps_small_meshes_and_bounds_large_ones_near_the_surface() {

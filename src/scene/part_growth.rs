@@ -13,7 +13,7 @@
 //! lets a support stand further from the surface than that (a bowl's cavity and a torus's hole stay
 //! open, a crease VHACD cut at stays cut).
 
-use crate::scene::collider::{bounds, hull_mesh, hull_planes, outside};
+use crate::scene::collider::{bounds, hull_mesh, hull_planes, outside, within};
 use glam::DVec3;
 
 /// How far (mm) a part may grow into a neighbour: past the depth at which the drop's contacts
@@ -68,12 +68,12 @@ fn triangle_within(t: [DVec3; 3], hulls: &[&Hull], tol: f64) -> bool {
         if (h.lo - hi).max_element() > tol || (lo - h.hi).max_element() > tol {
             continue;
         }
-        let d = t.map(|p| outside(&h.planes, p));
-        if d.iter().all(|&x| x <= tol) {
+        let ok = t.map(|p| within(&h.planes, p, tol));
+        if ok.iter().all(|&x| x) {
             return true;
         }
         for k in 0..3 {
-            corner_ok[k] |= d[k] <= tol;
+            corner_ok[k] |= ok[k];
         }
     }
     if !corner_ok.iter().all(|&ok| ok) {
