@@ -191,7 +191,8 @@ pub fn run(a: PhysicsArgs) -> Result<()> {
             "ms_per_scene": mean(&scene_ms),
             "ms_per_scene_min": scene_ms.iter().copied().fold(f64::INFINITY, f64::min),
             "mesh_check_ms_per_scene": mean(&check_ms), "deepest_mm": deepest_mm,
-                        "simulated_s_mean": mean(&simulated), "simulated_s": simulated, "removed": removed, "unsettled_scenes": unsettled,
+            "simulated_s_mean": mean(&simulated), "simulated_s": simulated, "removed": removed,
+            "unsettled_scenes": unsettled,
             "collider_ms": collider_ms, "meshes": geoms.len(), "parts_per_mesh": parts as f64 / geoms.len() as f64,
             "threads": 1,
         })

@@ -565,61 +565,55 @@ fn run_drop(w: &mut DropWorld, floor: Floor, s: &DropSettings) -> DropOutcome {
     let mut simulated = 0.0;
     let off_floor =
         |p: &Pose| p.t.x.abs() > floor.half_mm || p.t.y.abs() > floor.half_mm || p.t.z < -1.0;
-    // An object that fell off the floor is removed whatever it does, so it does not keep the others
-    // simulating.
-    let moving = |a: &[Option<Pose>], b: &[Option<Pose>]| -> Vec<bool> {
-        a.iter()
-            .zip(b)
-            .map(|(a, b)| match (a, b) {
-                (Some(a), Some(b)) if !off_floor(b) => {
-                    let (d, angle) = motion(a, b);
-                    d > s.rest_distance_m * MM || angle > s.rest_angle_rad
-                }
-                _ => false,
-            })
-            .collect()
+    // Each object's motion over the last interval (mm, rad). An object that fell off the floor has
+    // none: it is removed whatever it does, so it does not keep the others simulating.
+    let (mut moved, mut too_fast): (Vec<Option<(f64, f64)>>, Vec<bool>);
+    let beyond_rest = |m: &Option<(f64, f64)>| {
+        m.is_some_and(|(d, angle)| d > s.rest_distance_m * MM || angle > s.rest_angle_rad)
     };
-    let (mut still_moving, mut too_fast, mut crept);
     loop {
         w.advance(interval, step_s);
         simulated += interval;
         let now = w.poses();
-        still_moving = moving(&before, &now);
-        too_fast = w.too_fast(s);
-        for (fast, p) in too_fast.iter_mut().zip(&now) {
-            *fast &= !p.as_ref().is_some_and(off_floor);
-        }
-        // Moved more than the settle distance over the interval: creeping, not jittering in place.
-        crept = before
+        moved = before
             .iter()
             .zip(&now)
             .map(|(a, b)| match (a, b) {
-                (Some(a), Some(b)) => motion(a, b).0 > s.settle_speed_m_s() * interval * MM,
-                _ => false,
+                (Some(a), Some(b)) if !off_floor(b) => Some(motion(a, b)),
+                _ => None,
             })
-            .collect::<Vec<bool>>();
+            .collect();
+        too_fast = w
+            .too_fast(s)
+            .into_iter()
+            .zip(&moved)
+            .map(|(fast, m)| fast && m.is_some())
+            .collect();
         before = now;
-        let at_rest = !still_moving.iter().chain(&too_fast).any(|m| *m);
+        let at_rest = !moved.iter().any(beyond_rest) && !too_fast.iter().any(|f| *f);
         if (at_rest && simulated >= s.min_time_s - 1e-9) || simulated >= s.max_time_s - 1e-9 {
             break;
         }
     }
     let poses: Vec<Result<Pose, Removal>> = before
         .into_iter()
-        .zip(still_moving)
-        .map(|(p, moving)| {
+        .zip(&moved)
+        .map(|(p, m)| {
             let p = p.ok_or(Removal::NoCollider)?;
             match () {
                 _ if off_floor(&p) => Err(Removal::LeftFloor),
-                _ if moving => Err(Removal::NeverRested),
+                _ if beyond_rest(m) => Err(Removal::NeverRested),
                 _ => Ok(p),
             }
         })
         .collect();
+    // Still too fast and its centre moved more than the settle distance over the last interval:
+    // creeping, not jittering in place.
+    let settle_mm = s.settle_speed_m_s() * interval * MM;
     let unsettled = poses
         .iter()
-        .zip(too_fast.iter().zip(&crept))
-        .filter(|(p, (fast, crept))| p.is_ok() && **fast && **crept)
+        .zip(too_fast.iter().zip(&moved))
+        .filter(|(p, (fast, m))| p.is_ok() && **fast && m.is_some_and(|(d, _)| d > settle_mm))
         .count();
     DropOutcome {
         poses,
