@@ -21,9 +21,10 @@
 //! Rapier's contact defaults are tuned for games: piles of 1 kg objects sank millimetres into each
 //! other, so contacts here are stiffer, corrected by four passes in each substep, never clustered across a
 //! compound's parts, made only within 1 mm and recomputed after 2 mm of motion (docs/job-spec.md,
-//! "The drop's contacts").
-//! An object slower than half the rest speed for half a check interval sleeps until something it
-//! touches moves ([`activation`]); each collider's rapier shape is built once per job.
+//! "The drop's contacts"), and, as in Blender's Bullet, there is no continuous collision detection
+//! ([`CCD_SUBSTEPS`]).
+//! An object whose fastest point is slower than the settle speed for half a check interval sleeps
+//! until something it touches moves ([`activation`]); each collider's rapier shape is built once per job.
 
 use crate::geometry::Pose;
 use crate::scene::collider::ColliderShape;
@@ -44,6 +45,15 @@ const ALLOWED_OVERLAP_M: f64 = 0.0002;
 /// over 0.5 mm apart) and took 3x as long, with piles no better (docs/job-spec.md,
 /// "The drop's contacts, measured").
 const PREDICTION_M: f64 = 0.001;
+
+/// rapier's continuous collision detection is off, as Bullet's is in Blender (BlenderProc's engine;
+/// pybullet's too unless asked): rapier sweeps every object moving more than half its thinnest part
+/// in a step against the floor and walls, which took a fifth of a `bop_ycbv` drop, and nothing in a
+/// drop is fast enough to pass through them: they are 100 mm thick, and an object is pushed back out
+/// of the side it came in by while it is less than halfway in, which it stays below 24 m/s at BOP's
+/// 1/480 s step; a fall from the top of BlenderProc's start box (600 mm above the largest object's
+/// radius) reaches about 4 m/s (docs/job-spec.md, "The drop's cost").
+const CCD_SUBSTEPS: usize = 0;
 
 /// Natural frequency of contacts (Hz); rapier's default, 30 Hz, lets a pile of 1 kg objects sink
 /// into each other by millimetres.
@@ -448,6 +458,7 @@ impl DropWorld {
                 // one let decomposed objects sink millimetres into each other.
                 contact_clustering: false,
                 normalized_prediction_distance: PREDICTION_M as f32,
+                max_ccd_substeps: CCD_SUBSTEPS,
                 ..Default::default()
             },
             narrow_phase: rp::NarrowPhase::with_query_dispatcher(
@@ -1336,12 +1347,13 @@ mod tests {
         assert_eq!(settled.redraws, 0, "{settled:?}");
     }
 
-    /// Mixed pile 676 passes BlenderProc's rule at 3 s while two bowls have begun to slide (one
-    /// then moves 21 mm in one more second): the settle speed keeps it simulating until it
-    /// has come to rest, and one more second, every object awake, moves nothing 1 mm.
+    /// Mixed pile 173 passes BlenderProc's rule at 3 s while an object has begun to slide (with
+    /// that rule alone, one more second with every object awake moves it 21 mm): the settle speed
+    /// keeps it simulating until it has come to rest (5 s), and one more second moves nothing 1 mm.
+    /// (Pile 676 was this case until the drop's CCD went off: it now rests at 3 s.)
     #[test]
     fn a_pile_beginning_to_slide_at_the_check_is_simulated_until_it_settles() {
-        let m = measure_contacts(&mixed_pile(20), 676, 150.0);
+        let m = measure_contacts(&mixed_pile(20), 173, 150.0);
         assert!(
             m.simulated_s > DropSettings::BLENDERPROC.min_time_s,
             "{m:?}"
@@ -1351,6 +1363,49 @@ mod tests {
     }
 
     /// A room's walls keep objects on a small floor that they would otherwise roll off.
+    #[test]
+    fn without_ccd_nothing_passes_through_the_floor_or_a_wall() {
+        // Thrown at 20 m/s, five times the fastest fall from BlenderProc's start box, a brick
+        // straight down at the floor and a thin plate (a brick squashed to under 5 mm) edge first at
+        // a wall: each gets less than halfway into the 100 mm of either in a step and is pushed back.
+        let brick = geometry(Builtin::Brick);
+        let mut thin = Builtin::Brick.mesh();
+        for p in &mut thin.positions {
+            p.z *= 0.15;
+        }
+        let (lo, hi) = crate::objects::mesh::bbox_of(&thin.positions);
+        assert!(hi.z - lo.z < 5.0, "{}", hi.z - lo.z);
+        let plate = PlacementGeometry::new(Arc::new(thin));
+        let s = DropSettings::BLENDERPROC;
+        let floor = Floor {
+            half_mm: 300.0,
+            walls_mm: Some(400.0),
+        };
+        for (geom, start, v) in [
+            (
+                &brick,
+                DVec3::new(0.0, 0.0, 150.0),
+                rp::Vector::new(0.0, 0.0, -20.0),
+            ),
+            (
+                &plate,
+                DVec3::new(200.0, 0.0, 100.0),
+                rp::Vector::new(20.0, 0.0, 0.0),
+            ),
+        ] {
+            let b = bodies(
+                std::slice::from_ref(geom),
+                &[Pose::new(DMat3::IDENTITY, start)],
+            );
+            let mut w = DropWorld::new(&b, floor, &s);
+            let h = w.handles[0].unwrap();
+            w.world.bodies[h].set_linvel(v, true);
+            let out = run_drop(&mut w, floor, &s);
+            let p = out.poses[0].as_ref().expect("kept");
+            assert!(p.t.z > 0.0 && p.t.x.abs() < 300.0, "{:?}", p.t);
+        }
+    }
+
     #[test]
     fn walls_keep_objects_on_the_floor() {
         let (geoms, starts) = scene_in(&[Builtin::Can, Builtin::Sphere], 12, 9, 60.0);

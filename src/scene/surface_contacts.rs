@@ -414,7 +414,8 @@ struct Candidate {
 impl SurfaceDispatcher {
     /// The vertex contacts of one pair of objects: the mesh vertices of either that lie inside the
     /// other's mesh (looked for within the overlap of each pair of parts in contact, inside the
-    /// other's part), the [`VERTEX_CONTACTS_PER_PAIR`] deepest, each in a manifold of its own whose
+    /// other's part; a pair of parts whose manifold has no contact point is farther apart than the
+    /// prediction distance and is not looked in), the [`VERTEX_CONTACTS_PER_PAIR`] deepest, each in a manifold of its own whose
     /// normal is the shortest way out of the other's mesh (to its nearest surface point) and whose
     /// depth is that distance. The parts' contact points say where their hulls meet, which need not be
     /// where the meshes cross (a bowl's rim in a torus's tube), and their normal need not point out
@@ -429,7 +430,11 @@ impl SurfaceDispatcher {
         let pose21 = pose12.inverse();
         let (pos12, pos21) = (to_rapier_pose(pose12), to_rapier_pose(&pose21));
         let mut candidates: Vec<Candidate> = Vec::new();
-        for m in manifolds {
+        // Three in four of parry's manifolds between two objects are empty: pairs of parts whose
+        // boxes overlap but which lie farther apart than the prediction distance. Looking in them
+        // took half the vertices tried and found only vertices within hundredths of a millimetre
+        // of the other's surface (docs/job-spec.md, "The drop's cost").
+        for m in manifolds.iter().filter(|m| !m.points.is_empty()) {
             let n = dvec(m.local_n1).normalize_or_zero();
             if n == DVec3::ZERO {
                 continue;
