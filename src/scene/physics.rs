@@ -49,10 +49,10 @@ const PREDICTION_M: f64 = 0.001;
 /// rapier's continuous collision detection is off, as Bullet's is in Blender (BlenderProc's engine;
 /// pybullet's too unless asked): rapier sweeps every object moving more than half its thinnest part
 /// in a step against the floor and walls, which took a fifth of a `bop_ycbv` drop, and nothing in a
-/// drop is fast enough to pass through them: they are 100 mm thick, and an object is pushed back out
-/// of the side it came in by while it is less than halfway in, which it stays below 24 m/s at BOP's
-/// 1/480 s step; a fall from the top of BlenderProc's start box (600 mm above the largest object's
-/// radius) reaches about 4 m/s (docs/job-spec.md, "The drop's cost").
+/// drop is fast enough to pass through them: they are 100 mm thick, an object less than halfway in
+/// is pushed back out of the side it came in by, and getting halfway in within one 1/480 s step (BOP's
+/// settings) takes 24 m/s, where a fall from the top of BlenderProc's start box (600 mm above the
+/// largest object's radius) reaches about 4 m/s (docs/job-spec.md, "The drop's cost").
 const CCD_SUBSTEPS: usize = 0;
 
 /// Natural frequency of contacts (Hz); rapier's default, 30 Hz, lets a pile of 1 kg objects sink

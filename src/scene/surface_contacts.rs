@@ -415,11 +415,11 @@ impl SurfaceDispatcher {
     /// The vertex contacts of one pair of objects: the mesh vertices of either that lie inside the
     /// other's mesh (looked for within the overlap of each pair of parts in contact, inside the
     /// other's part; a pair of parts whose manifold has no contact point is farther apart than the
-    /// prediction distance and is not looked in), the [`VERTEX_CONTACTS_PER_PAIR`] deepest, each in a manifold of its own whose
-    /// normal is the shortest way out of the other's mesh (to its nearest surface point) and whose
-    /// depth is that distance. The parts' contact points say where their hulls meet, which need not be
-    /// where the meshes cross (a bowl's rim in a torus's tube), and their normal need not point out
-    /// of the mesh there (docs/job-spec.md, "Contacts measured on the meshes").
+    /// prediction distance and is not looked in), the [`VERTEX_CONTACTS_PER_PAIR`] deepest, each in a
+    /// manifold of its own whose normal is the shortest way out of the other's mesh (to its nearest
+    /// surface point) and whose depth is that distance. The parts' contact points say where their
+    /// hulls meet, which need not be where the meshes cross (a bowl's rim in a torus's tube), and
+    /// their normal need not point out of the mesh there (docs/job-spec.md, "Contacts measured on the meshes").
     fn vertex_contacts(
         a: &SurfaceCompound,
         b: &SurfaceCompound,
