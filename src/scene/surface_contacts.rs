@@ -18,7 +18,7 @@ use crate::geometry::Pose;
 use crate::objects::mesh::{bbox_of, position_key};
 use crate::objects::Mesh;
 use crate::raytrace::MeshBvh;
-use crate::scene::collider::HULL_TOLERANCE_MM;
+use crate::scene::collider::{within, HULL_TOLERANCE_MM};
 use crate::scene::contact_hull::ContactHull;
 use crate::scene::physics::{from_rapier_pose, to_rapier_pose};
 use glam::DVec3;
@@ -355,9 +355,7 @@ impl PartHull {
 
     /// Whether `p` (mm) lies inside the hull or within [`PART_REACH_MM`] of its face planes.
     fn contains(&self, p: DVec3) -> bool {
-        self.planes
-            .iter()
-            .all(|(n, d)| n.dot(p) <= *d + PART_REACH_MM)
+        within(&self.planes, p, PART_REACH_MM)
     }
 
     /// The box (mm) around the hull's corners moved by `pose`, widened by [`BOUNDS_SLACK_MM`]: no
@@ -419,7 +417,8 @@ impl SurfaceDispatcher {
     /// manifold of its own whose normal is the shortest way out of the other's mesh (to its nearest
     /// surface point) and whose depth is that distance. The parts' contact points say where their
     /// hulls meet, which need not be where the meshes cross (a bowl's rim in a torus's tube), and
-    /// their normal need not point out of the mesh there (docs/job-spec.md, "Contacts measured on the meshes").
+    /// their normal need not point out of the mesh there (docs/job-spec.md, "Contacts measured on
+    /// the meshes").
     fn vertex_contacts(
         a: &SurfaceCompound,
         b: &SurfaceCompound,
