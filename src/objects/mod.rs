@@ -6,6 +6,7 @@ pub mod card;
 pub mod closed_surface;
 pub(crate) mod error;
 pub(crate) mod gltf_mesh;
+pub mod hole_caps;
 pub mod keypoints;
 pub(crate) mod knn;
 pub mod mesh;

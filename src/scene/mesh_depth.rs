@@ -1,7 +1,8 @@
 //! How deep two posed closed meshes interpenetrate, measured on the meshes themselves (not on any
 //! collider): the largest distance from a vertex of either mesh that lies inside the other to the
 //! other's surface. Only a closed mesh ([`is_closed`]) has an inside to lie in, so only pairs of
-//! closed meshes are measured. The drop checks every pile with it after the objects come to rest
+//! closed meshes are measured: the objects' [`PlacementGeometry::solid`] meshes, whose holes are
+//! capped ([`crate::objects::hole_caps`]), so that only a mesh whose holes cannot be is left out. The drop checks every pile with it after the objects come to rest
 //! ([`crate::scene::physics::drop_placement`]: a pile holding a pair deeper than
 //! [`MAX_DROP_DEPTH_MM`] is dropped again), so the bound the issue sets on interpenetration holds on
 //! every scene kept, not only on most.
@@ -79,7 +80,8 @@ fn odd_crossings(bvh: &MeshBvh, p: DVec3, dir: DVec3) -> (bool, Option<f64>) {
 /// Whether every edge of `mesh` (its corners matched by position to 1e-4 mm, so that vertices
 /// split at seams count as one) is shared by exactly two triangles: a closed surface, whose inside
 /// the parity of a ray's crossings tells. A scanned model with holes (Linemod's obj_000014 has 198
-/// open edges) is not: rays through a hole miscount, and a vertex next to it can look 12 mm deep.
+/// open edges) is not: rays through a hole miscount, and a vertex next to it can look 12 mm deep;
+/// the drop measures it with its holes capped ([`PlacementGeometry::solid`]).
 pub fn is_closed(mesh: &Mesh) -> bool {
     let key = |i: u32| crate::objects::mesh::position_key(mesh.positions[i as usize]);
     let mut edges: std::collections::HashMap<([i64; 3], [i64; 3]), u32> =
@@ -113,13 +115,14 @@ pub struct PosedMesh<'a> {
 impl<'a> PosedMesh<'a> {
     pub fn new(geometry: &'a PlacementGeometry, pose: Pose) -> PosedMesh<'a> {
         let world: Vec<DVec3> = geometry
+            .solid()
             .mesh
             .positions
             .iter()
             .map(|v| pose.apply(*v))
             .collect();
         let (lo, hi) = crate::objects::mesh::bbox_of(&world);
-        let (model_lo, model_hi) = geometry.mesh.bbox();
+        let (model_lo, model_hi) = geometry.solid().mesh.bbox();
         PosedMesh {
             geometry,
             pose,
@@ -139,7 +142,8 @@ fn deepest_vertex_in(x: &PosedMesh, y: &PosedMesh) -> f64 {
         return 0.0;
     }
     let to_y = y.pose.inverse();
-    let (mesh, bvh) = (&*y.geometry.mesh, &*y.geometry.bvh);
+    let solid = y.geometry.solid();
+    let (mesh, bvh) = (&*solid.mesh, &*solid.bvh);
     let mut deepest = 0f64;
     for w in &x.world {
         if !(w.cmpge(lo).all() && w.cmple(hi).all()) {
@@ -178,9 +182,8 @@ fn deepest_vertex_in(x: &PosedMesh, y: &PosedMesh) -> f64 {
 }
 
 /// How deep two posed closed meshes interpenetrate (mm): the deepest vertex of either inside the
-/// other, its distance to the other's surface; 0 where they do not, or where either mesh has holes
-/// (the issue's bound is on pairs of closed meshes; a scanned model with holes can have vertices
-/// that no part of its decomposition covers, and those sink into others: docs/job-spec.md).
+/// other, its distance to the other's surface, both with their holes capped; 0 where they do not,
+/// or where either mesh has holes that cannot be capped (its inside is not defined).
 pub fn interpenetration(a: &PosedMesh, b: &PosedMesh) -> f64 {
     if !(a.geometry.is_closed() && b.geometry.is_closed()) {
         return 0.0;
@@ -333,16 +336,25 @@ mod tests {
         let mut holed = brick.clone();
         holed.triangles.pop();
         assert!(!is_closed(&holed));
-        // A mesh with holes gets no depth: its inside is not defined. (Shifted 3 mm across its
-        // x faces, one brick's vertices inside the other lie up to 3 mm from its faces.)
+        // A mesh with a hole is measured with the hole capped: the same depth as the closed brick's.
+        // (Shifted 3 mm across its x faces, one brick's vertices inside the other lie up to 3 mm
+        // from its faces.)
         let g = geometry(Builtin::Brick);
-        let h = PlacementGeometry::new(std::sync::Arc::new(holed));
+        let h = PlacementGeometry::new(std::sync::Arc::new(holed.clone()));
         let a = PosedMesh::new(&g, Pose::IDENTITY);
         let shifted = Pose::new(DMat3::IDENTITY, DVec3::new(3.0, 2.0, 1.5));
         let depth = deepest_vertex_in(&a, &PosedMesh::new(&g, shifted));
         assert!(depth > 1.0, "{depth}");
-        assert_eq!(deepest_vertex_in(&a, &PosedMesh::new(&h, shifted)), 0.0);
-        assert_eq!(interpenetration(&PosedMesh::new(&h, shifted), &a), 0.0);
+        assert!(h.is_closed() && h.solid().holes_capped == 1);
+        assert_eq!(deepest_vertex_in(&a, &PosedMesh::new(&h, shifted)), depth);
+        // One whose hole cannot be capped gets no depth: its inside is not defined. (A triangle
+        // twice: three triangles on each of its edges.)
+        let mut fin = holed;
+        fin.triangles.push(fin.triangles[0]);
+        let f = PlacementGeometry::new(std::sync::Arc::new(fin));
+        assert!(!f.is_closed() && f.solid().not_capped.is_some());
+        assert_eq!(deepest_vertex_in(&a, &PosedMesh::new(&f, shifted)), 0.0);
+        assert_eq!(interpenetration(&PosedMesh::new(&f, shifted), &a), 0.0);
     }
 
     #[test]

@@ -16,6 +16,7 @@ pub mod rng;
 pub(crate) mod room;
 pub mod sample;
 pub(crate) mod shape_delegation;
+pub mod solid_mesh;
 pub(crate) mod stable_poses;
 pub mod support_climb;
 pub mod surface_contacts;

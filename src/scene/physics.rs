@@ -847,11 +847,13 @@ mod tests {
             .map(|d| d.normalize())
             .collect();
         let one_way = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
+            let (centre, radius) = (y.centre, y.radius);
+            let (x, y) = (x.solid(), y.solid());
             let rel = py.inverse().compose(px);
             let (mut depth, mut gap) = (0f64, f64::INFINITY);
             for v in &x.mesh.positions {
                 let q = rel.apply(*v);
-                if (q - y.centre).length() > y.radius + 5.0 {
+                if (q - centre).length() > radius + 5.0 {
                     continue;
                 }
                 let nearest = dirs

@@ -5,6 +5,7 @@
 use super::collider::{ColliderKind, ColliderShape};
 use super::hull::convex_hull;
 use super::rng::SceneRng;
+use super::solid_mesh::SolidMesh;
 use super::stable_poses::{stable_poses, StablePose};
 use crate::geometry::so3::rotation_from_uniforms;
 use crate::geometry::Pose;
@@ -29,8 +30,8 @@ pub struct PlacementGeometry {
     collider: std::sync::OnceLock<ColliderShape>,
     /// [`PlacementGeometry::scoring_keypoints`], made on first use.
     keypoints: std::sync::OnceLock<Vec<DVec3>>,
-    /// [`PlacementGeometry::is_closed`], made on first use.
-    closed: std::sync::OnceLock<bool>,
+    /// [`PlacementGeometry::solid`], made on first use.
+    solid: std::sync::OnceLock<SolidMesh>,
 }
 
 /// How many keypoints the occlusion scoring casts per target (`scene.occlusion.by: "keypoints"`).
@@ -65,7 +66,7 @@ impl PlacementGeometry {
         PlacementGeometry {
             collider: std::sync::OnceLock::new(),
             keypoints: std::sync::OnceLock::new(),
-            closed: std::sync::OnceLock::new(),
+            solid: std::sync::OnceLock::new(),
             mesh,
             bvh,
             edges,
@@ -75,9 +76,18 @@ impl PlacementGeometry {
         }
     }
 
-    /// The same geometry with the drop's collision shape of `kind` (computed here, once per mesh).
+    /// The same geometry with the drop's collision shape of `kind` (computed here, once per mesh, on
+    /// the [`PlacementGeometry::solid`] mesh).
     pub fn with_collider(self, kind: ColliderKind) -> PlacementGeometry {
-        let shape = ColliderShape::new(&self.mesh, &self.bvh, kind);
+        let solid = self.solid();
+        if let Some(why) = &solid.not_capped {
+            tracing::warn!(
+                vertices = self.mesh.positions.len(),
+                "a mesh of the drop has holes that cannot be capped ({why}): its collider is made \
+                 from the open mesh and the pile's check on the meshes leaves it out"
+            );
+        }
+        let shape = ColliderShape::new(&solid.mesh, &solid.bvh, kind);
         PlacementGeometry {
             collider: std::sync::OnceLock::from(shape),
             keypoints: std::sync::OnceLock::new(),
@@ -85,12 +95,17 @@ impl PlacementGeometry {
         }
     }
 
-    /// Whether the mesh is closed ([`crate::scene::mesh_depth::is_closed`]: every edge, its corners
-    /// matched by position, shared by exactly two triangles), so that its inside is defined.
+    /// The mesh the drop works on: the mesh with its holes capped ([`SolidMesh`]), made on first use.
+    pub fn solid(&self) -> &SolidMesh {
+        self.solid
+            .get_or_init(|| SolidMesh::of(&self.mesh, &self.bvh))
+    }
+
+    /// Whether the [`PlacementGeometry::solid`] mesh is closed
+    /// ([`crate::scene::mesh_depth::is_closed`]: every edge, its corners matched by position, shared
+    /// by exactly two triangles), so that its inside is defined.
     pub fn is_closed(&self) -> bool {
-        *self
-            .closed
-            .get_or_init(|| crate::scene::mesh_depth::is_closed(&self.mesh))
+        self.solid().closed
     }
 
     /// The height of the mesh's lowest vertex once turned by `r` (mm): lowering the object by it sets
@@ -134,8 +149,10 @@ impl PlacementGeometry {
     /// The drop's collision shape: the one [`PlacementGeometry::with_collider`] gave, else the hull
     /// (BlenderProc's), made on first use.
     pub fn collider(&self) -> &ColliderShape {
-        self.collider
-            .get_or_init(|| ColliderShape::new(&self.mesh, &self.bvh, ColliderKind::Hull))
+        self.collider.get_or_init(|| {
+            let solid = self.solid();
+            ColliderShape::new(&solid.mesh, &solid.bvh, ColliderKind::Hull)
+        })
     }
 }
 
