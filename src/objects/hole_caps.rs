@@ -1,5 +1,6 @@
 //! Caps for a mesh's holes, so that a mesh with an open side has an inside: every boundary loop (a
-//! cycle of edges that only one triangle has) triangulated in its best-fit plane by ear clipping.
+//! cycle of edges that only one triangle has) triangulated by ear clipping in the plane of its
+//! Newell normal (its vector area).
 //!
 //! The rigid-body drop needs an inside twice: parry's VHACD fills a mesh's voxels from the outside
 //! in, so an open side lets the fill run through the whole object and leaves its parts a shell; and
@@ -21,8 +22,9 @@ use std::fmt;
 /// quadratic in a loop's length.
 pub const MAX_LOOP_EDGES: usize = 4096;
 
-/// The most work spent on one mesh's caps: the sum over its loops of their length squared (about a
-/// second), so that a mesh of many long holes is refused rather than capped for minutes.
+/// The most work spent on one mesh's caps, in segment and corner tests (the simplicity checks' and
+/// ear clipping's, over all its loops; well under a second), so that a mesh of many long or
+/// intricate holes is refused rather than capped for minutes.
 pub const MAX_CAP_WORK: usize = 1 << 27;
 
 /// Why a mesh's holes were not capped (the mesh is then used as it is).
@@ -34,12 +36,17 @@ pub enum NotCapped {
     /// that its edges do not form one cycle.
     TangledBoundary,
     /// A loop longer than [`MAX_LOOP_EDGES`].
-    LoopTooLong(usize),
-    /// Loops whose lengths squared sum to more than [`MAX_CAP_WORK`].
-    TooManyHoles,
-    /// A loop that crosses itself or encloses no area seen along its best-fit plane's normal, or
-    /// one too intricate for ear clipping's step budget.
-    NotFlat(usize),
+    LoopTooLong,
+    /// Holes whose capping would take more than [`MAX_CAP_WORK`].
+    TooCostly,
+    /// A loop that crosses itself seen along its Newell normal (its vector area), or one that ear
+    /// clipping finds no ear of.
+    NotSimple(usize),
+    /// A cap would run along an edge the mesh already has (a rim folded over its hole), or would lie
+    /// on the mesh's own surface (an open sheet, whose "cap" is the sheet again).
+    CapOnSurface,
+    /// Capped, the mesh is still not closed.
+    StillOpen,
 }
 
 impl fmt::Display for NotCapped {
@@ -49,18 +56,22 @@ impl fmt::Display for NotCapped {
             NotCapped::TangledBoundary => {
                 write!(f, "its open edges do not form separate oriented loops")
             }
-            NotCapped::LoopTooLong(n) => {
+            NotCapped::LoopTooLong => {
+                write!(f, "a hole's loop has more than {MAX_LOOP_EDGES} edges")
+            }
+            NotCapped::TooCostly => write!(f, "its holes are too many and too long to cap"),
+            NotCapped::NotSimple(n) => {
                 write!(
                     f,
-                    "a hole's loop has {n} edges (at most {MAX_LOOP_EDGES} are capped)"
+                    "a hole's loop of {n} edges crosses itself seen along its normal"
                 )
             }
-            NotCapped::TooManyHoles => write!(f, "its holes are too many and too long to cap"),
-            NotCapped::NotFlat(n) => write!(
+            NotCapped::CapOnSurface => write!(
                 f,
-                "a hole's loop of {n} edges cannot be triangulated in its best-fit plane (it crosses \
-                 itself there or encloses no area)"
+                "a cap would lie on the mesh's own surface (an open sheet, or a rim folded over \
+                 its hole)"
             ),
+            NotCapped::StillOpen => write!(f, "capped, it is still not closed"),
         }
     }
 }
@@ -104,7 +115,7 @@ pub fn hole_caps(mesh: &Mesh) -> Result<(Vec<[u32; 3]>, usize), NotCapped> {
     let mut starts: Vec<u32> = next.keys().copied().collect();
     starts.sort_unstable();
     let mut done: HashSet<u32> = HashSet::with_capacity(next.len());
-    let (mut caps, mut holes, mut work) = (Vec::new(), 0usize, 0usize);
+    let (mut caps, mut holes, mut budget) = (Vec::new(), 0usize, MAX_CAP_WORK);
     for s in starts {
         if done.contains(&s) {
             continue;
@@ -120,7 +131,7 @@ pub fn hole_caps(mesh: &Mesh) -> Result<(Vec<[u32; 3]>, usize), NotCapped> {
                 break;
             }
             if ring.len() >= MAX_LOOP_EDGES {
-                return Err(NotCapped::LoopTooLong(ring.len() + 1));
+                return Err(NotCapped::LoopTooLong);
             }
             if !done.insert(n) {
                 return Err(NotCapped::TangledBoundary);
@@ -128,14 +139,22 @@ pub fn hole_caps(mesh: &Mesh) -> Result<(Vec<[u32; 3]>, usize), NotCapped> {
             ring.push(n);
             at = n;
         }
-        work += ring.len() * ring.len();
-        if work > MAX_CAP_WORK {
-            return Err(NotCapped::TooManyHoles);
-        }
         // The cap runs along the loop the other way round.
         ring.reverse();
         let points: Vec<DVec3> = ring.iter().map(|&i| mesh.positions[i as usize]).collect();
-        let triangles = cap_polygon(&points).ok_or(NotCapped::NotFlat(ring.len()))?;
+        let triangles = cap_polygon(&points, &mut budget)?;
+        // A diagonal of the cap (an edge between corners not next to each other on the loop) that
+        // the mesh already has would get a third triangle.
+        let n = ring.len();
+        let diagonal = |x: usize, y: usize| (x + 1) % n != y && (y + 1) % n != x;
+        for t in &triangles {
+            for (x, y) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                let (p, q) = (ring[x], ring[y]);
+                if diagonal(x, y) && count.contains_key(&(p.min(q), p.max(q))) {
+                    return Err(NotCapped::CapOnSurface);
+                }
+            }
+        }
         caps.extend(triangles.iter().map(|t| t.map(|k| ring[k])));
         holes += 1;
     }
@@ -153,13 +172,16 @@ pub fn capped(mesh: &Mesh) -> Result<(Mesh, usize), NotCapped> {
 
 /// Triangles (indices into `points`) covering the polygon `points`, each running the way the
 /// polygon does: ear clipping in the plane of its Newell normal (the polygon's vector area, Newell
-/// 1972), so the triangles face the way the polygon turns. `None` when the polygon has fewer than
-/// three corners, encloses no area, or crosses itself in that plane.
-pub fn cap_polygon(points: &[DVec3]) -> Option<Vec<[usize; 3]>> {
+/// 1972), so the triangles face the way the polygon turns. A polygon that encloses no area (a crack
+/// along a line, such as a T-junction leaves) gets a fan of zero-area triangles, which closes it.
+/// Each segment or corner test is taken from `budget`. Fails when the polygon crosses itself in
+/// that plane, or the budget runs out.
+pub fn cap_polygon(points: &[DVec3], budget: &mut usize) -> Result<Vec<[usize; 3]>, NotCapped> {
     let n = points.len();
     if n < 3 {
-        return None;
+        return Err(NotCapped::NotSimple(n));
     }
+    let fan = || (1..n - 1).map(|i| [0, i, i + 1]).collect();
     let normal: DVec3 = (0..n)
         .map(|i| points[i].cross(points[(i + 1) % n]))
         .sum::<DVec3>();
@@ -167,8 +189,11 @@ pub fn cap_polygon(points: &[DVec3]) -> Option<Vec<[usize; 3]>> {
         .map(|i| (points[(i + 1) % n] - points[i]).length())
         .sum();
     // Twice the projected area against the perimeter squared (4 pi for a circle).
-    if !normal.is_finite() || normal.length() <= 1e-9 * perimeter * perimeter {
-        return None;
+    if !normal.is_finite() {
+        return Err(NotCapped::NotSimple(n));
+    }
+    if normal.length() <= 1e-9 * perimeter * perimeter {
+        return Ok(fan());
     }
     let (u, v) = normal.normalize().any_orthonormal_pair();
     let centre = points.iter().copied().sum::<DVec3>() / n as f64;
@@ -177,10 +202,11 @@ pub fn cap_polygon(points: &[DVec3]) -> Option<Vec<[usize; 3]>> {
         .iter()
         .map(|p| DVec2::new((*p - centre).dot(u), (*p - centre).dot(v)))
         .collect();
+    *budget = budget.checked_sub(n * n / 2).ok_or(NotCapped::TooCostly)?;
     if self_crossing(&flat) {
-        return None;
+        return Err(NotCapped::NotSimple(n));
     }
-    ear_clip(&flat)
+    ear_clip(&flat, budget)
 }
 
 /// Twice the signed area of the triangle `a b c` (positive counter-clockwise).
@@ -223,11 +249,10 @@ fn overlap(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
 }
 
 /// Ear clipping of a simple counter-clockwise polygon: repeatedly cut off a convex corner whose
-/// triangle holds no other corner. `None` if no ear is found (a polygon that is not simple), or
-/// none within a budget of 16 n^2 corner tests (ear clipping by turns can take n^3 on intricate
-/// outlines).
-fn ear_clip(p: &[DVec2]) -> Option<Vec<[usize; 3]>> {
-    let mut budget = 16 * p.len() * p.len() + 64;
+/// triangle holds no other corner, each corner test taken from `budget` (ear clipping by turns can
+/// take n^3 tests on intricate outlines). Fails if no ear is found (a polygon that is not simple).
+/// The last triangle is kept whatever its rounding makes of its area: it closes the loop.
+fn ear_clip(p: &[DVec2], budget: &mut usize) -> Result<Vec<[usize; 3]>, NotCapped> {
     let mut ring: Vec<usize> = (0..p.len()).collect();
     let mut out = Vec::with_capacity(p.len() - 2);
     let mut i = 0usize;
@@ -236,8 +261,11 @@ fn ear_clip(p: &[DVec2]) -> Option<Vec<[usize; 3]>> {
         let m = ring.len();
         let (ia, ib, ic) = (ring[(i + m - 1) % m], ring[i % m], ring[(i + 1) % m]);
         let (a, b, c) = (p[ia], p[ib], p[ic]);
-        budget = budget.checked_sub(m)?;
-        let is_ear = orient(a, b, c) > 0.0
+        let convex = orient(a, b, c) > 0.0;
+        if convex {
+            *budget = budget.checked_sub(m).ok_or(NotCapped::TooCostly)?;
+        }
+        let is_ear = convex
             && ring.iter().all(|&k| {
                 if k == ia || k == ib || k == ic {
                     return true;
@@ -257,13 +285,13 @@ fn ear_clip(p: &[DVec2]) -> Option<Vec<[usize; 3]>> {
         } else {
             since_cut += 1;
             if since_cut > ring.len() {
-                return None;
+                return Err(NotCapped::NotSimple(p.len()));
             }
             i = (i + 1) % m;
         }
     }
     out.push([ring[0], ring[1], ring[2]]);
-    Some(out)
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -317,6 +345,34 @@ mod tests {
             / 2.0
     }
 
+    /// How many open edges `mesh` has, after checking that every one of them, as its triangle runs
+    /// along it, is run the other way by exactly one of `caps` (matched by position).
+    fn open_edges_run_back(mesh: &Mesh, caps: &[[u32; 3]]) -> usize {
+        let key = |i: u32| position_key(mesh.positions[i as usize]);
+        let edges = |tris: &[[u32; 3]]| {
+            let mut runs: HashMap<([i64; 3], [i64; 3]), (u32, i32)> = HashMap::new();
+            for t in tris {
+                for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                    let (a, b) = (key(a), key(b));
+                    let e = runs.entry((a.min(b), a.max(b))).or_insert((0, 0));
+                    e.0 += 1;
+                    e.1 += if a < b { 1 } else { -1 };
+                }
+            }
+            runs
+        };
+        let (own, capped) = (edges(&mesh.triangles), edges(caps));
+        let open: Vec<_> = own.iter().filter(|(_, &(n, _))| n == 1).collect();
+        for (e, &(_, run)) in &open {
+            assert_eq!(
+                capped.get(*e).map(|c| (c.0, c.1 + run)),
+                Some((1, 0)),
+                "{e:?}"
+            );
+        }
+        open.len()
+    }
+
     #[test]
     fn a_prism_open_at_both_ends_is_closed_by_two_caps_of_its_outline_s_area() {
         // A U whose mouth is wider than its base: not star-shaped from its centroid, so a fan from
@@ -335,6 +391,10 @@ mod tests {
         assert!(!is_closed(&m));
         let (capped, holes) = capped(&m).unwrap();
         assert_eq!(holes, 2);
+        assert_eq!(
+            open_edges_run_back(&m, &capped.triangles[m.triangles.len()..]),
+            2 * u.len()
+        );
         assert!(is_closed(&capped));
         assert_eq!(
             closed_orientation(&capped.positions, &capped.triangles),
@@ -365,6 +425,7 @@ mod tests {
         assert!(!is_closed(&mug));
         let (caps, holes) = hole_caps(&mug).unwrap();
         assert_eq!((caps.len(), holes), (2 * 14, 2));
+        assert_eq!(open_edges_run_back(&mug, &caps), 2 * 16);
         let mut m = mug.clone();
         m.triangles.extend(caps);
         assert!(is_closed(&m));
@@ -380,14 +441,45 @@ mod tests {
         // Vertices 1 and 2 are the crease between the first two walls.
         fin.triangles.push([1, 2, k]);
         assert_eq!(hole_caps(&fin), Err(NotCapped::NonManifoldEdge));
-        // A loop that crosses itself seen along its normal: a bow tie.
-        let bow = [
-            DVec3::new(0.0, 0.0, 0.0),
-            DVec3::new(10.0, 10.0, 0.0),
-            DVec3::new(10.0, 0.0, 0.0),
-            DVec3::new(0.0, 10.0, 0.0),
-        ];
-        assert_eq!(cap_polygon(&bow), None);
+        // Two holes meeting at a vertex: two triangles sharing one corner.
+        let mut bow = Mesh {
+            positions: vec![
+                DVec3::ZERO,
+                DVec3::new(10.0, 0.0, 0.0),
+                DVec3::new(0.0, 10.0, 0.0),
+                DVec3::new(-10.0, 0.0, 0.0),
+                DVec3::new(0.0, -10.0, 0.0),
+            ],
+            triangles: vec![[0, 1, 2], [0, 3, 4]],
+            ..Mesh::default()
+        };
+        bow.normals = vec![DVec3::Z; 5];
+        assert_eq!(hole_caps(&bow), Err(NotCapped::TangledBoundary));
+        // A flat quad's one loop: its cap's diagonal is the quad's own.
+        let quad = Mesh {
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            positions: vec![DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y],
+            normals: vec![DVec3::Z; 4],
+            ..Mesh::default()
+        };
+        assert_eq!(hole_caps(&quad), Err(NotCapped::CapOnSurface));
+        // A loop that crosses itself seen along its normal (lobes of unequal area, so that it
+        // has a normal).
+        let crossed = [[0.0, 0.0], [30.0, 0.0], [30.0, 10.0], [10.0, -5.0]]
+            .map(|[x, y]| DVec3::new(x, y, 0.0));
+        let mut budget = MAX_CAP_WORK;
+        assert_eq!(
+            cap_polygon(&crossed, &mut budget),
+            Err(NotCapped::NotSimple(4))
+        );
+        // The same corners in another order are a simple quadrilateral.
+        let simple = [crossed[0], crossed[1], crossed[2], crossed[3]];
+        let simple = [simple[0], simple[3], simple[1], simple[2]];
+        assert_eq!(cap_polygon(&simple, &mut budget).map(|t| t.len()), Ok(2));
+        let square = [DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y];
+        assert_eq!(cap_polygon(&square, &mut budget).unwrap().len(), 2);
+        // Out of budget.
+        assert_eq!(cap_polygon(&square, &mut 3), Err(NotCapped::TooCostly));
         // A loop longer than the bound: refused before any work on it.
         let n = MAX_LOOP_EDGES + 1;
         let circle: Vec<[f64; 2]> = (0..n)
@@ -398,15 +490,23 @@ mod tests {
             .collect();
         assert_eq!(
             hole_caps(&open_prism(&circle, 10.0)),
-            Err(NotCapped::LoopTooLong(n))
+            Err(NotCapped::LoopTooLong)
         );
-        // No area: a loop folded onto a line.
-        let line = [DVec3::ZERO, DVec3::X, DVec3::X * 2.0];
-        assert_eq!(cap_polygon(&line), None);
     }
 
     #[test]
-    fn a_bent_loop_is_capped_in_its_best_fit_plane() {
+    fn a_crack_with_no_area_is_closed_by_a_fan() {
+        // A T-junction: a vertex on the middle of an edge, its triangles on one side only, leaves a
+        // loop of three corners on a line.
+        let line = [DVec3::ZERO, DVec3::X * 2.0, DVec3::X];
+        assert_eq!(
+            cap_polygon(&line, &mut MAX_CAP_WORK.clone()),
+            Ok(vec![[0, 1, 2]])
+        );
+    }
+
+    #[test]
+    fn a_bent_loop_is_capped_across_its_vector_area() {
         // A square hole bent 10 mm out of its plane along a diagonal: its caps still close the
         // surface, each triangle facing the way the loop turns.
         let loop_points = [
@@ -415,7 +515,7 @@ mod tests {
             DVec3::new(40.0, 40.0, 0.0),
             DVec3::new(0.0, 40.0, 10.0),
         ];
-        let tris = cap_polygon(&loop_points).unwrap();
+        let tris = cap_polygon(&loop_points, &mut MAX_CAP_WORK.clone()).unwrap();
         assert_eq!(tris.len(), 2);
         for t in tris {
             let [a, b, c] = t.map(|i| loop_points[i]);
@@ -442,34 +542,9 @@ mod tests {
         assert!(!is_closed(&lamp));
         let (caps, holes) = hole_caps(&lamp).unwrap();
         assert_eq!((holes, caps.len()), (1, 196));
-        // Each open edge, as its triangle runs along it, is run the other way by one cap triangle
-        // (the scan's own triangles disagree on their orientation along 141 edges, so the capped
-        // surface is closed but not consistently oriented).
-        let key = |i: u32| position_key(lamp.positions[i as usize]);
-        let mut runs: HashMap<([i64; 3], [i64; 3]), i32> = HashMap::new();
-        for t in lamp.triangles.iter().chain(&caps) {
-            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-                let (a, b) = (key(a), key(b));
-                *runs.entry((a.min(b), a.max(b))).or_insert(0) += if a < b { 1 } else { -1 };
-            }
-        }
-        let cap_edges: std::collections::HashSet<_> = caps
-            .iter()
-            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
-            .map(|(a, b)| (key(a).min(key(b)), key(a).max(key(b))))
-            .collect();
-        let rim: Vec<_> = cap_edges
-            .iter()
-            .filter(|e| {
-                lamp.triangles.iter().any(|t| {
-                    [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]
-                        .iter()
-                        .any(|&(a, b)| (key(a).min(key(b)), key(a).max(key(b))) == **e)
-                })
-            })
-            .collect();
-        assert_eq!(rim.len(), 198);
-        assert!(rim.iter().all(|e| runs[*e] == 0));
+        // The scan's own triangles disagree on their orientation along 141 edges, so the capped
+        // surface is closed but not consistently oriented; each cap still runs its rim back.
+        assert_eq!(open_edges_run_back(&lamp, &caps), 198);
         let mut m = lamp.clone();
         m.triangles.extend(caps);
         assert!(is_closed(&m));

@@ -64,6 +64,18 @@ pub fn nearest_surface_point(
     best
 }
 
+/// Whether `q` lies inside the closed mesh of `bvh`: two of three skew rays from it cross the
+/// surface an odd number of times.
+pub(crate) fn inside(bvh: &MeshBvh, q: DVec3) -> bool {
+    let odd0 = odd_crossings(bvh, q, SKEW[0]).0;
+    let odd1 = odd_crossings(bvh, q, SKEW[1]).0;
+    if odd0 == odd1 {
+        odd0
+    } else {
+        odd_crossings(bvh, q, SKEW[2]).0
+    }
+}
+
 /// Whether an odd number of `mesh`'s triangles cross the ray from `p` along `dir` (the parity test,
 /// right for meshes made of several overlapping closed shells, where the first crossing's facing
 /// is not), and the distance to the first crossing.
@@ -161,16 +173,10 @@ fn deepest_vertex_in(x: &PosedMesh, y: &PosedMesh) -> f64 {
         if t0 <= deepest {
             continue;
         }
-        let (odd0, _) = odd_crossings(bvh, q, SKEW[0]);
-        let (odd1, t1) = odd_crossings(bvh, q, SKEW[1]);
-        let inside = if odd0 == odd1 {
-            odd0
-        } else {
-            odd_crossings(bvh, q, SKEW[2]).0
-        };
-        if !inside {
+        if !inside(bvh, q) {
             continue;
         }
+        let t1 = bvh.closest(q, SKEW[1], 0.0).map(|h| h.0);
         let bound = t1.map_or(t0, |t1| t0.min(t1));
         if bound <= deepest {
             continue;

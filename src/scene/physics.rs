@@ -656,7 +656,8 @@ pub fn start_poses_in(
     attempts: u32,
 ) -> Vec<(usize, Pose)> {
     use crate::geometry::so3::rotation_from_uniforms;
-    crate::scene::placement::place_without_overlap(rng, geoms, attempts, |rng, g| {
+    use crate::scene::placement::{place_without_overlap, solids_overlap};
+    place_without_overlap(rng, geoms, attempts, solids_overlap, |rng, g| {
         let (lo, hi) = draw_box(rng);
         let r = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform());
         let at = DVec3::new(

@@ -17,7 +17,7 @@ use std::sync::Arc;
 /// What placement needs of an object, computed once per job.
 pub struct PlacementGeometry {
     pub mesh: Arc<Mesh>,
-    /// Shared with the decomposition's [`crate::scene::surface_contacts::Surface`].
+    /// Shared with the [`PlacementGeometry::solid`] mesh where that is the mesh itself.
     pub bvh: Arc<MeshBvh>,
     /// Unique undirected edges of the mesh.
     pub edges: Vec<[u32; 2]>,
@@ -163,28 +163,58 @@ pub fn meshes_intersect(
     b: &PlacementGeometry,
     pb: &Pose,
 ) -> bool {
-    let (ca, cb) = (pa.apply(a.centre), pb.apply(b.centre));
-    if (ca - cb).length() > a.radius + b.radius {
-        return false;
-    }
-    let crosses = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
-        // x's vertices in y's frame.
-        let rel = py.inverse().compose(px);
-        let pts: Vec<DVec3> = x.mesh.positions.iter().map(|p| rel.apply(*p)).collect();
-        let (lo, hi) = (
-            y.centre - DVec3::splat(y.radius),
-            y.centre + DVec3::splat(y.radius),
-        );
-        x.edges.iter().any(|&[i, j]| {
-            let (p, q) = (pts[i as usize], pts[j as usize]);
-            // Skip edges entirely outside y's bounding box.
-            if (p.cmplt(lo) & q.cmplt(lo)).any() || (p.cmpgt(hi) & q.cmpgt(hi)).any() {
-                return false;
-            }
-            y.bvh.occluded(p, q - p, 0.0, 1.0)
-        })
+    spheres_meet(a, pa, b, pb)
+        && (edges_cross(a, pa, b, pb, &b.bvh) || edges_cross(b, pb, a, pa, &a.bvh))
+}
+
+/// The drop's start-pose test: whether two posed objects overlap as solids, that is whether an edge of
+/// either crosses the other's [`PlacementGeometry::solid`] surface (its holes capped), or either lies
+/// wholly inside the other's closed solid (a vertex inside it by parity), which no edge shows.
+pub fn solids_overlap(a: &PlacementGeometry, pa: &Pose, b: &PlacementGeometry, pb: &Pose) -> bool {
+    let within = |x: &PlacementGeometry, px: &Pose, y: &PlacementGeometry, py: &Pose| {
+        let solid = y.solid();
+        solid.closed
+            && x.mesh.positions.first().is_some_and(|v| {
+                let q = py.inverse().compose(px).apply(*v);
+                crate::scene::mesh_depth::inside(&solid.bvh, q)
+            })
     };
-    crosses(a, pa, b, pb) || crosses(b, pb, a, pa)
+    spheres_meet(a, pa, b, pb)
+        && (edges_cross(a, pa, b, pb, &b.solid().bvh)
+            || edges_cross(b, pb, a, pa, &a.solid().bvh)
+            || within(a, pa, b, pb)
+            || within(b, pb, a, pa))
+}
+
+/// Whether the bounding spheres of two posed objects meet.
+fn spheres_meet(a: &PlacementGeometry, pa: &Pose, b: &PlacementGeometry, pb: &Pose) -> bool {
+    let (ca, cb) = (pa.apply(a.centre), pb.apply(b.centre));
+    (ca - cb).length() <= a.radius + b.radius
+}
+
+/// Whether any edge of `x` (posed by `px`) crosses the surface `bvh` of `y` (posed by `py`).
+fn edges_cross(
+    x: &PlacementGeometry,
+    px: &Pose,
+    y: &PlacementGeometry,
+    py: &Pose,
+    bvh: &MeshBvh,
+) -> bool {
+    // x's vertices in y's frame.
+    let rel = py.inverse().compose(px);
+    let pts: Vec<DVec3> = x.mesh.positions.iter().map(|p| rel.apply(*p)).collect();
+    let (lo, hi) = (
+        y.centre - DVec3::splat(y.radius),
+        y.centre + DVec3::splat(y.radius),
+    );
+    x.edges.iter().any(|&[i, j]| {
+        let (p, q) = (pts[i as usize], pts[j as usize]);
+        // Skip edges entirely outside y's bounding box.
+        if (p.cmplt(lo) & q.cmplt(lo)).any() || (p.cmpgt(hi) & q.cmpgt(hi)).any() {
+            return false;
+        }
+        bvh.occluded(p, q - p, 0.0, 1.0)
+    })
 }
 
 /// Draws a resting pose of `g` on the plane at horizontal position `xy` with a random yaw.
@@ -204,12 +234,14 @@ pub fn resting_pose(rng: &mut SceneRng, g: &PlacementGeometry, xy: [f64; 2]) -> 
 }
 
 /// Places `geoms` one after another: each draws candidate poses with `draw`, up to `attempts` times,
-/// until one overlaps none of those placed before it ([`meshes_intersect`]); an object that finds none
-/// is left out. Returns (index into `geoms`, model-to-world pose) of those placed.
+/// until one overlaps none of those placed before it (by `overlap`: [`meshes_intersect`], or the
+/// drop's [`solids_overlap`]); an object that finds none is left out. Returns (index into `geoms`,
+/// model-to-world pose) of those placed.
 pub fn place_without_overlap(
     rng: &mut SceneRng,
     geoms: &[&PlacementGeometry],
     attempts: u32,
+    overlap: fn(&PlacementGeometry, &Pose, &PlacementGeometry, &Pose) -> bool,
     mut draw: impl FnMut(&mut SceneRng, &PlacementGeometry) -> Pose,
 ) -> Vec<(usize, Pose)> {
     let mut placed: Vec<(usize, Pose)> = Vec::new();
@@ -218,7 +250,7 @@ pub fn place_without_overlap(
             let pose = draw(rng, g);
             if placed
                 .iter()
-                .all(|(j, pj)| !meshes_intersect(g, &pose, geoms[*j], pj))
+                .all(|(j, pj)| !overlap(g, &pose, geoms[*j], pj))
             {
                 placed.push((k, pose));
                 break;
@@ -237,7 +269,7 @@ pub fn place_on_plane(
     radius: f64,
     attempts: u32,
 ) -> Vec<(usize, Pose)> {
-    place_without_overlap(rng, geoms, attempts, |rng, g| {
+    place_without_overlap(rng, geoms, attempts, meshes_intersect, |rng, g| {
         let (rr, th) = (
             radius * rng.uniform().sqrt(),
             rng.range([0.0, std::f64::consts::TAU]),
@@ -255,7 +287,7 @@ pub fn place_floating(
     height: f64,
     attempts: u32,
 ) -> Vec<(usize, Pose)> {
-    place_without_overlap(rng, geoms, attempts, |rng, g| {
+    place_without_overlap(rng, geoms, attempts, meshes_intersect, |rng, g| {
         let r = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform());
         let dir = rotation_from_uniforms(rng.uniform(), rng.uniform(), rng.uniform()) * DVec3::Z;
         let at = DVec3::new(0.0, 0.0, height) + dir * radius * rng.uniform().cbrt();
@@ -297,4 +329,44 @@ pub fn place_upright(
         }
     }
     placed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::objects::Builtin;
+
+    /// A ball of radius 2 mm wholly inside a brick crosses no surface, so the other placements'
+    /// edge test passes it; the drop's start test does not, whether the brick is closed or open at
+    /// the top (its hole capped), and it sees the ball poking out through the open top.
+    #[test]
+    fn the_drop_s_start_test_sees_an_object_inside_another_s_solid() {
+        let brick = Builtin::Brick.mesh();
+        let (lo, hi) = brick.bbox();
+        let mut open = brick.clone();
+        let top = |t: &[u32; 3]| t.iter().all(|&i| brick.positions[i as usize].z == hi.z);
+        open.triangles.retain(|t| !top(t));
+        assert!(open.triangles.len() < brick.triangles.len());
+        let mut ball = Builtin::Sphere.mesh();
+        ball.scale(0.05);
+        let ball = PlacementGeometry::new(Arc::new(ball));
+        let closed = PlacementGeometry::new(Arc::new(brick.clone()));
+        let open = PlacementGeometry::new(Arc::new(open));
+        assert!(open.is_closed() && open.solid().holes_capped == 1);
+        let at = |p: DVec3| Pose::new(DMat3::IDENTITY, p - ball.centre);
+        let centre = 0.5 * (lo + hi);
+        let poke = DVec3::new(centre.x, centre.y, hi.z);
+        for big in [&closed, &open] {
+            let inside = at(centre);
+            assert!(!meshes_intersect(&ball, &inside, big, &Pose::IDENTITY));
+            assert!(solids_overlap(&ball, &inside, big, &Pose::IDENTITY));
+            assert!(solids_overlap(big, &Pose::IDENTITY, &ball, &inside));
+            assert!(solids_overlap(&ball, &at(poke), big, &Pose::IDENTITY));
+            let away = at(centre + DVec3::new(0.0, 0.0, hi.z - lo.z));
+            assert!(!solids_overlap(&ball, &away, big, &Pose::IDENTITY));
+        }
+        // Through the open top the edge test sees nothing.
+        assert!(meshes_intersect(&ball, &at(poke), &closed, &Pose::IDENTITY));
+        assert!(!meshes_intersect(&ball, &at(poke), &open, &Pose::IDENTITY));
+    }
 }
