@@ -23,7 +23,8 @@ use std::fmt;
 pub const MAX_LOOP_EDGES: usize = 4096;
 
 /// The most work spent on one mesh's caps, in segment and corner tests (the simplicity checks' and
-/// ear clipping's, over all its loops; well under a second), so that a mesh of many long or
+/// ear clipping's, over all its loops; about half a second: a circle of 4,095 edges takes an eighth
+/// of it, in 62 ms on a release build), so that a mesh of many long or
 /// intricate holes is refused rather than capped for minutes.
 pub const MAX_CAP_WORK: usize = 1 << 27;
 
