@@ -353,8 +353,12 @@ mod tests {
         let edges = |tris: &[[u32; 3]]| {
             let mut runs: HashMap<([i64; 3], [i64; 3]), (u32, i32)> = HashMap::new();
             for t in tris {
-                for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-                    let (a, b) = (key(a), key(b));
+                let k = t.map(key);
+                // Zero-area triangles have no edges (as for `is_closed`).
+                if k[0] == k[1] || k[1] == k[2] || k[2] == k[0] {
+                    continue;
+                }
+                for (a, b) in [(k[0], k[1]), (k[1], k[2]), (k[2], k[0])] {
                     let e = runs.entry((a.min(b), a.max(b))).or_insert((0, 0));
                     e.0 += 1;
                     e.1 += if a < b { 1 } else { -1 };
@@ -549,5 +553,57 @@ mod tests {
         let mut m = lamp.clone();
         m.triangles.extend(caps);
         assert!(is_closed(&m));
+    }
+
+    /// Random small meshes on a coarse grid (coincident, collinear and repeated corners, triangles
+    /// on one edge, two holes at a vertex): capping never panics, and whenever it caps, every open
+    /// edge is run back by one cap and the capped mesh is closed.
+    #[test]
+    fn random_meshes_are_capped_closed_or_refused() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(29);
+        let (mut capped_meshes, mut refused) = (0, 0);
+        for _ in 0..4000 {
+            let nv = rng.random_range(3..10usize);
+            let positions: Vec<DVec3> = (0..nv)
+                .map(|_| {
+                    DVec3::new(0.0, 0.0, 0.0)
+                        + DVec3::from_array([0; 3].map(|_| rng.random_range(0..4) as f64 * 10.0))
+                })
+                .collect();
+            let triangles: Vec<[u32; 3]> = (0..rng.random_range(1..10usize))
+                .map(|_| [0; 3].map(|_| rng.random_range(0..nv as u32)))
+                .collect();
+            let mesh = Mesh {
+                normals: vec![DVec3::Z; nv],
+                positions,
+                triangles,
+                ..Mesh::default()
+            };
+            // The drop's copy too: closed only where it is.
+            let shared = std::sync::Arc::new(mesh.clone());
+            let bvh = std::sync::Arc::new(crate::raytrace::MeshBvh::new(
+                &shared.positions,
+                &shared.triangles,
+            ));
+            let solid = crate::scene::solid_mesh::SolidMesh::of(&shared, &bvh);
+            assert_eq!(solid.closed, is_closed(&solid.mesh));
+            match hole_caps(&mesh) {
+                Ok((caps, holes)) if holes > 0 => {
+                    open_edges_run_back(&mesh, &caps);
+                    let mut m = mesh.clone();
+                    m.triangles.extend(&caps);
+                    assert!(is_closed(&m), "{mesh:?} capped by {caps:?}");
+                    capped_meshes += 1;
+                }
+                Ok(_) => {}
+                Err(_) => refused += 1,
+            }
+        }
+        // Both ways taken often enough to mean something.
+        assert!(
+            capped_meshes > 100 && refused > 100,
+            "{capped_meshes} capped, {refused} refused"
+        );
     }
 }
