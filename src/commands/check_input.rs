@@ -39,6 +39,22 @@ pub enum CheckInputError {
     UnknownKind(String),
 }
 
+/// Whether a mesh is closed, and if not what the rigid-body drop makes of its holes
+/// ([`crate::objects::hole_caps`]).
+fn surface_summary(m: &crate::objects::Mesh) -> String {
+    if crate::scene::mesh_depth::is_closed(m) {
+        return "closed".to_string();
+    }
+    match crate::objects::hole_caps::hole_caps(m) {
+        Ok((_, 0)) => "not closed (no triangle has area)".to_string(),
+        Ok((_, n)) => format!(
+            "{n} hole{}, capped for the drop",
+            if n == 1 { "" } else { "s" }
+        ),
+        Err(why) => format!("holes the drop cannot cap: {why}"),
+    }
+}
+
 /// What a decoded environment map holds, for comparison with another decoder: per-channel mean and
 /// maximum, and the pixels at four fixed places (x, y, r, g, b), as JSON.
 fn map_stats(m: &crate::render::environment_map::EquirectMap) -> String {
@@ -72,9 +88,10 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
         "mesh" => crate::objects::source::load_mesh_file_with(path, policy)
             .map(|m| {
                 format!(
-                    "mesh: {} vertices, {} triangles",
+                    "mesh: {} vertices, {} triangles, {}",
                     m.positions.len(),
-                    m.triangles.len()
+                    m.triangles.len(),
+                    surface_summary(&m)
                 )
             })
             .map_err(Refusal::from),
