@@ -399,3 +399,60 @@ fn a_non_finite_normal_is_recomputed_like_a_zero_normal() {
         "{stderr}"
     );
 }
+
+/// `check-input mesh` says whether the mesh is closed and what the rigid-body drop makes of its holes:
+/// a cube (its faces as quads, fan-triangulated) is closed; with its top face left out it has one hole
+/// (four open edges), with top and bottom two, each capped; a lone square has holes whose caps would lie
+/// on its own surface, which the drop refuses to cap.
+#[test]
+fn check_input_mesh_reports_holes_as_the_drop_sees_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let corners = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n";
+    // Outward-wound faces: bottom, top, then the four sides.
+    let faces = [
+        "f 1 4 3 2\n",
+        "f 5 6 7 8\n",
+        "f 1 2 6 5\n",
+        "f 2 3 7 6\n",
+        "f 3 4 8 7\n",
+        "f 4 1 5 8\n",
+    ];
+    let run = |name: &str, text: String| -> String {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_vapo-synth"))
+            .args(["check-input", "mesh"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    };
+    let cube = run("cube.obj", format!("{corners}{}", faces.concat()));
+    assert_eq!(cube, "mesh: 8 vertices, 12 triangles, closed");
+    let open_top = run(
+        "open_top.obj",
+        format!("{corners}{}", faces[2..].concat() + faces[0]),
+    );
+    assert_eq!(
+        open_top,
+        "mesh: 8 vertices, 10 triangles, 1 hole, capped for the drop"
+    );
+    let tube = run("tube.obj", format!("{corners}{}", faces[2..].concat()));
+    assert_eq!(
+        tube,
+        "mesh: 8 vertices, 8 triangles, 2 holes, capped for the drop"
+    );
+    let sheet = run(
+        "sheet.obj",
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n".to_string(),
+    );
+    assert!(
+        sheet.starts_with("mesh: 4 vertices, 2 triangles, holes the drop cannot cap: "),
+        "{sheet}"
+    );
+}
