@@ -67,13 +67,20 @@ pub fn nearest_surface_point(
 /// Whether `q` lies inside the closed mesh of `bvh`: two of three skew rays from it cross the
 /// surface an odd number of times.
 pub(crate) fn inside(bvh: &MeshBvh, q: DVec3) -> bool {
+    inside_and_crossing(bvh, q).0
+}
+
+/// [`inside`], and the distance from `q` to the first crossing of its second skew ray (`SKEW[1]`),
+/// which bounds how deep `q` lies.
+fn inside_and_crossing(bvh: &MeshBvh, q: DVec3) -> (bool, Option<f64>) {
     let odd0 = odd_crossings(bvh, q, SKEW[0]).0;
-    let odd1 = odd_crossings(bvh, q, SKEW[1]).0;
-    if odd0 == odd1 {
+    let (odd1, t1) = odd_crossings(bvh, q, SKEW[1]);
+    let inside = if odd0 == odd1 {
         odd0
     } else {
         odd_crossings(bvh, q, SKEW[2]).0
-    }
+    };
+    (inside, t1)
 }
 
 /// Whether an odd number of `mesh`'s triangles cross the ray from `p` along `dir` (the parity test,
@@ -173,10 +180,10 @@ fn deepest_vertex_in(x: &PosedMesh, y: &PosedMesh) -> f64 {
         if t0 <= deepest {
             continue;
         }
-        if !inside(bvh, q) {
+        let (inside, t1) = inside_and_crossing(bvh, q);
+        if !inside {
             continue;
         }
-        let t1 = bvh.closest(q, SKEW[1], 0.0).map(|h| h.0);
         let bound = t1.map_or(t0, |t1| t0.min(t1));
         if bound <= deepest {
             continue;
