@@ -383,16 +383,7 @@ fn a_non_finite_normal_is_recomputed_like_a_zero_normal() {
     assert!((m.normals[2] - glam::DVec3::Z).length() < 1e-12);
     let tilted = glam::DVec3::new(0.0, 1.0, 1.0).normalize();
     assert!((m.normals[3] - tilted).length() < 1e-12);
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_vapo-synth"))
-        .args(["check-input", "mesh"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = check_input_mesh(&path);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         stderr.contains("normals that are not finite") && stderr.contains("count=1"),
@@ -400,10 +391,27 @@ fn a_non_finite_normal_is_recomputed_like_a_zero_normal() {
     );
 }
 
+/// The real binary's `check-input mesh` on `path`, which must succeed.
+fn check_input_mesh(path: &Path) -> std::process::Output {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_vapo-synth"))
+        .args(["check-input", "mesh"])
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// `check-input mesh` says whether the mesh is closed and what the rigid-body drop makes of its holes:
 /// a cube (its faces as quads, fan-triangulated) is closed; with its top face left out it has one hole
 /// (four open edges), with top and bottom two, each capped; a lone square has holes whose caps would lie
-/// on its own surface, which the drop refuses to cap.
+/// on its own surface, which the drop refuses to cap, and so does a lone triangle, whose one cap would
+/// be itself turned over.
 #[test]
 fn check_input_mesh_reports_holes_as_the_drop_sees_them() {
     let dir = tempfile::tempdir().unwrap();
@@ -420,17 +428,9 @@ fn check_input_mesh_reports_holes_as_the_drop_sees_them() {
     let run = |name: &str, text: String| -> String {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_vapo-synth"))
-            .args(["check-input", "mesh"])
-            .arg(&path)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).trim().to_string()
+        String::from_utf8_lossy(&check_input_mesh(&path).stdout)
+            .trim()
+            .to_string()
     };
     let cube = run("cube.obj", format!("{corners}{}", faces.concat()));
     assert_eq!(cube, "mesh: 8 vertices, 12 triangles, closed");
@@ -454,5 +454,13 @@ fn check_input_mesh_reports_holes_as_the_drop_sees_them() {
     assert!(
         sheet.starts_with("mesh: 4 vertices, 2 triangles, holes the drop cannot cap: "),
         "{sheet}"
+    );
+    let lone = run(
+        "lone.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_string(),
+    );
+    assert!(
+        lone.starts_with("mesh: 3 vertices, 1 triangles, holes the drop cannot cap: "),
+        "{lone}"
     );
 }

@@ -39,19 +39,20 @@ pub enum CheckInputError {
     UnknownKind(String),
 }
 
-/// Whether a mesh is closed, and if not what the rigid-body drop makes of its holes
-/// ([`crate::objects::hole_caps`]).
-fn surface_summary(m: &crate::objects::Mesh) -> String {
-    if crate::scene::mesh_depth::is_closed(m) {
-        return "closed".to_string();
-    }
-    match crate::objects::hole_caps::hole_caps(m) {
-        Ok((_, 0)) => "not closed (no triangle has area)".to_string(),
-        Ok((_, n)) => format!(
+/// Whether a mesh is closed, and if not what the rigid-body drop makes of its holes: the drop's own
+/// decision ([`crate::scene::solid_mesh::SolidMesh::of`]).
+fn surface_summary(m: crate::objects::Mesh) -> String {
+    use std::sync::Arc;
+    let bvh = Arc::new(crate::raytrace::MeshBvh::new(&m.positions, &m.triangles));
+    let solid = crate::scene::solid_mesh::SolidMesh::of(&Arc::new(m), &bvh);
+    match (solid.closed, solid.holes_capped, solid.not_capped) {
+        (true, 0, _) => "closed".to_string(),
+        (true, n, _) => format!(
             "{n} hole{}, capped for the drop",
             if n == 1 { "" } else { "s" }
         ),
-        Err(why) => format!("holes the drop cannot cap: {why}"),
+        (false, _, Some(why)) => format!("holes the drop cannot cap: {why}"),
+        (false, _, None) => "not closed (no triangle has area)".to_string(),
     }
 }
 
@@ -91,7 +92,7 @@ pub fn check_input(kind: &str, path: &Path, policy: &ReadPolicy) -> Result<Strin
                     "mesh: {} vertices, {} triangles, {}",
                     m.positions.len(),
                     m.triangles.len(),
-                    surface_summary(&m)
+                    surface_summary(m)
                 )
             })
             .map_err(Refusal::from),
