@@ -532,14 +532,12 @@ mod tests {
     /// and capped the scan is a closed surface facing out.
     #[test]
     fn the_linemod_lamp_s_open_front_is_one_cap() {
-        let data = std::env::var_os("VAPO_TEST_DATA")
-            .map(std::path::PathBuf::from)
-            .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data").into());
-        let path = data.join("lm/models/obj_000014.ply");
-        if !path.is_file() {
-            eprintln!("SKIP: no {} (set VAPO_TEST_DATA)", path.display());
+        let Some(path) = crate::util::test_data::test_data_path(
+            "the_linemod_lamp_s_open_front_is_one_cap",
+            "lm/models/obj_000014.ply",
+        ) else {
             return;
-        }
+        };
         let lamp = crate::objects::source::MeshSource::Cad { path, scale: 1.0 }
             .load()
             .unwrap()

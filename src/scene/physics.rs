@@ -1247,17 +1247,12 @@ mod tests {
     /// The Linemod models (when present) with decomposed colliders.
     #[test]
     fn decomposed_linemod_models_rest_on_their_meshes() {
-        let data = std::env::var_os("VAPO_TEST_DATA")
-            .map(std::path::PathBuf::from)
-            .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data").into());
-        let dir = data.join("lm/models");
-        if !dir.is_dir() {
-            eprintln!(
-                "SKIP: no Linemod models at {} (set VAPO_TEST_DATA)",
-                dir.display()
-            );
+        let Some(dir) = crate::util::test_data::test_data_path(
+            "decomposed_linemod_models_rest_on_their_meshes",
+            "lm/models",
+        ) else {
             return;
-        }
+        };
         let mut geoms = Vec::new();
         for id in [1, 5, 6, 8, 9, 10, 11, 14, 1, 5, 6, 8] {
             let mesh = crate::objects::source::MeshSource::Cad {
@@ -1365,7 +1360,6 @@ mod tests {
         assert!(m.creep < 1.0, "{m:?}");
     }
 
-    /// A room's walls keep objects on a small floor that they would otherwise roll off.
     #[test]
     fn without_ccd_nothing_passes_through_the_floor_or_a_wall() {
         // Thrown at 20 m/s, five times the fastest fall from BlenderProc's start box, a brick
@@ -1409,6 +1403,7 @@ mod tests {
         }
     }
 
+    /// A room's walls keep objects on a small floor that they would otherwise roll off.
     #[test]
     fn walls_keep_objects_on_the_floor() {
         let (geoms, starts) = scene_in(&[Builtin::Can, Builtin::Sphere], 12, 9, 60.0);

@@ -16,5 +16,7 @@ pub mod read_limits;
 pub(crate) mod simd;
 pub(crate) mod stage_clock;
 pub mod tar;
+#[cfg(test)]
+pub(crate) mod test_data;
 pub(crate) mod upload_tar;
 pub(crate) mod write_behind;
