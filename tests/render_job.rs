@@ -232,6 +232,68 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
     }
 }
 
+/// `scene.placement: "drop"` through the binary: the sample stage drops as many scenes at once as the
+/// pool has threads (`pipeline::sample_stage::lookahead`), and the shards are the same bytes on one
+/// thread and on two; a scene straddles the two shards, so a window holds scenes of both.
+#[test]
+fn a_drop_job_gives_the_same_shards_on_one_and_two_threads() {
+    const DROP: &str = r#"{
+  "objects": [{"builtin": "mug"}, {"builtin": "brick"}, {"builtin": "rock"}, {"builtin": "can"}],
+  "distractors": [{"builtin": "sphere"}],
+  "counts": {"images": 6, "views_per_scene": 2, "objects_per_scene": [4, 4], "distractors_per_scene": [1, 1]},
+  "camera": {"fx": 200, "fy": 200, "cx": 80, "cy": 60, "width": 160, "height": 120},
+  "scene": {"placement": "drop", "collider": "hull", "camera_distance": [500, 700]},
+  "keypoints": {"n": 32, "k": 6},
+  "output": {"chunk_size": 3},
+  "seed": 7
+}"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("drop.json");
+    std::fs::write(&spec, DROP).unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    render(&spec, &a, "1");
+    render(&spec, &b, "2");
+    let files = |dir: &Path| -> Vec<(PathBuf, Vec<u8>)> {
+        snapshot(dir)
+            .into_iter()
+            .filter(|(p, _)| p != Path::new("job.json"))
+            .collect()
+    };
+    let (fa, fb) = (files(&a), files(&b));
+    assert_eq!(
+        fa.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        fb.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for ((p, x), (_, y)) in fa.iter().zip(&fb) {
+        assert!(x == y, "{} differs between 1 and 2 threads", p.display());
+    }
+    // Three scenes of two views in shards of three images: scene 1 is in both shards.
+    for shard in ["000000", "000001"] {
+        let gt: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(a.join(format!("train_pbr/{shard}/scene_gt.json"))).unwrap(),
+        )
+        .unwrap();
+        let views = gt.as_object().unwrap();
+        assert_eq!(views.len(), 3, "shard {shard}");
+        for (im, objects) in views {
+            assert_eq!(
+                objects.as_array().unwrap().len(),
+                4,
+                "shard {shard} image {im}"
+            );
+        }
+    }
+    // The run records how long the renderer waited for its scenes.
+    let job: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(b.join("job.json")).unwrap()).unwrap();
+    let run = &job["last_run"];
+    assert!(
+        run["first_scene_wait_seconds"].as_f64().unwrap() > 0.0,
+        "{run}"
+    );
+    assert!(run["scene_wait_seconds"].as_f64().unwrap() >= 0.0, "{run}");
+}
+
 #[test]
 fn an_hdr_environment_map_lights_the_scene() {
     use vapo_synth::render::environment_map::{encode_hdr, EquirectMap};

@@ -152,6 +152,13 @@ pub fn print_summary(s: &RenderSummary, out: &str) {
             "rendering"
         }
     );
+    eprintln!(
+        "scene waits: the render thread waited {:.1} s for its first scene and {:.1} s for the {} after it \
+         (scene sampling and physics)",
+        s.first_scene_wait_seconds,
+        s.scene_wait_seconds,
+        s.scenes.saturating_sub(1)
+    );
     if s.depth_overflow > 0 {
         eprintln!(
             "warning: {} depth values did not fit the 16-bit PNG and were written 0",

@@ -13,8 +13,9 @@
 //! ```
 //!
 //! `render` runs every shard, `batch` any subset ([`plan`]); shards whose manifest verifies are skipped,
-//! so rerunning either after a crash resumes it. Scenes are sampled from `(seed, scene index)`; each
-//! scene's views share its poses, lights and shadow maps. Image g is view `g % views` of scene
+//! so rerunning either after a crash resumes it. Scenes are sampled from `(seed, scene index)`, one per
+//! pool thread at once ahead of the renderer (the drop's physics runs there), and handed on in order;
+//! each scene's views share its poses, lights and shadow maps. Image g is view `g % views` of scene
 //! `g / views`, written as image `g % chunk_size` of shard `g / chunk_size`.
 
 pub mod cards;
@@ -34,6 +35,7 @@ pub(crate) mod progress;
 pub mod recon;
 pub mod render_stage;
 pub mod replay;
+pub(crate) mod sample_bench;
 pub(crate) mod sample_stage;
 pub mod spec;
 pub(crate) mod store_job_files;
@@ -94,6 +96,11 @@ pub struct RenderSummary {
     /// workers, summed, waited on an empty one (rendering is).
     pub gpu_blocked_seconds: f64,
     pub workers_idle_seconds: f64,
+    /// Seconds the render thread waited for the sample stage (scene sampling, the drop's physics, the
+    /// view checks): for the run's first scene, which nothing can overlap, and summed over the later
+    /// ones, the time the GPU was kept waiting for scenes.
+    pub first_scene_wait_seconds: f64,
+    pub scene_wait_seconds: f64,
     /// Objects `scene.placement: "drop"` took out of their scenes (no free start, off the floor, never
     /// at rest), summed over the scenes rendered; not written when 0.
     #[serde(skip_serializing_if = "is_zero")]
@@ -273,19 +280,20 @@ fn sample_scenes(
     pending: &[u64],
     plan: &crate::pipeline::plan::Plan,
     tx: std::sync::mpsc::SyncSender<(u64, SceneSample)>,
+    lookahead: usize,
 ) {
-    for &n in pending {
-        for index in plan.shard_scenes(n) {
-            let scene = sampler.sample(index);
-            if let (Some(env), true) = (scene.scene.environment, raster_lighting) {
-                maps[env.index].lighting();
-            }
-            // A closed channel: the render stage stopped (error or cancel).
-            if tx.send((n, scene)).is_err() {
-                return;
-            }
+    let scenes: Vec<(u64, u64)> = pending
+        .iter()
+        .flat_map(|&n| plan.shard_scenes(n).map(move |index| (n, index)))
+        .collect();
+    // `lookahead` scenes at a time, in parallel, sent in order (the same scenes on any thread count).
+    sampler.sample_in_order(&scenes, lookahead, |n, scene| {
+        if let (Some(env), true) = (scene.scene.environment, raster_lighting) {
+            maps[env.index].lighting();
         }
-    }
+        // A closed channel: the render stage stopped (error or cancel).
+        tx.send((n, scene)).is_ok()
+    });
 }
 
 /// `VAPO_FAULT_AFTER_IMAGES=k`: abort the process after k images are written (tests of resume).
@@ -535,6 +543,8 @@ pub fn run_valid_job(
         peak_rss_bytes: peak_rss_bytes(),
         gpu_blocked_seconds: counts.waits.producer_blocked_seconds(),
         workers_idle_seconds: counts.waits.consumers_idle_seconds(),
+        first_scene_wait_seconds: counts.scene_waits.first,
+        scene_wait_seconds: counts.scene_waits.later,
     };
     write_job_json(out, job, &manifest_base, Some(&summary))?;
     if let Some(store) = opts.store {
@@ -567,6 +577,16 @@ struct RenderCounts {
     image: ImageCounts,
     seconds: f64,
     waits: QueueWaits,
+    scene_waits: SceneWaits,
+}
+
+/// How long the render thread waited for the sample stage: for the run's first scene (the pipeline
+/// filling: sampling it, and its drop, cannot overlap anything), and for every later one (time the GPU
+/// was kept waiting by scene sampling and physics).
+#[derive(Debug, Default, Clone, Copy)]
+struct SceneWaits {
+    first: f64,
+    later: f64,
 }
 
 impl Render<'_> {
@@ -608,15 +628,27 @@ impl Render<'_> {
         let (mut scenes, mut instances, mut removed_objects) = (0u64, 0u64, 0u64);
         let (mut scene_redraws, mut unchecked_views, mut drop_redraws) = (0u64, 0u64, 0u64);
         let mut occlusion_scored = (0u64, 0u64);
+        let mut scene_waits = SceneWaits::default();
         let start = std::time::Instant::now();
         let workers = rayon::current_num_threads().max(1);
-        // The sample stage runs ahead on its own thread, at most two scenes in the channel.
-        let (scenes_tx, scenes_rx) = std::sync::mpsc::sync_channel::<(u64, SceneSample)>(2);
+        // The sample stage runs ahead on its own thread, sampling `lookahead` scenes at once; at
+        // most that many (and at least two) more wait in the channel.
+        let lookahead = sample_stage::lookahead();
+        let (scenes_tx, scenes_rx) =
+            std::sync::mpsc::sync_channel::<(u64, SceneSample)>(lookahead.max(2));
         let sampler = &sampler;
         let maps = &inputs.environment_maps;
         let result = std::thread::scope(|threads| {
             threads.spawn(move || {
-                sample_scenes(sampler, maps, raster_lighting, pending, plan, scenes_tx)
+                sample_scenes(
+                    sampler,
+                    maps,
+                    raster_lighting,
+                    pending,
+                    plan,
+                    scenes_tx,
+                    lookahead,
+                )
             });
             let result = produce_consume_timed(
                 workers,
@@ -626,7 +658,15 @@ impl Render<'_> {
                     // Owned here, so the sample stage sees the channel close when this stage returns.
                     let scenes_rx = scenes_rx;
                     let mut shard = None;
-                    for (n, s) in scenes_rx {
+                    loop {
+                        let t0 = std::time::Instant::now();
+                        let Ok((n, s)) = scenes_rx.recv() else { break };
+                        let waited = t0.elapsed().as_secs_f64();
+                        if scenes == 0 {
+                            scene_waits.first = waited;
+                        } else {
+                            scene_waits.later += waited;
+                        }
                         if shard != Some(n) {
                             write.begin(n)?;
                             shard = Some(n);
@@ -695,6 +735,7 @@ impl Render<'_> {
             image: write.counts(),
             seconds: start.elapsed().as_secs_f64(),
             waits,
+            scene_waits,
         })
     }
 

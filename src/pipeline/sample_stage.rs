@@ -165,6 +165,48 @@ impl SceneSampler {
     }
 }
 
+/// Scenes sampled ahead of the renderer at once: one per thread of the pool, so that a GPU machine's
+/// cores drop the next scenes' piles while the GPU renders this one's views.
+pub fn lookahead() -> usize {
+    rayon::current_num_threads().max(1)
+}
+
+impl SceneSampler {
+    /// The scenes `indices` (each with a tag, its shard), sampled `lookahead` at a time, each on its
+    /// own thread, and handed to `take` in the order given as soon as each is ready: a sliding window,
+    /// so a slow scene holds back only the scenes after it. Each scene is a function of its index
+    /// alone ([`SceneSampler::sample`]): the window changes when a scene is ready, never what it is.
+    /// `take` returning false stops the sampling (the scenes in flight are finished and dropped).
+    pub fn sample_in_order<T: Copy>(
+        &self,
+        indices: &[(T, u64)],
+        lookahead: usize,
+        mut take: impl FnMut(T, SceneSample) -> bool,
+    ) {
+        std::thread::scope(|threads| {
+            let mut in_flight = std::collections::VecDeque::new();
+            let mut next = indices.iter();
+            loop {
+                while in_flight.len() < lookahead.max(1) {
+                    let Some(&(tag, index)) = next.next() else {
+                        break;
+                    };
+                    in_flight.push_back((tag, threads.spawn(move || self.sample(index))));
+                }
+                let Some((tag, scene)) = in_flight.pop_front() else {
+                    return;
+                };
+                let scene = scene
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+                if !take(tag, scene) {
+                    return;
+                }
+            }
+        })
+    }
+}
+
 /// A map's extracted light in the world: its direction turned by the scene's yaw, its irradiance
 /// scaled by the scene's environment intensity (as the map's image-based lighting is).
 fn map_light(l: &ExtractedLight, yaw: f64, intensity: f32) -> KeyLight {
