@@ -14,6 +14,8 @@
 #   bash bench/run.sh recon      # `report recon` (Chamfer per view + combined) vs trimesh + scipy, per model
 #   bash bench/run.sh pipeline   # CPU ms per labelled image (replayed render outputs) vs PIL + numpy + hashlib
 #   bash bench/run.sh physics    # the drop of a bop_ycbv scene (27 objects) on one core vs pybullet
+#   bash bench/run.sh recipe     # a bop_ycbv recipe job's images/s next to room placement, and its
+#                                # sample stage alone on 1 and all cores (the images/s it feeds a GPU)
 #   bash bench/run.sh store      # a webdataset job into a local S3 server (moto) vs local disk; peak RSS
 #                                # of uploads at chunk_size 1,000 vs 10,000
 #   bash bench/run.sh cycles     # path and raster modes vs Blender Cycles on 3 exported room scenes
@@ -322,6 +324,49 @@ if [[ $what == all || $what == physics ]]; then
       emit "$(taskset -c 0 "$PY" bench/peers/physics_pybullet.py "$d/physics_input.json" --mass-props rapier $sleep |
         "$PY" -c "import json,sys; r=json.load(sys.stdin); r['collider']='$collider'; print(json.dumps(r))")"
     done
+  done
+fi
+
+if [[ $what == all || $what == recipe ]]; then
+  # A recipe job's images/s next to `room` placement: examples/bop_ycbv.json (the Linemod models, or the
+  # built-in objects without the data) and the same spec with `scene.placement: "room"`, 50 images each
+  # on the machine's adapter; then the job's sample stage alone (`bench sample`: scenes, the drop, the
+  # camera rules) one scene at a time and sampled ahead on every core, as `render` does: the images/s
+  # it can feed a GPU.
+  d=$OUT/recipe
+  rm -rf "$d"
+  mkdir -p "$d"
+  "$PY" - "$DATA" "$d" <<'PYEOF'
+import json, sys
+from pathlib import Path
+data, out = sys.argv[1], Path(sys.argv[2])
+spec = json.loads(Path("examples/bop_ycbv.json").read_text())
+models = Path(data) / "lm" / "models"
+if models.is_dir():
+    spec["objects"][0]["models"] = str(models.resolve())
+else:
+    spec["objects"] = [{"builtin": b} for b in ("mug", "can", "brick", "rock", "spool")]
+(out / "drop.json").write_text(json.dumps(spec))
+spec["scene"]["placement"] = "room"
+(out / "room.json").write_text(json.dumps(spec))
+PYEOF
+  for job in drop room; do
+    $B render "$d/$job.json" --out "$d/$job" 2>/dev/null
+    emit "$("$PY" - "$d/$job/job.json" "$job" <<'PYEOF'
+import json, sys
+s = json.load(open(sys.argv[1]))["last_run"]
+h = s["visib_fract_histogram"]
+print(json.dumps({"bench": "recipe", "job": "bop_ycbv" if sys.argv[2] == "drop" else "room placement",
+                  "adapter": s["adapter"]["name"], "images": s["images"], "seconds": round(s["seconds"], 1),
+                  "images_per_s": round(s["images"] / s["seconds"], 3),
+                  "first_scene_wait_s": round(s.get("first_scene_wait_seconds", 0), 2),
+                  "scene_wait_s": round(s.get("scene_wait_seconds", 0), 2),
+                  "visib_fract_histogram": h, "share_0.1_to_0.7": round(sum(h[1:7]) / max(sum(h), 1), 3)}))
+PYEOF
+)"
+  done
+  for threads in 1 "$(nproc)"; do
+    emit "$(RAYON_NUM_THREADS=$threads $B bench sample "$d/drop.json" --scenes "${SAMPLE_SCENES:-6}")"
   done
 fi
 

@@ -352,6 +352,9 @@ pub enum BenchCommand {
     /// The rigid-body drop of a `bop_ycbv` scene (27 objects) on one thread; writes the pybullet
     /// peer's input (issue 29).
     Physics(crate::commands::bench_physics::PhysicsArgs),
+    /// A job's sample stage alone (scenes, physics, camera rules), one scene at a time and in the
+    /// windows `render` samples ahead of the renderer: the images/s it feeds a GPU (issue 29).
+    Sample(crate::commands::bench_sample::SampleArgs),
 }
 
 /// Runs a benchmark.
@@ -375,5 +378,6 @@ pub fn run(command: BenchCommand) -> Result<()> {
         BenchCommand::Filtering(a) => crate::commands::bench_filtering::run(a),
         BenchCommand::Pipeline(a) => crate::commands::bench_pipeline::run(a),
         BenchCommand::Physics(a) => crate::commands::bench_physics::run(a),
+        BenchCommand::Sample(a) => crate::commands::bench_sample::run(a),
     }
 }

@@ -7,6 +7,7 @@ pub(crate) mod bench;
 pub(crate) mod bench_filtering;
 pub(crate) mod bench_physics;
 pub(crate) mod bench_pipeline;
+pub(crate) mod bench_sample;
 pub(crate) mod check_input;
 pub mod demo;
 pub(crate) mod error;
