@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{bin, snapshot};
+use common::{assert_same_files, bin, snapshot, snapshot_without_job_json};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use vapo_synth::util::tar::read_tar;
@@ -51,23 +51,12 @@ fn ok(o: Output) -> String {
 
 /// Every file but job.json (which holds the run's timings).
 fn shards_of(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let s: Vec<_> = snapshot(dir)
-        .into_iter()
-        .filter(|(p, _)| p != Path::new("job.json"))
-        .collect();
+    let s = snapshot_without_job_json(dir);
     for (p, _) in &s {
         let name = p.to_string_lossy();
         assert!(!name.contains(".tmp-"), "temporary left behind: {name}");
     }
     s
-}
-
-fn assert_same(a: &[(PathBuf, Vec<u8>)], b: &[(PathBuf, Vec<u8>)], what: &str) {
-    let names = |v: &[(PathBuf, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
-    assert_eq!(names(a), names(b), "{what}: different files");
-    for ((p, x), (_, y)) in a.iter().zip(b) {
-        assert!(x == y, "{what}: {} differs", p.display());
-    }
 }
 
 #[test]
@@ -128,7 +117,7 @@ fn webdataset_shards_are_identical_across_threads_workers_faults_and_kills() {
     let e1 = ok(w1);
     assert!(e1.contains("worker 1 of 2: shards [1, 3]"), "{e1}");
     assert!(w0.wait().unwrap().success());
-    assert_same(&want, &shards_of(&split), "two workers");
+    assert_same_files(&want, &shards_of(&split), "two workers");
 
     // The fault hook aborts in the middle of shard 1 (one encoder thread: images in order).
     let faulted = tmp.path().join("faulted");
@@ -142,7 +131,7 @@ fn webdataset_shards_are_identical_across_threads_workers_faults_and_kills() {
     assert!(!faulted.join("shard-000001.tar").exists());
     let e = ok(batch_cmd(&spec_path, &faulted, "2", &[]).output().unwrap());
     assert!(e.contains("1 complete shards skipped"), "{e}");
-    assert_same(&want, &shards_of(&faulted), "resumed after the fault hook");
+    assert_same_files(&want, &shards_of(&faulted), "resumed after the fault hook");
 
     // SIGKILL once the first shard is complete, then rerun.
     let killed = tmp.path().join("killed");
@@ -161,7 +150,7 @@ fn webdataset_shards_are_identical_across_threads_workers_faults_and_kills() {
     let finished = killed.join("manifests/shard-000003.json").exists();
     eprintln!("killed: status {status}, all shards already complete: {finished}");
     ok(batch_cmd(&spec_path, &killed, "2", &[]).output().unwrap());
-    assert_same(&want, &shards_of(&killed), "resumed after SIGKILL");
+    assert_same_files(&want, &shards_of(&killed), "resumed after SIGKILL");
 }
 
 #[test]
@@ -216,7 +205,7 @@ fn bop_chunks_have_their_tar_resume_per_shard_and_refuse_another_spec() {
     std::fs::write(&victim, &bytes).unwrap();
     let e = ok(batch_cmd(&spec_path, &out, "2", &[]).output().unwrap());
     assert!(e.contains("1 shards, 3 complete shards skipped"), "{e}");
-    assert_same(&want, &shards_of(&out), "after redoing a tampered shard");
+    assert_same_files(&want, &shards_of(&out), "after redoing a tampered shard");
     // Another spec in the same folder is refused, naming job.json; nothing changes.
     let other = tmp.path().join("other.json");
     std::fs::write(&other, spec("bop").replace("\"seed\": 11", "\"seed\": 12")).unwrap();
@@ -227,7 +216,7 @@ fn bop_chunks_have_their_tar_resume_per_shard_and_refuse_another_spec() {
         e.contains("job.json: the folder holds the output of another job spec"),
         "{e}"
     );
-    assert_same(&want, &shards_of(&out), "after a refused spec");
+    assert_same_files(&want, &shards_of(&out), "after a refused spec");
     // Bad shard lists name the flag.
     let o = batch_cmd(&spec_path, &out, "2", &["--shards", "2-9"])
         .output()

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{bin, snapshot, test_data};
+use common::{bin, snapshot, snapshot_without_job_json, test_data};
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -167,12 +167,10 @@ fn a_cad_free_dataset_records_the_nearest_view_and_labels_and_previews_like_a_ca
             .args(["--shards", "0", "--out"])
             .arg(&out2),
     );
-    let strip = |v: Vec<(PathBuf, Vec<u8>)>| -> Vec<(PathBuf, Vec<u8>)> {
-        v.into_iter()
-            .filter(|(p, _)| p != Path::new("job.json"))
-            .collect()
-    };
-    let (a, b) = (strip(snapshot(&out)), strip(snapshot(&out2)));
+    let (a, b) = (
+        snapshot_without_job_json(&out),
+        snapshot_without_job_json(&out2),
+    );
     assert!(a.iter().any(|(p, _)| p.ends_with("scene_recon_view.json")));
     assert!(a == b, "batch and render differ");
     let a_rgb3 = std::fs::read(chunk_rgb3(&out)).unwrap();

@@ -4,8 +4,8 @@
 
 mod common;
 
-use common::{bin, render_job as render, snapshot};
-use std::path::{Path, PathBuf};
+use common::{assert_same_files, bin, render_job as render, snapshot_without_job_json};
+use std::path::Path;
 use std::process::Command;
 use vapo_synth::pipeline::spec::JobSpec;
 
@@ -163,19 +163,8 @@ fn the_same_spec_gives_byte_identical_datasets_and_label_reproduces_its_kp_files
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     render(&spec, &a, "1");
     render(&spec, &b, "2");
-    let strip = |v: Vec<(PathBuf, Vec<u8>)>| -> Vec<(PathBuf, Vec<u8>)> {
-        v.into_iter()
-            .filter(|(p, _)| p != Path::new("job.json"))
-            .collect()
-    };
-    let (fa, fb) = (strip(snapshot(&a)), strip(snapshot(&b)));
-    assert_eq!(
-        fa.iter().map(|f| &f.0).collect::<Vec<_>>(),
-        fb.iter().map(|f| &f.0).collect::<Vec<_>>()
-    );
-    for ((p, x), (_, y)) in fa.iter().zip(&fb) {
-        assert!(x == y, "{} differs between 1 and 2 threads", p.display());
-    }
+    let (fa, fb) = (snapshot_without_job_json(&a), snapshot_without_job_json(&b));
+    assert_same_files(&fa, &fb, "1 and 2 threads");
     // Layout: 5 images in chunks of 3 -> 000000 (3 images) and 000001 (2 images).
     let names: Vec<String> = fa.iter().map(|f| f.0.display().to_string()).collect();
     for want in [
@@ -253,20 +242,11 @@ fn a_drop_job_gives_the_same_shards_on_one_and_two_threads() {
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     render(&spec, &a, "1");
     render(&spec, &b, "2");
-    let files = |dir: &Path| -> Vec<(PathBuf, Vec<u8>)> {
-        snapshot(dir)
-            .into_iter()
-            .filter(|(p, _)| p != Path::new("job.json"))
-            .collect()
-    };
-    let (fa, fb) = (files(&a), files(&b));
-    assert_eq!(
-        fa.iter().map(|f| &f.0).collect::<Vec<_>>(),
-        fb.iter().map(|f| &f.0).collect::<Vec<_>>()
+    assert_same_files(
+        &snapshot_without_job_json(&a),
+        &snapshot_without_job_json(&b),
+        "the drop on 1 and 2 threads",
     );
-    for ((p, x), (_, y)) in fa.iter().zip(&fb) {
-        assert!(x == y, "{} differs between 1 and 2 threads", p.display());
-    }
     // Three scenes of two views in shards of three images: scene 1 is in both shards.
     for shard in ["000000", "000001"] {
         let gt: serde_json::Value = serde_json::from_slice(

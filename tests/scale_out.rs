@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{bin, snapshot};
+use common::{bin, snapshot_without_job_json};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -14,13 +14,6 @@ fn docker(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("docker")
         .join(name)
-}
-
-fn without_job_json(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    snapshot(dir)
-        .into_iter()
-        .filter(|(p, _)| p != Path::new("job.json"))
-        .collect()
 }
 
 fn run_ok(c: &mut Command) {
@@ -73,7 +66,7 @@ fn k8s_args(command: &[String], replace: &[(&str, &Path)]) -> Vec<String> {
 fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
     let tmp = tempfile::tempdir().unwrap();
     let (spec, one) = one_batch_run(tmp.path());
-    let want = without_job_json(&one);
+    let want = snapshot_without_job_json(&one);
 
     // Kubernetes: the container's command and the number of completions, from the manifest.
     let (command, completions) = k8s_command("k8s-indexed-job.yaml");
@@ -88,7 +81,11 @@ fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
                 .env_remove("SLURM_ARRAY_TASK_ID"),
         );
     }
-    assert_eq!(without_job_json(&k8s_out), want, "Kubernetes indices");
+    assert_eq!(
+        snapshot_without_job_json(&k8s_out),
+        want,
+        "Kubernetes indices"
+    );
 
     // Slurm: the script itself, once per array index (an array starting at 1, to check the offset).
     let script = std::fs::read_to_string(docker("slurm-array.sh")).unwrap();
@@ -113,7 +110,11 @@ fn the_kubernetes_and_slurm_recipes_together_equal_one_batch_run() {
                 .env_remove("JOB_COMPLETION_INDEX"),
         );
     }
-    assert_eq!(without_job_json(&slurm_out), want, "Slurm array tasks");
+    assert_eq!(
+        snapshot_without_job_json(&slurm_out),
+        want,
+        "Slurm array tasks"
+    );
 }
 
 /// The manifest's container command and completions.

@@ -150,6 +150,23 @@ pub fn snapshot(dir: &std::path::Path) -> Vec<(PathBuf, Vec<u8>)> {
     out
 }
 
+/// [`snapshot`] of an output folder without its `job.json` (which holds the run's timings).
+pub fn snapshot_without_job_json(dir: &std::path::Path) -> Vec<(PathBuf, Vec<u8>)> {
+    snapshot(dir)
+        .into_iter()
+        .filter(|(p, _)| p != std::path::Path::new("job.json"))
+        .collect()
+}
+
+/// Two snapshots hold the same files with the same bytes; `what` names the comparison in the failure.
+pub fn assert_same_files(a: &[(PathBuf, Vec<u8>)], b: &[(PathBuf, Vec<u8>)], what: &str) {
+    let names = |v: &[(PathBuf, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(a), names(b), "{what}: different files");
+    for ((p, x), (_, y)) in a.iter().zip(b) {
+        assert!(x == y, "{what}: {} differs", p.display());
+    }
+}
+
 /// A square `[x0, x1] x [y0, y1]` in the plane z = 0 of its model frame, as two triangles.
 pub fn square(x0: f64, x1: f64, y0: f64, y1: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     (
