@@ -1,10 +1,8 @@
 //! `bench sample`: the sample stage alone (scene sampling, the drop's physics, the camera rules and
-//! the occlusion scoring) over a job's first scenes, timed one scene at a time and in the windows a
-//! render run samples ahead of the renderer ([`SceneSampler::sample_in_order`] over
-//! [`sample_stage::lookahead`] scenes, one per pool thread).
-//! Its scenes per second times the job's views per scene is the rate of images a GPU can render
-//! before it waits for scenes.
-
+//! the occlusion scoring) over a job's first scenes, timed one scene at a time and in the sliding
+//! window a render run samples ahead of the renderer with ([`SceneSampler::sample_in_order`] over
+//! [`sample_stage::lookahead`] scenes, one per pool thread). Its scenes per second times the job's
+//! views per scene is the rate of images a GPU can render before it waits for scenes.
 use super::{Inputs, PipelineError, Result, ValidSpec};
 use crate::pipeline::sample_stage::{self, SceneSample, SceneSampler};
 use std::path::Path;
@@ -21,7 +19,7 @@ pub struct SampleTiming {
     pub sampler_seconds: f64,
     /// The scenes one after another, as with one thread.
     pub one_at_a_time_seconds: f64,
-    /// The scenes in windows of `lookahead`, in parallel.
+    /// The scenes in render's sliding window of `lookahead` at once, in parallel.
     pub windows_seconds: f64,
     /// Whether every round, either way, gave the same scenes (their every field).
     pub same_scenes: bool,
@@ -47,7 +45,7 @@ pub fn time_sample_stage(job: &ValidSpec, base: &Path, scenes: u64) -> Result<Sa
         let a: Vec<SceneSample> = indices.iter().map(|&i| sampler.sample(i)).collect();
         one = one.min(t.elapsed().as_secs_f64());
         let t = Instant::now();
-        let b = in_windows(&sampler, &indices, lookahead);
+        let b = in_sliding_window(&sampler, &indices, lookahead);
         windows = windows.min(t.elapsed().as_secs_f64());
         for got in [a, b] {
             let got: Vec<String> = got.iter().map(|s| format!("{s:?}")).collect();
@@ -68,7 +66,11 @@ pub fn time_sample_stage(job: &ValidSpec, base: &Path, scenes: u64) -> Result<Sa
     })
 }
 
-fn in_windows(sampler: &SceneSampler, indices: &[u64], lookahead: usize) -> Vec<SceneSample> {
+fn in_sliding_window(
+    sampler: &SceneSampler,
+    indices: &[u64],
+    lookahead: usize,
+) -> Vec<SceneSample> {
     let tagged: Vec<((), u64)> = indices.iter().map(|&i| ((), i)).collect();
     let mut scenes = Vec::with_capacity(indices.len());
     sampler.sample_in_order(&tagged, lookahead, |(), s| {
